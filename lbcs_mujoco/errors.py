@@ -1,0 +1,33 @@
+"""Error types that carry what a user needs to fix the problem (architecture.md, exit codes).
+
+    try:
+        scenario = load_scenario("scenarios/paper.yaml")
+    except ScenarioError as err:
+        print(err)          # "scenarios/paper.yaml: cars[1].start: inside the left wall margin"
+        sys.exit(2)
+
+`ScenarioError` is bad input (exit 2). `DivergenceError` is a run whose state left the domain
+of L; backends catch it, save what they have and report it (exit 1).
+"""
+
+from __future__ import annotations
+
+
+class ScenarioError(ValueError):
+    """Bad input: the file, the key path inside it and what was expected."""
+
+    def __init__(self, source: str, key_path: str, message: str) -> None:
+        self.source = source
+        self.key_path = key_path
+        self.message = message
+        where = f"{source}: {key_path}: " if key_path else f"{source}: "
+        super().__init__(where + message)
+
+
+class DivergenceError(RuntimeError):
+    """The state left the domain of L (or became non-finite) at time `t`; `term` names why."""
+
+    def __init__(self, t: float, term: str) -> None:
+        self.t = t
+        self.term = term
+        super().__init__(f"stopped at t = {t:.4f}: {term}")

@@ -1,0 +1,538 @@
+"""Scenario files: YAML in, a frozen `Scenario` of numpy arrays out (architecture.md, "Scenario file").
+
+    scenario = load_scenario("scenarios/paper.yaml")
+    scenario.cars.start        # (m, 3) x, y, theta
+    scenario.boids.start       # (n, 2)
+    scenario.boids.swarm_index # (n,) which swarm each boid belongs to
+
+Every per-agent quantity is an array over agents (per-car gains `(m, ...)`, per-boid gains
+`(n, ...)`), so the controller never loops over agents. Arrays are read-only. Every invalid
+input raises `ScenarioError` naming the file and the key path; nothing is partially loaded.
+Generated swarms depend only on their own `seed`, `count`, `center`, `spread` and radius.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from .errors import ScenarioError
+
+MODES = ("exact", "paper")
+MAPPINGS = ("plain", "inverse-dynamics")
+FRONT_WHEELS = ("caster", "steered")
+MAX_BOIDS = 20000
+MAX_CARS = 200
+MAX_STEPS = 5_000_000
+_NAME_OK = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-.")
+
+
+def _readonly(array: np.ndarray) -> np.ndarray:
+    array.setflags(write=False)
+    return array
+
+
+@dataclass(frozen=True)
+class Cars:
+    """The m cars, one row per car (lbcs-math.md, "State" and "Potentials")."""
+
+    names: tuple[str, ...]
+    start: np.ndarray  # (m, 3) x, y, theta of the disk centre
+    target: np.ndarray  # (m, 3) p_k1, p_k2, p_k3
+    length: np.ndarray  # (m,) L
+    width: np.ndarray  # (m,) l
+    clearance: np.ndarray  # (m, 2) eps1, eps2
+    wheelbase: np.ndarray  # (m,) P
+    v_max: np.ndarray  # (m,)
+    phi_max: np.ndarray  # (m,)
+    mass: np.ndarray  # (m,) total mass used to build the MJCF
+    target_tolerance: np.ndarray  # (m,)
+    tau: np.ndarray  # (m, 4) walls: left, bottom, right, top (WV_k1..WV_k4)
+    varphi: np.ndarray  # (m,) car-car, phi_kl = varphi_k for every l
+    xi: np.ndarray  # (m, 2) speed and yaw-rate bounds
+    delta: np.ndarray  # (m, 2) damping of v and w
+    radius: np.ndarray  # (m,) rv = sqrt((2 eps1 + L)^2 + (2 eps2 + l)^2) / 2
+    w_max: np.ndarray  # (m,) v_max tan(phi_max) / P
+
+    @property
+    def count(self) -> int:
+        return len(self.names)
+
+
+@dataclass(frozen=True)
+class Boids:
+    """All boids of all swarms, one row per boid; `swarm_index` says which swarm."""
+
+    swarm_names: tuple[str, ...]
+    swarm_index: np.ndarray  # (n,) int
+    start: np.ndarray  # (n, 2)
+    radius: np.ndarray  # (n,) rb
+    gamma: np.ndarray  # (n,)
+    eta: np.ndarray  # (n, 4) walls: left, bottom, right, top (WB_i1..WB_i4)
+    beta: np.ndarray  # (n,) boid-boid, beta_ij = beta_i for every j
+    sigma: np.ndarray  # (n,) boid-car, sigma_ik = sigma_i for every k
+    alpha: np.ndarray  # (n, 2)
+
+    @property
+    def count(self) -> int:
+        return len(self.swarm_index)
+
+
+@dataclass(frozen=True)
+class Physics:
+    """MuJoCo-only settings (mujoco-notes.md): physics timestep, front axle, tyre friction."""
+
+    timestep: float = 0.002
+    front_wheels: str = "caster"
+    friction: float = 1.0
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    source: str
+    description: str
+    width: float  # b1
+    height: float  # b2
+    duration: float
+    dt: float
+    record_period: float
+    mode: str
+    mapping: str
+    cars: Cars
+    boids: Boids
+    physics: Physics = field(default_factory=Physics)
+
+    @property
+    def steps(self) -> int:
+        return int(round(self.duration / self.dt))
+
+    def with_mode(self, mode: str) -> Scenario:
+        return replace(self, mode=mode)
+
+    def with_mapping(self, mapping: str) -> Scenario:
+        return replace(self, mapping=mapping)
+
+
+# ---------------------------------------------------------------------------------------------
+# Public entry points
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate one scenario file; raises ScenarioError (exit 2) on any bad input."""
+    path = Path(path)
+    source = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError(source, "", "no such file") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise ScenarioError(source, "", f"cannot read: {err.__class__.__name__}") from None
+    return parse_scenario(text, source, default_name=path.stem)
+
+
+def parse_scenario(text: str, source: str, default_name: str = "scenario") -> Scenario:
+    """Validate scenario text (YAML) into a Scenario."""
+    try:
+        raw = yaml.safe_load(text)
+    except yaml.MarkedYAMLError as err:
+        mark = err.problem_mark
+        line = f"line {mark.line + 1}" if mark is not None else "somewhere"
+        raise ScenarioError(source, "", f"YAML syntax error at {line}: {err.problem}") from None
+    except yaml.YAMLError as err:
+        raise ScenarioError(source, "", f"YAML error: {str(err).splitlines()[0]}") from None
+    except RecursionError:
+        raise ScenarioError(source, "", "YAML nested too deeply") from None
+    if raw is None:
+        raise ScenarioError(source, "", "empty scenario")
+    return scenario_from_dict(raw, source, default_name)
+
+
+def scenario_from_dict(raw: Any, source: str, default_name: str = "scenario") -> Scenario:
+    """Validate an already parsed mapping (used by sweeps that edit key paths)."""
+    return _Validator(source).scenario(raw, default_name)
+
+
+# ---------------------------------------------------------------------------------------------
+# Validation
+
+
+_TOP_KEYS = {"name", "description", "workspace", "time", "controller", "mapping", "cars", "swarms",
+             "physics"}
+_CAR_KEYS = {"name", "start", "target", "length", "width", "clearance", "wheelbase", "v_max",
+             "phi_max", "mass", "target_tolerance", "gains"}
+_CAR_GAINS = {"tau", "varphi", "xi", "delta"}
+_SWARM_KEYS = {"name", "radius", "positions", "count", "center", "spread", "seed", "gains"}
+_SWARM_GAINS = {"gamma", "eta", "beta", "sigma", "alpha"}
+_CAR_DEFAULTS = {"length": 1.6, "width": 1.2, "clearance": [0.1, 0.05], "v_max": 1.0,
+                 "phi_max": 0.785, "mass": 1.0, "target_tolerance": 0.5}
+_CAR_GAIN_DEFAULTS = {"tau": 0.05, "varphi": 0.1, "xi": 0.01, "delta": 10.0}
+_SWARM_GAIN_DEFAULTS = {"gamma": 0.01, "eta": 0.1, "beta": 0.1, "sigma": 20.0, "alpha": 1.0}
+
+
+class _Validator:
+    """Walks the raw YAML tree; every check names `source` and the key path."""
+
+    def __init__(self, source: str) -> None:
+        self.source = source
+
+    def fail(self, key_path: str, message: str) -> ScenarioError:
+        return ScenarioError(self.source, key_path, message)
+
+    # -- primitive readers -------------------------------------------------------------------
+
+    def mapping(self, value: Any, key_path: str, allowed: set[str], required: set[str]) -> dict:
+        if not isinstance(value, dict):
+            raise self.fail(key_path or "(top level)", f"expected a mapping, got {_kind(value)}")
+        for key in value:
+            if not isinstance(key, str):
+                raise self.fail(key_path or "(top level)", f"key {key!r} is not a string")
+        unknown = sorted(set(value) - allowed)
+        if unknown:
+            where = f"{key_path}.{unknown[0]}" if key_path else unknown[0]
+            raise self.fail(where, f"unknown key (allowed: {', '.join(sorted(allowed))})")
+        missing = sorted(required - set(value))
+        if missing:
+            where = f"{key_path}.{missing[0]}" if key_path else missing[0]
+            raise self.fail(where, "missing required key")
+        return value
+
+    def number(self, value: Any, key_path: str, *, positive: bool = False,
+               nonnegative: bool = False) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.fail(key_path, f"expected a number, got {_kind(value)}")
+        number = float(value)
+        if not math.isfinite(number):
+            raise self.fail(key_path, f"must be finite, got {number}")
+        if positive and number <= 0:
+            raise self.fail(key_path, f"must be > 0, got {number:g}")
+        if nonnegative and number < 0:
+            raise self.fail(key_path, f"must be >= 0, got {number:g}")
+        return number
+
+    def integer(self, value: Any, key_path: str, *, minimum: int, maximum: int) -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.fail(key_path, f"expected an integer, got {_kind(value)}")
+        if not minimum <= value <= maximum:
+            raise self.fail(key_path, f"must be in [{minimum}, {maximum}], got {value}")
+        return value
+
+    def vector(self, value: Any, key_path: str, length: int, **checks: bool) -> list[float]:
+        if not isinstance(value, list) or len(value) != length:
+            raise self.fail(key_path, f"expected a list of {length} numbers, got {_kind(value)}")
+        return [self.number(item, f"{key_path}[{i}]", **checks) for i, item in enumerate(value)]
+
+    def gain(self, value: Any, key_path: str, size: int, *, positive: bool = False) -> list[float]:
+        """A scalar applies to all `size` entries; a list must have exactly `size`."""
+        checks = {"positive": True} if positive else {"nonnegative": True}
+        if isinstance(value, list):
+            return self.vector(value, key_path, size, **checks)
+        return [self.number(value, key_path, **checks)] * size
+
+    def name(self, value: Any, key_path: str) -> str:
+        if not isinstance(value, str) or not value:
+            raise self.fail(key_path, f"expected a non-empty string, got {_kind(value)}")
+        if len(value) > 64 or not set(value) <= _NAME_OK or value.startswith("."):
+            raise self.fail(key_path, f"{value[:40]!r}: use 1-64 letters, digits, '_', '-', '.'"
+                            " (not starting with '.')")
+        return value
+
+    def choice(self, value: Any, key_path: str, options: tuple[str, ...]) -> str:
+        if value not in options:
+            raise self.fail(key_path, f"expected one of {', '.join(options)}, got {value!r}")
+        return value
+
+    # -- sections ------------------------------------------------------------------------------
+
+    def scenario(self, raw: Any, default_name: str) -> Scenario:
+        top = self.mapping(raw, "", _TOP_KEYS, {"workspace", "time", "cars"})
+        if "name" in top:
+            name = self.name(top["name"], "name")
+        else:
+            name = default_name if set(default_name) <= _NAME_OK else "scenario"
+        description = top.get("description", "")
+        if not isinstance(description, str):
+            raise self.fail("description", f"expected a string, got {_kind(description)}")
+        workspace = self.mapping(top["workspace"], "workspace", {"width", "height"},
+                                 {"width", "height"})
+        width = self.number(workspace["width"], "workspace.width", positive=True)
+        height = self.number(workspace["height"], "workspace.height", positive=True)
+        time = self.mapping(top["time"], "time", {"duration", "dt", "record_period"},
+                            {"duration", "dt"})
+        duration = self.number(time["duration"], "time.duration", positive=True)
+        dt = self.number(time["dt"], "time.dt", positive=True)
+        if dt > duration:
+            raise self.fail("time.dt", f"must not exceed time.duration ({duration:g})")
+        if duration / dt > MAX_STEPS:
+            raise self.fail("time", f"{duration / dt:.3g} steps (duration/dt) exceeds the limit "
+                            f"of {MAX_STEPS:.0e}; raise dt or shorten the run")
+        record_period = self.number(time.get("record_period", max(dt, duration / 5000)),
+                                    "time.record_period", positive=True)
+        if record_period < dt:
+            raise self.fail("time.record_period", f"must be >= time.dt ({dt:g})")
+        controller = self.mapping(top.get("controller", {}), "controller", {"mode"}, set())
+        mode = self.choice(controller.get("mode", "exact"), "controller.mode", MODES)
+        mapping = self.choice(top.get("mapping", "plain"), "mapping", MAPPINGS)
+        physics = self.physics(top.get("physics", {}), dt)
+        cars = self.cars(top["cars"], width, height)
+        boids = self.swarms(top.get("swarms", []), width, height)
+        self.check_start_overlaps(cars, boids)
+        return Scenario(name=name, source=self.source, description=description.strip(),
+                        width=width, height=height, duration=duration, dt=dt,
+                        record_period=record_period, mode=mode, mapping=mapping, cars=cars,
+                        boids=boids, physics=physics)
+
+    def physics(self, raw: Any, dt: float) -> Physics:
+        section = self.mapping(raw, "physics", {"timestep", "front_wheels", "friction"}, set())
+        timestep = self.number(section.get("timestep", min(0.002, dt)), "physics.timestep",
+                               positive=True)
+        if timestep > dt:
+            raise self.fail("physics.timestep", f"must not exceed time.dt ({dt:g})")
+        front = self.choice(section.get("front_wheels", "caster"), "physics.front_wheels",
+                            FRONT_WHEELS)
+        friction = self.number(section.get("friction", 1.0), "physics.friction", positive=True)
+        return Physics(timestep=timestep, front_wheels=front, friction=friction)
+
+    def cars(self, raw: Any, width: float, height: float) -> Cars:
+        if not isinstance(raw, list) or not raw:
+            raise self.fail("cars", f"expected a non-empty list of cars, got {_kind(raw)}")
+        if len(raw) > MAX_CARS:
+            raise self.fail("cars", f"{len(raw)} cars exceeds the limit of {MAX_CARS}")
+        rows = [self.car(item, f"cars[{k}]", width, height) for k, item in enumerate(raw)]
+        names = [row["name"] for row in rows]
+        for k, car_name in enumerate(names):
+            if names.index(car_name) != k:
+                raise self.fail(f"cars[{k}].name", f"duplicate car name {car_name!r}")
+        arrays = {key: _readonly(np.array([row[key] for row in rows], dtype=float))
+                  for key in rows[0] if key != "name"}
+        return Cars(names=tuple(names), **arrays)
+
+    def car(self, raw: Any, key_path: str, width: float, height: float) -> dict:
+        car = self.mapping(raw, key_path, _CAR_KEYS, {"start", "target"})
+        values = {**_CAR_DEFAULTS, **car}
+        row: dict[str, Any] = {}
+        row["name"] = self.name(car.get("name", key_path.replace("[", "").replace("]", "")),
+                                f"{key_path}.name")
+        for key in ("length", "width", "v_max", "mass", "target_tolerance"):
+            row[key] = self.number(values[key], f"{key_path}.{key}", positive=True)
+        row["clearance"] = self.vector(values["clearance"], f"{key_path}.clearance", 2,
+                                       nonnegative=True)
+        row["wheelbase"] = self.number(values.get("wheelbase", row["length"]),
+                                       f"{key_path}.wheelbase", positive=True)
+        if row["wheelbase"] > row["length"]:
+            raise self.fail(f"{key_path}.wheelbase",
+                            f"must not exceed length ({row['length']:g}): the wheels sit on the body")
+        phi_max = self.number(values["phi_max"], f"{key_path}.phi_max")
+        if not 0 < phi_max < math.pi / 2:
+            raise self.fail(f"{key_path}.phi_max", f"must be in (0, pi/2), got {phi_max:g}")
+        row["phi_max"] = phi_max
+        gains = self.mapping(car.get("gains", {}), f"{key_path}.gains", _CAR_GAINS, set())
+        gains = {**_CAR_GAIN_DEFAULTS, **gains}
+        row["tau"] = self.gain(gains["tau"], f"{key_path}.gains.tau", 4)
+        row["varphi"] = self.gain(gains["varphi"], f"{key_path}.gains.varphi", 1)[0]
+        row["xi"] = self.gain(gains["xi"], f"{key_path}.gains.xi", 2)
+        row["delta"] = self.gain(gains["delta"], f"{key_path}.gains.delta", 2, positive=True)
+        eps1, eps2 = row["clearance"]
+        row["radius"] = math.hypot(2 * eps1 + row["length"], 2 * eps2 + row["width"]) / 2
+        row["w_max"] = row["v_max"] * math.tan(phi_max) / row["wheelbase"]
+        for key in ("start", "target"):
+            pose = self.vector(car[key], f"{key_path}.{key}", 3)
+            self.check_inside(pose[:2], row["radius"], width, height, f"{key_path}.{key}")
+            row[key] = pose
+        return row
+
+    def swarms(self, raw: Any, width: float, height: float) -> Boids:
+        if not isinstance(raw, list):
+            raise self.fail("swarms", f"expected a list of swarms, got {_kind(raw)}")
+        names: list[str] = []
+        parts: list[dict[str, np.ndarray]] = []
+        for s, item in enumerate(raw):
+            part = self.swarm(item, f"swarms[{s}]", width, height)
+            swarm_name = part.pop("name")
+            if swarm_name in names:
+                raise self.fail(f"swarms[{s}].name", f"duplicate swarm name {swarm_name!r}")
+            names.append(swarm_name)
+            part["swarm_index"] = np.full(len(part["start"]), s, dtype=int)
+            parts.append(part)
+        total = sum(len(part["start"]) for part in parts)
+        if total > MAX_BOIDS:
+            raise self.fail("swarms", f"{total} boids exceeds the limit of {MAX_BOIDS}")
+        keys = ("swarm_index", "start", "radius", "gamma", "eta", "beta", "sigma", "alpha")
+        shapes = {"start": (0, 2), "eta": (0, 4), "alpha": (0, 2)}
+        arrays = {}
+        for key in keys:
+            if parts:
+                arrays[key] = np.concatenate([part[key] for part in parts])
+            else:
+                arrays[key] = np.zeros(shapes.get(key, (0,)), dtype=int if key == "swarm_index"
+                                       else float)
+        return Boids(swarm_names=tuple(names), **{k: _readonly(v) for k, v in arrays.items()})
+
+    def swarm(self, raw: Any, key_path: str, width: float, height: float) -> dict:
+        swarm = self.mapping(raw, key_path, _SWARM_KEYS, {"radius"})
+        swarm_name = self.name(swarm.get("name", f"swarm{key_path[7:-1]}"), f"{key_path}.name")
+        radius = self.number(swarm["radius"], f"{key_path}.radius", positive=True)
+        generated = {"count", "center", "spread", "seed"}
+        if "positions" in swarm:
+            clash = sorted(generated & set(swarm))
+            if clash:
+                raise self.fail(f"{key_path}.{clash[0]}", "give either positions or "
+                                "count/center/spread/seed, not both")
+            positions_raw = swarm["positions"]
+            if not isinstance(positions_raw, list) or not positions_raw:
+                raise self.fail(f"{key_path}.positions",
+                                f"expected a non-empty list of [x, y], got {_kind(positions_raw)}")
+            if len(positions_raw) > MAX_BOIDS:
+                raise self.fail(f"{key_path}.positions",
+                                f"{len(positions_raw)} boids exceeds the limit of {MAX_BOIDS}")
+            positions = np.array([self.vector(p, f"{key_path}.positions[{i}]", 2)
+                                  for i, p in enumerate(positions_raw)])
+        else:
+            missing = sorted(generated - set(swarm))
+            if missing:
+                raise self.fail(f"{key_path}.{missing[0]}",
+                                "missing required key (or give positions)")
+            count = self.integer(swarm["count"], f"{key_path}.count", minimum=1,
+                                 maximum=MAX_BOIDS)
+            center = self.vector(swarm["center"], f"{key_path}.center", 2)
+            spread = self.number(swarm["spread"], f"{key_path}.spread", positive=True)
+            seed = self.integer(swarm["seed"], f"{key_path}.seed", minimum=0, maximum=2**63 - 1)
+            positions = generate_swarm(count, center, spread, radius, seed, width, height,
+                                       self.fail, key_path)
+        for i, position in enumerate(positions):
+            self.check_inside(position, radius, width, height, f"{key_path}.positions[{i}]")
+        n = len(positions)
+        gains = self.mapping(swarm.get("gains", {}), f"{key_path}.gains", _SWARM_GAINS, set())
+        gains = {**_SWARM_GAIN_DEFAULTS, **gains}
+        row = {
+            "gamma": self.gain(gains["gamma"], f"{key_path}.gains.gamma", 1)[0],
+            "eta": self.gain(gains["eta"], f"{key_path}.gains.eta", 4),
+            "beta": self.gain(gains["beta"], f"{key_path}.gains.beta", 1)[0],
+            "sigma": self.gain(gains["sigma"], f"{key_path}.gains.sigma", 1)[0],
+            "alpha": self.gain(gains["alpha"], f"{key_path}.gains.alpha", 2, positive=True),
+        }
+        return {
+            "name": swarm_name,
+            "start": positions.astype(float),
+            "radius": np.full(n, radius),
+            "gamma": np.full(n, row["gamma"]),
+            "eta": np.tile(row["eta"], (n, 1)),
+            "beta": np.full(n, row["beta"]),
+            "sigma": np.full(n, row["sigma"]),
+            "alpha": np.tile(row["alpha"], (n, 1)),
+        }
+
+    # -- geometric checks ------------------------------------------------------------------------
+
+    def check_inside(self, position: Any, radius: float, width: float, height: float,
+                     key_path: str) -> None:
+        """The disk must lie strictly inside the walls: WV > 0 (lbcs-math.md)."""
+        x, y = float(position[0]), float(position[1])
+        margins = {"left wall": x - radius, "bottom wall": y - radius,
+                   "right wall": width - x - radius, "top wall": height - y - radius}
+        for wall, margin in margins.items():
+            if margin <= 0:
+                outside = x < 0 or x > width or y < 0 or y > height
+                where = "outside the workspace" if outside else f"inside the {wall} margin"
+                raise self.fail(key_path, f"({x:g}, {y:g}) with radius {radius:.3g} is {where}")
+
+    def check_start_overlaps(self, cars: Cars, boids: Boids) -> None:
+        """Start disks may not overlap: M, Q, S > 0 at t = 0 (lbcs-math.md, domain of L)."""
+        car_xy, boid_xy = cars.start[:, :2], boids.start
+        overlap = _first_overlap(car_xy, cars.radius, car_xy, cars.radius, same=True)
+        if overlap is not None:
+            k, l = overlap
+            raise self.fail(f"cars[{l}].start", f"overlaps the start of cars[{k}] "
+                            f"({cars.names[k]!r})")
+        overlap = _first_overlap(boid_xy, boids.radius, car_xy, cars.radius, same=False)
+        if overlap is not None:
+            i, k = overlap
+            raise self.fail(self.boid_key(boids, i), f"boid overlaps the start of cars[{k}] "
+                            f"({cars.names[k]!r})")
+        overlap = _first_overlap(boid_xy, boids.radius, boid_xy, boids.radius, same=True)
+        if overlap is not None:
+            i, j = overlap
+            raise self.fail(self.boid_key(boids, j), f"boid overlaps {self.boid_key(boids, i)}")
+
+    @staticmethod
+    def boid_key(boids: Boids, i: int) -> str:
+        s = int(boids.swarm_index[i])
+        first = int(np.argmax(boids.swarm_index == s))
+        return f"swarms[{s}].positions[{i - first}]"
+
+
+def generate_swarm(count: int, center: list[float], spread: float, radius: float, seed: int,
+                   width: float, height: float, fail: Any = None, key_path: str = "") -> np.ndarray:
+    """Deterministic, non-overlapping boid positions: Gaussian about `center` with std `spread`.
+
+    Candidates come from `numpy.random.default_rng(seed)` and are accepted in order when their
+    disk is inside the walls and clear of every accepted disk (gap >= 2 % of the radius), so the
+    result depends only on the arguments. Raises ScenarioError if the area is too crowded.
+    """
+    rng = np.random.default_rng(seed)
+    accepted = np.empty((count, 2))
+    filled = 0
+    min_gap_sq = (2.04 * radius) ** 2
+    attempts = 0
+    max_attempts = 200 * count + 1000
+    while filled < count and attempts < max_attempts:
+        batch = rng.normal(loc=center, scale=spread, size=(max(64, 2 * (count - filled)), 2))
+        attempts += len(batch)
+        for candidate in batch:
+            x, y = candidate
+            if not (radius < x < width - radius and radius < y < height - radius):
+                continue
+            if filled and np.min(np.sum((accepted[:filled] - candidate) ** 2, axis=1)) < min_gap_sq:
+                continue
+            accepted[filled] = candidate
+            filled += 1
+            if filled == count:
+                break
+    if filled < count:
+        message = (f"cannot place {count} boids of radius {radius:g} within spread {spread:g} "
+                   f"of {center} (placed {filled}); increase spread or reduce count")
+        if fail is None:
+            raise ValueError(message)
+        raise fail(f"{key_path}.count", message)
+    return accepted
+
+
+def _first_overlap(a_xy: np.ndarray, a_r: np.ndarray, b_xy: np.ndarray, b_r: np.ndarray,
+                   same: bool) -> tuple[int, int] | None:
+    """First (i, j) with disks a_i and b_j overlapping (j > i when `same`), or None."""
+    if len(a_xy) == 0 or len(b_xy) == 0:
+        return None
+    chunk = 512
+    for start in range(0, len(a_xy), chunk):
+        block = a_xy[start:start + chunk]
+        gap = (np.linalg.norm(block[:, None, :] - b_xy[None, :, :], axis=2)
+               - (a_r[start:start + chunk, None] + b_r[None, :]))
+        if same:
+            rows = np.arange(start, start + len(block))
+            gap[rows[:, None] >= np.arange(len(b_xy))[None, :]] = np.inf
+        hits = np.argwhere(gap <= 0)
+        if len(hits):
+            i, j = hits[0]
+            return int(i + start), int(j)
+    return None
+
+
+def _kind(value: Any) -> str:
+    if value is None:
+        return "nothing (null)"
+    if isinstance(value, bool):
+        return f"a boolean ({value})"
+    if isinstance(value, (int, float)):
+        return f"the number {value!r}"
+    if isinstance(value, str):
+        return f"the string {value[:40]!r}"
+    if isinstance(value, list):
+        return f"a list of {len(value)}"
+    if isinstance(value, dict):
+        return "a mapping"
+    return type(value).__name__
