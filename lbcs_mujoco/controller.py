@@ -89,6 +89,16 @@ class Controller:
         self.boid_car_rsum = self.rb[:, None] + self.rv[None, :]
         self.car_names = cars.names
         self.m, self.n = cars.count, boids.count
+        # A zero gain switches its term off (issue 2): such a term is not part of the domain.
+        self.active_WV = self.tau > 0
+        self.active_U = self.xi > 0
+        self.active_M = (self.varphi[:, None] + self.varphi[None, :]) > 0
+        self.active_WB = self.eta > 0
+        self.active_Q = (self.beta[:, None] + self.beta[None, :]) > 0
+        self.active_S = np.broadcast_to((self.sigma_gain > 0)[:, None], (self.n, self.m))
+        self._masks = {name: (mask if not np.all(mask) else None) for name, mask in (
+            ("WV", self.active_WV), ("U", self.active_U), ("M", self.active_M),
+            ("WB", self.active_WB), ("Q", self.active_Q), ("S", self.active_S))}
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, mode: str | None = None) -> Controller:
@@ -117,12 +127,15 @@ class Controller:
         terms = self._terms(car_state, boid_pos)
         return self._lyapunov(terms) if terms.in_domain else float("nan")
 
-    def boid_velocity(self, car_state: np.ndarray, boid_pos: np.ndarray) -> np.ndarray:
-        """Boid velocity law vb = -alpha Lx with the cars held at `car_state` (eq. 3)."""
+    def boid_velocity(self, car_state: np.ndarray,
+                      boid_pos: np.ndarray) -> tuple[np.ndarray, bool]:
+        """Boid velocity law vb = -alpha Lx with the cars held at `car_state` (eq. 3), and
+        whether the boids' own barriers (WB, Q, S) hold there; the cars' terms are ignored."""
         terms = self._terms(car_state, boid_pos)
         grad = self._boid_gradient(terms) if self.mode == "exact" else \
             self._paper_boid_gradient(terms)
-        return -self.alpha * grad
+        ok = bool(np.all(terms.WB > 0) and np.all(terms.Q > 0) and np.all(terms.S > 0))
+        return -self.alpha * grad, ok
 
     def closed_form_dLdt(self, car_state: np.ndarray, boid_grad: np.ndarray) -> float:
         """dL/dt = -sum(delta v^2 + delta w^2) - sum(alpha Lx^2 + alpha Ly^2); exact mode only."""
@@ -180,6 +193,8 @@ class Controller:
         np.fill_diagonal(Q, np.inf)
         dbc = boid_pos[:, None, :] - p[None, :, :]
         S = 0.5 * (np.einsum("ikc,ikc->ik", dbc, dbc) - self.boid_car_rsum ** 2)
+        WV, U, M, WB, Q, S = (self._switch_off(name, values) for name, values in (
+            ("WV", WV), ("U", U), ("M", M), ("WB", WB), ("Q", Q), ("S", S)))
         in_domain = bool(np.all(WV > 0) and np.all(U > 0) and np.all(M > 0) and np.all(WB > 0)
                          and np.all(Q > 0) and np.all(S > 0))
         dpt = p - self.target[:, :2]
@@ -195,6 +210,12 @@ class Controller:
              + self.sigma_gain * np.sum(1.0 / S, axis=1))
         return _PairTerms(WV=WV, U=U, dp=dp, M=M, WB=WB, db=db, Q=Q, dbc=dbc, S=S, dpt=dpt,
                           dth=dth, G=G, V=V, K=K, e=e, R=R, H=H, in_domain=in_domain)
+
+    def _switch_off(self, name: str, values: np.ndarray) -> np.ndarray:
+        """Terms whose gain is zero become +inf: they add nothing to L or its gradient and
+        cannot leave the domain."""
+        mask = self._masks[name]
+        return values if mask is None else np.where(mask, values, np.inf)
 
     def _lyapunov(self, t: _PairTerms) -> float:
         """L = sum_i R_i (gamma_i + H_i) + sum_k (V_k + G_k K_k)."""

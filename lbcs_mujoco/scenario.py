@@ -1,4 +1,4 @@
-"""Scenario files: YAML in, a frozen `Scenario` of numpy arrays out (architecture.md, "Scenario file").
+"""Scenario files: YAML in, a frozen `Scenario` of numpy arrays out (architecture.md).
 
     scenario = load_scenario("scenarios/paper.yaml")
     scenario.cars.start        # (m, 3) x, y, theta
@@ -110,7 +110,7 @@ class Scenario:
 
     @property
     def steps(self) -> int:
-        return int(round(self.duration / self.dt))
+        return round(self.duration / self.dt)
 
     def with_mode(self, mode: str) -> Scenario:
         return replace(self, mode=mode)
@@ -326,7 +326,7 @@ class _Validator:
                                        f"{key_path}.wheelbase", positive=True)
         if row["wheelbase"] > row["length"]:
             raise self.fail(f"{key_path}.wheelbase",
-                            f"must not exceed length ({row['length']:g}): the wheels sit on the body")
+                            f"must not exceed length ({row['length']:g})")
         phi_max = self.number(values["phi_max"], f"{key_path}.phi_max")
         if not 0 < phi_max < math.pi / 2:
             raise self.fail(f"{key_path}.phi_max", f"must be in (0, pi/2), got {phi_max:g}")
@@ -471,13 +471,14 @@ def generate_swarm(count: int, center: list[float], spread: float, radius: float
     """Deterministic, non-overlapping boid positions: Gaussian about `center` with std `spread`.
 
     Candidates come from `numpy.random.default_rng(seed)` and are accepted in order when their
-    disk is inside the walls and clear of every accepted disk (gap >= 2 % of the radius), so the
-    result depends only on the arguments. Raises ScenarioError if the area is too crowded.
+    disk is inside the walls and clear of every accepted disk by at least one radius (a closer
+    start makes beta/Q^2 huge and the first steps stiff), so the result depends only on the
+    arguments. Raises ScenarioError if the area is too crowded.
     """
     rng = np.random.default_rng(seed)
     accepted = np.empty((count, 2))
     filled = 0
-    min_gap_sq = (2.04 * radius) ** 2
+    min_gap_sq = (3.0 * radius) ** 2
     attempts = 0
     max_attempts = 200 * count + 1000
     while filled < count and attempts < max_attempts:

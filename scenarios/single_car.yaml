@@ -1,6 +1,6 @@
 description: One car crosses 24 units past a swarm of 12 boids sitting near its straight path (the paper's setting).
 workspace: {width: 40, height: 20}
-time: {duration: 60, dt: 0.01}
+time: {duration: 100, dt: 0.01}
 controller: {mode: exact}
 mapping: plain
 cars:

@@ -1,0 +1,188 @@
+"""The command line: parse, call, print (architecture.md, "Run outputs" and exit codes).
+
+    python -m lbcs_mujoco run scenarios/paper.yaml [--backend mujoco|ode] [--no-video] ...
+    python -m lbcs_mujoco validate scenarios/*.yaml
+    python -m lbcs_mujoco list
+    python -m lbcs_mujoco model scenarios/paper.yaml -o paper.xml
+
+Exit status: 0 every check passed, 1 a check failed (collision, target missed, bound broken,
+run diverged), 2 bad input (one line naming the file and key path, no traceback),
+130 / 143 interrupted by SIGINT / SIGTERM (what was computed is saved, `complete: false`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from .errors import ScenarioError
+from .outputs import OutputDir, OutputDirError
+from .scenario import MAPPINGS, MODES, Scenario, load_scenario
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+EXIT_SIGNAL = {"SIGINT": 130, "SIGTERM": 143}
+REPO_ROOT = Path(__file__).resolve().parents[1]
+
+
+class UsageError(Exception):
+    """Bad input that is not a scenario key (output folder, option value): exit 2."""
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if not hasattr(args, "handler"):
+        parser.print_help()
+        return EXIT_BAD_INPUT
+    try:
+        return args.handler(args)
+    except (ScenarioError, OutputDirError, UsageError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+# ---------------------------------------------------------------------------------------------
+# Commands
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    status = EXIT_OK
+    for path in args.scenarios:
+        try:
+            scenario = load_scenario(path)
+        except ScenarioError as err:
+            print(f"error: {err}", file=sys.stderr)
+            status = EXIT_BAD_INPUT
+            continue
+        print(f"{path}: ok ({scenario.cars.count} cars, {scenario.boids.count} boids in "
+              f"{len(scenario.boids.swarm_names)} swarms, {scenario.steps} steps)")
+    return status
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    folder = Path(args.folder) if args.folder else REPO_ROOT / "scenarios"
+    files = sorted(folder.glob("*.yaml"))
+    if not files:
+        raise UsageError(f"{folder}: no scenarios (*.yaml) found")
+    width = max(len(str(p.relative_to(folder.parent))) for p in files)
+    for path in files:
+        try:
+            scenario = load_scenario(path)
+            text = scenario.description.splitlines()[0] if scenario.description else "-"
+        except ScenarioError as err:
+            text = f"INVALID: {err.key_path}: {err.message}"
+        print(f"{path.relative_to(folder.parent)!s:<{width}}  {text}")
+    return EXIT_OK
+
+
+def cmd_model(args: argparse.Namespace) -> int:
+    from .model import build_scene, export_xml
+
+    scenario = load_scenario(args.scenario)
+    export_xml(build_scene(scenario), args.output)
+    print(f"wrote {args.output}")
+    return EXIT_OK
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from .pipeline import RunOptions, run_scenario
+
+    scenario = _scenario_with_overrides(args)
+    out_dir = Path(args.out) if args.out else REPO_ROOT / "renders" / scenario.name
+    options = RunOptions(backend=args.backend, video=not args.no_video, plots=not args.no_plots,
+                         progress=not args.quiet)
+    out = OutputDir.prepare(out_dir, force=args.force)
+    with _SignalFlag() as stop_flag:
+        report = run_scenario(scenario, out, options, should_stop=stop_flag.reason)
+    from .report import format_summary
+
+    print(format_summary(report))
+    print(f"outputs: {out.path}")
+    if stop_flag.signal_name:
+        return EXIT_SIGNAL[stop_flag.signal_name]
+    return EXIT_OK if report["passed"] else EXIT_FAILED
+
+
+def _scenario_with_overrides(args: argparse.Namespace) -> Scenario:
+    scenario = load_scenario(args.scenario)
+    if args.mode:
+        scenario = scenario.with_mode(args.mode)
+    if args.mapping:
+        scenario = scenario.with_mapping(args.mapping)
+    return scenario
+
+
+class _SignalFlag:
+    """SIGINT/SIGTERM set a flag the backend polls each step, so the run stops within a step,
+    saves what it has and exits 130/143 (issue 7)."""
+
+    def __init__(self) -> None:
+        self.signal_name: str | None = None
+        self._previous: dict[int, object] = {}
+
+    def __enter__(self) -> _SignalFlag:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+
+    def _handle(self, signum: int, frame: object) -> None:
+        self.signal_name = signal.Signals(signum).name
+
+    def reason(self) -> str | None:
+        return self.signal_name
+
+
+# ---------------------------------------------------------------------------------------------
+# Parser
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m lbcs_mujoco",
+        description="Put the LbCS car-and-swarm controller (Raj et al.) to the test in MuJoCo.")
+    commands = parser.add_subparsers(title="commands", metavar="COMMAND")
+
+    run = commands.add_parser("run", help="run a scenario and write video, plots and report",
+                              description="Run one scenario; writes DIR/trajectory.npz, "
+                              "DIR/report.json, plots and DIR/<name>.mp4 (DIR defaults to "
+                              "renders/<name>/). Exit 0 passed, 1 a check failed, 2 bad input.")
+    run.add_argument("scenario", help="scenario YAML file")
+    run.add_argument("--backend", choices=("mujoco", "ode"), default="mujoco",
+                     help="physics (mujoco, default) or the ideal ODE reference (ode)")
+    run.add_argument("--out", metavar="DIR", help="output folder (default renders/<name>/)")
+    run.add_argument("--mode", choices=MODES, help="controller mode (overrides the scenario)")
+    run.add_argument("--mapping", choices=MAPPINGS,
+                     help="sigma-to-force mapping for mujoco (overrides the scenario)")
+    run.add_argument("--no-video", action="store_true", help="do not render the MP4")
+    run.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
+    run.add_argument("--force", action="store_true",
+                     help="write into --out even if it holds files this tool did not write")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.set_defaults(handler=cmd_run)
+
+    validate = commands.add_parser("validate", help="check scenario files without running",
+                                   description="Validate scenario files; exit 2 if any is "
+                                   "invalid (one line per problem).")
+    validate.add_argument("scenarios", nargs="+", help="scenario YAML files")
+    validate.set_defaults(handler=cmd_validate)
+
+    listing = commands.add_parser("list", help="list the bundled scenarios",
+                                  description="List the bundled scenarios with a one-line "
+                                  "description each.")
+    listing.add_argument("--folder", help="list this folder instead of the bundled scenarios/")
+    listing.set_defaults(handler=cmd_list)
+
+    model = commands.add_parser("model", help="write the composed MuJoCo model (MJCF)",
+                                description="Write the scenario's composed MJCF so it can be "
+                                "opened in MuJoCo's viewer.")
+    model.add_argument("scenario", help="scenario YAML file")
+    model.add_argument("-o", "--output", required=True, help="output .xml path")
+    model.set_defaults(handler=cmd_model)
+    return parser

@@ -1,0 +1,162 @@
+"""Scenario validation: every class of bad input is refused naming the file and key (exit 2)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import BASE, SCENARIOS, run_cli, scenario_dict
+
+from lbcs_mujoco.errors import ScenarioError
+from lbcs_mujoco.scenario import generate_swarm, load_scenario, parse_scenario, scenario_from_dict
+
+CAR = BASE["cars"][0]
+SWARM = BASE["swarms"][0]
+
+BAD_INPUTS = [
+    # (changes, key path the message must name, words it must contain)
+    ({"cars": None}, "cars", "expected a non-empty list"),
+    ({"workspace": {"width": 40}}, "workspace.height", "missing"),
+    ({"wrkspace": {}}, "wrkspace", "unknown key"),
+    ({"cars": [{**CAR, "colour": "red"}]}, "cars[0].colour", "unknown key"),
+    ({"cars": [{**CAR, "length": "long"}]}, "cars[0].length", "expected a number"),
+    ({"cars": [{**CAR, "length": 0}]}, "cars[0].length", "> 0"),
+    ({"cars": [{**CAR, "width": -1}]}, "cars[0].width", "> 0"),
+    ({"swarms": [{**SWARM, "radius": 0}]}, "swarms[0].radius", "> 0"),
+    ({"cars": [{**CAR, "gains": {"tau": -0.1}}]}, "cars[0].gains.tau", ">= 0"),
+    ({"swarms": [{**SWARM, "gains": {"beta": -1}}]}, "swarms[0].gains.beta", ">= 0"),
+    ({"cars": [{**CAR, "gains": {"delta": 0}}]}, "cars[0].gains.delta", "> 0"),
+    ({"cars": [{**CAR, "gains": {"delta": [1, -1]}}]}, "cars[0].gains.delta[1]", "> 0"),
+    ({"swarms": [{**SWARM, "gains": {"alpha": 0}}]}, "swarms[0].gains.alpha", "> 0"),
+    ({"time": {"duration": 5, "dt": 0}}, "time.dt", "> 0"),
+    ({"time": {"duration": -5, "dt": 0.01}}, "time.duration", "> 0"),
+    ({"cars": [{**CAR, "phi_max": 1.6}]}, "cars[0].phi_max", "(0, pi/2)"),
+    ({"cars": [{**CAR, "phi_max": 0}]}, "cars[0].phi_max", "(0, pi/2)"),
+    ({"cars": [{**CAR, "start": [0.5, 10, 0]}]}, "cars[0].start", "left wall"),
+    ({"cars": [{**CAR, "target": [45, 10, 0]}]}, "cars[0].target", "outside the workspace"),
+    ({"cars": [{**CAR, "start": [8, 19.5, 0]}]}, "cars[0].start", "top wall"),
+    ({"cars": [{**CAR, "start": [8, 10]}]}, "cars[0].start", "list of 3"),
+    ({"cars": [CAR, {**CAR, "name": "B", "start": [9, 10.5, 0]}]}, "cars[1].start",
+     "overlaps the start of cars[0]"),
+    ({"cars": [CAR, {**CAR}]}, "cars[1].name", "duplicate"),
+    ({"swarms": [{"name": "s", "radius": 0.3, "positions": [[8.5, 10.5]]}]},
+     "swarms[0].positions[0]", "overlaps the start of cars[0]"),
+    ({"swarms": [{"name": "s", "radius": 0.3, "positions": [[20, 10], [20.2, 10]]}]},
+     "swarms[0].positions[1]", "overlaps swarms[0].positions[0]"),
+    ({"swarms": [{"name": "s", "radius": 0.3, "positions": [[20, 19.9]]}]},
+     "swarms[0].positions[0]", "top wall"),
+    ({"swarms": [{**SWARM, "count": 0}]}, "swarms[0].count", "must be in"),
+    ({"swarms": [{**SWARM, "count": 2.5}]}, "swarms[0].count", "integer"),
+    ({"swarms": [{k: v for k, v in SWARM.items() if k != "seed"}]}, "swarms[0].seed", "missing"),
+    ({"swarms": [{**SWARM, "positions": [[1, 2]]}]}, "swarms[0].center", "not both"),
+    ({"swarms": [{**SWARM, "count": 500, "spread": 0.2}]}, "swarms[0].count", "cannot place"),
+    ({"controller": {"mode": "fancy"}}, "controller.mode", "exact, paper"),
+    ({"mapping": "magic"}, "mapping", "plain, inverse-dynamics"),
+    ({"name": "../../etc"}, "name", "letters"),
+    ({"cars": [{**CAR, "mass": float("nan")}]}, "cars[0].mass", "finite"),
+    ({"cars": [{**CAR, "v_max": True}]}, "cars[0].v_max", "expected a number"),
+    ({"time": {"duration": 1e6, "dt": 1e-4}}, "time", "exceeds the limit"),
+]
+
+
+@pytest.mark.parametrize(("changes", "key_path", "words"), BAD_INPUTS,
+                         ids=[case[1] + ":" + case[2] for case in BAD_INPUTS])
+def test_bad_input_names_the_key(changes, key_path, words):
+    with pytest.raises(ScenarioError) as caught:
+        scenario_from_dict(scenario_dict(**changes), "bad.yaml")
+    assert caught.value.key_path == key_path
+    assert words in caught.value.message
+    assert str(caught.value).startswith(f"bad.yaml: {key_path}: ")
+    assert "\n" not in str(caught.value)
+
+
+def test_the_base_scenario_is_valid():
+    """Negative control for the table above: unchanged, the base loads."""
+    scenario = scenario_from_dict(scenario_dict(), "ok.yaml")
+    assert scenario.cars.count == 1 and scenario.boids.count == 6
+
+
+@pytest.mark.parametrize(("text", "words"), [
+    ("", "empty scenario"),
+    ("# only a comment\n", "empty scenario"),
+    ("workspace: {width: 40\ntime: [1, 2\n", "YAML syntax error at line"),
+    ("cars:\n  - name: A\n   start: [1, 2, 3]\n", "YAML syntax error at line 3"),
+    ("- just\n- a list\n", "expected a mapping"),
+    ("!!python/object:os.system {}\n", "YAML"),
+])
+def test_bad_yaml_text(text, words):
+    with pytest.raises(ScenarioError) as caught:
+        parse_scenario(text, "text.yaml")
+    assert words in str(caught.value)
+
+
+def test_zero_gains_are_allowed():
+    scenario = scenario_from_dict(scenario_dict(
+        cars=[{**CAR, "gains": {"tau": 0, "varphi": 0, "xi": 0}}],
+        swarms=[{**SWARM, "gains": {"sigma": 0, "beta": 0, "eta": 0, "gamma": 0}}]), "ok.yaml")
+    assert np.all(scenario.cars.tau == 0) and np.all(scenario.boids.sigma == 0)
+
+
+def test_generated_swarm_is_deterministic_and_non_overlapping():
+    a = generate_swarm(80, [20, 10], 3.0, 0.3, 5, 40, 20)
+    b = generate_swarm(80, [20, 10], 3.0, 0.3, 5, 40, 20)
+    c = generate_swarm(80, [20, 10], 3.0, 0.3, 6, 40, 20)
+    assert np.array_equal(a, b) and not np.array_equal(a, c)
+    gaps = np.linalg.norm(a[:, None] - a[None], axis=2) + np.eye(80) * 1e9
+    assert gaps.min() >= 0.9  # centres at least three radii apart
+
+
+def test_generated_swarm_ignores_key_order():
+    forward = scenario_from_dict(scenario_dict(), "a.yaml")
+    reordered = scenario_dict()
+    reordered["swarms"] = [dict(reversed(list(SWARM.items())))]
+    backward = scenario_from_dict(dict(reversed(list(reordered.items()))), "b.yaml")
+    assert np.array_equal(forward.boids.start, backward.boids.start)
+
+
+def test_arrays_are_read_only():
+    scenario = scenario_from_dict(scenario_dict(), "ok.yaml")
+    with pytest.raises(ValueError):
+        scenario.cars.start[0, 0] = 1.0
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=[p.stem for p in SCENARIOS])
+def test_bundled_scenarios_load(path):
+    scenario = load_scenario(path)
+    assert scenario.description
+
+
+def test_cli_bad_input_exits_2_with_one_line_and_writes_nothing(tmp_path, tmp_yaml):
+    path = tmp_yaml(scenario_dict(cars=[{**CAR, "start": [0.5, 10, 0]}]))
+    out = tmp_path / "out"
+    result = run_cli("run", str(path), "--backend", "ode", "--no-video", "--out", str(out))
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "cars[0].start" in lines[0] and str(path) in lines[0]
+    assert "Traceback" not in result.stderr
+    assert not out.exists()
+
+
+def test_cli_missing_file_and_yaml_error(tmp_path):
+    missing = run_cli("validate", str(tmp_path / "nope.yaml"))
+    assert missing.returncode == 2 and "no such file" in missing.stderr
+    broken = tmp_path / "broken.yaml"
+    broken.write_text("workspace: {width: 40\n")
+    result = run_cli("validate", str(broken))
+    assert result.returncode == 2 and "line" in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+
+
+def test_cli_validate_and_list():
+    result = run_cli("validate", *map(str, SCENARIOS))
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.count(": ok") == len(SCENARIOS)
+    listing = run_cli("list")
+    assert listing.returncode == 0
+    for path in SCENARIOS:
+        assert path.name in listing.stdout
+
+
+@pytest.mark.parametrize("command", [[], ["run"], ["validate"], ["list"], ["model"]])
+def test_cli_help(command):
+    result = run_cli(*command, "--help")
+    assert result.returncode == 0 and "usage" in result.stdout
