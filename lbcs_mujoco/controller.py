@@ -137,6 +137,10 @@ class Controller:
         ok = bool(np.all(terms.WB > 0) and np.all(terms.Q > 0) and np.all(terms.S > 0))
         return -self.alpha * grad, ok
 
+    def boid_barriers_hold(self, car_state: np.ndarray, boid_pos: np.ndarray) -> bool:
+        """Whether WB, Q and S (the boids' own barriers) are all > 0; NaN counts as broken."""
+        return self.boid_velocity(car_state, boid_pos)[1]
+
     def closed_form_dLdt(self, car_state: np.ndarray, boid_grad: np.ndarray) -> float:
         """dL/dt = -sum(delta v^2 + delta w^2) - sum(alpha Lx^2 + alpha Ly^2); exact mode only."""
         return float(-np.sum(self.delta * car_state[:, 3:5] ** 2)

@@ -116,8 +116,9 @@ class BoidStepper:
         if ctrl.n == 0:
             return boid_pos
 
-        def advance(b: np.ndarray, dt: float) -> tuple[np.ndarray, bool]:
+        def advance(state: tuple[np.ndarray, bool], dt: float) -> tuple[np.ndarray, bool]:
             """RK4 on the boids; returns (positions, ok), the failing stage when not ok."""
+            b = state[0]
             k, ok = ctrl.boid_velocity(car_state, b)
             if not ok:
                 return b, False
@@ -129,7 +130,7 @@ class BoidStepper:
                     return stage, False
                 ks.append(k)
             b_new = b + (dt / 6.0) * (ks[0] + 2 * ks[1] + 2 * ks[2] + ks[3])
-            return b_new, bool(np.all(np.isfinite(b_new)))
+            return b_new, ctrl.boid_barriers_hold(car_state, b_new)
 
         def fail(candidate: tuple[np.ndarray, bool]) -> None:
             term = ctrl.domain_violation(car_state, candidate[0], boids_only=True)

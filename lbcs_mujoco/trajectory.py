@@ -67,6 +67,10 @@ class Recorder:
         }
         self.count = 0
 
+    @property
+    def capacity(self) -> int:
+        return len(self._arrays["t"])
+
     def due(self, step: int) -> bool:
         """Whether control step `step` (0-based) is a sample."""
         return step % self.every == 0

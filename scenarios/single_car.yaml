@@ -2,7 +2,7 @@ description: One car crosses 24 units past a swarm of 12 boids sitting near its 
 workspace: {width: 40, height: 20}
 time: {duration: 100, dt: 0.01}
 controller: {mode: exact}
-mapping: plain
+mapping: inverse-dynamics
 cars:
   - name: A
     start: [8, 10, 0.0]
