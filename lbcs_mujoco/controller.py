@@ -1,6 +1,6 @@
 """The LbCS controller: L, its gradient, the car accelerations and the boid velocities.
 
-    controller = Controller.from_scenario(scenario)          # mode "exact" or "paper"
+    controller = Controller(scenario)                        # mode "exact" or "paper"
     ev = controller.evaluate(car_state, boid_pos)            # car_state (m, 5), boid_pos (n, 2)
     ev.sigma      # (m, 2) sigma1, sigma2 for the cars
     ev.boid_vel   # (n, 2) vb, wb for the boids
@@ -15,6 +15,12 @@ dotted with the state derivative that the printed laws produce, so it can be pos
 
 Outside the domain of L (a WV, WB, U, M, Q or S <= 0) `ev.in_domain` is False and the values
 are not meaningful; `domain_violation` names the broken term. Nothing here raises on that.
+A term whose gain is zero is switched off: it adds nothing and is not part of the domain.
+
+Performance (issue 5): the boid-boid pairs, the only O(n^2) part, are visited once per
+evaluation in row blocks of bounded size, and every pair sum the gradient needs is one matrix
+product: sum_j c_ij (b_i - b_j) = b_i sum_j c_ij - (c @ b)_i, with c_ij = 1/Q_ij^2. Positions
+are taken relative to the boids' mean first, so that product loses no precision.
 """
 
 from __future__ import annotations
@@ -24,6 +30,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .scenario import Scenario
+
+PAIR_BLOCK_ELEMENTS = 1 << 18  # boid-boid pairs per block: bounds memory, stays in cache
 
 
 @dataclass(frozen=True)
@@ -41,27 +49,37 @@ class Evaluation:
 
 
 @dataclass(frozen=True)
-class _PairTerms:
-    """Everything L and its gradient share: potentials and the pair geometry (lbcs-math.md)."""
+class BoidTerms:
+    """The boids' potentials and pair sums (lbcs-math.md, "Potentials"), cars held fixed."""
+
+    WB: np.ndarray  # (n, 4)
+    S: np.ndarray  # (n, m) boid-car
+    dbc: np.ndarray  # (n, m, 2) b_i - p_k
+    e: np.ndarray  # (n, 2) b_i - c_S
+    R: np.ndarray  # (n,)
+    H: np.ndarray  # (n,)
+    inv_Q_sum: np.ndarray  # (n,) sum_j 1/Q_ij
+    pair_grad: np.ndarray  # (n, 2) sum_j (R_i b_i + R_j b_j)/Q_ij^2 (b_i - b_j), beta included
+    paper_pair_grad: np.ndarray  # (n, 2) sum_j 2 R_i beta_i / Q_ij^2 (b_i - b_j)
+    car_coef: np.ndarray  # (n, m) R_i sigma_i / S_ik^2
+    min_Q: float
+    ok: bool  # WB, Q, S all > 0
+
+
+@dataclass(frozen=True)
+class CarTerms:
+    """The cars' potentials (lbcs-math.md, "Potentials")."""
 
     WV: np.ndarray  # (m, 4)
     U: np.ndarray  # (m, 2)
     dp: np.ndarray  # (m, m, 2) p_k - p_l
     M: np.ndarray  # (m, m), inf on the diagonal
-    WB: np.ndarray  # (n, 4)
-    db: np.ndarray  # (n, n, 2) b_i - b_j
-    Q: np.ndarray  # (n, n), inf on the diagonal
-    dbc: np.ndarray  # (n, m, 2) b_i - p_k
-    S: np.ndarray  # (n, m)
     dpt: np.ndarray  # (m, 2) p_k - target_k
     dth: np.ndarray  # (m,) theta_k - p_k3
     G: np.ndarray  # (m,)
     V: np.ndarray  # (m,)
     K: np.ndarray  # (m,)
-    e: np.ndarray  # (n, 2) b_i - c_S
-    R: np.ndarray  # (n,)
-    H: np.ndarray  # (n,)
-    in_domain: bool
+    ok: bool  # WV, U, M all > 0
 
 
 class Controller:
@@ -84,207 +102,313 @@ class Controller:
         self.swarm_index = boids.swarm_index
         self.swarm_count = np.bincount(boids.swarm_index,
                                        minlength=len(boids.swarm_names)).astype(float)
-        self.car_rsum = self.rv[:, None] + self.rv[None, :]
-        self.boid_rsum = self.rb[:, None] + self.rb[None, :]
-        self.boid_car_rsum = self.rb[:, None] + self.rv[None, :]
         self.car_names = cars.names
         self.m, self.n = cars.count, boids.count
+        self.car_rsum_sq = (self.rv[:, None] + self.rv[None, :]) ** 2
+        self.boid_car_rsum_sq = (self.rb[:, None] + self.rv[None, :]) ** 2
+        self.v_max_sq, self.w_max_sq = self.v_max ** 2, self.w_max ** 2
         # A zero gain switches its term off (issue 2): such a term is not part of the domain.
-        self.active_WV = self.tau > 0
-        self.active_U = self.xi > 0
-        self.active_M = (self.varphi[:, None] + self.varphi[None, :]) > 0
-        self.active_WB = self.eta > 0
-        self.active_Q = (self.beta[:, None] + self.beta[None, :]) > 0
-        self.active_S = np.broadcast_to((self.sigma_gain > 0)[:, None], (self.n, self.m))
-        self._masks = {name: (mask if not np.all(mask) else None) for name, mask in (
-            ("WV", self.active_WV), ("U", self.active_U), ("M", self.active_M),
-            ("WB", self.active_WB), ("Q", self.active_Q), ("S", self.active_S))}
-
-    @classmethod
-    def from_scenario(cls, scenario: Scenario, mode: str | None = None) -> Controller:
-        return cls(scenario, mode)
+        self.active_WV = np.all(self.tau > 0)
+        self.active_U = np.all(self.xi > 0)
+        self.M_mask = None if np.all(self.varphi > 0) else \
+            (self.varphi[:, None] + self.varphi[None, :]) > 0
+        self.active_WB = np.all(self.eta > 0)
+        self.Q_pair_on = None if np.all(self.beta > 0) else self.beta > 0
+        self.S_on = None if np.all(self.sigma_gain > 0) else self.sigma_gain > 0
+        self._uniform_rb = bool(self.n) and bool(np.all(self.rb == self.rb[0]))
+        self._block_rows = max(1, min(self.n, PAIR_BLOCK_ELEMENTS // max(self.n, 1)))
+        self._swarm_matrix = self._build_swarm_matrix()
 
     # -- public ---------------------------------------------------------------------------------
 
     def evaluate(self, car_state: np.ndarray, boid_pos: np.ndarray) -> Evaluation:
         """L, gradient, controls and dL/dt at one state (lbcs-math.md, all sections)."""
-        terms = self._terms(car_state, boid_pos)
-        f, g = self._car_gradient(terms)
-        boid_grad = self._boid_gradient(terms)
-        if self.mode == "exact":
-            law_f, law_g, law_boid = f, g, boid_grad
-        else:
-            law_f, law_g = self._paper_car_gradient(terms), g
-            law_boid = self._paper_boid_gradient(terms)
-        sigma = self._car_laws(car_state, law_f, law_g)
-        boid_vel = -self.alpha * law_boid
-        dLdt = self._chain_rule_dLdt(car_state, f, g, boid_grad, sigma, boid_vel)
-        return Evaluation(L=self._lyapunov(terms), dLdt=dLdt, sigma=sigma, boid_vel=boid_vel,
-                          f=f, g=g, boid_grad=boid_grad, in_domain=terms.in_domain)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            car = self.car_terms(car_state)
+            boid = self.boid_terms(car_state, boid_pos)
+            f, g = self._car_gradient(car, boid)
+            boid_grad = self._boid_gradient(boid)
+            if self.mode == "exact":
+                law_f, law_boid = f, boid_grad
+            else:
+                law_f, law_boid = self._paper_car_gradient(car), self._paper_boid_gradient(boid)
+            sigma = self._car_laws(car_state, law_f, g)
+            boid_vel = -self.alpha * law_boid
+            dLdt = self._chain_rule_dLdt(car_state, f, g, boid_grad, sigma, boid_vel)
+            L = self._lyapunov(car, boid)
+        return Evaluation(L=L, dLdt=dLdt, sigma=sigma, boid_vel=boid_vel, f=f, g=g,
+                          boid_grad=boid_grad, in_domain=car.ok and boid.ok)
 
     def lyapunov(self, car_state: np.ndarray, boid_pos: np.ndarray) -> float:
         """L alone (lbcs-math.md, "Potentials"); NaN outside the domain."""
-        terms = self._terms(car_state, boid_pos)
-        return self._lyapunov(terms) if terms.in_domain else float("nan")
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            car = self.car_terms(car_state)
+            boid = self.boid_terms(car_state, boid_pos)
+            return self._lyapunov(car, boid) if car.ok and boid.ok else float("nan")
 
     def boid_velocity(self, car_state: np.ndarray,
                       boid_pos: np.ndarray) -> tuple[np.ndarray, bool]:
         """Boid velocity law vb = -alpha Lx with the cars held at `car_state` (eq. 3), and
         whether the boids' own barriers (WB, Q, S) hold there; the cars' terms are ignored."""
-        terms = self._terms(car_state, boid_pos)
-        grad = self._boid_gradient(terms) if self.mode == "exact" else \
-            self._paper_boid_gradient(terms)
-        ok = bool(np.all(terms.WB > 0) and np.all(terms.Q > 0) and np.all(terms.S > 0))
-        return -self.alpha * grad, ok
-
-    def boid_barriers_hold(self, car_state: np.ndarray, boid_pos: np.ndarray) -> bool:
-        """Whether WB, Q and S (the boids' own barriers) are all > 0; NaN counts as broken."""
-        return self.boid_velocity(car_state, boid_pos)[1]
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            boid = self.boid_terms(car_state, boid_pos)
+            grad = self._boid_gradient(boid) if self.mode == "exact" else \
+                self._paper_boid_gradient(boid)
+        return -self.alpha * grad, boid.ok
 
     def closed_form_dLdt(self, car_state: np.ndarray, boid_grad: np.ndarray) -> float:
         """dL/dt = -sum(delta v^2 + delta w^2) - sum(alpha Lx^2 + alpha Ly^2); exact mode only."""
         return float(-np.sum(self.delta * car_state[:, 3:5] ** 2)
                      - np.sum(self.alpha * boid_grad ** 2))
 
+    def omitted_boid_term(self, car_state: np.ndarray, boid_pos: np.ndarray) -> np.ndarray:
+        """(m, 2): sum_i R_i sigma_ik / S_ik^2 (b_i - p_k), the boid term of f_k1, f_k2 that
+        the paper's car law leaves out (its cars ignore boids)."""
+        boid = self.boid_terms(car_state, boid_pos)
+        return np.einsum("ik,ikc->kc", boid.car_coef, boid.dbc)
+
     def domain_violation(self, car_state: np.ndarray, boid_pos: np.ndarray,
-                         cars_only: bool = False, boids_only: bool = False) -> str | None:
+                         boids_only: bool = False) -> str | None:
         """Name the first broken term of the domain of L (`car A speed bound`, `boids 3-7
-        overlap`), or None when the state is inside. Non-finite values count as broken.
-        `boids_only` ignores the cars' own terms (WV, U, M), as mujoco-notes.md asks for the
-        boid integrator; `cars_only` ignores the boids' own terms (WB, Q)."""
+        overlap`), or None inside. Non-finite values count as broken. `boids_only` ignores the
+        cars' own terms (WV, U, M), as mujoco-notes.md asks of the boid integrator."""
         names = self.car_names
         if not np.all(np.isfinite(car_state)):
-            k = int(np.argwhere(~np.isfinite(car_state))[0][0])
-            return f"car {names[k]} state is not finite"
+            return f"car {names[int(np.argwhere(~np.isfinite(car_state))[0][0])]} state is " \
+                   "not finite"
         if not np.all(np.isfinite(boid_pos)):
-            i = int(np.argwhere(~np.isfinite(boid_pos))[0][0])
-            return f"boid {i} position is not finite"
-        terms = self._terms(car_state, boid_pos)
+            return f"boid {int(np.argwhere(~np.isfinite(boid_pos))[0][0])} position is not finite"
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            car = self.car_terms(car_state)
+            boid = self.boid_terms(car_state, boid_pos)
         walls = ("left", "bottom", "right", "top")
-        checks: list[tuple[np.ndarray, object]] = []
         if not boids_only:
-            checks += [
-                (terms.WV, lambda k, s: f"car {names[k]} {walls[s]} wall"),
-                (terms.U, lambda k, u: f"car {names[k]} {('speed', 'yaw-rate')[u]} bound"),
-                (terms.M, lambda k, l: f"cars {names[k]}-{names[l]} overlap"),
-            ]
-        if not cars_only:
-            checks += [
-                (terms.WB, lambda i, s: f"boid {i} {walls[s]} wall"),
-                (terms.Q, lambda i, j: f"boids {i}-{j} overlap"),
-            ]
-        checks.append((terms.S, lambda i, k: f"boid {i} - car {names[k]} overlap"))
-        for values, describe in checks:
-            bad = np.argwhere(~(values > 0))
-            if len(bad):
-                return describe(*(int(v) for v in bad[0]))
+            if (bad := _first_not_positive(car.WV)) is not None:
+                return f"car {names[bad[0]]} {walls[bad[1]]} wall"
+            if (bad := _first_not_positive(car.U)) is not None:
+                return f"car {names[bad[0]]} {('speed', 'yaw-rate')[bad[1]]} bound"
+            if (bad := _first_not_positive(car.M)) is not None:
+                return f"cars {names[bad[0]]}-{names[bad[1]]} overlap"
+        if (bad := _first_not_positive(boid.WB)) is not None:
+            return f"boid {bad[0]} {walls[bad[1]]} wall"
+        if not boid.min_Q > 0 and (bad := self._first_bad_boid_pair(boid_pos)) is not None:
+            return f"boids {bad[0]}-{bad[1]} overlap"
+        if (bad := _first_not_positive(boid.S)) is not None:
+            return f"boid {bad[0]} - car {names[bad[1]]} overlap"
         return None
+
+    def boid_barriers_hold(self, car_state: np.ndarray, boid_pos: np.ndarray) -> bool:
+        """Whether WB, Q and S (the boids' own barriers) are all > 0; NaN counts as broken.
+        Only the signs are computed (no reciprocals, no gradient): the cheap check after a
+        boid step."""
+        if self.n == 0:
+            return True
+        rb = self.rb[:, None]
+        WB = np.concatenate([boid_pos - rb, self.b - boid_pos - rb], axis=1)
+        if not self.active_WB:
+            WB = np.where(self.eta > 0, WB, np.inf)
+        if not WB.min() > 0:
+            return False
+        if self.m:
+            dbc = boid_pos[:, None, :] - car_state[None, :, :2]
+            S = dbc[..., 0] ** 2 + dbc[..., 1] ** 2 - self.boid_car_rsum_sq
+            if self.S_on is not None:
+                S = np.where(self.S_on[:, None], S, np.inf)
+            if not S.min() > 0:
+                return False
+        return self._first_bad_boid_pair(boid_pos) is None
 
     # -- potentials -----------------------------------------------------------------------------
 
-    def _terms(self, car_state: np.ndarray, boid_pos: np.ndarray) -> _PairTerms:
-        """All potentials of lbcs-math.md, "Potentials (corrected)"."""
-        p, th, v, w = car_state[:, :2], car_state[:, 2], car_state[:, 3], car_state[:, 4]
-        rv, rb, b = self.rv[:, None], self.rb[:, None], self.b
-        WV = np.concatenate([p - rv, b - p - rv], axis=1)
-        U = 0.5 * np.stack([self.v_max ** 2 - v ** 2, self.w_max ** 2 - w ** 2], axis=1)
+    def car_terms(self, car_state: np.ndarray) -> CarTerms:
+        """WV, U, M, G, V, K (lbcs-math.md, "Potentials (corrected)")."""
+        p, th = car_state[:, :2], car_state[:, 2]
+        v, w = car_state[:, 3], car_state[:, 4]
+        rv = self.rv[:, None]
+        WV = np.concatenate([p - rv, self.b - p - rv], axis=1)
+        U = 0.5 * np.stack([self.v_max_sq - v * v, self.w_max_sq - w * w], axis=1)
         dp = p[:, None, :] - p[None, :, :]
-        M = 0.5 * (np.einsum("klc,klc->kl", dp, dp) - self.car_rsum ** 2)
+        M = 0.5 * (dp[..., 0] ** 2 + dp[..., 1] ** 2 - self.car_rsum_sq)
         np.fill_diagonal(M, np.inf)
-        WB = np.concatenate([boid_pos - rb, b - boid_pos - rb], axis=1)
-        db = boid_pos[:, None, :] - boid_pos[None, :, :]
-        Q = 0.5 * (np.einsum("ijc,ijc->ij", db, db) - self.boid_rsum ** 2)
-        np.fill_diagonal(Q, np.inf)
-        dbc = boid_pos[:, None, :] - p[None, :, :]
-        S = 0.5 * (np.einsum("ikc,ikc->ik", dbc, dbc) - self.boid_car_rsum ** 2)
-        WV, U, M, WB, Q, S = (self._switch_off(name, values) for name, values in (
-            ("WV", WV), ("U", U), ("M", M), ("WB", WB), ("Q", Q), ("S", S)))
-        in_domain = bool(np.all(WV > 0) and np.all(U > 0) and np.all(M > 0) and np.all(WB > 0)
-                         and np.all(Q > 0) and np.all(S > 0))
+        if self.M_mask is not None:
+            M = np.where(self.M_mask, M, np.inf)
+        WV_on = WV if self.active_WV else np.where(self.tau > 0, WV, np.inf)
+        U_on = U if self.active_U else np.where(self.xi > 0, U, np.inf)
+        ok = bool(WV_on.min() > 0 and U_on.min() > 0 and M.min() > 0)
         dpt = p - self.target[:, :2]
         dth = th - self.target[:, 2]
-        dist_sq = np.sum(dpt ** 2, axis=1)
-        G = 0.5 * (dist_sq + dth ** 2)
-        V = 0.5 * (dist_sq + v ** 2 + w ** 2)
-        K = (np.sum(self.tau / WV, axis=1) + self.varphi * np.sum(1.0 / M, axis=1)
-             + np.sum(self.xi / U, axis=1))
-        e = boid_pos - self._centroids(boid_pos)
-        R = 0.5 * np.sum(e ** 2, axis=1)
-        H = (np.sum(self.eta / WB, axis=1) + self.beta * np.sum(1.0 / Q, axis=1)
-             + self.sigma_gain * np.sum(1.0 / S, axis=1))
-        return _PairTerms(WV=WV, U=U, dp=dp, M=M, WB=WB, db=db, Q=Q, dbc=dbc, S=S, dpt=dpt,
-                          dth=dth, G=G, V=V, K=K, e=e, R=R, H=H, in_domain=in_domain)
+        dist_sq = dpt[:, 0] ** 2 + dpt[:, 1] ** 2
+        G = 0.5 * (dist_sq + dth * dth)
+        V = 0.5 * (dist_sq + v * v + w * w)
+        K = ((self.tau / WV_on).sum(axis=1) + self.varphi * (1.0 / M).sum(axis=1)
+             + (self.xi / U_on).sum(axis=1))
+        return CarTerms(WV=WV_on, U=U_on, dp=dp, M=M, dpt=dpt, dth=dth, G=G, V=V, K=K, ok=ok)
 
-    def _switch_off(self, name: str, values: np.ndarray) -> np.ndarray:
-        """Terms whose gain is zero become +inf: they add nothing to L or its gradient and
-        cannot leave the domain."""
-        mask = self._masks[name]
-        return values if mask is None else np.where(mask, values, np.inf)
+    def boid_terms(self, car_state: np.ndarray, boid_pos: np.ndarray) -> BoidTerms:
+        """WB, Q, S, R, H and the boid-boid pair sums, with the cars at `car_state`."""
+        n, m = self.n, self.m
+        if n == 0:
+            empty = np.zeros((0, 2))
+            return BoidTerms(WB=np.zeros((0, 4)), S=np.zeros((0, m)), dbc=np.zeros((0, m, 2)),
+                             e=empty, R=np.zeros(0), H=np.zeros(0), inv_Q_sum=np.zeros(0),
+                             pair_grad=empty, paper_pair_grad=empty, car_coef=np.zeros((0, m)),
+                             min_Q=np.inf, ok=True)
+        rb = self.rb[:, None]
+        WB = np.concatenate([boid_pos - rb, self.b - boid_pos - rb], axis=1)
+        if not self.active_WB:
+            WB = np.where(self.eta > 0, WB, np.inf)
+        p = car_state[:, :2]
+        dbc = boid_pos[:, None, :] - p[None, :, :]
+        S = 0.5 * (dbc[..., 0] ** 2 + dbc[..., 1] ** 2 - self.boid_car_rsum_sq)
+        if self.S_on is not None:
+            S = np.where(self.S_on[:, None], S, np.inf)
+        e = boid_pos - self._swarm_mean(boid_pos)[self.swarm_index]
+        R = 0.5 * (e[:, 0] ** 2 + e[:, 1] ** 2)
+        inv_S = 1.0 / S
+        inv_Q_sum, pair_grad, paper_pair_grad, min_Q = self._boid_pairs(boid_pos, R)
+        H = ((self.eta / WB).sum(axis=1) + self.beta * inv_Q_sum
+             + self.sigma_gain * inv_S.sum(axis=1))
+        car_coef = (R * self.sigma_gain)[:, None] * inv_S * inv_S
+        ok = bool(WB.min() > 0 and min_Q > 0 and (S.min() > 0 if m else True))
+        return BoidTerms(WB=WB, S=S, dbc=dbc, e=e, R=R, H=H, inv_Q_sum=inv_Q_sum,
+                         pair_grad=pair_grad, paper_pair_grad=paper_pair_grad,
+                         car_coef=car_coef, min_Q=min_Q, ok=ok)
 
-    def _lyapunov(self, t: _PairTerms) -> float:
+    def _boid_pairs(self, boid_pos: np.ndarray,
+                    R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+        """One pass over the boid-boid pairs Q_ij (lbcs-math.md), in row blocks.
+
+        Returns sum_j 1/Q_ij, the exact pair gradient sum_j (R_i beta_i + R_j beta_j)/Q_ij^2
+        (b_i - b_j), the paper's sum_j 2 R_i beta_i/Q_ij^2 (b_i - b_j), and min Q."""
+        n = self.n
+        b = boid_pos - boid_pos.sum(axis=0) / n  # differences unchanged, products well scaled
+        Rb = R * self.beta
+        columns = np.empty((n, 6))
+        columns[:, 0] = 1.0
+        columns[:, 1:3] = b
+        columns[:, 3] = Rb
+        np.multiply(Rb[:, None], b, out=columns[:, 4:6])
+        inv_sum = np.empty(n)
+        products = np.empty((n, 6))
+        min_Q = np.inf
+        for start, stop, Q in self._Q_blocks(b):
+            min_Q = min(min_Q, float(Q.min()))
+            inv = np.reciprocal(Q, out=Q)
+            inv_sum[start:stop] = inv.sum(axis=1)
+            inv *= inv
+            products[start:stop] = inv @ columns
+        # sum_j c_ij (b_i - b_j) = b_i (c 1)_i - (c b)_i, c = 1/Q^2
+        plain = b * products[:, 0:1] - products[:, 1:3]  # sum_j c_ij (b_i - b_j)
+        weighted = b * products[:, 3:4] - products[:, 4:6]  # sum_j c_ij Rb_j (b_i - b_j)
+        pair_grad = Rb[:, None] * plain + weighted
+        paper_pair_grad = 2.0 * Rb[:, None] * plain
+        return inv_sum, pair_grad, paper_pair_grad, min_Q
+
+    def _first_bad_boid_pair(self, boid_pos: np.ndarray) -> tuple[int, int] | None:
+        """The first (i, j), i < j, with Q_ij <= 0 among active pairs, or None."""
+        for start, _, Q in self._Q_blocks(boid_pos):
+            if Q.min() > 0:
+                continue
+            bad = np.argwhere(~(Q > 0))  # row-major: the first with i < j is the answer
+            bad = bad[bad[:, 0] + start < bad[:, 1]]
+            if len(bad):
+                return int(bad[0, 0]) + start, int(bad[0, 1])
+        return None
+
+    def _Q_blocks(self, boid_pos: np.ndarray):
+        """Yield (start, stop, Q[start:stop]) over row blocks; Q_ii and switched-off pairs are
+        +inf (lbcs-math.md, Q_ij = (|b_i - b_j|^2 - (rb_i + rb_j)^2) / 2)."""
+        x, y = boid_pos[:, 0], boid_pos[:, 1]
+        rows = self._block_rows
+        for start in range(0, self.n, rows):
+            stop = min(self.n, start + rows)
+            dx = x[start:stop, None] - x[None, :]
+            dy = y[start:stop, None] - y[None, :]
+            Q = dx * dx
+            Q += dy * dy
+            if self._uniform_rb:
+                Q -= (2 * self.rb[0]) ** 2
+            else:
+                Q -= (self.rb[start:stop, None] + self.rb[None, :]) ** 2
+            Q *= 0.5
+            Q[np.arange(stop - start), np.arange(start, stop)] = np.inf
+            if self.Q_pair_on is not None:
+                Q[~(self.Q_pair_on[start:stop, None] | self.Q_pair_on[None, :])] = np.inf
+            yield start, stop, Q
+
+    def _lyapunov(self, car: CarTerms, boid: BoidTerms) -> float:
         """L = sum_i R_i (gamma_i + H_i) + sum_k (V_k + G_k K_k)."""
-        return float(np.sum(t.R * (self.gamma + t.H)) + np.sum(t.V + t.G * t.K))
+        return float(np.dot(boid.R, self.gamma + boid.H) + np.sum(car.V + car.G * car.K))
 
-    def _centroids(self, boid_pos: np.ndarray) -> np.ndarray:
-        """(n, 2): the centroid c_S of each boid's own swarm."""
+    def _build_swarm_matrix(self) -> np.ndarray | None:
+        """(swarms, n) averaging matrix, so a per-swarm mean is one product (None if n = 0)."""
         if self.n == 0:
-            return boid_pos.copy()
-        return self._swarm_mean(boid_pos)[self.swarm_index]
+            return None
+        matrix = np.zeros((len(self.swarm_count), self.n))
+        matrix[self.swarm_index, np.arange(self.n)] = 1.0 / self.swarm_count[self.swarm_index]
+        return matrix
 
     def _swarm_mean(self, per_boid: np.ndarray) -> np.ndarray:
         """(swarms, 2): the mean of a per-boid (n, 2) quantity over each swarm."""
-        sums = np.stack([np.bincount(self.swarm_index, weights=per_boid[:, c],
-                                     minlength=len(self.swarm_count)) for c in range(2)], axis=1)
-        return sums / np.maximum(self.swarm_count, 1.0)[:, None]
+        return self._swarm_matrix @ per_boid
 
     # -- gradients ------------------------------------------------------------------------------
 
-    def _wall_gradient(self, gains: np.ndarray, walls: np.ndarray) -> np.ndarray:
+    @staticmethod
+    def _wall_gradient(gains: np.ndarray, walls: np.ndarray) -> np.ndarray:
         """(., 2): tau3/WV3^2 - tau1/WV1^2 in x, tau4/WV4^2 - tau2/WV2^2 in y."""
-        ratio = gains / walls ** 2
+        ratio = gains / (walls * walls)
         return ratio[:, 2:4] - ratio[:, 0:2]
 
-    def _car_gradient(self, t: _PairTerms) -> tuple[np.ndarray, np.ndarray]:
+    def _car_gradient(self, car: CarTerms, boid: BoidTerms) -> tuple[np.ndarray, np.ndarray]:
         """Exact f_k1, f_k2, f_k3 and g_k1, g_k2 (lbcs-math.md, "Exact gradient", car k)."""
-        G = t.G[:, None]
-        f_xy = t.dpt * (1.0 + t.K[:, None]) + G * self._wall_gradient(self.tau, t.WV)
-        car_pair = (t.G * self.varphi)[:, None] + (t.G * self.varphi)[None, :]
-        f_xy -= np.einsum("kl,klc->kc", car_pair / t.M ** 2, t.dp)
-        boid_coef = (t.R * self.sigma_gain)[:, None] / t.S ** 2  # (n, m) R_i sigma_ik / S_ik^2
-        f_xy += np.einsum("ik,ikc->kc", boid_coef, t.dbc)
-        f3 = t.dth * t.K
-        g = 1.0 + G * self.xi / t.U ** 2
-        return np.column_stack([f_xy, f3]), g
+        G = car.G[:, None]
+        f_xy = car.dpt * (1.0 + car.K[:, None]) + G * self._wall_gradient(self.tau, car.WV)
+        if self.m > 1:
+            Gphi = car.G * self.varphi
+            coef = (Gphi[:, None] + Gphi[None, :]) / (car.M * car.M)
+            f_xy -= np.einsum("kl,klc->kc", coef, car.dp)
+        if self.n:
+            f_xy += np.einsum("ik,ikc->kc", boid.car_coef, boid.dbc)
+        f = np.empty((self.m, 3))
+        f[:, 0:2] = f_xy
+        np.multiply(car.dth, car.K, out=f[:, 2])
+        g = 1.0 + G * self.xi / (car.U * car.U)
+        return f, g
 
-    def _boid_gradient(self, t: _PairTerms) -> np.ndarray:
+    def _boid_gradient(self, boid: BoidTerms) -> np.ndarray:
         """Exact Lx_i, Ly_i, with the centroid coupling (lbcs-math.md, "Exact gradient", boid i)."""
         if self.n == 0:
             return np.zeros((0, 2))
-        A_e = (self.gamma + t.H)[:, None] * t.e
+        A_e = (self.gamma + boid.H)[:, None] * boid.e
         grad = A_e - self._swarm_mean(A_e)[self.swarm_index]
-        grad += t.R[:, None] * self._wall_gradient(self.eta, t.WB)
-        Rb = t.R * self.beta
-        grad -= np.einsum("ij,ijc->ic", (Rb[:, None] + Rb[None, :]) / t.Q ** 2, t.db)
-        grad -= np.einsum("ik,ikc->ic", (t.R * self.sigma_gain)[:, None] / t.S ** 2, t.dbc)
+        grad += boid.R[:, None] * self._wall_gradient(self.eta, boid.WB)
+        grad -= boid.pair_grad
+        if self.m:
+            grad -= np.einsum("ik,ikc->ic", boid.car_coef, boid.dbc)
         return grad
 
-    def _paper_car_gradient(self, t: _PairTerms) -> np.ndarray:
+    def _paper_car_gradient(self, car: CarTerms) -> np.ndarray:
         """f_k1, f_k2 as printed (typo W_kl -> M_kl fixed): no boid terms, no f_k3."""
-        G = t.G[:, None]
-        f_xy = t.dpt * (1.0 + t.K[:, None]) + G * self._wall_gradient(self.tau, t.WV)
-        car_pair = (t.G[:, None] + t.G[None, :]) * self.varphi[:, None]  # G_k + G_l, phi_kl
-        f_xy -= np.einsum("kl,klc->kc", car_pair / t.M ** 2, t.dp)
-        return np.column_stack([f_xy, np.zeros(self.m)])
+        G = car.G[:, None]
+        f_xy = car.dpt * (1.0 + car.K[:, None]) + G * self._wall_gradient(self.tau, car.WV)
+        if self.m > 1:
+            coef = (car.G[:, None] + car.G[None, :]) * self.varphi[:, None] / (car.M * car.M)
+            f_xy -= np.einsum("kl,klc->kc", coef, car.dp)
+        f = np.zeros((self.m, 3))
+        f[:, 0:2] = f_xy
+        return f
 
-    def _paper_boid_gradient(self, t: _PairTerms) -> np.ndarray:
+    def _paper_boid_gradient(self, boid: BoidTerms) -> np.ndarray:
         """Lx_i, Ly_i as printed: first factor gamma + sum beta/Q, factor 2 R beta/Q^2, no
         centroid coupling (the centroid is the boid's own swarm's)."""
         if self.n == 0:
             return np.zeros((0, 2))
-        first = self.gamma + self.beta * np.sum(1.0 / t.Q, axis=1)
-        grad = first[:, None] * t.e + t.R[:, None] * self._wall_gradient(self.eta, t.WB)
-        grad -= 2.0 * np.einsum("ij,ijc->ic", (t.R * self.beta)[:, None] / t.Q ** 2, t.db)
-        grad -= np.einsum("ik,ikc->ic", (t.R * self.sigma_gain)[:, None] / t.S ** 2, t.dbc)
+        first = self.gamma + self.beta * boid.inv_Q_sum
+        grad = first[:, None] * boid.e + boid.R[:, None] * self._wall_gradient(self.eta, boid.WB)
+        grad -= boid.paper_pair_grad
+        if self.m:
+            grad -= np.einsum("ik,ikc->ic", boid.car_coef, boid.dbc)
         return grad
 
     # -- laws -----------------------------------------------------------------------------------
@@ -294,19 +418,26 @@ class Controller:
         sigma2 = -(delta2 w + (L/2)(f2 cos - f1 sin) + f3)/g2."""
         th, v, w = car_state[:, 2], car_state[:, 3], car_state[:, 4]
         cos, sin = np.cos(th), np.sin(th)
-        s1 = -(self.delta[:, 0] * v + f[:, 0] * cos + f[:, 1] * sin) / g[:, 0]
-        s2 = -(self.delta[:, 1] * w + self.half_length * (f[:, 1] * cos - f[:, 0] * sin)
-               + f[:, 2]) / g[:, 1]
-        return np.column_stack([s1, s2])
+        sigma = np.empty((self.m, 2))
+        sigma[:, 0] = -(self.delta[:, 0] * v + f[:, 0] * cos + f[:, 1] * sin) / g[:, 0]
+        sigma[:, 1] = -(self.delta[:, 1] * w + self.half_length * (f[:, 1] * cos - f[:, 0] * sin)
+                        + f[:, 2]) / g[:, 1]
+        return sigma
 
     def _chain_rule_dLdt(self, car_state: np.ndarray, f: np.ndarray, g: np.ndarray,
                          boid_grad: np.ndarray, sigma: np.ndarray, boid_vel: np.ndarray) -> float:
         """dL/dt = grad L . x' with x' from eq. (1) under `sigma` and eq. (3) under `boid_vel`."""
         xdot = car_derivative(car_state, sigma, self.half_length)
         v, w = car_state[:, 3], car_state[:, 4]
-        return float(np.sum(f[:, 0] * xdot[:, 0] + f[:, 1] * xdot[:, 1] + f[:, 2] * xdot[:, 2])
+        return float(np.sum(f * xdot[:, 0:3])
                      + np.sum(v * g[:, 0] * sigma[:, 0] + w * g[:, 1] * sigma[:, 1])
                      + np.sum(boid_grad * boid_vel))
+
+
+def _first_not_positive(values: np.ndarray) -> tuple[int, ...] | None:
+    """Index of the first entry that is not > 0 (NaN included), or None."""
+    bad = np.argwhere(~(values > 0))
+    return tuple(int(v) for v in bad[0]) if len(bad) else None
 
 
 def car_derivative(car_state: np.ndarray, sigma: np.ndarray, half_length: np.ndarray) -> np.ndarray:
@@ -314,5 +445,10 @@ def car_derivative(car_state: np.ndarray, sigma: np.ndarray, half_length: np.nda
     v' = sigma1, w' = sigma2. Shapes (m, 5) in and out."""
     th, v, w = car_state[:, 2], car_state[:, 3], car_state[:, 4]
     cos, sin = np.cos(th), np.sin(th)
-    return np.column_stack([v * cos - half_length * w * sin, v * sin + half_length * w * cos, w,
-                            sigma[:, 0], sigma[:, 1]])
+    lever = half_length * w
+    xdot = np.empty_like(car_state)
+    xdot[:, 0] = v * cos - lever * sin
+    xdot[:, 1] = v * sin + lever * cos
+    xdot[:, 2] = w
+    xdot[:, 3:5] = sigma
+    return xdot

@@ -110,32 +110,36 @@ class BoidStepper:
     def splits(self) -> int:
         return self._splits[0]
 
-    def step(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray,
-             h: float) -> np.ndarray:
+    def step(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, h: float,
+             velocity: np.ndarray | None = None) -> np.ndarray:
+        """Advance the boids by `h`. `velocity` is the boid law at (car_state, boid_pos) if
+        already known (the controller's evaluation): RK4's first stage, reused."""
         ctrl = self.controller
         if ctrl.n == 0:
             return boid_pos
 
-        def advance(state: tuple[np.ndarray, bool], dt: float) -> tuple[np.ndarray, bool]:
-            """RK4 on the boids; returns (positions, ok), the failing stage when not ok."""
-            b = state[0]
-            k, ok = ctrl.boid_velocity(car_state, b)
-            if not ok:
-                return b, False
+        def advance(state: tuple, dt: float) -> tuple:
+            """RK4 on the boids: (positions, ok, velocity there or None); when not ok, the
+            positions are the stage that broke a barrier."""
+            b, _, k = state
+            if k is None:
+                k, ok = ctrl.boid_velocity(car_state, b)
+                if not ok:
+                    return b, False, None
             ks = [k]
             for weight in (0.5, 0.5, 1.0):
                 stage = b + weight * dt * ks[-1]
                 k, ok = ctrl.boid_velocity(car_state, stage)
                 if not ok:
-                    return stage, False
+                    return stage, False, None
                 ks.append(k)
             b_new = b + (dt / 6.0) * (ks[0] + 2 * ks[1] + 2 * ks[2] + ks[3])
-            return b_new, ctrl.boid_barriers_hold(car_state, b_new)
+            return b_new, ctrl.boid_barriers_hold(car_state, b_new), None
 
-        def fail(candidate: tuple[np.ndarray, bool]) -> None:
+        def fail(candidate: tuple) -> None:
             term = ctrl.domain_violation(car_state, candidate[0], boids_only=True)
             raise DivergenceError(t, term or "boid integration left the domain of L")
 
-        state = _split_step(advance, lambda _old, new: new[1], (boid_pos, True), h, 0,
+        state = _split_step(advance, lambda _old, new: new[1], (boid_pos, True, velocity), h, 0,
                             self._splits, fail)
         return state[0]

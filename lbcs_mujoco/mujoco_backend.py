@@ -127,7 +127,7 @@ class ContactLog:
             geoms = data.contact.geom[:ncon]
             depth = -data.contact.dist[:ncon]
             keep = (self.role[geoms[:, 0]] != ROLE_GROUND) & (self.role[geoms[:, 1]] != ROLE_GROUND)
-            for (g1, g2), d in zip(geoms[keep], depth[keep]):
+            for (g1, g2), d in zip(geoms[keep], depth[keep], strict=False):
                 pair = (int(min(g1, g2)), int(max(g1, g2)))
                 touching.add(pair)
                 event = self._open.get(pair)
@@ -171,6 +171,7 @@ def run_mujoco(scenario: Scenario, progress: Progress | None = None,
     max_slip = np.zeros(m)
     max_residual = np.zeros(m)
     slip_series = np.full((recorder.capacity, m), np.nan)
+    qpos_series = np.full((recorder.capacity, model.nq), np.nan)  # for rendering afterwards
     accel = _AccelerationTracker(m)
     steered = scene.front_wheels == "steered"
     stop, interrupted_by, step = None, None, 0
@@ -189,6 +190,7 @@ def run_mujoco(scenario: Scenario, progress: Progress | None = None,
             monitor.lyapunov.update(t, ev.L, ev.dLdt)
         if recorder.due(step) or step == steps or not (ev.in_domain and sigma_ok):
             slip_series[recorder.count] = slip
+            qpos_series[recorder.count] = data.qpos
             recorder.record(t, car_state, boid_pos, ev.L, ev.dLdt, ev.sigma, steer)
         if not (ev.in_domain and sigma_ok):
             term = controller.domain_violation(car_state, boid_pos) or "sigma is not finite"
@@ -208,7 +210,7 @@ def run_mujoco(scenario: Scenario, progress: Progress | None = None,
             data.ctrl[scene.steer_servo[:, 0]] = angle
             data.ctrl[scene.steer_servo[:, 1]] = angle
         try:
-            boid_pos = boid_stepper.step(t, car_state, boid_pos, dt)
+            boid_pos = boid_stepper.step(t, car_state, boid_pos, dt, ev.boid_vel)
         except DivergenceError as err:
             stop = {"time": err.t, "reason": err.term}
             break
@@ -246,7 +248,7 @@ def run_mujoco(scenario: Scenario, progress: Progress | None = None,
             "reference_complete": reference.complete,
         },
     }
-    extra = {"slip": slip_series[:recorder.count],
+    extra = {"slip": slip_series[:recorder.count], "qpos": qpos_series[:recorder.count],
              "ode_cars": _resample(reference.trajectory, trajectory.t)}
     return RunResult(scenario=scenario, backend="mujoco", trajectory=trajectory,
                      monitor=monitor, final_car_state=car_state, steps=step, wall_s=wall_s,

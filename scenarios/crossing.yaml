@@ -2,6 +2,7 @@ description: Two cars whose straight paths cross at right angles, with a swarm o
 workspace: {width: 50, height: 50}
 time: {duration: 150, dt: 0.01}
 controller: {mode: exact}
+mapping: inverse-dynamics
 cars:
   - name: A
     start: [7, 25, 0.0]

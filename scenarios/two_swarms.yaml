@@ -2,6 +2,7 @@ description: One car drives between two swarms (8 boids each) that must both cle
 workspace: {width: 50, height: 24}
 time: {duration: 150, dt: 0.01}
 controller: {mode: exact}
+mapping: inverse-dynamics
 cars:
   - name: A
     start: [6, 12, 0.0]

@@ -91,13 +91,11 @@ def test_paper_gradient_ignores_boids_in_the_car_law():
     exact, paper = Controller(scenario, "exact"), Controller(scenario, "paper")
     fd_cars, _ = numeric_gradient(exact, cars, boids)
     ev = exact.evaluate(cars, boids)
-    terms = paper._terms(cars, boids)
-    paper_f = paper._paper_car_gradient(terms)
+    paper_f = paper._paper_car_gradient(paper.car_terms(cars))
     assert relative_error(ev.f[:, :2], fd_cars[:, :2]) <= 1e-6
     mismatch = np.abs(paper_f[:, :2] - fd_cars[:, :2]).max()
     assert mismatch > 1e-3 * np.abs(fd_cars[:, :2]).max()
-    omitted = np.einsum("ik,ikc->kc", (terms.R * scenario.boids.sigma)[:, None] / terms.S ** 2,
-                        terms.dbc)
+    omitted = paper.omitted_boid_term(cars, boids)
     np.testing.assert_allclose(paper_f[:, :2] + omitted, ev.f[:, :2], rtol=1e-9, atol=1e-12)
 
 
@@ -111,10 +109,9 @@ def test_paper_gradient_matches_when_boids_are_far():
     cars = np.zeros((1, 5))
     cars[:, :3] = scenario.cars.start
     exact, paper = Controller(scenario, "exact"), Controller(scenario, "paper")
-    terms = paper._terms(cars, scenario.boids.start)
     ev = exact.evaluate(cars, scenario.boids.start)
-    np.testing.assert_allclose(paper._paper_car_gradient(terms)[:, :2], ev.f[:, :2], rtol=1e-8,
-                               atol=1e-9)
+    paper_f = paper._paper_car_gradient(paper.car_terms(cars))
+    np.testing.assert_allclose(paper_f[:, :2], ev.f[:, :2], rtol=1e-8, atol=1e-9)
 
 
 @pytest.mark.parametrize("seed", [0, 1])

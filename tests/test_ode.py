@@ -91,7 +91,7 @@ def crowded_start():
 def test_stiff_step_is_split_and_stays_in_the_domain():
     scenario, controller, cars, boids, ev = crowded_start()
     stepper = IdealStepper(controller)
-    _, new_boids, new_ev = stepper.step(0.0, cars, boids, ev, scenario.dt)
+    _, _new_boids, new_ev = stepper.step(0.0, cars, boids, ev, scenario.dt)
     assert new_ev.in_domain and new_ev.L < ev.L
     assert stepper.splits > 0
 
