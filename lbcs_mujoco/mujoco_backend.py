@@ -116,7 +116,10 @@ class ContactLog:
     def __init__(self, scene: SceneModel) -> None:
         model = scene.model
         self.role = np.asarray(scene.geom_role)
-        self.body_names = [model.body(model.geom_bodyid[g]).name for g in range(model.ngeom)]
+        # Walls are geoms of the world body: name them by geom (wall_left, ...), cars and
+        # boids by body (A/chassis, boid/bees/3).
+        self.body_names = [model.geom(g).name if model.geom_bodyid[g] == 0
+                           else model.body(model.geom_bodyid[g]).name for g in range(model.ngeom)]
         self.events: list[dict] = []
         self._open: dict[tuple[int, int], dict] = {}
 
