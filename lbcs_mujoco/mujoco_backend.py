@@ -26,7 +26,11 @@ The ode reference of the same scenario runs too, so tracking errors are always r
 from __future__ import annotations
 
 import math
+import os
 import time
+from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from multiprocessing import get_context
 
 import mujoco
 import numpy as np
@@ -152,8 +156,10 @@ def run_mujoco(scenario: Scenario, progress: Progress | None = None,
                ) -> RunResult:
     """Run the scenario in MuJoCo; never raises on divergence or interrupt (see `stop`).
 
-    `reference` is the ode run of the same scenario for the tracking error; it is computed
-    here when not given."""
+    `reference` is the ode run of the same scenario for the tracking error; when not given it
+    is computed here, in a second process while MuJoCo runs when the run is long and a second
+    core exists (`timing` counts the MuJoCo loop only)."""
+    pending_reference = None if reference is not None else _start_reference(scenario)
     started = time.perf_counter()
     scene = build_scene(scenario)
     model, data = scene.model, mujoco.MjData(scene.model)
@@ -234,8 +240,8 @@ def run_mujoco(scenario: Scenario, progress: Progress | None = None,
     wall_s = time.perf_counter() - started
     trajectory = recorder.finish()
     if reference is None:
-        reference = run_ode(scenario)
-    tracking = _tracking(trajectory, reference)
+        reference = _finish_reference(scenario, pending_reference, interrupted=bool(interrupted_by))
+    tracking = _tracking(trajectory, reference) if reference is not None else None
     physics = {
         "collisions": contacts.events,
         "max_lateral_slip": max_slip.tolist(),
@@ -248,17 +254,45 @@ def run_mujoco(scenario: Scenario, progress: Progress | None = None,
             "max_position_law_residual": max_residual.tolist(),
             "acceleration_tracking": accel.summary(),
             "boid_splits": boid_stepper.splits,
-            "reference_complete": reference.complete,
+            "reference_complete": reference.complete if reference is not None else None,
         },
     }
-    extra = {"slip": slip_series[:recorder.count], "qpos": qpos_series[:recorder.count],
-             "ode_cars": _resample(reference.trajectory, trajectory.t)}
+    extra = {"slip": slip_series[:recorder.count], "qpos": qpos_series[:recorder.count]}
+    if reference is not None:
+        extra["ode_cars"] = _resample(reference.trajectory, trajectory.t)
     return RunResult(scenario=scenario, backend="mujoco", trajectory=trajectory,
                      monitor=monitor, final_car_state=car_state, steps=step, wall_s=wall_s,
                      stop=stop, interrupted_by=interrupted_by,
                      integration={"method": "mujoco", "boids": "rk4", "dt": dt,
                                   "boid_splits": boid_stepper.splits},
                      physics=physics, extra_arrays=extra)
+
+
+PARALLEL_REFERENCE_STEPS = 20000  # below this a second process costs more than it saves
+
+
+def _start_reference(scenario: Scenario) -> Future | None:
+    """Start the ode reference in a second process (None: run it in this one afterwards)."""
+    if scenario.steps < PARALLEL_REFERENCE_STEPS or (os.cpu_count() or 1) < 2:
+        return None
+    executor = ProcessPoolExecutor(max_workers=1, mp_context=get_context("spawn"))
+    future = executor.submit(run_ode, scenario)
+    executor.shutdown(wait=False)
+    return future
+
+
+def _finish_reference(scenario: Scenario, pending: Future | None,
+                      interrupted: bool) -> RunResult | None:
+    """The ode reference run; None if it could not be had (interrupted run, dead worker)."""
+    if pending is None:
+        return None if interrupted else run_ode(scenario)
+    if interrupted:
+        pending.cancel()
+        return None
+    try:
+        return pending.result()
+    except (BrokenProcessPool, OSError, KeyboardInterrupt):
+        return None
 
 
 class _AccelerationTracker:

@@ -115,8 +115,8 @@ def format_summary(report: dict[str, Any]) -> str:
                  f"positive at {100 * (lyapunov['positive_dLdt_fraction'] or 0):.1f} % of steps)")
     tracking = report["tracking"]
     if tracking:
-        lines.append(f"tracking vs ode: max {tracking['max_position_error']:.3f}, "
-                     f"rms {tracking['rms_position_error']:.3f}")
+        lines.append(f"tracking vs ode: max {_num(tracking['max_position_error'], 0, 3)}, "
+                     f"rms {_num(tracking['rms_position_error'], 0, 3)}")
     timing = report["timing"]
     lines.append(f"{timing['steps']} steps in {timing['wall_s']:.2f} s "
                  f"({_num(timing['steps_per_s'], 0, 0)} steps/s, "
