@@ -28,6 +28,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from .scenario import Scenario
 
@@ -115,6 +116,7 @@ class Controller:
         self.active_WB = np.all(self.eta > 0)
         self.Q_pair_on = None if np.all(self.beta > 0) else self.beta > 0
         self.S_on = None if np.all(self.sigma_gain > 0) else self.sigma_gain > 0
+        self.interaction_radius = scenario.interaction_radius
         self._uniform_rb = bool(self.n) and bool(np.all(self.rb == self.rb[0]))
         self._block_rows = max(1, min(self.n, PAIR_BLOCK_ELEMENTS // max(self.n, 1)))
         self._swarm_matrix = self._build_swarm_matrix()
@@ -280,6 +282,8 @@ class Controller:
 
         Returns sum_j 1/Q_ij, the exact pair gradient sum_j (R_i beta_i + R_j beta_j)/Q_ij^2
         (b_i - b_j), the paper's sum_j 2 R_i beta_i/Q_ij^2 (b_i - b_j), and min Q."""
+        if self.interaction_radius is not None:
+            return self._near_boid_pairs(boid_pos, R)
         n = self.n
         b = boid_pos - boid_pos.sum(axis=0) / n  # differences unchanged, products well scaled
         Rb = R * self.beta
@@ -304,8 +308,54 @@ class Controller:
         paper_pair_grad = 2.0 * Rb[:, None] * plain
         return inv_sum, pair_grad, paper_pair_grad, min_Q
 
+    def _near_boid_pairs(self, boid_pos: np.ndarray,
+                         R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+        """`_boid_pairs` with the `interaction_radius` cut-off: only pairs closer than the
+        radius, found with a KD-tree (issue 5). This changes the model: L and its gradient
+        drop the beta/Q terms of farther pairs (they are < beta/Q(r) each)."""
+        n = self.n
+        if not np.all(np.isfinite(boid_pos)):
+            nan = np.full((n, 2), np.nan)
+            return np.full(n, np.nan), nan, nan, np.nan
+        i, j, Q = self._near_pairs(boid_pos)
+        inv = 1.0 / Q
+        inv_sum = np.bincount(i, inv, n) + np.bincount(j, inv, n)
+        diff = boid_pos[i] - boid_pos[j]  # b_i - b_j
+        inv_sq = inv * inv
+        Rb = R * self.beta
+        exact = ((Rb[i] + Rb[j]) * inv_sq)[:, None] * diff
+        paper_i = (2.0 * Rb[i] * inv_sq)[:, None] * diff
+        paper_j = (2.0 * Rb[j] * inv_sq)[:, None] * diff
+        pair_grad = np.empty((n, 2))
+        paper_pair_grad = np.empty((n, 2))
+        for c in range(2):
+            pair_grad[:, c] = np.bincount(i, exact[:, c], n) - np.bincount(j, exact[:, c], n)
+            paper_pair_grad[:, c] = (np.bincount(i, paper_i[:, c], n)
+                                     - np.bincount(j, paper_j[:, c], n))
+        min_Q = float(Q.min()) if len(Q) else np.inf
+        return inv_sum, pair_grad, paper_pair_grad, min_Q
+
+    def _near_pairs(self, boid_pos: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(i, j, Q_ij) for the active pairs i < j closer than `interaction_radius`."""
+        pairs = cKDTree(boid_pos).query_pairs(self.interaction_radius, output_type="ndarray")
+        i, j = pairs[:, 0], pairs[:, 1]
+        if self.Q_pair_on is not None:
+            keep = self.Q_pair_on[i] | self.Q_pair_on[j]
+            i, j = i[keep], j[keep]
+        diff = boid_pos[i] - boid_pos[j]
+        Q = 0.5 * (diff[:, 0] ** 2 + diff[:, 1] ** 2 - (self.rb[i] + self.rb[j]) ** 2)
+        return i, j, Q
+
     def _first_bad_boid_pair(self, boid_pos: np.ndarray) -> tuple[int, int] | None:
         """The first (i, j), i < j, with Q_ij <= 0 among active pairs, or None."""
+        if self.interaction_radius is not None:
+            if not np.all(np.isfinite(boid_pos)):
+                return 0, 1
+            i, j, Q = self._near_pairs(boid_pos)
+            bad = np.flatnonzero(~(Q > 0))
+            if not len(bad):
+                return None
+            return min(zip(i[bad].tolist(), j[bad].tolist(), strict=True))
         for start, _, Q in self._Q_blocks(boid_pos):
             if Q.min() > 0:
                 continue

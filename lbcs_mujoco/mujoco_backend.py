@@ -153,13 +153,15 @@ class ContactLog:
 
 def run_mujoco(scenario: Scenario, progress: Progress | None = None,
                should_stop: StopCheck | None = None, reference: RunResult | None = None,
-               ) -> RunResult:
+               with_reference: bool = True) -> RunResult:
     """Run the scenario in MuJoCo; never raises on divergence or interrupt (see `stop`).
 
     `reference` is the ode run of the same scenario for the tracking error; when not given it
     is computed here, in a second process while MuJoCo runs when the run is long and a second
-    core exists (`timing` counts the MuJoCo loop only)."""
-    pending_reference = None if reference is not None else _start_reference(scenario)
+    core exists (`timing` counts the MuJoCo loop only); `with_reference=False` skips it (the
+    report's tracking is then null)."""
+    pending_reference = None if reference is not None or not with_reference else \
+        _start_reference(scenario)
     started = time.perf_counter()
     scene = build_scene(scenario)
     model, data = scene.model, mujoco.MjData(scene.model)
@@ -239,7 +241,7 @@ def run_mujoco(scenario: Scenario, progress: Progress | None = None,
             progress(step)
     wall_s = time.perf_counter() - started
     trajectory = recorder.finish()
-    if reference is None:
+    if reference is None and with_reference:
         reference = _finish_reference(scenario, pending_reference, interrupted=bool(interrupted_by))
     tracking = _tracking(trajectory, reference) if reference is not None else None
     physics = {

@@ -107,6 +107,7 @@ class Scenario:
     cars: Cars
     boids: Boids
     physics: Physics = field(default_factory=Physics)
+    interaction_radius: float | None = None  # boid-boid cut-off (a change to the model)
 
     @property
     def steps(self) -> int:
@@ -275,17 +276,27 @@ class _Validator:
                                     "time.record_period", positive=True)
         if record_period < dt:
             raise self.fail("time.record_period", f"must be >= time.dt ({dt:g})")
-        controller = self.mapping(top.get("controller", {}), "controller", {"mode"}, set())
+        controller = self.mapping(top.get("controller", {}), "controller",
+                                  {"mode", "interaction_radius"}, set())
         mode = self.choice(controller.get("mode", "exact"), "controller.mode", MODES)
+        interaction_radius = None
+        if controller.get("interaction_radius") is not None:
+            interaction_radius = self.number(controller["interaction_radius"],
+                                             "controller.interaction_radius", positive=True)
         mapping = self.choice(top.get("mapping", "plain"), "mapping", MAPPINGS)
         physics = self.physics(top.get("physics", {}), dt)
         cars = self.cars(top["cars"], width, height)
         boids = self.swarms(top.get("swarms", []), width, height)
         self.check_start_overlaps(cars, boids)
+        if interaction_radius is not None and boids.count and \
+                interaction_radius <= 2 * float(boids.radius.max()):
+            raise self.fail("controller.interaction_radius",
+                            f"must exceed twice the largest boid radius "
+                            f"({2 * float(boids.radius.max()):g}) so that no overlap is cut off")
         return Scenario(name=name, source=self.source, description=description.strip(),
                         width=width, height=height, duration=duration, dt=dt,
                         record_period=record_period, mode=mode, mapping=mapping, cars=cars,
-                        boids=boids, physics=physics)
+                        boids=boids, physics=physics, interaction_radius=interaction_radius)
 
     def physics(self, raw: Any, dt: float) -> Physics:
         section = self.mapping(raw, "physics", {"timestep", "front_wheels", "friction"}, set())

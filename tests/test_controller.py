@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import importlib.util
+
 import numpy as np
 import pytest
-from conftest import make_scenario
+from conftest import REPO, make_scenario
 
 from lbcs_mujoco.controller import Controller, car_derivative
 
@@ -174,3 +176,47 @@ def test_domain_violation_names_the_term():
     walled = cars.copy()
     walled[0, 0] = 0.5
     assert controller.domain_violation(walled, boids) == "car A left wall"
+
+
+def test_interaction_radius_covering_every_pair_equals_all_pairs():
+    scenario = make_scenario(**MULTI)
+    wide = make_scenario(**MULTI, controller={"interaction_radius": 100.0})
+    cars, boids = random_valid_state(Controller(scenario), scenario, np.random.default_rng(3))
+    exact, cut = Controller(scenario).evaluate(cars, boids), Controller(wide).evaluate(cars, boids)
+    np.testing.assert_allclose(cut.boid_vel, exact.boid_vel, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(cut.sigma, exact.sigma, rtol=1e-12, atol=1e-12)
+    assert cut.L == pytest.approx(exact.L, rel=1e-12)
+
+
+def test_interaction_radius_gradient_is_that_of_the_truncated_L():
+    """With a cut-off, the laws are the exact gradient of the truncated L (no pair near the
+    radius here), and they differ from the all-pairs laws: the model has changed."""
+    scenario = make_scenario(**MULTI, controller={"interaction_radius": 2.5})
+    controller = Controller(scenario)
+    cars, boids = random_valid_state(controller, scenario, np.random.default_rng(5))
+    gaps = np.linalg.norm(boids[:, None] - boids[None], axis=2)
+    assert np.min(np.abs(gaps - 2.5)) > 1e-3  # finite differences do not cross the cut-off
+    ev = controller.evaluate(cars, boids)
+    fd_cars, fd_boids = numeric_gradient(controller, cars, boids)
+    assert relative_error(ev.boid_grad, fd_boids) <= 1e-6
+    assert relative_error(analytic_car_gradient(ev, cars), fd_cars) <= 1e-6
+    all_pairs = Controller(make_scenario(**MULTI)).evaluate(cars, boids)
+    assert np.abs(all_pairs.boid_vel - ev.boid_vel).max() > 1e-9
+
+
+def test_vectorized_controller_equals_the_loop_transcription():
+    """An independent plain-loop transcription of lbcs-math.md (benchmarks/loop_reference.py)
+    gives the same sigma, boid velocities and L to 1e-12."""
+    spec = importlib.util.spec_from_file_location(
+        "loop_reference", REPO / "benchmarks" / "loop_reference.py")
+    loop = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(loop)
+    scenario = make_scenario(**MULTI)
+    controller = Controller(scenario)
+    for seed in range(3):
+        cars, boids = random_valid_state(controller, scenario, np.random.default_rng(seed))
+        ev = controller.evaluate(cars, boids)
+        sigma, velocity, L = loop.loop_controller(scenario, cars, boids)
+        assert relative_error(ev.sigma, sigma) <= 1e-12
+        assert relative_error(ev.boid_vel, velocity) <= 1e-12
+        assert ev.L == pytest.approx(L, rel=1e-12)

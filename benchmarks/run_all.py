@@ -1,0 +1,47 @@
+"""Run every benchmark in one process and write one JSON (issue 5).
+
+    python benchmarks/run_all.py [out.json] [--quick]
+    python -m lbcs_mujoco bench [-o out.json] [--quick]
+
+Sections: `controller` (bench_controller.py), `physics` (bench_physics.py) and `render`
+(render_bench.py, when rendering is available). Medians over repeats, all measured in this
+run, side by side, so ratios are meaningful on a shared machine; absolute figures are not.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+if str(HERE) not in sys.path:
+    sys.path.insert(0, str(HERE))
+
+import bench_controller  # noqa: E402
+import bench_physics  # noqa: E402
+from common import machine  # noqa: E402
+
+
+def run_all(out: Path, quick: bool = False) -> dict:
+    started = time.perf_counter()
+    results: dict = {"machine": machine(), "quick": quick}
+    results["controller"] = bench_controller.run(quick)
+    results["physics"] = bench_physics.run(quick)
+    try:
+        import render_bench
+
+        results["render"] = render_bench.run(quick)
+    except Exception as err:  # rendering is optional on a machine without GL
+        results["render"] = {"skipped": f"{type(err).__name__}: {err}"}
+    results["wall_s"] = time.perf_counter() - started
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(results, indent=2) + "\n")
+    print(f"wrote {out} ({results['wall_s']:.0f} s)", file=sys.stderr)
+    return results
+
+
+if __name__ == "__main__":
+    args = [a for a in sys.argv[1:] if a != "--quick"]
+    run_all(Path(args[0] if args else HERE / "results" / "bench.json"), "--quick" in sys.argv)
