@@ -47,6 +47,10 @@ class Evaluation:
     g: np.ndarray  # (m, 2) g_k1, g_k2 (dL/dv = v g1, dL/dw = w g2)
     boid_grad: np.ndarray  # (n, 2) exact Lx, Ly
     in_domain: bool
+    # Pair terms shared with the checks (monitor.py), switched-off terms included:
+    S_raw: np.ndarray  # (n, m) boid-car S_ik
+    M_raw: np.ndarray  # (m, m) car-car M_kl, inf on the diagonal
+    min_Q_raw: float  # min over boid pairs of Q_ij
 
 
 @dataclass(frozen=True)
@@ -64,6 +68,8 @@ class BoidTerms:
     paper_pair_grad: np.ndarray  # (n, 2) sum_j 2 R_i beta_i / Q_ij^2 (b_i - b_j)
     car_coef: np.ndarray  # (n, m) R_i sigma_i / S_ik^2
     min_Q: float
+    min_Q_raw: float  # min Q over all pairs, switched-off ones included
+    S_raw: np.ndarray  # (n, m) S before switching off zero-gain terms
     ok: bool  # WB, Q, S all > 0
 
 
@@ -75,6 +81,7 @@ class CarTerms:
     U: np.ndarray  # (m, 2)
     dp: np.ndarray  # (m, m, 2) p_k - p_l
     M: np.ndarray  # (m, m), inf on the diagonal
+    M_raw: np.ndarray  # (m, m) M before switching off zero-gain terms
     dpt: np.ndarray  # (m, 2) p_k - target_k
     dth: np.ndarray  # (m,) theta_k - p_k3
     G: np.ndarray  # (m,)
@@ -139,7 +146,8 @@ class Controller:
             dLdt = self._chain_rule_dLdt(car_state, f, g, boid_grad, sigma, boid_vel)
             L = self._lyapunov(car, boid)
         return Evaluation(L=L, dLdt=dLdt, sigma=sigma, boid_vel=boid_vel, f=f, g=g,
-                          boid_grad=boid_grad, in_domain=car.ok and boid.ok)
+                          boid_grad=boid_grad, in_domain=car.ok and boid.ok,
+                          S_raw=boid.S_raw, M_raw=car.M_raw, min_Q_raw=boid.min_Q_raw)
 
     def lyapunov(self, car_state: np.ndarray, boid_pos: np.ndarray) -> float:
         """L alone (lbcs-math.md, "Potentials"); NaN outside the domain."""
@@ -232,6 +240,7 @@ class Controller:
         dp = p[:, None, :] - p[None, :, :]
         M = 0.5 * (dp[..., 0] ** 2 + dp[..., 1] ** 2 - self.car_rsum_sq)
         np.fill_diagonal(M, np.inf)
+        M_raw = M
         if self.M_mask is not None:
             M = np.where(self.M_mask, M, np.inf)
         WV_on = WV if self.active_WV else np.where(self.tau > 0, WV, np.inf)
@@ -244,7 +253,8 @@ class Controller:
         V = 0.5 * (dist_sq + v * v + w * w)
         K = ((self.tau / WV_on).sum(axis=1) + self.varphi * (1.0 / M).sum(axis=1)
              + (self.xi / U_on).sum(axis=1))
-        return CarTerms(WV=WV_on, U=U_on, dp=dp, M=M, dpt=dpt, dth=dth, G=G, V=V, K=K, ok=ok)
+        return CarTerms(WV=WV_on, U=U_on, dp=dp, M=M, M_raw=M_raw, dpt=dpt, dth=dth, G=G, V=V,
+                        K=K, ok=ok)
 
     def boid_terms(self, car_state: np.ndarray, boid_pos: np.ndarray) -> BoidTerms:
         """WB, Q, S, R, H and the boid-boid pair sums, with the cars at `car_state`."""
@@ -254,34 +264,36 @@ class Controller:
             return BoidTerms(WB=np.zeros((0, 4)), S=np.zeros((0, m)), dbc=np.zeros((0, m, 2)),
                              e=empty, R=np.zeros(0), H=np.zeros(0), inv_Q_sum=np.zeros(0),
                              pair_grad=empty, paper_pair_grad=empty, car_coef=np.zeros((0, m)),
-                             min_Q=np.inf, ok=True)
+                             min_Q=np.inf, min_Q_raw=np.inf, S_raw=np.zeros((0, m)), ok=True)
         rb = self.rb[:, None]
         WB = np.concatenate([boid_pos - rb, self.b - boid_pos - rb], axis=1)
         if not self.active_WB:
             WB = np.where(self.eta > 0, WB, np.inf)
         p = car_state[:, :2]
         dbc = boid_pos[:, None, :] - p[None, :, :]
-        S = 0.5 * (dbc[..., 0] ** 2 + dbc[..., 1] ** 2 - self.boid_car_rsum_sq)
+        S = S_raw = 0.5 * (dbc[..., 0] ** 2 + dbc[..., 1] ** 2 - self.boid_car_rsum_sq)
         if self.S_on is not None:
             S = np.where(self.S_on[:, None], S, np.inf)
         e = boid_pos - self._swarm_mean(boid_pos)[self.swarm_index]
         R = 0.5 * (e[:, 0] ** 2 + e[:, 1] ** 2)
         inv_S = 1.0 / S
-        inv_Q_sum, pair_grad, paper_pair_grad, min_Q = self._boid_pairs(boid_pos, R)
+        inv_Q_sum, pair_grad, paper_pair_grad, min_Q, min_Q_raw = self._boid_pairs(boid_pos, R)
         H = ((self.eta / WB).sum(axis=1) + self.beta * inv_Q_sum
              + self.sigma_gain * inv_S.sum(axis=1))
         car_coef = (R * self.sigma_gain)[:, None] * inv_S * inv_S
         ok = bool(WB.min() > 0 and min_Q > 0 and (S.min() > 0 if m else True))
         return BoidTerms(WB=WB, S=S, dbc=dbc, e=e, R=R, H=H, inv_Q_sum=inv_Q_sum,
                          pair_grad=pair_grad, paper_pair_grad=paper_pair_grad,
-                         car_coef=car_coef, min_Q=min_Q, ok=ok)
+                         car_coef=car_coef, min_Q=min_Q, min_Q_raw=min_Q_raw, S_raw=S_raw,
+                         ok=ok)
 
     def _boid_pairs(self, boid_pos: np.ndarray,
-                    R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+                    R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
         """One pass over the boid-boid pairs Q_ij (lbcs-math.md), in row blocks.
 
         Returns sum_j 1/Q_ij, the exact pair gradient sum_j (R_i beta_i + R_j beta_j)/Q_ij^2
-        (b_i - b_j), the paper's sum_j 2 R_i beta_i/Q_ij^2 (b_i - b_j), and min Q."""
+        (b_i - b_j), the paper's sum_j 2 R_i beta_i/Q_ij^2 (b_i - b_j), min Q over the active
+        pairs and min Q over all pairs."""
         if self.interaction_radius is not None:
             return self._near_boid_pairs(boid_pos, R)
         n = self.n
@@ -294,9 +306,10 @@ class Controller:
         np.multiply(Rb[:, None], b, out=columns[:, 4:6])
         inv_sum = np.empty(n)
         products = np.empty((n, 6))
-        min_Q = np.inf
-        for start, stop, Q in self._Q_blocks(b):
+        min_Q = min_Q_raw = np.inf
+        for start, stop, Q, raw_min in self._Q_blocks(b):
             min_Q = min(min_Q, float(Q.min()))
+            min_Q_raw = min(min_Q_raw, min_Q if raw_min is None else raw_min)
             inv = np.reciprocal(Q, out=Q)
             inv_sum[start:stop] = inv.sum(axis=1)
             inv *= inv
@@ -306,18 +319,18 @@ class Controller:
         weighted = b * products[:, 3:4] - products[:, 4:6]  # sum_j c_ij Rb_j (b_i - b_j)
         pair_grad = Rb[:, None] * plain + weighted
         paper_pair_grad = 2.0 * Rb[:, None] * plain
-        return inv_sum, pair_grad, paper_pair_grad, min_Q
+        return inv_sum, pair_grad, paper_pair_grad, min_Q, min_Q_raw
 
     def _near_boid_pairs(self, boid_pos: np.ndarray,
-                         R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+                         R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
         """`_boid_pairs` with the `interaction_radius` cut-off: only pairs closer than the
         radius, found with a KD-tree (issue 5). This changes the model: L and its gradient
         drop the beta/Q terms of farther pairs (they are < beta/Q(r) each)."""
         n = self.n
         if not np.all(np.isfinite(boid_pos)):
             nan = np.full((n, 2), np.nan)
-            return np.full(n, np.nan), nan, nan, np.nan
-        i, j, Q = self._near_pairs(boid_pos)
+            return np.full(n, np.nan), nan, nan, np.nan, np.nan
+        i, j, Q, raw_min = self._near_pairs(boid_pos)
         inv = 1.0 / Q
         inv_sum = np.bincount(i, inv, n) + np.bincount(j, inv, n)
         diff = boid_pos[i] - boid_pos[j]  # b_i - b_j
@@ -333,30 +346,33 @@ class Controller:
             paper_pair_grad[:, c] = (np.bincount(i, paper_i[:, c], n)
                                      - np.bincount(j, paper_j[:, c], n))
         min_Q = float(Q.min()) if len(Q) else np.inf
-        return inv_sum, pair_grad, paper_pair_grad, min_Q
+        return inv_sum, pair_grad, paper_pair_grad, min_Q, raw_min
 
-    def _near_pairs(self, boid_pos: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(i, j, Q_ij) for the active pairs i < j closer than `interaction_radius`."""
+    def _near_pairs(self, boid_pos: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+        """(i, j, Q_ij) for the active pairs i < j closer than `interaction_radius`, and the
+        min Q over all close pairs, switched-off ones included."""
         pairs = cKDTree(boid_pos).query_pairs(self.interaction_radius, output_type="ndarray")
         i, j = pairs[:, 0], pairs[:, 1]
-        if self.Q_pair_on is not None:
-            keep = self.Q_pair_on[i] | self.Q_pair_on[j]
-            i, j = i[keep], j[keep]
         diff = boid_pos[i] - boid_pos[j]
         Q = 0.5 * (diff[:, 0] ** 2 + diff[:, 1] ** 2 - (self.rb[i] + self.rb[j]) ** 2)
-        return i, j, Q
+        raw_min = float(Q.min()) if len(Q) else np.inf
+        if self.Q_pair_on is not None:
+            keep = self.Q_pair_on[i] | self.Q_pair_on[j]
+            i, j, Q = i[keep], j[keep], Q[keep]
+        return i, j, Q, raw_min
 
     def _first_bad_boid_pair(self, boid_pos: np.ndarray) -> tuple[int, int] | None:
         """The first (i, j), i < j, with Q_ij <= 0 among active pairs, or None."""
         if self.interaction_radius is not None:
             if not np.all(np.isfinite(boid_pos)):
                 return 0, 1
-            i, j, Q = self._near_pairs(boid_pos)
+            i, j, Q, _ = self._near_pairs(boid_pos)
             bad = np.flatnonzero(~(Q > 0))
             if not len(bad):
                 return None
             return min(zip(i[bad].tolist(), j[bad].tolist(), strict=True))
-        for start, _, Q in self._Q_blocks(boid_pos):
+        for start, _, Q, _ in self._Q_blocks(boid_pos):
             if Q.min() > 0:
                 continue
             bad = np.argwhere(~(Q > 0))  # row-major: the first with i < j is the answer
@@ -366,8 +382,9 @@ class Controller:
         return None
 
     def _Q_blocks(self, boid_pos: np.ndarray):
-        """Yield (start, stop, Q[start:stop]) over row blocks; Q_ii and switched-off pairs are
-        +inf (lbcs-math.md, Q_ij = (|b_i - b_j|^2 - (rb_i + rb_j)^2) / 2)."""
+        """Yield (start, stop, Q[start:stop], raw min) over row blocks; Q_ii and switched-off
+        pairs are +inf (lbcs-math.md, Q_ij = (|b_i - b_j|^2 - (rb_i + rb_j)^2) / 2); the raw
+        min includes the switched-off pairs (None when there are none)."""
         x, y = boid_pos[:, 0], boid_pos[:, 1]
         rows = self._block_rows
         for start in range(0, self.n, rows):
@@ -382,9 +399,11 @@ class Controller:
                 Q -= (self.rb[start:stop, None] + self.rb[None, :]) ** 2
             Q *= 0.5
             Q[np.arange(stop - start), np.arange(start, stop)] = np.inf
+            raw_min = None
             if self.Q_pair_on is not None:
+                raw_min = float(Q.min())
                 Q[~(self.Q_pair_on[start:stop, None] | self.Q_pair_on[None, :])] = np.inf
-            yield start, stop, Q
+            yield start, stop, Q, raw_min
 
     def _lyapunov(self, car: CarTerms, boid: BoidTerms) -> float:
         """L = sum_i R_i (gamma_i + H_i) + sum_k (V_k + G_k K_k)."""

@@ -2,8 +2,10 @@
 
     monitor = Monitor(scenario)
     for each control step:
-        monitor.update(t, car_state, boid_pos, steer)
-    monitor.car_summary(final_car_state)   # per-car report fields
+        ev = controller.evaluate(car_state, boid_pos)
+        monitor.update(t, car_state, boid_pos, steer, ev)   # every step
+        monitor.sample(boid_pos)                            # at the record times
+    monitor.car_summary(final_car_state)                    # per-car report fields
 
 Every quantity is updated at every control step (not only at the decimated record times), so
 a minimum clearance or a bound ratio cannot hide between two samples. Clearance is between
@@ -17,7 +19,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.spatial import cKDTree
 
+from .controller import Evaluation
 from .scenario import Scenario
 
 STEER_HOLD_SPEED = 1e-3  # |v| below which the steering angle is held at 0 (mujoco-notes.md)
@@ -47,42 +51,45 @@ def wall_clearance(xy: np.ndarray, radius: np.ndarray, width: float, height: flo
 
 
 class Monitor:
-    """Running minima and maxima over a run, updated every control step."""
+    """Running minima and maxima over a run, updated every control step.
+
+    The pair terms come from the controller's evaluation at the same state (`Evaluation.S_raw`,
+    `M_raw`, `min_Q_raw`): clearance = sqrt(2 S + (r_a + r_b)^2) - (r_a + r_b), so no pair
+    distance is computed twice. Boid-boid overlaps are detected every step from min Q; the
+    boid-boid minimum clearance is sampled at the record times (`sample`), from each boid's
+    nearest neighbours."""
 
     def __init__(self, scenario: Scenario) -> None:
         cars, boids = scenario.cars, scenario.boids
         self.scenario = scenario
-        m, n = cars.count, boids.count
+        m = cars.count
         self.min_clearance_boids = np.full(m, np.inf)
         self.min_clearance_cars = np.full(m, np.inf)
         self.min_clearance_walls = np.full(m, np.inf)
         self.max_speed_ratio = np.zeros(m)
         self.max_yaw_rate_ratio = np.zeros(m)
         self.max_steer_ratio = np.zeros(m)
-        self.last_outside = np.full(m, -math.inf)  # last time the car was outside tolerance
-        self.inside_since = np.full(m, math.nan)
+        self.inside_since = np.full(m, math.nan)  # since when the car is within tolerance
         self.boid_min_clearance_boids = math.inf
         self.boid_min_clearance_walls = math.inf
         self.boid_overlaps: list[dict] = []  # geometric boid-boid / boid-wall overlaps
-        self._boid_overlap_seen: set[tuple] = set()
-        self._pair_mask = ~np.eye(m, dtype=bool)
-        self._boid_upper = np.triu(np.ones((n, n), dtype=bool), k=1) if n <= 4000 else None
-        self.t_last = 0.0
+        self._overlapping: set[tuple[str, str]] = set()
+        self._boid_car_rsum = boids.radius[:, None] + cars.radius[None, :]
+        self._car_rsum = cars.radius[:, None] + cars.radius[None, :]
         self.lyapunov = LyapunovTracker()
 
-    def update(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray,
-               steer: np.ndarray) -> None:
-        """Fold one control step's state into the running extremes."""
+    def update(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, steer: np.ndarray,
+               ev: Evaluation) -> None:
+        """Fold one control step's state (and the controller's evaluation there) in."""
         cars, boids, sc = self.scenario.cars, self.scenario.boids, self.scenario
         p = car_state[:, :2]
         if boids.count:
-            np.minimum(self.min_clearance_boids,
-                       pair_clearance(p, cars.radius, boid_pos, boids.radius).min(axis=1),
+            clearance = _clearance(ev.S_raw, self._boid_car_rsum)
+            np.minimum(self.min_clearance_boids, clearance.min(axis=0),
                        out=self.min_clearance_boids)
         if cars.count > 1:
-            cc = pair_clearance(p, cars.radius, p, cars.radius)
-            cc[~self._pair_mask] = np.inf
-            np.minimum(self.min_clearance_cars, cc.min(axis=1), out=self.min_clearance_cars)
+            np.minimum(self.min_clearance_cars, _clearance(ev.M_raw, self._car_rsum).min(axis=1),
+                       out=self.min_clearance_cars)
         np.minimum(self.min_clearance_walls, wall_clearance(p, cars.radius, sc.width, sc.height),
                    out=self.min_clearance_walls)
         np.maximum(self.max_speed_ratio, np.abs(car_state[:, 3]) / cars.v_max,
@@ -92,39 +99,35 @@ class Monitor:
         np.maximum(self.max_steer_ratio, np.abs(steer) / cars.phi_max, out=self.max_steer_ratio)
         error = np.linalg.norm(p - cars.target[:, :2], axis=1)
         outside = error > cars.target_tolerance
-        self.last_outside[outside] = t
         self.inside_since[outside] = math.nan
-        entering = ~outside & np.isnan(self.inside_since)
-        self.inside_since[entering] = t
-        self.t_last = t
+        self.inside_since[~outside & np.isnan(self.inside_since)] = t
         if boids.count:
-            self._update_boids(t, boid_pos)
+            self._update_boids(t, boid_pos, ev.min_Q_raw)
 
-    def _update_boids(self, t: float, boid_pos: np.ndarray) -> None:
+    def _update_boids(self, t: float, boid_pos: np.ndarray, min_Q: float) -> None:
         boids, sc = self.scenario.boids, self.scenario
         walls = wall_clearance(boid_pos, boids.radius, sc.width, sc.height)
         self.boid_min_clearance_walls = min(self.boid_min_clearance_walls, float(walls.min()))
-        for i in np.flatnonzero(walls <= 0):
-            self._record_boid_overlap(t, f"boid{i}", "wall", float(-walls[i]))
-        if boids.count > 1:
-            bb = pair_clearance(boid_pos, boids.radius, boid_pos, boids.radius)
-            if self._boid_upper is not None:
-                bb = np.where(self._boid_upper, bb, np.inf)
-            else:
-                np.fill_diagonal(bb, np.inf)
-            self.boid_min_clearance_boids = min(self.boid_min_clearance_boids, float(bb.min()))
-            for i, j in np.argwhere(bb <= 0):
-                if i < j:
-                    self._record_boid_overlap(t, f"boid{i}", f"boid{j}", float(-bb[i, j]))
+        touching = {(f"boid{i}", "wall"): float(-walls[i]) for i in np.flatnonzero(walls <= 0)}
+        if not min_Q > 0:
+            for i, j, depth in _overlapping_boid_pairs(boid_pos, boids.radius):
+                touching[(f"boid{i}", f"boid{j}")] = depth
+        for pair, depth in touching.items():
+            if pair not in self._overlapping:  # a new overlap episode
+                self.boid_overlaps.append({"time": t, "body1": pair[0], "body2": pair[1],
+                                           "depth": depth, "source": "geometric"})
+        self._overlapping = set(touching)
 
-    def _record_boid_overlap(self, t: float, a: str, b: str, depth: float) -> None:
-        """Record the first time each pair overlaps (a new entry each time it starts again)."""
-        key = (a, b)
-        if key in self._boid_overlap_seen:
+    def sample(self, boid_pos: np.ndarray) -> None:
+        """Boid-boid minimum clearance at a record time (nearest neighbours, KD-tree)."""
+        boids = self.scenario.boids
+        if boids.count < 2 or not np.all(np.isfinite(boid_pos)):
             return
-        self._boid_overlap_seen.add(key)
-        self.boid_overlaps.append({"time": t, "body1": a, "body2": b, "depth": depth,
-                                   "source": "geometric"})
+        k = min(boids.count, 9)
+        distance, index = cKDTree(boid_pos).query(boid_pos, k=k)
+        clearance = distance[:, 1:] - (boids.radius[:, None] + boids.radius[index[:, 1:]])
+        self.boid_min_clearance_boids = min(self.boid_min_clearance_boids,
+                                            float(clearance.min()))
 
     def car_summary(self, final_car_state: np.ndarray) -> list[dict]:
         """Per-car report fields (architecture.md) except the MuJoCo-only lateral slip."""
@@ -190,6 +193,21 @@ class LyapunovTracker:
             "positive_dLdt_fraction": self.positive_steps / self.steps if self.steps else None,
             "first_positive_dLdt_time": self.first_positive_time,
         }
+
+
+def _clearance(half_gap: np.ndarray, radius_sum: np.ndarray) -> np.ndarray:
+    """Disk clearance from a pair potential (|a - b|^2 - r^2) / 2 (lbcs-math.md's M, Q, S)."""
+    return np.sqrt(np.maximum(2.0 * half_gap + radius_sum * radius_sum, 0.0)) - radius_sum
+
+
+def _overlapping_boid_pairs(boid_pos: np.ndarray,
+                            radius: np.ndarray) -> list[tuple[int, int, float]]:
+    """(i, j, depth) for every pair of boid disks that overlap (KD-tree, slow path)."""
+    tree = cKDTree(boid_pos)
+    pairs = tree.query_pairs(2.0 * float(radius.max()), output_type="ndarray")
+    depth = (radius[pairs[:, 0]] + radius[pairs[:, 1]]
+             - np.linalg.norm(boid_pos[pairs[:, 0]] - boid_pos[pairs[:, 1]], axis=1))
+    return [(int(i), int(j), float(d)) for (i, j), d in zip(pairs, depth, strict=True) if d >= 0]
 
 
 def _finite_or_none(value: float) -> float | None:

@@ -196,12 +196,13 @@ def run_mujoco(scenario: Scenario, progress: Progress | None = None,
         residual = _position_law_residual(readout.centre_velocity(data), car_state,
                                           cars.length / 2)
         np.maximum(max_residual, residual, out=max_residual)
-        monitor.update(t, car_state, boid_pos, steer)
+        monitor.update(t, car_state, boid_pos, steer, ev)
         if ev.in_domain and sigma_ok:
             monitor.lyapunov.update(t, ev.L, ev.dLdt)
         if recorder.due(step) or step == steps or not (ev.in_domain and sigma_ok):
             slip_series[recorder.count] = slip
             qpos_series[recorder.count] = data.qpos
+            monitor.sample(boid_pos)
             recorder.record(t, car_state, boid_pos, ev.L, ev.dLdt, ev.sigma, steer)
         if not (ev.in_domain and sigma_ok):
             term = controller.domain_violation(car_state, boid_pos) or "sigma is not finite"

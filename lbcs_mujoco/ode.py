@@ -51,10 +51,11 @@ def run_ode(scenario: Scenario, progress: Progress | None = None,
     while stop is None:
         t = step * dt
         steer = steering_angle(car_state, wheelbase)
-        monitor.update(t, car_state, boid_pos, steer)
+        monitor.update(t, car_state, boid_pos, steer, ev)
         monitor.lyapunov.update(t, ev.L, ev.dLdt)
         if recorder.due(step) or step == steps:
             recorder.record(t, car_state, boid_pos, ev.L, ev.dLdt, ev.sigma, steer)
+            monitor.sample(boid_pos)
             recorded_step = step
         if step == steps:
             break
