@@ -1,12 +1,15 @@
 """The command line: parse, call, print (architecture.md, "Run outputs" and exit codes).
 
     python -m lbcs_mujoco run scenarios/paper.yaml [--backend mujoco|ode] [--no-video] ...
+        [--fps 30] [--speed S] [--size 1280x720] [--camera top|chase|free] [--quality low]
     python -m lbcs_mujoco validate scenarios/*.yaml
     python -m lbcs_mujoco list
     python -m lbcs_mujoco model scenarios/paper.yaml -o paper.xml
 
 Exit status: 0 every check passed, 1 a check failed (collision, target missed, bound broken,
-run diverged), 2 bad input (one line naming the file and key path, no traceback),
+run diverged), 2 bad input (one line naming the file and key path, no traceback) or no
+offscreen OpenGL for the video (one line naming EGL, OSMesa and MUJOCO_GL, checked before the
+simulation starts; `--no-video` needs no OpenGL),
 130 / 143 interrupted by SIGINT / SIGTERM (what was computed is saved, `complete: false`).
 """
 
@@ -17,10 +20,16 @@ import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .errors import ScenarioError
+from .gl import RenderUnavailable
 from .outputs import OutputDir, OutputDirError
 from .scenario import MAPPINGS, MODES, Scenario, load_scenario
+from .sweep import add_sweep_parser
+
+if TYPE_CHECKING:
+    from .render import VideoOptions
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 EXIT_SIGNAL = {"SIGINT": 130, "SIGTERM": 143}
@@ -39,7 +48,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     try:
         return args.handler(args)
-    except (ScenarioError, OutputDirError, UsageError) as err:
+    except (ScenarioError, OutputDirError, UsageError, RenderUnavailable) as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
 
@@ -92,18 +101,46 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     scenario = _scenario_with_overrides(args)
     out_dir = Path(args.out) if args.out else REPO_ROOT / "renders" / scenario.name
+    video = None
+    if not args.no_video:
+        video = _video_options(args)
+        from .gl import check_rendering
+
+        check_rendering(*video.size)  # before the simulation: fail in seconds, write nothing
     options = RunOptions(backend=args.backend, video=not args.no_video, plots=not args.no_plots,
-                         progress=not args.quiet)
+                         progress=not args.quiet, video_options=video)
     out = OutputDir.prepare(out_dir, force=args.force)
     with _SignalFlag() as stop_flag:
         report = run_scenario(scenario, out, options, should_stop=stop_flag.reason)
     from .report import format_summary
 
     print(format_summary(report))
+    rendered = report["outputs"]["video"]
+    if rendered and rendered.get("file"):
+        print(f"video: {rendered['file']} ({rendered['frames']} frames, "
+              f"{rendered['video_s']:.1f} s at {rendered['speed']:.3g}x, rendered in "
+              f"{rendered['wall_s']:.1f} s = {1000 * rendered['per_frame_s']:.0f} ms/frame)")
+    elif rendered:
+        print(f"video: not written ({rendered['stopped']})")
     print(f"outputs: {out.path}")
     if stop_flag.signal_name:
         return EXIT_SIGNAL[stop_flag.signal_name]
     return EXIT_OK if report["passed"] else EXIT_FAILED
+
+
+def _video_options(args: argparse.Namespace) -> VideoOptions:
+    from .render import VideoOptions
+
+    try:
+        width, height = (int(part) for part in args.size.lower().split("x"))
+    except ValueError:
+        message = f"--size: expected WIDTHxHEIGHT such as 1280x720, got {args.size!r}"
+        raise UsageError(message) from None
+    try:
+        return VideoOptions(fps=args.fps, speed=args.speed, size=(width, height),
+                            camera=args.camera, quality=args.quality, progress=not args.quiet)
+    except ValueError as err:
+        raise UsageError(f"video option: {err}") from None
 
 
 def _scenario_with_overrides(args: argparse.Namespace) -> Scenario:
@@ -160,7 +197,20 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--mode", choices=MODES, help="controller mode (overrides the scenario)")
     run.add_argument("--mapping", choices=MAPPINGS,
                      help="sigma-to-force mapping for mujoco (overrides the scenario)")
-    run.add_argument("--no-video", action="store_true", help="do not render the MP4")
+    run.add_argument("--no-video", action="store_true",
+                     help="do not render the MP4 (needs no OpenGL)")
+    run.add_argument("--fps", type=float, default=30.0, help="video frames per second (30)")
+    run.add_argument("--speed", type=float, metavar="S",
+                     help="simulated seconds per video second (default: duration / 15, at "
+                     "least 1, so a video lasts about 15 s)")
+    run.add_argument("--size", default="1280x720", metavar="WxH",
+                     help="video size in pixels, even numbers (1280x720)")
+    run.add_argument("--camera", choices=("top", "chase", "free"), default="top",
+                     help="top: the whole workspace from above (default); chase: follows the "
+                     "first car; free: an oblique overview")
+    run.add_argument("--quality", choices=("low", "medium", "high"), default="low",
+                     help="low: no MSAA, shadows or reflections (default, fast on CPU); "
+                     "medium: 4x MSAA; high: 4x MSAA, shadows and reflections")
     run.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
     run.add_argument("--force", action="store_true",
                      help="write into --out even if it holds files this tool did not write")
@@ -185,4 +235,5 @@ def _parser() -> argparse.ArgumentParser:
     model.add_argument("scenario", help="scenario YAML file")
     model.add_argument("-o", "--output", required=True, help="output .xml path")
     model.set_defaults(handler=cmd_model)
+    add_sweep_parser(commands)
     return parser

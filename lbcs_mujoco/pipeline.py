@@ -1,15 +1,20 @@
-"""One run from scenario to files: backend, then trajectory.npz, report.json, plots, video.
+"""One run from scenario to files: backend, then trajectory.npz, plots, video, report.json.
 
     report = run_scenario(scenario, OutputDir.prepare("renders/x"), RunOptions(backend="ode"))
 
 Files are written atomically; `report.json` goes last, so a folder whose report says
 `complete: true` holds a whole run. A diverged or interrupted run still writes its
-trajectory and a report with `complete: false` and the stop time and reason.
+trajectory and a report with `complete: false` and the stop time and reason. The plots
+(`plots.py`) and the MP4 (`render.py`, after the simulation, from the recorded samples) are
+listed in the report under `outputs`; a signal during rendering abandons the video (no
+partial MP4) and still writes the report. Check `gl.check_rendering()` before a run that
+renders, so a machine without OpenGL fails before the simulation, not after it.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from .ode import StopCheck, run_ode
 from .outputs import OutputDir, atomic_write_json
@@ -18,6 +23,9 @@ from .report import build_report
 from .run_result import RunResult
 from .scenario import Scenario
 
+if TYPE_CHECKING:
+    from .render import VideoOptions
+
 
 @dataclass(frozen=True)
 class RunOptions:
@@ -25,6 +33,7 @@ class RunOptions:
     video: bool = True
     plots: bool = True
     progress: bool = True
+    video_options: VideoOptions | None = None  # None: render.VideoOptions()
 
 
 def run_backend(scenario: Scenario, backend: str, progress: bool = False,
@@ -46,5 +55,28 @@ def run_scenario(scenario: Scenario, out: OutputDir, options: RunOptions,
     result = run_backend(scenario, options.backend, options.progress, should_stop)
     result.trajectory.save(out.file("trajectory.npz"), extra=result.extra_arrays)
     report = build_report(result)
-    atomic_write_json(out.file("report.json"), report)
+    outputs: dict = {"plots": [], "video": None}
+    report["outputs"] = outputs
+    try:
+        if options.plots:
+            from .plots import write_plots
+
+            outputs["plots"] = write_plots(scenario, result.trajectory, result.extra_arrays, out)
+        if options.video:
+            outputs["video"] = _render(scenario, result, out, options, should_stop)
+    finally:
+        atomic_write_json(out.file("report.json"), report)
     return report
+
+
+def _render(scenario: Scenario, result: RunResult, out: OutputDir, options: RunOptions,
+            should_stop: StopCheck | None) -> dict:
+    from .render import RenderInterrupted, VideoOptions, render_video
+
+    video = options.video_options or VideoOptions(progress=options.progress)
+    path = out.file(f"{scenario.name}.mp4")
+    try:
+        return render_video(scenario, result.trajectory, result.extra_arrays, path, video,
+                            should_stop=should_stop)
+    except RenderInterrupted as stopped:
+        return {"file": None, "stopped": str(stopped)}
