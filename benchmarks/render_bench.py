@@ -61,28 +61,38 @@ def main() -> int:
     parser.add_argument("--sim", type=float, default=40.0,
                         help="simulated seconds of trajectory to render from (40)")
     args = parser.parse_args()
+    payload = run(frames=args.frames, sim=args.sim)
+    Path(args.output).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.output).write_text(json.dumps(payload, indent=2) + "\n", encoding="utf-8")
+    print(json.dumps(payload, indent=2))
+    return 0
 
+
+def run(quick: bool = False, frames: int = 40, sim: float = 40.0) -> dict:
+    """Time every size and quality (`quick`: 10 frames each); returns the JSON payload."""
+    frames = 10 if quick else frames
     backend = check_rendering()
     load_before = os.getloadavg()
     paper = REPO / "scenarios" / "paper.yaml"
     full = load_scenario(paper) if paper.exists() else scenario_from_dict(STAND_IN, "stand-in")
-    short = replace(full, duration=min(full.duration, args.sim))
+    short = replace(full, duration=min(full.duration, sim))
     trajectory = run_ode(short).trajectory
     results = []
     for width, height in SIZES:
         for quality in QUALITIES:
             options = VideoOptions(size=(width, height), quality=quality, progress=False)
             row = {"size": f"{width}x{height}", "quality": quality}
-            row["bare_s"] = _bare(short, trajectory, options, args.frames)
-            row["frame_s"] = _frames(short, trajectory, options, args.frames)
-            row["video_s"] = _video(short, trajectory, options, args.frames)
+            row["bare_s"] = _bare(short, trajectory, options, frames)
+            row["frame_s"] = _frames(short, trajectory, options, frames)
+            row["video_s"] = _video(short, trajectory, options, frames)
+            row["frame_fps_over_bare_fps"] = row["bare_s"] / row["frame_s"]
             results.append(row)
-            print(json.dumps(row), flush=True)
+            print(json.dumps(row), file=sys.stderr, flush=True)
     default = VideoOptions()
     frames_500 = len(frame_times(500.0, DEFAULT_FPS, default_speed(500.0)))
     per_frame = next(r["video_s"] for r in results
                      if r["size"] == "1280x720" and r["quality"] == default.quality)
-    payload = {
+    return {
         "machine": platform.machine(),
         "processor": platform.processor(),
         "python": platform.python_version(),
@@ -90,7 +100,7 @@ def main() -> int:
         "gl_backend": backend,
         "gl_renderer": _gl_renderer(),
         "scenario": full.name,
-        "frames_timed": args.frames,
+        "frames_timed": frames,
         "cpus": os.cpu_count(),
         "load_average_before_after": [load_before, os.getloadavg()],
         "results": results,
@@ -99,10 +109,6 @@ def main() -> int:
                                         "speed": default_speed(500.0),
                                         "wall_s": frames_500 * per_frame},
     }
-    Path(args.output).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.output).write_text(json.dumps(payload, indent=2) + "\n", encoding="utf-8")
-    print(json.dumps(payload, indent=2))
-    return 0
 
 
 def _bare(scenario, trajectory, options, frames) -> float:

@@ -143,6 +143,18 @@ def _video_options(args: argparse.Namespace) -> VideoOptions:
         raise UsageError(f"video option: {err}") from None
 
 
+def cmd_bench(args: argparse.Namespace) -> int:
+    folder = REPO_ROOT / "benchmarks"
+    if not (folder / "run_all.py").exists():
+        raise UsageError(f"{folder}: the benchmark scripts are not here (a source checkout "
+                         "is needed)")
+    sys.path.insert(0, str(folder))
+    from run_all import run_all
+
+    run_all(Path(args.output), quick=args.quick)
+    return EXIT_OK
+
+
 def _scenario_with_overrides(args: argparse.Namespace) -> Scenario:
     scenario = load_scenario(args.scenario)
     if args.mode:
@@ -235,5 +247,12 @@ def _parser() -> argparse.ArgumentParser:
     model.add_argument("scenario", help="scenario YAML file")
     model.add_argument("-o", "--output", required=True, help="output .xml path")
     model.set_defaults(handler=cmd_model)
+    bench = commands.add_parser("bench", help="run the benchmark suite, write one JSON",
+                                description="Run benchmarks/ (controller, physics, scenarios, "
+                                "render) in one process; medians over repeats.")
+    bench.add_argument("-o", "--output", default=str(REPO_ROOT / "benchmarks" / "results" /
+                                                     "bench.json"), help="JSON file to write")
+    bench.add_argument("--quick", action="store_true", help="fewer sizes and repeats")
+    bench.set_defaults(handler=cmd_bench)
     add_sweep_parser(commands)
     return parser

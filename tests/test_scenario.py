@@ -156,7 +156,8 @@ def test_cli_validate_and_list():
         assert path.name in listing.stdout
 
 
-@pytest.mark.parametrize("command", [[], ["run"], ["validate"], ["list"], ["model"]])
+@pytest.mark.parametrize("command", [[], ["run"], ["validate"], ["list"], ["model"], ["bench"],
+                                     ["sweep"]])
 def test_cli_help(command):
     result = run_cli(*command, "--help")
     assert result.returncode == 0 and "usage" in result.stdout
