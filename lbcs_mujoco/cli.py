@@ -22,7 +22,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from .errors import ScenarioError
+from .errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGNAL, ScenarioError
 from .gl import RenderUnavailable
 from .outputs import OutputDir, OutputDirError
 from .scenario import MAPPINGS, MODES, Scenario, load_scenario
@@ -31,8 +31,6 @@ from .sweep import add_sweep_parser
 if TYPE_CHECKING:
     from .render import VideoOptions
 
-EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
-EXIT_SIGNAL = {"SIGINT": 130, "SIGTERM": 143}
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
 

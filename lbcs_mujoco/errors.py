@@ -12,6 +12,10 @@ of L; backends catch it, save what they have and report it (exit 1).
 
 from __future__ import annotations
 
+# Exit status of every command (architecture.md): passed, a check failed, bad input, signals.
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+EXIT_SIGNAL = {"SIGINT": 130, "SIGTERM": 143}
+
 
 class ScenarioError(ValueError):
     """Bad input: the file, the key path inside it and what was expected."""
@@ -21,7 +25,14 @@ class ScenarioError(ValueError):
         self.key_path = key_path
         self.message = message
         where = f"{source}: {key_path}: " if key_path else f"{source}: "
-        super().__init__(where + message)
+        super().__init__(one_line(where + message))
+
+
+def one_line(text: str, limit: int = 2000) -> str:
+    """`text` as one printable line: control characters escaped, at most `limit` characters."""
+    if not text.isprintable():
+        text = "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
 class DivergenceError(RuntimeError):

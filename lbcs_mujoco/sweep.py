@@ -51,12 +51,10 @@ from typing import Any
 import numpy as np
 import yaml
 
-from .errors import ScenarioError
+from .errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGNAL, ScenarioError
 from .outputs import OutputDir, OutputDirError, atomic_write_file, atomic_write_json
 from .scenario import Scenario, parse_scenario, scenario_from_dict
 
-EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
-EXIT_SIGNAL = {"SIGINT": 130, "SIGTERM": 143}
 REPO_ROOT = Path(__file__).resolve().parents[1]
 CSV_NAME, SPEC_NAME, SUMMARY_NAME = "sweep.csv", "sweep.json", "summary.json"
 HIST_NAME = "min_clearance_hist.png"
