@@ -169,3 +169,25 @@ def test_yaw_is_unwrapped_continuously():
         data.qpos[adr + 3:adr + 7] = [np.cos(theta / 2), 0, 0, np.sin(theta / 2)]
         state, _ = readout.read(data)
     assert state[0, 2] == pytest.approx(6 * np.pi, abs=1e-9)
+
+
+def test_model_command_writes_a_loadable_composed_model(tmp_path):
+    out = tmp_path / "crossing.xml"
+    result = run_cli("model", str(SCENARIOS[0].parent / "crossing.yaml"), "-o", str(out))
+    assert result.returncode == 0, result.stderr
+    model = mujoco.MjModel.from_xml_path(str(out))
+    names = {model.body(b).name for b in range(model.nbody)}
+    assert {"A/chassis", "B/chassis"} <= names
+    assert sum(name.startswith("boid/bees/") for name in names) == 10
+    assert model.nmocap == 10
+
+
+def test_steered_front_wheels_run_and_are_reported():
+    """The over-constrained alternative to the casters (mujoco-notes.md) runs; its steering
+    servo follows atan(P w / v) and the report says which front axle was used."""
+    scenario = make_scenario(physics={"front_wheels": "steered"}, mapping="inverse-dynamics",
+                             time={"duration": 6, "dt": 0.01},
+                             cars=[{**CAR, "gains": {"delta": [20, 2]}}])
+    report = build_report(run_mujoco(scenario, with_reference=False))
+    assert report["physics"]["front_wheels"] == "steered"
+    assert report["complete"] and report["collisions"] == []
