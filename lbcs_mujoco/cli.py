@@ -32,6 +32,7 @@ if TYPE_CHECKING:
     from .render import VideoOptions
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
+LONG_RUN_WARNING_S = 3600.0
 
 
 class UsageError(Exception):
@@ -95,7 +96,7 @@ def cmd_model(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from .pipeline import RunOptions, run_scenario
+    from .pipeline import RunOptions, estimate_wall_seconds, run_scenario
 
     scenario = _scenario_with_overrides(args)
     out_dir = Path(args.out) if args.out else REPO_ROOT / "renders" / scenario.name
@@ -107,6 +108,12 @@ def cmd_run(args: argparse.Namespace) -> int:
         check_rendering(*video.size)  # before the simulation: fail in seconds, write nothing
     options = RunOptions(backend=args.backend, video=not args.no_video, plots=not args.no_plots,
                          progress=not args.quiet, video_options=video)
+    estimate = estimate_wall_seconds(scenario, args.backend)
+    if estimate > LONG_RUN_WARNING_S:
+        print(f"warning: {scenario.name}: {scenario.steps} steps with {scenario.boids.count} "
+              f"boids are estimated to take ~{estimate / 3600:.1f} h on this kind of machine "
+              "(raise time.dt, shorten time.duration or set controller.interaction_radius)",
+              file=sys.stderr)
     out = OutputDir.prepare(out_dir, force=args.force)
     with _SignalFlag() as stop_flag:
         report = run_scenario(scenario, out, options, should_stop=stop_flag.reason)
@@ -223,7 +230,8 @@ def _parser() -> argparse.ArgumentParser:
                      "medium: 4x MSAA; high: 4x MSAA, shadows and reflections")
     run.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
     run.add_argument("--force", action="store_true",
-                     help="write into --out even if it holds files this tool did not write")
+                     help="write into --out even if it holds files this tool did not write "
+                     "(files with the output names, e.g. report.json, are overwritten)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.set_defaults(handler=cmd_run)
 

@@ -35,7 +35,7 @@ from multiprocessing import get_context
 import mujoco
 import numpy as np
 
-from .controller import Controller
+from .controller import Controller, Evaluation
 from .errors import DivergenceError
 from .integrate import BoidStepper
 from .model import ROLE_GROUND, SceneModel, build_scene, car_mass_properties, mapping_terms
@@ -186,6 +186,14 @@ def run_mujoco(scenario: Scenario, progress: Progress | None = None,
     accel = _AccelerationTracker(m)
     steered = scene.front_wheels == "steered"
     stop, interrupted_by, step = None, None, 0
+
+    def record(t: float, car_state: np.ndarray, boid_pos: np.ndarray, slip: np.ndarray,
+               ev: Evaluation, steer: np.ndarray) -> None:
+        slip_series[recorder.count] = slip
+        qpos_series[recorder.count] = data.qpos
+        monitor.sample(boid_pos)
+        recorder.record(t, car_state, boid_pos, ev.L, ev.dLdt, ev.sigma, steer)
+
     car_state, slip = readout.read(data)
     while True:
         t = step * dt
@@ -197,22 +205,21 @@ def run_mujoco(scenario: Scenario, progress: Progress | None = None,
                                           cars.length / 2)
         np.maximum(max_residual, residual, out=max_residual)
         monitor.update(t, car_state, boid_pos, steer, ev)
-        if ev.in_domain and sigma_ok:
+        valid = ev.in_domain and sigma_ok
+        if valid:
             monitor.lyapunov.update(t, ev.L, ev.dLdt)
-        if recorder.due(step) or step == steps or not (ev.in_domain and sigma_ok):
-            slip_series[recorder.count] = slip
-            qpos_series[recorder.count] = data.qpos
-            monitor.sample(boid_pos)
-            recorder.record(t, car_state, boid_pos, ev.L, ev.dLdt, ev.sigma, steer)
-        if not (ev.in_domain and sigma_ok):
+        interrupted_by = should_stop() if should_stop and step < steps else None
+        last = step == steps or not valid or bool(interrupted_by)
+        if recorder.due(step) or last:
+            record(t, car_state, boid_pos, slip, ev, steer)
+        if not valid:
             term = controller.domain_violation(car_state, boid_pos) or "sigma is not finite"
             stop = {"time": t, "reason": f"physics left the controller's domain: {term}"}
             break
-        if step == steps:
-            break
-        interrupted_by = should_stop() if should_stop else None
         if interrupted_by:
             stop = {"time": t, "reason": f"interrupted by {interrupted_by}"}
+            break
+        if step == steps:
             break
         force, torque = mapping.forces(car_state, ev.sigma)
         data.ctrl[scene.drive_actuator] = force
@@ -225,6 +232,8 @@ def run_mujoco(scenario: Scenario, progress: Progress | None = None,
             boid_pos = boid_stepper.step(t, car_state, boid_pos, dt, ev.boid_vel)
         except DivergenceError as err:
             stop = {"time": err.t, "reason": err.term}
+            if not recorder.due(step):
+                record(t, car_state, boid_pos, slip, ev, steer)  # keep the last valid state
             break
         data.mocap_pos[scene.boid_mocap, 0:2] = boid_pos
         data.mocap_pos[scene.boid_mocap, 2] = boid_z

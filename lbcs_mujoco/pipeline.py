@@ -36,6 +36,20 @@ class RunOptions:
     video_options: VideoOptions | None = None  # None: render.VideoOptions()
 
 
+# Rough cost model of one controller evaluation on a 2-core CPU (benchmarks/bench_controller):
+# a fixed overhead plus the boid-boid pairs (all pairs, or ~30 neighbours with a cut-off).
+_EVAL_OVERHEAD_S, _EVAL_PAIR_S = 150e-6, 7e-9
+_EVALS_PER_STEP = {"ode": 4.0, "mujoco": 8.5}  # mujoco: controller + boid RK4 + ode reference
+
+
+def estimate_wall_seconds(scenario: Scenario, backend: str) -> float:
+    """A rough estimate of a run's wall time, to warn before absurd runs (issue 7)."""
+    n = scenario.boids.count
+    pairs = n * n if scenario.interaction_radius is None else 30 * n
+    per_eval = _EVAL_OVERHEAD_S + _EVAL_PAIR_S * pairs
+    return scenario.steps * _EVALS_PER_STEP.get(backend, 4.0) * per_eval
+
+
 def run_backend(scenario: Scenario, backend: str, progress: bool = False,
                 should_stop: StopCheck | None = None) -> RunResult:
     """Run `scenario` on `backend` ("ode" or "mujoco"), with an optional progress bar."""
@@ -53,6 +67,10 @@ def run_scenario(scenario: Scenario, out: OutputDir, options: RunOptions,
                  should_stop: StopCheck | None = None) -> dict:
     """Run and write every output; returns the report dict."""
     result = run_backend(scenario, options.backend, options.progress, should_stop)
+    # A re-run into a finished folder first marks the old report as stale, so a kill between
+    # the files never leaves a new trajectory beside an old `complete: true` report.
+    atomic_write_json(out.file("report.json"), {"complete": False, "status": "writing outputs",
+                                                "scenario": scenario.name})
     result.trajectory.save(out.file("trajectory.npz"), extra=result.extra_arrays)
     report = build_report(result)
     outputs: dict = {"plots": [], "video": None}

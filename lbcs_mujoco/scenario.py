@@ -29,6 +29,7 @@ FRONT_WHEELS = ("caster", "steered")
 MAX_BOIDS = 20000
 MAX_CARS = 200
 MAX_STEPS = 5_000_000
+MAX_SUBSTEPS = 10_000  # physics steps per control step (dt / physics.timestep)
 _NAME_OK = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-.")
 
 
@@ -142,13 +143,25 @@ def parse_scenario(text: str, source: str, default_name: str = "scenario") -> Sc
     try:
         raw = yaml.safe_load(text)
     except yaml.MarkedYAMLError as err:
-        mark = err.problem_mark
+        mark = err.problem_mark or err.context_mark
         line = f"line {mark.line + 1}" if mark is not None else "somewhere"
-        raise ScenarioError(source, "", f"YAML syntax error at {line}: {err.problem}") from None
+        problem = err.problem or err.context or "invalid YAML"
+        if isinstance(err, yaml.constructor.ConstructorError):
+            # e.g. a !!python/object tag: the safe loader builds plain data only
+            raise ScenarioError(source, "", f"YAML error at {line}: {problem} (only plain "
+                                "YAML data is read)") from None
+        raise ScenarioError(source, "", f"YAML syntax error at {line}: {problem}") from None
     except yaml.YAMLError as err:
-        raise ScenarioError(source, "", f"YAML error: {str(err).splitlines()[0]}") from None
+        first = (str(err).strip().splitlines() or [err.__class__.__name__])[0]
+        raise ScenarioError(source, "", f"YAML error: {first}") from None
     except RecursionError:
         raise ScenarioError(source, "", "YAML nested too deeply") from None
+    except (ValueError, TypeError, AttributeError, OverflowError, IndexError, KeyError) as err:
+        # PyYAML's constructors raise these for well-formed but impossible scalars:
+        # `2001-13-45` (a date), `!!float abc`, `!!int abc`, an integer of > 4300 digits.
+        first = (str(err).strip().splitlines() or [""])[0][:200]
+        raise ScenarioError(source, "", f"YAML value cannot be read: {err.__class__.__name__}"
+                            + (f": {first}" if first else "")) from None
     if raw is None:
         raise ScenarioError(source, "", "empty scenario")
     return scenario_from_dict(raw, source, default_name)
@@ -156,7 +169,10 @@ def parse_scenario(text: str, source: str, default_name: str = "scenario") -> Sc
 
 def scenario_from_dict(raw: Any, source: str, default_name: str = "scenario") -> Scenario:
     """Validate an already parsed mapping (used by sweeps that edit key paths)."""
-    return _Validator(source).scenario(raw, default_name)
+    try:
+        return _Validator(source).scenario(raw, default_name)
+    except RecursionError:
+        raise ScenarioError(source, "", "nested too deeply") from None
 
 
 # ---------------------------------------------------------------------------------------------
@@ -192,10 +208,12 @@ class _Validator:
             raise self.fail(key_path or "(top level)", f"expected a mapping, got {_kind(value)}")
         for key in value:
             if not isinstance(key, str):
-                raise self.fail(key_path or "(top level)", f"key {key!r} is not a string")
+                raise self.fail(key_path or "(top level)",
+                                f"key {_short_repr(key)} is not a string")
         unknown = sorted(set(value) - allowed)
         if unknown:
-            where = f"{key_path}.{unknown[0]}" if key_path else unknown[0]
+            shown = _key_text(unknown[0])
+            where = f"{key_path}.{shown}" if key_path else shown
             raise self.fail(where, f"unknown key (allowed: {', '.join(sorted(allowed))})")
         missing = sorted(required - set(value))
         if missing:
@@ -207,7 +225,11 @@ class _Validator:
                nonnegative: bool = False) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.fail(key_path, f"expected a number, got {_kind(value)}")
-        number = float(value)
+        try:
+            number = float(value)
+        except OverflowError:  # an integer beyond the float range
+            raise self.fail(key_path, "must be finite, got an integer too large for a "
+                            "float") from None
         if not math.isfinite(number):
             raise self.fail(key_path, f"must be finite, got {number}")
         if positive and number <= 0:
@@ -220,7 +242,8 @@ class _Validator:
         if isinstance(value, bool) or not isinstance(value, int):
             raise self.fail(key_path, f"expected an integer, got {_kind(value)}")
         if not minimum <= value <= maximum:
-            raise self.fail(key_path, f"must be in [{minimum}, {maximum}], got {value}")
+            shown = value if abs(value) < 2 ** 64 else _kind(value)
+            raise self.fail(key_path, f"must be in [{minimum}, {maximum}], got {shown}")
         return value
 
     def vector(self, value: Any, key_path: str, length: int, **checks: bool) -> list[float]:
@@ -238,14 +261,14 @@ class _Validator:
     def name(self, value: Any, key_path: str) -> str:
         if not isinstance(value, str) or not value:
             raise self.fail(key_path, f"expected a non-empty string, got {_kind(value)}")
-        if len(value) > 64 or not set(value) <= _NAME_OK or value.startswith("."):
+        if not _name_ok(value):
             raise self.fail(key_path, f"{value[:40]!r}: use 1-64 letters, digits, '_', '-', '.'"
                             " (not starting with '.')")
         return value
 
     def choice(self, value: Any, key_path: str, options: tuple[str, ...]) -> str:
-        if value not in options:
-            raise self.fail(key_path, f"expected one of {', '.join(options)}, got {value!r}")
+        if not isinstance(value, str) or value not in options:
+            raise self.fail(key_path, f"expected one of {', '.join(options)}, got {_kind(value)}")
         return value
 
     # -- sections ------------------------------------------------------------------------------
@@ -255,7 +278,7 @@ class _Validator:
         if "name" in top:
             name = self.name(top["name"], "name")
         else:
-            name = default_name if set(default_name) <= _NAME_OK else "scenario"
+            name = default_name if _name_ok(default_name) else "scenario"
         description = top.get("description", "")
         if not isinstance(description, str):
             raise self.fail("description", f"expected a string, got {_kind(description)}")
@@ -304,6 +327,10 @@ class _Validator:
                                positive=True)
         if timestep > dt:
             raise self.fail("physics.timestep", f"must not exceed time.dt ({dt:g})")
+        if dt / timestep > MAX_SUBSTEPS:
+            raise self.fail("physics.timestep", f"{dt / timestep:.3g} physics steps per control "
+                            f"step (time.dt/physics.timestep) exceeds the limit of "
+                            f"{MAX_SUBSTEPS}; raise the timestep")
         front = self.choice(section.get("front_wheels", "caster"), "physics.front_wheels",
                             FRONT_WHEELS)
         friction = self.number(section.get("friction", 1.0), "physics.friction", positive=True)
@@ -489,22 +516,44 @@ def generate_swarm(count: int, center: list[float], spread: float, radius: float
     rng = np.random.default_rng(seed)
     accepted = np.empty((count, 2))
     filled = 0
-    min_gap_sq = (3.0 * radius) ** 2
+    min_gap = 3.0 * radius
+    min_gap_sq = min_gap ** 2
     attempts = 0
     max_attempts = 200 * count + 1000
-    while filled < count and attempts < max_attempts:
-        batch = rng.normal(loc=center, scale=spread, size=(max(64, 2 * (count - filled)), 2))
-        attempts += len(batch)
-        for candidate in batch:
-            x, y = candidate
-            if not (radius < x < width - radius and radius < y < height - radius):
-                continue
-            if filled and np.min(np.sum((accepted[:filled] - candidate) ** 2, axis=1)) < min_gap_sq:
-                continue
-            accepted[filled] = candidate
-            filled += 1
-            if filled == count:
-                break
+    # Accepted disks by grid cell, so a candidate is tested against its neighbours only; a
+    # cell is wider than the gap (with margin for rounding), so every disk closer than the gap
+    # lies in the 3 x 3 cells around the candidate's. Same test, same order: same result as
+    # testing against every accepted disk.
+    cell = 1.5 * min_gap
+    use_grid = (min_gap_sq > 0 and math.isfinite(cell) and math.isfinite(width / cell)
+                and math.isfinite(height / cell))
+    grid: dict[tuple[int, int], list[tuple[float, float]]] = {}
+    with np.errstate(all="ignore"):
+        while filled < count and attempts < max_attempts:
+            batch = rng.normal(loc=center, scale=spread, size=(max(64, 2 * (count - filled)), 2))
+            attempts += len(batch)
+            inside = ((radius < batch[:, 0]) & (batch[:, 0] < width - radius)
+                      & (radius < batch[:, 1]) & (batch[:, 1] < height - radius))
+            batch = batch[inside]
+            if filled and len(batch) and len(batch) * filled <= 1_000_000:
+                # Candidates too close to a disk accepted before this batch stay rejected.
+                gap_sq = np.sum((accepted[None, :filled] - batch[:, None]) ** 2, axis=2)
+                batch = batch[~np.any(gap_sq < min_gap_sq, axis=1)]
+            for x, y in batch.tolist():
+                if use_grid:
+                    cx, cy = math.floor(x / cell), math.floor(y / cell)
+                    if any((x - ax) * (x - ax) + (y - ay) * (y - ay) < min_gap_sq
+                           for i in (cx - 1, cx, cx + 1) for j in (cy - 1, cy, cy + 1)
+                           for ax, ay in grid.get((i, j), ())):
+                        continue
+                    grid.setdefault((cx, cy), []).append((x, y))
+                elif filled and np.min(np.sum((accepted[:filled] - (x, y)) ** 2,
+                                              axis=1)) < min_gap_sq:
+                    continue
+                accepted[filled] = (x, y)
+                filled += 1
+                if filled == count:
+                    break
     if filled < count:
         message = (f"cannot place {count} boids of radius {radius:g} within spread {spread:g} "
                    f"of {center} (placed {filled}); increase spread or reduce count")
@@ -516,9 +565,39 @@ def generate_swarm(count: int, center: list[float], spread: float, radius: float
 
 def _first_overlap(a_xy: np.ndarray, a_r: np.ndarray, b_xy: np.ndarray, b_r: np.ndarray,
                    same: bool) -> tuple[int, int] | None:
-    """First (i, j) with disks a_i and b_j overlapping (j > i when `same`), or None."""
+    """First (i, j) with disks a_i and b_j overlapping (j > i when `same`), or None.
+
+    Only pairs whose x distance is within reach are tested (sweep on x sorted b), so 20000
+    spread-out boids take milliseconds, not the minute an all-pairs test takes; the test of a
+    pair and the order of the answer are those of the all-pairs test."""
     if len(a_xy) == 0 or len(b_xy) == 0:
         return None
+    order = np.argsort(b_xy[:, 0], kind="stable")
+    b_x = b_xy[order, 0]
+    reach = (a_r + b_r.max()) * (1 + 1e-9) + 1e-300
+    lo = np.searchsorted(b_x, a_xy[:, 0] - reach, side="left")
+    hi = np.searchsorted(b_x, a_xy[:, 0] + reach, side="right")
+    counts = np.maximum(hi - lo, 0)
+    if counts.sum() > 20_000_000:  # crowded in x: all pairs, in blocks
+        return _first_overlap_all_pairs(a_xy, a_r, b_xy, b_r, same)
+    i = np.repeat(np.arange(len(a_xy)), counts)
+    offsets = np.arange(len(i)) - np.repeat(np.cumsum(counts) - counts, counts)
+    j = order[np.repeat(lo, counts) + offsets]
+    if same:
+        keep = j > i
+        i, j = i[keep], j[keep]
+    delta = a_xy[i] - b_xy[j]
+    gap = np.sqrt(delta[:, 0] * delta[:, 0] + delta[:, 1] * delta[:, 1]) - (a_r[i] + b_r[j])
+    hits = gap <= 0
+    if not np.any(hits):
+        return None
+    i, j = i[hits], j[hits]
+    first = np.lexsort((j, i))[0]
+    return int(i[first]), int(j[first])
+
+
+def _first_overlap_all_pairs(a_xy: np.ndarray, a_r: np.ndarray, b_xy: np.ndarray,
+                             b_r: np.ndarray, same: bool) -> tuple[int, int] | None:
     chunk = 512
     for start in range(0, len(a_xy), chunk):
         block = a_xy[start:start + chunk]
@@ -534,11 +613,27 @@ def _first_overlap(a_xy: np.ndarray, a_r: np.ndarray, b_xy: np.ndarray, b_r: np.
     return None
 
 
+def _name_ok(value: str) -> bool:
+    return 0 < len(value) <= 64 and set(value) <= _NAME_OK and not value.startswith(".")
+
+
+def _short_repr(value: Any, limit: int = 40) -> str:
+    text = repr(value) if isinstance(value, (str, int, float, bool, type(None))) else _kind(value)
+    return text if len(text) <= limit else text[:limit] + "..."
+
+
+def _key_text(key: str) -> str:
+    """A mapping key as it goes into a key path: bare if plain, else quoted and shortened."""
+    return key if key and len(key) <= 64 and set(key) <= _NAME_OK else _short_repr(key)
+
+
 def _kind(value: Any) -> str:
     if value is None:
         return "nothing (null)"
     if isinstance(value, bool):
         return f"a boolean ({value})"
+    if isinstance(value, int) and abs(value) >= 2 ** 64:  # repr() refuses > 4300 digits
+        return f"an integer of {value.bit_length()} bits"
     if isinstance(value, (int, float)):
         return f"the number {value!r}"
     if isinstance(value, str):
