@@ -125,7 +125,12 @@ class Controller:
         self.S_on = None if np.all(self.sigma_gain > 0) else self.sigma_gain > 0
         self.interaction_radius = scenario.interaction_radius
         self._uniform_rb = bool(self.n) and bool(np.all(self.rb == self.rb[0]))
-        self._block_rows = max(1, min(self.n, PAIR_BLOCK_ELEMENTS // max(self.n, 1)))
+        rows = max(1, min(self.n, PAIR_BLOCK_ELEMENTS // max(self.n, 1)))
+        self._blocks = [(start, min(self.n, start + rows),
+                         (np.arange(min(self.n, start + rows) - start),
+                          np.arange(start, min(self.n, start + rows))))
+                        for start in range(0, self.n, rows)]  # row blocks and their diagonals
+        self._boid_rsum_sq = (2 * self.rb[0]) ** 2 if self._uniform_rb else None
         self._swarm_matrix = self._build_swarm_matrix()
 
     # -- public ---------------------------------------------------------------------------------
@@ -386,19 +391,17 @@ class Controller:
         pairs are +inf (lbcs-math.md, Q_ij = (|b_i - b_j|^2 - (rb_i + rb_j)^2) / 2); the raw
         min includes the switched-off pairs (None when there are none)."""
         x, y = boid_pos[:, 0], boid_pos[:, 1]
-        rows = self._block_rows
-        for start in range(0, self.n, rows):
-            stop = min(self.n, start + rows)
+        for start, stop, diagonal in self._blocks:
             dx = x[start:stop, None] - x[None, :]
             dy = y[start:stop, None] - y[None, :]
             Q = dx * dx
             Q += dy * dy
-            if self._uniform_rb:
-                Q -= (2 * self.rb[0]) ** 2
+            if self._boid_rsum_sq is not None:
+                Q -= self._boid_rsum_sq
             else:
                 Q -= (self.rb[start:stop, None] + self.rb[None, :]) ** 2
             Q *= 0.5
-            Q[np.arange(stop - start), np.arange(start, stop)] = np.inf
+            Q[diagonal] = np.inf
             raw_min = None
             if self.Q_pair_on is not None:
                 raw_min = float(Q.min())
