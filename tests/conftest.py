@@ -14,6 +14,14 @@ from lbcs_mujoco.scenario import Scenario, scenario_from_dict
 
 REPO = Path(__file__).resolve().parents[1]
 SCENARIOS = sorted((REPO / "scenarios").glob("*.yaml"))
+LONG_SCENARIOS = {"paper", "large_swarm"}  # minutes each: their full runs are marked slow
+
+
+def scenario_params() -> list:
+    """Every bundled scenario as a pytest param, the long ones marked slow."""
+    return [pytest.param(path, id=path.stem,
+                         marks=[pytest.mark.slow] if path.stem in LONG_SCENARIOS else [])
+            for path in SCENARIOS]
 
 CAR = {"name": "A", "start": [8, 10, 0.0], "target": [32, 10, 0.0]}
 

@@ -8,7 +8,7 @@ import json
 import mujoco
 import numpy as np
 import pytest
-from conftest import CAR, SCENARIOS, make_scenario, run_cli, scenario_dict
+from conftest import CAR, SCENARIOS, make_scenario, run_cli, scenario_dict, scenario_params
 
 from lbcs_mujoco.model import build_scene, car_mass_properties, mapping_terms
 from lbcs_mujoco.mujoco_backend import CarReadout, ForceMapping, run_mujoco
@@ -16,10 +16,9 @@ from lbcs_mujoco.report import build_report
 from lbcs_mujoco.scenario import load_scenario
 
 SLIP_BOUND = 0.01  # m/s: the rear axle must carry eq. (1)'s no-side-slip constraint
-BUNDLED = [p for p in SCENARIOS if p.stem != "paper"]
 
 
-@pytest.mark.parametrize("path", BUNDLED, ids=[p.stem for p in BUNDLED])
+@pytest.mark.parametrize("path", scenario_params())
 def test_bundled_scenario_has_no_collision_and_reaches(path):
     report = build_report(run_mujoco(load_scenario(path)))
     assert report["complete"], report["stop"]
@@ -29,13 +28,6 @@ def test_bundled_scenario_has_no_collision_and_reaches(path):
         assert car["reached"]
         assert car["max_lateral_slip"] < SLIP_BOUND
     assert report["tracking"]["max_position_error"] < 0.5
-
-
-@pytest.mark.slow
-def test_paper_scenario_has_no_collision_and_reaches():
-    report = build_report(run_mujoco(load_scenario(SCENARIOS[0].parent / "paper.yaml")))
-    assert report["passed"], report["failures"]
-    assert report["collisions"] == []
 
 
 # A lone boid sits on its own centroid (R = 0), so it never moves; with sigma = 0 the car

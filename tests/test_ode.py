@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import CAR, SCENARIOS, make_scenario, run_cli, scenario_dict
+from conftest import CAR, make_scenario, run_cli, scenario_dict, scenario_params
 
 from lbcs_mujoco import integrate
 from lbcs_mujoco.controller import Controller
@@ -50,7 +50,7 @@ def test_paper_mode_lets_L_increase_where_exact_does_not():
     assert exact.monitor.lyapunov.max_dLdt < 0
 
 
-@pytest.mark.parametrize("path", SCENARIOS, ids=[p.stem for p in SCENARIOS])
+@pytest.mark.parametrize("path", scenario_params())
 def test_bundled_scenario_passes_on_ode(path):
     report = build_report(run_ode(load_scenario(path)))
     assert report["complete"] and report["passed"], report["failures"]
