@@ -16,7 +16,6 @@ simulation starts; `--no-video` needs no OpenGL),
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -26,6 +25,7 @@ from .errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGNAL, ScenarioE
 from .gl import RenderUnavailable
 from .outputs import OutputDir, OutputDirError
 from .scenario import MAPPINGS, MODES, Scenario, load_scenario
+from .signals import SignalFlag
 from .sweep import add_sweep_parser
 
 if TYPE_CHECKING:
@@ -115,7 +115,7 @@ def cmd_run(args: argparse.Namespace) -> int:
               "(raise time.dt, shorten time.duration or set controller.interaction_radius)",
               file=sys.stderr)
     out = OutputDir.prepare(out_dir, force=args.force)
-    with _SignalFlag() as stop_flag:
+    with SignalFlag() as stop_flag:
         report = run_scenario(scenario, out, options, should_stop=stop_flag.reason)
     from .report import format_summary
 
@@ -167,30 +167,6 @@ def _scenario_with_overrides(args: argparse.Namespace) -> Scenario:
     if args.mapping:
         scenario = scenario.with_mapping(args.mapping)
     return scenario
-
-
-class _SignalFlag:
-    """SIGINT/SIGTERM set a flag the backend polls each step, so the run stops within a step,
-    saves what it has and exits 130/143 (issue 7)."""
-
-    def __init__(self) -> None:
-        self.signal_name: str | None = None
-        self._previous: dict[int, object] = {}
-
-    def __enter__(self) -> _SignalFlag:
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            self._previous[sig] = signal.signal(sig, self._handle)
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        for sig, handler in self._previous.items():
-            signal.signal(sig, handler)
-
-    def _handle(self, signum: int, frame: object) -> None:
-        self.signal_name = signal.Signals(signum).name
-
-    def reason(self) -> str | None:
-        return self.signal_name
 
 
 # ---------------------------------------------------------------------------------------------

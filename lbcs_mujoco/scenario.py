@@ -128,14 +128,18 @@ class Scenario:
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate one scenario file; raises ScenarioError (exit 2) on any bad input."""
     path = Path(path)
+    return parse_scenario(read_scenario_text(path), str(path), default_name=path.stem)
+
+
+def read_scenario_text(path: str | Path) -> str:
+    """The file's text, or a ScenarioError naming it (missing, unreadable, not UTF-8)."""
     source = str(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        return Path(path).read_text(encoding="utf-8")
     except FileNotFoundError:
         raise ScenarioError(source, "", "no such file") from None
     except (OSError, UnicodeDecodeError) as err:
         raise ScenarioError(source, "", f"cannot read: {err.__class__.__name__}") from None
-    return parse_scenario(text, source, default_name=path.stem)
 
 
 def parse_scenario(text: str, source: str, default_name: str = "scenario") -> Scenario:

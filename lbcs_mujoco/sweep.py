@@ -40,7 +40,6 @@ import json
 import math
 import os
 import re
-import signal
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -53,7 +52,8 @@ import yaml
 
 from .errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGNAL, ScenarioError
 from .outputs import OutputDir, OutputDirError, atomic_write_file, atomic_write_json
-from .scenario import Scenario, parse_scenario, scenario_from_dict
+from .scenario import Scenario, parse_scenario, read_scenario_text, scenario_from_dict
+from .signals import SignalFlag
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 CSV_NAME, SPEC_NAME, SUMMARY_NAME = "sweep.csv", "sweep.json", "summary.json"
@@ -244,12 +244,7 @@ def build_plan(path: str | Path, seeds: range, varies: list[Vary], backend: str,
     """Load the YAML, apply every grid point's edits and every seed; validate everything."""
     path = Path(path)
     source = str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ScenarioError(source, "", "no such file") from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise ScenarioError(source, "", f"cannot read: {err.__class__.__name__}") from None
+    text = read_scenario_text(path)
     base = parse_scenario(text, source, default_name=path.stem)  # the file itself is valid
     raw = yaml.safe_load(text)
     keys = [v.key for v in varies]
@@ -686,7 +681,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
                 (out.path / name).unlink(missing_ok=True)
     if not args.out:
         OutputDir(out_dir.parent).claim(out_dir.name)  # so `run` still owns renders/<name>/
-    with _SignalFlag() as flag:
+    with SignalFlag() as flag:
         outcome = run_sweep(plan, out, engine=args.engine, workers=args.workers,
                             ray_address=args.ray_address, progress=not args.quiet,
                             should_stop=flag.reason)
@@ -720,29 +715,6 @@ def format_summary(summary: dict) -> str:
     if rps:
         lines.append(f"{rps:.2f} runs/s ({summary['timing']['engine']})")
     return "\n".join(lines)
-
-
-class _SignalFlag:
-    """SIGINT/SIGTERM stop the sweep after cancelling what has not finished (exit 130/143)."""
-
-    def __init__(self) -> None:
-        self.signal_name: str | None = None
-        self._previous: dict[int, Any] = {}
-
-    def __enter__(self) -> _SignalFlag:
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            self._previous[sig] = signal.signal(sig, self._handle)
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        for sig, handler in self._previous.items():
-            signal.signal(sig, handler)
-
-    def _handle(self, signum: int, frame: object) -> None:
-        self.signal_name = signal.Signals(signum).name
-
-    def reason(self) -> str | None:
-        return self.signal_name
 
 
 def add_sweep_parser(subparsers: Any) -> argparse.ArgumentParser:
