@@ -328,16 +328,20 @@ class Controller:
 
     def _near_boid_pairs(self, boid_pos: np.ndarray,
                          R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
-        """`_boid_pairs` with the `interaction_radius` cut-off: only pairs closer than the
-        radius, found with a KD-tree (issue 5). This changes the model: L and its gradient
-        drop the beta/Q terms of farther pairs (they are < beta/Q(r) each)."""
+        """`_boid_pairs` with the `interaction_radius` cut-off r_c: only pairs closer than the
+        radius, found with a KD-tree (issue 5). This changes the model: each pair term
+        beta/Q_ij becomes beta (1/Q_ij - 1/Q_c,ij) inside the radius and 0 outside, with
+        Q_c,ij = (r_c^2 - (rb_i + rb_j)^2)/2, so L stays continuous when a pair crosses the
+        radius (the splitting RK4 can still check that L does not rise); the laws are the
+        exact gradient of this truncated L."""
         n = self.n
         if not np.all(np.isfinite(boid_pos)):
             nan = np.full((n, 2), np.nan)
             return np.full(n, np.nan), nan, nan, np.nan, np.nan
         i, j, Q, raw_min = self._near_pairs(boid_pos)
         inv = 1.0 / Q
-        inv_sum = np.bincount(i, inv, n) + np.bincount(j, inv, n)
+        shifted = inv - 2.0 / (self.interaction_radius ** 2 - (self.rb[i] + self.rb[j]) ** 2)
+        inv_sum = np.bincount(i, shifted, n) + np.bincount(j, shifted, n)
         diff = boid_pos[i] - boid_pos[j]  # b_i - b_j
         inv_sq = inv * inv
         Rb = R * self.beta

@@ -180,17 +180,18 @@ def test_domain_violation_names_the_term():
 
 def test_interaction_radius_covering_every_pair_equals_all_pairs():
     scenario = make_scenario(**MULTI)
-    wide = make_scenario(**MULTI, controller={"interaction_radius": 100.0})
+    """...up to the shift beta/Q_c of each pair term, O(n / r_c^2): ~1e-8 at r_c = 3e4."""
+    wide = make_scenario(**MULTI, controller={"interaction_radius": 3e4})
     cars, boids = random_valid_state(Controller(scenario), scenario, np.random.default_rng(3))
     exact, cut = Controller(scenario).evaluate(cars, boids), Controller(wide).evaluate(cars, boids)
-    np.testing.assert_allclose(cut.boid_vel, exact.boid_vel, rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(cut.sigma, exact.sigma, rtol=1e-12, atol=1e-12)
-    assert cut.L == pytest.approx(exact.L, rel=1e-12)
+    np.testing.assert_allclose(cut.boid_vel, exact.boid_vel, rtol=1e-6, atol=1e-10)
+    np.testing.assert_allclose(cut.sigma, exact.sigma, rtol=1e-6, atol=1e-10)
+    assert cut.L == pytest.approx(exact.L, rel=1e-6)
 
 
 def test_interaction_radius_gradient_is_that_of_the_truncated_L():
-    """With a cut-off, the laws are the exact gradient of the truncated L (no pair near the
-    radius here), and they differ from the all-pairs laws: the model has changed."""
+    """With a cut-off, the laws are the exact gradient of the truncated, shifted L (no pair
+    near the radius here), and they differ from the all-pairs laws: the model has changed."""
     scenario = make_scenario(**MULTI, controller={"interaction_radius": 2.5})
     controller = Controller(scenario)
     cars, boids = random_valid_state(controller, scenario, np.random.default_rng(5))
