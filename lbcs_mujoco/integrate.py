@@ -7,8 +7,8 @@
 
 Near a bound of L (v close to v_max, two disks close) a plain RK4 step can jump out of the
 domain of L (issue 2: v went from 0.995 to -64 in one dt = 0.01 step). So a step whose stages
-or result leave the domain, or (exact mode, ideal stepper) whose result raises L by more than
-round-off, is split into two halves, recursively down to `MAX_SPLIT_DEPTH` (dt / 2^12). A step
+or result leave the domain, or (exact mode, ideal stepper, no interaction_radius) whose result
+raises L by more than round-off, is split into two halves, recursively down to `MAX_SPLIT_DEPTH` (dt / 2^12). A step
 that still leaves the domain at that depth raises `DivergenceError` naming the broken term; a
 step that stays in the domain but raises L at that depth is accepted (and the rise shows in
 the report's `lyapunov.max_increase`). `splits` counts the halvings.
@@ -50,7 +50,9 @@ class IdealStepper:
         self.controller = controller
         self.half_length = controller.half_length
         self._splits = [0]
-        self.check_lyapunov = controller.mode == "exact"
+        # With an interaction_radius the forces jump where a pair crosses the radius, so RK4
+        # raises L there by more than round-off however small the step: check the domain only.
+        self.check_lyapunov = controller.mode == "exact" and controller.interaction_radius is None
 
     @property
     def splits(self) -> int:
