@@ -7,11 +7,12 @@
 
 Near a bound of L (v close to v_max, two disks close) a plain RK4 step can jump out of the
 domain of L (issue 2: v went from 0.995 to -64 in one dt = 0.01 step). So a step whose stages
-or result leave the domain, or (exact mode, ideal stepper, no interaction_radius) whose result
-raises L by more than round-off, is split into two halves, recursively down to `MAX_SPLIT_DEPTH` (dt / 2^12). A step
-that still leaves the domain at that depth raises `DivergenceError` naming the broken term; a
-step that stays in the domain but raises L at that depth is accepted (and the rise shows in
-the report's `lyapunov.max_increase`). `splits` counts the halvings.
+or result leave the domain, or (exact mode, ideal stepper, no interaction_radius) whose
+result raises L by more than round-off, is split into two halves, recursively down to
+`MAX_SPLIT_DEPTH` (dt / 2^12). A step that still leaves the domain at that depth raises
+`DivergenceError` naming the broken term; a step that stays in the domain but raises L at
+that depth is accepted (and the rise shows in the report's `lyapunov.max_increase`).
+`splits` counts the halvings.
 """
 
 from __future__ import annotations
