@@ -26,7 +26,7 @@ RADIUS = 3.0  # interaction_radius used for the cut-off figures
 
 def run(quick: bool = False) -> dict:
     rows = []
-    sizes = (10, 100, 1000) if quick else (10, 100, 1000, 5000)
+    sizes = (10, 100, 1000, 5000)
     for n in sizes:
         for m in (1, 10):
             scenario = synthetic_scenario(n, m)

@@ -19,6 +19,7 @@ HERE = Path(__file__).resolve().parent
 if str(HERE) not in sys.path:
     sys.path.insert(0, str(HERE))
 
+import lbcs_mujoco  # noqa: E402, F401, I001 - first: sets BLAS threads before numpy loads
 import bench_controller  # noqa: E402
 import bench_physics  # noqa: E402
 from common import machine  # noqa: E402

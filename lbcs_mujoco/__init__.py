@@ -1,9 +1,19 @@
 """lbcs_mujoco: the LbCS car-and-swarm controller (Raj et al.) put to the test in MuJoCo.
 
-`gl.configure_gl()` runs first, before anything imports mujoco, because MuJoCo picks its OpenGL
-backend from `MUJOCO_GL` once, at import (see lbcs_mujoco/gl.py).
+Two things happen at import, before numpy or mujoco load, each respecting what the user set:
+- BLAS/OpenMP threads default to 1: the controller's matrix products are thin ((rows, n) by
+  (n, 6)), and threads only contend; measured at n = 1000 on 2 cores, 11 ms per evaluation on
+  one thread against 24-28 ms on two (benchmarks/bench_controller.py). Sweeps parallelise over
+  processes instead.
+- `gl.configure_gl()` picks the OpenGL backend, because MuJoCo reads `MUJOCO_GL` once, at
+  import (see lbcs_mujoco/gl.py).
 """
 
-from .gl import configure_gl
+import os
+
+for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_variable, "1")
+
+from .gl import configure_gl  # noqa: E402
 
 configure_gl()

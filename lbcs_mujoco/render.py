@@ -350,9 +350,10 @@ class FrameRenderer:
         alpha = 0.85 * (1.0 - ages[: len(times)] / self.trail_s)
         eye = np.eye(3).ravel()
         zeros = np.zeros(3)
+        # GL lines, not capsules: 60 capsule meshes per car cost ~30 % of a frame on llvmpipe
+        line_px = max(3.0, self.options.size[1] / 120)
         for k in range(traj.cars.shape[1]):
             rgba = self.car_rgba[k].astype(np.float32)
-            radius = max(0.08 * float(self.scenario.cars.width[k]), self._span / 300)
             for j in range(len(times) - 1):
                 a, b = points[j, k], points[j + 1, k]
                 if abs(a[0] - b[0]) + abs(a[1] - b[1]) < 1e-6:
@@ -360,10 +361,10 @@ class FrameRenderer:
                 if scn.ngeom >= scn.maxgeom:
                     return
                 geom = scn.geoms[scn.ngeom]
-                mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, zeros, zeros, eye,
+                mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_LINE, zeros, zeros, eye,
                                     np.array([rgba[0], rgba[1], rgba[2], alpha[j + 1]],
                                              dtype=np.float32))
-                mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, radius,
+                mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_LINE, line_px,
                                      np.array([a[0], a[1], 0.02]), np.array([b[0], b[1], 0.02]))
                 scn.ngeom += 1
 
