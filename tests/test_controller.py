@@ -69,13 +69,19 @@ def relative_error(a, b):
     return np.max(np.abs(a - b)) / max(np.max(np.abs(b)), 1e-12)
 
 
+def evaluated_random_state(seed: int, mode: str = "exact"):
+    """MULTI at a random valid state: (scenario, controller, cars, boids, evaluation, and the
+    finite-difference gradients of L for the cars and the boids)."""
+    scenario = make_scenario(**MULTI)
+    controller = Controller(scenario, mode)
+    cars, boids = random_valid_state(controller, scenario, np.random.default_rng(seed))
+    fd_cars, fd_boids = numeric_gradient(controller, cars, boids)
+    return scenario, controller, cars, boids, controller.evaluate(cars, boids), fd_cars, fd_boids
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2, 3])
 def test_exact_gradient_matches_finite_difference(seed):
-    scenario = make_scenario(**MULTI)
-    controller = Controller(scenario, "exact")
-    cars, boids = random_valid_state(controller, scenario, np.random.default_rng(seed))
-    ev = controller.evaluate(cars, boids)
-    fd_cars, fd_boids = numeric_gradient(controller, cars, boids)
+    _, _, cars, _, ev, fd_cars, fd_boids = evaluated_random_state(seed)
     assert relative_error(analytic_car_gradient(ev, cars), fd_cars) <= 1e-6
     assert relative_error(ev.boid_grad, fd_boids) <= 1e-6
 
@@ -118,11 +124,7 @@ def test_paper_gradient_matches_when_boids_are_far():
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_closed_form_dLdt_equals_chain_rule(seed):
-    scenario = make_scenario(**MULTI)
-    controller = Controller(scenario, "exact")
-    cars, boids = random_valid_state(controller, scenario, np.random.default_rng(seed))
-    ev = controller.evaluate(cars, boids)
-    fd_cars, fd_boids = numeric_gradient(controller, cars, boids)
+    scenario, controller, cars, _, ev, fd_cars, fd_boids = evaluated_random_state(seed)
     xdot = car_derivative(cars, ev.sigma, scenario.cars.length / 2)
     chain = np.sum(fd_cars * xdot) + np.sum(fd_boids * ev.boid_vel)
     closed = controller.closed_form_dLdt(cars, ev.boid_grad)
@@ -132,11 +134,7 @@ def test_closed_form_dLdt_equals_chain_rule(seed):
 
 
 def test_paper_dLdt_is_the_true_derivative_not_the_closed_form():
-    scenario = make_scenario(**MULTI)
-    controller = Controller(scenario, "paper")
-    cars, boids = random_valid_state(controller, scenario, np.random.default_rng(7))
-    ev = controller.evaluate(cars, boids)
-    fd_cars, fd_boids = numeric_gradient(controller, cars, boids)
+    scenario, controller, cars, _, ev, fd_cars, fd_boids = evaluated_random_state(7, "paper")
     xdot = car_derivative(cars, ev.sigma, scenario.cars.length / 2)
     chain = np.sum(fd_cars * xdot) + np.sum(fd_boids * ev.boid_vel)
     assert ev.dLdt == pytest.approx(chain, rel=1e-6)

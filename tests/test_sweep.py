@@ -122,14 +122,20 @@ def test_wilson_interval_known_values() -> None:
 # Whole sweeps
 
 
-def test_rows_identical_with_one_and_two_workers(tmp_path: Path) -> None:
+def _sweep_with_one_and_two_workers(tmp_path: Path, backend: str) -> list[Path]:
+    """The 6-run grid sweep with 1 and then 2 workers; the two output folders."""
     scenario = _write(tmp_path)
     outs = []
     for workers in ("1", "2"):
-        out = tmp_path / f"w{workers}"
-        assert _sweep(str(scenario), "--seeds", "0:3", *GRID, "--backend", "ode",
+        out = tmp_path / f"{backend}{workers}"
+        assert _sweep(str(scenario), "--seeds", "0:3", *GRID, "--backend", backend,
                       "--workers", workers, "--out", str(out)) == 0
         outs.append(out)
+    return outs
+
+
+def test_rows_identical_with_one_and_two_workers(tmp_path: Path) -> None:
+    outs = _sweep_with_one_and_two_workers(tmp_path, "ode")
     rows = _rows(outs[0])
     assert [(r["point"], r["seed"], r["cars[0].gains.delta"]) for r in rows] == [
         ("0", "0", "3"), ("0", "1", "3"), ("0", "2", "3"),
@@ -148,13 +154,7 @@ def test_rows_identical_with_one_and_two_workers(tmp_path: Path) -> None:
 
 
 def test_rows_identical_on_mujoco(tmp_path: Path) -> None:
-    scenario = _write(tmp_path)
-    outs = []
-    for workers in ("1", "2"):
-        out = tmp_path / f"m{workers}"
-        assert _sweep(str(scenario), "--seeds", "0:3", *GRID, "--backend", "mujoco",
-                      "--workers", workers, "--out", str(out)) == 0
-        outs.append(out)
+    outs = _sweep_with_one_and_two_workers(tmp_path, "mujoco")
     rows = _rows(outs[0])
     assert all(r["collisions"] == "0" and r["tracking_error"] != "" for r in rows)
     assert _comparable(outs[0]) == _comparable(outs[1])
