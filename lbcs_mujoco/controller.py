@@ -131,6 +131,9 @@ class Controller:
                           np.arange(start, min(self.n, start + rows))))
                         for start in range(0, self.n, rows)]  # row blocks and their diagonals
         self._boid_rsum_sq = (2 * self.rb[0]) ** 2 if self._uniform_rb else None
+        # Work arrays for the pair blocks, allocated once (issue 5): (rows, n) each.
+        self._block_x = np.empty((rows, self.n))
+        self._block_y = np.empty((rows, self.n))
         self._swarm_matrix = self._build_swarm_matrix()
 
     # -- public ---------------------------------------------------------------------------------
@@ -393,13 +396,15 @@ class Controller:
     def _Q_blocks(self, boid_pos: np.ndarray):
         """Yield (start, stop, Q[start:stop], raw min) over row blocks; Q_ii and switched-off
         pairs are +inf (lbcs-math.md, Q_ij = (|b_i - b_j|^2 - (rb_i + rb_j)^2) / 2); the raw
-        min includes the switched-off pairs (None when there are none)."""
+        min includes the switched-off pairs (None when there are none). Q is a view of a
+        work array that the next block (or call) overwrites: use it before advancing."""
         x, y = boid_pos[:, 0], boid_pos[:, 1]
         for start, stop, diagonal in self._blocks:
-            dx = x[start:stop, None] - x[None, :]
-            dy = y[start:stop, None] - y[None, :]
-            Q = dx * dx
-            Q += dy * dy
+            Q = np.subtract(x[start:stop, None], x[None, :], out=self._block_x[:stop - start])
+            dy = np.subtract(y[start:stop, None], y[None, :], out=self._block_y[:stop - start])
+            Q *= Q
+            dy *= dy
+            Q += dy
             if self._boid_rsum_sq is not None:
                 Q -= self._boid_rsum_sq
             else:
