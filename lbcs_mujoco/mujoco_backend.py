@@ -274,7 +274,7 @@ def run_mujoco(scenario: Scenario, progress: Progress | None = None,
         extra["ode_cars"] = _resample(reference.trajectory, trajectory.t)
     return RunResult(scenario=scenario, backend="mujoco", trajectory=trajectory,
                      monitor=monitor, final_car_state=car_state, steps=step, wall_s=wall_s,
-                     stop=stop, interrupted_by=interrupted_by,
+                     stop=stop,
                      integration={"method": "mujoco", "boids": "rk4", "dt": dt,
                                   "boid_splits": boid_stepper.splits},
                      physics=physics, extra_arrays=extra)

@@ -77,6 +77,5 @@ def run_ode(scenario: Scenario, progress: Progress | None = None,
     return RunResult(scenario=scenario, backend="ode", trajectory=recorder.finish(),
                      monitor=monitor, final_car_state=car_state, steps=step,
                      wall_s=time.perf_counter() - started, stop=stop,
-                     interrupted_by=interrupted_by,
                      integration={"method": "rk4", "dt": dt, "splits": stepper.splits,
                                   "max_split_depth": MAX_SPLIT_DEPTH})

@@ -27,7 +27,6 @@ class RunResult:
     steps: int
     wall_s: float
     stop: dict | None = None
-    interrupted_by: str | None = None
     integration: dict[str, Any] = field(default_factory=dict)
     physics: dict[str, Any] | None = None  # MuJoCo-only: collisions, slip, tracking, mapping
     extra_arrays: dict[str, np.ndarray] = field(default_factory=dict)
