@@ -38,7 +38,7 @@ import numpy as np
 from .controller import Controller, Evaluation
 from .errors import DivergenceError
 from .integrate import BoidStepper
-from .model import ROLE_GROUND, SceneModel, build_scene, car_mass_properties, mapping_terms
+from .model import ROLE_GROUND, SceneModel, build_scene, mapping_terms
 from .monitor import Monitor, steering_angle
 from .ode import Progress, StopCheck, initial_state, run_ode
 from .run_result import RunResult
@@ -87,9 +87,9 @@ class ForceMapping:
     """sigma -> (drive force, steer torque) per car (module docstring, step 3)."""
 
     def __init__(self, scene: SceneModel, mapping: str) -> None:
-        terms = mapping_terms(scene)
+        terms = mapping_terms(scene)  # holds car_mass_properties' m and I_c too
         self.mapping = mapping
-        self.mass, self.inertia = car_mass_properties(scene)
+        self.mass, self.inertia = terms.mass, terms.inertia_centre
         self.terms = terms
         if mapping == "plain":
             self.effective_mass, self.effective_inertia = self.mass, self.inertia
