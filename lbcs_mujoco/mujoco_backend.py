@@ -90,7 +90,6 @@ class ForceMapping:
         terms = mapping_terms(scene)  # holds car_mass_properties' m and I_c too
         self.mapping = mapping
         self.mass, self.inertia = terms.mass, terms.inertia_centre
-        self.terms = terms
         if mapping == "plain":
             self.effective_mass, self.effective_inertia = self.mass, self.inertia
             self.coriolis = np.zeros_like(self.mass)
