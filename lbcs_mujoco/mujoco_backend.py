@@ -252,7 +252,8 @@ def run_mujoco(scenario: Scenario, progress: Progress | None = None,
     trajectory = recorder.finish()
     if reference is None and with_reference:
         reference = _finish_reference(scenario, pending_reference, interrupted=bool(interrupted_by))
-    tracking = _tracking(trajectory, reference) if reference is not None else None
+    ideal = _resample(reference.trajectory, trajectory.t) if reference is not None else None
+    tracking = _tracking(trajectory, ideal, reference.complete) if ideal is not None else None
     physics = {
         "collisions": contacts.events,
         "max_lateral_slip": max_slip.tolist(),
@@ -270,7 +271,7 @@ def run_mujoco(scenario: Scenario, progress: Progress | None = None,
     }
     extra = {"slip": slip_series[:recorder.count], "qpos": qpos_series[:recorder.count]}
     if reference is not None:
-        extra["ode_cars"] = _resample(reference.trajectory, trajectory.t)
+        extra["ode_cars"] = ideal
     return RunResult(scenario=scenario, backend="mujoco", trajectory=trajectory,
                      monitor=monitor, final_car_state=car_state, steps=step, wall_s=wall_s,
                      stop=stop,
@@ -343,9 +344,9 @@ def _resample(reference, times: np.ndarray) -> np.ndarray:
     return out
 
 
-def _tracking(trajectory, reference: RunResult) -> dict:
-    """Position error of MuJoCo's car centres against the ode run, over common samples."""
-    ideal = _resample(reference.trajectory, trajectory.t)
+def _tracking(trajectory, ideal: np.ndarray, reference_complete: bool) -> dict:
+    """Position error of MuJoCo's car centres against the ode run resampled at the same times
+    (`ideal`, (T, m, 5), NaN where the reference has no sample), over common samples."""
     error = np.linalg.norm(trajectory.cars[:, :, :2] - ideal[:, :, :2], axis=2)  # (T, m)
     valid = np.all(np.isfinite(error), axis=1)
     if not np.any(valid):
@@ -356,7 +357,7 @@ def _tracking(trajectory, reference: RunResult) -> dict:
         "rms_position_error": float(math.sqrt(np.mean(error ** 2))),
         "per_car_max": error.max(axis=0).tolist(),
         "samples": int(valid.sum()),
-        "reference_complete": reference.complete,
+        "reference_complete": reference_complete,
     }
 
 
