@@ -22,6 +22,7 @@ import numpy as np
 import yaml
 
 from .errors import ScenarioError
+from .policies.kinds import ENGINES, KINDS
 
 MODES = ("exact", "paper")
 MAPPINGS = ("plain", "inverse-dynamics")
@@ -94,6 +95,19 @@ class Physics:
 
 
 @dataclass(frozen=True)
+class ControllerSpec:
+    """Which controller drives the cars (`controller.kind`, `controller.params`) and which
+    implementation of the LbCS equations evaluates L and the boid law (`controller.engine`)."""
+
+    kind: str = "lbcs"
+    engine: str = "numpy"
+    params: tuple[tuple[str, float], ...] = ()  # (name, value), every parameter of the kind
+
+    def param(self, name: str) -> float:
+        return dict(self.params)[name]
+
+
+@dataclass(frozen=True)
 class Scenario:
     name: str
     source: str
@@ -109,6 +123,7 @@ class Scenario:
     boids: Boids
     physics: Physics = field(default_factory=Physics)
     interaction_radius: float | None = None  # boid-boid cut-off (a change to the model)
+    controller: ControllerSpec = field(default_factory=ControllerSpec)
 
     @property
     def steps(self) -> int:
@@ -119,6 +134,12 @@ class Scenario:
 
     def with_mapping(self, mapping: str) -> Scenario:
         return replace(self, mapping=mapping)
+
+    def with_controller(self, kind: str) -> Scenario:
+        """The same scenario driven by controller `kind` with that kind's default parameters
+        (`--controller`); raises ScenarioError for an unknown kind."""
+        raw = {"kind": kind}
+        return replace(self, controller=_Validator(self.source).controller_spec(raw))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -218,7 +239,7 @@ class _Validator:
         if unknown:
             shown = _key_text(unknown[0])
             where = f"{key_path}.{shown}" if key_path else shown
-            raise self.fail(where, f"unknown key (allowed: {', '.join(sorted(allowed))})")
+            raise self.fail(where, f"unknown key (allowed: {', '.join(sorted(allowed)) or 'none'})")
         missing = sorted(required - set(value))
         if missing:
             where = f"{key_path}.{missing[0]}" if key_path else missing[0]
@@ -304,7 +325,9 @@ class _Validator:
         if record_period < dt:
             raise self.fail("time.record_period", f"must be >= time.dt ({dt:g})")
         controller = self.mapping(top.get("controller", {}), "controller",
-                                  {"mode", "interaction_radius"}, set())
+                                  {"mode", "interaction_radius", "kind", "engine", "params"},
+                                  set())
+        spec = self.controller_spec(controller)
         mode = self.choice(controller.get("mode", "exact"), "controller.mode", MODES)
         interaction_radius = None
         if controller.get("interaction_radius") is not None:
@@ -323,7 +346,26 @@ class _Validator:
         return Scenario(name=name, source=self.source, description=description.strip(),
                         width=width, height=height, duration=duration, dt=dt,
                         record_period=record_period, mode=mode, mapping=mapping, cars=cars,
-                        boids=boids, physics=physics, interaction_radius=interaction_radius)
+                        boids=boids, physics=physics, interaction_radius=interaction_radius,
+                        controller=spec)
+
+    def controller_spec(self, section: dict) -> ControllerSpec:
+        """`controller.kind`, `.engine` and `.params`: every parameter is one the kind declares
+        (policies/kinds.py), a number at or above its minimum."""
+        kind_name = self.choice(section.get("kind", "lbcs"), "controller.kind", tuple(KINDS))
+        kind = KINDS[kind_name]
+        engine = self.choice(section.get("engine", ENGINES[0]), "controller.engine", ENGINES)
+        raw = self.mapping(section.get("params", {}), "controller.params", set(kind.params),
+                           set())
+        params = []
+        for name, param in kind.params.items():
+            key_path = f"controller.params.{name}"
+            value = self.number(raw.get(name, param.default), key_path)
+            if value < param.minimum or (param.strict and value == param.minimum):
+                relation = ">" if param.strict else ">="
+                raise self.fail(key_path, f"must be {relation} {param.minimum:g}, got {value:g}")
+            params.append((name, value))
+        return ControllerSpec(kind=kind_name, engine=engine, params=tuple(params))
 
     def physics(self, raw: Any, dt: float) -> Physics:
         section = self.mapping(raw, "physics", {"timestep", "front_wheels", "friction"}, set())
