@@ -21,8 +21,7 @@ import mujoco
 from common import machine, median_time
 
 from lbcs_mujoco.model import build_scene
-from lbcs_mujoco.mujoco_backend import run_mujoco
-from lbcs_mujoco.ode import run_ode
+from lbcs_mujoco.pipeline import simulate
 from lbcs_mujoco.scenario import load_scenario
 
 REPO = Path(__file__).resolve().parents[1]
@@ -49,9 +48,9 @@ def run(quick: bool = False) -> dict:
         substeps = max(1, round(scenario.dt / scenario.physics.timestep))
         step = mj_step_seconds(scenario)
         started = time.perf_counter()
-        ode = run_ode(scenario)
+        ode = simulate(scenario, "ode")
         ode_wall = time.perf_counter() - started
-        physics = run_mujoco(scenario, with_reference=False)
+        physics = simulate(scenario, "mujoco", with_reference=False)
         per_control_step = physics.wall_s / physics.steps
         floor = substeps * step
         row = {

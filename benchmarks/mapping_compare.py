@@ -15,8 +15,7 @@ from pathlib import Path
 
 from common import machine
 
-from lbcs_mujoco.mujoco_backend import run_mujoco
-from lbcs_mujoco.ode import run_ode
+from lbcs_mujoco.pipeline import simulate
 from lbcs_mujoco.report import build_report
 from lbcs_mujoco.scenario import load_scenario
 
@@ -29,9 +28,9 @@ def run(names: list[str] | None = None) -> list[dict]:
         if names and path.stem not in names:
             continue
         scenario = load_scenario(path)
-        reference = run_ode(scenario)
+        reference = simulate(scenario, "ode")
         for mapping in ("plain", "inverse-dynamics"):
-            result = run_mujoco(replace(scenario, mapping=mapping), reference=reference)
+            result = simulate(replace(scenario, mapping=mapping), "mujoco", reference=reference)
             report = build_report(result)
             details = report["physics"]
             row = {

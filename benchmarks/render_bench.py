@@ -31,7 +31,7 @@ sys.path.insert(0, str(REPO))
 
 import lbcs_mujoco  # noqa: E402, F401 - configures MUJOCO_GL before mujoco is imported
 from lbcs_mujoco.gl import check_rendering, requested_gl  # noqa: E402
-from lbcs_mujoco.ode import run_ode  # noqa: E402
+from lbcs_mujoco.pipeline import simulate  # noqa: E402
 from lbcs_mujoco.render import (  # noqa: E402
     DEFAULT_FPS,
     QUALITIES,
@@ -76,7 +76,7 @@ def run(quick: bool = False, frames: int = 40, sim: float = 40.0) -> dict:
     paper = REPO / "scenarios" / "paper.yaml"
     full = load_scenario(paper) if paper.exists() else scenario_from_dict(STAND_IN, "stand-in")
     short = replace(full, duration=min(full.duration, sim))
-    trajectory = run_ode(short).trajectory
+    trajectory = simulate(short, "ode").trajectory
     results = []
     for width, height in SIZES:
         for quality in QUALITIES:

@@ -7,7 +7,7 @@ Runs `scenarios/paper.yaml` with `time.duration` multiplied by `--factor` (defau
 - peak RSS (`resource.getrusage`, the high-water mark) and current RSS (/proc/self/statm) at
   10 %, 50 % and 100 % of the steps, and their growth from 10 % to 100 %;
 - the per-step cost of the first and of the last 1000 steps (timed through the `progress`
-  callback of `run_ode`), and their ratio.
+  callback of `pipeline.simulate`), and their ratio.
 Writes JSON to OUT.json (default benchmarks/results/soak.json) and prints it.
 """
 
@@ -27,8 +27,8 @@ import yaml
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from lbcs_mujoco.ode import run_ode  # noqa: E402
 from lbcs_mujoco.outputs import atomic_write_json  # noqa: E402
+from lbcs_mujoco.pipeline import simulate  # noqa: E402
 from lbcs_mujoco.scenario import scenario_from_dict  # noqa: E402
 
 PAPER = REPO / "scenarios" / "paper.yaml"
@@ -75,8 +75,8 @@ def soak(factor: float = 10.0, window: int = WINDOW) -> dict:
 
     rss_before = {"peak_rss_mb": peak_rss_mb(), "current_rss_mb": current_rss_mb()}
     started = time.perf_counter()
-    stamps["first_start"] = started  # run_ode's set-up before step 1 is small (controller)
-    result = run_ode(scenario, progress=progress)
+    stamps["first_start"] = started  # simulate's set-up before step 1 is small (controller)
+    result = simulate(scenario, "ode", on_step=progress)
     wall = time.perf_counter() - started
     first = (stamps["first_end"] - stamps["first_start"]) / window
     last = (stamps["last_end"] - stamps["last_start"]) / window if "last_end" in stamps else None

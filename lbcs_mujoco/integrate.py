@@ -3,7 +3,9 @@
     stepper = IdealStepper(controller)                  # cars and boids, eq. (1)+(3)
     car_state, boid_pos, ev = stepper.step(t, car_state, boid_pos, ev, dt)
     boids = BoidStepper(controller)                      # boids only, cars held (mujoco-notes.md)
-    boid_pos, vel = boids.step(t, car_state, boid_pos, dt)
+    boid_pos = boids.step(t, car_state, boid_pos, dt)
+    held = HeldSigmaStepper(controller)                  # eq. (1)+(3), sigma held over the step
+    car_state, boid_pos, ev = held.step(t, car_state, boid_pos, sigma, dt)
 
 Near a bound of L (v close to v_max, two disks close) a plain RK4 step can jump out of the
 domain of L (issue 2: v went from 0.995 to -64 in one dt = 0.01 step). So a step whose stages
@@ -13,6 +15,11 @@ result raises L by more than round-off, is split into two halves, recursively do
 `DivergenceError` naming the broken term; a step that stays in the domain but raises L at
 that depth is accepted (and the rise shows in the report's `lyapunov.max_increase`).
 `splits` counts the halvings.
+
+`HeldSigmaStepper` is the ideal model under a sampled controller: the cars' sigma is held over
+the control period (sample and hold, what any controller other than the LbCS law gets, and
+what `Simulation.step(sigma=...)` asks for); the boids keep their law at every stage. It
+splits on domain exits only: under a held sigma L may rise.
 """
 
 from __future__ import annotations
@@ -146,3 +153,48 @@ class BoidStepper:
         state = _split_step(advance, lambda _old, new: new[1], (boid_pos, True, velocity), h, 0,
                             self._splits, fail)
         return state[0]
+
+
+class HeldSigmaStepper:
+    """RK4 on eq. (1) with sigma held over the step and eq. (3) for the boids at every stage."""
+
+    def __init__(self, controller: Controller) -> None:
+        self.controller = controller
+        self.half_length = controller.half_length
+        self._splits = [0]
+
+    @property
+    def splits(self) -> int:
+        return self._splits[0]
+
+    def step(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, sigma: np.ndarray,
+             h: float) -> tuple[np.ndarray, np.ndarray, Evaluation]:
+        """Advance by `h` under the held `sigma` (m, 2); returns the new state and the LbCS
+        evaluation there (the boid law and the checks need it)."""
+        ctrl, hl = self.controller, self.half_length
+
+        def advance(state: tuple, dt: float) -> tuple:
+            """RK4 stages; (cars, boids, evaluation at the result or None if a stage broke)."""
+            x, b, _ = state
+            kx, kb, x_stage, b_stage = [], [], x, b
+            for weight in (0.0, 0.5, 0.5, 1.0):
+                if weight:
+                    x_stage, b_stage = x + weight * dt * kx[-1], b + weight * dt * kb[-1]
+                vel, ok = ctrl.boid_velocity(x_stage, b_stage)
+                if not ok:
+                    return x_stage, b_stage, None
+                kx.append(car_derivative(x_stage, sigma, hl))
+                kb.append(vel)
+            x_new = x + (dt / 6.0) * (kx[0] + 2 * kx[1] + 2 * kx[2] + kx[3])
+            b_new = b + (dt / 6.0) * (kb[0] + 2 * kb[1] + 2 * kb[2] + kb[3])
+            return x_new, b_new, ctrl.evaluate(x_new, b_new)
+
+        def fail(candidate: tuple) -> None:
+            term = ctrl.domain_violation(candidate[0], candidate[1])
+            raise DivergenceError(t, term or "the state left the domain of L")
+
+        def accept(_old: tuple, new: tuple) -> bool:
+            return new[2] is not None and new[2].in_domain
+
+        return _split_step(advance, accept, (car_state, boid_pos, None), h, 0, self._splits,
+                           fail)

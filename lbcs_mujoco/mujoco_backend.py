@@ -1,51 +1,41 @@
-"""The MuJoCo backend: the shared controller drives real cars; boids are mocap spheres.
+"""The MuJoCo backend: the cars are MJCF bodies driven by actuators; boids are mocap spheres.
 
-    result = run_mujoco(scenario)           # a RunResult; result.physics holds the MuJoCo checks
-    result.physics["collisions"]            # [{"time", "body1", "body2", "depth"}, ...]
-    result.physics["tracking"]              # MuJoCo vs the ideal ODE under the same controller
+    physics = MujocoPhysics(scenario, controller, capacity)   # what Simulation(.., "mujoco") steps
+    car_state, boid_pos = physics.reset()
+    car_state, boid_pos, _ = physics.advance(t, car_state, boid_pos, ev, sigma, False)
+    physics.details(trajectory, reference)    # collisions, slip, tracking vs the ode reference
 
 Each control period `dt` (lbcs-math.md, "From sigma to MuJoCo"; mujoco-notes.md):
 1. read every car's state from MuJoCo: centre position, yaw (unwrapped continuously), v = the
    rear-axle velocity along the heading, w = the yaw rate;
-2. evaluate the controller there; a state outside the domain of L (the physics carried a car
-   past a barrier) or a non-finite sigma stops the run, naming the term: nothing non-finite is
-   ever written to an actuator;
-3. map sigma to the actuators: `plain` F = m s1, Gamma = I_c s2 (m, I_c from the compiled
-   model), or `inverse-dynamics` in its complete form (mujoco-notes.md, "The mapping"):
-   F = m_eff s1 - c w^2, Gamma = I_eff s2 + c v w with c = m L/2 + mu_f P, which reduces to
-   lbcs-math.md's F = m (s1 - (L/2) w^2), Gamma = (I_c + m L^2/4) s2 + (m L/2) v w when the
-   wheels' spin inertia is zero; steered front wheels get phi = atan(P w / v);
+2. the simulation evaluates the controller there; a state outside the domain of L (the
+   physics carried a car past a barrier) or a non-finite sigma stops the run, naming the term:
+   nothing non-finite is ever written to an actuator;
+3. map sigma to the actuators through the scenario's `mapping` (`actuation.py`);
 4. move the boids by RK4 over the period with the cars held (`BoidStepper`, the same law as
    the ode backend) and write `mocap_pos`;
 5. step the physics `dt / timestep` times, recording every contact between two of {chassis of
    different cars, chassis and boids, chassis and walls} (wheel-ground contacts are not
    collisions; the bitmasks of `model.CONTYPE` admit no other pairs).
-The ode reference of the same scenario runs too, so tracking errors are always reported.
+The ode reference of the same scenario (a second Simulation) gives the tracking errors.
 """
 
 from __future__ import annotations
 
 import math
-import os
-import time
-from concurrent.futures import Future, ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
-from multiprocessing import get_context
 
 import mujoco
 import numpy as np
 
+from .actuation import make_actuation
 from .controller import Controller, Evaluation
 from .errors import DivergenceError
 from .integrate import BoidStepper
 from .model import ROLE_GROUND, SceneModel, build_scene, mapping_terms
-from .monitor import Monitor, steering_angle
-from .ode import Progress, StopCheck, initial_state, run_ode
+from .ode import initial_state
 from .run_result import RunResult
 from .scenario import Scenario
-from .trajectory import Recorder
-
-STEER_SERVO_LIMIT = 1.5  # rad, the steering hinges' range in models/car.xml
+from .trajectory import Trajectory
 
 
 class CarReadout:
@@ -81,36 +71,6 @@ class CarReadout:
 
     def centre_velocity(self, data: mujoco.MjData) -> np.ndarray:
         return data.qvel[self._vel_index][:, 0:2]
-
-
-class ForceMapping:
-    """sigma -> (drive force, steer torque) per car (module docstring, step 3)."""
-
-    def __init__(self, scene: SceneModel, mapping: str) -> None:
-        terms = mapping_terms(scene)  # holds car_mass_properties' m and I_c too
-        self.mapping = mapping
-        self.mass, self.inertia = terms.mass, terms.inertia_centre
-        if mapping == "plain":
-            self.effective_mass, self.effective_inertia = self.mass, self.inertia
-            self.coriolis = np.zeros_like(self.mass)
-        elif mapping == "inverse-dynamics":
-            self.effective_mass, self.effective_inertia = terms.m_eff, terms.I_eff
-            self.coriolis = terms.coriolis
-        else:
-            raise ValueError(f"unknown mapping {mapping!r}")
-
-    def forces(self, car_state: np.ndarray, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        v, w = car_state[:, 3], car_state[:, 4]
-        force = self.effective_mass * sigma[:, 0] - self.coriolis * w * w
-        torque = self.effective_inertia * sigma[:, 1] + self.coriolis * v * w
-        return force, torque
-
-    def describe(self) -> dict:
-        return {"mapping": self.mapping, "mass": self.mass.tolist(),
-                "inertia_centre": self.inertia.tolist(),
-                "effective_mass": self.effective_mass.tolist(),
-                "effective_inertia": self.effective_inertia.tolist(),
-                "coriolis": self.coriolis.tolist()}
 
 
 class ContactLog:
@@ -150,161 +110,110 @@ class ContactLog:
                 del self._open[pair]
 
 
-def run_mujoco(scenario: Scenario, progress: Progress | None = None,
-               should_stop: StopCheck | None = None, reference: RunResult | None = None,
-               with_reference: bool = True) -> RunResult:
-    """Run the scenario in MuJoCo; never raises on divergence or interrupt (see `stop`).
+class MujocoPhysics:
+    """The MuJoCo scene of one scenario, stepped one control period at a time (module
+    docstring, steps 1-5); what `Simulation(scenario, "mujoco")` drives."""
 
-    `reference` is the ode run of the same scenario for the tracking error; when not given it
-    is computed here, in a second process while MuJoCo runs when the run is long and a second
-    core exists (`timing` counts the MuJoCo loop only); `with_reference=False` skips it (the
-    report's tracking is then null)."""
-    pending_reference = None if reference is not None or not with_reference else \
-        _start_reference(scenario)
-    started = time.perf_counter()
-    scene = build_scene(scenario)
-    model, data = scene.model, mujoco.MjData(scene.model)
-    mujoco.mj_forward(model, data)
-    controller = Controller(scenario)
-    boid_stepper = BoidStepper(controller)
-    mapping = ForceMapping(scene, scenario.mapping)
-    readout = CarReadout(scene, scenario.cars.start[:, 2])
-    contacts = ContactLog(scene)
-    monitor, recorder = Monitor(scenario), Recorder(scenario)
-    cars = scenario.cars
-    dt, steps = scenario.dt, scenario.steps
-    substeps = max(1, round(dt / scenario.physics.timestep))
-    model.opt.timestep = dt / substeps
-    _, boid_pos = initial_state(scenario)
-    boid_z = scene.boid_z
-    m = cars.count
-    max_slip = np.zeros(m)
-    max_residual = np.zeros(m)
-    slip_series = np.full((recorder.capacity, m), np.nan)
-    qpos_series = np.full((recorder.capacity, model.nq), np.nan)  # for rendering afterwards
-    accel = _AccelerationTracker(m)
-    steered = scene.front_wheels == "steered"
-    stop, interrupted_by, step = None, None, 0
+    backend = "mujoco"
 
-    def record(t: float, car_state: np.ndarray, boid_pos: np.ndarray, slip: np.ndarray,
-               ev: Evaluation, steer: np.ndarray) -> None:
-        slip_series[recorder.count] = slip
-        qpos_series[recorder.count] = data.qpos
-        monitor.sample(boid_pos)
-        recorder.record(t, car_state, boid_pos, ev.L, ev.dLdt, ev.sigma, steer)
+    def __init__(self, scenario: Scenario, controller: Controller, capacity: int) -> None:
+        self.scenario = scenario
+        self.scene = build_scene(scenario)
+        self.model = self.scene.model
+        self.data = mujoco.MjData(self.model)
+        self.controller = controller
+        self.boid_stepper = BoidStepper(controller)
+        self.actuation = make_actuation(self.scene, scenario.mapping, scenario.cars.wheelbase)
+        self.substeps = max(1, round(scenario.dt / scenario.physics.timestep))
+        self.model.opt.timestep = scenario.dt / self.substeps
+        self.capacity = capacity  # rows of the recorded series (the recorder's capacity)
 
-    car_state, slip = readout.read(data)
-    while True:
-        t = step * dt
-        ev = controller.evaluate(car_state, boid_pos)
-        sigma_ok = bool(np.all(np.isfinite(ev.sigma)))
-        steer = steering_angle(car_state, cars.wheelbase)
-        np.maximum(max_slip, np.abs(slip), out=max_slip)
-        residual = _position_law_residual(readout.centre_velocity(data), car_state,
-                                          cars.length / 2)
-        np.maximum(max_residual, residual, out=max_residual)
-        monitor.update(t, car_state, boid_pos, steer, ev)
-        valid = ev.in_domain and sigma_ok
-        if valid:
-            monitor.lyapunov.update(t, ev.L, ev.dLdt)
-        interrupted_by = should_stop() if should_stop and step < steps else None
-        last = step == steps or not valid or bool(interrupted_by)
-        if recorder.due(step) or last:
-            record(t, car_state, boid_pos, slip, ev, steer)
-        if not valid:
-            term = controller.domain_violation(car_state, boid_pos) or "sigma is not finite"
-            stop = {"time": t, "reason": f"physics left the controller's domain: {term}"}
-            break
-        if interrupted_by:
-            stop = {"time": t, "reason": f"interrupted by {interrupted_by}"}
-            break
-        if step == steps:
-            break
-        force, torque = mapping.forces(car_state, ev.sigma)
-        data.ctrl[scene.drive_actuator] = force
-        data.ctrl[scene.steer_actuator] = torque
-        if steered:
-            angle = np.clip(steer, -STEER_SERVO_LIMIT, STEER_SERVO_LIMIT)
-            data.ctrl[scene.steer_servo[:, 0]] = angle
-            data.ctrl[scene.steer_servo[:, 1]] = angle
-        try:
-            boid_pos = boid_stepper.step(t, car_state, boid_pos, dt, ev.boid_vel)
-        except DivergenceError as err:
-            stop = {"time": err.t, "reason": err.term}
-            if not recorder.due(step):
-                record(t, car_state, boid_pos, slip, ev, steer)  # keep the last valid state
-            break
-        data.mocap_pos[scene.boid_mocap, 0:2] = boid_pos
-        data.mocap_pos[scene.boid_mocap, 2] = boid_z
-        for sub in range(substeps):
-            mujoco.mj_step(model, data)
-            contacts.update(t + (sub + 1) * dt / substeps, data)
+    def reset(self) -> tuple[np.ndarray, np.ndarray]:
+        """Back to the scenario's start; returns the measured (car_state, boid_pos)."""
+        scenario, m = self.scenario, self.scenario.cars.count
+        mujoco.mj_resetData(self.model, self.data)
+        _, boid_pos = initial_state(scenario)
+        self._write_boids(boid_pos)
+        mujoco.mj_forward(self.model, self.data)
+        self.readout = CarReadout(self.scene, scenario.cars.start[:, 2])
+        self.contacts = ContactLog(self.scene)
+        self.accel = _AccelerationTracker(m)
+        self.max_slip = np.zeros(m)
+        self.max_residual = np.zeros(m)
+        self.slip_series = np.full((self.capacity, m), np.nan)
+        self.qpos_series = np.full((self.capacity, self.model.nq), np.nan)  # for rendering
+        self.car_state, self.slip = self.readout.read(self.data)
+        return self.car_state, boid_pos
+
+    def advance(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, ev: Evaluation,
+                sigma: np.ndarray, continuous: bool
+                ) -> tuple[np.ndarray, np.ndarray, None]:
+        """Map sigma to the actuators, move the boids over the period with the cars held,
+        step the physics; returns the measured state (the evaluation there is the caller's)."""
+        data, dt = self.data, self.scenario.dt
+        self.actuation.apply(data, car_state, sigma)
+        boid_pos = self.boid_stepper.step(t, car_state, boid_pos, dt, ev.boid_vel)
+        self._write_boids(boid_pos)
+        for sub in range(self.substeps):
+            mujoco.mj_step(self.model, data)
+            self.contacts.update(t + (sub + 1) * dt / self.substeps, data)
         if not np.all(np.isfinite(data.qpos)):
-            stop = {"time": t + dt, "reason": "MuJoCo state is not finite"}
-            break
+            raise DivergenceError(t + dt, "MuJoCo state is not finite")
         previous = car_state
-        car_state, slip = readout.read(data)
-        accel.update(previous, car_state, ev.sigma, dt)
-        step += 1
-        if progress:
-            progress(step)
-    wall_s = time.perf_counter() - started
-    trajectory = recorder.finish()
-    if reference is None and with_reference:
-        reference = _finish_reference(scenario, pending_reference, interrupted=bool(interrupted_by))
-    ideal = _resample(reference.trajectory, trajectory.t) if reference is not None else None
-    tracking = _tracking(trajectory, ideal, reference.complete) if ideal is not None else None
-    physics = {
-        "collisions": contacts.events,
-        "max_lateral_slip": max_slip.tolist(),
-        "tracking": tracking,
-        "details": {
-            **mapping.describe(),
-            "front_wheels": scene.front_wheels,
-            "timestep": float(model.opt.timestep),
-            "substeps": substeps,
-            "max_position_law_residual": max_residual.tolist(),
-            "acceleration_tracking": accel.summary(),
-            "boid_splits": boid_stepper.splits,
-            "reference_complete": reference.complete if reference is not None else None,
-        },
-    }
-    extra = {"slip": slip_series[:recorder.count], "qpos": qpos_series[:recorder.count]}
-    if reference is not None:
-        extra["ode_cars"] = ideal
-    return RunResult(scenario=scenario, backend="mujoco", trajectory=trajectory,
-                     monitor=monitor, final_car_state=car_state, steps=step, wall_s=wall_s,
-                     stop=stop,
-                     integration={"method": "mujoco", "boids": "rk4", "dt": dt,
-                                  "boid_splits": boid_stepper.splits},
-                     physics=physics, extra_arrays=extra)
+        self.car_state, self.slip = self.readout.read(data)
+        self.accel.update(previous, self.car_state, sigma, dt)
+        return self.car_state, boid_pos, None
 
+    def observe(self, car_state: np.ndarray) -> None:
+        """Rear-axle slip and the eq. (1) position-law residual at the current state."""
+        np.maximum(self.max_slip, np.abs(self.slip), out=self.max_slip)
+        residual = _position_law_residual(self.readout.centre_velocity(self.data), car_state,
+                                          self.scenario.cars.length / 2)
+        np.maximum(self.max_residual, residual, out=self.max_residual)
 
-PARALLEL_REFERENCE_STEPS = 20000  # below this a second process costs more than it saves
+    def on_record(self, row: int) -> None:
+        self.slip_series[row] = self.slip
+        self.qpos_series[row] = self.data.qpos
 
+    @staticmethod
+    def domain_exit(term: str) -> str:
+        return f"physics left the controller's domain: {term}"
 
-def _start_reference(scenario: Scenario) -> Future | None:
-    """Start the ode reference in a second process (None: run it in this one afterwards)."""
-    if scenario.steps < PARALLEL_REFERENCE_STEPS or (os.cpu_count() or 1) < 2:
-        return None
-    executor = ProcessPoolExecutor(max_workers=1, mp_context=get_context("spawn"))
-    future = executor.submit(run_ode, scenario)
-    executor.shutdown(wait=False)
-    return future
+    def integration(self) -> dict:
+        return {"method": "mujoco", "boids": "rk4", "dt": self.scenario.dt,
+                "boid_splits": self.boid_stepper.splits}
 
+    def details(self, trajectory: Trajectory, reference: RunResult | None
+                ) -> tuple[dict, dict[str, np.ndarray]]:
+        """(the report's physics section, the extra trajectory arrays) after `rows` samples:
+        collisions, slip, tracking against the ode `reference` (None: not computed)."""
+        rows = len(trajectory.t)
+        ideal = _resample(reference.trajectory, trajectory.t) if reference is not None else None
+        tracking = _tracking(trajectory, ideal, reference.complete) if ideal is not None \
+            else None
+        physics = {
+            "collisions": self.contacts.events,
+            "max_lateral_slip": self.max_slip.tolist(),
+            "tracking": tracking,
+            "details": {
+                **self.actuation.describe(),
+                "front_wheels": self.scene.front_wheels,
+                "timestep": float(self.model.opt.timestep),
+                "substeps": self.substeps,
+                "max_position_law_residual": self.max_residual.tolist(),
+                "acceleration_tracking": self.accel.summary(),
+                "boid_splits": self.boid_stepper.splits,
+                "reference_complete": reference.complete if reference is not None else None,
+            },
+        }
+        extra = {"slip": self.slip_series[:rows], "qpos": self.qpos_series[:rows]}
+        if ideal is not None:
+            extra["ode_cars"] = ideal
+        return physics, extra
 
-def _finish_reference(scenario: Scenario, pending: Future | None,
-                      interrupted: bool) -> RunResult | None:
-    """The ode reference run; None if it could not be had (interrupted run, dead worker)."""
-    if pending is None:
-        return None if interrupted else run_ode(scenario)
-    if interrupted:
-        pending.cancel()
-        return None
-    try:
-        return pending.result()
-    except (BrokenProcessPool, OSError, KeyboardInterrupt):
-        return None
+    def _write_boids(self, boid_pos: np.ndarray) -> None:
+        self.data.mocap_pos[self.scene.boid_mocap, 0:2] = boid_pos
+        self.data.mocap_pos[self.scene.boid_mocap, 2] = self.scene.boid_z
 
 
 class _AccelerationTracker:

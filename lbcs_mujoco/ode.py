@@ -1,81 +1,70 @@
-"""The ideal-ODE backend: eq. (1)+(3) under the shared controller, RK4 at the scenario's dt.
+"""The ideal-ODE backend: eq. (1)+(3) integrated by RK4 over each control period.
 
-    result = run_ode(scenario)              # a RunResult
-    result.trajectory.cars[-1]              # final (m, 5) state
+    physics = OdePhysics(scenario, controller)    # what `Simulation(scenario, "ode")` steps
+    car_state, boid_pos = physics.reset()
+    car_state, boid_pos, ev = physics.advance(t, car_state, boid_pos, ev, sigma, continuous)
 
-This is the reference the MuJoCo backend is compared with. Steps split near the barriers
-(`integrate.IdealStepper`); a run that leaves the domain of L stops cleanly, keeping what it
-has, with `result.stop = {"time", "reason"}` naming the broken term.
+This is the reference the MuJoCo backend is compared with. Under the LbCS law (`continuous`)
+sigma is re-evaluated at every RK4 stage, the paper's closed loop (`integrate.IdealStepper`);
+under any other controller, or a sigma given from outside, sigma is held over the period
+(`integrate.HeldSigmaStepper`). Steps split near the barriers; a step that still leaves the
+domain of L raises `DivergenceError` naming the broken term. The cars are the ideal model, so
+there are no contacts, slip or tracking here (`details()` is None).
 """
 
 from __future__ import annotations
 
-import time
-from collections.abc import Callable
-
 import numpy as np
 
-from .controller import Controller
-from .errors import DivergenceError
-from .integrate import MAX_SPLIT_DEPTH, IdealStepper
-from .monitor import Monitor, steering_angle
-from .run_result import RunResult
+from .controller import Controller, Evaluation
+from .integrate import MAX_SPLIT_DEPTH, HeldSigmaStepper, IdealStepper
 from .scenario import Scenario
-from .trajectory import Recorder
-
-Progress = Callable[[int], None]
-StopCheck = Callable[[], str | None]
 
 
 def initial_state(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
-    """Cars at their start pose at rest, boids at their start positions."""
+    """Cars at their start pose at rest (m, 5), boids at their start positions (n, 2)."""
     cars = np.zeros((scenario.cars.count, 5))
     cars[:, :3] = scenario.cars.start
     return cars, scenario.boids.start.astype(float).copy()
 
 
-def run_ode(scenario: Scenario, progress: Progress | None = None,
-            should_stop: StopCheck | None = None) -> RunResult:
-    """Integrate the whole scenario; never raises on divergence or interrupt (see `stop`)."""
-    started = time.perf_counter()
-    controller = Controller(scenario)
-    stepper = IdealStepper(controller)
-    monitor, recorder = Monitor(scenario), Recorder(scenario)
-    wheelbase, dt = scenario.cars.wheelbase, scenario.dt
-    car_state, boid_pos = initial_state(scenario)
-    ev = controller.evaluate(car_state, boid_pos)
-    stop, interrupted_by, step, recorded_step = None, None, 0, -1
-    if not ev.in_domain:
-        stop = {"time": 0.0, "reason": controller.domain_violation(car_state, boid_pos)}
-    steps = scenario.steps
-    while stop is None:
-        t = step * dt
-        steer = steering_angle(car_state, wheelbase)
-        monitor.update(t, car_state, boid_pos, steer, ev)
-        monitor.lyapunov.update(t, ev.L, ev.dLdt)
-        if recorder.due(step) or step == steps:
-            recorder.record(t, car_state, boid_pos, ev.L, ev.dLdt, ev.sigma, steer)
-            monitor.sample(boid_pos)
-            recorded_step = step
-        if step == steps:
-            break
-        interrupted_by = should_stop() if should_stop else None
-        if interrupted_by:
-            stop = {"time": t, "reason": f"interrupted by {interrupted_by}"}
-            break
-        try:
-            car_state, boid_pos, ev = stepper.step(t, car_state, boid_pos, ev, dt)
-        except DivergenceError as err:
-            stop = {"time": err.t, "reason": err.term}
-            break
-        step += 1
-        if progress:
-            progress(step)
-    if stop is not None and recorded_step < step:  # keep the last valid state
-        recorder.record(step * dt, car_state, boid_pos, ev.L, ev.dLdt, ev.sigma,
-                        steering_angle(car_state, wheelbase))
-    return RunResult(scenario=scenario, backend="ode", trajectory=recorder.finish(),
-                     monitor=monitor, final_car_state=car_state, steps=step,
-                     wall_s=time.perf_counter() - started, stop=stop,
-                     integration={"method": "rk4", "dt": dt, "splits": stepper.splits,
-                                  "max_split_depth": MAX_SPLIT_DEPTH})
+class OdePhysics:
+    """The ideal model of one scenario, stepped one control period at a time."""
+
+    backend = "ode"
+
+    def __init__(self, scenario: Scenario, controller: Controller) -> None:
+        self.scenario = scenario
+        self.stepper = IdealStepper(controller)
+        self.held = HeldSigmaStepper(controller)
+
+    def reset(self) -> tuple[np.ndarray, np.ndarray]:
+        return initial_state(self.scenario)
+
+    def advance(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, ev: Evaluation,
+                sigma: np.ndarray, continuous: bool
+                ) -> tuple[np.ndarray, np.ndarray, Evaluation | None]:
+        """One control period from (car_state, boid_pos), whose evaluation is `ev`; returns
+        the new state and the LbCS evaluation there."""
+        if continuous:
+            return self.stepper.step(t, car_state, boid_pos, ev, self.scenario.dt)
+        return self.held.step(t, car_state, boid_pos, sigma, self.scenario.dt)
+
+    def observe(self, car_state: np.ndarray) -> None:
+        """Per-state physics checks: none in the ideal model."""
+
+    def on_record(self, row: int) -> None:
+        """Extra series at a record time: none in the ideal model."""
+
+    @staticmethod
+    def domain_exit(term: str) -> str:
+        return term
+
+    def integration(self) -> dict:
+        return {"method": "rk4", "dt": self.scenario.dt,
+                "splits": self.stepper.splits + self.held.splits,
+                "max_split_depth": MAX_SPLIT_DEPTH}
+
+    def details(self, trajectory: object, reference: object) -> tuple[None, dict]:
+        """(physics report section, extra trajectory arrays): the ideal model has neither."""
+        return None, {}

@@ -1,6 +1,13 @@
-"""One run from scenario to files: backend, then trajectory.npz, plots, video, report.json.
+"""One run from scenario to files: a Simulation driven to its end, then trajectory.npz,
+plots, video, report.json.
 
+    result = simulate(scenario, "mujoco")          # a RunResult (the ode reference included)
     report = run_scenario(scenario, OutputDir.prepare("renders/x"), RunOptions(backend="ode"))
+
+`simulate` is the thin driver every batch front end shares (run, sweep): it steps a
+`Simulation` to the end, polls the stop flag between control periods and advances a progress
+callback. A MuJoCo run's ode reference runs in a second process while MuJoCo runs when the
+run is long and a second core exists, else in this process afterwards.
 
 Files are written atomically; `report.json` goes last, so a folder whose report says
 `complete: true` holds a whole run. A diverged or interrupted run still writes its
@@ -13,15 +20,25 @@ renders, so a machine without OpenGL fails before the simulation, not after it.
 
 from __future__ import annotations
 
+import os
+from collections.abc import Callable
+from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
+from multiprocessing import get_context
 from typing import TYPE_CHECKING
 
-from .ode import StopCheck, run_ode
 from .outputs import OutputDir, atomic_write_json
 from .progress import progress_bar
 from .report import build_report
 from .run_result import RunResult
 from .scenario import Scenario
+from .simulation import Simulation, run_reference
+
+Progress = Callable[[int], None]
+StopCheck = Callable[[], str | None]
+PARALLEL_REFERENCE_STEPS = 20000  # below this a second process costs more than it saves
+STEPS_PER_CALL = 200  # control periods per Simulation.step call between polls of the flag
 
 if TYPE_CHECKING:
     from .render import VideoOptions
@@ -50,17 +67,56 @@ def estimate_wall_seconds(scenario: Scenario, backend: str) -> float:
     return scenario.steps * _EVALS_PER_STEP.get(backend, 4.0) * per_eval
 
 
+def simulate(scenario: Scenario, backend: str, on_step: Progress | None = None,
+             should_stop: StopCheck | None = None, reference: RunResult | None = None,
+             with_reference: bool = True) -> RunResult:
+    """Drive a Simulation of `scenario` on `backend` to its end; never raises on divergence
+    or interrupt (the result's `stop` says). `on_step(steps)` follows progress; a reason from
+    `should_stop()` interrupts. On MuJoCo, `reference` is the ode run for the tracking error
+    (computed here when None, unless `with_reference` is False)."""
+    pending = _start_reference(scenario) if backend == "mujoco" and reference is None \
+        and with_reference else None
+    sim = Simulation(scenario, backend)
+    while not sim.done:
+        reason = should_stop() if should_stop else None
+        if reason:
+            sim.interrupt(reason)
+            break
+        sim.step(n=1 if should_stop else STEPS_PER_CALL)
+        if on_step:
+            on_step(sim.steps)
+    if pending is not None:
+        reference = _finish_reference(pending, interrupted=sim.stop_reason is not None
+                                      and sim.stop_reason.startswith("interrupted by"))
+    return sim.result(reference=reference, compute_reference=with_reference and pending is None)
+
+
 def run_backend(scenario: Scenario, backend: str, progress: bool = False,
                 should_stop: StopCheck | None = None) -> RunResult:
-    """Run `scenario` on `backend` ("ode" or "mujoco"), with an optional progress bar."""
+    """`simulate` with a progress bar when `progress` is set."""
     with progress_bar(scenario.steps, f"{scenario.name} [{backend}]", enabled=progress) as bar:
-        if backend == "ode":
-            return run_ode(scenario, progress=bar, should_stop=should_stop)
-        if backend == "mujoco":
-            from .mujoco_backend import run_mujoco
+        return simulate(scenario, backend, on_step=bar, should_stop=should_stop)
 
-            return run_mujoco(scenario, progress=bar, should_stop=should_stop)
-    raise ValueError(f"unknown backend {backend!r}")
+
+def _start_reference(scenario: Scenario) -> Future | None:
+    """Start the ode reference in a second process (None: run it in this one afterwards)."""
+    if scenario.steps < PARALLEL_REFERENCE_STEPS or (os.cpu_count() or 1) < 2:
+        return None
+    executor = ProcessPoolExecutor(max_workers=1, mp_context=get_context("spawn"))
+    future = executor.submit(run_reference, scenario)
+    executor.shutdown(wait=False)
+    return future
+
+
+def _finish_reference(pending: Future, interrupted: bool) -> RunResult | None:
+    """The ode reference run; None if it could not be had (interrupted run, dead worker)."""
+    if interrupted:
+        pending.cancel()
+        return None
+    try:
+        return pending.result()
+    except (BrokenProcessPool, OSError, KeyboardInterrupt):
+        return None
 
 
 def run_scenario(scenario: Scenario, out: OutputDir, options: RunOptions,

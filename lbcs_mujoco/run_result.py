@@ -30,6 +30,7 @@ class RunResult:
     integration: dict[str, Any] = field(default_factory=dict)
     physics: dict[str, Any] | None = None  # MuJoCo-only: collisions, slip, tracking, mapping
     extra_arrays: dict[str, np.ndarray] = field(default_factory=dict)
+    controller: dict[str, Any] | None = None  # Policy.describe(): kind, parameters, counters
 
     @property
     def complete(self) -> bool:

@@ -13,7 +13,7 @@ import pytest
 from lbcs_mujoco.pipeline import run_backend
 
 sys.path.insert(0, str(Path(__file__).resolve().parent / "fixtures"))
-from make_fixtures import BACKENDS, HERE, SCENARIOS, fixture_scenario  # noqa: E402
+from make_fixtures import BACKENDS, HERE, SCENARIOS, fixture_scenario
 
 
 @pytest.mark.parametrize("backend", BACKENDS)

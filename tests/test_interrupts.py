@@ -105,12 +105,7 @@ def test_sigint_stops_the_mujoco_run_and_saves_it(tmp_path: Path):
     with np.load(out / "trajectory.npz") as data:  # MuJoCo-only series end at the stop too
         assert len(data["qpos"]) == len(data["t"])
         last = float(data["t"][-1])
-    if abs(last - report["stop"]["time"]) > 1e-9:
-        # mujoco_backend.run_mujoco decides whether to record (line ~202) before it polls
-        # should_stop (line ~213), so the state at the stop is saved only when the stop step
-        # happens to be a sample step; the ode backend records it (ode.py, line ~74).
-        pytest.xfail(f"mujoco trajectory ends at {last} before the stop at "
-                     f"{report['stop']['time']} (state at the stop not recorded)")
+    assert abs(last - report["stop"]["time"]) < 1e-9  # the state at the stop is saved
 
 
 def _check_every_file_loads(out: Path) -> list[str]:

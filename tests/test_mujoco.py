@@ -10,8 +10,10 @@ import numpy as np
 import pytest
 from conftest import CAR, SCENARIOS, make_scenario, run_cli, scenario_dict, scenario_params
 
+from lbcs_mujoco.actuation import ChassisForceMapping
 from lbcs_mujoco.model import build_scene, car_mass_properties, mapping_terms
-from lbcs_mujoco.mujoco_backend import CarReadout, ForceMapping, run_mujoco
+from lbcs_mujoco.mujoco_backend import CarReadout
+from lbcs_mujoco.pipeline import simulate
 from lbcs_mujoco.report import build_report
 from lbcs_mujoco.scenario import load_scenario
 
@@ -20,7 +22,7 @@ SLIP_BOUND = 0.01  # m/s: the rear axle must carry eq. (1)'s no-side-slip constr
 
 @pytest.mark.parametrize("path", scenario_params())
 def test_bundled_scenario_has_no_collision_and_reaches(path):
-    report = build_report(run_mujoco(load_scenario(path)))
+    report = build_report(simulate(load_scenario(path), "mujoco"))
     assert report["complete"], report["stop"]
     assert report["collisions"] == []
     assert report["passed"], report["failures"]
@@ -51,9 +53,9 @@ def test_parked_boid_off_the_path_is_missed():
     """Negative control of the previous test: the same boid 3 units off the path is never
     touched, so a hit there is the car's path, not the detector."""
     off_path = {**PARKED, "positions": [[18, 13.5]]}
-    report = build_report(run_mujoco(make_scenario(
+    report = build_report(simulate(make_scenario(
         swarms=[off_path], time={"duration": 15, "dt": 0.01},
-        cars=[{**CAR, "gains": {"delta": [12, 2]}}])))
+        cars=[{**CAR, "gains": {"delta": [12, 2]}}]), "mujoco"))
     assert report["collisions"] == []
 
 
@@ -64,8 +66,8 @@ WALL_CRASH = [{**CAR, "start": [24, 10, 0.0], "target": [38.8, 10, 0.0],
 def test_negative_control_car_driven_into_a_wall():
     """tau = 0 (no wall barrier), xi = 0 (no speed bound), weak damping: the car overshoots
     its target next to the right wall and hits it."""
-    report = build_report(run_mujoco(make_scenario(swarms=[], cars=WALL_CRASH,
-                                                   time={"duration": 15, "dt": 0.01})))
+    report = build_report(simulate(make_scenario(swarms=[], cars=WALL_CRASH,
+                                                 time={"duration": 15, "dt": 0.01}), "mujoco"))
     assert not report["passed"]
     walls = [c for c in report["collisions"] if {c["body1"], c["body2"]} == {"A/chassis",
                                                                              "wall_right"}]
@@ -75,8 +77,8 @@ def test_negative_control_car_driven_into_a_wall():
 def test_wall_barrier_prevents_the_same_crash():
     """Negative control: with the wall barrier and speed bound on, no wall contact."""
     cars = [{**WALL_CRASH[0], "gains": {"delta": [12, 2]}}]
-    report = build_report(run_mujoco(make_scenario(swarms=[], cars=cars,
-                                                   time={"duration": 15, "dt": 0.01})))
+    report = build_report(simulate(make_scenario(swarms=[], cars=cars,
+                                                 time={"duration": 15, "dt": 0.01}), "mujoco"))
     assert report["collisions"] == []
 
 
@@ -86,7 +88,7 @@ def drive_straight(mapping: str, sigma1: float, seconds: float = 2.0) -> float:
     scene = build_scene(scenario)
     model, data = scene.model, mujoco.MjData(scene.model)
     readout = CarReadout(scene, scenario.cars.start[:, 2])
-    forces = ForceMapping(scene, mapping)
+    forces = ChassisForceMapping(scene, mapping, scenario.cars.wheelbase)
     mujoco.mj_forward(model, data)
     times, speeds = [], []
     sigma = np.array([[sigma1, 0.0]])
@@ -119,7 +121,7 @@ TURN = dict(swarms=[], workspace={"width": 30, "height": 30}, time={"duration": 
 def test_inverse_dynamics_tracks_the_ideal_run_better_than_plain():
     errors = {}
     for mapping in ("plain", "inverse-dynamics"):
-        report = build_report(run_mujoco(make_scenario(**TURN, mapping=mapping)))
+        report = build_report(simulate(make_scenario(**TURN, mapping=mapping), "mujoco"))
         errors[mapping] = report["tracking"]["max_position_error"]
     print(f"turning tracking error: {errors}")
     assert errors["inverse-dynamics"] < errors["plain"]
@@ -130,14 +132,14 @@ def test_mapping_uses_the_compiled_mass_and_inertia():
         scenario = make_scenario(cars=[{**CAR, "mass": mass, "length": length,
                                         "wheelbase": length}])
         scene = build_scene(scenario)
-        plain = ForceMapping(scene, "plain")
+        plain = ChassisForceMapping(scene, "plain", scenario.cars.wheelbase)
         subtree_mass = scene.model.body_subtreemass[scene.chassis_body]
         np.testing.assert_allclose(plain.mass, subtree_mass, rtol=1e-12)
         np.testing.assert_allclose(plain.mass, mass, rtol=1e-9)
         _, inertia = car_mass_properties(scene)
         np.testing.assert_allclose(plain.inertia, inertia, rtol=1e-12)
         terms = mapping_terms(scene)
-        inverse = ForceMapping(scene, "inverse-dynamics")
+        inverse = ChassisForceMapping(scene, "inverse-dynamics", scenario.cars.wheelbase)
         np.testing.assert_allclose(inverse.effective_mass, terms.m_eff)
         np.testing.assert_allclose(terms.rear_to_centre, length / 2, rtol=1e-9)
 
@@ -145,8 +147,8 @@ def test_mapping_uses_the_compiled_mass_and_inertia():
 def test_halving_the_physics_timestep_does_not_change_the_result():
     base = dict(time={"duration": 20, "dt": 0.01}, mapping="inverse-dynamics",
                 cars=[{**CAR, "gains": {"delta": [20, 2]}}])
-    coarse = run_mujoco(make_scenario(**base, physics={"timestep": 0.002}))
-    fine = run_mujoco(make_scenario(**base, physics={"timestep": 0.001}))
+    coarse = simulate(make_scenario(**base, physics={"timestep": 0.002}), "mujoco")
+    fine = simulate(make_scenario(**base, physics={"timestep": 0.001}), "mujoco")
     difference = np.abs(coarse.trajectory.cars[:, :, :2] - fine.trajectory.cars[:, :, :2]).max()
     assert difference < 0.01
 
@@ -180,6 +182,6 @@ def test_steered_front_wheels_run_and_are_reported():
     scenario = make_scenario(physics={"front_wheels": "steered"}, mapping="inverse-dynamics",
                              time={"duration": 6, "dt": 0.01},
                              cars=[{**CAR, "gains": {"delta": [20, 2]}}])
-    report = build_report(run_mujoco(scenario, with_reference=False))
+    report = build_report(simulate(scenario, "mujoco", with_reference=False))
     assert report["physics"]["front_wheels"] == "steered"
     assert report["complete"] and report["collisions"] == []

@@ -12,7 +12,7 @@ from lbcs_mujoco import integrate
 from lbcs_mujoco.controller import Controller
 from lbcs_mujoco.errors import DivergenceError
 from lbcs_mujoco.integrate import IdealStepper
-from lbcs_mujoco.ode import run_ode
+from lbcs_mujoco.pipeline import simulate
 from lbcs_mujoco.report import build_report
 from lbcs_mujoco.scenario import load_scenario
 
@@ -24,7 +24,7 @@ PARKED_BOID = {"name": "rock", "radius": 0.4, "positions": [[16, 10], [16, 18]],
 
 def test_exact_mode_L_never_increases_and_dLdt_matches_the_samples():
     scenario = make_scenario(time={"duration": 12, "dt": 0.01, "record_period": 0.01})
-    result = run_ode(scenario)
+    result = simulate(scenario, "ode")
     tr = result.trajectory
     assert result.complete
     increments = np.diff(tr.L)
@@ -42,9 +42,10 @@ def test_paper_mode_lets_L_increase_where_exact_does_not():
     clusters = {"name": "pair", "radius": 0.3, "gains": {"sigma": 20, "gamma": 0.01},
                 "positions": [[18, 12.3], [18.8, 12.6], [19.5, 12.2], [18, 7.7], [18.8, 7.4],
                               [19.5, 7.8]]}
-    paper = run_ode(make_scenario(swarms=[clusters], controller={"mode": "paper"},
-                                  time={"duration": 25, "dt": 0.01}))
-    exact = run_ode(make_scenario(swarms=[clusters], time={"duration": 25, "dt": 0.01}))
+    paper = simulate(make_scenario(swarms=[clusters], controller={"mode": "paper"},
+                                   time={"duration": 25, "dt": 0.01}), "ode")
+    exact = simulate(make_scenario(swarms=[clusters], time={"duration": 25, "dt": 0.01}),
+                     "ode")
     assert paper.monitor.lyapunov.max_dLdt > 0
     assert paper.monitor.lyapunov.positive_steps > 0
     assert exact.monitor.lyapunov.max_dLdt < 0
@@ -52,7 +53,7 @@ def test_paper_mode_lets_L_increase_where_exact_does_not():
 
 @pytest.mark.parametrize("path", scenario_params())
 def test_bundled_scenario_passes_on_ode(path):
-    report = build_report(run_ode(load_scenario(path)))
+    report = build_report(simulate(load_scenario(path), "ode"))
     assert report["complete"] and report["passed"], report["failures"]
     for car in report["cars"]:
         assert car["reached"]
@@ -65,9 +66,10 @@ def test_bundled_scenario_passes_on_ode(path):
 def test_paper_mode_leaves_avoidance_to_the_boid():
     """The paper's cars ignore boids: a boid that can hardly move (alpha ~ 0) on the path is
     approached to a far smaller clearance than under the exact law, which steers round it."""
-    paper = run_ode(make_scenario(swarms=[PARKED_BOID], controller={"mode": "paper"},
-                                  time={"duration": 20, "dt": 0.01}))
-    exact = run_ode(make_scenario(swarms=[PARKED_BOID], time={"duration": 20, "dt": 0.01}))
+    paper = simulate(make_scenario(swarms=[PARKED_BOID], controller={"mode": "paper"},
+                                   time={"duration": 20, "dt": 0.01}), "ode")
+    exact = simulate(make_scenario(swarms=[PARKED_BOID], time={"duration": 20, "dt": 0.01}),
+                     "ode")
     assert paper.complete and exact.complete
     assert exact.monitor.min_clearance_boids[0] > 0.2
     assert 0 < paper.monitor.min_clearance_boids[0] < 0.1 * exact.monitor.min_clearance_boids[0]
@@ -104,7 +106,7 @@ def test_unsplittable_step_stops_naming_the_term(monkeypatch):
     with pytest.raises(DivergenceError) as caught:
         IdealStepper(controller).step(0.25, cars, boids, ev, scenario.dt)
     assert caught.value.term == "boids 0-1 overlap" and caught.value.t == 0.25
-    result = run_ode(scenario)
+    result = simulate(scenario, "ode")
     assert not result.complete and result.stop == {"time": 0.0, "reason": "boids 0-1 overlap"}
     assert len(result.trajectory.t) == 1
     report = build_report(result)
@@ -113,7 +115,7 @@ def test_unsplittable_step_stops_naming_the_term(monkeypatch):
 
 def test_same_scenario_same_numbers_in_process():
     scenario = make_scenario(time={"duration": 3, "dt": 0.01})
-    a, b = run_ode(scenario).trajectory, run_ode(scenario).trajectory
+    a, b = simulate(scenario, "ode").trajectory, simulate(scenario, "ode").trajectory
     for name in ("t", "cars", "boids", "L", "dLdt", "sigma", "steer"):
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
 

@@ -9,9 +9,8 @@ import pytest
 from conftest import make_scenario, run_cli, scenario_dict
 from PIL import Image
 
-from lbcs_mujoco.ode import run_ode
 from lbcs_mujoco.outputs import OutputDir
-from lbcs_mujoco.pipeline import RunOptions, run_scenario
+from lbcs_mujoco.pipeline import RunOptions, run_scenario, simulate
 from lbcs_mujoco.plots import PLOT_NAMES, TRACKING_NAME, clearances, write_plots
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -41,10 +40,8 @@ def test_ode_run_writes_every_plot_and_lists_them(tmp_path):
 
 
 def test_mujoco_run_adds_the_tracking_plot(tmp_path):
-    from lbcs_mujoco.mujoco_backend import run_mujoco
-
     scenario = make_scenario(time={"duration": 2, "dt": 0.01})
-    result = run_mujoco(scenario)
+    result = simulate(scenario, "mujoco")
     out = OutputDir.prepare(tmp_path / "m")
     names = write_plots(scenario, result.trajectory, result.extra_arrays, out)
     assert names == [*PLOT_NAMES, TRACKING_NAME]
@@ -74,7 +71,7 @@ def test_sampled_clearances_agree_with_the_per_step_monitor():
     scenario = make_scenario(time={"duration": 3, "dt": 0.01},
                              cars=[{"name": "A", "start": [8, 10, 0.0], "target": [32, 10, 0.0]},
                                    {"name": "B", "start": [8, 14, 0.0], "target": [32, 14, 0.0]}])
-    result = run_ode(scenario)
+    result = simulate(scenario, "ode")
     values = clearances(scenario, result.trajectory)
     monitor = result.monitor
     for key, per_step in (("boids", monitor.min_clearance_boids),
@@ -89,7 +86,7 @@ def test_sampled_clearances_agree_with_the_per_step_monitor():
 def test_clearance_negative_control_detects_overlap():
     """A car put on top of a boid must show a negative car-boid clearance."""
     scenario = make_scenario(time={"duration": 0.1, "dt": 0.01})
-    trajectory = run_ode(scenario).trajectory
+    trajectory = simulate(scenario, "ode").trajectory
     cars = trajectory.cars.copy()
     cars[-1, 0, :2] = trajectory.boids[-1, 0]
     from dataclasses import replace

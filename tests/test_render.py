@@ -11,7 +11,7 @@ import pytest
 from conftest import CAR, run_cli, scenario_dict
 
 from lbcs_mujoco.gl import configure_ffmpeg
-from lbcs_mujoco.ode import run_ode
+from lbcs_mujoco.pipeline import simulate
 from lbcs_mujoco.render import (
     FrameRenderer,
     RenderInterrupted,
@@ -142,7 +142,7 @@ def test_mujoco_frames_use_recorded_qpos_and_ode_frames_place_cars(mujoco_video)
 
 def test_chase_camera_follows_the_first_car():
     scenario = scenario_from_dict(scenario_dict(time={"duration": 2, "dt": 0.01}), "t.yaml")
-    trajectory = run_ode(scenario).trajectory
+    trajectory = simulate(scenario, "ode").trajectory
     options = VideoOptions(size=SIZE, camera="chase", quality="low")
     with FrameRenderer(scenario, trajectory, {}, options) as frames:
         for sample in (0, len(trajectory.t) - 1):
@@ -173,7 +173,7 @@ def test_bad_video_options_are_refused():
 
 def test_interrupted_render_leaves_no_file(tmp_path):
     scenario = scenario_from_dict(scenario_dict(time={"duration": 1, "dt": 0.01}), "t.yaml")
-    trajectory = run_ode(scenario).trajectory
+    trajectory = simulate(scenario, "ode").trajectory
     calls = []
 
     def stop_after_three() -> str | None:

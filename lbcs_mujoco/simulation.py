@@ -1,0 +1,267 @@
+"""One stepping simulation of a scenario, on either backend: what every front end drives.
+
+    sim = Simulation(scenario, backend="mujoco")     # or "ode"; starts at t = 0
+    sim.step()                                       # one control period under the controller
+    sim.step(n=100)                                  # up to 100 periods (stops early when done)
+    sim.step(sigma=np.zeros((m, 2)))                 # these accelerations for one period
+    sim.t, sim.car_state, sim.boid_pos, sim.evaluation, sim.done, sim.stop_reason
+    result = sim.result()                            # a RunResult, as `run` reports it
+
+The simulation owns the physics (`ode.OdePhysics` or `mujoco_backend.MujocoPhysics`), the
+controller of the cars (a `policies.Policy`, from `controller.kind`), the LbCS controller that
+gives the boids their law and L (`evaluation`), the running checks (`monitor.Monitor`) and the
+recorder. `run`, `sweep`, `view` and the Gymnasium environment only drive it (dm_control's
+split: physics, task, environment).
+
+Semantics a caller can trip on:
+- `car_state` (m, 5: x y theta v w) and `boid_pos` (n, 2) are read-only views of the current
+  state; they are replaced, not updated, by `step`, so keep a copy if you need an old one.
+- The state at every control step is evaluated once: `evaluation` is the LbCS evaluation at
+  the current state (L, dL/dt, the boid law, the LbCS sigma). Under the lbcs controller on the
+  ode backend, sigma is re-evaluated at every RK4 stage (the paper's closed loop); anything
+  else (another controller kind, `step(sigma=...)`, every MuJoCo step) holds sigma over the
+  period. So `step(sigma=sim.evaluation.sigma)` equals `step()` bit for bit on MuJoCo, and to
+  the RK4 sample-and-hold difference on ode.
+- A step that leaves the domain of L (divergence) or an interrupt (`interrupt`) ends the run:
+  `done` is True, `stop_reason` says why, and the last valid state is kept and recorded.
+  `step` on a finished simulation raises RuntimeError; `reset()` starts again.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .controller import Controller, Evaluation
+from .errors import DivergenceError
+from .monitor import Monitor, steering_angle
+from .ode import OdePhysics
+from .policies import Policy, make_policy
+from .run_result import RunResult
+from .scenario import Scenario
+from .trajectory import Recorder
+
+if TYPE_CHECKING:
+    import mujoco
+
+BACKENDS = ("mujoco", "ode")
+
+
+class Simulation:
+    """A scenario on one backend, stepped one control period at a time (module docstring)."""
+
+    def __init__(self, scenario: Scenario, backend: str = "mujoco",
+                 policy: Policy | None = None) -> None:
+        if backend not in BACKENDS:
+            raise ValueError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
+        self.backend = backend
+        self._build(scenario, policy)
+        self.reset()
+
+    def _build(self, scenario: Scenario, policy: Policy | None) -> None:
+        """The parts for `scenario`: the LbCS field, the car controller, the physics."""
+        self.scenario = scenario
+        self.field = Controller(scenario)
+        self.policy = policy if policy is not None else make_policy(scenario, self.field)
+        # The lbcs policy's sigma is the field's own: one evaluation per state serves both.
+        self._shares_field = self.policy.continuous_law is self.field
+        if self.backend == "ode":
+            self._physics = OdePhysics(scenario, self.field)
+        else:
+            from .mujoco_backend import MujocoPhysics
+
+            self._physics = MujocoPhysics(scenario, self.field, Recorder(scenario).capacity)
+
+    # -- state ----------------------------------------------------------------------------------
+
+    @property
+    def t(self) -> float:
+        return self._step * self.scenario.dt
+
+    @property
+    def steps(self) -> int:
+        """Control periods stepped since the last reset."""
+        return self._step
+
+    @property
+    def car_state(self) -> np.ndarray:
+        return _readonly_view(self._car)
+
+    @property
+    def boid_pos(self) -> np.ndarray:
+        return _readonly_view(self._boid)
+
+    @property
+    def evaluation(self) -> Evaluation:
+        return self._ev
+
+    @property
+    def command(self) -> np.ndarray:
+        """(m, 2): the sigma the controller asks for at the current state."""
+        return _readonly_view(self._command)
+
+    @property
+    def done(self) -> bool:
+        return self._stop is not None or self._step >= self.scenario.steps
+
+    @property
+    def stop_reason(self) -> str | None:
+        return None if self._stop is None else self._stop["reason"]
+
+    @property
+    def model(self) -> mujoco.MjModel:
+        return self._mujoco().model
+
+    @property
+    def data(self) -> mujoco.MjData:
+        return self._mujoco().data
+
+    # -- stepping -------------------------------------------------------------------------------
+
+    def reset(self, scenario: Scenario | None = None) -> None:
+        """Back to t = 0. A `scenario` of the same shape (cars, boids, backend-relevant keys)
+        replaces the current one first, e.g. with regenerated swarms (`study.grid`)."""
+        if scenario is not None and scenario is not self.scenario:
+            self._build(scenario, None if self._shares_field else self.policy)
+        started = time.perf_counter()
+        self._wall = 0.0
+        self.monitor = Monitor(self.scenario)
+        self.recorder = Recorder(self.scenario)
+        self.policy.reset()
+        self._step, self._stop, self._recorded_step = 0, None, -1
+        self._car, self._boid = self._physics.reset()
+        self._ev, self._command = self._evaluate(None)
+        self._observe()
+        self._wall += time.perf_counter() - started
+
+    def step(self, n: int = 1, sigma: np.ndarray | None = None) -> None:
+        """Advance `n` control periods under the controller, or one period with `sigma`
+        (m, 2) applied to the cars (the boids keep their law). Stops early when done."""
+        if sigma is not None:
+            if n != 1:
+                raise ValueError("step(sigma=...) advances exactly one period (n = 1)")
+            sigma = self._checked_sigma(sigma)
+        if self.done:
+            raise RuntimeError(f"the simulation is done at t = {self.t:g} "
+                               f"({self.stop_reason or 'end of the scenario'}); call reset()")
+        started = time.perf_counter()
+        for _ in range(n):
+            if self.done:
+                break
+            self._advance(sigma)
+        self._wall += time.perf_counter() - started
+
+    def interrupt(self, reason: str) -> None:
+        """End the run here (a signal, a closed viewer): `stop_reason` = 'interrupted by ...'."""
+        if not self.done:
+            self._finish(self.t, f"interrupted by {reason}")
+
+    def result(self, reference: RunResult | None = None,
+               compute_reference: bool = True) -> RunResult:
+        """The run so far as a RunResult. On MuJoCo the tracking error needs the ode run of
+        the same scenario: `reference` if given, else (with `compute_reference`, and unless
+        the run was interrupted) it is run here, a second Simulation on ode."""
+        trajectory = self.recorder.finish()
+        interrupted = self.stop_reason is not None and \
+            self.stop_reason.startswith("interrupted by")
+        if reference is None and compute_reference and self.backend == "mujoco" \
+                and not interrupted:
+            reference = run_reference(self.scenario)
+        physics, extra = self._physics.details(trajectory, reference)
+        return RunResult(scenario=self.scenario, backend=self.backend, trajectory=trajectory,
+                         monitor=self.monitor, final_car_state=self._car.copy(),
+                         steps=self._step, wall_s=self._wall, stop=self._stop,
+                         integration=self._physics.integration(), physics=physics,
+                         extra_arrays=extra, controller=self.policy.describe())
+
+    # -- internals ------------------------------------------------------------------------------
+
+    def _advance(self, sigma: np.ndarray | None) -> None:
+        t = self.t
+        continuous = sigma is None and self._shares_field
+        command = self._command if sigma is None else sigma
+        try:
+            car, boid, ev = self._physics.advance(t, self._car, self._boid, self._ev, command,
+                                                  continuous)
+        except DivergenceError as err:
+            self._finish(err.t, err.term)
+            return
+        self._step += 1
+        self._car, self._boid = car, boid
+        self._ev, self._command = self._evaluate(ev)
+        self._observe()
+
+    def _evaluate(self, ev: Evaluation | None) -> tuple[Evaluation, np.ndarray]:
+        """(LbCS evaluation, the controller's sigma) at the current state; `ev` is the
+        evaluation there if the physics already made it (the ode steppers do)."""
+        if self._shares_field:
+            if ev is None:
+                sigma = self.policy.act(self.t, self._car, self._boid)
+                return self.policy.evaluation, sigma
+            return ev, ev.sigma
+        if ev is None:
+            ev = self.field.evaluate(self._car, self._boid)
+        return ev, np.asarray(self.policy.act(self.t, self._car, self._boid), dtype=float)
+
+    def _observe(self) -> None:
+        """Fold the current state into the checks; record it at a sample time, at the end,
+        or when it leaves the domain of L (which ends the run)."""
+        t, ev, car = self.t, self._ev, self._car
+        valid = ev.in_domain and bool(np.all(np.isfinite(self._command)))
+        steer = steering_angle(car, self.scenario.cars.wheelbase)
+        self._physics.observe(car)
+        self.monitor.update(t, car, self._boid, steer, ev)
+        if valid:
+            self.monitor.lyapunov.update(t, ev.L, ev.dLdt)
+        if self.recorder.due(self._step) or self._step == self.scenario.steps or not valid:
+            self._record(steer)
+        if not valid:
+            term = self.field.domain_violation(car, self._boid) or "sigma is not finite"
+            self._stop = {"time": t, "reason": self._physics.domain_exit(term)}
+
+    def _record(self, steer: np.ndarray) -> None:
+        self._physics.on_record(self.recorder.count)
+        self.monitor.sample(self._boid)
+        ev = self._ev
+        self.recorder.record(self.t, self._car, self._boid, ev.L, ev.dLdt, self._command, steer)
+        self._recorded_step = self._step
+
+    def _finish(self, time_s: float, reason: str) -> None:
+        """Stop at the current (last valid) state, recording it if it is not yet."""
+        self._stop = {"time": time_s, "reason": reason}
+        if self._recorded_step < self._step:
+            self._record(steering_angle(self._car, self.scenario.cars.wheelbase))
+
+    def _checked_sigma(self, sigma: np.ndarray) -> np.ndarray:
+        m = self.scenario.cars.count
+        array = np.asarray(sigma, dtype=float)
+        if array.shape != (m, 2):
+            raise ValueError(f"sigma: expected shape ({m}, 2) (sigma1, sigma2 per car), "
+                             f"got {array.shape}")
+        bad = np.argwhere(~np.isfinite(array))
+        if len(bad):
+            k, c = (int(i) for i in bad[0])
+            raise ValueError(f"sigma[{k}, {c}] is not finite ({array[k, c]!r})")
+        return array.copy()
+
+    def _mujoco(self):
+        if self.backend != "mujoco":
+            raise AttributeError("model and data exist on the mujoco backend only")
+        return self._physics
+
+
+def run_reference(scenario: Scenario) -> RunResult:
+    """The ideal run of `scenario` on the ode backend, start to end (a MuJoCo run's
+    reference for the tracking error)."""
+    sim = Simulation(scenario, "ode")
+    while not sim.done:
+        sim.step(n=1000)
+    return sim.result()
+
+
+def _readonly_view(array: np.ndarray) -> np.ndarray:
+    view = array.view()
+    view.flags.writeable = False
+    return view
