@@ -123,6 +123,13 @@ def run_scenario(scenario: Scenario, out: OutputDir, options: RunOptions,
                  should_stop: StopCheck | None = None) -> dict:
     """Run and write every output; returns the report dict."""
     result = run_backend(scenario, options.backend, options.progress, should_stop)
+    return write_outputs(result, out, options, should_stop)
+
+
+def write_outputs(result: RunResult, out: OutputDir, options: RunOptions,
+                  should_stop: StopCheck | None = None) -> dict:
+    """trajectory.npz, plots, the MP4 and report.json (last) of a finished run."""
+    scenario = result.scenario
     # A re-run into a finished folder first marks the old report as stale, so a kill between
     # the files never leaves a new trajectory beside an old `complete: true` report.
     atomic_write_json(out.file("report.json"), {"complete": False, "status": "writing outputs",

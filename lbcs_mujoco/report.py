@@ -37,6 +37,7 @@ def build_report(result: RunResult) -> dict[str, Any]:
         "source": scenario.source,
         "backend": result.backend,
         "mode": scenario.mode,
+        "controller": result.controller,
         "mapping": scenario.mapping if result.backend == "mujoco" else None,
         "complete": result.complete,
         "stop": result.stop,

@@ -13,6 +13,7 @@ Generated swarms depend only on their own `seed`, `count`, `center`, `spread` an
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -124,22 +125,37 @@ class Scenario:
     physics: Physics = field(default_factory=Physics)
     interaction_radius: float | None = None  # boid-boid cut-off (a change to the model)
     controller: ControllerSpec = field(default_factory=ControllerSpec)
+    raw: Any = field(default=None, repr=False, compare=False)  # the validated input mapping
 
     @property
     def steps(self) -> int:
         return round(self.duration / self.dt)
 
     def with_mode(self, mode: str) -> Scenario:
-        return replace(self, mode=mode)
+        return replace(self, mode=mode, raw=self._raw_with(("controller", "mode"), mode))
 
     def with_mapping(self, mapping: str) -> Scenario:
-        return replace(self, mapping=mapping)
+        return replace(self, mapping=mapping, raw=self._raw_with(("mapping",), mapping))
 
     def with_controller(self, kind: str) -> Scenario:
         """The same scenario driven by controller `kind` with that kind's default parameters
         (`--controller`); raises ScenarioError for an unknown kind."""
-        raw = {"kind": kind}
-        return replace(self, controller=_Validator(self.source).controller_spec(raw))
+        spec = _Validator(self.source).controller_spec({"kind": kind})
+        raw = self._raw_with(("controller", "kind"), kind)
+        if isinstance(raw, dict):
+            raw["controller"].pop("params", None)
+        return replace(self, controller=spec, raw=raw)
+
+    def _raw_with(self, path: tuple[str, ...], value: Any) -> Any:
+        """A copy of `raw` with the key `path` set (so `raw` keeps describing the scenario)."""
+        if not isinstance(self.raw, dict):
+            return self.raw
+        raw = copy.deepcopy(self.raw)
+        section = raw
+        for key in path[:-1]:
+            section = section.setdefault(key, {})
+        section[path[-1]] = value
+        return raw
 
 
 # ---------------------------------------------------------------------------------------------
@@ -347,7 +363,7 @@ class _Validator:
                         width=width, height=height, duration=duration, dt=dt,
                         record_period=record_period, mode=mode, mapping=mapping, cars=cars,
                         boids=boids, physics=physics, interaction_radius=interaction_radius,
-                        controller=spec)
+                        controller=spec, raw=copy.deepcopy(raw))
 
     def controller_spec(self, section: dict) -> ControllerSpec:
         """`controller.kind`, `.engine` and `.params`: every parameter is one the kind declares

@@ -1,0 +1,51 @@
+"""The Python entry point for a whole run, as `python -m lbcs_mujoco run` does it.
+
+    report, arrays = lbcs_mujoco.run("scenarios/paper.yaml", backend="ode")
+    report["passed"], report["cars"][0]["time_to_target"]
+    arrays["cars"]            # (T, m, 5) x y theta v w at the record times
+
+Nothing is written unless `out` is given; then the folder gets what `run` writes
+(trajectory.npz, report.json, plots, and the MP4 with `video=True`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from .pipeline import RunOptions, simulate, write_outputs
+from .report import build_report
+from .scenario import Scenario, load_scenario
+from .trajectory import ARRAY_NAMES
+
+
+class RunOutput(NamedTuple):
+    report: dict[str, Any]  # what report.json holds
+    arrays: dict[str, np.ndarray]  # what trajectory.npz holds
+
+
+def run(scenario: Scenario | str | Path, backend: str = "mujoco", out: str | Path | None = None,
+        video: bool = False, plots: bool = True, force: bool = False) -> RunOutput:
+    """Run `scenario` (a Scenario, a YAML path or a bundled scenario's name) to its end on
+    `backend`; returns the report and the recorded arrays, and writes files only into `out`."""
+    if not isinstance(scenario, Scenario):
+        from .resources import resolve_scenario
+
+        scenario = load_scenario(resolve_scenario(str(scenario)))
+    folder = None
+    if out is not None:
+        from .outputs import OutputDir
+
+        folder = OutputDir.prepare(Path(out), force=force)  # refused before the run, not after
+    result = simulate(scenario, backend)
+    if folder is None:
+        report = build_report(result)
+    else:
+        options = RunOptions(backend=backend, video=video, plots=plots, progress=False)
+        report = write_outputs(result, folder, options)
+    tr = result.trajectory
+    arrays = {name: getattr(tr, name) for name in ARRAY_NAMES}
+    arrays.update(result.extra_arrays)
+    return RunOutput(report=report, arrays=arrays)
