@@ -1,0 +1,14 @@
+"""Studies: many runs of scenarios as parts that every study shares (issue 10, item 7).
+
+    grid     key-path edits (`--vary`), seeds, seeded swarm regeneration and start jitter
+    runs     one run of a raw scenario dict -> its metric cells (the columns every study has)
+    store    the resumable, fsynced CSV of rows keyed by their identity; the spec fingerprint
+    engines  where tasks run: a local process pool or Ray (task dicts -> row dicts)
+    batch    the missing tasks of a store run through an engine, with a progress bar
+    stats    success rates with Wilson intervals, quantiles, the summary of a group of rows
+    plots    rates with their intervals against a level, histograms
+    sweep    the `sweep` study: one scenario, a grid of --vary edits times many seeds
+
+Nothing here knows another study's rows: a study names its identity columns (the sweep:
+point, seed) and its tasks, and the parts run, store and summarise them.
+"""

@@ -1,0 +1,68 @@
+"""A study's runs: the tasks a row store lacks, run through an engine into the store.
+
+    store.load()
+    batch = run_batch(run_task, tasks, store, engine="local", workers=2, label="sweep tiny")
+    if batch.complete: ...        # every task has its row; the CSV is final (sorted)
+
+Tasks are dicts holding the store's key entries (e.g. point and seed) and whatever the task
+function needs; rows already in the store are kept, so rerunning resumes. A stop (the
+`should_stop` reason, e.g. SIGTERM) ends the batch after the rows in hand are saved.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from .engines import TaskFunction, make_engine
+from .store import RowStore
+
+
+@dataclass
+class Batch:
+    """What a batch did: complete (every task has its row), rows run now and kept."""
+
+    complete: bool
+    ran: int
+    kept: int
+    wall_s: float
+    signal_name: str | None = None
+
+
+def run_batch(function: TaskFunction, tasks: list[dict], store: RowStore, *, label: str,
+              engine: str = "local", workers: int | None = None,
+              ray_address: str | None = None, progress: bool = True,
+              should_stop: Callable[[], str | None] | None = None) -> Batch:
+    """Run `function` on every task whose key `store` (loaded) lacks, appending each row as
+    it comes; when every task has its row, `store.finish()` writes the final CSV."""
+    from tqdm import tqdm
+
+    wanted = {store.key_of(task) for task in tasks}
+    kept = len(wanted & set(store.rows))
+    todo = [task for task in tasks if store.key_of(task) not in store.rows]
+    store.open()
+    bar = tqdm(total=len(tasks), initial=kept, desc=label, unit="run", file=sys.stderr,
+               disable=not progress, dynamic_ncols=True, smoothing=0.1)
+    start = time.perf_counter()
+    ran = 0
+    stopped: str | None = None
+    try:
+        if todo:
+            runner = make_engine(engine, workers=workers, ray_address=ray_address,
+                                 tasks=len(todo))
+            for row in runner.run(function, todo, should_stop=should_stop):
+                store.append(row)
+                ran += 1
+                bar.update(1)
+            stopped = should_stop() if should_stop else None
+    finally:
+        bar.close()
+        store.close()
+    wall = time.perf_counter() - start
+    complete = wanted <= set(store.rows)  # a signal after the last row changes nothing
+    if complete:
+        store.finish()
+    return Batch(complete=complete, ran=ran, kept=kept, wall_s=wall,
+                 signal_name=None if complete else stopped)

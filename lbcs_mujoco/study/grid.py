@@ -1,0 +1,225 @@
+"""The grid of a study: key-path edits of a raw scenario dict, seeds, seeded swarms and jitter.
+
+    varies = [parse_vary("cars[0].gains.delta=3,10")]
+    for values, raw in grid_points(raw, varies, "f.yaml", "tiny"):   # the full product
+        seeded, redraws = seeded_raw(raw, seed=4, jitter=0.5, source="f.yaml")
+
+- `--vary KEY=V1,V2,...` edits a key path of the raw YAML dict (`cars[0].gains.delta`,
+  `swarms[0].count`, `time.duration`); missing mappings on the way are created, so a key the
+  file leaves at its default can be varied. The values are read as one YAML flow sequence
+  (`start=[8,10,0],[9,10,0]` gives two lists).
+- Seed `s` regenerates every generated swarm `i` (count/center/spread/seed) with the seed
+  `SeedSequence([s, i, own_seed]).generate_state(1)[0]`, and a jitter R moves each car's
+  start x, y uniformly within a disk of radius R. If that start is invalid (a boid on a car,
+  a car in a wall margin), the draw is repeated with `[s, i, own_seed, attempt]` (and the
+  jitter stream's attempt), so every seed yields a valid start, deterministically.
+"""
+
+from __future__ import annotations
+
+import copy
+import itertools
+import json
+import math
+import re
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import yaml
+
+from ..errors import ScenarioError
+from ..scenario import scenario_from_dict
+from .errors import StudyError
+
+MAX_REDRAWS = 50
+JITTER_STREAM = 0x6A177E5  # separates the jitter RNG stream from the swarm seeds
+KeyPath = tuple[str | int, ...]
+
+_TOKEN = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)|\[(\d+)\]")
+
+
+@dataclass(frozen=True)
+class Vary:
+    """One `--vary`: the key path as text and as tokens, and its values."""
+
+    key: str
+    tokens: KeyPath
+    values: tuple[Any, ...]
+
+
+# ---------------------------------------------------------------------------------------------
+# Key paths and --vary
+
+
+def parse_key_path(text: str) -> KeyPath:
+    """`cars[0].gains.delta` -> ("cars", 0, "gains", "delta")."""
+    tokens: list[str | int] = []
+    pos = 0
+    expect_name = True
+    while pos < len(text):
+        if not expect_name and text[pos] == ".":
+            pos += 1
+            expect_name = True
+            continue
+        match = _TOKEN.match(text, pos)
+        if match is None or (expect_name and match.group(1) is None) or (
+                not expect_name and match.group(2) is None):
+            raise StudyError(f"--vary {text!r}: not a key path (like cars[0].gains.delta)")
+        tokens.append(match.group(1) if match.group(1) is not None else int(match.group(2)))
+        pos = match.end()
+        expect_name = False
+    if not tokens or expect_name:
+        raise StudyError(f"--vary {text!r}: not a key path (like cars[0].gains.delta)")
+    return tuple(tokens)
+
+
+def format_key_path(tokens: Sequence[str | int]) -> str:
+    """("cars", 0, "gains") -> `cars[0].gains` (the inverse of parse_key_path)."""
+    text = ""
+    for token in tokens:
+        text += f"[{token}]" if isinstance(token, int) else (f".{token}" if text else token)
+    return text
+
+
+def set_key_path(raw: Any, tokens: Sequence[str | int], value: Any, source: str) -> None:
+    """Set `raw[...]` at the key path, creating missing mappings (not list entries)."""
+    node = raw
+    for depth, token in enumerate(tokens):
+        here = format_key_path(tokens[:depth + 1])
+        last = depth == len(tokens) - 1
+        if isinstance(token, int):
+            if not isinstance(node, list):
+                raise ScenarioError(source, format_key_path(tokens[:depth]) or "(top level)",
+                                    f"expected a list to index with [{token}], got "
+                                    f"{_kind(node)}")
+            if token >= len(node):
+                entries = f"{len(node)} entr{'y' if len(node) == 1 else 'ies'}"
+                raise ScenarioError(source, here, f"no such index "
+                                    f"({format_key_path(tokens[:depth])} has {entries})")
+        else:
+            if not isinstance(node, dict):
+                raise ScenarioError(source, format_key_path(tokens[:depth]) or "(top level)",
+                                    f"expected a mapping to hold {token!r}, got {_kind(node)}")
+            if not last and token not in node:
+                if isinstance(tokens[depth + 1], int):
+                    raise ScenarioError(source, format_key_path(tokens[:depth + 2]),
+                                        f"no such index (the file has no {here})")
+                node[token] = {}
+        if last:
+            node[token] = copy.deepcopy(value)
+        else:
+            node = node[token]
+
+
+def parse_vary(text: str) -> Vary:
+    """`KEY=V1,V2,...` -> the key path and its values (read with yaml.safe_load)."""
+    key, sep, values_text = text.partition("=")
+    key = key.strip()
+    if not sep or not key:
+        raise StudyError(f"--vary {text!r}: expected KEY=V1,V2,...")
+    tokens = parse_key_path(key)
+    try:
+        values = yaml.safe_load(f"[{values_text}]")
+    except (yaml.YAMLError, ValueError, TypeError, AttributeError, OverflowError, IndexError,
+            KeyError, RecursionError) as err:  # PyYAML raises these for impossible scalars
+        first = (str(err).strip().splitlines() or [type(err).__name__])[0][:200]
+        raise StudyError(f"--vary {text!r}: values are not YAML ({first})") from None
+    if not isinstance(values, list) or not values or values_text.strip() == "":
+        raise StudyError(f"--vary {text!r}: no values after '='")
+    shown = [value_text(v) for v in values]
+    for i, item in enumerate(shown):
+        if shown.index(item) != i:
+            raise StudyError(f"--vary {text!r}: value {item} listed twice")
+    return Vary(format_key_path(tokens), tokens, tuple(values))
+
+
+def value_text(value: Any) -> str:
+    """How a varied value appears in a CSV and a summary (stable, one line)."""
+    if isinstance(value, str):
+        return value
+    return json.dumps(value, separators=(", ", ": "), default=str)  # a date, say, as text
+
+
+def grid_points(raw: dict, varies: Sequence[Vary], source: str,
+                name: str) -> Iterator[tuple[dict[str, str], dict]]:
+    """The full product of `varies` over `raw`, point by point: {key: value text} and the
+    edited copy (named `name` where the file has no name), for the caller to validate."""
+    keys = [v.key for v in varies]
+    for i, key in enumerate(keys):
+        if keys.index(key) != i:
+            raise StudyError(f"--vary {key}: given twice")
+    for combo in itertools.product(*[v.values for v in varies]):
+        edited = copy.deepcopy(raw)
+        for vary, value in zip(varies, combo, strict=True):
+            set_key_path(edited, vary.tokens, value, source)
+        edited.setdefault("name", name)
+        yield {v.key: value_text(x) for v, x in zip(varies, combo, strict=True)}, edited
+
+
+def parse_seeds(text: str) -> range:
+    """`A:B` (half-open) or a single seed `N`."""
+    start_text, sep, stop_text = text.partition(":")
+    try:
+        start = int(start_text)
+        stop = int(stop_text) if sep else start + 1
+    except ValueError:
+        raise StudyError(f"--seeds {text!r}: expected A:B, e.g. 0:100") from None
+    if start < 0 or stop <= start:
+        raise StudyError(f"--seeds {text!r}: need 0 <= A < B")
+    return range(start, stop)
+
+
+# ---------------------------------------------------------------------------------------------
+# Seeding
+
+
+def swarm_seed(seed: int, index: int, own_seed: int, attempt: int = 0) -> int:
+    """The seed of generated swarm `index` (its file seed `own_seed`) under the run's seed."""
+    words = [seed, index, own_seed] + ([attempt] if attempt else [])
+    return int(np.random.SeedSequence(words).generate_state(1)[0])
+
+
+def apply_seed(raw: dict, seed: int, jitter: float = 0.0, attempt: int = 0) -> dict:
+    """A copy of `raw` with every generated swarm reseeded and car starts jittered."""
+    raw = copy.deepcopy(raw)
+    for index, swarm in enumerate(raw.get("swarms") or []):
+        if isinstance(swarm, dict) and "positions" not in swarm and isinstance(
+                swarm.get("seed"), int) and not isinstance(swarm.get("seed"), bool):
+            swarm["seed"] = swarm_seed(seed, index, swarm["seed"], attempt)
+    if jitter > 0:
+        rng = np.random.default_rng(np.random.SeedSequence([seed, JITTER_STREAM, attempt]))
+        for car in raw.get("cars") or []:
+            radius = jitter * math.sqrt(rng.random())
+            angle = 2 * math.pi * rng.random()
+            start = car["start"]
+            car["start"] = [float(start[0]) + radius * math.cos(angle),
+                            float(start[1]) + radius * math.sin(angle), *start[2:]]
+    return raw
+
+
+def seeded_raw(raw: dict, seed: int, jitter: float, source: str) -> tuple[dict, int]:
+    """`raw` under `seed` with a valid start, and how many draws were redrawn to get it."""
+    last: ScenarioError | None = None
+    for attempt in range(MAX_REDRAWS):
+        seeded = apply_seed(raw, seed, jitter, attempt)
+        try:
+            scenario_from_dict(seeded, source, raw.get("name", "scenario"))
+        except ScenarioError as err:
+            last = err
+            continue
+        return seeded, attempt
+    assert last is not None
+    raise ScenarioError(source, last.key_path, f"seed {seed}: no valid start in {MAX_REDRAWS} "
+                        f"draws; last: {last.message}")
+
+
+def _kind(value: Any) -> str:
+    if value is None:
+        return "nothing (null)"
+    if isinstance(value, list):
+        return f"a list of {len(value)}"
+    if isinstance(value, dict):
+        return "a mapping"
+    return f"{type(value).__name__} {value!r}"[:60]

@@ -1,0 +1,77 @@
+"""Statistics of any group of run rows: rates with Wilson intervals, quantiles, failure kinds.
+
+    summarize_group(rows, car_names)   # the summary block of one group (a grid point, ...)
+    outcome_rates(rows)                # runs, passed, success rate, its interval, collisions
+    wilson_interval(8, 10)             # (0.4902, 0.9433): scipy's Wilson score interval
+
+Rows are the CSV rows of `study.runs` (strings; "" for a missing value), whatever columns
+identify them, so a study groups its rows as it likes and summarises each group here.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from scipy.stats import binomtest
+
+QUANTILES = (0.05, 0.5, 0.95)
+Row = dict[str, str]
+
+
+def wilson_interval(successes: int, n: int,
+                    confidence: float = 0.95) -> tuple[float, float] | None:
+    """The Wilson score interval of a binomial proportion; None when n == 0."""
+    if n == 0:
+        return None
+    ci = binomtest(successes, n).proportion_ci(confidence_level=confidence, method="wilson")
+    return float(ci.low), float(ci.high)
+
+
+def floats(rows: Sequence[Row], column: str) -> list[float]:
+    """The column's values over the rows that have one."""
+    return [float(row[column]) for row in rows if row.get(column, "") != ""]
+
+
+def quantiles(values: Sequence[float],
+              levels: Sequence[float] = QUANTILES) -> dict[str, float] | None:
+    """{"q0.05": ..., "q0.5": ..., "q0.95": ...}; None without values."""
+    if not values:
+        return None
+    return {f"q{q:g}": float(np.quantile(values, q)) for q in levels}
+
+
+def outcome_rates(rows: Sequence[Row]) -> dict[str, Any]:
+    """Runs, passed, the success rate with its 95 % Wilson interval, the collision rate."""
+    n = len(rows)
+    passed = sum(row["passed"] == "true" for row in rows)
+    interval = wilson_interval(passed, n)
+    counts = [int(row["collisions"]) for row in rows if row.get("collisions", "") != ""]
+    return {"runs": n, "passed": passed, "success_rate": passed / n if n else None,
+            "wilson_95": list(interval) if interval else None,
+            "collision_rate": (sum(c > 0 for c in counts) / len(counts)) if counts else None}
+
+
+def failure_kinds(rows: Sequence[Row]) -> dict[str, int]:
+    """How often each first failure occurs, its numbers masked as #, the most common first."""
+    kinds: dict[str, int] = {}
+    for row in rows:
+        if row["failure"]:
+            kind = re.sub(r"(?<![A-Za-z_])[-+]?\d[\d.e+-]*", "#", row["failure"])
+            kinds[kind] = kinds.get(kind, 0) + 1
+    return dict(sorted(kinds.items(), key=lambda kv: -kv[1]))
+
+
+def summarize_group(rows: Sequence[Row], car_names: Sequence[str]) -> dict[str, Any]:
+    """One group's block: outcome rates, failures, and quantiles of time to target (per car),
+    min clearance, max dL/dt and tracking error."""
+    block = outcome_rates(rows)
+    block["failed_runs"] = block["runs"] - block["passed"]
+    block["failures"] = failure_kinds(rows)
+    block["time_to_target"] = {name: quantiles(floats(rows, f"{name}.time_to_target"))
+                               for name in car_names}
+    for column in ("min_clearance", "max_dLdt", "tracking_error"):
+        block[column] = quantiles(floats(rows, column))
+    return block
