@@ -26,7 +26,7 @@ from .gl import RenderUnavailable
 from .outputs import OutputDir, OutputDirError
 from .scenario import MAPPINGS, MODES, Scenario, load_scenario
 from .signals import SignalFlag
-from .sweep import add_sweep_parser
+from .study.sweep import add_sweep_parser
 
 if TYPE_CHECKING:
     from .render import VideoOptions

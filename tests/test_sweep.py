@@ -17,8 +17,12 @@ import numpy as np
 import pytest
 from conftest import REPO, write_yaml
 
-from lbcs_mujoco import sweep
+from lbcs_mujoco.cli import main as cli_main
 from lbcs_mujoco.errors import ScenarioError
+from lbcs_mujoco.study import grid, stats
+from lbcs_mujoco.study.engines import make_engine
+from lbcs_mujoco.study.errors import StudyError
+from lbcs_mujoco.study.store import RowStore
 
 # One car 4 units from its target (tolerance 2): with damping delta = 3 it arrives at about
 # t = 2.6 s, with delta = 10 it is too slow for a 3 s run, so the grid holds passes and fails.
@@ -39,7 +43,7 @@ def _write(tmp_path: Path, raw: dict = TINY, name: str = "tiny.yaml") -> Path:
 
 
 def _sweep(*args: str) -> int:
-    return sweep.main([*args, "--quiet"])
+    return cli_main(["sweep", *args, "--quiet"])
 
 
 def _rows(out: Path) -> list[dict[str, str]]:
@@ -61,44 +65,56 @@ def _comparable(out: Path) -> list[list[str]]:
 
 def test_key_path_edits_create_missing_mappings() -> None:
     raw = {"cars": [{"name": "A"}], "time": {"duration": 5}}
-    sweep.set_key_path(raw, sweep.parse_key_path("cars[0].gains.delta"), 25, "f.yaml")
-    sweep.set_key_path(raw, sweep.parse_key_path("time.duration"), 2, "f.yaml")
+    grid.set_key_path(raw, grid.parse_key_path("cars[0].gains.delta"), 25, "f.yaml")
+    grid.set_key_path(raw, grid.parse_key_path("time.duration"), 2, "f.yaml")
     assert raw == {"cars": [{"name": "A", "gains": {"delta": 25}}], "time": {"duration": 2}}
     with pytest.raises(ScenarioError) as err:
-        sweep.set_key_path(raw, sweep.parse_key_path("cars[1].mass"), 2, "f.yaml")
+        grid.set_key_path(raw, grid.parse_key_path("cars[1].mass"), 2, "f.yaml")
     assert str(err.value) == "f.yaml: cars[1]: no such index (cars has 1 entry)"
     with pytest.raises(ScenarioError, match=r"^f\.yaml: time\.duration: expected a mapping"):
-        sweep.set_key_path(raw, sweep.parse_key_path("time.duration.x"), 2, "f.yaml")
+        grid.set_key_path(raw, grid.parse_key_path("time.duration.x"), 2, "f.yaml")
     for bad in ("cars[0", "cars..x", "[0].x", "cars[0]x", "", "a.b."):
-        with pytest.raises(sweep.SweepError):
-            sweep.parse_key_path(bad)
+        with pytest.raises(StudyError):
+            grid.parse_key_path(bad)
 
 
 def test_vary_values_are_yaml() -> None:
-    key, tokens, values = sweep.parse_vary("cars[0].start=[8,10,0],[9,10,0.5]")
-    assert (key, tokens) == ("cars[0].start", ("cars", 0, "start"))
-    assert values == [[8, 10, 0], [9, 10, 0.5]]
-    assert sweep.parse_vary("controller.mode=exact, paper")[2] == ["exact", "paper"]
-    assert sweep.parse_vary("time.duration=20")[2] == [20]
-    assert sweep.value_text(sweep.parse_vary("x=2001-01-01")[2][0]) == '"2001-01-01"'
+    vary = grid.parse_vary("cars[0].start=[8,10,0],[9,10,0.5]")
+    assert (vary.key, vary.tokens) == ("cars[0].start", ("cars", 0, "start"))
+    assert vary.values == ([8, 10, 0], [9, 10, 0.5])
+    assert grid.parse_vary("controller.mode=exact, paper").values == ("exact", "paper")
+    assert grid.parse_vary("time.duration=20").values == (20,)
+    assert grid.value_text(grid.parse_vary("x=2001-01-01").values[0]) == '"2001-01-01"'
     for bad in ("time.duration", "time.duration=", "x=1,1", "x=[1,", "x=2001-13-45",
                 "x=!!python/object:os.system echo"):
-        with pytest.raises(sweep.SweepError):
-            sweep.parse_vary(bad)
+        with pytest.raises(StudyError):
+            grid.parse_vary(bad)
+
+
+def test_grid_points_are_the_full_product() -> None:
+    varies = [grid.parse_vary("time.duration=2,3"), grid.parse_vary("cars[0].gains.delta=5")]
+    points = list(grid.grid_points({"cars": [{}]}, varies, "f.yaml", "tiny"))
+    assert [values for values, _ in points] == [
+        {"time.duration": "2", "cars[0].gains.delta": "5"},
+        {"time.duration": "3", "cars[0].gains.delta": "5"}]
+    assert points[1][1] == {"cars": [{"gains": {"delta": 5}}], "time": {"duration": 3},
+                            "name": "tiny"}
+    with pytest.raises(StudyError, match="given twice"):
+        list(grid.grid_points({}, [varies[0], varies[0]], "f.yaml", "tiny"))
 
 
 def test_seed_regenerates_swarms_deterministically() -> None:
     raw = {"cars": [{"start": [8.0, 10.0, 0.0]}, {"start": [20.0, 5.0, 1.0]}],
            "swarms": [{"seed": 7, "count": 3}, {"positions": [[1, 2]]}, {"seed": 7}]}
-    a, b = sweep.apply_seed(raw, 3), sweep.apply_seed(raw, 3)
+    a, b = grid.apply_seed(raw, 3), grid.apply_seed(raw, 3)
     assert a == b and raw["swarms"][0]["seed"] == 7  # pure: the input is not touched
     expected = int(np.random.SeedSequence([3, 0, 7]).generate_state(1)[0])
     assert a["swarms"][0]["seed"] == expected
     assert a["swarms"][1] == raw["swarms"][1]  # explicit positions stay
     assert a["swarms"][2]["seed"] != a["swarms"][0]["seed"]  # the swarm index counts
-    assert sweep.apply_seed(raw, 4)["swarms"][0]["seed"] != expected
+    assert grid.apply_seed(raw, 4)["swarms"][0]["seed"] != expected
     assert a["cars"] == raw["cars"]  # no jitter unless asked
-    moved = [sweep.apply_seed(raw, s, jitter=0.5)["cars"] for s in range(50)]
+    moved = [grid.apply_seed(raw, s, jitter=0.5)["cars"] for s in range(50)]
     offsets = [math.dist(cars[k]["start"][:2], raw["cars"][k]["start"][:2])
                for cars in moved for k in (0, 1)]
     assert max(offsets) <= 0.5 and min(offsets) >= 0 and len(set(offsets)) == 100
@@ -106,16 +122,19 @@ def test_seed_regenerates_swarms_deterministically() -> None:
 
 
 def test_wilson_interval_known_values() -> None:
-    low, high = sweep.wilson_interval(8, 10)
+    low, high = stats.wilson_interval(8, 10)
     assert (round(low, 4), round(high, 4)) == (0.4902, 0.9433)
-    low, high = sweep.wilson_interval(0, 10)
+    low, high = stats.wilson_interval(0, 10)
     assert low == 0 and high == pytest.approx(0.2775, abs=1e-4)
-    assert sweep.wilson_interval(10, 10)[1] == 1.0  # exactly: error bars must not go negative
-    assert sweep.wilson_interval(0, 0) is None
+    assert stats.wilson_interval(10, 10)[1] == 1.0  # exactly: error bars must not go negative
+    assert stats.wilson_interval(0, 0) is None
+    assert stats.outcome_rates([])["success_rate"] is None
+    assert stats.outcome_rates([])["wilson_95"] is None
     for n in range(1, 120):
         for k in range(n + 1):
-            low, high = sweep.wilson_interval(k, n)
+            low, high = stats.wilson_interval(k, n)
             assert 0.0 <= low <= k / n <= high <= 1.0, (k, n)
+            assert isinstance(low, float) and isinstance(high, float)  # JSON-ready
 
 
 # ---------------------------------------------------------------------------------------------
@@ -145,7 +164,7 @@ def test_rows_identical_with_one_and_two_workers(tmp_path: Path) -> None:
     assert _comparable(outs[0]) == _comparable(outs[1])
     summary = json.loads((outs[0] / "summary.json").read_text())
     assert [p["success_rate"] for p in summary["points"]] == [1.0, 0.0]
-    assert summary["points"][0]["wilson_95"] == pytest.approx(list(sweep.wilson_interval(3, 3)))
+    assert summary["points"][0]["wilson_95"] == pytest.approx(list(stats.wilson_interval(3, 3)))
     assert summary["points"][0]["time_to_target"]["A"]["q0.5"] == pytest.approx(
         float(np.median([float(r["A.time_to_target"]) for r in rows[:3]])))
     for name in ("summary.json", "sweep.json", "success_cars_0.gains.delta.png",
@@ -171,7 +190,7 @@ def test_rows_identical_on_ray(tmp_path: Path) -> None:
     assert _sweep(*args, "--workers", "2", "--out", str(local)) == 0
     env = {key: value for key, value in os.environ.items() if key != "RAY_ADDRESS"}
     # `--workers 2` with no address starts a local Ray with ray.init(num_cpus=2)
-    done = subprocess.run([sys.executable, "-m", "lbcs_mujoco.sweep", *args, "--engine", "ray",
+    done = subprocess.run([sys.executable, "-m", "lbcs_mujoco", "sweep", *args, "--engine", "ray",
                            "--workers", "2", "--out", str(remote), "--quiet"], cwd=REPO,
                           env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
@@ -218,7 +237,7 @@ def test_interrupted_sweep_resumes_to_the_same_csv(tmp_path: Path, sig: signal.S
                                                    uninterrupted: Path) -> None:
     args = [str(_write(tmp_path, SLOW_RAW)), *SLOW_ARGS]
     cut = tmp_path / "cut"
-    proc = subprocess.Popen([sys.executable, "-m", "lbcs_mujoco.sweep", *args,
+    proc = subprocess.Popen([sys.executable, "-m", "lbcs_mujoco", "sweep", *args,
                              "--out", str(cut), "--quiet"], cwd=REPO,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     deadline = time.monotonic() + 120
@@ -307,7 +326,7 @@ def test_runs_that_all_fail_report_success_zero(tmp_path: Path) -> None:
     summary = json.loads((out / "summary.json").read_text())
     point = summary["points"][0]
     assert point["success_rate"] == 0.0 and point["passed"] == 0
-    assert point["wilson_95"] == pytest.approx(list(sweep.wilson_interval(0, 4)))
+    assert point["wilson_95"] == pytest.approx(list(stats.wilson_interval(0, 4)))
     assert point["time_to_target"]["A"] is None
     assert point["failures"] == {"car A missed its target (error #)": 4}
     assert (out / "success.png").exists()
@@ -337,8 +356,6 @@ def test_invalid_vary_is_refused_before_anything_runs(tmp_path: Path, capsys, va
 
 def test_validate_and_sweep_give_the_same_message(tmp_path: Path, capsys) -> None:
     """A --vary value is refused with exactly the line `validate` prints for that file."""
-    from lbcs_mujoco.cli import main as cli_main
-
     bad = {**TINY, "cars": [{**TINY["cars"][0], "gains": {"delta": -1}}]}
     (tmp_path / "bad").mkdir()
     (tmp_path / "good").mkdir()
@@ -352,8 +369,6 @@ def test_validate_and_sweep_give_the_same_message(tmp_path: Path, capsys) -> Non
 
 
 def test_cli_registers_sweep() -> None:
-    from lbcs_mujoco.cli import main as cli_main
-
     with pytest.raises(SystemExit) as exit_info:
         cli_main(["sweep", "--help"])
     assert exit_info.value.code == 0
@@ -363,12 +378,44 @@ def test_a_torn_last_row_is_dropped_on_resume(tmp_path: Path) -> None:
     path = tmp_path / "sweep.csv"
     header = ["point", "seed", "passed", "wall_s"]
     path.write_text("point,seed,passed,wall_s\n0,0,true,1.5\n0,1,tr", encoding="utf-8")
-    log = sweep.RowLog(path, header)
-    log.load()
-    assert list(log.rows) == [(0, 0)]
-    log.open()
-    log.append({"point": "0", "seed": "1", "passed": "false", "wall_s": "2.0"})
-    log.finish()
+    store = RowStore(path, header, (("point", int), ("seed", int)))
+    store.load()
+    assert list(store.rows) == [(0, 0)]
+    store.open()
+    store.append({"point": "0", "seed": "1", "passed": "false", "wall_s": "2.0"})
+    store.finish()
     assert path.read_text() == "point,seed,passed,wall_s\n0,0,true,1.5\n0,1,false,2.0\n"
-    with pytest.raises(sweep.SweepError, match="different sweep"):
-        sweep.RowLog(path, [*header, "extra"]).load()
+    with pytest.raises(StudyError, match="columns differ"):
+        RowStore(path, [*header, "extra"], (("point", int), ("seed", int))).load()
+
+
+def test_store_keys_any_identity_and_sorts_by_its_types(tmp_path: Path) -> None:
+    """A compare-like key (scenario, controller, seed): seeds sort as numbers."""
+    path = tmp_path / "rows.csv"
+    header = ["scenario", "controller", "seed", "passed"]
+    key = (("scenario", str), ("controller", str), ("seed", int))
+    store = RowStore(path, header, key)
+    store.load()
+    store.open()
+    for scenario, controller, seed in [("b", "apf", 10), ("a", "lbcs", 10), ("a", "lbcs", 2),
+                                       ("a", "cbf", 1)]:
+        store.append({"scenario": scenario, "controller": controller, "seed": str(seed),
+                      "passed": "true"})
+    store.close()
+    again = RowStore(path, header, key)
+    again.load()
+    assert store.key_of({"scenario": "a", "controller": "lbcs", "seed": 2}) in again.rows
+    again.open()
+    again.finish()
+    assert [line.split(",")[:3] for line in path.read_text().splitlines()[1:]] == [
+        ["a", "cbf", "1"], ["a", "lbcs", "2"], ["a", "lbcs", "10"], ["b", "apf", "10"]]
+
+
+def _square(task: dict) -> dict:
+    return {"k": str(task["k"]), "square": str(task["k"] ** 2)}
+
+
+def test_local_engine_maps_any_task_function() -> None:
+    tasks = [{"k": k} for k in range(5)]
+    rows = list(make_engine("local", workers=2, tasks=len(tasks)).run(_square, tasks))
+    assert sorted(rows, key=lambda r: int(r["k"])) == [_square(t) for t in tasks]
