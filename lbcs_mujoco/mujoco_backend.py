@@ -78,7 +78,7 @@ class ContactLog:
 
     def __init__(self, scene: SceneModel) -> None:
         model = scene.model
-        self.role = np.asarray(scene.geom_role)
+        self._collides = np.asarray(scene.geom_role) != ROLE_GROUND  # (ngeom,) not the ground
         # Walls are geoms of the world body: name them by geom (wall_left, ...), cars and
         # boids by body (A/chassis, boid/bees/3).
         self.body_names = [model.geom(g).name if model.geom_bodyid[g] == 0
@@ -87,24 +87,31 @@ class ContactLog:
         self._open: dict[tuple[int, int], dict] = {}
 
     def update(self, t: float, data: mujoco.MjData) -> None:
+        """Fold the contacts after one physics step in (called every substep). Most steps
+        hold only wheel-ground contacts: those return after one masked lookup."""
         ncon = data.ncon
+        if ncon == 0 and not self._open:
+            return
+        geoms = data.contact.geom[:ncon]
+        collides = self._collides[geoms]
+        keep = collides[:, 0] & collides[:, 1]
+        if not keep.any():
+            self._open.clear()
+            return
+        depth = -data.contact.dist[:ncon]
         touching: set[tuple[int, int]] = set()
-        if ncon:
-            geoms = data.contact.geom[:ncon]
-            depth = -data.contact.dist[:ncon]
-            keep = (self.role[geoms[:, 0]] != ROLE_GROUND) & (self.role[geoms[:, 1]] != ROLE_GROUND)
-            for (g1, g2), d in zip(geoms[keep], depth[keep], strict=False):
-                pair = (int(min(g1, g2)), int(max(g1, g2)))
-                touching.add(pair)
-                event = self._open.get(pair)
-                if event is None:
-                    event = {"time": t, "body1": self.body_names[pair[0]],
-                             "body2": self.body_names[pair[1]], "depth": float(d),
-                             "source": "contact"}
-                    self._open[pair] = event
-                    self.events.append(event)
-                else:
-                    event["depth"] = max(event["depth"], float(d))
+        for (g1, g2), d in zip(geoms[keep], depth[keep], strict=True):
+            pair = (int(min(g1, g2)), int(max(g1, g2)))
+            touching.add(pair)
+            event = self._open.get(pair)
+            if event is None:
+                event = {"time": t, "body1": self.body_names[pair[0]],
+                         "body2": self.body_names[pair[1]], "depth": float(d),
+                         "source": "contact"}
+                self._open[pair] = event
+                self.events.append(event)
+            else:
+                event["depth"] = max(event["depth"], float(d))
         for pair in list(self._open):
             if pair not in touching:
                 del self._open[pair]
