@@ -34,10 +34,10 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from .resources import car_xml_path
 from .scenario import FRONT_WHEELS, Scenario
 
-MODELS_DIR = Path(__file__).resolve().parents[1] / "models"
-CAR_XML = MODELS_DIR / "car.xml"
+CAR_XML = car_xml_path()  # models/car.xml, shipped as package data (lbcs_mujoco.resources)
 
 # Nominal sizes of models/car.xml; load_car_spec rescales from these.
 NOMINAL_LENGTH = 1.6

@@ -1,0 +1,2 @@
+"""The bundled scenario files (*.yaml, subfolders too), shipped as package data: see
+lbcs_mujoco.resources."""
