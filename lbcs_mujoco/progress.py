@@ -1,31 +1,45 @@
-"""A progress bar over control steps (tqdm on stderr), or nothing.
+"""Progress bars (tqdm on stderr), or nothing: the one place that decides whether to draw them.
 
     with progress_bar(total_steps, "paper [mujoco]") as advance:
         advance(step)      # absolute step count
+
+`enabled=None` (the default) draws only when stderr is a terminal, so a pipe or a log file gets
+no carriage-return updates; True forces a bar (`run --progress`), False drops it (`--quiet`).
 """
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
 from tqdm import tqdm
 
 
+def progress_enabled(enabled: bool | None = None) -> bool:
+    """`enabled` when given; None: whether stderr is a terminal."""
+    if enabled is not None:
+        return enabled
+    return sys.stderr is not None and sys.stderr.isatty()
+
+
 @contextmanager
-def progress_bar(total: int, label: str, enabled: bool = True) -> Iterator[Callable[[int], None]]:
-    if not enabled:
-        yield lambda step: None
+def progress_bar(total: int, label: str, enabled: bool | None = None, unit: str = "step",
+                 every: int = 200) -> Iterator[Callable[[int], None]]:
+    """A bar over `total` units; `advance(done)` takes the absolute count and redraws at most
+    once per `every` units (and at the end)."""
+    if not progress_enabled(enabled):
+        yield lambda done: None
         return
-    bar = tqdm(total=total, desc=label, unit="step", unit_scale=True, leave=False,
-               mininterval=0.5)
+    bar = tqdm(total=total, desc=label, unit=unit, unit_scale=True, leave=False,
+               mininterval=0.5, file=sys.stderr)
     shown = 0
 
-    def advance(step: int) -> None:
+    def advance(done: int) -> None:
         nonlocal shown
-        if step - shown >= 200 or step == total:
-            bar.update(step - shown)
-            shown = step
+        if done - shown >= every or done == total:
+            bar.update(done - shown)
+            shown = done
 
     try:
         yield advance

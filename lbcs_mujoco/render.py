@@ -23,7 +23,6 @@ Things to trip on:
 from __future__ import annotations
 
 import math
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -32,11 +31,11 @@ from pathlib import Path
 import mujoco
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
-from tqdm import tqdm
 
 from .gl import configure_ffmpeg
 from .model import SceneModel, build_scene
 from .outputs import atomic_write_file
+from .progress import progress_bar
 from .scenario import Scenario
 from .trajectory import Trajectory
 
@@ -141,9 +140,8 @@ def render_video(scenario: Scenario, trajectory: Trajectory, extra: dict[str, np
         nonlocal render_s
         with (FrameRenderer(scenario, trajectory, extra, options) as frames,
               mediapy.VideoWriter(tmp, shape=(height, width), fps=options.fps) as writer,
-              tqdm(total=len(times), desc=f"render {scenario.name}", unit="frame",
-                   disable=not options.progress, leave=False, file=sys.stderr,
-                   mininterval=0.5) as bar):
+              progress_bar(len(times), f"render {scenario.name}", enabled=options.progress,
+                           unit="frame", every=1) as advance):
             for frame_index, (t_frame, sample) in enumerate(zip(times, samples, strict=True)):
                 if should_stop is not None and (reason := should_stop()):
                     raise RenderInterrupted(f"rendering stopped at frame {frame_index}: {reason}")
@@ -151,7 +149,7 @@ def render_video(scenario: Scenario, trajectory: Trajectory, extra: dict[str, np
                 image = frames.frame(int(sample), float(t_frame), frame_index)
                 render_s += time.perf_counter() - tick
                 writer.add_image(image)
-                bar.update(1)
+                advance(frame_index + 1)
 
     atomic_write_file(path, write)
     wall = time.perf_counter() - start
