@@ -1,10 +1,15 @@
 """The command line: parse, call, print (architecture.md, "Run outputs" and exit codes).
 
-    python -m lbcs_mujoco run scenarios/paper.yaml [--backend mujoco|ode] [--no-video] ...
+    python -m lbcs_mujoco run paper [--backend mujoco|ode] [--no-video] ...
         [--fps 30] [--speed S] [--size 1280x720] [--camera top|chase|free] [--quality low]
     python -m lbcs_mujoco validate scenarios/*.yaml
     python -m lbcs_mujoco list
     python -m lbcs_mujoco model scenarios/paper.yaml -o paper.xml
+    python -m lbcs_mujoco --version
+
+A scenario is a YAML file or the name of a bundled one (`paper`, `challenge/head_on`: see
+`list`; lbcs_mujoco.resources). Progress bars go to stderr only when it is a terminal
+(`run --progress` forces them, `--quiet` drops them).
 
 Exit status: 0 every check passed, 1 a check failed (collision, target missed, bound broken,
 run diverged), 2 bad input (one line naming the file and key path, no traceback) or no
@@ -24,6 +29,16 @@ from typing import TYPE_CHECKING
 from .errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGNAL, ScenarioError
 from .gl import RenderUnavailable
 from .outputs import OutputDir, OutputDirError
+from .progress import progress_enabled
+from .resources import (
+    PackageDataError,
+    bundled_scenario_folder,
+    bundled_scenarios,
+    default_output_root,
+    package_version,
+    resolve_scenario,
+    scenario_files,
+)
 from .scenario import MAPPINGS, MODES, Scenario, load_scenario
 from .signals import SignalFlag
 from .study.sweep import add_sweep_parser
@@ -33,6 +48,7 @@ if TYPE_CHECKING:
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 LONG_RUN_WARNING_S = 3600.0
+SCENARIO_HELP = "scenario YAML file, or the name of a bundled one (paper; see list)"
 
 
 class UsageError(Exception):
@@ -42,12 +58,16 @@ class UsageError(Exception):
 def main(argv: Sequence[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
-    if not hasattr(args, "handler"):
+    if not args.version and not hasattr(args, "handler"):
         parser.print_help()
         return EXIT_BAD_INPUT
     try:
+        if args.version:
+            print(f"lbcs_mujoco {package_version()}")
+            return EXIT_OK
         return args.handler(args)
-    except (ScenarioError, OutputDirError, UsageError, RenderUnavailable) as err:
+    except (ScenarioError, OutputDirError, UsageError, RenderUnavailable,
+            PackageDataError) as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
 
@@ -58,8 +78,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def cmd_validate(args: argparse.Namespace) -> int:
     status = EXIT_OK
-    for path in args.scenarios:
+    for name_or_path in args.scenarios:
         try:
+            path = resolve_scenario(name_or_path)
             scenario = load_scenario(path)
         except ScenarioError as err:
             print(f"error: {err}", file=sys.stderr)
@@ -71,25 +92,31 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 
 def cmd_list(args: argparse.Namespace) -> int:
-    folder = Path(args.folder) if args.folder else REPO_ROOT / "scenarios"
-    files = sorted(folder.glob("*.yaml"))
-    if not files:
-        raise UsageError(f"{folder}: no scenarios (*.yaml) found")
-    width = max(len(str(p.relative_to(folder.parent))) for p in files)
-    for path in files:
+    if args.folder:  # paths, to run as given
+        found = scenario_files(Path(args.folder))
+        if not found:
+            raise UsageError(f"{args.folder}: no scenarios (*.yaml) found")
+        labels = {str(path): path for path in found.values()}
+    else:  # the bundled ones by name (`challenge/head_on.yaml`: `run challenge/head_on`)
+        found = bundled_scenarios()
+        print(f"{bundled_scenario_folder()}: the bundled scenarios, each runnable by name "
+              "(run NAME, with or without .yaml):")
+        labels = {f"{name}.yaml": path for name, path in found.items()}
+    width = max(map(len, labels))
+    for label, path in labels.items():
         try:
             scenario = load_scenario(path)
             text = scenario.description.splitlines()[0] if scenario.description else "-"
         except ScenarioError as err:
             text = f"INVALID: {err.key_path}: {err.message}"
-        print(f"{path.relative_to(folder.parent)!s:<{width}}  {text}")
+        print(f"{label:<{width}}  {text}")
     return EXIT_OK
 
 
 def cmd_model(args: argparse.Namespace) -> int:
     from .model import build_scene, export_xml
 
-    scenario = load_scenario(args.scenario)
+    scenario = load_scenario(resolve_scenario(args.scenario))
     export_xml(build_scene(scenario), args.output)
     print(f"wrote {args.output}")
     return EXIT_OK
@@ -98,16 +125,18 @@ def cmd_model(args: argparse.Namespace) -> int:
 def cmd_run(args: argparse.Namespace) -> int:
     from .pipeline import RunOptions, estimate_wall_seconds, run_scenario
 
-    scenario = _scenario_with_overrides(args)
-    out_dir = Path(args.out) if args.out else REPO_ROOT / "renders" / scenario.name
+    path = resolve_scenario(args.scenario)
+    scenario = _scenario_with_overrides(path, args)
+    out_dir = Path(args.out) if args.out else default_output_root() / scenario.name
+    progress = progress_enabled(args.progress if args.progress or args.quiet else None)
     video = None
     if not args.no_video:
-        video = _video_options(args)
+        video = _video_options(args, progress)
         from .gl import check_rendering
 
         check_rendering(*video.size)  # before the simulation: fail in seconds, write nothing
     options = RunOptions(backend=args.backend, video=not args.no_video, plots=not args.no_plots,
-                         progress=not args.quiet, video_options=video)
+                         progress=progress, video_options=video)
     estimate = estimate_wall_seconds(scenario, args.backend)
     if estimate > LONG_RUN_WARNING_S:
         print(f"warning: {scenario.name}: {scenario.steps} steps with {scenario.boids.count} "
@@ -115,6 +144,7 @@ def cmd_run(args: argparse.Namespace) -> int:
               "(raise time.dt, shorten time.duration or set controller.interaction_radius)",
               file=sys.stderr)
     out = OutputDir.prepare(out_dir, force=args.force)
+    print(f"scenario: {path}", flush=True)
     with SignalFlag() as stop_flag:
         report = run_scenario(scenario, out, options, should_stop=stop_flag.reason)
     from .report import format_summary
@@ -133,7 +163,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     return EXIT_OK if report["passed"] else EXIT_FAILED
 
 
-def _video_options(args: argparse.Namespace) -> VideoOptions:
+def _video_options(args: argparse.Namespace, progress: bool) -> VideoOptions:
     from .render import VideoOptions
 
     try:
@@ -143,7 +173,7 @@ def _video_options(args: argparse.Namespace) -> VideoOptions:
         raise UsageError(message) from None
     try:
         return VideoOptions(fps=args.fps, speed=args.speed, size=(width, height),
-                            camera=args.camera, quality=args.quality, progress=not args.quiet)
+                            camera=args.camera, quality=args.quality, progress=progress)
     except ValueError as err:
         raise UsageError(f"video option: {err}") from None
 
@@ -160,8 +190,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _scenario_with_overrides(args: argparse.Namespace) -> Scenario:
-    scenario = load_scenario(args.scenario)
+def _scenario_with_overrides(path: Path, args: argparse.Namespace) -> Scenario:
+    scenario = load_scenario(path)
     if args.mode:
         scenario = scenario.with_mode(args.mode)
     if args.mapping:
@@ -177,13 +207,15 @@ def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m lbcs_mujoco",
         description="Put the LbCS car-and-swarm controller (Raj et al.) to the test in MuJoCo.")
+    parser.add_argument("--version", action="store_true",
+                        help="print the installed version and exit")
     commands = parser.add_subparsers(title="commands", metavar="COMMAND")
 
     run = commands.add_parser("run", help="run a scenario and write video, plots and report",
                               description="Run one scenario; writes DIR/trajectory.npz, "
                               "DIR/report.json, plots and DIR/<name>.mp4 (DIR defaults to "
                               "renders/<name>/). Exit 0 passed, 1 a check failed, 2 bad input.")
-    run.add_argument("scenario", help="scenario YAML file")
+    run.add_argument("scenario", help=SCENARIO_HELP)
     run.add_argument("--backend", choices=("mujoco", "ode"), default="mujoco",
                      help="physics (mujoco, default) or the ideal ODE reference (ode)")
     run.add_argument("--out", metavar="DIR", help="output folder (default renders/<name>/)")
@@ -208,13 +240,18 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--force", action="store_true",
                      help="write into --out even if it holds files this tool did not write "
                      "(files with the output names, e.g. report.json, are overwritten)")
-    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    bars = run.add_mutually_exclusive_group()
+    bars.add_argument("--quiet", action="store_true", help="no progress bar")
+    bars.add_argument("--progress", action="store_true",
+                      help="progress bars even when stderr is no terminal (default: only on "
+                      "a terminal)")
     run.set_defaults(handler=cmd_run)
 
     validate = commands.add_parser("validate", help="check scenario files without running",
                                    description="Validate scenario files; exit 2 if any is "
                                    "invalid (one line per problem).")
-    validate.add_argument("scenarios", nargs="+", help="scenario YAML files")
+    validate.add_argument("scenarios", nargs="+",
+                          help="scenario YAML files or names of bundled scenarios")
     validate.set_defaults(handler=cmd_validate)
 
     listing = commands.add_parser("list", help="list the bundled scenarios",
@@ -226,7 +263,7 @@ def _parser() -> argparse.ArgumentParser:
     model = commands.add_parser("model", help="write the composed MuJoCo model (MJCF)",
                                 description="Write the scenario's composed MJCF so it can be "
                                 "opened in MuJoCo's viewer.")
-    model.add_argument("scenario", help="scenario YAML file")
+    model.add_argument("scenario", help=SCENARIO_HELP)
     model.add_argument("-o", "--output", required=True, help="output .xml path")
     model.set_defaults(handler=cmd_model)
     bench = commands.add_parser("bench", help="run the benchmark suite, write one JSON",
