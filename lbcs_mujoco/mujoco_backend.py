@@ -23,6 +23,7 @@ The ode reference of the same scenario (a second Simulation) gives the tracking 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import mujoco
 import numpy as np
@@ -30,6 +31,7 @@ import numpy as np
 from .actuation import make_actuation
 from .controller import Controller, Evaluation
 from .errors import DivergenceError
+from .faults import DelayLine, delay_slots
 from .integrate import BoidStepper
 from .model import ROLE_GROUND, SceneModel, build_scene, mapping_terms
 from .ode import initial_state
@@ -125,14 +127,22 @@ class MujocoPhysics:
 
     def __init__(self, scenario: Scenario, controller: Controller, capacity: int) -> None:
         self.scenario = scenario
+        faults = scenario.physics.faults
+        if faults.friction is not None:  # a slippery (or grippier) floor: tyres and ground
+            scenario = replace(scenario, physics=replace(scenario.physics,
+                                                         friction=faults.friction))
         self.scene = build_scene(scenario)
         self.model = self.scene.model
         self.data = mujoco.MjData(self.model)
         self.controller = controller
         self.boid_stepper = BoidStepper(controller)
+        # The mapping's terms come from the nominal model; mass and inertia errors then make
+        # the simulated cars differ from it.
         self.actuation = make_actuation(self.scene, scenario.mapping, scenario.cars.wheelbase)
+        _apply_model_errors(self.scene, faults.mass_error, faults.inertia_error)
         self.substeps = max(1, round(scenario.dt / scenario.physics.timestep))
         self.model.opt.timestep = scenario.dt / self.substeps
+        self.delay_substeps = delay_slots(faults.actuation_delay, self.model.opt.timestep)
         self.capacity = capacity  # rows of the recorded series (the recorder's capacity)
 
     def reset(self) -> tuple[np.ndarray, np.ndarray]:
@@ -150,6 +160,7 @@ class MujocoPhysics:
         self.slip_series = np.full((self.capacity, m), np.nan)
         self.qpos_series = np.full((self.capacity, self.model.nq), np.nan)  # for rendering
         self.car_state, self.slip = self.readout.read(self.data)
+        self.delay = DelayLine(self.delay_substeps, np.zeros(self.model.nu))
         return self.car_state, boid_pos
 
     def advance(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, ev: Evaluation,
@@ -161,7 +172,10 @@ class MujocoPhysics:
         self.actuation.apply(data, car_state, sigma)
         boid_pos = self.boid_stepper.step(t, car_state, boid_pos, dt, ev.boid_vel)
         self._write_boids(boid_pos)
+        commanded = data.ctrl.copy() if self.delay_substeps else None
         for sub in range(self.substeps):
+            if commanded is not None:  # the actuators get the command of `delay` ago
+                data.ctrl[:] = self.delay.push(commanded)
             mujoco.mj_step(self.model, data)
             self.contacts.update(t + (sub + 1) * dt / self.substeps, data)
         if not np.all(np.isfinite(data.qpos)):
@@ -239,6 +253,19 @@ class _AccelerationTracker:
     def summary(self) -> dict:
         rel = np.sqrt(self.error_sq / np.maximum(self.command_sq, 1e-300))
         return {"v_relative_rms": rel[:, 0].tolist(), "w_relative_rms": rel[:, 1].tolist()}
+
+
+def _apply_model_errors(scene: SceneModel, mass_error: float, inertia_error: float) -> None:
+    """physics.faults.mass_error / inertia_error: every body of every car (chassis and
+    wheels) gets (1 + mass_error) times its mass and (1 + mass_error)(1 + inertia_error) times
+    its inertia tensor (a denser car has proportionally more inertia)."""
+    if mass_error == 0 and inertia_error == 0:
+        return
+    model = scene.model
+    bodies = np.flatnonzero(np.isin(model.body_rootid, scene.chassis_body))  # car subtrees
+    model.body_mass[bodies] *= 1.0 + mass_error
+    model.body_inertia[bodies] *= (1.0 + mass_error) * (1.0 + inertia_error)
+    mujoco.mj_setConst(model, mujoco.MjData(model))
 
 
 def _position_law_residual(centre_vel: np.ndarray, car_state: np.ndarray,

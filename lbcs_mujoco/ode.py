@@ -7,12 +7,15 @@
 This is the reference the MuJoCo backend is compared with. Under the LbCS law (`continuous`)
 sigma is re-evaluated at every RK4 stage, the paper's closed loop (`integrate.IdealStepper`);
 under any other controller, or a sigma given from outside, sigma is held over the period
-(`integrate.HeldSigmaStepper`). Steps split near the barriers; a step that still leaves the
-domain of L raises `DivergenceError` naming the broken term. The cars are the ideal model, so
-there are no contacts, slip or tracking here (`details()` is None).
+(`integrate.HeldSigmaStepper`), late by `physics.faults.actuation_delay` if one is set.
+Steps split near the barriers; a step that still leaves the domain of L raises
+`DivergenceError` naming the broken term. The cars are the ideal model, so there are no
+contacts, slip or tracking here (`details()` is None).
 """
 
 from __future__ import annotations
+
+from collections import deque
 
 import numpy as np
 
@@ -37,8 +40,20 @@ class OdePhysics:
         self.scenario = scenario
         self.stepper = IdealStepper(controller)
         self.held = HeldSigmaStepper(controller)
+        # physics.faults.actuation_delay = whole control periods + a remainder (a multiple of
+        # physics.timestep): over [t, t + remainder) the command of (whole + 1) periods ago
+        # acts, then the one of `whole` periods ago.
+        delay, dt = scenario.physics.faults.actuation_delay, scenario.dt
+        self.delay_periods = int((delay + 1e-9 * dt) // dt)
+        self.delay_remainder = max(0.0, delay - self.delay_periods * dt)
+        if self.delay_remainder < 1e-9 * dt:
+            self.delay_remainder = 0.0
 
     def reset(self) -> tuple[np.ndarray, np.ndarray]:
+        m = self.scenario.cars.count
+        # The commands c_{k-a-1}, ..., c_k of the last a + 2 periods (zeros before the first).
+        self._commands = deque((np.zeros((m, 2)) for _ in range(self.delay_periods + 2)),
+                               maxlen=self.delay_periods + 2)
         return initial_state(self.scenario)
 
     def advance(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, ev: Evaluation,
@@ -46,9 +61,19 @@ class OdePhysics:
                 ) -> tuple[np.ndarray, np.ndarray, Evaluation | None]:
         """One control period from (car_state, boid_pos), whose evaluation is `ev`; returns
         the new state and the LbCS evaluation there."""
+        dt = self.scenario.dt
         if continuous:
-            return self.stepper.step(t, car_state, boid_pos, ev, self.scenario.dt)
-        return self.held.step(t, car_state, boid_pos, sigma, self.scenario.dt)
+            return self.stepper.step(t, car_state, boid_pos, ev, dt)
+        if self.delay_periods == 0 and self.delay_remainder == 0:
+            return self.held.step(t, car_state, boid_pos, sigma, dt)
+        self._commands.append(sigma.copy())
+        older, acting = self._commands[0], self._commands[1]  # c_{k-a-1}, c_{k-a}
+        if self.delay_remainder == 0:
+            return self.held.step(t, car_state, boid_pos, acting, dt)
+        car_state, boid_pos, _ = self.held.step(t, car_state, boid_pos, older,
+                                                self.delay_remainder)
+        return self.held.step(t + self.delay_remainder, car_state, boid_pos, acting,
+                              dt - self.delay_remainder)
 
     def observe(self, car_state: np.ndarray) -> None:
         """Per-state physics checks: none in the ideal model."""

@@ -38,6 +38,7 @@ def build_report(result: RunResult) -> dict[str, Any]:
         "backend": result.backend,
         "mode": scenario.mode,
         "controller": result.controller,
+        "faults": scenario.physics.faults.in_force(),
         "mapping": scenario.mapping if result.backend == "mujoco" else None,
         "complete": result.complete,
         "stop": result.stop,
@@ -96,6 +97,9 @@ def format_summary(report: dict[str, Any]) -> str:
               f"{'clear':>7} {'v/vmax':>7} {'w/wmax':>7} {'phi/max':>7} {'slip':>7}")
     lines = [f"{report['scenario']} ({report['backend']}, {report['mode']}"
              + (f", {report['mapping']}" if report["mapping"] else "") + ")", header]
+    if report.get("faults"):
+        lines.insert(1, "faults in force: " + ", ".join(f"{key} {value}" for key, value
+                                                        in report["faults"].items()))
     for row in report["cars"]:
         clearances = [row[k] for k in ("min_clearance_boids", "min_clearance_cars",
                                        "min_clearance_walls") if row[k] is not None]

@@ -23,10 +23,13 @@ import numpy as np
 import yaml
 
 from .errors import ScenarioError
+from .faults import SENSOR_CHANNELS, Faults, SensorNoise
 from .policies.kinds import ENGINES, KINDS
 
 MODES = ("exact", "paper")
-MAPPINGS = ("plain", "inverse-dynamics")
+MAPPINGS = ("plain", "inverse-dynamics", "ackermann")
+DEFAULT_MAPPING = "inverse-dynamics"
+STEERING_LIMITS = ("none", "clip")
 FRONT_WHEELS = ("caster", "steered")
 MAX_BOIDS = 20000
 MAX_CARS = 200
@@ -55,6 +58,7 @@ class Cars:
     phi_max: np.ndarray  # (m,)
     mass: np.ndarray  # (m,) total mass used to build the MJCF
     target_tolerance: np.ndarray  # (m,)
+    heading_tolerance: np.ndarray  # (m,) rad, the `orientations_reached` claim
     tau: np.ndarray  # (m, 4) walls: left, bottom, right, top (WV_k1..WV_k4)
     varphi: np.ndarray  # (m,) car-car, phi_kl = varphi_k for every l
     xi: np.ndarray  # (m, 2) speed and yaw-rate bounds
@@ -88,11 +92,15 @@ class Boids:
 
 @dataclass(frozen=True)
 class Physics:
-    """MuJoCo-only settings (mujoco-notes.md): physics timestep, front axle, tyre friction."""
+    """MuJoCo-only settings (mujoco-notes.md): physics timestep, front axle, tyre friction, and
+    `barrier_guard`, the fraction of v_max and w_max that a held control period may not use
+    up (0: off; actuation.BarrierGuard)."""
 
     timestep: float = 0.002
     front_wheels: str = "caster"
     friction: float = 1.0
+    faults: Faults = field(default_factory=Faults)  # physics.faults, all off by default
+    barrier_guard: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -126,6 +134,7 @@ class Scenario:
     interaction_radius: float | None = None  # boid-boid cut-off (a change to the model)
     controller: ControllerSpec = field(default_factory=ControllerSpec)
     raw: Any = field(default=None, repr=False, compare=False)  # the validated input mapping
+    steering_limit: str = "none"  # `controller.steering_limit`: none (the paper) | clip
 
     @property
     def steps(self) -> int:
@@ -136,6 +145,14 @@ class Scenario:
 
     def with_mapping(self, mapping: str) -> Scenario:
         return replace(self, mapping=mapping, raw=self._raw_with(("mapping",), mapping))
+
+    def with_steering_limit(self, limit: str) -> Scenario:
+        """The same scenario with `controller.steering_limit` set (none | clip)."""
+        if limit not in STEERING_LIMITS:
+            raise ValueError(f"steering_limit: expected one of {', '.join(STEERING_LIMITS)}, "
+                             f"got {limit!r}")
+        return replace(self, steering_limit=limit,
+                       raw=self._raw_with(("controller", "steering_limit"), limit))
 
     def with_controller(self, kind: str) -> Scenario:
         """The same scenario driven by controller `kind` with that kind's default parameters
@@ -222,13 +239,16 @@ def scenario_from_dict(raw: Any, source: str, default_name: str = "scenario") ->
 
 _TOP_KEYS = {"name", "description", "workspace", "time", "controller", "mapping", "cars", "swarms",
              "physics"}
+_FAULT_KEYS = {"sensor_noise", "actuation_delay", "actuation_noise", "mass_error",
+               "inertia_error", "friction", "boid_speed_factor", "seed"}
 _CAR_KEYS = {"name", "start", "target", "length", "width", "clearance", "wheelbase", "v_max",
-             "phi_max", "mass", "target_tolerance", "gains"}
+             "phi_max", "mass", "target_tolerance", "heading_tolerance", "gains"}
 _CAR_GAINS = {"tau", "varphi", "xi", "delta"}
 _SWARM_KEYS = {"name", "radius", "positions", "count", "center", "spread", "seed", "gains"}
 _SWARM_GAINS = {"gamma", "eta", "beta", "sigma", "alpha"}
 _CAR_DEFAULTS = {"length": 1.6, "width": 1.2, "clearance": [0.1, 0.05], "v_max": 1.0,
-                 "phi_max": 0.785, "mass": 1.0, "target_tolerance": 0.5}
+                 "phi_max": 0.785, "mass": 1.0, "target_tolerance": 0.5,
+                 "heading_tolerance": 0.1}
 _CAR_GAIN_DEFAULTS = {"tau": 0.05, "varphi": 0.1, "xi": 0.01, "delta": 10.0}
 _SWARM_GAIN_DEFAULTS = {"gamma": 0.01, "eta": 0.1, "beta": 0.1, "sigma": 20.0, "alpha": 1.0}
 
@@ -341,17 +361,21 @@ class _Validator:
         if record_period < dt:
             raise self.fail("time.record_period", f"must be >= time.dt ({dt:g})")
         controller = self.mapping(top.get("controller", {}), "controller",
-                                  {"mode", "interaction_radius", "kind", "engine", "params"},
-                                  set())
+                                  {"mode", "interaction_radius", "kind", "engine", "params",
+                                   "steering_limit"}, set())
         spec = self.controller_spec(controller)
         mode = self.choice(controller.get("mode", "exact"), "controller.mode", MODES)
         interaction_radius = None
         if controller.get("interaction_radius") is not None:
             interaction_radius = self.number(controller["interaction_radius"],
                                              "controller.interaction_radius", positive=True)
-        mapping = self.choice(top.get("mapping", "plain"), "mapping", MAPPINGS)
+        steering_limit = self.choice(controller.get("steering_limit", "none"),
+                                     "controller.steering_limit", STEERING_LIMITS)
+        mapping = self.choice(top.get("mapping", DEFAULT_MAPPING), "mapping", MAPPINGS)
         physics = self.physics(top.get("physics", {}), dt)
         cars = self.cars(top["cars"], width, height)
+        if mapping == "ackermann":
+            self.check_ackermann(top.get("physics", {}), cars)
         boids = self.swarms(top.get("swarms", []), width, height)
         self.check_start_overlaps(cars, boids)
         if interaction_radius is not None and boids.count and \
@@ -363,7 +387,7 @@ class _Validator:
                         width=width, height=height, duration=duration, dt=dt,
                         record_period=record_period, mode=mode, mapping=mapping, cars=cars,
                         boids=boids, physics=physics, interaction_radius=interaction_radius,
-                        controller=spec, raw=copy.deepcopy(raw))
+                        controller=spec, raw=copy.deepcopy(raw), steering_limit=steering_limit)
 
     def controller_spec(self, section: dict) -> ControllerSpec:
         """`controller.kind`, `.engine` and `.params`: every parameter is one the kind declares
@@ -384,7 +408,8 @@ class _Validator:
         return ControllerSpec(kind=kind_name, engine=engine, params=tuple(params))
 
     def physics(self, raw: Any, dt: float) -> Physics:
-        section = self.mapping(raw, "physics", {"timestep", "front_wheels", "friction"}, set())
+        section = self.mapping(raw, "physics", {"timestep", "front_wheels", "friction",
+                                                "barrier_guard", "faults"}, set())
         timestep = self.number(section.get("timestep", min(0.002, dt)), "physics.timestep",
                                positive=True)
         if timestep > dt:
@@ -396,7 +421,66 @@ class _Validator:
         front = self.choice(section.get("front_wheels", "caster"), "physics.front_wheels",
                             FRONT_WHEELS)
         friction = self.number(section.get("friction", 1.0), "physics.friction", positive=True)
-        return Physics(timestep=timestep, front_wheels=front, friction=friction)
+        guard = self.number(section.get("barrier_guard", 0.0), "physics.barrier_guard",
+                            nonnegative=True)
+        if guard >= 0.5:
+            raise self.fail("physics.barrier_guard", f"must be < 0.5 (a fraction of v_max and "
+                            f"w_max), got {guard:g}")
+        faults = self.faults(section.get("faults", {}), timestep)
+        return Physics(timestep=timestep, front_wheels=front, friction=friction,
+                       barrier_guard=guard, faults=faults)
+
+    def faults(self, raw: Any, timestep: float) -> Faults:
+        """`physics.faults` (faults.py): every value checked, the delay a whole number of
+        physics timesteps."""
+        where = "physics.faults"
+        section = self.mapping(raw, where, _FAULT_KEYS, set())
+        noise_raw = self.mapping(section.get("sensor_noise", {}), f"{where}.sensor_noise",
+                                 set(SENSOR_CHANNELS), set())
+        noise = SensorNoise(**{name: self.number(noise_raw.get(name, 0.0),
+                                                 f"{where}.sensor_noise.{name}",
+                                                 nonnegative=True)
+                               for name in SENSOR_CHANNELS})
+        delay = self.number(section.get("actuation_delay", 0.0), f"{where}.actuation_delay",
+                            nonnegative=True)
+        slots = delay / timestep
+        if abs(slots - round(slots)) > 1e-6 * max(1.0, slots):
+            raise self.fail(f"{where}.actuation_delay", f"must be a multiple of "
+                            f"physics.timestep ({timestep:g} s), got {delay:g}")
+        errors = {}
+        for name in ("mass_error", "inertia_error"):
+            value = self.number(section.get(name, 0.0), f"{where}.{name}")
+            if value <= -1:
+                raise self.fail(f"{where}.{name}", f"must be > -1 (a relative error), got "
+                                f"{value:g}")
+            errors[name] = value
+        friction = section.get("friction")
+        return Faults(
+            sensor_noise=noise, actuation_delay=delay,
+            actuation_noise=self.number(section.get("actuation_noise", 0.0),
+                                        f"{where}.actuation_noise", nonnegative=True),
+            friction=None if friction is None else self.number(friction, f"{where}.friction",
+                                                               positive=True),
+            boid_speed_factor=self.number(section.get("boid_speed_factor", 1.0),
+                                          f"{where}.boid_speed_factor", positive=True),
+            seed=self.integer(section.get("seed", 0), f"{where}.seed", minimum=0,
+                              maximum=2 ** 63 - 1),
+            **errors)
+
+    def check_ackermann(self, physics: dict, cars: Cars) -> None:
+        """`mapping: ackermann` steers the front wheels (docs/model.md): `front_wheels` must be
+        steered or absent, and each car's minimum turning radius P / tan(phi_max) must exceed
+        half its width, or the inner wheel's Ackermann angle would pass 90 degrees."""
+        if isinstance(physics, dict) and physics.get("front_wheels", "steered") != "steered":
+            raise self.fail("physics.front_wheels", "mapping ackermann steers the front wheels: "
+                            "use steered or leave the key out")
+        rho_min = cars.wheelbase / np.tan(cars.phi_max)
+        tight = np.flatnonzero(rho_min <= cars.width / 2)
+        if len(tight):
+            k = int(tight[0])
+            raise self.fail(f"cars[{k}].phi_max", f"mapping ackermann needs the minimum turning "
+                            f"radius P / tan(phi_max) = {rho_min[k]:.3g} to exceed half the "
+                            f"width ({cars.width[k] / 2:g})")
 
     def cars(self, raw: Any, width: float, height: float) -> Cars:
         if not isinstance(raw, list) or not raw:
@@ -418,7 +502,7 @@ class _Validator:
         row: dict[str, Any] = {}
         row["name"] = self.name(car.get("name", key_path.replace("[", "").replace("]", "")),
                                 f"{key_path}.name")
-        for key in ("length", "width", "v_max", "mass", "target_tolerance"):
+        for key in ("length", "width", "v_max", "mass", "target_tolerance", "heading_tolerance"):
             row[key] = self.number(values[key], f"{key_path}.{key}", positive=True)
         row["clearance"] = self.vector(values["clearance"], f"{key_path}.clearance", 2,
                                        nonnegative=True)

@@ -30,12 +30,14 @@ Semantics a caller can trip on:
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .controller import Controller, Evaluation
 from .errors import DivergenceError
+from .faults import FaultInjector
 from .monitor import Monitor, steering_angle
 from .ode import OdePhysics
 from .policies import Policy, make_policy
@@ -63,7 +65,8 @@ class Simulation:
     def _build(self, scenario: Scenario, policy: Policy | None) -> None:
         """The parts for `scenario`: the LbCS field, the car controller, the physics."""
         self.scenario = scenario
-        self.field = Controller(scenario)
+        self.faults = scenario.physics.faults
+        self.field = Controller(boids_at_their_speed(scenario))
         self.policy = policy if policy is not None else make_policy(scenario, self.field)
         # The lbcs policy's sigma is the field's own: one evaluation per state serves both.
         self._shares_field = self.policy.continuous_law is self.field
@@ -131,6 +134,9 @@ class Simulation:
         self.recorder = Recorder(self.scenario)
         self.policy.reset()
         self._step, self._stop, self._recorded_step = 0, None, -1
+        self._seen_violation: str | None = None  # the noisy view left the domain of L
+        self._injector = FaultInjector(self.faults, self.scenario.cars.count,
+                                       self.scenario.boids.count)
         self._car, self._boid = self._physics.reset()
         self._ev, self._command = self._evaluate(None)
         self._observe()
@@ -180,8 +186,8 @@ class Simulation:
 
     def _advance(self, sigma: np.ndarray | None) -> None:
         t = self.t
-        continuous = sigma is None and self._shares_field
-        command = self._command if sigma is None else sigma
+        continuous = sigma is None and self._shares_field and not self.faults.sampled
+        command = self._injector.actuate(self._command if sigma is None else sigma)
         try:
             car, boid, ev = self._physics.advance(t, self._car, self._boid, self._ev, command,
                                                   continuous)
@@ -195,7 +201,17 @@ class Simulation:
 
     def _evaluate(self, ev: Evaluation | None) -> tuple[Evaluation, np.ndarray]:
         """(LbCS evaluation, the controller's sigma) at the current state; `ev` is the
-        evaluation there if the physics already made it (the ode steppers do)."""
+        evaluation there if the physics already made it (the ode steppers do). With sensor
+        noise the controller sees a noisy state; the LbCS evaluation is of the true one."""
+        if self.faults.sensor_noise.active:
+            ev = ev if ev is not None else self.field.evaluate(self._car, self._boid)
+            seen_car, seen_boid = self._injector.observe(self._car, self._boid)
+            sigma = np.asarray(self.policy.act(self.t, seen_car, seen_boid), dtype=float)
+            seen = self.policy.evaluation
+            if seen is not None and not seen.in_domain:
+                term = self.field.domain_violation(seen_car, seen_boid)
+                self._seen_violation = term or "the measured state is outside the domain of L"
+            return ev, sigma
         if self._shares_field:
             if ev is None:
                 sigma = self.policy.act(self.t, self._car, self._boid)
@@ -209,7 +225,8 @@ class Simulation:
         """Fold the current state into the checks; record it at a sample time, at the end,
         or when it leaves the domain of L (which ends the run)."""
         t, ev, car = self.t, self._ev, self._car
-        valid = ev.in_domain and bool(np.all(np.isfinite(self._command)))
+        valid = ev.in_domain and bool(np.all(np.isfinite(self._command))) \
+            and self._seen_violation is None
         steer = steering_angle(car, self.scenario.cars.wheelbase)
         self._physics.observe(car)
         self.monitor.update(t, car, self._boid, steer, ev)
@@ -217,7 +234,10 @@ class Simulation:
             self.monitor.lyapunov.update(t, ev.L, ev.dLdt)
         if self.recorder.due(self._step) or self._step == self.scenario.steps or not valid:
             self._record(steer)
-        if not valid:
+        if not valid and self._seen_violation is not None:
+            self._stop = {"time": t, "reason": "sensor noise put the measured state outside "
+                          f"the controller's domain: {self._seen_violation}"}
+        elif not valid:
             term = self.field.domain_violation(car, self._boid) or "sigma is not finite"
             self._stop = {"time": t, "reason": self._physics.domain_exit(term)}
 
@@ -250,6 +270,17 @@ class Simulation:
         if self.backend != "mujoco":
             raise AttributeError("model and data exist on the mujoco backend only")
         return self._physics
+
+
+def boids_at_their_speed(scenario: Scenario) -> Scenario:
+    """`scenario` with the boids' alpha scaled by `physics.faults.boid_speed_factor`
+    (vb = -alpha Lx, eq. 3; the cars' laws do not involve alpha); itself when the factor is 1."""
+    factor = scenario.physics.faults.boid_speed_factor
+    if factor == 1.0:
+        return scenario
+    alpha = scenario.boids.alpha * factor
+    alpha.setflags(write=False)
+    return replace(scenario, boids=replace(scenario.boids, alpha=alpha))
 
 
 def run_reference(scenario: Scenario) -> RunResult:
