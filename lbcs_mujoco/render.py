@@ -9,7 +9,8 @@ Nothing is rendered inside the physics loop: a frame is made only at each video 
 its `qpos` extra array (the real poses, wheels and all); an ode run (no `qpos`) places each car's
 free joint kinematically from (x, y, theta) at its resting height, wheels at qpos0. Boids are the
 mocap spheres at `trajectory.boids`. On top of the model's own geoms go user geoms (each car's
-target disc and heading arrow, a fading trail of its path) and a text line (time, L).
+target disc and heading arrow, a fading trail of its path) and a text line (time, L): the
+markers of `scene_markers.py`, which the live viewer draws too.
 
 Things to trip on:
 - `lbcs_mujoco.gl.configure_gl()` must have run before mujoco was imported (the package's
@@ -37,6 +38,20 @@ from .model import SceneModel, build_scene
 from .outputs import atomic_write_file
 from .progress import progress_bar
 from .scenario import Scenario
+from .scene_markers import (
+    add_targets,
+    add_trails,
+    arrow_z,
+    car_colours,
+    fit_distance,
+    max_marker_geoms,
+    nearest_samples,
+    overlay_text,
+    pose_scene,
+    rest_heights,
+    trail_points,
+    trail_seconds,
+)
 from .trajectory import Trajectory
 
 CAMERAS = ("top", "chase", "free")
@@ -45,9 +60,6 @@ DEFAULT_FPS = 30.0
 DEFAULT_QUALITY = "low"
 TARGET_VIDEO_S = 15.0
 MAX_SIDE = 4096
-TRAIL_SEGMENTS = 60
-TRAIL_FRACTION = 0.25  # of the duration a trail reaches back (at least TRAIL_MIN_S)
-TRAIL_MIN_S = 5.0
 
 
 @dataclass(frozen=True)
@@ -108,15 +120,6 @@ def frame_times(t_end: float, fps: float, speed: float) -> np.ndarray:
     step = speed / fps
     count = math.floor(t_end / step + 1e-9) + 1
     return np.arange(count) * step
-
-
-def nearest_samples(t: np.ndarray, times: np.ndarray) -> np.ndarray:
-    """(F,) index of the sample of `t` (sorted) nearest to each of `times`."""
-    right = np.clip(np.searchsorted(t, times), 1, len(t) - 1) if len(t) > 1 else None
-    if right is None:
-        return np.zeros(len(times), dtype=int)
-    left = right - 1
-    return np.where(np.abs(times - t[left]) <= np.abs(t[right] - times), left, right)
 
 
 def render_video(scenario: Scenario, trajectory: Trajectory, extra: dict[str, np.ndarray],
@@ -193,13 +196,11 @@ class FrameRenderer:
         self.data = mujoco.MjData(model)
         qpos = extra.get("qpos")
         self.qpos = qpos if qpos is not None and qpos.shape[1:] == (model.nq,) else None
-        m = scenario.cars.count
-        self.car_rgba = model.geom_rgba[self.scene.chassis_geom].copy()  # (m, 4)
-        self.rest_z = model.qpos0[np.asarray(self.scene.qpos_adr) + 2].copy()  # (m,)
-        self._span = max(scenario.width, scenario.height)
-        self._arrow_z = 2.5 * self.scene.boid_z  # above the chassis: visible once it arrives
-        self.trail_s = max(TRAIL_MIN_S, TRAIL_FRACTION * scenario.duration)
-        self._user_geoms = m * (TRAIL_SEGMENTS + 2)
+        self.car_rgba = car_colours(self.scene)  # (m, 4)
+        self.rest_z = rest_heights(self.scene)  # (m,)
+        self._arrow_z = arrow_z(self.scene)
+        self.trail_s = trail_seconds(scenario)
+        self._user_geoms = max_marker_geoms(scenario)
         self.renderer = mujoco.Renderer(model, height, width,
                                         max_geom=model.ngeom + self._user_geoms + 100)
         self.camera = mujoco.MjvCamera()
@@ -221,28 +222,12 @@ class FrameRenderer:
 
     def pose(self, sample: int) -> None:
         """Set qpos and the boids' mocap_pos to recorded sample `sample`; update kinematics."""
-        model, data, scene = self.scene.model, self.data, self.scene
         if self.qpos is not None:
-            data.qpos[:] = self.qpos[sample]
+            pose_scene(self.scene, self.data, self.trajectory.boids[sample],
+                       qpos=self.qpos[sample])
         else:
-            data.qpos[:] = model.qpos0
-            cars = self.trajectory.cars[sample]  # (m, 5)
-            adr = np.asarray(scene.qpos_adr)
-            half = cars[:, 2] / 2
-            data.qpos[adr] = cars[:, 0]
-            data.qpos[adr + 1] = cars[:, 1]
-            data.qpos[adr + 2] = self.rest_z
-            data.qpos[adr + 3] = np.cos(half)
-            data.qpos[adr + 4] = 0.0
-            data.qpos[adr + 5] = 0.0
-            data.qpos[adr + 6] = np.sin(half)
-        if scene.boid_count:
-            mocap = np.asarray(scene.boid_mocap)
-            data.mocap_pos[mocap, :2] = self.trajectory.boids[sample]
-            data.mocap_pos[mocap, 2] = scene.boid_z
-        mujoco.mj_kinematics(model, data)
-        mujoco.mj_comPos(model, data)
-        mujoco.mj_camlight(model, data)
+            pose_scene(self.scene, self.data, self.trajectory.boids[sample],
+                       car_state=self.trajectory.cars[sample], rest_z=self.rest_z)
 
     def frame(self, sample: int, t_frame: float | None = None, frame_index: int = 0) -> np.ndarray:
         """The frame of recorded sample `sample` (time shown: the sample's time)."""
@@ -253,7 +238,7 @@ class FrameRenderer:
         flags = renderer.scene.flags
         flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self.quality.shadow
         flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = self.quality.reflection
-        self._add_targets()
+        add_targets(renderer.scene, self.scenario, self.car_rgba, self._arrow_z)
         self._add_trails(sample)
         renderer.render(out=self._image)
         self._draw_text(sample)
@@ -282,10 +267,7 @@ class FrameRenderer:
     def _aim(self, sample: int, frame_index: int) -> None:
         sc, cam = self.scenario, self.camera
         width, height = self.options.size
-        fovy = math.radians(float(self.scene.model.vis.global_.fovy))
-        margin = 1.0  # wall thickness and a little air
-        half_v = max(sc.height / 2, sc.width / 2 * height / width) + margin
-        fit = half_v / math.tan(fovy / 2)
+        fit = fit_distance(sc, float(self.scene.model.vis.global_.fovy), width, height)
         if self.options.camera == "top":
             cam.lookat[:] = [sc.width / 2, sc.height / 2, 0.0]
             cam.distance, cam.azimuth, cam.elevation = fit, 90.0, -90.0
@@ -308,68 +290,18 @@ class FrameRenderer:
 
     # -- overlays ----------------------------------------------------------------------------
 
-    def _add_targets(self) -> None:
-        """A translucent disc of radius target_tolerance and an arrow along the target heading."""
-        scn, cars = self.renderer.scene, self.scenario.cars
-        eye = np.eye(3).ravel()
-        for k in range(cars.count):
-            if scn.ngeom + 2 > scn.maxgeom:
-                return
-            x, y, heading = (float(v) for v in cars.target[k])
-            rgba = self.car_rgba[k].astype(np.float32)
-            disc = scn.geoms[scn.ngeom]
-            mujoco.mjv_initGeom(disc, mujoco.mjtGeom.mjGEOM_CYLINDER,
-                                np.array([float(cars.target_tolerance[k]), 0.005, 0.0]),
-                                np.array([x, y, 0.006]), eye,
-                                np.array([rgba[0], rgba[1], rgba[2], 0.45], dtype=np.float32))
-            scn.ngeom += 1
-            arrow = scn.geoms[scn.ngeom]
-            length = max(1.5 * float(cars.length[k]), self._span / 15)
-            mujoco.mjv_initGeom(arrow, mujoco.mjtGeom.mjGEOM_ARROW, np.zeros(3), np.zeros(3),
-                                eye, np.array([rgba[0], rgba[1], rgba[2], 0.9], dtype=np.float32))
-            mujoco.mjv_connector(arrow, mujoco.mjtGeom.mjGEOM_ARROW, 0.1 * length,
-                                 np.array([x, y, self._arrow_z]),
-                                 np.array([x + length * math.cos(heading),
-                                           y + length * math.sin(heading), self._arrow_z]))
-            scn.ngeom += 1
-
     def _add_trails(self, sample: int) -> None:
-        """Capsules along each car's path over the last `trail_s`, fading with age."""
-        scn, traj = self.renderer.scene, self.trajectory
-        t_now = float(traj.t[sample])
-        ages = np.linspace(0.0, self.trail_s, TRAIL_SEGMENTS + 1)
-        times = t_now - ages
-        times = times[times >= traj.t[0]]
-        if len(times) < 2:
-            return
-        index = nearest_samples(traj.t, times)
-        index[0] = sample
-        points = traj.cars[index, :, :2]  # (P, m, 2)
-        alpha = 0.85 * (1.0 - ages[: len(times)] / self.trail_s)
-        eye = np.eye(3).ravel()
-        zeros = np.zeros(3)
-        # GL lines, not capsules: 60 capsule meshes per car cost ~30 % of a frame on llvmpipe
-        line_px = max(3.0, self.options.size[1] / 120)
-        for k in range(traj.cars.shape[1]):
-            rgba = self.car_rgba[k].astype(np.float32)
-            for j in range(len(times) - 1):
-                a, b = points[j, k], points[j + 1, k]
-                if abs(a[0] - b[0]) + abs(a[1] - b[1]) < 1e-6:
-                    continue
-                if scn.ngeom >= scn.maxgeom:
-                    return
-                geom = scn.geoms[scn.ngeom]
-                mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_LINE, zeros, zeros, eye,
-                                    np.array([rgba[0], rgba[1], rgba[2], alpha[j + 1]],
-                                             dtype=np.float32))
-                mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_LINE, line_px,
-                                     np.array([a[0], a[1], 0.02]), np.array([b[0], b[1], 0.02]))
-                scn.ngeom += 1
+        """Each car's path over the last `trail_s`, fading with age (`scene_markers`)."""
+        traj = self.trajectory
+        trail = trail_points(traj.t, traj.cars[:, :, :2], sample, self.trail_s)
+        if trail is not None:
+            line_px = max(3.0, self.options.size[1] / 120)
+            add_trails(self.renderer.scene, *trail, self.car_rgba, line_px)
 
     def _draw_text(self, sample: int) -> None:
         """`t = ... s   L = ...` in the top-left corner, white on a dark box (PIL)."""
         traj = self.trajectory
-        text = f"{self.scenario.name}   t = {traj.t[sample]:7.1f} s   L = {traj.L[sample]:.4g}"
+        text = overlay_text(self.scenario.name, float(traj.t[sample]), float(traj.L[sample]))
         font = self._font
         _, _, right, bottom = font.getbbox(text)
         pad = max(4, self.options.size[1] // 90)
