@@ -25,15 +25,16 @@ def progress_enabled(enabled: bool | None = None) -> bool:
 
 @contextmanager
 def progress_bar(total: int, label: str, enabled: bool | None = None, unit: str = "step",
-                 every: int = 200) -> Iterator[Callable[[int], None]]:
-    """A bar over `total` units; `advance(done)` takes the absolute count and redraws at most
-    once per `every` units (and at the end)."""
+                 every: int = 200, initial: int = 0) -> Iterator[Callable[[int], None]]:
+    """A bar over `total` units, `initial` of them already done (a resumed study);
+    `advance(done)` takes the absolute count and redraws at most once per `every` units (and
+    at the end)."""
     if not progress_enabled(enabled):
         yield lambda done: None
         return
-    bar = tqdm(total=total, desc=label, unit=unit, unit_scale=True, leave=False,
-               mininterval=0.5, file=sys.stderr)
-    shown = 0
+    bar = tqdm(total=total, initial=initial, desc=label, unit=unit, unit_scale=True,
+               leave=False, mininterval=0.5, file=sys.stderr, smoothing=0.1)
+    shown = initial
 
     def advance(done: int) -> None:
         nonlocal shown

@@ -165,3 +165,12 @@ def test_bad_fault_values_exit_2_naming_the_key(tmp_yaml, faults, message):
     proc = run_cli("validate", str(path))
     assert proc.returncode == 2
     assert message in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_a_study_seed_reseeds_the_fault_noise():
+    from lbcs_mujoco.study.grid import apply_seed
+
+    raw = scenario_dict(physics={"faults": {"sensor_noise": {"position": 0.05}}})
+    seeds = [apply_seed(raw, s)["physics"]["faults"]["seed"] for s in (0, 1, 0)]
+    assert seeds[0] == seeds[2] != seeds[1]
+    assert "physics" not in apply_seed(scenario_dict(), 3)  # no faults: nothing added

@@ -11,11 +11,11 @@ function needs; rows already in the store are kept, so rerunning resumes. A stop
 
 from __future__ import annotations
 
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from ..progress import progress_bar
 from .engines import TaskFunction, make_engine
 from .store import RowStore
 
@@ -33,32 +33,30 @@ class Batch:
 
 def run_batch(function: TaskFunction, tasks: list[dict], store: RowStore, *, label: str,
               engine: str = "local", workers: int | None = None,
-              ray_address: str | None = None, progress: bool = True,
+              ray_address: str | None = None, progress: bool | None = None,
               should_stop: Callable[[], str | None] | None = None) -> Batch:
     """Run `function` on every task whose key `store` (loaded) lacks, appending each row as
-    it comes; when every task has its row, `store.finish()` writes the final CSV."""
-    from tqdm import tqdm
-
+    it comes; when every task has its row, `store.finish()` writes the final CSV. `progress`:
+    progress.progress_enabled's rule (None: a bar only on a terminal)."""
     wanted = {store.key_of(task) for task in tasks}
     kept = len(wanted & set(store.rows))
     todo = [task for task in tasks if store.key_of(task) not in store.rows]
     store.open()
-    bar = tqdm(total=len(tasks), initial=kept, desc=label, unit="run", file=sys.stderr,
-               disable=not progress, dynamic_ncols=True, smoothing=0.1)
     start = time.perf_counter()
     ran = 0
     stopped: str | None = None
     try:
-        if todo:
-            runner = make_engine(engine, workers=workers, ray_address=ray_address,
-                                 tasks=len(todo))
-            for row in runner.run(function, todo, should_stop=should_stop):
-                store.append(row)
-                ran += 1
-                bar.update(1)
-            stopped = should_stop() if should_stop else None
+        with progress_bar(len(tasks), label, enabled=progress, unit="run", every=1,
+                          initial=kept) as advance:
+            if todo:
+                runner = make_engine(engine, workers=workers, ray_address=ray_address,
+                                     tasks=len(todo))
+                for row in runner.run(function, todo, should_stop=should_stop):
+                    store.append(row)
+                    ran += 1
+                    advance(kept + ran)
+                stopped = should_stop() if should_stop else None
     finally:
-        bar.close()
         store.close()
     wall = time.perf_counter() - start
     complete = wanted <= set(store.rows)  # a signal after the last row changes nothing

@@ -35,6 +35,7 @@ from .errors import StudyError
 
 MAX_REDRAWS = 50
 JITTER_STREAM = 0x6A177E5  # separates the jitter RNG stream from the swarm seeds
+FAULT_STREAM = 0xFA017  # separates the fault-noise seed (physics.faults.seed) likewise
 KeyPath = tuple[str | int, ...]
 
 _TOKEN = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)|\[(\d+)\]")
@@ -182,8 +183,15 @@ def swarm_seed(seed: int, index: int, own_seed: int, attempt: int = 0) -> int:
 
 
 def apply_seed(raw: dict, seed: int, jitter: float = 0.0, attempt: int = 0) -> dict:
-    """A copy of `raw` with every generated swarm reseeded and car starts jittered."""
+    """A copy of `raw` with every generated swarm reseeded, car starts jittered and, when
+    the scenario has `physics.faults`, their noise reseeded (`faults.seed`)."""
     raw = copy.deepcopy(raw)
+    faults = (raw.get("physics") or {}).get("faults") if isinstance(raw.get("physics"),
+                                                                      dict) else None
+    if isinstance(faults, dict):
+        own = faults.get("seed", 0)
+        own = own if isinstance(own, int) and not isinstance(own, bool) else 0
+        faults["seed"] = swarm_seed(seed, FAULT_STREAM, own)
     for index, swarm in enumerate(raw.get("swarms") or []):
         if isinstance(swarm, dict) and "positions" not in swarm and isinstance(
                 swarm.get("seed"), int) and not isinstance(swarm.get("seed"), bool):

@@ -35,6 +35,7 @@ import yaml
 
 from ..errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGNAL, ScenarioError
 from ..outputs import OutputDir, OutputDirError, atomic_write_json
+from ..resources import default_output_root, resolve_scenario
 from ..scenario import parse_scenario, read_scenario_text, scenario_from_dict
 from ..signals import SignalFlag
 from .batch import run_batch
@@ -46,7 +47,6 @@ from .runs import run_cells, run_columns
 from .stats import QUANTILES, floats, outcome_rates, summarize_group
 from .store import RowStore, fingerprint, holds_other_study
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
 CSV_NAME, SPEC_NAME, SUMMARY_NAME = "sweep.csv", "sweep.json", "summary.json"
 HIST_NAME = "min_clearance_hist.png"
 SPEC_VERSION = 1
@@ -191,7 +191,7 @@ class SweepOutcome:
 
 
 def run_sweep(plan: Plan, out: OutputDir, engine: str = "local", workers: int | None = None,
-              ray_address: str | None = None, progress: bool = True,
+              ray_address: str | None = None, progress: bool | None = None,
               should_stop: Callable[[], str | None] | None = None) -> SweepOutcome:
     """Run the missing runs of `plan` into `out`; writes CSV rows, then summary and plots."""
     store = RowStore(out.path / CSV_NAME, plan.header, KEY)
@@ -248,8 +248,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     if args.ray_address and args.engine != "ray":
         raise StudyError("--ray-address needs --engine ray")
     check_engine(args.engine)  # e.g. ray not installed: exit 2 before anything is written
-    plan = build_plan(args.scenario, seeds, varies, args.backend, args.jitter)
-    out_dir = Path(args.out) if args.out else REPO_ROOT / "renders" / plan.name / "sweep"
+    plan = build_plan(resolve_scenario(args.scenario), seeds, varies, args.backend, args.jitter)
+    out_dir = Path(args.out) if args.out else default_output_root() / plan.name / "sweep"
     out = OutputDir.prepare(out_dir, force=args.force)
     if args.force and holds_other_study(out.path, CSV_NAME, SPEC_NAME, plan.fingerprint):
         for name in (CSV_NAME, SPEC_NAME):  # start over: only files this tool wrote
@@ -259,7 +259,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         OutputDir(out_dir.parent).claim(out_dir.name)  # so `run` still owns renders/<name>/
     with SignalFlag() as flag:
         outcome = run_sweep(plan, out, engine=args.engine, workers=args.workers,
-                            ray_address=args.ray_address, progress=not args.quiet,
+                            ray_address=args.ray_address,
+                            progress=False if args.quiet else (True if args.progress else None),
                             should_stop=flag.reason)
     if outcome.signal_name:
         print(f"interrupted ({outcome.signal_name}) after {outcome.kept + outcome.ran} of "
@@ -303,7 +304,7 @@ def add_sweep_parser(subparsers: Any) -> argparse.ArgumentParser:
         "95 % Wilson interval, collision rate, quantiles per grid point) and plots. Rerunning "
         "the same command resumes. Exit 0 completed (whatever the runs found), 2 bad input, "
         "130/143 interrupted.")
-    sweep.add_argument("scenario", help="scenario YAML file")
+    sweep.add_argument("scenario", help="scenario YAML file, or the name of a bundled one")
     sweep.add_argument("--seeds", default="0:10", metavar="A:B",
                        help="seeds A..B-1 (default 0:10); each seed regenerates every "
                        "generated swarm")
@@ -327,5 +328,7 @@ def add_sweep_parser(subparsers: Any) -> argparse.ArgumentParser:
                        "or a different sweep (whose rows are then discarded); the same sweep "
                        "always resumes")
     sweep.add_argument("--quiet", action="store_true", help="no progress bar or summary table")
+    sweep.add_argument("--progress", action="store_true",
+                       help="draw the progress bar even when stderr is not a terminal")
     sweep.set_defaults(handler=cmd_sweep)
     return sweep
