@@ -42,6 +42,7 @@ from .resources import (
 from .scenario import MAPPINGS, MODES, Scenario, load_scenario
 from .signals import SignalFlag
 from .study.sweep import add_sweep_parser
+from .viewer import add_view_parser
 
 if TYPE_CHECKING:
     from .render import VideoOptions
@@ -274,4 +275,5 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--quick", action="store_true", help="fewer sizes and repeats")
     bench.set_defaults(handler=cmd_bench)
     add_sweep_parser(commands)
+    add_view_parser(commands)
     return parser
