@@ -1,6 +1,7 @@
 """A study's PNG plots: rates with their intervals against a level, and histograms.
 
     plot_rates(path, [3, 10], ["3", "10"], blocks, xlabel="cars[0].gains.delta", title=...)
+    plot_rate_curves(path, {"lbcs": (levels, blocks), "cbf": (levels, others)}, xlabel=...)
     plot_histogram(path, clearances, xlabel="min clearance", title=...)
 
 `blocks` are `stats.outcome_rates` blocks (success rate, Wilson interval), one per level;
@@ -30,20 +31,30 @@ def _pyplot() -> Any:
 def plot_rates(path: Path, levels: Sequence[Any], labels: Sequence[str],
                blocks: Sequence[dict[str, Any]], *, xlabel: str, title: str) -> None:
     """The success rate of each block (its Wilson interval as error bars) against its level."""
+    plot_rate_curves(path, {"": (levels, blocks)}, xlabel=xlabel, title=title, labels=labels)
+
+
+def plot_rate_curves(path: Path, series: dict[str, tuple[Sequence[Any], Sequence[dict]]], *,
+                     xlabel: str, title: str, labels: Sequence[str] | None = None) -> None:
+    """One success-rate curve per series name (its Wilson intervals as error bars) against
+    its levels; `labels` name non-numeric levels (shared by every series)."""
     plt = _pyplot()
-    rates, lows, highs = [], [], []
-    for block in blocks:
-        value = block["success_rate"] if block["success_rate"] is not None else math.nan
-        low, high = block["wilson_95"] or (math.nan, math.nan)
-        rates.append(value)
-        lows.append(max(0.0, value - low))
-        highs.append(max(0.0, high - value))
-    numeric = all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in levels)
-    xs = [float(x) for x in levels] if numeric else list(range(len(labels)))
     fig, ax = plt.subplots(figsize=(6, 4), dpi=100)
-    ax.errorbar(xs, rates, yerr=[lows, highs], fmt="o-", capsize=4)
-    if not numeric:
-        ax.set_xticks(xs, labels)
+    for name, (levels, blocks) in series.items():
+        rates, lows, highs = [], [], []
+        for block in blocks:
+            value = block["success_rate"] if block["success_rate"] is not None else math.nan
+            low, high = block["wilson_95"] or (math.nan, math.nan)
+            rates.append(value)
+            lows.append(max(0.0, value - low))
+            highs.append(max(0.0, high - value))
+        numeric = all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in levels)
+        xs = [float(x) for x in levels] if numeric else list(range(len(levels)))
+        ax.errorbar(xs, rates, yerr=[lows, highs], fmt="o-", capsize=4, label=name or None)
+        if not numeric:
+            ax.set_xticks(xs, labels or [str(x) for x in levels])
+    if len(series) > 1:
+        ax.legend()
     ax.set_ylim(-0.05, 1.05)
     ax.set_xlabel(xlabel)
     ax.set_ylabel("success rate (95 % Wilson interval)")

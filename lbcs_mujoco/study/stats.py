@@ -1,7 +1,7 @@
 """Statistics of any group of run rows: rates with Wilson intervals, quantiles, failure kinds.
 
     summarize_group(rows, car_names)   # the summary block of one group (a grid point, ...)
-    outcome_rates(rows)                # runs, passed, success rate, its interval, collisions
+    outcome_rates(rows)                # runs, passed, success rate, its interval, outcomes
     wilson_interval(8, 10)             # (0.4902, 0.9433): scipy's Wilson score interval
 
 Rows are the CSV rows of `study.runs` (strings; "" for a missing value), whatever columns
@@ -43,15 +43,41 @@ def quantiles(values: Sequence[float],
     return {f"q{q:g}": float(np.quantile(values, q)) for q in levels}
 
 
+OUTCOMES = ("success", "collision", "diverged", "timeout", "other")
+
+
+def outcome(row: Row) -> str:
+    """What one run came to: `success` (every check passed); `collision` (a MuJoCo contact,
+    or a protective-disk clearance <= 0, which is the ode backend's collision); `diverged`
+    (the run stopped early: it left the domain of L or crashed); `timeout` (it ran to the end
+    without a collision but a car is not at its target); `other` (another check failed, e.g.
+    a speed bound)."""
+    if row["passed"] == "true":
+        return "success"
+    contacts = row.get("collisions", "")
+    clearance = row.get("min_clearance", "")
+    if (contacts not in ("", "0")) or (clearance != "" and float(clearance) <= 0):
+        return "collision"
+    if row["complete"] != "true":
+        return "diverged"
+    if any(key.endswith(".reached") and value == "false" for key, value in row.items()):
+        return "timeout"
+    return "other"
+
+
 def outcome_rates(rows: Sequence[Row]) -> dict[str, Any]:
-    """Runs, passed, the success rate with its 95 % Wilson interval, the collision rate."""
+    """Runs, passed, the success rate with its 95 % Wilson interval, and the rate of each
+    outcome (`outcome`): collision, diverged, timeout."""
     n = len(rows)
     passed = sum(row["passed"] == "true" for row in rows)
     interval = wilson_interval(passed, n)
-    counts = [int(row["collisions"]) for row in rows if row.get("collisions", "") != ""]
-    return {"runs": n, "passed": passed, "success_rate": passed / n if n else None,
-            "wilson_95": list(interval) if interval else None,
-            "collision_rate": (sum(c > 0 for c in counts) / len(counts)) if counts else None}
+    kinds = [outcome(row) for row in rows]
+    block: dict[str, Any] = {"runs": n, "passed": passed,
+                             "success_rate": passed / n if n else None,
+                             "wilson_95": list(interval) if interval else None}
+    for kind in OUTCOMES[1:4]:
+        block[f"{kind}_rate"] = kinds.count(kind) / n if n else None
+    return block
 
 
 def failure_kinds(rows: Sequence[Row]) -> dict[str, int]:

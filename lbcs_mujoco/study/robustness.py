@@ -1,0 +1,381 @@
+"""The robustness study: how much of each fault a controller survives, over seeds (issue 14).
+
+    python -m lbcs_mujoco study robustness paper --seeds 0:20 --backend mujoco \\
+        --faults sensor_noise.position=0,0.02,0.05,0.1 --faults actuation_delay=0,0.02,0.05 \\
+        --controllers lbcs --mapping inverse-dynamics --out renders/paper/robustness
+
+One fault at a time: for every `--faults NAME=L1,L2,...`, every level, every controller and
+every seed, the scenario runs with `physics.faults.NAME` at that level and every other fault
+off (as the file has them). Each seed regenerates the generated swarms and the fault noise
+(`study.grid.apply_seed`), so two controllers at one level and seed meet the same swarm and
+the same noise. NAME is a key of `physics.faults` (`actuation_delay`, `mass_error`,
+`sensor_noise.position`, ...).
+
+Outputs in `--out DIR` (default `renders/<name>/robustness/`): `robustness.csv` (one row per
+fault x level x controller x seed, resumable like the sweep's), `robustness.json` (what the
+study is), `summary.json` and `summary.md` (per fault, controller and level: the success,
+collision, timeout and diverged rates with the success rate's 95 % Wilson interval, and the
+break point: the first level whose success rate is below 90 %) and one plot per fault
+(`robustness_<NAME>.png`: success against the level, a curve per controller).
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import math
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from ..errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGNAL, ScenarioError
+from ..faults import SENSOR_CHANNELS
+from ..outputs import OutputDir, OutputDirError, atomic_write_file, atomic_write_json
+from ..policies.kinds import KINDS
+from ..resources import default_output_root, resolve_scenario
+from ..scenario import MAPPINGS, parse_scenario, read_scenario_text, scenario_from_dict
+from ..signals import SignalFlag
+from .batch import run_batch
+from .engines import EngineError, check_engine
+from .errors import StudyError
+from .grid import parse_key_path, parse_seeds, seeded_raw, set_key_path, value_text
+from .plots import plot_rate_curves
+from .runs import run_cells, run_columns
+from .stats import outcome_rates
+from .store import RowStore, fingerprint, holds_other_study
+
+CSV_NAME, SPEC_NAME, SUMMARY_NAME, REPORT_NAME = ("robustness.csv", "robustness.json",
+                                                  "summary.json", "summary.md")
+SPEC_VERSION = 1
+KEY = (("fault", str), ("level", float), ("controller", str), ("seed", int))
+BREAK_SUCCESS = 0.9  # the break point: the first level whose success rate is below this
+FAULT_NAMES = (*(f"sensor_noise.{c}" for c in SENSOR_CHANNELS), "actuation_delay",
+               "actuation_noise", "mass_error", "inertia_error", "friction",
+               "boid_speed_factor")
+
+
+@dataclass(frozen=True)
+class FaultLevels:
+    """One `--faults NAME=L1,L2,...`: a fault of physics.faults and its levels."""
+
+    name: str
+    levels: tuple[float, ...]
+
+
+def parse_faults(text: str) -> FaultLevels:
+    """`sensor_noise.position=0,0.02,0.05` -> FaultLevels; StudyError on anything else."""
+    name, sep, values = text.partition("=")
+    name = name.strip()
+    if not sep or name not in FAULT_NAMES:
+        raise StudyError(f"--faults {text!r}: expected NAME=L1,L2,... with NAME one of "
+                         f"{', '.join(FAULT_NAMES)}")
+    try:
+        levels = tuple(float(v) for v in values.split(","))
+    except ValueError:
+        raise StudyError(f"--faults {text!r}: the levels must be numbers") from None
+    if not levels or not all(math.isfinite(v) for v in levels):
+        raise StudyError(f"--faults {text!r}: the levels must be finite numbers")
+    if len(set(levels)) != len(levels):
+        raise StudyError(f"--faults {text!r}: a level is given twice")
+    return FaultLevels(name, tuple(sorted(levels)))
+
+
+def parse_controllers(text: str) -> tuple[str, ...]:
+    kinds = tuple(k.strip() for k in text.split(",") if k.strip())
+    unknown = [k for k in kinds if k not in KINDS]
+    if not kinds or unknown:
+        raise StudyError(f"--controllers {text!r}: expected a comma-separated list of "
+                         f"{', '.join(KINDS)}")
+    if len(set(kinds)) != len(kinds):
+        raise StudyError(f"--controllers {text!r}: a controller is given twice")
+    return kinds
+
+
+@dataclass
+class Plan:
+    """A robustness study: its faults and levels, controllers, seeds and every task."""
+
+    source: str
+    name: str
+    backend: str
+    mapping: str | None
+    faults: list[FaultLevels]
+    controllers: tuple[str, ...]
+    seeds: range
+    car_names: list[str]
+    tasks: list[dict] = field(default_factory=list)
+    fingerprint: str = ""
+
+    @property
+    def header(self) -> list[str]:
+        return ["fault", "level", "controller", "seed", *run_columns(self.car_names)]
+
+
+def build_plan(path: str | Path, seeds: range, faults: list[FaultLevels],
+               controllers: Sequence[str], backend: str, mapping: str | None = None) -> Plan:
+    """Every (fault, level, controller, seed) scenario, validated before anything runs."""
+    path = Path(path)
+    source = str(path)
+    text = read_scenario_text(path)
+    base = parse_scenario(text, source, default_name=path.stem)
+    raw = yaml.safe_load(text)
+    names = [f.name for f in faults]
+    if len(set(names)) != len(names):
+        raise StudyError("--faults: a fault is given twice")
+    plan = Plan(source=source, name=base.name, backend=backend, mapping=mapping,
+                faults=faults, controllers=tuple(controllers), seeds=seeds,
+                car_names=list(base.cars.names))
+    for fault in faults:
+        tokens = parse_key_path(f"physics.faults.{fault.name}")
+        for level in fault.levels:
+            for kind in controllers:
+                edited = _edited(raw, tokens, level, kind, mapping, source, base.name)
+                scenario_from_dict(edited, source, base.name)  # exit 2 on a bad level
+                for seed in seeds:
+                    seeded, _ = seeded_raw(edited, seed, 0.0, source)
+                    plan.tasks.append({"raw": seeded, "source": source, "backend": backend,
+                                       "fault": fault.name, "level": value_text(level),
+                                       "controller": kind, "seed": seed})
+    plan.fingerprint = fingerprint({
+        "scenario_sha256": hashlib.sha256(text.encode("utf-8")).hexdigest(),
+        "backend": backend, "mapping": mapping, "controllers": list(controllers),
+        "faults": [[f.name, list(f.levels)] for f in faults], "header": plan.header,
+        "version": SPEC_VERSION})
+    return plan
+
+
+def _edited(raw: dict, tokens: tuple, level: float, kind: str, mapping: str | None,
+            source: str, name: str) -> dict:
+    """`raw` with the fault at `level`, controller `kind` (its default parameters unless the
+    file's kind is the same) and the mapping."""
+    import copy
+
+    edited = copy.deepcopy(raw)
+    set_key_path(edited, tokens, level, source)
+    controller = edited.setdefault("controller", {})
+    if controller.get("kind", "lbcs") != kind:
+        controller.pop("params", None)
+        controller["kind"] = kind
+    if mapping is not None:
+        edited["mapping"] = mapping
+    edited.setdefault("name", name)
+    return edited
+
+
+def run_task(task: dict) -> dict:
+    """One (fault, level, controller, seed): its CSV row."""
+    return {"fault": task["fault"], "level": task["level"], "controller": task["controller"],
+            "seed": str(task["seed"]),
+            **run_cells(task["raw"], task["source"], task["backend"])}
+
+
+def summarize(plan: Plan, rows: dict[tuple, dict[str, str]]) -> dict[str, Any]:
+    """Per fault, controller and level: outcome rates; per fault and controller: the break
+    point (the first level with success < BREAK_SUCCESS, None if none)."""
+    faults = []
+    for fault in plan.faults:
+        curves = []
+        for kind in plan.controllers:
+            levels = []
+            for level in fault.levels:
+                mine = [rows[key] for seed in plan.seeds
+                        if (key := (fault.name, level, kind, seed)) in rows]
+                levels.append({"level": level, **outcome_rates(mine)})
+            broken = [b["level"] for b in levels
+                      if b["success_rate"] is not None and b["success_rate"] < BREAK_SUCCESS]
+            curves.append({"controller": kind, "levels": levels,
+                           "break_level": broken[0] if broken else None})
+        faults.append({"fault": fault.name, "controllers": curves})
+    return {"scenario": plan.name, "source": plan.source, "backend": plan.backend,
+            "mapping": plan.mapping, "seeds": f"{plan.seeds.start}:{plan.seeds.stop}",
+            "break_success": BREAK_SUCCESS, "runs": len(rows), "planned_runs": len(plan.tasks),
+            "faults": faults}
+
+
+def format_markdown(summary: dict[str, Any]) -> str:
+    """summary.md: a table per fault, then the break points."""
+    lines = [f"# Robustness of {summary['scenario']} [{summary['backend']}"
+             + (f", {summary['mapping']}" if summary["mapping"] else "") + "]", "",
+             f"Seeds {summary['seeds']} per level; success = every check passed. Break point: "
+             f"the first level whose success rate is below {summary['break_success']:.0%}.", ""]
+    for fault in summary["faults"]:
+        lines += [f"## {fault['fault']}", "",
+                  "| level | controller | success [95 % Wilson] | collision | timeout | "
+                  "diverged | runs |", "|---|---|---|---|---|---|---|"]
+        for curve in fault["controllers"]:
+            for block in curve["levels"]:
+                interval = block["wilson_95"]
+                lines.append(
+                    f"| {block['level']:g} | {curve['controller']} | "
+                    f"{_rate(block['success_rate'])} "
+                    + (f"[{interval[0]:.2f}, {interval[1]:.2f}]" if interval else "")
+                    + f" | {_rate(block['collision_rate'])} | {_rate(block['timeout_rate'])} | "
+                    f"{_rate(block['diverged_rate'])} | {block['runs']} |")
+        lines.append("")
+        for curve in fault["controllers"]:
+            level = curve["break_level"]
+            lines.append(f"- {curve['controller']}: "
+                         + (f"breaks at {level:g}" if level is not None
+                            else "holds at every level tried"))
+        lines.append("")
+    return "\n".join(lines)
+
+
+def _rate(value: float | None) -> str:
+    return "-" if value is None else f"{value:.2f}"
+
+
+def write_plots(plan: Plan, summary: dict[str, Any], out: OutputDir) -> list[str]:
+    names = []
+    for fault in summary["faults"]:
+        name = f"robustness_{fault['fault']}.png"
+        series = {curve["controller"]: ([b["level"] for b in curve["levels"]], curve["levels"])
+                  for curve in fault["controllers"]}
+        plot_rate_curves(out.file(name), series, xlabel=f"physics.faults.{fault['fault']}",
+                         title=f"{plan.name} [{plan.backend}], {len(plan.seeds)} seeds per "
+                         "level")
+        names.append(name)
+    return names
+
+
+@dataclass
+class RobustnessOutcome:
+    complete: bool
+    ran: int
+    kept: int
+    wall_s: float
+    signal_name: str | None = None
+    summary: dict | None = None
+
+
+def run_robustness(plan: Plan, out: OutputDir, engine: str = "local",
+                   workers: int | None = None, ray_address: str | None = None,
+                   progress: bool | None = None,
+                   should_stop: Callable[[], str | None] | None = None) -> RobustnessOutcome:
+    """Run the plan's missing runs into `out`; then the summaries and plots."""
+    store = RowStore(out.path / CSV_NAME, plan.header, KEY)
+    if holds_other_study(out.path, CSV_NAME, SPEC_NAME, plan.fingerprint):
+        raise StudyError(f"{out.path}: holds a different robustness study; choose another "
+                         "--out, or pass --force to start over")
+    store.load()
+    atomic_write_json(out.file(SPEC_NAME), {
+        "fingerprint": plan.fingerprint, "scenario": plan.name, "source": plan.source,
+        "backend": plan.backend, "mapping": plan.mapping, "controllers": plan.controllers,
+        "faults": {f.name: list(f.levels) for f in plan.faults},
+        "seeds": f"{plan.seeds.start}:{plan.seeds.stop}", "columns": plan.header})
+    out.claim(CSV_NAME)
+    batch = run_batch(run_task, plan.tasks, store,
+                      label=f"robustness {plan.name} [{plan.backend}]", engine=engine,
+                      workers=workers, ray_address=ray_address, progress=progress,
+                      should_stop=should_stop)
+    outcome = RobustnessOutcome(complete=batch.complete, ran=batch.ran, kept=batch.kept,
+                                wall_s=batch.wall_s, signal_name=batch.signal_name)
+    if batch.complete:
+        summary = summarize(plan, store.rows)
+        summary["timing"] = {"engine": engine, "workers": workers, "ran": batch.ran,
+                             "kept": batch.kept, "wall_s": batch.wall_s}
+        summary["plots"] = write_plots(plan, summary, out)
+        atomic_write_json(out.file(SUMMARY_NAME), summary)
+        text = format_markdown(summary)
+        atomic_write_file(out.file(REPORT_NAME),
+                          lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
+        outcome.summary = summary
+    return outcome
+
+
+# ---------------------------------------------------------------------------------------------
+# Command line
+
+
+def cmd_robustness(args: argparse.Namespace) -> int:
+    """`study robustness`: exit 0 completed, 1 an engine broke, 2 bad input, 130/143 stopped."""
+    try:
+        return _cmd_robustness(args)
+    except (ScenarioError, OutputDirError, StudyError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except EngineError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_FAILED
+
+
+def _cmd_robustness(args: argparse.Namespace) -> int:
+    if not args.faults:
+        raise StudyError("--faults NAME=L1,L2,...: give at least one fault (e.g. "
+                         "--faults sensor_noise.position=0,0.02,0.05)")
+    if args.workers is not None and args.workers < 1:
+        raise StudyError(f"--workers {args.workers}: must be >= 1")
+    check_engine(args.engine)
+    plan = build_plan(resolve_scenario(args.scenario), parse_seeds(args.seeds),
+                      [parse_faults(t) for t in args.faults],
+                      parse_controllers(args.controllers), args.backend, args.mapping)
+    out_dir = Path(args.out) if args.out else \
+        default_output_root() / plan.name / "robustness"
+    out = OutputDir.prepare(out_dir, force=args.force)
+    if args.force and holds_other_study(out.path, CSV_NAME, SPEC_NAME, plan.fingerprint):
+        for name in (CSV_NAME, SPEC_NAME):
+            if name in out.written():
+                (out.path / name).unlink(missing_ok=True)
+    if not args.out:
+        OutputDir(out_dir.parent).claim(out_dir.name)
+    with SignalFlag() as flag:
+        outcome = run_robustness(plan, out, engine=args.engine, workers=args.workers,
+                                 ray_address=args.ray_address,
+                                 progress=False if args.quiet else
+                                 (True if args.progress else None),
+                                 should_stop=flag.reason)
+    if outcome.signal_name:
+        print(f"interrupted ({outcome.signal_name}) after {outcome.kept + outcome.ran} of "
+              f"{len(plan.tasks)} runs; rerun the same command to resume", file=sys.stderr)
+        return EXIT_SIGNAL.get(outcome.signal_name, EXIT_FAILED)
+    if not outcome.complete:
+        print("error: the study did not complete; rerun the same command to resume",
+              file=sys.stderr)
+        return EXIT_FAILED
+    if not args.quiet:
+        print(format_markdown(outcome.summary))
+        print(f"outputs: {out.path}")
+    return EXIT_OK
+
+
+def add_study_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Register `study` (with `robustness`) on the CLI's sub-command parsers."""
+    study = subparsers.add_parser("study", help="studies over seeds: robustness",
+                                  description="Studies that run a scenario over many seeds.")
+    kinds = study.add_subparsers(title="studies", metavar="STUDY")
+    robust = kinds.add_parser(
+        "robustness", help="success against fault levels, per controller",
+        description="For each --faults NAME=L1,L2,... (one fault at a time), each level, "
+        "each controller and each seed, run SCENARIO with that fault; writes DIR/"
+        "robustness.csv, summary.json, summary.md (rates with Wilson intervals, the level "
+        "where success first drops below 90 %) and a plot per fault. Rerunning resumes.")
+    robust.add_argument("scenario", help="scenario YAML file, or the name of a bundled one")
+    robust.add_argument("--seeds", default="0:20", metavar="A:B",
+                        help="seeds A..B-1 per level (default 0:20)")
+    robust.add_argument("--faults", action="append", default=[], metavar="NAME=L1,L2,...",
+                        help=f"a fault and its levels (repeatable); NAME one of "
+                        f"{', '.join(FAULT_NAMES)}")
+    robust.add_argument("--controllers", default="lbcs", metavar="K1,K2",
+                        help="controller kinds (default lbcs)")
+    robust.add_argument("--backend", choices=("mujoco", "ode"), default="mujoco",
+                        help="physics (mujoco, default) or the ideal ODE (ode: the sensor, "
+                        "delay, actuation and boid faults only)")
+    robust.add_argument("--mapping", choices=MAPPINGS, help="sigma-to-MuJoCo mapping "
+                        "(overrides the scenario)")
+    robust.add_argument("--engine", choices=("local", "ray"), default="local")
+    robust.add_argument("--workers", type=int, metavar="N", help="parallel runs")
+    robust.add_argument("--ray-address", metavar="ADDR", help="Ray cluster address")
+    robust.add_argument("--out", metavar="DIR",
+                        help="output folder (default renders/<name>/robustness/)")
+    robust.add_argument("--force", action="store_true",
+                        help="write into --out even if it holds other files or study")
+    robust.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+    robust.add_argument("--progress", action="store_true",
+                        help="draw the progress bar even when stderr is not a terminal")
+    robust.set_defaults(handler=cmd_robustness)
+    study.set_defaults(handler=lambda _args: (study.print_help(), EXIT_BAD_INPUT)[1])
+    return study
