@@ -32,8 +32,44 @@ class Kind:
     modules: tuple[str, ...] = ()  # the importable modules that extra provides
 
 
+# The velocity-level baselines share these (policies/tracking.py): the cars' bounds scaled by
+# speed_fraction, the tracking gains and the attraction to the target.
+_TRACKING = {
+    "speed_fraction": Param(0.95, 0.0, strict=True, doc="run at this fraction of v_max and "
+                            "w_max (>= 1 lets a car reach the speed barrier, which ends the run)"),
+    "gain_v": Param(5.0, 0.0, strict=True, doc="sigma1 = gain_v (v_d - v), 1/s"),
+    "gain_w": Param(5.0, 0.0, strict=True, doc="sigma2 = gain_w (w_d - w), 1/s"),
+    "attraction": Param(0.5, 0.0, strict=True, doc="desired centre velocity attraction "
+                        "(target - p), 1/s, capped at the speed bound"),
+}
+
 KINDS: dict[str, Kind] = {
     "lbcs": Kind("lbcs", "the Lyapunov-based control scheme of the paper (sigma from L)"),
+    "cbf": Kind("cbf", "CBF-QP: the tracking law to the target filtered by one joint QP with "
+                "exponential CBFs (boids, cars, walls) and hard speed rows", {
+                    **_TRACKING,
+                    "decay": Param(1.0, 0.0, strict=True, doc="lambda of h'' + 2 lambda h' + "
+                                   "lambda^2 h >= 0, 1/s"),
+                    "margin": Param(0.05, 0.0, doc="added to the sum of the radii in h"),
+                    "sensing_range": Param(5.0, 0.0, strict=True, doc="rows for boids and cars "
+                                           "whose disk clearance is below this"),
+                    "speed_decay": Param(5.0, 0.0, strict=True, doc="1/s of the speed rows "
+                                         "sigma1 <= speed_decay (v_cap - v), ..."),
+                }, extra="baselines", modules=("qpsolvers", "daqp")),
+    "orca": Kind("orca", "ORCA (RVO2 through pyrvo) for the disk centre, through the tracking "
+                 "law; boids are RVO2 agents driven from outside", {
+                     **_TRACKING,
+                     "time_horizon": Param(2.0, 0.0, strict=True, doc="RVO2 timeHorizon, s"),
+                     "neighbor_dist": Param(5.0, 0.0, strict=True, doc="RVO2 neighborDist"),
+                     "margin": Param(0.05, 0.0, doc="added to each car's RVO2 radius"),
+                 }, extra="baselines", modules=("pyrvo",)),
+    "apf": Kind("apf", "artificial potential field: attraction capped at the speed bound plus "
+                "repulsion within an influence distance, through the tracking law", {
+                    **_TRACKING,
+                    "repulsion": Param(1.0, 0.0, doc="k of k (1/d - 1/d0) / d^2, m^3/s"),
+                    "influence": Param(2.0, 0.0, strict=True, doc="d0: disk clearance beyond "
+                                       "which an obstacle does not repel"),
+                }),
 }
 
 ENGINES = ("numpy",)  # issue 11 adds "compiled"

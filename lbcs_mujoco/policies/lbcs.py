@@ -15,6 +15,7 @@ import numpy as np
 
 from ..controller import Controller, Evaluation
 from .base import Policy
+from .clock import ActClock
 
 
 class LbcsPolicy(Policy):
@@ -23,12 +24,15 @@ class LbcsPolicy(Policy):
     def __init__(self, controller: Controller) -> None:
         self.controller = controller
         self._evaluation: Evaluation | None = None
+        self.clock = ActClock()
 
     def reset(self) -> None:
         self._evaluation = None
+        self.clock.reset()
 
     def act(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray) -> np.ndarray:
-        self._evaluation = self.controller.evaluate(car_state, boid_pos)
+        with self.clock:
+            self._evaluation = self.controller.evaluate(car_state, boid_pos)
         return self._evaluation.sigma
 
     @property
@@ -41,4 +45,5 @@ class LbcsPolicy(Policy):
 
     def describe(self) -> dict[str, Any]:
         return {"kind": self.kind, "mode": self.controller.mode,
-                "interaction_radius": self.controller.interaction_radius}
+                "interaction_radius": self.controller.interaction_radius,
+                "act": self.clock.describe()}

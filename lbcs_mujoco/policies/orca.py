@@ -1,0 +1,157 @@
+"""The ORCA baseline: RVO2 (van den Berg et al. 2011, through `pyrvo`) picks a velocity for each
+car's disk centre; the shared tracking law turns it into sigma.
+
+    policy = OrcaPolicy(scenario, params)      # controller.kind: orca (needs [baselines])
+    sigma = policy.act(t, car_state, boid_pos)
+
+Each control step: every car is an RVO2 agent (radius rv + margin, max speed v_cap, preferred
+velocity the tracking law's attraction to its target, current velocity p' of eq. (1)); the
+boids near a car (centre distance below neighbor_dist) are RVO2 agents driven from outside:
+their position, velocity (estimated from consecutive positions) and preferred velocity (the
+same) are overwritten, their maxNeighbors is 0 (they plan nothing) and their max speed is
+unbounded, so RVO2 moves them exactly as they were moving. The walls are four static RVO2
+obstacles. The velocity RVO2 gives each car is its desired centre velocity u_k.
+
+Half the avoidance. RVO2 builds every agent-agent ORCA half-plane for reciprocity: it
+assumes the other agent takes half of the velocity change u that avoids the collision
+(`line.point = velocity + 0.5 u`, fixed in its C++). The boids do not cooperate in ORCA's sense,
+so a car that takes half a boid's avoidance takes half of what it must. The fix here: RVO2 is
+solved PASSES times per control step, each pass starting from the velocities the last pass
+chose (positions reset). A pass from velocity v takes half of the change still needed from v,
+so after K passes the car has taken 1 - 2^-K of it against a boid; between two cars, which
+both move each pass, the first pass already takes the full change and the later ones keep it.
+The fixed point of the passes is a velocity outside the boid's velocity obstacle, i.e. full
+responsibility. `margin` inflates the car's radius on top (the prototype's fix alone was an
+inflation of 0.1).
+
+What RVO2 cannot know: the car is not holonomic. Its centre moves sideways at most (L/2) w_cap
+and the tracking law needs time to reach a velocity (gain_v, gain_w), so the velocity the car
+realises lags the one RVO2 chose (NH-ORCA would plan with that error bound; this is plain ORCA).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pyrvo
+
+from ..scenario import Scenario
+from .base import Policy
+from .clock import ActClock
+from .tracking import BoidVelocityEstimate, TrackingLaw, centre_velocity
+
+PASSES = 3  # RVO2 solves per control step (module docstring: 1 - 2^-3 of a boid's avoidance)
+MAX_NEIGHBORS = 32  # nearest agents each car's ORCA considers
+BOID_MAX_SPEED = 1e6  # the boids are moved by their estimated velocity, never clipped
+PARKED = -1e6  # where unused boid agents wait, far from every car
+
+
+class OrcaPolicy(Policy):
+    kind = "orca"
+
+    def __init__(self, scenario: Scenario, params: dict[str, float]) -> None:
+        self.params = dict(params)
+        self.law = TrackingLaw(scenario, params)
+        self.horizon, self.neighbor_dist = params["time_horizon"], params["neighbor_dist"]
+        self.margin = params["margin"]
+        self.dt = scenario.dt
+        self.size = (scenario.width, scenario.height)
+        self.half = np.asarray(scenario.cars.length, dtype=float) / 2
+        self.car_radius = np.asarray(scenario.cars.radius, dtype=float) + self.margin
+        self.boid_radius = np.asarray(scenario.boids.radius, dtype=float)
+        self.m = scenario.cars.count
+        self.boid_velocity = BoidVelocityEstimate()
+        self.clock = ActClock()
+        self.reset()
+
+    def reset(self) -> None:
+        """A fresh RVO2 simulator: the walls, the cars; boid agents are added as needed."""
+        self.boid_velocity.reset()
+        self.clock.reset()
+        sim = pyrvo.RVOSimulator(self.dt, self.neighbor_dist, MAX_NEIGHBORS, self.horizon,
+                                 self.horizon, float(self.car_radius.max()),
+                                 float(self.law.v_cap.max()))
+        for wall in _walls(*self.size):
+            sim.add_obstacle(wall)
+        sim.process_obstacles()
+        for k in range(self.m):
+            agent = sim.add_agent((0.0, 0.0))
+            sim.set_agent_radius(agent, float(self.car_radius[k]))
+            sim.set_agent_max_speed(agent, float(self.law.v_cap[k]))
+        self.sim = sim
+        self.slots: list[int] = []  # RVO2 agent ids of the boid agents
+        self.in_use = 0  # slots holding a boid since the last step
+        self.max_near = 0
+
+    def act(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray) -> np.ndarray:
+        with self.clock:
+            return self._velocity_step(t, car_state, boid_pos)
+
+    def _velocity_step(self, t: float, car_state: np.ndarray,
+                       boid_pos: np.ndarray) -> np.ndarray:
+        """RVO2's velocity for every car, PASSES times, through the tracking law."""
+        sim, m = self.sim, self.m
+        boid_vel = self.boid_velocity.update(t, boid_pos)
+        p = car_state[:, :2]
+        velocity = centre_velocity(car_state, self.half)
+        preferred = self.law.attraction(car_state)
+        near = self._near_boids(p, boid_pos)
+        self._assign(near, boid_vel)
+        near_pos = boid_pos[near].tolist()
+        for k in range(m):
+            sim.set_agent_pref_velocity(k, tuple(preferred[k]))
+        for _ in range(PASSES):
+            for k in range(m):
+                sim.set_agent_position(k, tuple(p[k]))
+                sim.set_agent_velocity(k, tuple(velocity[k]))
+            for slot, xy in zip(self.slots, near_pos, strict=False):
+                sim.set_agent_position(slot, tuple(xy))
+            sim.do_step()
+            chosen = [sim.get_agent_velocity(k) for k in range(m)]
+            velocity = np.array([[v.x, v.y] for v in chosen])
+        return self.law.sigma(car_state, velocity)
+
+    def _near_boids(self, p: np.ndarray, boid_pos: np.ndarray) -> np.ndarray:
+        """Indices of the boids whose centre is within neighbor_dist of some car's."""
+        if not len(boid_pos):
+            return np.zeros(0, dtype=int)
+        diff = boid_pos[:, None, :] - p[None, :, :]
+        dist_sq = np.einsum("ikc,ikc->ik", diff, diff).min(axis=1)
+        return np.flatnonzero(dist_sq < self.neighbor_dist ** 2)
+
+    def _assign(self, near: np.ndarray, boid_vel: np.ndarray) -> None:
+        """Give the near boids the first slots (radius, velocity, preferred velocity); park
+        the slots that held a boid last step and hold none now."""
+        sim = self.sim
+        while len(self.slots) < len(near):
+            slot = sim.add_agent((PARKED, PARKED))
+            sim.set_agent_max_neighbors(slot, 0)
+            sim.set_agent_max_speed(slot, BOID_MAX_SPEED)
+            self.slots.append(slot)
+        for slot, i in zip(self.slots, near.tolist(), strict=False):
+            vel = (float(boid_vel[i, 0]), float(boid_vel[i, 1]))
+            sim.set_agent_radius(slot, float(self.boid_radius[i]))
+            sim.set_agent_velocity(slot, vel)
+            sim.set_agent_pref_velocity(slot, vel)
+        for j in range(len(near), self.in_use):
+            slot = self.slots[j]
+            sim.set_agent_position(slot, (PARKED - 10.0 * j, PARKED))
+            sim.set_agent_velocity(slot, (0.0, 0.0))
+            sim.set_agent_pref_velocity(slot, (0.0, 0.0))
+        self.in_use = len(near)
+        self.max_near = max(self.max_near, len(near))
+
+    def describe(self) -> dict[str, Any]:
+        return {"kind": self.kind, "params": self.params,
+                "rvo2": {"passes": PASSES, "max_neighbors": MAX_NEIGHBORS,
+                         "max_near_boids": self.max_near}, "act": self.clock.describe()}
+
+
+def _walls(width: float, height: float, thickness: float = 1.0) -> list[list[tuple]]:
+    """The four walls as RVO2 obstacles: rectangles just outside [0, width] x [0, height],
+    vertices counter-clockwise."""
+    a, W, H = thickness, width, height
+    boxes = [(-a, -a, 0.0, H + a), (-a, -a, W + a, 0.0), (W, -a, W + a, H + a),
+             (-a, H, W + a, H + a)]  # left, bottom, right, top: (x0, y0, x1, y1)
+    return [[(x0, y0), (x1, y0), (x1, y1), (x0, y1)] for x0, y0, x1, y1 in boxes]
