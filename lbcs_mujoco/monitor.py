@@ -25,6 +25,8 @@ from .controller import Evaluation
 from .scenario import Scenario
 
 STEER_HOLD_SPEED = 1e-3  # |v| below which the steering angle is held at 0 (mujoco-notes.md)
+DISCOMFORT_CLEARANCE = 0.2  # closer than this to a boid or another car is "too close" (CrowdNav)
+STALL_SPEED = 0.05  # |v| below this away from the target counts as stalled
 
 
 def steering_angle(car_state: np.ndarray, wheelbase: np.ndarray) -> np.ndarray:
@@ -77,19 +79,21 @@ class Monitor:
         self._boid_car_rsum = boids.radius[:, None] + cars.radius[None, :]
         self._car_rsum = cars.radius[:, None] + cars.radius[None, :]
         self.lyapunov = LyapunovTracker()
+        self.motion = MotionTracker(m)
 
     def update(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, steer: np.ndarray,
                ev: Evaluation) -> None:
         """Fold one control step's state (and the controller's evaluation there) in."""
         cars, boids, sc = self.scenario.cars, self.scenario.boids, self.scenario
         p = car_state[:, :2]
+        nearest = np.full(cars.count, np.inf)  # clearance to the nearest boid or other car
         if boids.count:
-            clearance = _clearance(ev.S_raw, self._boid_car_rsum)
-            np.minimum(self.min_clearance_boids, clearance.min(axis=0),
-                       out=self.min_clearance_boids)
+            nearest = _clearance(ev.S_raw, self._boid_car_rsum).min(axis=0)
+            np.minimum(self.min_clearance_boids, nearest, out=self.min_clearance_boids)
         if cars.count > 1:
-            np.minimum(self.min_clearance_cars, _clearance(ev.M_raw, self._car_rsum).min(axis=1),
-                       out=self.min_clearance_cars)
+            to_cars = _clearance(ev.M_raw, self._car_rsum).min(axis=1)
+            np.minimum(self.min_clearance_cars, to_cars, out=self.min_clearance_cars)
+            nearest = np.minimum(nearest, to_cars)
         np.minimum(self.min_clearance_walls, wall_clearance(p, cars.radius, sc.width, sc.height),
                    out=self.min_clearance_walls)
         np.maximum(self.max_speed_ratio, np.abs(car_state[:, 3]) / cars.v_max,
@@ -101,6 +105,7 @@ class Monitor:
         outside = error > cars.target_tolerance
         self.inside_since[outside] = math.nan
         self.inside_since[~outside & np.isnan(self.inside_since)] = t
+        self.motion.update(t, car_state, nearest, outside)
         if boids.count:
             self._update_boids(t, boid_pos, ev.min_Q_raw)
 
@@ -193,6 +198,53 @@ class LyapunovTracker:
             "positive_dLdt_fraction": self.positive_steps / self.steps if self.steps else None,
             "first_positive_dLdt_time": self.first_positive_time,
         }
+
+
+class MotionTracker:
+    """How each car moved, over the control steps (CrowdNav's metrics and a few more):
+
+    - path_length: sum of |p(t) - p(t - dt)| of the disk centre;
+    - discomfort: the fraction of steps whose clearance to the nearest boid or other car is
+      below DISCOMFORT_CLEARANCE (CrowdNav's discomfort frequency);
+    - stall_time: the time with |v| < STALL_SPEED while outside target_tolerance (deadlock);
+    - control_effort: the integral of |(v', w')|^2 dt, v' and w' the finite differences of
+      the measured v and w over each step. Under a sigma held over the step (the ideal
+      backend, every kind but lbcs) that is exactly the integral of |sigma|^2; under lbcs on
+      the ideal backend it is the period average of its continuous sigma; on MuJoCo it is the
+      acceleration the actuators delivered.
+    """
+
+    def __init__(self, m: int) -> None:
+        self.steps = 0
+        self.path_length = np.zeros(m)
+        self.close_steps = np.zeros(m, dtype=int)
+        self.stall_time = np.zeros(m)
+        self.effort = np.zeros(m)
+        self._t: float | None = None
+        self._state: np.ndarray | None = None
+
+    def update(self, t: float, car_state: np.ndarray, nearest: np.ndarray,
+               outside: np.ndarray) -> None:
+        """One step: cars (m, 5), clearance to the nearest boid or car (m,), whether each
+        car is outside its target tolerance (m,)."""
+        if self._t is not None and t > self._t:
+            dt = t - self._t
+            step = car_state[:, :2] - self._state[:, :2]
+            self.path_length += np.hypot(step[:, 0], step[:, 1])
+            rate = (car_state[:, 3:5] - self._state[:, 3:5]) / dt
+            self.effort += (rate[:, 0] ** 2 + rate[:, 1] ** 2) * dt
+            self.stall_time += dt * ((np.abs(car_state[:, 3]) < STALL_SPEED) & outside)
+        self.steps += 1
+        self.close_steps += nearest < DISCOMFORT_CLEARANCE
+        self._t, self._state = t, np.array(car_state, dtype=float)
+
+    def summary(self) -> list[dict]:
+        """Per car: path_length, discomfort, stall_time, control_effort."""
+        steps = max(self.steps, 1)
+        return [{"path_length": float(self.path_length[k]),
+                 "discomfort": float(self.close_steps[k] / steps),
+                 "stall_time": float(self.stall_time[k]),
+                 "control_effort": float(self.effort[k])} for k in range(len(self.effort))]
 
 
 def _clearance(half_gap: np.ndarray, radius_sum: np.ndarray) -> np.ndarray:

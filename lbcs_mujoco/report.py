@@ -8,6 +8,8 @@ positive, the speed and yaw-rate bounds held (ratio <= 1) and MuJoCo recorded no
 The steering-angle ratio is reported but not a pass criterion: eq. (1) bounds the yaw rate,
 not phi = atan(P w / v), which any car exceeds when it turns while almost stopped.
 Fields only the MuJoCo backend fills (collisions, tracking, lateral slip) are null for `ode`.
+Each car's row also says how it moved: path_length, discomfort, stall_time, control_effort
+(`monitor.MotionTracker`).
 """
 
 from __future__ import annotations
@@ -27,6 +29,8 @@ def build_report(result: RunResult) -> dict[str, Any]:
     physics = result.physics or {}
     for row, slip in zip(cars, physics.get("max_lateral_slip", [None] * len(cars)), strict=False):
         row["max_lateral_slip"] = slip
+    for row, motion in zip(cars, monitor.motion.summary(), strict=True):
+        row.update(motion)  # path_length, discomfort, stall_time, control_effort
     collisions = physics.get("collisions") if result.physics is not None else None
     boids = monitor.boid_summary()
     failures = _failures(result, cars, boids, collisions)
