@@ -114,6 +114,13 @@ class Simulation:
         return None if self._stop is None else self._stop["reason"]
 
     @property
+    def collisions(self) -> list[dict] | None:
+        """MuJoCo's collisions since the last reset, one per contact episode of two bodies
+        (`time`, `body1`, `body2`, `depth`, as the report lists them; a live list, appended
+        to by `step`); None on ode, which has no contacts."""
+        return self._physics.contacts.events if self.backend == "mujoco" else None
+
+    @property
     def model(self) -> mujoco.MjModel:
         return self._mujoco().model
 
