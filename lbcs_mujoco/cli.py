@@ -29,6 +29,8 @@ from typing import TYPE_CHECKING
 from .errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGNAL, ScenarioError
 from .gl import RenderUnavailable
 from .outputs import OutputDir, OutputDirError
+from .policies import check_available
+from .policies.kinds import KINDS
 from .progress import progress_enabled
 from .resources import (
     PackageDataError,
@@ -41,6 +43,7 @@ from .resources import (
 )
 from .scenario import MAPPINGS, MODES, Scenario, load_scenario
 from .signals import SignalFlag
+from .study.compare import add_compare_parser
 from .study.sweep import add_sweep_parser
 from .viewer import add_view_parser
 
@@ -197,6 +200,9 @@ def _scenario_with_overrides(path: Path, args: argparse.Namespace) -> Scenario:
         scenario = scenario.with_mode(args.mode)
     if args.mapping:
         scenario = scenario.with_mapping(args.mapping)
+    if getattr(args, "controller", None):
+        scenario = scenario.with_controller(args.controller)
+    check_available(scenario.controller.kind, scenario.source)  # a missing extra: exit 2
     return scenario
 
 
@@ -223,6 +229,10 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--mode", choices=MODES, help="controller mode (overrides the scenario)")
     run.add_argument("--mapping", choices=MAPPINGS,
                      help="sigma-to-force mapping for mujoco (overrides the scenario)")
+    run.add_argument("--controller", metavar="KIND",
+                     help=f"controller of the cars ({', '.join(KINDS)}) with its default "
+                     "parameters (overrides the scenario's controller.kind); cbf and orca need "
+                     "pip install 'lbcs_mujoco[baselines]'")
     run.add_argument("--no-video", action="store_true",
                      help="do not render the MP4 (needs no OpenGL)")
     run.add_argument("--fps", type=float, default=30.0, help="video frames per second (30)")
@@ -275,5 +285,6 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--quick", action="store_true", help="fewer sizes and repeats")
     bench.set_defaults(handler=cmd_bench)
     add_sweep_parser(commands)
+    add_compare_parser(commands)
     add_view_parser(commands)
     return parser

@@ -1,0 +1,524 @@
+"""The `compare` study: the controllers of the cars on the same scenarios and seeds (issue 13).
+
+    python -m lbcs_mujoco compare challenge/head_on challenge/crossing4 \\
+        --controllers lbcs,cbf,orca,apf --seeds 0:20 --backend mujoco --workers 4 --out DIR
+
+CrowdNav's test script over seeds: every scenario x controller x seed is one run; each seed
+regenerates every generated swarm (`study.grid`), the same swarms for every controller, and a
+controller replaces only `controller.kind` (with that kind's default parameters unless the
+file itself names that kind and its parameters). The boids keep their own law. Runs go
+through the study parts: the resumable row store, the local or Ray engine, Wilson intervals.
+MuJoCo runs skip the ode reference (no tracking error is reported here).
+
+Outputs in `--out DIR` (default `renders/compare/`):
+- `compare.csv`: one row per scenario x controller x seed, keyed by them; `act_us` and
+  `wall_s` (last) are the only cells that depend on the machine;
+- `compare.json`: what the study is (a rerun of the same command resumes, more seeds too);
+- `summary.json` and `summary.md`: per scenario x controller the success rate and its 95 %
+  Wilson interval, the collision, timeout and diverged rates (each with its interval),
+  quantiles (5, 50, 95 %) of time to target, path length, min clearance, discomfort, stall
+  time, control effort, max v/v_max and the controller's compute per step;
+- `success_<scenario>.png` (success with intervals per controller) and
+  `time_vs_clearance_<scenario>.png` (each run's time to target against its min clearance).
+
+A run's outcome: `success` (every check of `run` passed), `collision` (a car's protective disk
+touched a boid, a car or a wall: the run stopped on that overlap, a clearance <= 0 or a MuJoCo
+contact), `diverged` (the run stopped early for another reason: a speed bound crossed, the
+boids' own barriers), `timeout` (it ran to the end without a collision, a car is not at its
+target) or `other` (another check failed, e.g. |v| reached v_max on MuJoCo).
+Per-run metrics (report.json `cars`): time to target is the last car's arrival (every car
+reached), path length, discomfort (fraction of steps with clearance < 0.2 to a boid or another
+car), stall time (|v| < 0.05 away from the target) and control effort (integral of
+|(v', w')|^2) are averages over the cars; `act_us` is the controller's mean `act` time, empty
+where it does not act once per step (lbcs on ode integrates its law at every RK4 stage).
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import hashlib
+import math
+import re
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from ..errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGNAL, ScenarioError
+from ..outputs import OutputDir, OutputDirError, atomic_write_file, atomic_write_json
+from ..policies import check_available
+from ..policies.kinds import KINDS
+from ..resources import default_output_root, resolve_scenario
+from ..scenario import MAPPINGS, parse_scenario, read_scenario_text, scenario_from_dict
+from ..signals import SignalFlag
+from .batch import run_batch
+from .engines import EngineError, check_engine
+from .errors import StudyError
+from .grid import parse_seeds, seeded_raw
+from .plots import plot_rates
+from .runs import cell
+from .stats import QUANTILES, failure_kinds, floats, quantiles, wilson_interval
+from .store import RowStore, fingerprint, holds_other_study
+
+CSV_NAME, SPEC_NAME = "compare.csv", "compare.json"
+SUMMARY_NAME, MARKDOWN_NAME = "summary.json", "summary.md"
+SPEC_VERSION = 1
+KEY = (("scenario", str), ("controller", str), ("seed", int))
+METRICS = ("outcome", "passed", "complete", "time_to_target", "path_length", "min_clearance",
+           "discomfort", "stall_time", "control_effort", "max_speed_ratio", "qp_slack_active",
+           "qp_failed", "failure", "act_us", "wall_s")
+HEADER = [name for name, _ in KEY] + list(METRICS)
+OUTCOMES = ("success", "collision", "diverged", "timeout", "other")
+SUMMARY_METRICS = ("time_to_target", "path_length", "min_clearance", "discomfort",
+                   "stall_time", "control_effort", "max_speed_ratio", "act_us")
+CLEARANCES = ("min_clearance_boids", "min_clearance_cars", "min_clearance_walls")
+_CAR_COLLISION = re.compile(r"\bcars? \S+.*\b(overlap|wall)$")  # domain terms naming a car
+
+
+# ---------------------------------------------------------------------------------------------
+# The plan: scenarios x controllers x seeds, every scenario validated up front
+
+
+@dataclass(frozen=True)
+class ScenarioEntry:
+    name: str
+    source: str
+    sha256: str
+    raw: dict
+
+
+@dataclass
+class Plan:
+    """A comparison: its scenarios, controllers and seeds, the tasks and the fingerprint."""
+
+    scenarios: list[ScenarioEntry]
+    controllers: list[str]
+    seeds: range
+    backend: str
+    mapping: str | None
+    tasks: list[dict] = field(default_factory=list)
+    redraws: int = 0
+    fingerprint: str = ""
+
+
+def parse_controllers(text: str) -> list[str]:
+    """`lbcs,cbf,orca,apf` -> the kinds, each known and listed once."""
+    kinds = [part.strip() for part in text.split(",") if part.strip()]
+    if not kinds:
+        raise StudyError(f"--controllers {text!r}: expected kinds such as lbcs,cbf,orca,apf")
+    for i, kind in enumerate(kinds):
+        if kind not in KINDS:
+            raise StudyError(f"--controllers: unknown kind {kind!r} (expected one of "
+                             f"{', '.join(KINDS)})")
+        if kinds.index(kind) != i:
+            raise StudyError(f"--controllers: {kind} listed twice")
+    return kinds
+
+
+def with_controller(raw: dict, kind: str, mapping: str | None = None) -> dict:
+    """A copy of the raw scenario driven by `kind`: its parameters are kept when the file
+    names that kind, else the kind's defaults; `mapping` replaces the file's."""
+    edited = copy.deepcopy(raw)
+    section = dict(edited.get("controller") or {})
+    if section.get("kind", "lbcs") != kind:
+        section.pop("params", None)
+    section["kind"] = kind
+    edited["controller"] = section
+    if mapping:
+        edited["mapping"] = mapping
+    return edited
+
+
+def build_plan(paths: Sequence[str | Path], controllers: Sequence[str], seeds: range,
+               backend: str, mapping: str | None = None) -> Plan:
+    """Load every scenario, drive it by every controller under every seed; validate all."""
+    for kind in controllers:
+        check_available(kind, "--controllers")
+    entries: list[ScenarioEntry] = []
+    for path in paths:
+        path = Path(path)
+        source = str(path)
+        text = read_scenario_text(path)
+        base = parse_scenario(text, source, default_name=path.stem)
+        if base.name in [entry.name for entry in entries]:
+            raise StudyError(f"{source}: a second scenario named {base.name!r} (names identify "
+                             "the rows: give each scenario its own name)")
+        raw = yaml.safe_load(text)
+        raw.setdefault("name", base.name)
+        entries.append(ScenarioEntry(base.name, source,
+                                     hashlib.sha256(text.encode("utf-8")).hexdigest(), raw))
+    plan = Plan(scenarios=entries, controllers=list(controllers), seeds=seeds, backend=backend,
+                mapping=mapping)
+    for entry in entries:
+        for kind in controllers:
+            edited = with_controller(entry.raw, kind, mapping)
+            scenario_from_dict(edited, entry.source, entry.name)
+            for seed in seeds:
+                seeded, attempt = seeded_raw(edited, seed, 0.0, entry.source)
+                plan.redraws += attempt
+                plan.tasks.append({"raw": seeded, "source": entry.source, "backend": backend,
+                                   "scenario": entry.name, "controller": kind, "seed": seed})
+    plan.fingerprint = fingerprint({
+        "scenarios": [[entry.name, entry.sha256] for entry in entries],
+        "controllers": plan.controllers, "backend": backend, "mapping": mapping,
+        "header": HEADER, "version": SPEC_VERSION})
+    return plan
+
+
+# ---------------------------------------------------------------------------------------------
+# One run -> one row
+
+
+def run_task(task: dict) -> dict:
+    """Run one scenario x controller x seed; its CSV row as strings (a crash is a row too)."""
+    from ..pipeline import simulate
+    from ..report import build_report
+
+    start = time.perf_counter()
+    row = {"scenario": task["scenario"], "controller": task["controller"],
+           "seed": str(task["seed"])}
+    try:
+        scenario = scenario_from_dict(task["raw"], task["source"], task["scenario"])
+        report = build_report(simulate(scenario, task["backend"], with_reference=False))
+    except Exception as err:  # a run that crashed is a failed run, reported in its row
+        return {**row, "outcome": "other", "passed": "false", "complete": "false",
+                "failure": f"error: {type(err).__name__}: {err}".splitlines()[0],
+                "wall_s": cell(time.perf_counter() - start)}
+    return {**row, **report_cells(report), "wall_s": cell(time.perf_counter() - start)}
+
+
+def report_cells(report: dict) -> dict[str, str]:
+    """The metric cells of one run's report.json (module docstring), without `wall_s`."""
+    cars = report["cars"]
+    clearances = [car[key] for car in cars for key in CLEARANCES if car[key] is not None]
+    reached = all(car["reached"] for car in cars)
+    qp = (report.get("controller") or {}).get("qp") or {}
+    act = (report.get("controller") or {}).get("act") or {}
+    acted = act.get("calls", 0) >= report["timing"]["steps"] and act.get("per_call_s")
+    return {
+        "outcome": outcome(report),
+        "passed": cell(report["passed"]),
+        "complete": cell(report["complete"]),
+        "time_to_target": cell(max(car["time_to_target"] for car in cars) if reached else None),
+        "path_length": cell(_mean(car["path_length"] for car in cars)),
+        "min_clearance": cell(min(clearances) if clearances else None),
+        "discomfort": cell(_mean(car["discomfort"] for car in cars)),
+        "stall_time": cell(_mean(car["stall_time"] for car in cars)),
+        "control_effort": cell(_mean(car["control_effort"] for car in cars)),
+        "max_speed_ratio": cell(max(car["max_speed_ratio"] for car in cars)),
+        "qp_slack_active": cell(qp.get("slack_active")),
+        "qp_failed": cell(qp.get("failed")),
+        "failure": report["failures"][0] if report["failures"] else "",
+        "act_us": cell(1e6 * act["per_call_s"] if acted else None),
+    }
+
+
+def outcome(report: dict) -> str:
+    """success, collision, diverged, timeout or other (module docstring)."""
+    if report["passed"]:
+        return "success"
+    cars = report["cars"]
+    reason = (report["stop"] or {}).get("reason", "")
+    touched = any(car[key] is not None and car[key] <= 0 for car in cars for key in CLEARANCES)
+    if report["collisions"] or touched or _CAR_COLLISION.search(reason):
+        return "collision"
+    if report["stop"] is not None:
+        return "diverged"
+    if not all(car["reached"] for car in cars):
+        return "timeout"
+    return "other"
+
+
+def _mean(values: Any) -> float:
+    values = list(values)
+    return sum(values) / len(values)
+
+
+# ---------------------------------------------------------------------------------------------
+# Summary, tables and plots
+
+
+def summarize_block(rows: Sequence[dict[str, str]]) -> dict[str, Any]:
+    """One scenario x controller: outcome rates with Wilson intervals, metric quantiles."""
+    n = len(rows)
+    kinds = [row["outcome"] for row in rows]
+    block: dict[str, Any] = {"runs": n}
+    for kind in OUTCOMES:
+        interval = wilson_interval(kinds.count(kind), n)
+        block[f"{kind}_rate"] = kinds.count(kind) / n if n else None
+        block[f"{kind}_wilson_95"] = list(interval) if interval else None
+    block["wilson_95"] = block["success_wilson_95"]  # the name study.plots reads
+    for column in SUMMARY_METRICS:
+        block[column] = quantiles(floats(rows, column))
+    block["qp_slack_active_steps"] = sum(int(v) for v in floats(rows, "qp_slack_active"))
+    block["qp_failed_steps"] = sum(int(v) for v in floats(rows, "qp_failed"))
+    block["failures"] = failure_kinds(rows)
+    return block
+
+
+def summarize(plan: Plan, rows: dict[tuple, dict[str, str]]) -> dict[str, Any]:
+    """The blocks of every scenario x controller over the plan's seeds."""
+    blocks = []
+    for entry in plan.scenarios:
+        for kind in plan.controllers:
+            mine = [rows[(entry.name, kind, seed)] for seed in plan.seeds
+                    if (entry.name, kind, seed) in rows]
+            blocks.append({"scenario": entry.name, "controller": kind,
+                           **summarize_block(mine)})
+    return {"scenarios": [entry.name for entry in plan.scenarios],
+            "sources": [entry.source for entry in plan.scenarios],
+            "controllers": plan.controllers, "backend": plan.backend, "mapping": plan.mapping,
+            "seeds": f"{plan.seeds.start}:{plan.seeds.stop}", "start_redraws": plan.redraws,
+            "quantiles": list(QUANTILES), "blocks": blocks}
+
+
+def format_markdown(summary: dict) -> str:
+    """summary.md: one table per scenario, a row per controller (medians [5 %, 95 %])."""
+    lines = [f"# compare: {', '.join(summary['controllers'])} on {summary['backend']}"
+             + (f" ({summary['mapping']})" if summary["mapping"] else "")
+             + f", seeds {summary['seeds']}", ""]
+    header = ("| controller | success [95 % CI] | collision | timeout | diverged | time to "
+              "target | path | min clearance | discomfort | stall s | effort | max v/vmax "
+              "| act us |")
+    for name in summary["scenarios"]:
+        lines += [f"## {name}", "", header, "|" + "---|" * 13]
+        for block in summary["blocks"]:
+            if block["scenario"] != name:
+                continue
+            low, high = block["wilson_95"] or (math.nan, math.nan)
+            lines.append(
+                f"| {block['controller']} | {_pct(block['success_rate'])} "
+                f"[{_pct(low)}, {_pct(high)}] | {_pct(block['collision_rate'])} | "
+                f"{_pct(block['timeout_rate'])} | {_pct(block['diverged_rate'])} | "
+                + " | ".join(_median(block[column], digits) for column, digits in (
+                    ("time_to_target", 1), ("path_length", 1), ("min_clearance", 3),
+                    ("discomfort", 3), ("stall_time", 1), ("control_effort", 1),
+                    ("max_speed_ratio", 2), ("act_us", 0))) + " |")
+        lines.append("")
+    lines.append("Rates over the runs (n per row: the seeds); metrics: median [5 %, 95 %] over "
+                 "the runs that have them (time to target: runs where every car arrived).")
+    return "\n".join(lines) + "\n"
+
+
+def format_console(summary: dict) -> str:
+    """The console table: a line per scenario x controller."""
+    lines = [f"compare [{summary['backend']}]: seeds {summary['seeds']}"]
+    for block in summary["blocks"]:
+        low, high = block["wilson_95"] or (math.nan, math.nan)
+        lines.append(f"  {block['scenario']:<18} {block['controller']:<5} success "
+                     f"{_pct(block['success_rate'])} [{_pct(low)}, {_pct(high)}] of "
+                     f"{block['runs']}, collision {_pct(block['collision_rate'])}, timeout "
+                     f"{_pct(block['timeout_rate'])}, time "
+                     f"{_median(block['time_to_target'], 1)}")
+    return "\n".join(lines)
+
+
+def plot_names(name: str) -> tuple[str, str]:
+    slug = re.sub(r"[^A-Za-z0-9_.-]+", "_", name)
+    return f"success_{slug}.png", f"time_vs_clearance_{slug}.png"
+
+
+def write_plots(plan: Plan, summary: dict, rows: dict[tuple, dict[str, str]],
+                out: OutputDir) -> None:
+    """Per scenario: success with its interval per controller, and time vs clearance."""
+    for entry in plan.scenarios:
+        success, scatter = plot_names(entry.name)
+        blocks = [b for b in summary["blocks"] if b["scenario"] == entry.name]
+        plot_rates(out.file(success), plan.controllers, plan.controllers, blocks,
+                   xlabel="controller", title=f"{entry.name} [{plan.backend}], "
+                   f"{len(plan.seeds)} seeds")
+        groups = {kind: [rows[(entry.name, kind, s)] for s in plan.seeds
+                         if (entry.name, kind, s) in rows] for kind in plan.controllers}
+        duration = float(scenario_from_dict(entry.raw, entry.source, entry.name).duration)
+        _plot_time_vs_clearance(out.file(scatter), groups, duration,
+                                f"{entry.name} [{plan.backend}]")
+
+
+def _plot_time_vs_clearance(path: Path, groups: dict[str, list[dict[str, str]]],
+                            duration: float, title: str) -> None:
+    """Each run: min clearance (x) against time to target (y); runs where a car did not
+    arrive sit on the dashed line at the scenario's duration, marked x."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ceiling = duration
+    fig, ax = plt.subplots(figsize=(6, 4), dpi=100)
+    for i, (kind, rows) in enumerate(groups.items()):
+        color = f"C{i}"
+        arrived = [r for r in rows if r.get("time_to_target") and r.get("min_clearance")]
+        missed = [r for r in rows if not r.get("time_to_target") and r.get("min_clearance")]
+        ax.scatter([float(r["min_clearance"]) for r in arrived],
+                   [float(r["time_to_target"]) for r in arrived], s=18, color=color,
+                   label=kind)
+        ax.scatter([float(r["min_clearance"]) for r in missed], [ceiling] * len(missed),
+                   s=24, color=color, marker="x")
+    ax.axhline(ceiling, color="grey", lw=0.8, ls="--")
+    ax.axvline(0.0, color="red", lw=1)
+    ax.set_xlabel("min clearance over the run (protective disks)")
+    ax.set_ylabel("time to target, s (x at the duration: not arrived)")
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    atomic_write_file(path, lambda tmp: fig.savefig(tmp, format="png"))
+    plt.close(fig)
+
+
+def _pct(value: float | None) -> str:
+    return "-" if value is None or not math.isfinite(value) else f"{100 * value:.0f} %"
+
+
+def _median(q: dict[str, float] | None, digits: int) -> str:
+    if not q:
+        return "-"
+    return f"{q['q0.5']:.{digits}f} [{q['q0.05']:.{digits}f}, {q['q0.95']:.{digits}f}]"
+
+
+# ---------------------------------------------------------------------------------------------
+# Running a plan
+
+
+@dataclass
+class CompareOutcome:
+    """What `run_compare` did; `summary` once every run has its row."""
+
+    complete: bool
+    ran: int
+    kept: int
+    wall_s: float
+    signal_name: str | None = None
+    summary: dict | None = None
+
+
+def run_compare(plan: Plan, out: OutputDir, engine: str = "local", workers: int | None = None,
+                ray_address: str | None = None, progress: bool | None = None,
+                should_stop: Callable[[], str | None] | None = None) -> CompareOutcome:
+    """Run the missing runs of `plan` into `out`; then the summary, tables and plots."""
+    if holds_other_study(out.path, CSV_NAME, SPEC_NAME, plan.fingerprint):
+        raise StudyError(f"{out.path}: holds a different comparison (scenarios, controllers, "
+                         "backend or mapping changed); choose another --out, or pass --force "
+                         "to start over")
+    store = RowStore(out.path / CSV_NAME, HEADER, KEY)
+    store.load()
+    atomic_write_json(out.file(SPEC_NAME), {
+        "fingerprint": plan.fingerprint, "scenarios": [e.name for e in plan.scenarios],
+        "sources": [e.source for e in plan.scenarios], "controllers": plan.controllers,
+        "backend": plan.backend, "mapping": plan.mapping,
+        "seeds": f"{plan.seeds.start}:{plan.seeds.stop}", "columns": HEADER})
+    out.claim(CSV_NAME)
+    batch = run_batch(run_task, plan.tasks, store, label=f"compare [{plan.backend}]",
+                      engine=engine, workers=workers, ray_address=ray_address,
+                      progress=progress, should_stop=should_stop)
+    result = CompareOutcome(complete=batch.complete, ran=batch.ran, kept=batch.kept,
+                            wall_s=batch.wall_s, signal_name=batch.signal_name)
+    if batch.complete:
+        summary = summarize(plan, store.rows)
+        run_wall = sum(floats([store.rows[store.key_of(t)] for t in plan.tasks], "wall_s"))
+        summary["timing"] = {"engine": engine, "workers": workers, "ran": batch.ran,
+                             "kept": batch.kept, "wall_s": batch.wall_s,
+                             "runs_wall_s": run_wall}
+        atomic_write_json(out.file(SUMMARY_NAME), summary)
+        atomic_write_file(out.file(MARKDOWN_NAME),
+                          lambda tmp: tmp.write_text(format_markdown(summary), encoding="utf-8"))
+        write_plots(plan, summary, store.rows, out)
+        result.summary = summary
+    return result
+
+
+# ---------------------------------------------------------------------------------------------
+# Command line
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    """The `compare` command: exit 0 completed, 1 an engine broke, 2 bad input, 130/143."""
+    try:
+        return _cmd_compare(args)
+    except (ScenarioError, OutputDirError, StudyError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except EngineError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_FAILED
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    seeds = parse_seeds(args.seeds)
+    controllers = parse_controllers(args.controllers)
+    if args.workers is not None and args.workers < 1:
+        raise StudyError(f"--workers {args.workers}: must be >= 1")
+    if args.ray_address and args.engine != "ray":
+        raise StudyError("--ray-address needs --engine ray")
+    check_engine(args.engine)
+    plan = build_plan([resolve_scenario(name) for name in args.scenarios], controllers, seeds,
+                      args.backend, args.mapping)
+    out = OutputDir.prepare(Path(args.out) if args.out else default_output_root() / "compare",
+                            force=args.force)
+    if args.force and holds_other_study(out.path, CSV_NAME, SPEC_NAME, plan.fingerprint):
+        for name in (CSV_NAME, SPEC_NAME):  # start over: only files this tool wrote
+            if name in out.written():
+                (out.path / name).unlink(missing_ok=True)
+    with SignalFlag() as flag:
+        result = run_compare(plan, out, engine=args.engine, workers=args.workers,
+                             ray_address=args.ray_address,
+                             progress=False if args.quiet else (True if args.progress else None),
+                             should_stop=flag.reason)
+    if result.signal_name:
+        print(f"interrupted ({result.signal_name}) after {result.kept + result.ran} of "
+              f"{len(plan.tasks)} runs; rerun the same command to resume", file=sys.stderr)
+        return EXIT_SIGNAL.get(result.signal_name, EXIT_FAILED)
+    if not result.complete:
+        print("error: the comparison did not complete; rerun the same command to resume",
+              file=sys.stderr)
+        return EXIT_FAILED
+    if not args.quiet:
+        print(format_console(result.summary or {}))
+    print(f"outputs: {out.path}")
+    return EXIT_OK
+
+
+def add_compare_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Register `compare` on the CLI's sub-command parsers (handler: cmd_compare)."""
+    compare = subparsers.add_parser(
+        "compare", help="controllers side by side: scenarios x controllers x seeds",
+        description="Run every SCENARIO under every controller for every seed (the same "
+        "swarms for every controller); writes DIR/compare.csv (a row per run), "
+        "DIR/summary.json and DIR/summary.md (success rate with 95 % Wilson interval, "
+        "collision and timeout rates, time to target, path length, clearance, discomfort, "
+        "stall time, control effort, compute per step) and plots. Rerunning resumes. Exit 0 "
+        "completed (whatever the runs found), 2 bad input, 130/143 interrupted.")
+    compare.add_argument("scenarios", nargs="+", metavar="SCENARIO",
+                         help="scenario YAML files or names of bundled scenarios")
+    compare.add_argument("--controllers", default=",".join(KINDS), metavar="K1,K2,...",
+                         help=f"controller kinds (default {','.join(KINDS)}); cbf and orca "
+                         "need pip install 'lbcs_mujoco[baselines]'")
+    compare.add_argument("--seeds", default="0:10", metavar="A:B",
+                         help="seeds A..B-1 (default 0:10); each regenerates every generated "
+                         "swarm")
+    compare.add_argument("--backend", choices=("mujoco", "ode"), default="mujoco",
+                         help="physics (mujoco, default) or the ideal ODE model (ode)")
+    compare.add_argument("--mapping", choices=MAPPINGS,
+                         help="sigma-to-actuator mapping on mujoco (overrides the scenarios)")
+    compare.add_argument("--engine", choices=("local", "ray"), default="local",
+                         help="local process pool (default) or Ray")
+    compare.add_argument("--workers", type=int, metavar="K",
+                         help="parallel runs (default: all cores; with a local Ray, its CPUs)")
+    compare.add_argument("--ray-address", metavar="ADDR",
+                         help="Ray cluster address (default $RAY_ADDRESS, else a local Ray)")
+    compare.add_argument("--out", metavar="DIR",
+                         help="output folder (default renders/compare/)")
+    compare.add_argument("--force", action="store_true",
+                         help="write into --out even if it holds files this tool did not "
+                         "write, or a different comparison (whose rows are then discarded)")
+    bars = compare.add_mutually_exclusive_group()
+    bars.add_argument("--quiet", action="store_true", help="no progress bar or summary table")
+    bars.add_argument("--progress", action="store_true",
+                      help="draw the progress bar even when stderr is not a terminal")
+    compare.set_defaults(handler=cmd_compare)
+    return compare
