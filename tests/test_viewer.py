@@ -147,7 +147,7 @@ def test_window_shows_the_car_and_a_signal_prints_the_summary(xvfb, short_yaml, 
     assert "interrupted by SIGINT" in out and "FAILED" in out
 
 
-def test_space_pauses_and_backspace_resets(xvfb, short_yaml):
+def test_space_pauses_backspace_resets_and_closing_ends(xvfb, short_yaml):
     """In a process of its own (GLFW there dies with the X server, not pytest)."""
     display, _ = xvfb
     path, _ = short_yaml
@@ -180,6 +180,8 @@ def test_space_pauses_and_backspace_resets(xvfb, short_yaml):
                 if sim.t > 0:
                     break
             assert not live.paused and sim.t > 0, sim.t
+            live.handle.close()  # what the window's close button does
+            assert live.run() is None and not live.is_open
         print("keys ok")
     """)
     done = subprocess.run([sys.executable, "-c", script], cwd=REPO, env=display_env(display),
