@@ -169,3 +169,19 @@ def test_two_scenarios_of_one_name_exit_2(tmp_path, capsys) -> None:
     second.write_text(first.read_text(encoding="utf-8"), encoding="utf-8")
     assert compare(str(first), str(second), "--out", str(tmp_path / "out")) == 2
     assert "a second scenario named 'tiny'" in capsys.readouterr().err
+
+
+def test_sweep_controller_runs_what_compare_runs(tmp_path) -> None:
+    scenario = tiny(tmp_path, duration=1.0)
+    common = [str(scenario), "--seeds", "0:1", "--backend", "ode", "--workers", "1"]
+    assert cli.main(["sweep", *common, "--controller", "apf", "--quiet",
+                     "--out", str(tmp_path / "apf")]) == 0
+    assert cli.main(["sweep", *common, "--quiet", "--out", str(tmp_path / "lbcs")]) == 0
+    assert compare(*common, "--controllers", "apf", "--out", str(tmp_path / "cmp")) == 0
+    with open(tmp_path / "apf" / "sweep.csv", encoding="utf-8", newline="") as handle:
+        apf = next(csv.DictReader(handle))
+    with open(tmp_path / "lbcs" / "sweep.csv", encoding="utf-8", newline="") as handle:
+        lbcs = next(csv.DictReader(handle))
+    compared = rows(tmp_path / "cmp")[0]
+    assert apf["failure"] == compared["failure"]  # "car A missed its target (error ...)"
+    assert apf["max_dLdt"] != lbcs["max_dLdt"] and apf["failure"] != lbcs["failure"]

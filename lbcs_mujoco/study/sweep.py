@@ -35,6 +35,7 @@ import yaml
 
 from ..errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGNAL, ScenarioError
 from ..outputs import OutputDir, OutputDirError, atomic_write_json
+from ..policies import check_available
 from ..resources import default_output_root, resolve_scenario
 from ..scenario import parse_scenario, read_scenario_text, scenario_from_dict
 from ..signals import SignalFlag
@@ -81,13 +82,18 @@ class Plan:
 
 
 def build_plan(path: str | Path, seeds: range, varies: list[Vary], backend: str,
-               jitter: float = 0.0) -> Plan:
-    """Load the YAML, apply every grid point's edits and every seed; validate everything."""
+               jitter: float = 0.0, controller: str | None = None) -> Plan:
+    """Load the YAML, apply every grid point's edits and every seed; validate everything.
+    `controller` (--controller) drives the cars by that kind with its default parameters."""
     path = Path(path)
     source = str(path)
     text = read_scenario_text(path)
     base = parse_scenario(text, source, default_name=path.stem)  # the file itself is valid
     raw = yaml.safe_load(text)
+    if controller:
+        base = base.with_controller(controller)
+        raw = base.raw
+    check_available(base.controller.kind, source)  # a missing extra: exit 2 before any run
     points: list[dict[str, str]] = []
     point_raws: list[dict] = []
     car_names: list[str] = []
@@ -110,7 +116,8 @@ def build_plan(path: str | Path, seeds: range, varies: list[Vary], backend: str,
         "scenario_sha256": hashlib.sha256(text.encode("utf-8")).hexdigest(),
         "backend": plan.backend, "jitter": plan.jitter,
         "vary": [[v.key, [value_text(x) for x in v.values]] for v in plan.varies],
-        "header": plan.header, "version": SPEC_VERSION})
+        "header": plan.header, "version": SPEC_VERSION,
+        **({"controller": controller} if controller else {})})
     return plan
 
 
@@ -248,7 +255,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     if args.ray_address and args.engine != "ray":
         raise StudyError("--ray-address needs --engine ray")
     check_engine(args.engine)  # e.g. ray not installed: exit 2 before anything is written
-    plan = build_plan(resolve_scenario(args.scenario), seeds, varies, args.backend, args.jitter)
+    plan = build_plan(resolve_scenario(args.scenario), seeds, varies, args.backend, args.jitter,
+                      controller=args.controller)
     out_dir = Path(args.out) if args.out else default_output_root() / plan.name / "sweep"
     out = OutputDir.prepare(out_dir, force=args.force)
     if args.force and holds_other_study(out.path, CSV_NAME, SPEC_NAME, plan.fingerprint):
@@ -313,6 +321,9 @@ def add_sweep_parser(subparsers: Any) -> argparse.ArgumentParser:
                        "cars[0].gains.delta=10,25,50 (repeatable; the sweep is the full grid)")
     sweep.add_argument("--jitter", type=float, default=0.0, metavar="R",
                        help="move each car's start x, y uniformly within radius R per seed")
+    sweep.add_argument("--controller", metavar="KIND",
+                       help="controller of the cars (lbcs, cbf, orca, apf) with its default "
+                       "parameters (overrides the scenario's controller.kind)")
     sweep.add_argument("--backend", choices=("mujoco", "ode"), default="mujoco",
                        help="physics (mujoco, default) or the ideal ODE reference (ode)")
     sweep.add_argument("--engine", choices=("local", "ray"), default="local",
