@@ -1,0 +1,264 @@
+"""The compiled engine behind the numpy reference's interface.
+
+    controller = CompiledController(scenario)              # like controller.Controller
+    ev = controller.evaluate(car_state, boid_pos)          # a controller.Evaluation
+    stepper = CompiledIdealStepper(controller)             # like integrate.IdealStepper
+    boids = CompiledBoidStepper(controller)                # like integrate.BoidStepper
+
+Each call is one compiled call (evaluation.py, stepping.py) plus the wrapping of its result
+arrays into the reference's types, whose arrays are views of them. Inputs go to the kernels
+as they are when numba takes them (float64, C-contiguous, writable); anything else is
+converted first. The rare error path, naming the broken term of the domain, is the numpy
+reference's own `domain_violation`, so both engines name the same term.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+
+import numpy as np
+from numba import types
+
+from ..controller import Controller, Evaluation
+from ..errors import DivergenceError
+from ..integrate import L_ROUNDOFF, MAX_SPLIT_DEPTH
+from ..scenario import Scenario
+from . import evaluation as kernels
+from . import stepping
+from .evaluation import (
+    ALPHA,
+    BAD_SHAPE,
+    BETA,
+    BOID_COLUMNS,
+    CAR_COLUMNS,
+    DELTA,
+    ETA,
+    EXACT,
+    GAMMA,
+    HALF_LENGTH,
+    HEIGHT,
+    RADIUS,
+    RB,
+    RV,
+    SCALARS,
+    SIGMA,
+    SWARM_WEIGHT,
+    TARGET,
+    TAU,
+    V_MAX_SQ,
+    VARPHI,
+    W_MAX_SQ,
+    WIDTH,
+    XI,
+    pack,
+    row_offsets,
+)
+from .jit import ensure_compiled
+
+_F3, _F2 = types.float64[:, :, ::1], types.float64[:, ::1]
+_F1, _I1 = types.float64[::1], types.int64[::1]
+_F8, _I8, _B = types.float64, types.int64, types.boolean
+ENTRY_POINTS = (
+    (kernels.evaluate_into, (_F1, _I1, _F2, _F2, _F2, _F2, _F2)),
+    (kernels.boid_velocity_into, (_F1, _I1, _F2, _F2, _F2)),
+    (kernels.barriers_hold, (_F1, _I1, _F2, _F2)),
+    (stepping.ideal_step, (_F1, _I1, _F2, _F2, _F2, _F2, _F8, _F8, _B, _I8, _F8, _F1, _F2, _F2,
+                           _F2, _F2, _F2)),
+    (stepping.boid_step, (_F1, _I1, _F2, _F2, _F2, _B, _F8, _I8, _F1, _F2)),
+)
+_compiled = False
+
+# The Evaluation is built without its frozen dataclass __init__ (1.2 us of a ~4 us call):
+# the instance dict gets exactly its fields, as copy.copy would. `wrap` names them all; this
+# check fails the import if the dataclass changes.
+_EVALUATION_FIELDS = ("L", "dLdt", "sigma", "boid_vel", "f", "g", "boid_grad", "in_domain",
+                      "S_raw", "M_raw", "min_Q_raw")
+if (tuple(field.name for field in dataclasses.fields(Evaluation)) != _EVALUATION_FIELDS
+        or "__slots__" in vars(Evaluation) or hasattr(Evaluation, "__post_init__")):
+    raise ImportError("controller.Evaluation changed: update kernels.engine.wrap")
+_new = object.__new__
+
+
+def compile_kernels() -> float | None:
+    """Compile or load every kernel once per process (jit.ensure_compiled: one line on stderr
+    when it compiles). Returns the compile time, None when cached or already done."""
+    global _compiled
+    if _compiled:
+        return None
+    elapsed = ensure_compiled(list(ENTRY_POINTS))
+    _compiled = True
+    return elapsed
+
+
+def _as_input(value: object) -> np.ndarray:
+    """An array numba takes: float64, C-contiguous, writable (a copy when needed)."""
+    array = np.ascontiguousarray(value, dtype=np.float64)
+    return array if array.flags.writeable else array.copy()
+
+
+def _call(kernel: Callable, packed: tuple, inputs: tuple, rest: tuple) -> object:
+    """kernel(*packed, *inputs, *rest); when numba rejects an input's type (a list, a read-only
+    or strided array, another dtype), once more with the inputs converted."""
+    try:
+        return kernel(*packed, *inputs, *rest)
+    except TypeError:
+        return kernel(*packed, *(_as_input(a) for a in inputs), *rest)
+
+
+class CompiledController:
+    """`controller.Controller` compiled: same constructor, same evaluations to round-off."""
+
+    def __init__(self, scenario: Scenario, mode: str | None = None) -> None:
+        if scenario.steering_limit != "none":
+            raise ValueError(f"controller.steering_limit: {scenario.steering_limit} is not in "
+                             "the compiled engine (plain eq. (1) only); use controller.engine: "
+                             "numpy")
+        compile_kernels()
+        self.reference = Controller(scenario, mode)
+        ref = self.reference
+        self.mode = ref.mode
+        self.interaction_radius = ref.interaction_radius
+        self.half_length = ref.half_length
+        self.m, self.n = ref.m, ref.n
+        self.car_names = ref.car_names
+        cp = np.zeros((self.m, CAR_COLUMNS))
+        cp[:, RV], cp[:, V_MAX_SQ], cp[:, W_MAX_SQ] = ref.rv, ref.v_max_sq, ref.w_max_sq
+        cp[:, TAU:TAU + 4], cp[:, VARPHI], cp[:, XI:XI + 2] = ref.tau, ref.varphi, ref.xi
+        cp[:, DELTA:DELTA + 2], cp[:, TARGET:TARGET + 3] = ref.delta, ref.target
+        cp[:, HALF_LENGTH] = ref.half_length
+        bp = np.zeros((self.n, BOID_COLUMNS))
+        bp[:, RB], bp[:, GAMMA], bp[:, ETA:ETA + 4] = ref.rb, ref.gamma, ref.eta
+        bp[:, BETA], bp[:, SIGMA], bp[:, ALPHA:ALPHA + 2] = ref.beta, ref.sigma_gain, ref.alpha
+        bp[:, SWARM_WEIGHT] = 1.0 / ref.swarm_count[ref.swarm_index]
+        sp = np.zeros(SCALARS)
+        sp[WIDTH], sp[HEIGHT] = scenario.width, scenario.height
+        sp[RADIUS] = self.interaction_radius or 0.0
+        sp[EXACT] = 1.0 if self.mode == "exact" else 0.0
+        self.packed = pack(cp, bp, sp, ref.swarm_index, len(scenario.boids.swarm_names))
+        m, n = self.m, self.n
+        self._rows = row_offsets(n, m)
+        self._shapes = ((self._rows[-1], 2), (m, 3), (n + m, m))
+
+    # -- the reference's interface --------------------------------------------------------------
+
+    def evaluate(self, car_state: np.ndarray, boid_pos: np.ndarray) -> Evaluation:
+        """L, gradient, controls and dL/dt at one state (lbcs-math.md, all sections)."""
+        rows, f, nm = self.new_evaluation()
+        if not _call(kernels.evaluate_into, self.packed, (car_state, boid_pos), (rows, f, nm)):
+            raise ValueError(self._shape_error(car_state, boid_pos))
+        return self.wrap(rows, f, nm)
+
+    def lyapunov(self, car_state: np.ndarray, boid_pos: np.ndarray) -> float:
+        """L alone (lbcs-math.md, "Potentials"); NaN outside the domain."""
+        ev = self.evaluate(car_state, boid_pos)
+        return ev.L if ev.in_domain else float("nan")
+
+    def boid_velocity(self, car_state: np.ndarray,
+                      boid_pos: np.ndarray) -> tuple[np.ndarray, bool]:
+        """Boid velocity law vb = -alpha Lx with the cars held at `car_state` (eq. 3), and
+        whether the boids' own barriers (WB, Q, S) hold there; the cars' terms are ignored."""
+        velocity = np.empty((self.n, 2))
+        code = _call(kernels.boid_velocity_into, self.packed, (car_state, boid_pos), (velocity,))
+        if code == BAD_SHAPE:
+            raise ValueError(self._shape_error(car_state, boid_pos))
+        return velocity, code > 0
+
+    def boid_barriers_hold(self, car_state: np.ndarray, boid_pos: np.ndarray) -> bool:
+        """Whether WB, Q and S (the boids' own barriers) are all > 0; NaN counts as broken."""
+        code = _call(kernels.barriers_hold, self.packed, (car_state, boid_pos), ())
+        if code == BAD_SHAPE:
+            raise ValueError(self._shape_error(car_state, boid_pos))
+        return code > 0
+
+    def domain_violation(self, car_state: np.ndarray, boid_pos: np.ndarray,
+                         boids_only: bool = False) -> str | None:
+        """The numpy reference's name for the first broken term of the domain of L."""
+        return self.reference.domain_violation(car_state, boid_pos, boids_only)
+
+    # -- for the steppers -----------------------------------------------------------------------
+
+    def new_evaluation(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Fresh (rows, f, nm) arrays for one evaluation's results."""
+        rows_shape, f_shape, nm_shape = self._shapes
+        return np.empty(rows_shape), np.empty(f_shape), np.empty(nm_shape)
+
+    def wrap(self, rows: np.ndarray, f: np.ndarray, nm: np.ndarray) -> Evaluation:
+        """The Evaluation whose arrays are row slices of a kernel's (rows, f, nm)."""
+        sigma, vel, g, grad, end = self._rows
+        (L, dLdt), (min_Q_raw, in_domain) = rows[:2].tolist()
+        ev = _new(Evaluation)
+        ev.__dict__.update(L=L, dLdt=dLdt, sigma=rows[sigma:vel], boid_vel=rows[vel:g], f=f,
+                           g=rows[g:grad], boid_grad=rows[grad:end], in_domain=in_domain > 0,
+                           S_raw=nm[:self.n], M_raw=nm[self.n:], min_Q_raw=min_Q_raw)
+        return ev
+
+    def _shape_error(self, car_state: object, boid_pos: object) -> str:
+        return (f"expected car_state ({self.m}, 5) and boid_pos ({self.n}, 2), got "
+                f"{np.shape(car_state)} and {np.shape(boid_pos)}")
+
+
+class CompiledIdealStepper:
+    """`integrate.IdealStepper` with each control period one compiled call."""
+
+    def __init__(self, controller: CompiledController) -> None:
+        self.controller = controller
+        self.half_length = controller.half_length
+        self._splits = [0]
+        self.check_lyapunov = controller.mode == "exact" and controller.interaction_radius is None
+        self._work = np.zeros(stepping.ideal_work_size(controller.n, controller.m))
+
+    @property
+    def splits(self) -> int:
+        return self._splits[0]
+
+    def step(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, ev: Evaluation,
+             h: float) -> tuple[np.ndarray, np.ndarray, Evaluation]:
+        """One control period; `ev` is the evaluation at the current state (it is RK4's k1)."""
+        ctrl = self.controller
+        cars, boids = np.empty((ctrl.m, 5)), np.empty((ctrl.n, 2))
+        rows, f, nm = ctrl.new_evaluation()
+        status, splits = _call(stepping.ideal_step, ctrl.packed,
+                               (car_state, boid_pos, ev.sigma, ev.boid_vel),
+                               (float(ev.L), float(h), self.check_lyapunov, MAX_SPLIT_DEPTH,
+                                L_ROUNDOFF, self._work, cars, boids, rows, f, nm))
+        if status == BAD_SHAPE:
+            raise ValueError(ctrl._shape_error(car_state, boid_pos) + " (or a wrong ev)")
+        self._splits[0] += splits
+        if status == stepping.FAILED:
+            term = ctrl.domain_violation(cars, boids)
+            raise DivergenceError(t, term or "the state left the domain of L")
+        return cars, boids, ctrl.wrap(rows, f, nm)
+
+
+class CompiledBoidStepper:
+    """`integrate.BoidStepper` with each control period one compiled call."""
+
+    def __init__(self, controller: CompiledController) -> None:
+        self.controller = controller
+        self._splits = [0]
+        self._work = np.zeros(stepping.boid_work_size(controller.n))
+
+    @property
+    def splits(self) -> int:
+        return self._splits[0]
+
+    def step(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, h: float,
+             velocity: np.ndarray | None = None) -> np.ndarray:
+        """Advance the boids by `h`. `velocity` is the boid law at (car_state, boid_pos) if
+        already known (the controller's evaluation): RK4's first stage, reused."""
+        ctrl = self.controller
+        if ctrl.n == 0:
+            return boid_pos
+        out = np.empty((ctrl.n, 2))
+        known = velocity is not None
+        status, splits = _call(stepping.boid_step, ctrl.packed,
+                               (car_state, boid_pos, velocity if known else out),
+                               (known, float(h), MAX_SPLIT_DEPTH, self._work, out))
+        if status == BAD_SHAPE:
+            raise ValueError(ctrl._shape_error(car_state, boid_pos) + " (or a wrong velocity)")
+        self._splits[0] += splits
+        if status == stepping.FAILED:
+            term = ctrl.domain_violation(car_state, out, boids_only=True)
+            raise DivergenceError(t, term or "boid integration left the domain of L")
+        return out

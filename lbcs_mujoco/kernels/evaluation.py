@@ -1,0 +1,702 @@
+"""One LbCS evaluation as numba kernels: the compiled twin of `controller.Controller`.
+
+    wf, wi = pack(controller)                        # parameters and work, once per controller
+    ok = evaluate_into(wf, wi, car_state, boid_pos, rows, f, nm)
+    code = boid_velocity_into(wf, wi, car_state, boid_pos, velocity)
+    code = barriers_hold(wf, wi, car_state, boid_pos)
+
+Each kernel implements `design/lbcs-math.md` term by term, with its names (WV, U, M, Q, S, K,
+H, f, g, Lx), and the same model choices as the numpy reference: a zero gain switches its term
+off (it adds nothing and is not part of the domain; the *_raw outputs keep it), and with an
+`interaction_radius` r_c each boid pair term beta/Q_ij becomes beta (1/Q_ij - 1/Q_c,ij) for
+|b_i - b_j| <= r_c and 0 beyond, Q_c,ij = (r_c^2 - (rb_i + rb_j)^2)/2.
+
+Few arguments (a compiled call costs ~1 us to enter, ~50 ns more per array): `wf` holds the
+parameters (per car `cp` (m, CAR_COLUMNS), per boid `bp` (n, BOID_COLUMNS), scalars `sp`)
+and then the float work parts, `wi` the sizes, the parts' offsets, each boid's swarm and the
+grid's work. Both are allocated once per controller, so an evaluation allocates nothing. An
+evaluation's outputs are three arrays whose row slices are the Evaluation's fields (`rows`:
+`row_offsets`; `f` (m, 3); `nm` (n + m, m): S_raw above M_raw). A kernel checks the shapes it
+is given against `wi` (the arrays are not bounds-checked) and reports a mismatch.
+
+Boid pairs: all pairs in tiles of TILE rows, each row summing its columns in order j = 0..n-1
+(the inner loop runs over the tile's rows, so it vectorises without fastmath); with a cut-off,
+a uniform grid of cells of side >= r_c visited with a half stencil, each pair once. Sums do
+not depend on how the rows are tiled; they differ from numpy's order only by round-off.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .jit import HELPER, JIT
+
+# cp columns (per car)
+RV, V_MAX_SQ, W_MAX_SQ, TAU, VARPHI, XI, DELTA, TARGET, HALF_LENGTH = 0, 1, 2, 3, 7, 8, 10, 12, 15
+CAR_COLUMNS = 16
+# bp columns (per boid); SWARM_WEIGHT is 1/n_S of the boid's own swarm
+RB, GAMMA, ETA, BETA, SIGMA, ALPHA, SWARM_WEIGHT = 0, 1, 2, 6, 7, 8, 10
+BOID_COLUMNS = 11
+# sp entries: workspace, cut-off radius (0: all pairs), mode (1: exact)
+WIDTH, HEIGHT, RADIUS, EXACT = 0, 1, 2, 3
+SCALARS = 4
+# rows[0] = (L, dL/dt), rows[1] = (min Q over all pairs, 1.0 if in the domain else 0.0)
+L_AT, DLDT_AT, MIN_Q_RAW_AT, IN_DOMAIN_AT = (0, 0), (0, 1), (1, 0), (1, 1)
+BAD_SHAPE = -1  # what boid_velocity_into and barriers_hold return for mismatched arrays
+
+TILE = 16  # rows per all-pairs tile
+_TILE_SLOTS = 11  # tile buffer: 7 accumulators and 4 row columns, TILE entries each
+_CELL_STENCIL = ((1, 0), (-1, 1), (0, 1), (1, 1))  # half stencil, the own cell apart
+_INF = np.inf
+
+
+# -- parameters and work arrays ---------------------------------------------------------------
+
+# The int array wi: m, n, then the float array's parts' offsets (part W is
+# wf[wi[W]:wi[W + 1]]; sizes: `pack`), each boid's swarm and the grid's work.
+M_AT, N_AT = 0, 1
+(W_CP, W_BP, W_SP, W_WV, W_U, W_K, W_G, W_V, W_DP3, W_X, W_Y, W_RB, W_RB_BETA, W_ON, W_R, W_E,
+ W_H, W_WALL_SUM, W_WALL_GRAD, W_INV_S, W_DBC, W_CAR_COEF, W_SUM_INV_S, W_INV_SUM, W_PLAIN,
+ W_WEIGHTED, W_LAW, W_CENTROID, W_MEAN, W_TILE, W_SORTED, W_PAPER_F, W_S) = range(2, 35)
+SWARM_AT = 36
+
+
+@njit(**JIT)
+def row_offsets(n: int, m: int) -> tuple:
+    """First rows of sigma (m), boid_vel (n), g (m), boid_grad (n) in an evaluation's `rows`
+    array, and its row count (the first two rows hold the scalars)."""
+    return 2, 2 + m, 2 + m + n, 2 + 2 * m + n, 2 + 2 * m + 2 * n
+
+
+@njit(**JIT)
+def _cell_capacity(n: int) -> int:
+    """Most cells the cut-off grid may use (its cell side grows beyond r_c to stay within)."""
+    return 2 * n + 16
+
+
+def pack(cp: np.ndarray, bp: np.ndarray, sp: np.ndarray, swarm_index: np.ndarray,
+         swarms: int) -> tuple[np.ndarray, np.ndarray]:
+    """(wf, wi) for the kernels: the parameters cp (m, CAR_COLUMNS), bp (n, BOID_COLUMNS),
+    sp (SCALARS,), each boid's swarm, followed by zeroed work."""
+    m, n = cp.shape[0], bp.shape[0]
+    sizes = (m * CAR_COLUMNS, n * BOID_COLUMNS, SCALARS,
+             4 * m, 2 * m, m, m, m, 3 * m,  # WV, U, K, G, V, (p - target, theta - p3)
+             n, n, n, n, n, n, 2 * n,  # x, y, rb, R beta, pair switch, R, e = b - c_S
+             n, n, 2 * n,  # H, sum eta/WB, wall gradient
+             n * m, 2 * n * m, n * m, n,  # 1/S, b - p, R sigma/S^2, sum 1/S
+             n, 2 * n, 2 * n,  # pair sums: 1/Q (shifted with a cut-off), plain, weighted
+             2 * n, 2 * swarms, 2 * swarms,  # the law's gradient, centroids, swarm means
+             _TILE_SLOTS * TILE, 10 * n,  # all-pairs tile; the grid's sorted copies and sums
+             3 * m, n * m)  # the paper law's f, S when no evaluation asks for it
+    wi = np.zeros(SWARM_AT + n + 2 * n + _cell_capacity(n) + 1, dtype=np.int64)
+    wi[M_AT], wi[N_AT] = m, n
+    wi[W_CP:SWARM_AT] = np.concatenate([[0], np.cumsum(sizes)])
+    wi[SWARM_AT:SWARM_AT + n] = swarm_index
+    wf = np.zeros(int(wi[SWARM_AT - 1]))
+    wf[wi[W_CP]:wi[W_CP + 1]] = cp.ravel()
+    wf[wi[W_BP]:wi[W_BP + 1]] = bp.ravel()
+    wf[wi[W_SP]:wi[W_SP + 1]] = sp
+    return wf, wi
+
+
+@njit(**HELPER)
+def _params(wf, wi) -> tuple:
+    """(m, n, cp, bp, si, sp) as views of the packed arrays."""
+    m, n = wi[M_AT], wi[N_AT]
+    cp = wf[wi[W_CP]:wi[W_CP + 1]].reshape((m, CAR_COLUMNS))
+    bp = wf[wi[W_BP]:wi[W_BP + 1]].reshape((n, BOID_COLUMNS))
+    return m, n, cp, bp, wi[SWARM_AT:SWARM_AT + n], wf[wi[W_SP]:wi[W_SP + 1]]
+
+
+@njit(**HELPER)
+def _grid_arrays(wi: np.ndarray, n: int) -> tuple:
+    """The int array's (order, cell, start) views for the cut-off grid."""
+    o = SWARM_AT + n
+    return wi[o:o + n], wi[o + n:o + 2 * n], wi[o + 2 * n:]
+
+
+# -- potentials -------------------------------------------------------------------------------
+
+
+@njit(**HELPER)
+def _car_terms(cp, sp, cars, wf, wi, M_raw) -> bool:
+    """WV, U, M (raw, inf on the diagonal), K, G, V and (p - target, theta - p3) into the work
+    array; whether every switched-on WV, U, M is > 0 (lbcs-math.md, "Potentials (corrected)")."""
+    m = cars.shape[0]
+    WV = wf[wi[W_WV]:wi[W_WV + 1]]
+    U = wf[wi[W_U]:wi[W_U + 1]]
+    K = wf[wi[W_K]:wi[W_K + 1]]
+    G = wf[wi[W_G]:wi[W_G + 1]]
+    V = wf[wi[W_V]:wi[W_V + 1]]
+    dp3 = wf[wi[W_DP3]:wi[W_DP3 + 1]]
+    b1, b2 = sp[WIDTH], sp[HEIGHT]
+    ok = True
+    for k in range(m):
+        rv = cp[k, RV]
+        px, py = cars[k, 0], cars[k, 1]
+        WV[4 * k] = px - rv
+        WV[4 * k + 1] = py - rv
+        WV[4 * k + 2] = (b1 - px) - rv
+        WV[4 * k + 3] = (b2 - py) - rv
+        v, w = cars[k, 3], cars[k, 4]
+        U[2 * k] = 0.5 * (cp[k, V_MAX_SQ] - v * v)
+        U[2 * k + 1] = 0.5 * (cp[k, W_MAX_SQ] - w * w)
+        for l in range(m):
+            if l == k:
+                M_raw[k, l] = _INF
+            else:
+                dx, dy = px - cars[l, 0], py - cars[l, 1]
+                rs = rv + cp[l, RV]
+                M_raw[k, l] = 0.5 * ((dx * dx + dy * dy) - rs * rs)
+    for k in range(m):
+        wall = 0.0
+        for s in range(4):
+            tau = cp[k, TAU + s]
+            if tau > 0:
+                ok = ok and WV[4 * k + s] > 0
+                wall += tau / WV[4 * k + s]
+        pair = 0.0
+        for l in range(m):
+            if l != k and cp[k, VARPHI] + cp[l, VARPHI] > 0:
+                ok = ok and M_raw[k, l] > 0
+                pair += 1.0 / M_raw[k, l]
+        bound = 0.0
+        for u in range(2):
+            xi = cp[k, XI + u]
+            if xi > 0:
+                ok = ok and U[2 * k + u] > 0
+                bound += xi / U[2 * k + u]
+        K[k] = (wall + cp[k, VARPHI] * pair) + bound
+        dx, dy = cars[k, 0] - cp[k, TARGET], cars[k, 1] - cp[k, TARGET + 1]
+        dth = cars[k, 2] - cp[k, TARGET + 2]
+        dp3[3 * k], dp3[3 * k + 1], dp3[3 * k + 2] = dx, dy, dth
+        dist_sq = dx * dx + dy * dy
+        G[k] = 0.5 * (dist_sq + dth * dth)
+        v, w = cars[k, 3], cars[k, 4]
+        V[k] = 0.5 * ((dist_sq + v * v) + w * w)
+    return ok
+
+
+@njit(**HELPER)
+def _all_pairs(n, x, y, rb, Rb, on, all_on, tile, inv_sum, plain, weighted) -> tuple:
+    """Q_ij over all pairs (lbcs-math.md): per boid sum_j 1/Q_ij, sum_j c_ij (b_i - b_j) and
+    sum_j c_ij R_j beta_j (b_i - b_j), c = 1/Q^2, over the switched-on pairs (beta_i or
+    beta_j > 0); returns (min Q over those, min Q over all pairs)."""
+    T = TILE
+    min_q = _INF
+    min_raw = _INF
+    for i0 in range(0, n, T):
+        rows = min(T, n - i0)
+        for t in range(T):
+            for a in range(7):
+                tile[a * T + t] = _INF if a >= 5 else 0.0
+            inside = t < rows
+            tile[7 * T + t] = x[i0 + t] if inside else 0.0
+            tile[8 * T + t] = y[i0 + t] if inside else 0.0
+            tile[9 * T + t] = rb[i0 + t] if inside else 0.0
+            tile[10 * T + t] = on[i0 + t] if inside else 0.0
+        for j in range(n):
+            xj, yj, rbj, Rbj, onj = x[j], y[j], rb[j], Rb[j], on[j]
+            for t in range(T):
+                dx = tile[7 * T + t] - xj
+                dy = tile[8 * T + t] - yj
+                rs = tile[9 * T + t] + rbj
+                q = 0.5 * ((dx * dx + dy * dy) - rs * rs)
+                inv = 1.0 / q
+                c = inv * inv
+                other = i0 + t != j
+                active = other and (all_on or tile[10 * T + t] + onj > 0.0)
+                tile[t] += inv if active else 0.0
+                tile[T + t] += c * dx if active else 0.0
+                tile[2 * T + t] += c * dy if active else 0.0
+                tile[3 * T + t] += (c * Rbj) * dx if active else 0.0
+                tile[4 * T + t] += (c * Rbj) * dy if active else 0.0
+                tile[5 * T + t] = q if active and q < tile[5 * T + t] else tile[5 * T + t]
+                tile[6 * T + t] = q if other and q < tile[6 * T + t] else tile[6 * T + t]
+        for t in range(rows):
+            i = i0 + t
+            inv_sum[i] = tile[t]
+            plain[2 * i], plain[2 * i + 1] = tile[T + t], tile[2 * T + t]
+            weighted[2 * i], weighted[2 * i + 1] = tile[3 * T + t], tile[4 * T + t]
+            min_q = min(min_q, tile[5 * T + t])
+            min_raw = min(min_raw, tile[6 * T + t])
+    return min_q, min_raw
+
+
+@njit(**HELPER)
+def _all_pairs_min(n, x, y, rb, on, all_on, tile) -> float:
+    """min Q_ij over the switched-on pairs, all pairs (the barrier check: no reciprocals);
+    stops at the first tile of rows holding a pair with Q <= 0."""
+    T = TILE
+    min_q = _INF
+    for i0 in range(0, n, T):
+        rows = min(T, n - i0)
+        for t in range(T):
+            inside = t < rows
+            tile[t] = _INF
+            tile[7 * T + t] = x[i0 + t] if inside else 0.0
+            tile[8 * T + t] = y[i0 + t] if inside else 0.0
+            tile[9 * T + t] = rb[i0 + t] if inside else 0.0
+            tile[10 * T + t] = on[i0 + t] if inside else 0.0
+        for j in range(n):
+            xj, yj, rbj, onj = x[j], y[j], rb[j], on[j]
+            for t in range(T):
+                dx = tile[7 * T + t] - xj
+                dy = tile[8 * T + t] - yj
+                rs = tile[9 * T + t] + rbj
+                q = 0.5 * ((dx * dx + dy * dy) - rs * rs)
+                active = i0 + t != j and (all_on or tile[10 * T + t] + onj > 0.0)
+                tile[t] = q if active and q < tile[t] else tile[t]
+        for t in range(rows):
+            min_q = min(min_q, tile[t])
+        if not min_q > 0:
+            break
+    return min_q
+
+
+@njit(**HELPER)
+def _build_grid(n, x, y, r, order, cell_of, start) -> tuple:
+    """Sort the boids into square cells of side >= r (a counting sort, so within a cell the
+    boids keep their order): cell c holds order[start[c]:start[c + 1]]. Returns (nx, ny)."""
+    x0, x1, y0, y1 = x[0], x[0], y[0], y[0]
+    for i in range(n):
+        x0, x1 = min(x0, x[i]), max(x1, x[i])
+        y0, y1 = min(y0, y[i]), max(y1, y[i])
+    side = r
+    nx, ny = int((x1 - x0) / side) + 1, int((y1 - y0) / side) + 1
+    while nx * ny > _cell_capacity(n):
+        side *= 2.0
+        nx, ny = int((x1 - x0) / side) + 1, int((y1 - y0) / side) + 1
+    cells = nx * ny
+    start[:cells + 1] = 0
+    for i in range(n):
+        cx = min(int((x[i] - x0) / side), nx - 1)
+        cy = min(int((y[i] - y0) / side), ny - 1)
+        cell_of[i] = cy * nx + cx
+        start[cell_of[i] + 1] += 1
+    for c in range(cells):
+        start[c + 1] += start[c]
+    for i in range(n):  # start[c] runs through cell c during the sort and ends at its end
+        order[start[cell_of[i]]] = i
+        start[cell_of[i]] += 1
+    for c in range(cells, 0, -1):
+        start[c] = start[c - 1]
+    start[0] = 0
+    return nx, ny
+
+
+@njit(**HELPER)
+def _near_pairs(n, x, y, rb, Rb, on, r, order, cell_of, start, sorted_work,
+                inv_sum, plain, weighted) -> tuple:
+    """`_all_pairs` with the cut-off radius r: the pairs with |b_i - b_j| <= r, each visited
+    once through a uniform grid (half stencil), the term shifted by 1/Q_c. With `inv_sum`
+    empty only the minima (the barrier check). Returns (min Q over the switched-on close pairs,
+    min Q over all close pairs)."""
+    nx, ny = _build_grid(n, x, y, r, order, cell_of, start)
+    sx, sy, srb = sorted_work[0:n], sorted_work[n:2 * n], sorted_work[2 * n:3 * n]
+    sRb, son = sorted_work[3 * n:4 * n], sorted_work[4 * n:5 * n]
+    acc = sorted_work[5 * n:10 * n]  # per sorted boid: 1/Q, plain x, y, weighted x, y
+    sums = len(inv_sum) > 0
+    for a in range(n):
+        i = order[a]
+        sx[a], sy[a], srb[a], sRb[a], son[a] = x[i], y[i], rb[i], Rb[i], on[i]
+    acc[:] = 0.0
+    r2 = r * r
+    min_q = _INF
+    min_raw = _INF
+    last_rs = -1.0
+    inv_qc = 0.0
+    for cy in range(ny):
+        for cx in range(nx):
+            c = cy * nx + cx
+            for s in range(len(_CELL_STENCIL) + 1):
+                ox, oy = (0, 0) if s == 0 else _CELL_STENCIL[s - 1]
+                ncx, ncy = cx + ox, cy + oy
+                if ncx < 0 or ncx >= nx or ncy >= ny:
+                    continue
+                nc = ncy * nx + ncx
+                for a in range(start[c], start[c + 1]):
+                    for b in range(a + 1 if s == 0 else start[nc], start[nc + 1]):
+                        dx, dy = sx[a] - sx[b], sy[a] - sy[b]
+                        d2 = dx * dx + dy * dy
+                        if not d2 <= r2:
+                            continue
+                        rs = srb[a] + srb[b]
+                        q = 0.5 * (d2 - rs * rs)
+                        min_raw = min(min_raw, q)
+                        if not son[a] + son[b] > 0.0:
+                            continue
+                        min_q = min(min_q, q)
+                        if not sums:
+                            continue
+                        if rs != last_rs:
+                            last_rs, inv_qc = rs, 2.0 / (r2 - rs * rs)
+                        inv = 1.0 / q
+                        shifted = inv - inv_qc
+                        acc[a] += shifted
+                        acc[b] += shifted
+                        cq = inv * inv
+                        cdx, cdy = cq * dx, cq * dy
+                        acc[n + a] += cdx
+                        acc[n + b] -= cdx
+                        acc[2 * n + a] += cdy
+                        acc[2 * n + b] -= cdy
+                        acc[3 * n + a] += sRb[b] * cdx
+                        acc[3 * n + b] -= sRb[a] * cdx
+                        acc[4 * n + a] += sRb[b] * cdy
+                        acc[4 * n + b] -= sRb[a] * cdy
+    if sums:
+        for a in range(n):
+            i = order[a]
+            inv_sum[i] = acc[a]
+            plain[2 * i], plain[2 * i + 1] = acc[n + a], acc[2 * n + a]
+            weighted[2 * i], weighted[2 * i + 1] = acc[3 * n + a], acc[4 * n + a]
+    return min_q, min_raw
+
+
+@njit(**HELPER)
+def _boid_terms(cp, bp, si, sp, cars, boids, wf, wi, S_raw) -> tuple:
+    """WB, S (raw into S_raw), R, H, e = b - c_S and the boid-pair sums, the cars at `cars`
+    (lbcs-math.md, "Potentials"); returns (whether every switched-on WB, Q, S is > 0, min Q
+    over all pairs). Non-finite positions: not ok, the pair sums and min Q NaN."""
+    n, m = boids.shape[0], cars.shape[0]
+    x = wf[wi[W_X]:wi[W_X + 1]]
+    y = wf[wi[W_Y]:wi[W_Y + 1]]
+    rb = wf[wi[W_RB]:wi[W_RB + 1]]
+    Rb = wf[wi[W_RB_BETA]:wi[W_RB_BETA + 1]]
+    on = wf[wi[W_ON]:wi[W_ON + 1]]
+    R = wf[wi[W_R]:wi[W_R + 1]]
+    e = wf[wi[W_E]:wi[W_E + 1]]
+    H = wf[wi[W_H]:wi[W_H + 1]]
+    wall_sum = wf[wi[W_WALL_SUM]:wi[W_WALL_SUM + 1]]
+    wall_grad = wf[wi[W_WALL_GRAD]:wi[W_WALL_GRAD + 1]]
+    inv_S = wf[wi[W_INV_S]:wi[W_INV_S + 1]]
+    dbc = wf[wi[W_DBC]:wi[W_DBC + 1]]
+    car_coef = wf[wi[W_CAR_COEF]:wi[W_CAR_COEF + 1]]
+    sum_inv_S = wf[wi[W_SUM_INV_S]:wi[W_SUM_INV_S + 1]]
+    inv_sum = wf[wi[W_INV_SUM]:wi[W_INV_SUM + 1]]
+    plain = wf[wi[W_PLAIN]:wi[W_PLAIN + 1]]
+    weighted = wf[wi[W_WEIGHTED]:wi[W_WEIGHTED + 1]]
+    centroid = wf[wi[W_CENTROID]:wi[W_CENTROID + 1]]
+    b1, b2 = sp[WIDTH], sp[HEIGHT]
+    finite = True
+    all_on = True
+    for i in range(n):
+        x[i], y[i] = boids[i, 0], boids[i, 1]
+        rb[i] = bp[i, RB]
+        on[i] = 1.0 if bp[i, BETA] > 0 else 0.0
+        finite = finite and np.isfinite(x[i]) and np.isfinite(y[i])
+        all_on = all_on and on[i] > 0
+    centroid[:] = 0.0  # 2 per swarm
+    for i in range(n):
+        s = si[i]
+        centroid[2 * s] += bp[i, SWARM_WEIGHT] * x[i]
+        centroid[2 * s + 1] += bp[i, SWARM_WEIGHT] * y[i]
+    ok = finite
+    for i in range(n):
+        s = si[i]
+        ex, ey = x[i] - centroid[2 * s], y[i] - centroid[2 * s + 1]
+        e[2 * i], e[2 * i + 1] = ex, ey
+        R[i] = 0.5 * (ex * ex + ey * ey)
+        Rb[i] = R[i] * bp[i, BETA]
+        total = 0.0
+        grad_x = 0.0
+        grad_y = 0.0
+        for s_ in range(4):
+            eta = bp[i, ETA + s_]
+            if eta > 0:
+                if s_ == 0:
+                    wall = x[i] - rb[i]
+                elif s_ == 1:
+                    wall = y[i] - rb[i]
+                elif s_ == 2:
+                    wall = (b1 - x[i]) - rb[i]
+                else:
+                    wall = (b2 - y[i]) - rb[i]
+                ok = ok and wall > 0
+                total += eta / wall
+                ratio = eta / (wall * wall)
+                if s_ == 0:
+                    grad_x = grad_x - ratio
+                elif s_ == 1:
+                    grad_y = grad_y - ratio
+                elif s_ == 2:
+                    grad_x = ratio + grad_x
+                else:
+                    grad_y = ratio + grad_y
+        wall_sum[i] = total
+        wall_grad[2 * i], wall_grad[2 * i + 1] = grad_x, grad_y
+        sigma = bp[i, SIGMA]
+        total = 0.0
+        for k in range(m):
+            dx, dy = x[i] - cars[k, 0], y[i] - cars[k, 1]
+            dbc[2 * (i * m + k)], dbc[2 * (i * m + k) + 1] = dx, dy
+            rs = rb[i] + cp[k, RV]
+            S = 0.5 * ((dx * dx + dy * dy) - rs * rs)
+            S_raw[i, k] = S
+            inv = 0.0
+            if sigma > 0:
+                ok = ok and S > 0
+                inv = 1.0 / S
+            inv_S[i * m + k] = inv
+            car_coef[i * m + k] = ((R[i] * sigma) * inv) * inv
+            total += inv
+        sum_inv_S[i] = total
+    min_q, min_raw = _INF, _INF
+    if not finite:
+        inv_sum[:], plain[:], weighted[:] = np.nan, np.nan, np.nan
+        min_raw = np.nan
+    elif n and sp[RADIUS] > 0:
+        order, cell_of, start = _grid_arrays(wi, n)
+        min_q, min_raw = _near_pairs(n, x, y, rb, Rb, on, sp[RADIUS], order, cell_of, start,
+                                     wf[wi[W_SORTED]:wi[W_SORTED + 1]], inv_sum, plain,
+                                     weighted)
+    elif n:
+        min_q, min_raw = _all_pairs(n, x, y, rb, Rb, on, all_on, wf[wi[W_TILE]:wi[W_TILE + 1]],
+                                    inv_sum, plain, weighted)
+    ok = ok and min_q > 0
+    for i in range(n):
+        H[i] = (wall_sum[i] + bp[i, BETA] * inv_sum[i]) + bp[i, SIGMA] * sum_inv_S[i]
+    return ok, min_raw
+
+
+# -- gradients and laws -----------------------------------------------------------------------
+# A helper computes an optional output only when the array it gets for it is not empty (the
+# choice stays a run-time value, so numba compiles each helper once).
+
+
+@njit(**HELPER)
+def _boid_gradients(bp, si, wf, wi, n, m, exact, paper) -> None:
+    """Lx_i, Ly_i (n, 2) into `exact` (dL/db_i with the centroid coupling: lbcs-math.md,
+    "Exact gradient", boid i) and into `paper` (the printed law: first factor
+    gamma + sum beta/Q, factor 2 R beta/Q^2, no coupling term), each unless empty."""
+    R = wf[wi[W_R]:wi[W_R + 1]]
+    Rb = wf[wi[W_RB_BETA]:wi[W_RB_BETA + 1]]
+    e = wf[wi[W_E]:wi[W_E + 1]]
+    H = wf[wi[W_H]:wi[W_H + 1]]
+    wall_grad = wf[wi[W_WALL_GRAD]:wi[W_WALL_GRAD + 1]]
+    dbc = wf[wi[W_DBC]:wi[W_DBC + 1]]
+    car_coef = wf[wi[W_CAR_COEF]:wi[W_CAR_COEF + 1]]
+    inv_sum = wf[wi[W_INV_SUM]:wi[W_INV_SUM + 1]]
+    plain = wf[wi[W_PLAIN]:wi[W_PLAIN + 1]]
+    weighted = wf[wi[W_WEIGHTED]:wi[W_WEIGHTED + 1]]
+    mean = wf[wi[W_MEAN]:wi[W_MEAN + 1]]
+    with_exact, with_paper = exact.shape[0] > 0, paper.shape[0] > 0
+    if with_exact:
+        mean[:] = 0.0
+        for i in range(n):
+            s = si[i]
+            factor = bp[i, GAMMA] + H[i]
+            mean[2 * s] += bp[i, SWARM_WEIGHT] * (factor * e[2 * i])
+            mean[2 * s + 1] += bp[i, SWARM_WEIGHT] * (factor * e[2 * i + 1])
+    for i in range(n):
+        for c in range(2):
+            a = 2 * i + c
+            cars = 0.0
+            for k in range(m):
+                cars += car_coef[i * m + k] * dbc[2 * (i * m + k) + c]
+            if with_exact:
+                value = (bp[i, GAMMA] + H[i]) * e[a] - mean[2 * si[i] + c]
+                value += R[i] * wall_grad[a]
+                value -= Rb[i] * plain[a] + weighted[a]
+                exact[i, c] = value - cars
+            if with_paper:
+                first = bp[i, GAMMA] + bp[i, BETA] * inv_sum[i]
+                value = first * e[a] + R[i] * wall_grad[a]
+                value -= (2.0 * Rb[i]) * plain[a]
+                paper[i, c] = value - cars
+
+
+@njit(**HELPER)
+def _car_gradients(cp, cars, wf, wi, M_raw, n, m, f, g, paper_f) -> None:
+    """f (m, 3) = the exact f_k1, f_k2, f_k3 = dL/d(x, y, theta) and g (m, 2) = g_k1, g_k2
+    (lbcs-math.md, "Exact gradient", car k); unless empty, `paper_f` = the printed f_k1, f_k2
+    (no boid terms, coefficient (G_k + G_l) varphi_k / M_kl^2) and f_k3 = 0."""
+    WV = wf[wi[W_WV]:wi[W_WV + 1]]
+    U = wf[wi[W_U]:wi[W_U + 1]]
+    K = wf[wi[W_K]:wi[W_K + 1]]
+    G = wf[wi[W_G]:wi[W_G + 1]]
+    dp3 = wf[wi[W_DP3]:wi[W_DP3 + 1]]
+    dbc = wf[wi[W_DBC]:wi[W_DBC + 1]]
+    car_coef = wf[wi[W_CAR_COEF]:wi[W_CAR_COEF + 1]]
+    with_paper = paper_f.shape[0] > 0
+    for k in range(m):
+        for c in range(2):
+            low = high = 0.0  # tau_k(c+1) / WV^2 and tau_k(c+3) / WV^2, 0 when switched off
+            if cp[k, TAU + c] > 0:
+                low = cp[k, TAU + c] / (WV[4 * k + c] * WV[4 * k + c])
+            if cp[k, TAU + c + 2] > 0:
+                high = cp[k, TAU + c + 2] / (WV[4 * k + c + 2] * WV[4 * k + c + 2])
+            base = dp3[3 * k + c] * (1.0 + K[k]) + G[k] * (high - low)
+            exact_pairs = 0.0
+            paper_pairs = 0.0
+            for l in range(m):
+                if l != k and cp[k, VARPHI] + cp[l, VARPHI] > 0:
+                    M = M_raw[k, l]
+                    d = cars[k, c] - cars[l, c]
+                    exact_pairs += ((G[k] * cp[k, VARPHI] + G[l] * cp[l, VARPHI]) / (M * M)) * d
+                    paper_pairs += (((G[k] + G[l]) * cp[k, VARPHI]) / (M * M)) * d
+            boids = 0.0
+            for i in range(n):
+                boids += car_coef[i * m + k] * dbc[2 * (i * m + k) + c]
+            f[k, c] = (base - exact_pairs) + boids
+            if with_paper:
+                paper_f[k, c] = base - paper_pairs
+        f[k, 2] = dp3[3 * k + 2] * K[k]
+        if with_paper:
+            paper_f[k, 2] = 0.0
+        for u in range(2):
+            xi = cp[k, XI + u]
+            g[k, u] = 1.0 + (G[k] * xi) / (U[2 * k + u] * U[2 * k + u]) if xi > 0 else 1.0
+
+
+@njit(**HELPER)
+def _car_laws(cp, cars, f, g, sigma) -> None:
+    """sigma1 = -(delta1 v + f1 cos th + f2 sin th)/g1,
+    sigma2 = -(delta2 w + (L/2)(f2 cos th - f1 sin th) + f3)/g2 (lbcs-math.md, control laws)."""
+    for k in range(cars.shape[0]):
+        th, v, w = cars[k, 2], cars[k, 3], cars[k, 4]
+        cos, sin = np.cos(th), np.sin(th)
+        sigma[k, 0] = -((cp[k, DELTA] * v + f[k, 0] * cos) + f[k, 1] * sin) / g[k, 0]
+        sigma[k, 1] = -((cp[k, DELTA + 1] * w + cp[k, HALF_LENGTH] * (f[k, 1] * cos
+                                                                     - f[k, 0] * sin))
+                        + f[k, 2]) / g[k, 1]
+
+
+@njit(**HELPER)
+def car_derivative(cp, cars, sigma, out) -> None:
+    """Eq. (1): x' = v cos th - (L/2) w sin th, y' = v sin th + (L/2) w cos th, th' = w,
+    v' = sigma1, w' = sigma2; cars, out (m, 5), sigma (m, 2)."""
+    for k in range(cars.shape[0]):
+        th, v, w = cars[k, 2], cars[k, 3], cars[k, 4]
+        cos, sin = np.cos(th), np.sin(th)
+        lever = cp[k, HALF_LENGTH] * w
+        out[k, 0] = v * cos - lever * sin
+        out[k, 1] = v * sin + lever * cos
+        out[k, 2] = w
+        out[k, 3] = sigma[k, 0]
+        out[k, 4] = sigma[k, 1]
+
+
+@njit(**HELPER)
+def _shapes_ok(wi, cars, boids) -> bool:
+    """Whether cars is (m, 5) and boids (n, 2) for the packed controller."""
+    return (cars.shape[0] == wi[M_AT] and cars.shape[1] == 5 and boids.shape[0] == wi[N_AT]
+            and boids.shape[1] == 2)
+
+
+@njit(**JIT)
+def evaluate_into(wf, wi, cars, boids, rows, f, nm) -> bool:
+    """One evaluation (lbcs-math.md, all sections): into `rows` L, dL/dt (the exact gradient
+    dotted with the state derivative the mode's laws give), min Q over all pairs, in_domain,
+    sigma, boid_vel, g, boid_grad (the exact gradient; `row_offsets`), into `f` the exact
+    f, into `nm` S_raw over M_raw. False, and nothing computed, when a shape is wrong."""
+    m, n, cp, bp, si, sp = _params(wf, wi)
+    r_sigma, r_vel, r_g, r_grad, r_end = row_offsets(n, m)
+    if not (_shapes_ok(wi, cars, boids) and rows.shape[0] == r_end and f.shape[0] == m
+            and nm.shape[0] == n + m and nm.shape[1] == m):
+        return False
+    sigma, vel, g, grad = rows[r_sigma:r_vel], rows[r_vel:r_g], rows[r_g:r_grad], \
+        rows[r_grad:r_end]
+    M_raw = nm[n:]
+    car_ok = _car_terms(cp, sp, cars, wf, wi, M_raw)
+    boid_ok, min_raw = _boid_terms(cp, bp, si, sp, cars, boids, wf, wi, nm[:n])
+    exact = sp[EXACT] > 0
+    law_f, law_grad = f, grad
+    if not exact:
+        law_f = wf[wi[W_PAPER_F]:wi[W_PAPER_F + 1]].reshape((m, 3))
+        law_grad = wf[wi[W_LAW]:wi[W_LAW + 1]].reshape((n, 2))
+    _car_gradients(cp, cars, wf, wi, M_raw, n, m, f, g, f[:0] if exact else law_f)
+    _boid_gradients(bp, si, wf, wi, n, m, grad, grad[:0] if exact else law_grad)
+    _car_laws(cp, cars, law_f, g, sigma)
+    for i in range(n):
+        vel[i, 0] = -bp[i, ALPHA] * law_grad[i, 0]
+        vel[i, 1] = -bp[i, ALPHA + 1] * law_grad[i, 1]
+    K = wf[wi[W_K]:wi[W_K + 1]]
+    G = wf[wi[W_G]:wi[W_G + 1]]
+    V = wf[wi[W_V]:wi[W_V + 1]]
+    R = wf[wi[W_R]:wi[W_R + 1]]
+    H = wf[wi[W_H]:wi[W_H + 1]]
+    chain = 0.0
+    speed = 0.0
+    car_L = 0.0
+    for k in range(m):
+        th, v, w = cars[k, 2], cars[k, 3], cars[k, 4]
+        cos, sin = np.cos(th), np.sin(th)
+        lever = cp[k, HALF_LENGTH] * w
+        chain += f[k, 0] * (v * cos - lever * sin)
+        chain += f[k, 1] * (v * sin + lever * cos)
+        chain += f[k, 2] * w
+        speed += (v * g[k, 0]) * sigma[k, 0] + (w * g[k, 1]) * sigma[k, 1]
+        car_L += V[k] + G[k] * K[k]
+    boid = 0.0
+    boid_L = 0.0
+    for i in range(n):
+        boid += grad[i, 0] * vel[i, 0]
+        boid += grad[i, 1] * vel[i, 1]
+        boid_L += R[i] * (bp[i, GAMMA] + H[i])
+    rows[0, 0], rows[0, 1] = boid_L + car_L, (chain + speed) + boid
+    rows[1, 0], rows[1, 1] = min_raw, 1.0 if car_ok and boid_ok else 0.0
+    return True
+
+
+@njit(**JIT)
+def boid_velocity_into(wf, wi, cars, boids, vel) -> int:
+    """The boid law vb = -alpha Lx of the mode (eq. 3), the cars held at `cars`, into vel
+    (n, 2). Returns 1 when the boids' own barriers WB, Q, S hold (the cars' terms are
+    ignored), 0 when not, BAD_SHAPE for mismatched arrays."""
+    m, n, cp, bp, si, sp = _params(wf, wi)
+    if not (_shapes_ok(wi, cars, boids) and vel.shape[0] == n):
+        return BAD_SHAPE
+    ok, _ = _boid_terms(cp, bp, si, sp, cars, boids, wf, wi,
+                        wf[wi[W_S]:wi[W_S + 1]].reshape((n, m)))
+    exact = sp[EXACT] > 0
+    _boid_gradients(bp, si, wf, wi, n, m, vel if exact else vel[:0], vel[:0] if exact else vel)
+    for i in range(n):
+        vel[i, 0] = -bp[i, ALPHA] * vel[i, 0]
+        vel[i, 1] = -bp[i, ALPHA + 1] * vel[i, 1]
+    return 1 if ok else 0
+
+
+@njit(**JIT)
+def barriers_hold(wf, wi, cars, boids) -> int:
+    """1 when every switched-on WB, Q and S is > 0 (NaN counts as broken), else 0 (BAD_SHAPE
+    for mismatched arrays): signs only, no reciprocals and no gradient, the cheap check after
+    a boid step."""
+    m, n, cp, bp, _, sp = _params(wf, wi)
+    if not _shapes_ok(wi, cars, boids):
+        return BAD_SHAPE
+    b1, b2 = sp[WIDTH], sp[HEIGHT]
+    x = wf[wi[W_X]:wi[W_X + 1]]
+    y = wf[wi[W_Y]:wi[W_Y + 1]]
+    rb = wf[wi[W_RB]:wi[W_RB + 1]]
+    on = wf[wi[W_ON]:wi[W_ON + 1]]
+    all_on = True
+    for i in range(n):
+        x[i], y[i], rb[i] = boids[i, 0], boids[i, 1], bp[i, RB]
+        on[i] = 1.0 if bp[i, BETA] > 0 else 0.0
+        all_on = all_on and on[i] > 0
+        if not (np.isfinite(x[i]) and np.isfinite(y[i])):
+            return 0
+        walls = (x[i] - rb[i], y[i] - rb[i], (b1 - x[i]) - rb[i], (b2 - y[i]) - rb[i])
+        for s in range(4):
+            if bp[i, ETA + s] > 0 and not walls[s] > 0:
+                return 0
+        if bp[i, SIGMA] > 0:
+            for k in range(m):
+                dx, dy = x[i] - cars[k, 0], y[i] - cars[k, 1]
+                rs = rb[i] + cp[k, RV]
+                if not 0.5 * ((dx * dx + dy * dy) - rs * rs) > 0:
+                    return 0
+    if n < 2:
+        return 1
+    if sp[RADIUS] > 0:
+        order, cell_of, start = _grid_arrays(wi, n)
+        none = wf[:0]
+        min_q, _ = _near_pairs(n, x, y, rb, wf[wi[W_RB_BETA]:wi[W_RB_BETA + 1]], on, sp[RADIUS],
+                               order, cell_of, start, wf[wi[W_SORTED]:wi[W_SORTED + 1]], none,
+                               none, none)
+    else:
+        min_q = _all_pairs_min(n, x, y, rb, on, all_on, wf[wi[W_TILE]:wi[W_TILE + 1]])
+    return 1 if min_q > 0 else 0

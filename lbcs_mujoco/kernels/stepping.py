@@ -1,0 +1,236 @@
+"""One control period of RK4 with its recursive halving, each as a single compiled call: the
+compiled twins of `integrate.IdealStepper` and `integrate.BoidStepper`.
+
+    status, splits = ideal_step(wf, wi, cars, boids, sigma, vel, L, h, check_lyapunov,
+                                max_depth, roundoff, work, out_cars, out_boids, rows, f, nm)
+    status, splits = boid_step(wf, wi, cars, boids, vel, has_vel, h, max_depth, work, out)
+
+The rules are integrate.py's: a step whose stages or result leave the domain (or, with
+`check_lyapunov`, whose result raises L by more than `roundoff` relative) is split into two
+halves, recursively to `max_depth`; there a candidate inside the domain is accepted, one
+outside it is returned with status FAILED so that the caller can name the broken term. The
+recursion runs as a stack of pending (h, depth) intervals, in the same order. `wf`, `wi` are
+the controller's packed arrays (evaluation.py), `work` a float array of `*_work_size`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .evaluation import (
+    BAD_SHAPE,
+    CAR_COLUMNS,
+    M_AT,
+    N_AT,
+    W_CP,
+    barriers_hold,
+    boid_velocity_into,
+    car_derivative,
+    evaluate_into,
+    row_offsets,
+)
+from .jit import HELPER, JIT
+
+OK, FAILED = 0, 1
+
+
+def ideal_work_size(n: int, m: int) -> int:
+    """Floats `ideal_step` needs: 7 car states, 7 boid states, 3 evaluations."""
+    rows = 2 + 2 * m + 2 * n
+    return 7 * 5 * m + 7 * 2 * n + 3 * (2 * rows + 3 * m + (n + m) * m)
+
+
+def boid_work_size(n: int) -> int:
+    """Floats `boid_step` needs: 4 boid states and 4 RK4 slopes."""
+    return 8 * 2 * n
+
+
+@njit(**HELPER)
+def _evaluation(work, o, m, n) -> tuple:
+    """One evaluation's (rows, f, nm) carved from work[o:], and the offset after it."""
+    r_end = row_offsets(n, m)[-1]
+    rows = work[o:o + 2 * r_end].reshape((r_end, 2))
+    o += 2 * r_end
+    f = work[o:o + 3 * m].reshape((m, 3))
+    o += 3 * m
+    nm = work[o:o + (n + m) * m].reshape((n + m, m))
+    return rows, f, nm, o + (n + m) * m
+
+
+@njit(**HELPER)
+def _copy_evaluation(source, target) -> None:
+    """target = source, both (rows, f, nm)."""
+    target[0][:] = source[0]
+    target[1][:] = source[1]
+    target[2][:] = source[2]
+
+
+@njit(**HELPER)
+def _evaluate(wf, wi, x, b, ev) -> bool:
+    """evaluate_into(x, b) into ev = (rows, f, nm); whether the state is in the domain."""
+    evaluate_into(wf, wi, x, b, ev[0], ev[1], ev[2])
+    return ev[0][1, 1] > 0
+
+
+@njit(**HELPER)
+def _rk4_ideal(wf, wi, x, b, ev, h, xs, bs, kx, kb, x_new, b_new, ev_stage, ev_new) -> bool:
+    """Classic RK4 on eq. (1)+(3) from (x, b), whose evaluation `ev` gives k1. True: the
+    result is in (x_new, b_new, ev_new); False: a stage left the domain, and the candidate
+    is that stage, in (xs, bs, ev_stage)."""
+    m, n = x.shape[0], b.shape[0]
+    cp = wf[wi[W_CP]:wi[W_CP + 1]].reshape((m, CAR_COLUMNS))
+    r_sigma, r_vel, r_g = row_offsets(n, m)[:3]
+    sixth = h / 6.0
+    for stage in range(4):
+        rows = ev[0] if stage == 0 else ev_stage[0]
+        car_derivative(cp, x if stage == 0 else xs, rows[r_sigma:r_vel], kx[stage])
+        kb[stage] = rows[r_vel:r_g]
+        final = stage == 3
+        step = (1.0 if stage == 2 else 0.5) * h
+        target_x, target_b = (x_new, b_new) if final else (xs, bs)
+        for k in range(m):
+            for c in range(5):
+                if final:
+                    target_x[k, c] = x[k, c] + sixth * (((kx[0, k, c] + 2 * kx[1, k, c])
+                                                         + 2 * kx[2, k, c]) + kx[3, k, c])
+                else:
+                    target_x[k, c] = x[k, c] + step * kx[stage, k, c]
+        for i in range(n):
+            for c in range(2):
+                if final:
+                    target_b[i, c] = b[i, c] + sixth * (((kb[0, i, c] + 2 * kb[1, i, c])
+                                                         + 2 * kb[2, i, c]) + kb[3, i, c])
+                else:
+                    target_b[i, c] = b[i, c] + step * kb[stage, i, c]
+        inside = _evaluate(wf, wi, target_x, target_b, ev_new if final else ev_stage)
+        if not (final or inside):
+            return False
+    return True
+
+
+@njit(**JIT)
+def ideal_step(wf, wi, cars, boids, sigma, vel, L, h, check_lyapunov, max_depth, roundoff,
+               work, out_cars, out_boids, rows, f, nm) -> tuple:
+    """One control period of `integrate.IdealStepper` (eq. (1)+(3), RK4 with halving) from
+    (cars, boids), whose evaluation's sigma, boid velocity and L are given. The end state goes
+    to out_cars, out_boids and its evaluation to (rows, f, nm) (status OK), or the rejected
+    candidate's state to out_cars, out_boids (FAILED). Returns (status, halvings); status
+    BAD_SHAPE for mismatched arrays."""
+    m, n = cars.shape[0], boids.shape[0]
+    r_sigma, r_vel, r_g = row_offsets(n, m)[:3]
+    if not (m == wi[M_AT] and n == wi[N_AT] and cars.shape[1] == 5 and boids.shape[1] == 2
+            and sigma.shape[0] == m and sigma.shape[1] == 2 and vel.shape[0] == n
+            and vel.shape[1] == 2 and out_cars.shape[0] == m and out_boids.shape[0] == n):
+        return BAD_SHAPE, 0
+    x = work[:5 * m].reshape((m, 5))
+    xs = work[5 * m:10 * m].reshape((m, 5))
+    x_new = work[10 * m:15 * m].reshape((m, 5))
+    kx = work[15 * m:35 * m].reshape((4, m, 5))
+    o = 35 * m
+    b = work[o:o + 2 * n].reshape((n, 2))
+    bs = work[o + 2 * n:o + 4 * n].reshape((n, 2))
+    b_new = work[o + 4 * n:o + 6 * n].reshape((n, 2))
+    kb = work[o + 6 * n:o + 14 * n].reshape((4, n, 2))
+    ev_rows, ev_f, ev_nm, o = _evaluation(work, o + 14 * n, m, n)
+    stage_rows, stage_f, stage_nm, o = _evaluation(work, o, m, n)
+    new_rows, new_f, new_nm, o = _evaluation(work, o, m, n)
+    ev, ev_stage, ev_new = (ev_rows, ev_f, ev_nm), (stage_rows, stage_f, stage_nm), \
+        (new_rows, new_f, new_nm)
+    x[:] = cars
+    b[:] = boids
+    ev_rows[r_sigma:r_vel] = sigma
+    ev_rows[r_vel:r_g] = vel
+    ev_rows[0, 0] = L
+    pending_h = np.empty(max_depth + 2)
+    pending_depth = np.empty(max_depth + 2, dtype=np.int64)
+    pending_h[0], pending_depth[0], top = h, 0, 1
+    splits = 0
+    while top:
+        top -= 1
+        dt, depth = pending_h[top], pending_depth[top]
+        finished = _rk4_ideal(wf, wi, x, b, ev, dt, xs, bs, kx, kb, x_new, b_new, ev_stage,
+                              ev_new)
+        cand_x, cand_b, cand = (x_new, b_new, ev_new) if finished else (xs, bs, ev_stage)
+        inside = cand[0][1, 1] > 0
+        L_old, L_new = ev_rows[0, 0], cand[0][0, 0]
+        accept = inside and (not check_lyapunov
+                             or L_old + roundoff * max(1.0, abs(L_old)) >= L_new)
+        if accept or (inside and depth >= max_depth):
+            x[:] = cand_x
+            b[:] = cand_b
+            _copy_evaluation(cand, ev)
+            continue
+        if depth >= max_depth:
+            out_cars[:] = cand_x
+            out_boids[:] = cand_b
+            return FAILED, splits
+        splits += 1
+        for _ in range(2):
+            pending_h[top], pending_depth[top] = dt / 2, depth + 1
+            top += 1
+    out_cars[:] = x
+    out_boids[:] = b
+    _copy_evaluation(ev, (rows, f, nm))
+    return OK, splits
+
+
+@njit(**JIT)
+def boid_step(wf, wi, cars, boids, vel, has_vel, h, max_depth, work, out) -> tuple:
+    """One control period of `integrate.BoidStepper`: RK4 on eq. (3) alone, the cars held at
+    `cars`, halving when a stage breaks the boids' own barriers (WB, Q, S) or the result does
+    (checked by sign only). `vel` is the boid law at `boids` when `has_vel`. `out` (n, 2)
+    receives the boids at the end (status OK) or the candidate that broke a barrier (FAILED).
+    Returns (status, halvings); status BAD_SHAPE for mismatched arrays."""
+    n = boids.shape[0]
+    if not (n == wi[N_AT] and boids.shape[1] == 2 and vel.shape[0] == n and vel.shape[1] == 2
+            and out.shape[0] == n and cars.shape[0] == wi[M_AT] and cars.shape[1] == 5):
+        return BAD_SHAPE, 0
+    states = work[:16 * n].reshape((8, n, 2))
+    b, bs, b_new, k_known, kb = states[0], states[1], states[2], states[3], states[4:8]
+    b[:] = boids
+    known = has_vel
+    if known:
+        k_known[:] = vel
+    pending_h = np.empty(max_depth + 2)
+    pending_depth = np.empty(max_depth + 2, dtype=np.int64)
+    pending_h[0], pending_depth[0], top = h, 0, 1
+    splits = 0
+    while top:
+        top -= 1
+        dt, depth = pending_h[top], pending_depth[top]
+        ok = known or boid_velocity_into(wf, wi, cars, b, k_known) > 0
+        known = ok
+        broken = 0  # which candidate broke a barrier: 0 the start, 1 a stage, 2 the result
+        if ok:
+            kb[0] = k_known
+            for stage in range(3):
+                step = (1.0 if stage == 2 else 0.5) * dt
+                for i in range(n):
+                    for c in range(2):
+                        bs[i, c] = b[i, c] + step * kb[stage, i, c]
+                ok = boid_velocity_into(wf, wi, cars, bs, kb[stage + 1]) > 0
+                if not ok:
+                    broken = 1
+                    break
+        if ok:
+            sixth = dt / 6.0
+            for i in range(n):
+                for c in range(2):
+                    b_new[i, c] = b[i, c] + sixth * (((kb[0, i, c] + 2 * kb[1, i, c])
+                                                      + 2 * kb[2, i, c]) + kb[3, i, c])
+            ok = barriers_hold(wf, wi, cars, b_new) > 0
+            broken = 2
+        if ok:
+            b[:] = b_new
+            known = False
+            continue
+        if depth >= max_depth:
+            out[:] = b if broken == 0 else (bs if broken == 1 else b_new)
+            return FAILED, splits
+        splits += 1
+        for _ in range(2):
+            pending_h[top], pending_depth[top] = dt / 2, depth + 1
+            top += 1
+    out[:] = b
+    return OK, splits
