@@ -72,4 +72,4 @@ KINDS: dict[str, Kind] = {
                 }),
 }
 
-ENGINES = ("numpy",)  # issue 11 adds "compiled"
+ENGINES = ("numpy", "compiled")  # numpy (the reference) stays the default for now
