@@ -1,0 +1,492 @@
+"""The compiled engine (lbcs_mujoco/kernels) against the numpy reference (issue 11).
+
+Every kernel is held to the numpy `Controller` / `IdealStepper` / `BoidStepper` at 1e-12
+relative (max |difference| over max |reference| per array) on random in-domain states, and
+whole ode runs to 1e-9. The first test of a session compiles the kernels when the cache is
+cold (jit.py); nothing here times anything.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+from conftest import REPO, make_scenario
+
+from lbcs_mujoco.controller import Controller, Evaluation
+from lbcs_mujoco.errors import DivergenceError
+from lbcs_mujoco.integrate import BoidStepper, IdealStepper
+from lbcs_mujoco.kernels import (
+    CompiledBoidStepper,
+    CompiledController,
+    CompiledIdealStepper,
+    make_engine,
+)
+from lbcs_mujoco.kernels.jit import cache_location, choose_cache_dir, user_cache_dir
+from lbcs_mujoco.ode import initial_state
+from lbcs_mujoco.policies.kinds import ENGINES
+from lbcs_mujoco.scenario import load_scenario
+
+TOLERANCE = 1e-12
+RUN_TOLERANCE = 1e-9
+ARRAYS = ("sigma", "boid_vel", "f", "g", "boid_grad", "S_raw", "M_raw")
+
+# Three cars, two swarms of different radii, per-agent gains: every term of lbcs-math.md.
+MULTI = dict(
+    workspace={"width": 30, "height": 30},
+    cars=[
+        {"name": "A", "start": [6, 6, 0.3], "target": [24, 24, 0.5],
+         "gains": {"tau": [0.05, 0.07, 0.09, 0.11], "varphi": 0.3, "xi": [0.02, 0.03],
+                   "delta": [10, 12]}},
+        {"name": "B", "start": [24, 6, 2.0], "target": [6, 24, 1.0],
+         "gains": {"tau": 0.2, "varphi": 0.5, "xi": 0.05, "delta": 5}},
+        {"name": "C", "start": [15, 26, -1.0], "target": [15, 4, -1.5],
+         "gains": {"tau": 0.1, "varphi": 0.2, "xi": 0.01, "delta": 8}},
+    ],
+    swarms=[
+        {"name": "bees", "radius": 0.3, "count": 7, "center": [12, 15], "spread": 1.5,
+         "seed": 4, "gains": {"gamma": 0.05, "eta": [0.1, 0.2, 0.3, 0.4], "beta": 0.2,
+                              "sigma": 5, "alpha": [1.0, 2.0]}},
+        {"name": "wasps", "radius": 0.5, "count": 5, "center": [18, 15], "spread": 1.5,
+         "seed": 5, "gains": {"gamma": 0.02, "eta": 0.3, "beta": 0.4, "sigma": 8,
+                              "alpha": 0.5}},
+    ],
+)
+# MULTI with terms switched off: walls of one car, car-car gain of one car (its pairs stay
+# on through the others), a speed bound, a boid wall, the boid-boid and boid-car terms of
+# one swarm (pairs with the other swarm stay on).
+ZERO_GAINS = dict(
+    workspace=MULTI["workspace"],
+    cars=[
+        {**MULTI["cars"][0], "gains": {"tau": [0.0, 0.07, 0.0, 0.11], "varphi": 0.0,
+                                        "xi": [0.02, 0.0], "delta": [10, 12]}},
+        MULTI["cars"][1],
+        MULTI["cars"][2],
+    ],
+    swarms=[
+        {**MULTI["swarms"][0], "gains": {"gamma": 0.05, "eta": [0.1, 0.0, 0.3, 0.4],
+                                          "beta": 0.0, "sigma": 0.0, "alpha": [1.0, 2.0]}},
+        MULTI["swarms"][1],
+    ],
+)
+ONE_BOID = dict(swarms=[{"name": "bees", "radius": 0.3, "positions": [[20.0, 11.5]]}])
+NO_BOIDS = dict(cars=MULTI["cars"][:2], workspace=MULTI["workspace"], swarms=[])
+SCENARIOS = {"multi": MULTI, "zero_gains": ZERO_GAINS, "single_car_default": {},
+             "one_boid": ONE_BOID, "no_boids": NO_BOIDS}
+
+
+def scenario_for(name: str, radius: float | None):
+    changes = dict(SCENARIOS[name])
+    if radius is not None:
+        changes["controller"] = {"interaction_radius": radius}
+    return make_scenario(**changes)
+
+
+def random_state(reference: Controller, scenario, rng: np.random.Generator):
+    """Perturb the start state randomly until it lies inside the domain of L."""
+    m, n = scenario.cars.count, scenario.boids.count
+    for _ in range(1000):
+        cars = np.zeros((m, 5))
+        cars[:, :2] = scenario.cars.start[:, :2] + rng.normal(0, 2.0, (m, 2))
+        cars[:, 2] = rng.uniform(-3, 3, m)
+        cars[:, 3] = rng.uniform(-0.9, 0.9, m) * scenario.cars.v_max
+        cars[:, 4] = rng.uniform(-0.9, 0.9, m) * scenario.cars.w_max
+        boids = scenario.boids.start + rng.normal(0, 0.3, (n, 2))
+        if reference.evaluate(cars, boids).in_domain:
+            return cars, boids
+    raise AssertionError("no valid random state found")
+
+
+def relative(a: np.ndarray, b: np.ndarray) -> float:
+    """max |a - b| / max |b| over the finite entries; inf where only one side is finite."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    assert a.shape == b.shape
+    if not np.array_equal(np.isfinite(a), np.isfinite(b)):
+        return np.inf
+    finite = np.isfinite(b)
+    if not finite.any():
+        return 0.0 if np.array_equal(a, b) else np.inf
+    scale = np.max(np.abs(b[finite]))
+    return float(np.max(np.abs(a[finite] - b[finite])) / scale) if scale else \
+        float(np.max(np.abs(a[finite])))
+
+
+def evaluation_mismatch(ev: Evaluation, ref: Evaluation) -> dict[str, float]:
+    """The fields of `ev` that differ from `ref` by more than TOLERANCE, with their error."""
+    errors = {name: relative(getattr(ev, name), getattr(ref, name)) for name in ARRAYS}
+    errors.update({name: relative(np.array([getattr(ev, name)]), np.array([getattr(ref, name)]))
+                   for name in ("L", "dLdt", "min_Q_raw")})
+    errors = {name: value for name, value in errors.items() if not value <= TOLERANCE}
+    if ev.in_domain != ref.in_domain:
+        errors["in_domain"] = np.inf
+    return errors
+
+
+@pytest.mark.parametrize("name", list(SCENARIOS))
+@pytest.mark.parametrize("radius", [None, 2.5])
+@pytest.mark.parametrize("mode", ["exact", "paper"])
+def test_evaluation_matches_numpy(name, radius, mode):
+    scenario = scenario_for(name, radius)
+    reference, compiled = Controller(scenario, mode), CompiledController(scenario, mode)
+    rng = np.random.default_rng([list(SCENARIOS).index(name), radius is None, mode == "exact"])
+    for _ in range(3):
+        cars, boids = random_state(reference, scenario, rng)
+        ev, ref = compiled.evaluate(cars, boids), reference.evaluate(cars, boids)
+        assert isinstance(ev, Evaluation)
+        assert ev.in_domain and ref.in_domain
+        assert evaluation_mismatch(ev, ref) == {}
+        assert compiled.lyapunov(cars, boids) == pytest.approx(ref.L, rel=TOLERANCE)
+        velocity, ok = compiled.boid_velocity(cars, boids)
+        ref_velocity, ref_ok = reference.boid_velocity(cars, boids)
+        assert ok and ref_ok and relative(velocity, ref_velocity) <= TOLERANCE
+        assert compiled.boid_barriers_hold(cars, boids)
+
+
+def test_cut_off_pairs_straddle_the_radius():
+    """The cut-off comparisons above mean something: some boid pairs of MULTI's random states
+    are inside the radius and some outside, and the cut-off changes the laws."""
+    scenario = scenario_for("multi", 2.5)
+    reference = Controller(scenario)
+    cars, boids = random_state(reference, scenario, np.random.default_rng(1))
+    gaps = np.linalg.norm(boids[:, None] - boids[None], axis=2)[np.triu_indices(len(boids), 1)]
+    assert (gaps < 2.5).any() and (gaps > 2.5).any()
+    all_pairs = CompiledController(scenario_for("multi", None)).evaluate(cars, boids)
+    cut = CompiledController(scenario).evaluate(cars, boids)
+    assert relative(cut.boid_vel, all_pairs.boid_vel) > 1e-6
+
+
+def test_negative_control_a_perturbed_gain_fails_the_comparison():
+    """The 1e-12 comparison can fail: beta off by one part in 1e9 is caught."""
+    scenario = scenario_for("multi", None)
+    perturbed = dict(MULTI)
+    perturbed["swarms"] = [{**MULTI["swarms"][0], "gains": {**MULTI["swarms"][0]["gains"],
+                                                            "beta": 0.2 * (1 + 1e-9)}},
+                           MULTI["swarms"][1]]
+    reference = Controller(scenario)
+    compiled = CompiledController(make_scenario(**perturbed))
+    cars, boids = random_state(reference, scenario, np.random.default_rng(2))
+    mismatch = evaluation_mismatch(compiled.evaluate(cars, boids), reference.evaluate(cars, boids))
+    assert {"boid_vel", "boid_grad", "dLdt"} <= set(mismatch)
+
+
+def broken_states(scenario):
+    """(what, cars, boids) for MULTI start states each outside the domain of L by one term."""
+    cars = np.zeros((3, 5))
+    cars[:, :3] = scenario.cars.start
+    boids = scenario.boids.start.copy()
+    cases = []
+    for what, change in (
+            ("speed", lambda x, b: x.__setitem__((1, 3), scenario.cars.v_max[1])),
+            ("yaw rate", lambda x, b: x.__setitem__((2, 4), -scenario.cars.w_max[2])),
+            ("car wall", lambda x, b: x.__setitem__((0, 0), 0.5)),
+            ("cars overlap", lambda x, b: x.__setitem__((1, slice(0, 2)), x[0, :2] + 0.5)),
+            ("boid wall", lambda x, b: b.__setitem__((4, 1), 29.9)),
+            ("boids overlap", lambda x, b: b.__setitem__(3, b[5] + 0.01)),
+            ("boid on a car", lambda x, b: b.__setitem__(2, x[0, :2])),
+            ("car not finite", lambda x, b: x.__setitem__((2, 3), np.nan)),
+            ("boid not finite", lambda x, b: b.__setitem__((6, 0), np.inf))):
+        x, b = cars.copy(), boids.copy()
+        change(x, b)
+        cases.append((what, x, b))
+    return cases
+
+
+@pytest.mark.parametrize("radius", [None, 2.5])
+def test_out_of_domain_states_agree(radius):
+    scenario = scenario_for("multi", radius)
+    reference, compiled = Controller(scenario), CompiledController(scenario)
+    for what, cars, boids in broken_states(scenario):
+        ev, ref = compiled.evaluate(cars, boids), reference.evaluate(cars, boids)
+        assert not ref.in_domain, what
+        assert not ev.in_domain, what
+        term = reference.domain_violation(cars, boids)
+        assert term is not None and compiled.domain_violation(cars, boids) == term, what
+        boid_term = reference.domain_violation(cars, boids, boids_only=True)
+        assert compiled.domain_violation(cars, boids, boids_only=True) == boid_term, what
+        assert compiled.boid_barriers_hold(cars, boids) == \
+            reference.boid_barriers_hold(cars, boids), what
+        assert compiled.boid_velocity(cars, boids)[1] == \
+            reference.boid_velocity(cars, boids)[1], what
+        assert np.isnan(compiled.lyapunov(cars, boids)), what
+
+
+def test_zero_gain_overlap_is_inside_the_domain_for_both():
+    """A boid overlapping a car whose sigma is 0, boids of a beta = 0 swarm overlapping:
+    switched-off terms are not part of the domain, yet S_raw and min_Q_raw still show them."""
+    scenario = scenario_for("zero_gains", None)
+    reference, compiled = Controller(scenario), CompiledController(scenario)
+    cars = np.zeros((3, 5))
+    cars[:, :3] = scenario.cars.start
+    boids = scenario.boids.start.copy()
+    bees = np.flatnonzero(scenario.boids.swarm_index == 0)
+    boids[bees[0]] = cars[1, :2]  # on car B; sigma = 0 for bees
+    boids[bees[2]] = boids[bees[1]] + 0.05  # two bees overlapping; beta = 0 for bees
+    ev, ref = compiled.evaluate(cars, boids), reference.evaluate(cars, boids)
+    assert ref.in_domain and ev.in_domain
+    assert evaluation_mismatch(ev, ref) == {}
+    assert ev.S_raw[bees[0], 1] < 0 and ev.min_Q_raw < 0
+
+
+def test_inputs_are_converted_and_shapes_checked():
+    scenario = scenario_for("multi", None)
+    reference, compiled = Controller(scenario), CompiledController(scenario)
+    cars, boids = random_state(reference, scenario, np.random.default_rng(3))
+    frozen = boids.copy()
+    frozen.flags.writeable = False
+    for x, b in ((cars.tolist(), boids), (cars, frozen), (np.asfortranarray(cars), boids[::1])):
+        assert evaluation_mismatch(compiled.evaluate(x, b), reference.evaluate(cars, boids)) == {}
+    with pytest.raises(ValueError, match="expected car_state"):
+        compiled.evaluate(cars[:2], boids)
+    with pytest.raises(ValueError, match="expected car_state"):
+        compiled.boid_velocity(cars, boids[:-1])
+
+
+# -- steppers ---------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", ["multi", "zero_gains", "one_boid", "no_boids"])
+@pytest.mark.parametrize("radius", [None, 2.5])
+@pytest.mark.parametrize("mode", ["exact", "paper"])
+def test_one_step_matches_numpy(name, radius, mode):
+    scenario = scenario_for(name, radius)
+    reference, compiled = Controller(scenario, mode), CompiledController(scenario, mode)
+    cars, boids = random_state(reference, scenario, np.random.default_rng(4))
+    ref_stepper, stepper = IdealStepper(reference), CompiledIdealStepper(compiled)
+    for h in (0.01, 0.2):  # the long step splits near the barriers
+        ev_ref, ev = reference.evaluate(cars, boids), compiled.evaluate(cars, boids)
+        x_ref, b_ref, ev_ref = ref_stepper.step(0.0, cars, boids, ev_ref, h)
+        x, b, ev = stepper.step(0.0, cars, boids, ev, h)
+        assert relative(x, x_ref) <= TOLERANCE and relative(b, b_ref) <= TOLERANCE
+        assert evaluation_mismatch(ev, ev_ref) == {}
+        assert stepper.splits == ref_stepper.splits
+    boid_ref, boid_stepper = BoidStepper(reference), CompiledBoidStepper(compiled)
+    for velocity in (None, compiled.boid_velocity(cars, boids)[0]):
+        for h in (0.01, 0.3):
+            expected = boid_ref.step(0.0, cars, boids, h, velocity)
+            assert relative(boid_stepper.step(0.0, cars, boids, h, velocity), expected) \
+                <= TOLERANCE
+            assert boid_stepper.splits == boid_ref.splits
+
+
+def test_steps_split_the_same_way():
+    """A car close to its speed bound with a long step: both steppers halve, equally often."""
+    scenario = scenario_for("multi", None)
+    reference, compiled = Controller(scenario), CompiledController(scenario)
+    cars = np.zeros((3, 5))
+    cars[:, :3] = scenario.cars.start
+    cars[0, 3] = 0.999 * scenario.cars.v_max[0]
+    boids = scenario.boids.start.copy()
+    ref_stepper, stepper = IdealStepper(reference), CompiledIdealStepper(compiled)
+    x_ref, b_ref, _ = ref_stepper.step(0.0, cars, boids, reference.evaluate(cars, boids), 0.5)
+    x, b, _ = stepper.step(0.0, cars, boids, compiled.evaluate(cars, boids), 0.5)
+    assert ref_stepper.splits > 0 and stepper.splits == ref_stepper.splits
+    assert relative(x, x_ref) <= TOLERANCE and relative(b, b_ref) <= TOLERANCE
+
+
+def test_divergence_names_the_same_term():
+    """Starting outside the domain, no halving helps: both raise DivergenceError at the same
+    time naming the same term, after the same number of halvings."""
+    scenario = scenario_for("multi", None)
+    reference, compiled = Controller(scenario), CompiledController(scenario)
+    _, cars, boids = broken_states(scenario)[6]  # a boid on car A
+    errors, splits = [], []
+    for ctrl, cls in ((reference, BoidStepper), (compiled, CompiledBoidStepper)):
+        stepper = cls(ctrl)
+        with pytest.raises(DivergenceError) as raised:
+            stepper.step(1.5, cars, boids, 0.01)
+        errors.append((raised.value.t, raised.value.term))
+        splits.append(stepper.splits)
+    assert errors[0] == errors[1] and errors[0][1] == "boid 2 - car A overlap"
+    assert splits[0] == splits[1] > 0
+    fast = np.zeros((3, 5))
+    fast[:, :3] = scenario.cars.start
+    fast[1, 3] = 0.9999 * scenario.cars.v_max[1]
+    fast[1, 4] = 0.0
+    boids = scenario.boids.start.copy()
+    errors = []
+    for ctrl, cls in ((reference, IdealStepper), (compiled, CompiledIdealStepper)):
+        ev = ctrl.evaluate(fast, boids)
+        sigma = ev.sigma.copy()
+        sigma[1, 0] += 1e3  # a k1 that drives car B through its speed bound at any step
+        with pytest.raises(DivergenceError) as raised:
+            cls(ctrl).step(2.0, fast, boids, Evaluation(**{**ev.__dict__, "sigma": sigma}), 0.01)
+        errors.append((raised.value.t, raised.value.term))
+    assert errors[0] == errors[1] and errors[0][1] == "car B speed bound"
+
+
+def ode_run(controller, stepper_cls, scenario, steps: int) -> tuple[np.ndarray, int]:
+    """The ode loop: evaluate once, then step; (per step cars, boids, L, dL/dt), splits."""
+    stepper = stepper_cls(controller)
+    cars, boids = initial_state(scenario)
+    ev = controller.evaluate(cars, boids)
+    rows = []
+    for step in range(steps):
+        cars, boids, ev = stepper.step(step * scenario.dt, cars, boids, ev, scenario.dt)
+        rows.append(np.concatenate([cars.ravel(), boids.ravel(), [ev.L, ev.dLdt]]))
+    return np.array(rows), stepper.splits
+
+
+def boid_run(controller, stepper_cls, scenario, steps: int) -> tuple[np.ndarray, int]:
+    """The MuJoCo loop's boid half: cars moved along their heading, boids stepped with the
+    evaluation's velocity every other step (the loop's reuse) and without it otherwise."""
+    stepper = stepper_cls(controller)
+    cars, boids = initial_state(scenario)
+    rows = []
+    for step in range(steps):
+        cars = cars.copy()
+        cars[:, 0] += 0.02 * np.cos(cars[:, 2])
+        cars[:, 1] += 0.02 * np.sin(cars[:, 2])
+        velocity = controller.evaluate(cars, boids).boid_vel if step % 2 else None
+        boids = stepper.step(step * scenario.dt, cars, boids, scenario.dt, velocity)
+        rows.append(boids.ravel().copy())
+    return np.array(rows), stepper.splits
+
+
+@pytest.mark.parametrize("name, steps", [("paper", 200), ("crossing", 200), ("large_swarm", 15)])
+def test_runs_match_numpy(name, steps):
+    scenario = load_scenario(REPO / "scenarios" / f"{name}.yaml")
+    reference, compiled = Controller(scenario), CompiledController(scenario)
+    expected, ref_splits = ode_run(reference, IdealStepper, scenario, steps)
+    got, splits = ode_run(compiled, CompiledIdealStepper, scenario, steps)
+    assert splits == ref_splits
+    assert relative(got, expected) <= RUN_TOLERANCE
+    expected, ref_splits = boid_run(reference, BoidStepper, scenario, steps)
+    got, splits = boid_run(compiled, CompiledBoidStepper, scenario, steps)
+    assert splits == ref_splits
+    assert relative(got, expected) <= RUN_TOLERANCE
+
+
+def test_no_boids_boid_step_returns_the_input():
+    scenario = scenario_for("no_boids", None)
+    compiled = CompiledController(scenario)
+    cars, boids = initial_state(scenario)
+    assert CompiledBoidStepper(compiled).step(0.0, cars, boids, 0.01) is boids
+
+
+# -- determinism, cache, registration ---------------------------------------------------------
+
+DIGEST_SCRIPT = textwrap.dedent("""
+    import hashlib, sys
+    import numpy as np
+    from lbcs_mujoco.kernels import CompiledController, CompiledIdealStepper, CompiledBoidStepper
+    from lbcs_mujoco.ode import initial_state
+    from lbcs_mujoco.scenario import load_scenario
+
+    def digest(repo):
+        digest = hashlib.sha256()
+        for name in ("paper", "large_swarm"):
+            scenario = load_scenario(repo + "/scenarios/" + name + ".yaml")
+            controller = CompiledController(scenario)
+            stepper = CompiledIdealStepper(controller)
+            boid_stepper = CompiledBoidStepper(controller)
+            cars, boids = initial_state(scenario)
+            ev = controller.evaluate(cars, boids)
+            for step in range(20):
+                cars, boids, ev = stepper.step(step * 0.01, cars, boids, ev, 0.01)
+                for array in (cars, boids, ev.sigma, ev.boid_vel, ev.f, ev.S_raw,
+                              np.array([ev.L, ev.dLdt])):
+                    digest.update(np.ascontiguousarray(array).tobytes())
+                digest.update(boid_stepper.step(0.0, cars, boids, 0.01).tobytes())
+        return digest.hexdigest()
+
+    if __name__ == "__main__":
+        print(digest(sys.argv[1]))
+""")
+
+
+def test_bit_identical_across_processes():
+    """Two fresh processes (the kernels loaded from the cache) and this one give the same
+    bytes for 20 ode steps and boid steps of two bundled scenarios."""
+    digests = [subprocess.run([sys.executable, "-c", DIGEST_SCRIPT, str(REPO)],
+                              capture_output=True, text=True, timeout=300, check=True
+                              ).stdout.strip() for _ in range(2)]
+    assert len(digests[0]) == 64 and digests[0] == digests[1]
+    namespace: dict = {"__name__": "digest"}
+    exec(compile(DIGEST_SCRIPT, "digest", "exec"), namespace)
+    assert namespace["digest"](str(REPO)) == digests[0]
+
+
+def test_cache_dir_choice(tmp_path):
+    package = tmp_path / "kernels"
+    package.mkdir()
+    assert choose_cache_dir(package, {}) is None  # writable: numba's own __pycache__
+    assert choose_cache_dir(package, {"NUMBA_CACHE_DIR": "/somewhere"}) == "/somewhere"
+    blocked = tmp_path / "a_file"
+    blocked.write_text("not a directory")  # nothing can be created below it, even as root
+    environ = {"XDG_CACHE_HOME": str(tmp_path / "xdg"), "HOME": str(tmp_path / "home")}
+    assert choose_cache_dir(blocked, environ) == str(tmp_path / "xdg" / "lbcs_mujoco" / "numba")
+    assert user_cache_dir({"HOME": str(tmp_path / "home")}) == \
+        tmp_path / "home" / ".cache" / "lbcs_mujoco" / "numba"
+
+
+def test_cache_location_is_restored(tmp_path, monkeypatch):
+    """A read-only package directory: the kernels decorated inside the block cache into the
+    user cache dir; numba's own setting is back afterwards."""
+    from numba.core import config
+
+    saved = config.CACHE_DIR
+    blocked = tmp_path / "a_file"
+    blocked.write_text("")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    with cache_location(blocked):
+        assert config.CACHE_DIR == str(tmp_path / "lbcs_mujoco" / "numba")
+    assert config.CACHE_DIR == saved
+
+
+NOTICE_SCRIPT = textwrap.dedent("""
+    import sys
+    sys.path.insert(0, sys.argv[1])
+    from numba import njit, types
+    from lbcs_mujoco.kernels.jit import ensure_compiled
+    import tiny
+    print(ensure_compiled([(tiny.twice, (types.float64,))]) is None)
+    print(tiny.twice(2.0))
+""")
+
+
+def test_compile_notice_only_when_compiling(tmp_path):
+    """First run with an empty cache: one stderr line with the time; second: silence."""
+    (tmp_path / "tiny.py").write_text(
+        "from numba import njit\n\n@njit(cache=True)\ndef twice(x):\n    return 2 * x\n")
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    runs = [subprocess.run([sys.executable, "-c", NOTICE_SCRIPT, str(tmp_path)], env=env,
+                           capture_output=True, text=True, timeout=120, check=True)
+            for _ in range(2)]
+    first, second = runs
+    assert first.stdout.split() == ["False", "4.0"]
+    assert first.stderr.count("\n") == 1
+    assert first.stderr.startswith("compiling the LbCS kernels (first run, cached afterwards)...")
+    assert first.stderr.rstrip().endswith(" s")
+    assert second.stdout.split() == ["True", "4.0"] and second.stderr == ""
+
+
+def test_engine_registered_and_made():
+    assert ENGINES == ("numpy", "compiled")
+    scenario = scenario_for("multi", None)
+    controller, ideal, boid = make_engine(scenario, "compiled")
+    assert isinstance(controller, CompiledController)
+    assert (ideal, boid) == (CompiledIdealStepper, CompiledBoidStepper)
+    controller, ideal, boid = make_engine(scenario, "numpy", mode="paper")
+    assert isinstance(controller, Controller) and controller.mode == "paper"
+    assert (ideal, boid) == (IdealStepper, BoidStepper)
+    with pytest.raises(ValueError, match="engine"):
+        make_engine(scenario, "fortran")
+
+
+def test_steering_limit_is_refused():
+    """The kernels implement plain eq. (1): a steering-limited scenario must not run on them."""
+    with pytest.raises(ValueError, match="steering_limit"):
+        CompiledController(make_scenario(controller={"steering_limit": "clip"}))
+
+
+def test_controller_attributes_match_the_reference():
+    scenario = scenario_for("multi", 2.5)
+    reference, compiled = Controller(scenario, "paper"), CompiledController(scenario, "paper")
+    for name in ("mode", "interaction_radius", "m", "n", "car_names"):
+        assert getattr(compiled, name) == getattr(reference, name)
+    np.testing.assert_array_equal(compiled.half_length, reference.half_length)
