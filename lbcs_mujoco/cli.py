@@ -4,7 +4,7 @@
         [--fps 30] [--speed S] [--size 1280x720] [--camera top|chase|free] [--quality low]
     python -m lbcs_mujoco validate scenarios/*.yaml
     python -m lbcs_mujoco list
-    python -m lbcs_mujoco model scenarios/paper.yaml -o paper.xml
+    python -m lbcs_mujoco model scenarios/paper.yaml -o paper.xml [--mapping ackermann]
     python -m lbcs_mujoco --version
 
 A scenario is a YAML file or the name of a bundled one (`paper`, `challenge/head_on`: see
@@ -121,6 +121,8 @@ def cmd_model(args: argparse.Namespace) -> int:
     from .model import build_scene, export_xml
 
     scenario = load_scenario(resolve_scenario(args.scenario))
+    if args.mapping:
+        scenario = scenario.with_mapping(args.mapping)
     export_xml(build_scene(scenario), args.output)
     print(f"wrote {args.output}")
     return EXIT_OK
@@ -276,6 +278,9 @@ def _parser() -> argparse.ArgumentParser:
                                 "opened in MuJoCo's viewer.")
     model.add_argument("scenario", help=SCENARIO_HELP)
     model.add_argument("-o", "--output", required=True, help="output .xml path")
+    model.add_argument("--mapping", choices=MAPPINGS,
+                       help="the cars of this mapping (ackermann: wheel-driven, Ackermann-"
+                       "steered; overrides the scenario)")
     model.set_defaults(handler=cmd_model)
     bench = commands.add_parser("bench", help="run the benchmark suite, write one JSON",
                                 description="Run benchmarks/ (controller, physics, scenarios, "

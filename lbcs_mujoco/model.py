@@ -28,7 +28,7 @@ Things to trip on:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import mujoco
@@ -51,6 +51,11 @@ WHEEL_ARMATURE = 1e-4  # at nominal mass and wheel radius
 STEER_ARMATURE = 1e-3
 STEER_KP = 5.0
 STEER_KV = 0.2
+# The Ackermann car (mapping ackermann, docs/model.md), at nominal mass and wheel radius:
+ACKERMANN_STEER_KP = 10.0  # N m / rad, front steering servos
+ACKERMANN_STEER_KV = 0.2  # N m s / rad
+ACKERMANN_STEER_FORCE = 2.0  # N m, servo torque limit
+ACKERMANN_WHEEL_TORQUE = 0.5  # N m, limit of each rear wheel motor
 
 # Collision bitmasks (contype bit of each kind). A pair collides when
 # (contype_a & conaffinity_b) or (contype_b & conaffinity_a).
@@ -90,11 +95,14 @@ class SceneModel:
     spec: mujoco.MjSpec
     car_names: tuple[str, ...]
     front_wheels: str  # "caster" or "steered"
+    drive: str  # "chassis" (drive/steer actuators on the chassis) or "wheels" (ackermann)
     chassis_body: np.ndarray  # (m,) body id of each chassis (the free body)
     qpos_adr: np.ndarray  # (m,) qpos address of each free joint: x y z qw qx qy qz
     dof_adr: np.ndarray  # (m,) qvel address of each free joint: vx vy vz (world), w (local)
-    drive_actuator: np.ndarray  # (m,) actuator id: force along heading at the rear axle
+    drive_actuator: np.ndarray  # (m,) actuator id: force along heading at the rear axle, -1
     steer_actuator: np.ndarray  # (m,) actuator id: torque about the vertical through the centre
+    wheel_motor: np.ndarray  # (m, 2) rear left/right wheel torque motors (drive "wheels"), -1
+    rear_roll_dof_adr: np.ndarray  # (m, 2) qvel address of the rear left/right rolling hinges
     steer_servo: np.ndarray  # (m, 2) left/right steering position actuators, -1 for casters
     steer_joint_qpos_adr: np.ndarray  # (m, 2) qpos address of the steering hinges, -1 for casters
     rear_axle_site: np.ndarray  # (m,) site id at the rear-axle midpoint
@@ -110,6 +118,7 @@ class SceneModel:
     ground_geom: int
     geom_role: np.ndarray  # (ngeom,) ROLE_GROUND, ROLE_WALL, ROLE_CHASSIS, ROLE_WHEEL, ROLE_BOID
     boid_z: float  # height of the boid sphere centres (chassis mid-height)
+    scenario: Scenario = field(repr=False, compare=False)  # what the scene was built from
 
     def __repr__(self) -> str:
         return (f"SceneModel({self.model.nbody} bodies, {self.model.ngeom} geoms, "
@@ -132,6 +141,7 @@ class MappingTerms:
     inertia_centre: np.ndarray  # I_c: whole car about the vertical through the centre
     m_eff: np.ndarray  # m + mu_r + mu_f
     I_eff: np.ndarray  # I_c + m a^2 + sum_rear mu_i y_i^2 + sum_front mu_i (x_i^2 + y_i^2)
+    I_R: np.ndarray  # I_c + m a^2 + sum_rear mu_i y_i^2: the ackermann mapping's yaw inertia
     mu_f: np.ndarray  # front rolling mass, sum over the front wheels of J / r^2
     mu_r: np.ndarray  # rear rolling mass, sum over the rear wheels of J / r^2
     coriolis: np.ndarray  # m a + sum_front mu_i x_i  (= m L/2 + mu_f P)
@@ -226,12 +236,66 @@ def load_car_spec(length: float, width: float, wheelbase: float, mass: float,
     return spec
 
 
+def load_ackermann_car_spec(length: float, width: float, wheelbase: float, mass: float,
+                            phi_max: float, friction: float = 1.0) -> mujoco.MjSpec:
+    """One car driven only through its wheels (`mapping: ackermann`, docs/model.md).
+
+    `load_car_spec` with steered front wheels, minus the chassis' `drive` and `steer`
+    actuators: nothing acts on the chassis. Added: `drive_left`, `drive_right`, torque motors
+    on the rear rolling hinges (+-ACKERMANN_WHEEL_TORQUE); the steering servos get
+    ACKERMANN_STEER_KP, _KV and a torque limit. Servo gains and limits scale like the car's
+    inertias (mass times the squared size scale), the wheel torque limit like mass times wheel
+    radius, so every size has the same servo lag kv / kp and the same launch acceleration.
+    Each steering hinge's range is the inner wheel's Ackermann angle at the bicycle angle
+    phi_max (`ackermann_wheel_angles`).
+    """
+    if not (isinstance(phi_max, (int, float, np.floating)) and 0 < phi_max < math.pi / 2):
+        raise ValueError(f"phi_max must be in (0, pi/2), got {phi_max!r}")
+    spec = load_car_spec(length, width, wheelbase, mass, "steered", friction)
+    for name in ("drive", "steer"):
+        spec.delete(spec.actuator(name))
+    scale = min(1.0, length / NOMINAL_LENGTH, width / NOMINAL_WIDTH)
+    inertia_scale = (mass / NOMINAL_MASS) * scale**2
+    track = width - 2 * NOMINAL_WHEEL_HALF_WIDTH * scale
+    inner = float(np.max(np.abs(ackermann_wheel_angles(
+        np.array([math.tan(phi_max) / wheelbase]), np.array([wheelbase]), np.array([track])))))
+    torque = ACKERMANN_WHEEL_TORQUE * (mass / NOMINAL_MASS) * scale
+    servo_force = ACKERMANN_STEER_FORCE * inertia_scale
+    for side in ("left", "right"):
+        spec.joint(f"front_{side}_steer").range = [-inner, inner]
+        servo = spec.actuator(f"steer_{side}")
+        servo.set_to_position(kp=ACKERMANN_STEER_KP * inertia_scale,
+                              kv=ACKERMANN_STEER_KV * inertia_scale)
+        servo.ctrlrange = [-inner, inner]
+        servo.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        servo.forcerange = [-servo_force, servo_force]
+        motor = spec.add_actuator(name=f"drive_{side}", target=f"rear_{side}_roll",
+                                  trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        motor.set_to_motor()
+        motor.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        motor.ctrlrange = [-torque, torque]
+        motor.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        motor.forcerange = [-torque, torque]
+    return spec
+
+
+def ackermann_wheel_angles(curvature: np.ndarray, wheelbase: np.ndarray,
+                           track: np.ndarray) -> np.ndarray:
+    """(m, 2) left/right front wheel angles for the bicycle curvature k = tan(phi) / P:
+    `atan(P k / (1 - y k))` with y = +track/2 (left), -track/2 (right), so both wheels roll
+    about the same centre on the rear axle line (the inner wheel turns more)."""
+    y = np.stack([track / 2, -track / 2], axis=1)
+    k = np.asarray(curvature)[:, None]
+    return np.arctan2(wheelbase[:, None] * k, 1.0 - y * k)
+
+
 def build_scene(scenario: Scenario) -> SceneModel:
     """Compile the scenario's scene: ground, four walls, one car per car, one mocap per boid.
 
     Walls are boxes outside [0, b1] x [0, b2] with their inner faces exactly on x = 0, x = b1,
     y = 0, y = b2. Cars start at their (x, y, theta) resting on their wheels; boids at their start
     positions. Physics options: `scenario.physics.timestep`, implicitfast, pyramidal cone.
+    Cars come from `load_car_spec`, or from `load_ackermann_car_spec` for `mapping: ackermann`.
     """
     if not isinstance(scenario, Scenario):
         raise TypeError(f"build_scene expects a Scenario, got {type(scenario).__name__}")
@@ -270,9 +334,14 @@ def build_scene(scenario: Scenario) -> SceneModel:
 
     boid_z = 0.0
     for k, name in enumerate(cars.names):
-        car = load_car_spec(float(cars.length[k]), float(cars.width[k]),
-                            float(cars.wheelbase[k]), float(cars.mass[k]),
-                            physics.front_wheels, physics.friction)
+        if scenario.mapping == "ackermann":
+            car = load_ackermann_car_spec(float(cars.length[k]), float(cars.width[k]),
+                                          float(cars.wheelbase[k]), float(cars.mass[k]),
+                                          float(cars.phi_max[k]), physics.friction)
+        else:
+            car = load_car_spec(float(cars.length[k]), float(cars.width[k]),
+                                float(cars.wheelbase[k]), float(cars.mass[k]),
+                                physics.front_wheels, physics.friction)
         car.geom("chassis").rgba = [*_CAR_PALETTE[k % len(_CAR_PALETTE)], 1.0]
         chassis = car.body("chassis")
         box = car.geom("chassis")
@@ -296,6 +365,12 @@ def build_scene(scenario: Scenario) -> SceneModel:
 
     model = spec.compile()
     return _index(model, spec, scenario, boid_z)
+
+
+def front_axle(scenario: Scenario) -> str:
+    """The front wheels a scenario's cars get: `physics.front_wheels`, always steered under
+    `mapping: ackermann`."""
+    return "steered" if scenario.mapping == "ackermann" else scenario.physics.front_wheels
 
 
 def car_mass_properties(scene: SceneModel) -> tuple[np.ndarray, np.ndarray]:
@@ -370,6 +445,7 @@ def mapping_terms(scene: SceneModel) -> MappingTerms:
         inertia_centre=inertia,
         m_eff=_readonly(mass + mu_r + mu_f),
         I_eff=_readonly(inertia + mass * a**2 + rear_moment + front_moment),
+        I_R=_readonly(inertia + mass * a**2 + rear_moment),
         mu_f=_readonly(mu_f),
         mu_r=_readonly(mu_r),
         coriolis=_readonly(mass * a + front_lever),
@@ -444,7 +520,9 @@ def _index(model: mujoco.MjModel, spec: mujoco.MjSpec, scenario: Scenario,
             raise RuntimeError(f"compiled scene has no {kind.name[7:].lower()} {name!r}")
         return index
 
-    steered = scenario.physics.front_wheels == "steered"
+    front_wheels = front_axle(scenario)
+    steered = front_wheels == "steered"
+    wheels_drive = scenario.mapping == "ackermann"
     names = cars.names
     chassis_body = np.array([find(obj.mjOBJ_BODY, f"{n}/chassis") for n in names], dtype=int)
     free = [find(obj.mjOBJ_JOINT, f"{n}/free") for n in names]
@@ -457,7 +535,11 @@ def _index(model: mujoco.MjModel, spec: mujoco.MjSpec, scenario: Scenario,
                 joint = find(obj.mjOBJ_JOINT, f"{n}/front_{label}_steer")
                 steer_qpos[k, side] = model.jnt_qposadr[joint]
     wheel_geoms = np.array([[find(obj.mjOBJ_GEOM, f"{n}/{w}") for w in
-                             _WHEELS[scenario.physics.front_wheels]] for n in names], dtype=int)
+                             _WHEELS[front_wheels]] for n in names], dtype=int)
+    wheel_motor = np.array([[find(obj.mjOBJ_ACTUATOR, f"{n}/drive_{side}") if wheels_drive
+                             else -1 for side in ("left", "right")] for n in names], dtype=int)
+    rear_roll_dof = np.array([[model.jnt_dofadr[find(obj.mjOBJ_JOINT, f"{n}/rear_{side}_roll")]
+                               for side in ("left", "right")] for n in names], dtype=int)
     chassis_geom = np.array([find(obj.mjOBJ_GEOM, f"{n}/chassis") for n in names], dtype=int)
 
     root_car = {int(body): k for k, body in enumerate(chassis_body)}
@@ -487,12 +569,17 @@ def _index(model: mujoco.MjModel, spec: mujoco.MjSpec, scenario: Scenario,
         model=model,
         spec=spec,
         car_names=tuple(names),
-        front_wheels=scenario.physics.front_wheels,
+        front_wheels=front_wheels,
+        drive="wheels" if wheels_drive else "chassis",
         chassis_body=ro(chassis_body),
         qpos_adr=ro(model.jnt_qposadr[free]),
         dof_adr=ro(model.jnt_dofadr[free]),
-        drive_actuator=ro([find(obj.mjOBJ_ACTUATOR, f"{n}/drive") for n in names]),
-        steer_actuator=ro([find(obj.mjOBJ_ACTUATOR, f"{n}/steer") for n in names]),
+        drive_actuator=ro([-1 if wheels_drive else find(obj.mjOBJ_ACTUATOR, f"{n}/drive")
+                           for n in names]),
+        steer_actuator=ro([-1 if wheels_drive else find(obj.mjOBJ_ACTUATOR, f"{n}/steer")
+                           for n in names]),
+        wheel_motor=ro(wheel_motor),
+        rear_roll_dof_adr=ro(rear_roll_dof),
         steer_servo=ro(steer_servo),
         steer_joint_qpos_adr=ro(steer_qpos),
         rear_axle_site=ro([find(obj.mjOBJ_SITE, f"{n}/rear_axle") for n in names]),
@@ -508,6 +595,7 @@ def _index(model: mujoco.MjModel, spec: mujoco.MjSpec, scenario: Scenario,
         ground_geom=int(ground_geom),
         geom_role=ro(geom_role),
         boid_z=float(boid_z),
+        scenario=scenario,
     )
 
 
