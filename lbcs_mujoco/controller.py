@@ -13,6 +13,12 @@ dynamics of eq. (1)+(3) under the laws of the chosen mode: in `exact` mode it eq
 closed form `-sum(delta v^2) - sum(alpha Lx^2)`; in `paper` mode it is the exact gradient
 dotted with the state derivative that the printed laws produce, so it can be positive.
 
+With `controller.steering_limit: clip` the cars are the steering-limited model of docs/math.md
+(`steering_limited_car_derivative`: the yaw rate stays within |w| <= |v| tan(phi_max) / P, the
+motion an Ackermann car can make); sigma is the same law, and `dLdt` is the true derivative
+along the limited motion, so it can be positive in either mode. `car_motion` and
+`project_steering` are what the integrators call; both are plain eq. (1) without the limit.
+
 Outside the domain of L (a WV, WB, U, M, Q or S <= 0) `ev.in_domain` is False and the values
 are not meaningful; `domain_violation` names the broken term. Nothing here raises on that.
 A term whose gain is zero is switched off: it adds nothing and is not part of the domain.
@@ -124,6 +130,10 @@ class Controller:
         self.Q_pair_on = None if np.all(self.beta > 0) else self.beta > 0
         self.S_on = None if np.all(self.sigma_gain > 0) else self.sigma_gain > 0
         self.interaction_radius = scenario.interaction_radius
+        # controller.steering_limit: clip bounds the yaw rate by |v| times this curvature.
+        self.steering_limit = scenario.steering_limit
+        self.max_curvature = np.tan(cars.phi_max) / cars.wheelbase \
+            if scenario.steering_limit == "clip" else None
         self._uniform_rb = bool(self.n) and bool(np.all(self.rb == self.rb[0]))
         rows = max(1, min(self.n, PAIR_BLOCK_ELEMENTS // max(self.n, 1)))
         self._blocks = [(start, min(self.n, start + rows),
@@ -173,6 +183,22 @@ class Controller:
             grad = self._boid_gradient(boid) if self.mode == "exact" else \
                 self._paper_boid_gradient(boid)
         return -self.alpha * grad, boid.ok
+
+    def car_motion(self, car_state: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+        """(m, 5) the cars' state derivative under sigma: eq. (1) (`car_derivative`), or the
+        steering-limited motion with `steering_limit: clip`."""
+        if self.max_curvature is None:
+            return car_derivative(car_state, sigma, self.half_length)
+        return steering_limited_car_derivative(car_state, sigma, self.half_length,
+                                               self.max_curvature)
+
+    def project_steering(self, car_state: np.ndarray) -> np.ndarray:
+        """`car_state` with w clipped to |w| <= kappa_max |v| (`steering_limit: clip`, after
+        each integration step, so round-off cannot carry w past the limit); unchanged (the
+        same array) without the limit."""
+        if self.max_curvature is None:
+            return car_state
+        return project_steering(car_state, self.max_curvature)
 
     def closed_form_dLdt(self, car_state: np.ndarray, boid_grad: np.ndarray) -> float:
         """dL/dt = -sum(delta v^2 + delta w^2) - sum(alpha Lx^2 + alpha Ly^2); exact mode only."""
@@ -507,11 +533,12 @@ class Controller:
 
     def _chain_rule_dLdt(self, car_state: np.ndarray, f: np.ndarray, g: np.ndarray,
                          boid_grad: np.ndarray, sigma: np.ndarray, boid_vel: np.ndarray) -> float:
-        """dL/dt = grad L . x' with x' from eq. (1) under `sigma` and eq. (3) under `boid_vel`."""
-        xdot = car_derivative(car_state, sigma, self.half_length)
+        """dL/dt = grad L . x' with x' from eq. (1) under `sigma` (or the steering-limited
+        motion, `car_motion`) and eq. (3) under `boid_vel`."""
+        xdot = self.car_motion(car_state, sigma)
         v, w = car_state[:, 3], car_state[:, 4]
         return float(np.sum(f * xdot[:, 0:3])
-                     + np.sum(v * g[:, 0] * sigma[:, 0] + w * g[:, 1] * sigma[:, 1])
+                     + np.sum(v * g[:, 0] * xdot[:, 3] + w * g[:, 1] * xdot[:, 4])
                      + np.sum(boid_grad * boid_vel))
 
 
@@ -533,3 +560,39 @@ def car_derivative(car_state: np.ndarray, sigma: np.ndarray, half_length: np.nda
     xdot[:, 2] = w
     xdot[:, 3:5] = sigma
     return xdot
+
+
+def steering_limited_car_derivative(car_state: np.ndarray, sigma: np.ndarray,
+                                    half_length: np.ndarray,
+                                    max_curvature: np.ndarray) -> np.ndarray:
+    """Eq. (1) with the yaw rate limited to |w| <= b = kappa_max |v| (docs/math.md, "The
+    steering limit"), kappa_max = tan(phi_max) / P: the kinematics use w_eff = clip(w, -b, b);
+    v' = sigma1; w' = sigma2 inside the limit, and on it (w >= b, or w <= -b) w' follows the
+    limit whenever sigma2 would leave it: w' = min(sigma2, kappa_max d|v|/dt) at the upper,
+    max(sigma2, -kappa_max d|v|/dt) at the lower limit, d|v|/dt = sign(v) sigma1 (|sigma1|
+    at v = 0, where both limits hold and w' = clip(sigma2, +-kappa_max |sigma1|)).
+    Shapes (m, 5) in and out."""
+    th, v, w = car_state[:, 2], car_state[:, 3], car_state[:, 4]
+    bound = max_curvature * np.abs(v)
+    w_eff = np.clip(w, -bound, bound)
+    speed_rate = np.where(v > 0, sigma[:, 0], np.where(v < 0, -sigma[:, 0], np.abs(sigma[:, 0])))
+    limit_rate = max_curvature * speed_rate
+    w_dot = np.where(w >= bound, np.minimum(sigma[:, 1], limit_rate), sigma[:, 1])
+    w_dot = np.where(w <= -bound, np.maximum(w_dot, -limit_rate), w_dot)
+    cos, sin = np.cos(th), np.sin(th)
+    lever = half_length * w_eff
+    xdot = np.empty_like(car_state)
+    xdot[:, 0] = v * cos - lever * sin
+    xdot[:, 1] = v * sin + lever * cos
+    xdot[:, 2] = w_eff
+    xdot[:, 3] = sigma[:, 0]
+    xdot[:, 4] = w_dot
+    return xdot
+
+
+def project_steering(car_state: np.ndarray, max_curvature: np.ndarray) -> np.ndarray:
+    """A copy of `car_state` (m, 5) with w clipped to |w| <= kappa_max |v|."""
+    bound = max_curvature * np.abs(car_state[:, 3])
+    projected = car_state.copy()
+    projected[:, 4] = np.clip(car_state[:, 4], -bound, bound)
+    return projected

@@ -16,6 +16,11 @@ result raises L by more than round-off, is split into two halves, recursively do
 that depth is accepted (and the rise shows in the report's `lyapunov.max_increase`).
 `splits` counts the halvings.
 
+With `controller.steering_limit: clip` every stage uses the steering-limited motion
+(`Controller.car_motion`) and each step's result is projected onto |w| <= kappa_max |v|
+(`Controller.project_steering`); L may then rise (the limit is not part of the laws), so the
+ideal stepper splits on domain exits only, like the held-sigma one.
+
 `HeldSigmaStepper` is the ideal model under a sampled controller: the cars' sigma is held over
 the control period (sample and hold, what any controller other than the LbCS law gets, and
 what `Simulation.step(sigma=...)` asks for); the boids keep their law at every stage. It
@@ -29,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from .controller import Controller, Evaluation, car_derivative
+from .controller import Controller, Evaluation
 from .errors import DivergenceError
 
 MAX_SPLIT_DEPTH = 12
@@ -56,11 +61,12 @@ class IdealStepper:
 
     def __init__(self, controller: Controller) -> None:
         self.controller = controller
-        self.half_length = controller.half_length
         self._splits = [0]
         # With an interaction_radius the forces jump where a pair crosses the radius, so RK4
         # raises L there by more than round-off however small the step: check the domain only.
-        self.check_lyapunov = controller.mode == "exact" and controller.interaction_radius is None
+        # So does the steering limit (L may rise along the limited motion).
+        self.check_lyapunov = controller.mode == "exact" and controller.interaction_radius is None \
+            and controller.max_curvature is None
 
     @property
     def splits(self) -> int:
@@ -83,18 +89,18 @@ class IdealStepper:
         """Classic RK4; a stage outside the domain is returned as the (rejected) candidate, so
         the failure can be named from the state that actually broke."""
         x, b, ev = state
-        ctrl, hl = self.controller, self.half_length
+        ctrl = self.controller
         kx, kb, x_stage = [], [], x
         for weight in (0.5, 0.5, 1.0):
-            kx.append(car_derivative(x_stage, ev.sigma, hl))
+            kx.append(ctrl.car_motion(x_stage, ev.sigma))
             kb.append(ev.boid_vel)
             x_stage, b_stage = x + weight * h * kx[-1], b + weight * h * kb[-1]
             ev = ctrl.evaluate(x_stage, b_stage)
             if not ev.in_domain:
                 return x_stage, b_stage, ev
-        kx.append(car_derivative(x_stage, ev.sigma, hl))
+        kx.append(ctrl.car_motion(x_stage, ev.sigma))
         kb.append(ev.boid_vel)
-        x_new = x + (h / 6.0) * (kx[0] + 2 * kx[1] + 2 * kx[2] + kx[3])
+        x_new = ctrl.project_steering(x + (h / 6.0) * (kx[0] + 2 * kx[1] + 2 * kx[2] + kx[3]))
         b_new = b + (h / 6.0) * (kb[0] + 2 * kb[1] + 2 * kb[2] + kb[3])
         return x_new, b_new, ctrl.evaluate(x_new, b_new)
 
@@ -160,7 +166,6 @@ class HeldSigmaStepper:
 
     def __init__(self, controller: Controller) -> None:
         self.controller = controller
-        self.half_length = controller.half_length
         self._splits = [0]
 
     @property
@@ -171,7 +176,7 @@ class HeldSigmaStepper:
              h: float) -> tuple[np.ndarray, np.ndarray, Evaluation]:
         """Advance by `h` under the held `sigma` (m, 2); returns the new state and the LbCS
         evaluation there (the boid law and the checks need it)."""
-        ctrl, hl = self.controller, self.half_length
+        ctrl = self.controller
 
         def advance(state: tuple, dt: float) -> tuple:
             """RK4 stages; (cars, boids, evaluation at the result or None if a stage broke)."""
@@ -183,9 +188,10 @@ class HeldSigmaStepper:
                 vel, ok = ctrl.boid_velocity(x_stage, b_stage)
                 if not ok:
                     return x_stage, b_stage, None
-                kx.append(car_derivative(x_stage, sigma, hl))
+                kx.append(ctrl.car_motion(x_stage, sigma))
                 kb.append(vel)
-            x_new = x + (dt / 6.0) * (kx[0] + 2 * kx[1] + 2 * kx[2] + kx[3])
+            x_new = ctrl.project_steering(x + (dt / 6.0) * (kx[0] + 2 * kx[1] + 2 * kx[2]
+                                                            + kx[3]))
             b_new = b + (dt / 6.0) * (kb[0] + 2 * kb[1] + 2 * kb[2] + kb[3])
             return x_new, b_new, ctrl.evaluate(x_new, b_new)
 

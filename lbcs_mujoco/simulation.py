@@ -49,6 +49,7 @@ if TYPE_CHECKING:
     import mujoco
 
 BACKENDS = ("mujoco", "ode")
+UNLIMITED_CARS = "unlimited_cars"  # run_reference's extra array under mapping: ackermann
 
 
 class Simulation:
@@ -183,6 +184,11 @@ class Simulation:
                 and not interrupted:
             reference = run_reference(self.scenario)
         physics, extra = self._physics.details(trajectory, reference)
+        if physics is not None and reference is not None \
+                and UNLIMITED_CARS in reference.extra_arrays:
+            extra["ode_unlimited_cars"] = _at_times(reference.trajectory.t,
+                                                    reference.extra_arrays[UNLIMITED_CARS],
+                                                    trajectory.t)
         return RunResult(scenario=self.scenario, backend=self.backend, trajectory=trajectory,
                          monitor=self.monitor, final_car_state=self._car.copy(),
                          steps=self._step, wall_s=self._wall, stop=self._stop,
@@ -292,11 +298,34 @@ def boids_at_their_speed(scenario: Scenario) -> Scenario:
 
 def run_reference(scenario: Scenario) -> RunResult:
     """The ideal run of `scenario` on the ode backend, start to end (a MuJoCo run's
-    reference for the tracking error)."""
+    reference for the tracking error). Under `mapping: ackermann` it is the steering-limited
+    ideal run (`controller.steering_limit: clip`, the motion the car can make), and the car
+    states of the unlimited one (`steering_limit: none`, the paper's) ride along as its extra
+    array `unlimited_cars`, at its sample times: the report gives the distance to both."""
+    if scenario.mapping != "ackermann":
+        return _run_ode(scenario)
+    reference = _run_ode(scenario.with_steering_limit("clip"))
+    unlimited = _run_ode(scenario.with_steering_limit("none")).trajectory
+    reference.extra_arrays[UNLIMITED_CARS] = _at_times(unlimited.t, unlimited.cars,
+                                                       reference.trajectory.t)
+    return reference
+
+
+def _run_ode(scenario: Scenario) -> RunResult:
     sim = Simulation(scenario, "ode")
     while not sim.done:
         sim.step(n=1000)
     return sim.result()
+
+
+def _at_times(times: np.ndarray, values: np.ndarray, wanted: np.ndarray) -> np.ndarray:
+    """`values` (T, ...) sampled at `times`, taken at `wanted` (same record period: matching
+    samples); NaN where there is no sample (past the end of a run that stopped early)."""
+    out = np.full((len(wanted), *values.shape[1:]), np.nan)
+    index = np.minimum(np.searchsorted(times, wanted - 1e-9), len(times) - 1)
+    found = np.abs(times[index] - wanted) < 1e-9
+    out[found] = values[index[found]]
+    return out
 
 
 def _readonly_view(array: np.ndarray) -> np.ndarray:
