@@ -12,9 +12,10 @@ A scenario is a YAML file or the name of a bundled one (`paper`, `challenge/head
 (`run --progress` forces them, `--quiet` drops them).
 
 Exit status: 0 every check passed, 1 a check failed (collision, target missed, bound broken,
-run diverged), 2 bad input (one line naming the file and key path, no traceback) or no
-offscreen OpenGL for the video (one line naming EGL, OSMesa and MUJOCO_GL, checked before the
-simulation starts; `--no-video` needs no OpenGL),
+run diverged) or, with `run --strict`, one of the paper's claims was violated, 2 bad input
+(one line naming the file and key path, no traceback) or no offscreen OpenGL for the video
+(one line naming EGL, OSMesa and MUJOCO_GL, checked before the simulation starts; `--no-video`
+needs no OpenGL),
 130 / 143 interrupted by SIGINT / SIGTERM (what was computed is saved, `complete: false`).
 """
 
@@ -166,6 +167,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     print(f"outputs: {out.path}")
     if stop_flag.signal_name:
         return EXIT_SIGNAL[stop_flag.signal_name]
+    if args.strict and any(claim["held"] is False for claim in report["claims"]):
+        return EXIT_FAILED
     return EXIT_OK if report["passed"] else EXIT_FAILED
 
 
@@ -250,6 +253,9 @@ def _parser() -> argparse.ArgumentParser:
                      help="low: no MSAA, shadows or reflections (default, fast on CPU); "
                      "medium: 4x MSAA; high: 4x MSAA, shadows and reflections")
     run.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
+    run.add_argument("--strict", action="store_true",
+                     help="exit 1 when one of the paper's claims (report.json `claims`) is "
+                     "violated, even if every check passed")
     run.add_argument("--force", action="store_true",
                      help="write into --out even if it holds files this tool did not write "
                      "(files with the output names, e.g. report.json, are overwritten)")

@@ -25,6 +25,7 @@ from .controller import Evaluation
 from .scenario import Scenario
 
 STEER_HOLD_SPEED = 1e-3  # |v| below which the steering angle is held at 0 (mujoco-notes.md)
+STEER_TOLERANCE = 1e-9  # relative: |phi| / phi_max beyond 1 + this breaks bound ii
 DISCOMFORT_CLEARANCE = 0.2  # closer than this to a boid or another car is "too close" (CrowdNav)
 STALL_SPEED = 0.05  # |v| below this away from the target counts as stalled
 
@@ -79,6 +80,7 @@ class Monitor:
         self._boid_car_rsum = boids.radius[:, None] + cars.radius[None, :]
         self._car_rsum = cars.radius[:, None] + cars.radius[None, :]
         self.lyapunov = LyapunovTracker()
+        self.steering = SteeringTracker(cars.phi_max)
         self.motion = MotionTracker(m)
 
     def update(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, steer: np.ndarray,
@@ -101,6 +103,7 @@ class Monitor:
         np.maximum(self.max_yaw_rate_ratio, np.abs(car_state[:, 4]) / cars.w_max,
                    out=self.max_yaw_rate_ratio)
         np.maximum(self.max_steer_ratio, np.abs(steer) / cars.phi_max, out=self.max_steer_ratio)
+        self.steering.update(steer)
         error = np.linalg.norm(p - cars.target[:, :2], axis=1)
         outside = error > cars.target_tolerance
         self.inside_since[outside] = math.nan
@@ -198,6 +201,31 @@ class LyapunovTracker:
             "positive_dLdt_fraction": self.positive_steps / self.steps if self.steps else None,
             "first_positive_dLdt_time": self.first_positive_time,
         }
+
+
+class SteeringTracker:
+    """The paper's bound ii, |w| <= |v| tan(phi_max) / P, i.e. |phi| <= phi_max for the
+    steering angle phi = atan(P w / v) (`steering_angle`), over the control steps: the fraction
+    of steps beyond phi_max (the time fraction, dt being fixed) and the fraction at or beyond
+    it (where `steering_limit: clip` is active). STEER_TOLERANCE absorbs the round-off of a
+    state projected exactly onto the limit."""
+
+    def __init__(self, phi_max: np.ndarray) -> None:
+        self.phi_max = np.asarray(phi_max, dtype=float)
+        self.steps = 0
+        self.violated = np.zeros(len(self.phi_max), dtype=int)
+        self.at_limit = np.zeros(len(self.phi_max), dtype=int)
+
+    def update(self, steer: np.ndarray) -> None:
+        ratio = np.abs(steer) / self.phi_max
+        self.steps += 1
+        self.violated += ratio > 1 + STEER_TOLERANCE
+        self.at_limit += ratio >= 1 - STEER_TOLERANCE
+
+    def summary(self) -> dict:
+        steps = max(self.steps, 1)
+        return {"violated_fraction": (self.violated / steps).tolist(),
+                "at_limit_fraction": (self.at_limit / steps).tolist(), "steps": self.steps}
 
 
 class MotionTracker:

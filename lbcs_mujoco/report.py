@@ -10,6 +10,16 @@ not phi = atan(P w / v), which any car exceeds when it turns while almost stoppe
 Fields only the MuJoCo backend fills (collisions, tracking, lateral slip) are null for `ode`.
 Each car's row also says how it moved: path_length, discomfort, stall_time, control_effort
 (`monitor.MotionTracker`).
+
+`claims` checks the paper's promises on the run, each `{"id", "statement", "held",
+"evidence"}` (`held` is null where a claim does not apply): theorem2 (dL/dt <= 0; on MuJoCo
+also no rise of L along the measured states), bound_i (|v| < v_max), bound_ii (|phi| <=
+phi_max, i.e. |w| <= |v| tan(phi_max) / P), collision_free, targets_reached,
+orientations_reached (final heading within `heading_tolerance`, wrapped to (-pi, pi]) and, on
+MuJoCo, tracks_ideal (every car within its protective radius of its ideal run, so the ideal
+model's clearance argument carries over). A claim does not change `passed`; `run --strict`
+exits 1 on a violated one. Under `mapping: ackermann` the ideal run is the steering-limited
+one, and `tracking.unlimited` gives the distance to the paper's unlimited ideal run.
 """
 
 from __future__ import annotations
@@ -18,9 +28,12 @@ import math
 import platform
 from typing import Any
 
+import numpy as np
+
 from .run_result import RunResult
 
 REPORT_VERSION = 1
+RELATIVE_ROUNDOFF = 1e-9  # of max(1, |L|): a dL/dt or rise of L below this is round-off
 
 
 def build_report(result: RunResult) -> dict[str, Any]:
@@ -29,11 +42,23 @@ def build_report(result: RunResult) -> dict[str, Any]:
     physics = result.physics or {}
     for row, slip in zip(cars, physics.get("max_lateral_slip", [None] * len(cars)), strict=False):
         row["max_lateral_slip"] = slip
+    spin = (physics.get("details") or {}).get("max_wheel_spin")
+    if spin is not None:  # the wheel-driven car (mapping ackermann)
+        for row, value in zip(cars, spin, strict=True):
+            row["max_wheel_spin"] = value
     for row, motion in zip(cars, monitor.motion.summary(), strict=True):
         row.update(motion)  # path_length, discomfort, stall_time, control_effort
     collisions = physics.get("collisions") if result.physics is not None else None
     boids = monitor.boid_summary()
     failures = _failures(result, cars, boids, collisions)
+    steering = monitor.steering.summary()
+    for row, violated in zip(cars, steering["violated_fraction"], strict=True):
+        row["steer_violated_fraction"] = violated
+    tracking = physics.get("tracking")
+    if tracking is not None and "ode_unlimited_cars" in result.extra_arrays:
+        tracking = {**tracking, "reference": "steering-limited ideal run",
+                    "unlimited": _distance(result.trajectory.cars,
+                                           result.extra_arrays["ode_unlimited_cars"])}
     simulated = result.simulated_time
     report: dict[str, Any] = {
         "version": REPORT_VERSION,
@@ -54,7 +79,8 @@ def build_report(result: RunResult) -> dict[str, Any]:
         "boid_overlaps": monitor.boid_overlaps,
         "lyapunov": monitor.lyapunov.summary(),
         "integration": result.integration,
-        "tracking": physics.get("tracking"),
+        "tracking": tracking,
+        "claims": claims(result, cars, boids, collisions, tracking),
         "physics": physics.get("details"),
         "timing": {
             "wall_s": result.wall_s,
@@ -95,6 +121,113 @@ def _failures(result: RunResult, cars: list[dict], boids: dict,
     return failures
 
 
+def claims(result: RunResult, cars: list[dict], boids: dict, collisions: list | None,
+           tracking: dict | None) -> list[dict[str, Any]]:
+    """The paper's claims checked on the run (module docstring), in a fixed order."""
+    scenario, lyapunov = result.scenario, result.monitor.lyapunov.summary()
+    mujoco = result.backend == "mujoco"
+    steering = result.monitor.steering.summary()
+    found = [_theorem2(lyapunov, mujoco, scenario.steering_limit)]
+    speed = [row["max_speed_ratio"] for row in cars]
+    found.append(_claim("bound_i", "|v| < v_max for every car (the speed barrier U_k1)",
+                        all(r < 1 for r in speed), f"max |v|/v_max {max(speed):.4f}",
+                        max_speed_ratio=speed))
+    steer = [row["max_steer_ratio"] for row in cars]
+    violated = steering["violated_fraction"]
+    found.append(_claim(
+        "bound_ii", "|w| <= |v| tan(phi_max) / P for every car: the steering angle "
+        "atan(P w / v) within phi_max", all(f == 0 for f in violated),
+        f"beyond phi_max {100 * max(violated):.2f} % of the time, max ratio {max(steer):.3f}",
+        violated_fraction=violated, max_steer_ratio=steer,
+        max_yaw_rate_ratio=[row["max_yaw_rate_ratio"] for row in cars]))
+    clearance = [min(v for k, v in row.items() if k.startswith("min_clearance_") and v is not None)
+                 for row in cars]
+    contacts = len(collisions) if collisions is not None else None
+    clear = all(c > 0 for c in clearance) and not contacts and boids["overlaps"] == 0 \
+        and all(boids[k] is None or boids[k] > 0 for k in ("min_clearance_boids",
+                                                            "min_clearance_walls"))
+    found.append(_claim(
+        "collision_free", "no two protective disks overlap, no disk crosses a wall"
+        + (", and MuJoCo records no contact between cars, boids and walls" if mujoco else ""),
+        clear, f"min clearance {min(clearance):.3f}"
+        + (f", {contacts} contact(s)" if mujoco else "")
+        + f", {boids['overlaps']} boid overlap(s)",
+        min_clearance=clearance, collisions=contacts, boid_overlaps=boids["overlaps"]))
+    errors = [row["final_position_error"] for row in cars]
+    found.append(_claim(
+        "targets_reached", "every car ends within target_tolerance of its target position",
+        all(row["reached"] for row in cars), f"max final position error {max(errors):.3f}",
+        final_position_error=errors, target_tolerance=scenario.cars.target_tolerance.tolist()))
+    heading = [abs(_wrap(row["final_heading_error"])) for row in cars]
+    tolerance = scenario.cars.heading_tolerance
+    found.append(_claim(
+        "orientations_reached", "every car ends within heading_tolerance of its target "
+        "orientation (Assumption 1)", all(h <= t for h, t in zip(heading, tolerance, strict=True)),
+        f"max final heading error {max(heading):.3f} rad",
+        final_heading_error=heading, heading_tolerance=tolerance.tolist()))
+    if mujoco:
+        found.append(_tracks_ideal(scenario, tracking))
+    return found
+
+
+def _theorem2(lyapunov: dict, mujoco: bool, steering_limit: str) -> dict[str, Any]:
+    """dL/dt <= 0 along the run (its true derivative at every control step); on MuJoCo also
+    no rise of L from one measured state to the next, both up to RELATIVE_ROUNDOFF."""
+    scale = RELATIVE_ROUNDOFF * max(1.0, abs(lyapunov["L_initial"] or 0.0))
+    max_dLdt = lyapunov["max_dLdt"]
+    held = max_dLdt is not None and max_dLdt <= scale
+    summary = f"max dL/dt {_num(max_dLdt, 0, 4)} (positive at " \
+              f"{100 * (lyapunov['positive_dLdt_fraction'] or 0):.1f} % of steps)"
+    statement = "dL/dt <= 0 along the run (Theorem 2)"
+    if mujoco:
+        held = held and lyapunov["max_increase"] <= scale
+        summary += f", max rise of L {lyapunov['max_increase']:.3g}"
+        statement += "; L does not rise along the measured states"
+    if steering_limit == "clip":
+        statement += " (along the steering-limited motion)"
+    return _claim("theorem2", statement, held, summary, max_dLdt=max_dLdt,
+                  positive_dLdt_fraction=lyapunov["positive_dLdt_fraction"],
+                  first_positive_dLdt_time=lyapunov["first_positive_dLdt_time"],
+                  max_increase=lyapunov["max_increase"] if mujoco else None)
+
+
+def _tracks_ideal(scenario: Any, tracking: dict | None) -> dict[str, Any]:
+    """Every car's maximum distance to its ideal run within its protective radius rv."""
+    statement = "every car stays within its protective radius of its ideal run"
+    radius = scenario.cars.radius.tolist()
+    per_car = tracking.get("per_car_max") if tracking else None
+    if not per_car:
+        return _claim("tracks_ideal", statement, None, "no ideal run to compare with",
+                      radius=radius)
+    held = all(e <= r for e, r in zip(per_car, radius, strict=True))
+    reference = tracking.get("reference", "ideal run")
+    return _claim("tracks_ideal", statement, held,
+                  f"max distance {max(per_car):.3f} to the {reference} (radius "
+                  f"{min(radius):.3f})", per_car_max=per_car, radius=radius, reference=reference,
+                  reference_complete=tracking.get("reference_complete"))
+
+
+def _claim(claim_id: str, statement: str, held: bool | None, summary: str,
+           **evidence: Any) -> dict[str, Any]:
+    return {"id": claim_id, "statement": statement, "held": held,
+            "evidence": {"summary": summary, **evidence}}
+
+
+def _distance(cars: np.ndarray, ideal: np.ndarray) -> dict[str, Any]:
+    """Position error of `cars` (T, m, 5) against `ideal` at the same samples (NaN: none)."""
+    error = np.linalg.norm(cars[:, :, :2] - ideal[:, :, :2], axis=2)
+    error = error[np.all(np.isfinite(error), axis=1)]
+    if not len(error):
+        return {"max_position_error": None, "rms_position_error": None, "per_car_max": []}
+    return {"max_position_error": float(error.max()),
+            "rms_position_error": float(np.sqrt(np.mean(error ** 2))),
+            "per_car_max": error.max(axis=0).tolist()}
+
+
+def _wrap(angle: float) -> float:
+    return (angle + math.pi) % (2 * math.pi) - math.pi
+
+
 def format_summary(report: dict[str, Any]) -> str:
     """A small table: per car, then collisions, L monotonic, tracking; then the verdict."""
     header = (f"{'car':<8} {'reached':<7} {'time':>8} {'error':>7} {'heading':>8} "
@@ -126,6 +259,20 @@ def format_summary(report: dict[str, Any]) -> str:
     if tracking:
         lines.append(f"tracking vs ode: max {_num(tracking['max_position_error'], 0, 3)}, "
                      f"rms {_num(tracking['rms_position_error'], 0, 3)}")
+        if tracking.get("unlimited"):
+            lines[-1] = lines[-1].replace("vs ode", "vs the steering-limited ode run")
+            lines.append(f"distance to the unlimited ode run: max "
+                         f"{_num(tracking['unlimited']['max_position_error'], 0, 3)}")
+    details = report["physics"] or {}
+    if "max_wheel_spin" in details:
+        lines.append(f"rear wheel spin: max {max(details['max_wheel_spin']):.3f} m/s; traction "
+                     f"clipped {100 * max(details['traction_clipped_fraction']):.1f} %, "
+                     f"steering clipped {100 * max(details['steer_clipped_fraction']):.1f} % "
+                     "of the control periods")
+    lines.append(f"{'claim':<21} {'held':<5} evidence")
+    for claim in report["claims"]:
+        held = {True: "yes", False: "NO", None: "-"}[claim["held"]]
+        lines.append(f"{claim['id']:<21} {held:<5} {claim['evidence']['summary']}")
     timing = report["timing"]
     lines.append(f"{timing['steps']} steps in {timing['wall_s']:.2f} s "
                  f"({_num(timing['steps_per_s'], 0, 0)} steps/s, "
