@@ -144,8 +144,15 @@ class CompiledController:
 
     def evaluate(self, car_state: np.ndarray, boid_pos: np.ndarray) -> Evaluation:
         """L, gradient, controls and dL/dt at one state (lbcs-math.md, all sections)."""
-        rows, f, nm = self.new_evaluation()
-        if not _call(kernels.evaluate_into, self.packed, (car_state, boid_pos), (rows, f, nm)):
+        rows_shape, f_shape, nm_shape = self._shapes  # the hot path: _call and
+        rows, f, nm = np.empty(rows_shape), np.empty(f_shape), np.empty(nm_shape)  # inlined
+        wf, wi = self.packed
+        try:
+            ok = kernels.evaluate_into(wf, wi, car_state, boid_pos, rows, f, nm)
+        except TypeError:
+            ok = kernels.evaluate_into(wf, wi, _as_input(car_state), _as_input(boid_pos), rows,
+                                       f, nm)
+        if not ok:
             raise ValueError(self._shape_error(car_state, boid_pos))
         return self.wrap(rows, f, nm)
 

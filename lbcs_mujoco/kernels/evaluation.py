@@ -58,8 +58,9 @@ _INF = np.inf
 M_AT, N_AT = 0, 1
 (W_CP, W_BP, W_SP, W_WV, W_U, W_K, W_G, W_V, W_DP3, W_X, W_Y, W_RB, W_RB_BETA, W_ON, W_R, W_E,
  W_H, W_WALL_SUM, W_WALL_GRAD, W_INV_S, W_DBC, W_CAR_COEF, W_SUM_INV_S, W_INV_SUM, W_PLAIN,
- W_WEIGHTED, W_LAW, W_CENTROID, W_MEAN, W_TILE, W_SORTED, W_PAPER_F, W_S) = range(2, 35)
-SWARM_AT = 36
+ W_WEIGHTED, W_LAW, W_CENTROID, W_MEAN, W_TILE, W_SORTED, W_PAPER_F, W_S, W_CAR_BOIDS
+ ) = range(2, 36)
+SWARM_AT = 37
 
 
 @njit(**JIT)
@@ -88,8 +89,9 @@ def pack(cp: np.ndarray, bp: np.ndarray, sp: np.ndarray, swarm_index: np.ndarray
              n, 2 * n, 2 * n,  # pair sums: 1/Q (shifted with a cut-off), plain, weighted
              2 * n, 2 * swarms, 2 * swarms,  # the law's gradient, centroids, swarm means
              _TILE_SLOTS * TILE, 10 * n,  # all-pairs tile; the grid's sorted copies and sums
-             3 * m, n * m)  # the paper law's f, S when no evaluation asks for it
-    wi = np.zeros(SWARM_AT + n + 2 * n + _cell_capacity(n) + 1, dtype=np.int64)
+             3 * m, n * m,  # the paper law's f, S when no evaluation asks for it
+             2 * m)  # the boid term of f_k1, f_k2
+    wi = np.zeros(SWARM_AT + n + 3 * n + _cell_capacity(n) + 1, dtype=np.int64)
     wi[M_AT], wi[N_AT] = m, n
     wi[W_CP:SWARM_AT] = np.concatenate([[0], np.cumsum(sizes)])
     wi[SWARM_AT:SWARM_AT + n] = swarm_index
@@ -111,9 +113,9 @@ def _params(wf, wi) -> tuple:
 
 @njit(**HELPER)
 def _grid_arrays(wi: np.ndarray, n: int) -> tuple:
-    """The int array's (order, cell, start) views for the cut-off grid."""
+    """The int array's (order, cell, close, start) views for the cut-off grid."""
     o = SWARM_AT + n
-    return wi[o:o + n], wi[o + n:o + 2 * n], wi[o + 2 * n:]
+    return wi[o:o + n], wi[o + n:o + 2 * n], wi[o + 2 * n:o + 3 * n], wi[o + 3 * n:]
 
 
 # -- potentials -------------------------------------------------------------------------------
@@ -198,6 +200,22 @@ def _all_pairs(n, x, y, rb, Rb, on, all_on, tile, inv_sum, plain, weighted) -> t
             tile[10 * T + t] = on[i0 + t] if inside else 0.0
         for j in range(n):
             xj, yj, rbj, Rbj, onj = x[j], y[j], rb[j], Rb[j], on[j]
+            if all_on:  # every pair on (the usual case): one select less, no second minimum
+                for t in range(T):
+                    dx = tile[7 * T + t] - xj
+                    dy = tile[8 * T + t] - yj
+                    rs = tile[9 * T + t] + rbj
+                    q = 0.5 * ((dx * dx + dy * dy) - rs * rs)
+                    inv = 1.0 / q
+                    c = inv * inv
+                    other = i0 + t != j
+                    tile[t] += inv if other else 0.0
+                    tile[T + t] += c * dx if other else 0.0
+                    tile[2 * T + t] += c * dy if other else 0.0
+                    tile[3 * T + t] += (c * Rbj) * dx if other else 0.0
+                    tile[4 * T + t] += (c * Rbj) * dy if other else 0.0
+                    tile[5 * T + t] = q if other and q < tile[5 * T + t] else tile[5 * T + t]
+                continue
             for t in range(T):
                 dx = tile[7 * T + t] - xj
                 dy = tile[8 * T + t] - yj
@@ -206,7 +224,7 @@ def _all_pairs(n, x, y, rb, Rb, on, all_on, tile, inv_sum, plain, weighted) -> t
                 inv = 1.0 / q
                 c = inv * inv
                 other = i0 + t != j
-                active = other and (all_on or tile[10 * T + t] + onj > 0.0)
+                active = other and tile[10 * T + t] + onj > 0.0
                 tile[t] += inv if active else 0.0
                 tile[T + t] += c * dx if active else 0.0
                 tile[2 * T + t] += c * dy if active else 0.0
@@ -221,7 +239,7 @@ def _all_pairs(n, x, y, rb, Rb, on, all_on, tile, inv_sum, plain, weighted) -> t
             weighted[2 * i], weighted[2 * i + 1] = tile[3 * T + t], tile[4 * T + t]
             min_q = min(min_q, tile[5 * T + t])
             min_raw = min(min_raw, tile[6 * T + t])
-    return min_q, min_raw
+    return min_q, min_q if all_on else min_raw
 
 
 @njit(**HELPER)
@@ -287,12 +305,16 @@ def _build_grid(n, x, y, r, order, cell_of, start) -> tuple:
 
 
 @njit(**HELPER)
-def _near_pairs(n, x, y, rb, Rb, on, r, order, cell_of, start, sorted_work,
+def _near_pairs(n, x, y, rb, Rb, on, r, order, cell_of, start, close, sorted_work,
                 inv_sum, plain, weighted) -> tuple:
     """`_all_pairs` with the cut-off radius r: the pairs with |b_i - b_j| <= r, each visited
     once through a uniform grid (half stencil), the term shifted by 1/Q_c. With `inv_sum`
     empty only the minima (the barrier check). Returns (min Q over the switched-on close pairs,
-    min Q over all close pairs)."""
+    min Q over all close pairs).
+
+    For each boid and neighbour cell the close candidates are first listed without a branch
+    (`close`), then summed: the reciprocals of successive pairs then overlap instead of each
+    waiting behind a mispredicted distance test."""
     nx, ny = _build_grid(n, x, y, r, order, cell_of, start)
     sx, sy, srb = sorted_work[0:n], sorted_work[n:2 * n], sorted_work[2 * n:3 * n]
     sRb, son = sorted_work[3 * n:4 * n], sorted_work[4 * n:5 * n]
@@ -317,15 +339,20 @@ def _near_pairs(n, x, y, rb, Rb, on, r, order, cell_of, start, sorted_work,
                     continue
                 nc = ncy * nx + ncx
                 for a in range(start[c], start[c + 1]):
+                    xa, ya, rba, Rba, ona = sx[a], sy[a], srb[a], sRb[a], son[a]
+                    count = 0
                     for b in range(a + 1 if s == 0 else start[nc], start[nc + 1]):
-                        dx, dy = sx[a] - sx[b], sy[a] - sy[b]
-                        d2 = dx * dx + dy * dy
-                        if not d2 <= r2:
-                            continue
-                        rs = srb[a] + srb[b]
-                        q = 0.5 * (d2 - rs * rs)
+                        dx, dy = xa - sx[b], ya - sy[b]
+                        close[count] = b
+                        count += dx * dx + dy * dy <= r2
+                    s0 = s1 = s2 = s3 = s4 = 0.0  # boid a's sums over this cell
+                    for k in range(count):
+                        b = close[k]
+                        dx, dy = xa - sx[b], ya - sy[b]
+                        rs = rba + srb[b]
+                        q = 0.5 * ((dx * dx + dy * dy) - rs * rs)
                         min_raw = min(min_raw, q)
-                        if not son[a] + son[b] > 0.0:
+                        if not ona + son[b] > 0.0:
                             continue
                         min_q = min(min_q, q)
                         if not sums:
@@ -334,18 +361,23 @@ def _near_pairs(n, x, y, rb, Rb, on, r, order, cell_of, start, sorted_work,
                             last_rs, inv_qc = rs, 2.0 / (r2 - rs * rs)
                         inv = 1.0 / q
                         shifted = inv - inv_qc
-                        acc[a] += shifted
-                        acc[b] += shifted
                         cq = inv * inv
                         cdx, cdy = cq * dx, cq * dy
-                        acc[n + a] += cdx
+                        s0 += shifted
+                        s1 += cdx
+                        s2 += cdy
+                        s3 += sRb[b] * cdx
+                        s4 += sRb[b] * cdy
+                        acc[b] += shifted
                         acc[n + b] -= cdx
-                        acc[2 * n + a] += cdy
                         acc[2 * n + b] -= cdy
-                        acc[3 * n + a] += sRb[b] * cdx
-                        acc[3 * n + b] -= sRb[a] * cdx
-                        acc[4 * n + a] += sRb[b] * cdy
-                        acc[4 * n + b] -= sRb[a] * cdy
+                        acc[3 * n + b] -= Rba * cdx
+                        acc[4 * n + b] -= Rba * cdy
+                    acc[a] += s0
+                    acc[n + a] += s1
+                    acc[2 * n + a] += s2
+                    acc[3 * n + a] += s3
+                    acc[4 * n + a] += s4
     if sums:
         for a in range(n):
             i = order[a]
@@ -448,8 +480,8 @@ def _boid_terms(cp, bp, si, sp, cars, boids, wf, wi, S_raw) -> tuple:
         inv_sum[:], plain[:], weighted[:] = np.nan, np.nan, np.nan
         min_raw = np.nan
     elif n and sp[RADIUS] > 0:
-        order, cell_of, start = _grid_arrays(wi, n)
-        min_q, min_raw = _near_pairs(n, x, y, rb, Rb, on, sp[RADIUS], order, cell_of, start,
+        order, cell_of, close, start = _grid_arrays(wi, n)
+        min_q, min_raw = _near_pairs(n, x, y, rb, Rb, on, sp[RADIUS], order, cell_of, start, close,
                                      wf[wi[W_SORTED]:wi[W_SORTED + 1]], inv_sum, plain,
                                      weighted)
     elif n:
@@ -520,6 +552,12 @@ def _car_gradients(cp, cars, wf, wi, M_raw, n, m, f, g, paper_f) -> None:
     dp3 = wf[wi[W_DP3]:wi[W_DP3 + 1]]
     dbc = wf[wi[W_DBC]:wi[W_DBC + 1]]
     car_coef = wf[wi[W_CAR_COEF]:wi[W_CAR_COEF + 1]]
+    boid_sums = wf[wi[W_CAR_BOIDS]:wi[W_CAR_BOIDS + 1]]  # sum_i R_i sigma_i / S_ik^2 (b_i - p_k)
+    boid_sums[:] = 0.0
+    for i in range(n):  # one pass in memory order; each sum still runs over i = 0..n-1
+        for k in range(m):
+            boid_sums[2 * k] += car_coef[i * m + k] * dbc[2 * (i * m + k)]
+            boid_sums[2 * k + 1] += car_coef[i * m + k] * dbc[2 * (i * m + k) + 1]
     with_paper = paper_f.shape[0] > 0
     for k in range(m):
         for c in range(2):
@@ -537,10 +575,7 @@ def _car_gradients(cp, cars, wf, wi, M_raw, n, m, f, g, paper_f) -> None:
                     d = cars[k, c] - cars[l, c]
                     exact_pairs += ((G[k] * cp[k, VARPHI] + G[l] * cp[l, VARPHI]) / (M * M)) * d
                     paper_pairs += (((G[k] + G[l]) * cp[k, VARPHI]) / (M * M)) * d
-            boids = 0.0
-            for i in range(n):
-                boids += car_coef[i * m + k] * dbc[2 * (i * m + k) + c]
-            f[k, c] = (base - exact_pairs) + boids
+            f[k, c] = (base - exact_pairs) + boid_sums[2 * k + c]
             if with_paper:
                 paper_f[k, c] = base - paper_pairs
         f[k, 2] = dp3[3 * k + 2] * K[k]
@@ -692,11 +727,11 @@ def barriers_hold(wf, wi, cars, boids) -> int:
     if n < 2:
         return 1
     if sp[RADIUS] > 0:
-        order, cell_of, start = _grid_arrays(wi, n)
+        order, cell_of, close, start = _grid_arrays(wi, n)
         none = wf[:0]
         min_q, _ = _near_pairs(n, x, y, rb, wf[wi[W_RB_BETA]:wi[W_RB_BETA + 1]], on, sp[RADIUS],
-                               order, cell_of, start, wf[wi[W_SORTED]:wi[W_SORTED + 1]], none,
-                               none, none)
+                               order, cell_of, start, close, wf[wi[W_SORTED]:wi[W_SORTED + 1]],
+                               none, none, none)
     else:
         min_q = _all_pairs_min(n, x, y, rb, on, all_on, wf[wi[W_TILE]:wi[W_TILE + 1]])
     return 1 if min_q > 0 else 0
