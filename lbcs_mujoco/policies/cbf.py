@@ -73,14 +73,21 @@ class CbfPolicy(Policy):
         self.rv = np.asarray(cars.radius, dtype=float)
         self.boid_rsum = self.rv[:, None] + np.asarray(scenario.boids.radius)[None, :]  # (m, n)
         self.car_pairs = np.triu_indices(m, 1)
-        self.car_rsum = (self.rv[:, None] + self.rv[None, :])[self.car_pairs]
+        car_rsum = self.rv[:, None] + self.rv[None, :]  # (m, m)
+        # Pairs get rows while their disk clearance is below sensing_range (|d| < reach); each
+        # keeps |d| >= D = the radii + margin.
+        self.boid_reach_sq = (self.boid_rsum + self.sensing_range) ** 2
+        self.boid_keep_sq = (self.boid_rsum + self.margin) ** 2
+        self.car_reach_sq = (car_rsum + self.sensing_range) ** 2
+        self.car_keep_sq = (car_rsum + self.margin) ** 2
         self.wall_low = self.rv + self.margin  # (m,) x, y >= this
         self.wall_high = np.array([scenario.width, scenario.height])[None, :] \
             - self.wall_low[:, None]  # (m, 2) x, y <= this
         weights = np.column_stack([np.ones(m), self.half ** 2]).ravel()  # (2m,)
         self.weights = weights
         self.P = np.diag(np.concatenate([2 * weights, [2 * SLACK_QUADRATIC]]))
-        self._wall_index = np.repeat(np.arange(m), 4)  # the car of each wall row
+        self._wall_rows = np.arange(4 * m)  # row 4k + s: car k, wall s
+        self._wall_cols = 2 * np.repeat(np.arange(m), 4)  # car k's sigma1 column
         self.boid_velocity = BoidVelocityEstimate()
         self.clock = ActClock()
         self.reset()
@@ -121,69 +128,79 @@ class CbfPolicy(Policy):
     def rows(self, car_state: np.ndarray, boid_pos: np.ndarray,
              boid_vel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(G (rows, 2m + 1), h (rows,)) of G x <= h, x = (sigma_1, ..., sigma_m, delta):
-        the boid, car and wall rows of the module docstring. A row of car k with normal n
-        has coefficients -n^T B_k = -(n . e_k, n . f_k), e_k and f_k the columns of B_k."""
+        4 wall rows per car, then the boid rows, then the car-car rows (module docstring).
+        A row of car k with normal n has the coefficients -n^T B_k = -(n . e_k, n . f_k)."""
         m, lam = self.m, self.lam
         p = car_state[:, :2]
         e, f, d0 = centre_acceleration_terms(car_state, self.half)
         pd = car_state[:, 3:4] * e + car_state[:, 4:5] * f  # p' of eq. (1)
-        # Walls, per car (left, bottom, right, top): n = +x, +y, -x, -y, h = WV - margin.
-        wall_h = np.concatenate([p - self.wall_low[:, None], self.wall_high - p], axis=1)
-        wall_bound = (np.concatenate([d0, -d0], axis=1) + 2 * lam * np.concatenate(
-            [pd, -pd], axis=1) + lam * lam * wall_h).ravel()
-        blocks = [(self._wall_index, np.concatenate([e, -e], axis=1).ravel(),
-                   np.concatenate([f, -f], axis=1).ravel(), None, wall_bound)]
-        if self.avoid_boids and len(boid_pos):
-            diff = p[:, None, :] - boid_pos[None, :, :]  # (m, n, 2)
-            dist = np.sqrt(np.einsum("knc,knc->kn", diff, diff))
-            k_idx, i_idx = np.nonzero(dist - self.boid_rsum < self.sensing_range)
-            if len(k_idx):
-                blocks.append(self._pair_block(
-                    diff[k_idx, i_idx], dist[k_idx, i_idx], pd[k_idx] - boid_vel[i_idx],
-                    self.boid_rsum[k_idx, i_idx] + self.margin, d0[k_idx], k_idx, None, e, f))
-        if m > 1:
-            a, b = self.car_pairs
-            diff = p[a] - p[b]
-            dist = np.hypot(diff[:, 0], diff[:, 1])
-            near = dist - self.car_rsum < self.sensing_range
-            if np.any(near):
-                a, b = a[near], b[near]
-                blocks.append(self._pair_block(diff[near], dist[near], pd[a] - pd[b],
-                                               self.car_rsum[near] + self.margin,
-                                               d0[a] - d0[b], a, b, e, f))
-        count = sum(len(block[4]) for block in blocks)
+        per_car = np.concatenate([d0, e, f], axis=1).reshape(m, 3, 2)  # dotted with offsets
+        boids = (self._near_boids(p, boid_pos) if self.avoid_boids and len(boid_pos)
+                 else None)
+        cars = self._near_cars(p) if m > 1 else None
+        count = 4 * m + (len(boids[0]) if boids else 0) + (len(cars[0]) if cars else 0)
         G = np.zeros((count, 2 * m + 1))
         G[:, -1] = -1.0
-        start = 0
-        for car, coef_e, coef_f, other, _ in blocks:
-            rows = np.arange(start, start + len(car))
-            G[rows, 2 * car] = -coef_e
-            G[rows, 2 * car + 1] = -coef_f
-            if other is not None:  # the other car's acceleration, with the opposite sign
-                G[rows, 2 * other[0]] = other[1]
-                G[rows, 2 * other[0] + 1] = other[2]
-            start += len(car)
-        return G, np.concatenate([block[4] for block in blocks])
+        h = np.empty(count)
+        # Walls (left, bottom, right, top): normals +x, +y, -x, -y; h = WV - margin.
+        G[self._wall_rows, self._wall_cols] = -np.concatenate([e, -e], axis=1).ravel()
+        G[self._wall_rows, self._wall_cols + 1] = -np.concatenate([f, -f], axis=1).ravel()
+        wall_h = np.concatenate([p - self.wall_low[:, None], self.wall_high - p], axis=1)
+        h[:4 * m] = (np.concatenate([d0, -d0], axis=1) + 2 * lam * np.concatenate(
+            [pd, -pd], axis=1) + lam * lam * wall_h).ravel()
+        start = 4 * m
+        if boids:
+            k, i, diff, dist_sq = boids
+            dots = np.einsum("pc,pjc->pj", diff, per_car[k])  # d . d0_k, d . e_k, d . f_k
+            rows = np.arange(start, start + len(k))
+            coef, h[rows] = self._pair_terms(diff, dist_sq, pd[k] - boid_vel[i],
+                                             self.boid_keep_sq[k, i], dots)
+            G[rows, 2 * k] = -coef[:, 0]
+            G[rows, 2 * k + 1] = -coef[:, 1]
+            start += len(k)
+        if cars:
+            a, b, diff, dist_sq = cars
+            dots = np.einsum("pc,pjc->pj", diff, per_car[a])
+            dots_b = np.einsum("pc,pjc->pj", diff, per_car[b])
+            dots[:, 0] -= dots_b[:, 0]  # d . (d0_k - d0_l)
+            rows = np.arange(start, start + len(a))
+            coef, h[rows] = self._pair_terms(diff, dist_sq, pd[a] - pd[b],
+                                             self.car_keep_sq[a, b], dots)
+            G[rows, 2 * a] = -coef[:, 0]
+            G[rows, 2 * a + 1] = -coef[:, 1]
+            # The other car's acceleration enters with the opposite sign: +n^T B_l.
+            G[rows, 2 * b] = dots_b[:, 1] / np.sqrt(dist_sq)
+            G[rows, 2 * b + 1] = dots_b[:, 2] / np.sqrt(dist_sq)
+        return G, h
 
-    def _pair_block(self, diff: np.ndarray, dist: np.ndarray, rel_vel: np.ndarray,
-                    D: np.ndarray, d0: np.ndarray, car: np.ndarray, other: np.ndarray | None,
-                    e: np.ndarray, f: np.ndarray) -> tuple:
-        """Rows for pairs (P,) of car `car` against q (a boid, or car `other`): offsets
-        p_k - q (P, 2), |p_k - q| (P,), p_k' - q' (P, 2), the distance D to keep (P,) and
-        d0_k - d0_q (P, 2). Returns (car, n . e_k, n . f_k, other's (car, n . e_l, n . f_l)
-        or None, bound)."""
+    def _near_boids(self, p: np.ndarray, boid_pos: np.ndarray) -> tuple | None:
+        """(car k, boid i, p_k - b_i, |p_k - b_i|^2) of the pairs within sensing range."""
+        diff = p[:, None, :] - boid_pos[None, :, :]  # (m, n, 2)
+        dist_sq = np.einsum("knc,knc->kn", diff, diff)
+        k, i = np.nonzero(dist_sq < self.boid_reach_sq)
+        return (k, i, diff[k, i], dist_sq[k, i]) if len(k) else None
+
+    def _near_cars(self, p: np.ndarray) -> tuple | None:
+        """(car k, car l > k, p_k - p_l, |p_k - p_l|^2) of the pairs within sensing range."""
+        a, b = self.car_pairs
+        diff = p[a] - p[b]
+        dist_sq = np.einsum("pc,pc->p", diff, diff)
+        near = dist_sq < self.car_reach_sq[a, b]
+        return (a[near], b[near], diff[near], dist_sq[near]) if np.any(near) else None
+
+    def _pair_terms(self, diff: np.ndarray, dist_sq: np.ndarray, rel_vel: np.ndarray,
+                    keep_sq: np.ndarray, dots: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """For pairs (P,) with offsets d = p_k - q (P, 2), |d|^2, relative velocity
+        p_k' - q' (P, 2), D^2 and dots (P, 3) = d . (d0 difference, e_k, f_k): the
+        coefficients (n . e_k, n . f_k) (P, 2) and the bounds
+        (2 |dp'|^2 + 2 lam h' + lam^2 h + 2 d . d0) / (2 |d|), h' = 2 d . dp'."""
         lam = self.lam
-        n = diff / dist[:, None]
-        h = dist * dist - D * D
+        dist = np.sqrt(dist_sq)
+        rel_sq = np.einsum("pc,pc->p", rel_vel, rel_vel)
         h_dot = 2 * np.einsum("pc,pc->p", diff, rel_vel)
-        bound = (2 * np.einsum("pc,pc->p", rel_vel, rel_vel) + 2 * lam * h_dot
-                 + lam * lam * h) / (2 * dist) + np.einsum("pc,pc->p", n, d0)
-        coef_e = np.einsum("pc,pc->p", n, e[car])
-        coef_f = np.einsum("pc,pc->p", n, f[car])
-        if other is not None:
-            other = (other, np.einsum("pc,pc->p", n, e[other]),
-                     np.einsum("pc,pc->p", n, f[other]))
-        return car, coef_e, coef_f, other, bound
+        bound = (2 * rel_sq + 2 * lam * h_dot + lam * lam * (dist_sq - keep_sq)
+                 + 2 * dots[:, 0]) / (2 * dist)
+        return dots[:, 1:] / dist[:, None], bound
 
     def describe(self) -> dict[str, Any]:
         return {"kind": self.kind, "params": self.params,

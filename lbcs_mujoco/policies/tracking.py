@@ -40,6 +40,7 @@ class TrackingLaw:
         self.half_length = cars.length / 2  # (m,)
         self.v_cap = fraction * cars.v_max  # (m,)
         self.w_cap = fraction * cars.w_max  # (m,)
+        self._caps = np.column_stack([self.v_cap, self.w_cap])  # (m, 2)
         self.gain = np.array([params["gain_v"], params["gain_w"]])
         self.attraction_gain = params["attraction"]
         self.target = np.asarray(cars.target[:, :2], dtype=float)  # (m, 2)
@@ -52,9 +53,10 @@ class TrackingLaw:
     def desired(self, car_state: np.ndarray, u: np.ndarray) -> np.ndarray:
         """(m, 2) v_d, w_d for desired centre velocities u (m, 2), clipped to the bounds."""
         c, s = np.cos(car_state[:, 2]), np.sin(car_state[:, 2])
-        v_d = np.clip(c * u[:, 0] + s * u[:, 1], -self.v_cap, self.v_cap)
-        w_d = np.clip((c * u[:, 1] - s * u[:, 0]) / self.half_length, -self.w_cap, self.w_cap)
-        return np.column_stack([v_d, w_d])
+        out = np.empty((len(u), 2))
+        out[:, 0] = c * u[:, 0] + s * u[:, 1]
+        out[:, 1] = (c * u[:, 1] - s * u[:, 0]) / self.half_length
+        return np.minimum(np.maximum(out, -self._caps, out=out), self._caps, out=out)
 
     def sigma(self, car_state: np.ndarray, u: np.ndarray) -> np.ndarray:
         """(m, 2) sigma = gain (desired - actual) for desired centre velocities u (m, 2)."""
@@ -71,8 +73,7 @@ def centre_velocity(car_state: np.ndarray, half_length: np.ndarray) -> np.ndarra
 def cap_norm(u: np.ndarray, cap: np.ndarray) -> np.ndarray:
     """(m, 2): each row of u scaled down to norm at most cap (m,)."""
     norm = np.hypot(u[:, 0], u[:, 1])
-    scale = np.minimum(1.0, cap / np.maximum(norm, 1e-300))
-    return u * scale[:, None]
+    return u * np.minimum(1.0, cap / np.maximum(norm, 1e-300))[:, None]
 
 
 class BoidVelocityEstimate:
