@@ -125,7 +125,8 @@ class MujocoPhysics:
 
     backend = "mujoco"
 
-    def __init__(self, scenario: Scenario, controller: Controller, capacity: int) -> None:
+    def __init__(self, scenario: Scenario, controller: Controller, capacity: int,
+                 boid_stepper: type = BoidStepper) -> None:
         self.scenario = scenario
         faults = scenario.physics.faults
         if faults.friction is not None:  # a slippery (or grippier) floor: tyres and ground
@@ -135,7 +136,7 @@ class MujocoPhysics:
         self.model = self.scene.model
         self.data = mujoco.MjData(self.model)
         self.controller = controller
-        self.boid_stepper = BoidStepper(controller)
+        self.boid_stepper = boid_stepper(controller)  # the boids' RK4 (numpy or compiled)
         # The mapping's terms come from the nominal model; mass and inertia errors then make
         # the simulated cars differ from it.
         self.actuation = make_actuation(self.scene, scenario.mapping, scenario.cars.wheelbase)

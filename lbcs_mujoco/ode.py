@@ -36,9 +36,10 @@ class OdePhysics:
 
     backend = "ode"
 
-    def __init__(self, scenario: Scenario, controller: Controller) -> None:
+    def __init__(self, scenario: Scenario, controller: Controller,
+                 ideal_stepper: type = IdealStepper) -> None:
         self.scenario = scenario
-        self.stepper = IdealStepper(controller)
+        self.stepper = ideal_stepper(controller)  # the LbCS law's RK4 (numpy or compiled)
         self.held = HeldSigmaStepper(controller)
         # physics.faults.actuation_delay = whole control periods + a remainder (a multiple of
         # physics.timestep): over [t, t + remainder) the command of (whole + 1) periods ago

@@ -38,6 +38,7 @@ import numpy as np
 from .controller import Controller, Evaluation
 from .errors import DivergenceError
 from .faults import FaultInjector
+from .integrate import BoidStepper, IdealStepper
 from .monitor import Monitor, steering_angle
 from .ode import OdePhysics
 from .policies import Policy, make_policy
@@ -67,16 +68,19 @@ class Simulation:
         """The parts for `scenario`: the LbCS field, the car controller, the physics."""
         self.scenario = scenario
         self.faults = scenario.physics.faults
-        self.field = Controller(boids_at_their_speed(scenario))
+        self.engine = engine_in_use(scenario)
+        self.field, ideal_stepper, boid_stepper = _make_engine(boids_at_their_speed(scenario),
+                                                               self.engine)
         self.policy = policy if policy is not None else make_policy(scenario, self.field)
         # The lbcs policy's sigma is the field's own: one evaluation per state serves both.
         self._shares_field = self.policy.continuous_law is self.field
         if self.backend == "ode":
-            self._physics = OdePhysics(scenario, self.field)
+            self._physics = OdePhysics(scenario, self.field, ideal_stepper)
         else:
             from .mujoco_backend import MujocoPhysics
 
-            self._physics = MujocoPhysics(scenario, self.field, Recorder(scenario).capacity)
+            self._physics = MujocoPhysics(scenario, self.field, Recorder(scenario).capacity,
+                                          boid_stepper)
 
     # -- state ----------------------------------------------------------------------------------
 
@@ -192,7 +196,8 @@ class Simulation:
         return RunResult(scenario=self.scenario, backend=self.backend, trajectory=trajectory,
                          monitor=self.monitor, final_car_state=self._car.copy(),
                          steps=self._step, wall_s=self._wall, stop=self._stop,
-                         integration=self._physics.integration(), physics=physics,
+                         integration={**self._physics.integration(), "engine": self.engine},
+                         physics=physics,
                          extra_arrays=extra, controller=self.policy.describe())
 
     # -- internals ------------------------------------------------------------------------------
@@ -283,6 +288,24 @@ class Simulation:
         if self.backend != "mujoco":
             raise AttributeError("model and data exist on the mujoco backend only")
         return self._physics
+
+
+def engine_in_use(scenario: Scenario) -> str:
+    """`controller.engine`, except that the compiled kernels do not implement
+    `controller.steering_limit: clip`: such a run (an ackermann run's reference among them)
+    uses the numpy engine."""
+    engine = scenario.controller.engine
+    return "numpy" if engine == "compiled" and scenario.steering_limit != "none" else engine
+
+
+def _make_engine(scenario: Scenario, engine: str) -> tuple:
+    """(LbCS controller, ideal stepper class, boid stepper class) of `engine`; the numpy
+    engine never imports numba."""
+    if engine == "compiled":
+        from .kernels import make_engine
+
+        return make_engine(scenario, engine)
+    return Controller(scenario), IdealStepper, BoidStepper
 
 
 def boids_at_their_speed(scenario: Scenario) -> Scenario:
