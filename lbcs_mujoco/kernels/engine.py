@@ -6,8 +6,8 @@
     boids = CompiledBoidStepper(controller)                # like integrate.BoidStepper
 
 Each call is one compiled call (evaluation.py, stepping.py) plus the wrapping of its result
-arrays into the reference's types, whose arrays are views of them. Inputs go to the kernels
-as they are when numba takes them (float64, C-contiguous, writable); anything else is
+arrays into the reference's types, whose arrays are views of them. Float64 arrays go to the
+kernels as they are (any layout, read-only included); anything else (lists, other dtypes) is
 converted first. The rare error path, naming the broken term of the domain, is the numpy
 reference's own `domain_violation`, so both engines name the same term.
 """
@@ -56,16 +56,18 @@ from .evaluation import (
 )
 from .jit import ensure_compiled
 
-_F3, _F2 = types.float64[:, :, ::1], types.float64[:, ::1]
-_F1, _I1 = types.float64[::1], types.int64[::1]
+_F2, _F1, _I1 = types.float64[:, ::1], types.float64[::1], types.int64[::1]
 _F8, _I8, _B = types.float64, types.int64, types.boolean
-ENTRY_POINTS = (
-    (kernels.evaluate_into, (_F1, _I1, _F2, _F2, _F2, _F2, _F2)),
-    (kernels.boid_velocity_into, (_F1, _I1, _F2, _F2, _F2)),
-    (kernels.barriers_hold, (_F1, _I1, _F2, _F2)),
-    (stepping.ideal_step, (_F1, _I1, _F2, _F2, _F2, _F2, _F8, _F8, _B, _I8, _F8, _F1, _F2, _F2,
+# The caller's arrays (states, sigma, velocities) are taken read-only in any layout, so that
+# the Simulation's read-only views, strided and Fortran arrays go in without a copy.
+_IN = types.Array(types.float64, 2, "A", readonly=True)
+ENTRY_POINTS = (  # in dependency order: a later one's calls reuse an earlier one's code
+    (kernels.evaluate_into, (_F1, _I1, _IN, _IN, _F2, _F2, _F2)),
+    (kernels.boid_velocity_into, (_F1, _I1, _IN, _IN, _F2)),
+    (kernels.barriers_hold, (_F1, _I1, _IN, _IN)),
+    (stepping.ideal_step, (_F1, _I1, _IN, _IN, _IN, _IN, _F8, _F8, _B, _I8, _F8, _F1, _F2, _F2,
                            _F2, _F2, _F2)),
-    (stepping.boid_step, (_F1, _I1, _F2, _F2, _F2, _B, _F8, _I8, _F1, _F2)),
+    (stepping.boid_step, (_F1, _I1, _IN, _IN, _IN, _B, _F8, _I8, _F1, _F2)),
 )
 _compiled = False
 
@@ -92,14 +94,13 @@ def compile_kernels() -> float | None:
 
 
 def _as_input(value: object) -> np.ndarray:
-    """An array numba takes: float64, C-contiguous, writable (a copy when needed)."""
-    array = np.ascontiguousarray(value, dtype=np.float64)
-    return array if array.flags.writeable else array.copy()
+    """A float64 array of `value`."""
+    return np.asarray(value, dtype=np.float64)
 
 
 def _call(kernel: Callable, packed: tuple, inputs: tuple, rest: tuple) -> object:
-    """kernel(*packed, *inputs, *rest); when numba rejects an input's type (a list, a read-only
-    or strided array, another dtype), once more with the inputs converted."""
+    """kernel(*packed, *inputs, *rest); when numba rejects an input's type (a list, another
+    dtype), once more with the inputs converted."""
     try:
         return kernel(*packed, *inputs, *rest)
     except TypeError:

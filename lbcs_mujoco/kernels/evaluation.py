@@ -30,7 +30,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .jit import HELPER, JIT
+from .jit import HELPER, INLINE, JIT
 
 # cp columns (per car)
 RV, V_MAX_SQ, W_MAX_SQ, TAU, VARPHI, XI, DELTA, TARGET, HALF_LENGTH = 0, 1, 2, 3, 7, 8, 10, 12, 15
@@ -41,8 +41,8 @@ BOID_COLUMNS = 11
 # sp entries: workspace, cut-off radius (0: all pairs), mode (1: exact)
 WIDTH, HEIGHT, RADIUS, EXACT = 0, 1, 2, 3
 SCALARS = 4
-# rows[0] = (L, dL/dt), rows[1] = (min Q over all pairs, 1.0 if in the domain else 0.0)
-L_AT, DLDT_AT, MIN_Q_RAW_AT, IN_DOMAIN_AT = (0, 0), (0, 1), (1, 0), (1, 1)
+# An evaluation's rows[0] = (L, dL/dt), rows[1] = (min Q over all pairs, 1.0 if in the domain
+# else 0.0); then sigma, boid_vel, g, boid_grad (`row_offsets`).
 BAD_SHAPE = -1  # what boid_velocity_into and barriers_hold return for mismatched arrays
 
 TILE = 16  # rows per all-pairs tile
@@ -121,7 +121,7 @@ def _grid_arrays(wi: np.ndarray, n: int) -> tuple:
 # -- potentials -------------------------------------------------------------------------------
 
 
-@njit(**HELPER)
+@njit(**INLINE)
 def _car_terms(cp, sp, cars, wf, wi, M_raw) -> bool:
     """WV, U, M (raw, inf on the diagonal), K, G, V and (p - target, theta - p3) into the work
     array; whether every switched-on WV, U, M is > 0 (lbcs-math.md, "Potentials (corrected)")."""
@@ -180,7 +180,7 @@ def _car_terms(cp, sp, cars, wf, wi, M_raw) -> bool:
     return ok
 
 
-@njit(**HELPER)
+@njit(**INLINE)
 def _all_pairs(n, x, y, rb, Rb, on, all_on, tile, inv_sum, plain, weighted) -> tuple:
     """Q_ij over all pairs (lbcs-math.md): per boid sum_j 1/Q_ij, sum_j c_ij (b_i - b_j) and
     sum_j c_ij R_j beta_j (b_i - b_j), c = 1/Q^2, over the switched-on pairs (beta_i or
@@ -242,7 +242,7 @@ def _all_pairs(n, x, y, rb, Rb, on, all_on, tile, inv_sum, plain, weighted) -> t
     return min_q, min_q if all_on else min_raw
 
 
-@njit(**HELPER)
+@njit(**INLINE)
 def _all_pairs_min(n, x, y, rb, on, all_on, tile) -> float:
     """min Q_ij over the switched-on pairs, all pairs (the barrier check: no reciprocals);
     stops at the first tile of rows holding a pair with Q <= 0."""
@@ -273,7 +273,7 @@ def _all_pairs_min(n, x, y, rb, on, all_on, tile) -> float:
     return min_q
 
 
-@njit(**HELPER)
+@njit(**INLINE)
 def _build_grid(n, x, y, r, order, cell_of, start) -> tuple:
     """Sort the boids into square cells of side >= r (a counting sort, so within a cell the
     boids keep their order): cell c holds order[start[c]:start[c + 1]]. Returns (nx, ny)."""
@@ -540,7 +540,7 @@ def _boid_gradients(bp, si, wf, wi, n, m, exact, paper) -> None:
                 paper[i, c] = value - cars
 
 
-@njit(**HELPER)
+@njit(**INLINE)
 def _car_gradients(cp, cars, wf, wi, M_raw, n, m, f, g, paper_f) -> None:
     """f (m, 3) = the exact f_k1, f_k2, f_k3 = dL/d(x, y, theta) and g (m, 2) = g_k1, g_k2
     (lbcs-math.md, "Exact gradient", car k); unless empty, `paper_f` = the printed f_k1, f_k2
@@ -586,7 +586,7 @@ def _car_gradients(cp, cars, wf, wi, M_raw, n, m, f, g, paper_f) -> None:
             g[k, u] = 1.0 + (G[k] * xi) / (U[2 * k + u] * U[2 * k + u]) if xi > 0 else 1.0
 
 
-@njit(**HELPER)
+@njit(**INLINE)
 def _car_laws(cp, cars, f, g, sigma) -> None:
     """sigma1 = -(delta1 v + f1 cos th + f2 sin th)/g1,
     sigma2 = -(delta2 w + (L/2)(f2 cos th - f1 sin th) + f3)/g2 (lbcs-math.md, control laws)."""

@@ -28,6 +28,10 @@ from pathlib import Path
 JIT = {"cache": True, "error_model": "numpy", "fastmath": False, "nogil": True}
 # Internal helpers are not cached themselves: each entry point's cache holds the code it links.
 HELPER = {**JIT, "cache": False}
+# The steppers' helpers are inlined in numba's IR instead: numba optimises and generates the
+# machine code of a library again in each library that calls it, so every level of calls
+# between a stepper and the evaluation adds a full pass over the evaluation's code.
+INLINE = {**HELPER, "inline": "always"}
 
 COMPILE_NOTICE = "compiling the LbCS kernels (first run, cached afterwards)..."
 
@@ -83,8 +87,9 @@ def _in_cache(dispatcher, signature: tuple) -> bool:
 
 
 def ensure_compiled(entries: list[tuple[object, tuple]]) -> float | None:
-    """Compile (or load from the cache) each (dispatcher, signature), then forbid further
-    compilation: a call with other argument types is a TypeError, never a silent recompile.
+    """Compile (or load from the cache) each (dispatcher, signature) in order, each then barred
+    from compiling again: a call with other argument types is a TypeError, never a silent
+    recompile, and a later entry calling an earlier one uses its code (by safe conversion).
     When anything has to be compiled, one line on stderr says so with the time it took; a
     cached run prints nothing. Returns the compile time in seconds, or None when everything
     came from the cache."""
@@ -95,12 +100,11 @@ def ensure_compiled(entries: list[tuple[object, tuple]]) -> float | None:
     try:
         for dispatcher, signature in entries:
             dispatcher.compile(signature)
+            dispatcher.disable_compile()  # later entries calling it reuse this specialization
     except BaseException:
         if announced:
             print(" failed", file=sys.stderr, flush=True)
         raise
-    for dispatcher, _ in entries:
-        dispatcher.disable_compile()
     compiled = any(sum(d.stats.cache_misses.values()) for d, _ in entries)
     elapsed = time.perf_counter() - started
     if announced or compiled:

@@ -30,7 +30,7 @@ from .evaluation import (
     evaluate_into,
     row_offsets,
 )
-from .jit import HELPER, JIT
+from .jit import INLINE, JIT
 
 OK, FAILED = 0, 1
 
@@ -46,7 +46,7 @@ def boid_work_size(n: int) -> int:
     return 8 * 2 * n
 
 
-@njit(**HELPER)
+@njit(**INLINE)
 def _evaluation(work, o, m, n) -> tuple:
     """One evaluation's (rows, f, nm) carved from work[o:], and the offset after it."""
     r_end = row_offsets(n, m)[-1]
@@ -58,7 +58,7 @@ def _evaluation(work, o, m, n) -> tuple:
     return rows, f, nm, o + (n + m) * m
 
 
-@njit(**HELPER)
+@njit(**INLINE)
 def _copy_evaluation(source, target) -> None:
     """target = source, both (rows, f, nm)."""
     target[0][:] = source[0]
@@ -66,14 +66,14 @@ def _copy_evaluation(source, target) -> None:
     target[2][:] = source[2]
 
 
-@njit(**HELPER)
+@njit(**INLINE)
 def _evaluate(wf, wi, x, b, ev) -> bool:
     """evaluate_into(x, b) into ev = (rows, f, nm); whether the state is in the domain."""
     evaluate_into(wf, wi, x, b, ev[0], ev[1], ev[2])
     return ev[0][1, 1] > 0
 
 
-@njit(**HELPER)
+@njit(**INLINE)
 def _rk4_ideal(wf, wi, x, b, ev, h, xs, bs, kx, kb, x_new, b_new, ev_stage, ev_new) -> bool:
     """Classic RK4 on eq. (1)+(3) from (x, b), whose evaluation `ev` gives k1. True: the
     result is in (x_new, b_new, ev_new); False: a stage left the domain, and the candidate
