@@ -184,6 +184,15 @@ class CompiledController:
         """The numpy reference's name for the first broken term of the domain of L."""
         return self.reference.domain_violation(car_state, boid_pos, boids_only)
 
+    def car_motion(self, car_state: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+        """(m, 5) eq. (1) under sigma, as the numpy reference's (the kernels implement no
+        steering limit: the simulation runs such a scenario on the numpy engine)."""
+        return self.reference.car_motion(car_state, sigma)
+
+    def project_steering(self, car_state: np.ndarray) -> np.ndarray:
+        """`car_state` itself: without a steering limit there is nothing to project."""
+        return self.reference.project_steering(car_state)
+
     # -- for the steppers -----------------------------------------------------------------------
 
     def new_evaluation(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
