@@ -173,6 +173,46 @@ def test_negative_control_a_perturbed_gain_fails_the_comparison():
     assert {"boid_vel", "boid_grad", "dLdt"} <= set(mismatch)
 
 
+@pytest.mark.parametrize("radius", [None, 2.5])
+def test_pair_sums_do_not_depend_on_the_boid_order(radius):
+    """The same boids listed in reverse order: the results are the same, permuted, to
+    round-off (the grid and the tiles visit the pairs in another order)."""
+    lattice = np.stack(np.meshgrid(np.arange(6.0), np.arange(5.0)), axis=-1).reshape(-1, 2)
+    positions = [14, 8] + 1.1 * lattice + np.random.default_rng(6).uniform(-0.2, 0.2, (30, 2))
+    controller = {"interaction_radius": radius} if radius else {}
+    evaluations = []
+    for order in (positions, positions[::-1]):
+        scenario = make_scenario(controller=controller, swarms=[
+            {"name": "bees", "radius": 0.2, "positions": order.tolist(),
+             "gains": {"beta": 0.3, "sigma": 2.0}}])
+        cars, boids = initial_state(scenario)
+        evaluations.append(CompiledController(scenario).evaluate(cars, boids))
+    forward, backward = evaluations
+    assert forward.in_domain and backward.in_domain
+    for name in ("boid_vel", "boid_grad", "S_raw"):
+        assert relative(getattr(backward, name)[::-1], getattr(forward, name)) <= TOLERANCE
+    for name in ("sigma", "f"):
+        assert relative(getattr(backward, name), getattr(forward, name)) <= TOLERANCE
+    assert backward.L == pytest.approx(forward.L, rel=TOLERANCE)
+    assert backward.min_Q_raw == forward.min_Q_raw
+
+
+def test_cut_off_grid_coarsens_for_a_sparse_swarm():
+    """Boids spread over a 1000 x 1000 workspace with r_c = 1: a grid of cells of side r_c
+    would have ~1e6 cells for 4 boids; the grid doubles its cell side to stay small, and the
+    close pairs (two pairs here) are still all found."""
+    positions = [[10.0, 10.0], [10.5, 10.3], [990.0, 990.0], [990.2, 989.5]]
+    scenario = make_scenario(
+        workspace={"width": 1000, "height": 1000}, controller={"interaction_radius": 1.0},
+        cars=[{"name": "A", "start": [500, 500, 0.0], "target": [600, 500, 0.0]}],
+        swarms=[{"name": "bees", "radius": 0.1, "positions": positions}])
+    reference, compiled = Controller(scenario), CompiledController(scenario)
+    cars, boids = initial_state(scenario)
+    ev, ref = compiled.evaluate(cars, boids), reference.evaluate(cars, boids)
+    assert ref.in_domain and evaluation_mismatch(ev, ref) == {}
+    assert np.isfinite(ev.min_Q_raw)  # the close pairs were found
+
+
 def broken_states(scenario):
     """(what, cars, boids) for MULTI start states each outside the domain of L by one term."""
     cars = np.zeros((3, 5))
