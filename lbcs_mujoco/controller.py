@@ -200,6 +200,14 @@ class Controller:
             return car_state
         return project_steering(car_state, self.max_curvature)
 
+    def dLdt_under(self, car_state: np.ndarray, ev: Evaluation, sigma: np.ndarray) -> float:
+        """dL/dt at the state of `ev` when the cars follow `sigma` (m, 2), not the law's
+        own: another controller, a sigma given from outside, a noisy view. The same chain
+        rule as `Evaluation.dLdt`, the boids under their law."""
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            return self._chain_rule_dLdt(car_state, ev.f, ev.g, ev.boid_grad, sigma,
+                                         ev.boid_vel)
+
     def closed_form_dLdt(self, car_state: np.ndarray, boid_grad: np.ndarray) -> float:
         """dL/dt = -sum(delta v^2 + delta w^2) - sum(alpha Lx^2 + alpha Ly^2); exact mode only."""
         return float(-np.sum(self.delta * car_state[:, 3:5] ** 2)

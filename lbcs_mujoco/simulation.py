@@ -248,8 +248,12 @@ class Simulation:
         steer = steering_angle(car, self.scenario.cars.wheelbase)
         self._physics.observe(car)
         self.monitor.update(t, car, self._boid, steer, ev)
+        # dL/dt along the motion the command asks for: the law's own (ev.dLdt) under the
+        # LbCS law, the chain rule under any other sigma (a baseline, a noisy view).
+        self._dLdt = ev.dLdt if self._command is ev.sigma or not valid else \
+            self.field.dLdt_under(car, ev, self._command)
         if valid:
-            self.monitor.lyapunov.update(t, ev.L, ev.dLdt)
+            self.monitor.lyapunov.update(t, ev.L, self._dLdt)
         if self.recorder.due(self._step) or self._step == self.scenario.steps or not valid:
             self._record(steer)
         if not valid and self._seen_violation is not None:
@@ -263,7 +267,8 @@ class Simulation:
         self._physics.on_record(self.recorder.count)
         self.monitor.sample(self._boid)
         ev = self._ev
-        self.recorder.record(self.t, self._car, self._boid, ev.L, ev.dLdt, self._command, steer)
+        self.recorder.record(self.t, self._car, self._boid, ev.L, self._dLdt, self._command,
+                             steer)
         self._recorded_step = self._step
 
     def _finish(self, time_s: float, reason: str) -> None:

@@ -151,3 +151,22 @@ def test_unknown_controller_parameter_exits_2_naming_the_key(tmp_yaml):
     proc = run_cli("validate", str(path))
     assert proc.returncode == 2
     assert "controller.params.gain: unknown key" in proc.stderr
+
+
+def test_dLdt_under_another_sigma_is_the_chain_rule_along_it():
+    """dL/dt under the law's own sigma is the evaluation's dLdt; under sigma = 0 it loses the
+    cars' sigma terms, leaving grad L . x' with v' = w' = 0 (checked by a finite difference
+    of L along that motion)."""
+    sim = Simulation(make_scenario(**SHORT), "ode")
+    sim.step(n=50)  # moving, so every term is non-zero
+    field, ev = sim.field, sim.evaluation
+    car, boids = sim.car_state.copy(), sim.boid_pos.copy()
+    assert field.dLdt_under(car, ev, ev.sigma.copy()) == pytest.approx(ev.dLdt, rel=1e-12)
+    zero = np.zeros_like(ev.sigma)
+    along = field.dLdt_under(car, ev, zero)
+    h = 1e-6
+    xdot = field.car_motion(car, zero)
+    ahead = field.lyapunov(car + h * xdot, boids + h * ev.boid_vel)
+    behind = field.lyapunov(car - h * xdot, boids - h * ev.boid_vel)
+    assert along == pytest.approx((ahead - behind) / (2 * h), rel=1e-5)
+    assert along != pytest.approx(ev.dLdt, rel=1e-3)  # the sigma terms mattered

@@ -123,6 +123,7 @@ class CompiledController:
         self.half_length = ref.half_length
         self.m, self.n = ref.m, ref.n
         self.car_names = ref.car_names
+        self.steering_limit, self.max_curvature = ref.steering_limit, ref.max_curvature
         cp = np.zeros((self.m, CAR_COLUMNS))
         cp[:, RV], cp[:, V_MAX_SQ], cp[:, W_MAX_SQ] = ref.rv, ref.v_max_sq, ref.w_max_sq
         cp[:, TAU:TAU + 4], cp[:, VARPHI], cp[:, XI:XI + 2] = ref.tau, ref.varphi, ref.xi
@@ -187,6 +188,20 @@ class CompiledController:
     def car_motion(self, car_state: np.ndarray, sigma: np.ndarray) -> np.ndarray:
         """(m, 5) eq. (1) under sigma, as the numpy reference's (the kernels implement no
         steering limit: the simulation runs such a scenario on the numpy engine)."""
+        return self.reference.car_motion(car_state, sigma)
+
+    def dLdt_under(self, car_state: np.ndarray, ev: Evaluation, sigma: np.ndarray) -> float:
+        """dL/dt under another sigma than the law's (the numpy reference's chain rule on
+        this evaluation's gradient)."""
+        return self.reference.dLdt_under(car_state, ev, sigma)
+
+    def project_steering(self, car_state: np.ndarray) -> np.ndarray:
+        """`car_state` itself: without a steering limit there is nothing to project."""
+        return self.reference.project_steering(car_state)
+
+    def car_motion(self, car_state: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+        """(m, 5) eq. (1) under sigma (the reference's; no steering limit here), for the numpy
+        steppers that this controller may drive (integrate.HeldSigmaStepper)."""
         return self.reference.car_motion(car_state, sigma)
 
     def project_steering(self, car_state: np.ndarray) -> np.ndarray:
