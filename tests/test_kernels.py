@@ -19,7 +19,7 @@ from conftest import REPO, make_scenario
 
 from lbcs_mujoco.controller import Controller, Evaluation
 from lbcs_mujoco.errors import DivergenceError
-from lbcs_mujoco.integrate import BoidStepper, IdealStepper
+from lbcs_mujoco.integrate import BoidStepper, HeldSigmaStepper, IdealStepper
 from lbcs_mujoco.kernels import (
     CompiledBoidStepper,
     CompiledController,
@@ -400,6 +400,19 @@ def test_runs_match_numpy(name, steps):
     assert relative(got, expected) <= RUN_TOLERANCE
 
 
+def test_numpy_held_sigma_stepper_drives_the_compiled_controller():
+    """ode.OdePhysics steps a held sigma with integrate.HeldSigmaStepper on whichever
+    controller the engine made: on the compiled one it gives the numpy one's step."""
+    scenario = scenario_for("multi", None)
+    reference, compiled = Controller(scenario), CompiledController(scenario)
+    cars, boids = random_state(reference, scenario, np.random.default_rng(8))
+    sigma = np.array([[0.3, -0.1], [-0.2, 0.05], [0.1, 0.2]])
+    x_ref, b_ref, ev_ref = HeldSigmaStepper(reference).step(0.0, cars, boids, sigma, 0.05)
+    x, b, ev = HeldSigmaStepper(compiled).step(0.0, cars, boids, sigma, 0.05)
+    assert relative(x, x_ref) <= TOLERANCE and relative(b, b_ref) <= TOLERANCE
+    assert evaluation_mismatch(ev, ev_ref) == {}
+
+
 def test_no_boids_boid_step_returns_the_input():
     scenario = scenario_for("no_boids", None)
     compiled = CompiledController(scenario)
@@ -527,6 +540,7 @@ def test_steering_limit_is_refused():
 def test_controller_attributes_match_the_reference():
     scenario = scenario_for("multi", 2.5)
     reference, compiled = Controller(scenario, "paper"), CompiledController(scenario, "paper")
-    for name in ("mode", "interaction_radius", "m", "n", "car_names"):
+    for name in ("mode", "interaction_radius", "m", "n", "car_names", "steering_limit",
+                 "max_curvature"):
         assert getattr(compiled, name) == getattr(reference, name)
     np.testing.assert_array_equal(compiled.half_length, reference.half_length)

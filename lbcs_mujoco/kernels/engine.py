@@ -199,15 +199,6 @@ class CompiledController:
         """`car_state` itself: without a steering limit there is nothing to project."""
         return self.reference.project_steering(car_state)
 
-    def car_motion(self, car_state: np.ndarray, sigma: np.ndarray) -> np.ndarray:
-        """(m, 5) eq. (1) under sigma (the reference's; no steering limit here), for the numpy
-        steppers that this controller may drive (integrate.HeldSigmaStepper)."""
-        return self.reference.car_motion(car_state, sigma)
-
-    def project_steering(self, car_state: np.ndarray) -> np.ndarray:
-        """`car_state` itself: without a steering limit there is nothing to project."""
-        return self.reference.project_steering(car_state)
-
     # -- for the steppers -----------------------------------------------------------------------
 
     def new_evaluation(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
