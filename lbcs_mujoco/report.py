@@ -60,13 +60,17 @@ def build_report(result: RunResult) -> dict[str, Any]:
                     "unlimited": _distance(result.trajectory.cars,
                                            result.extra_arrays["ode_unlimited_cars"])}
     simulated = result.simulated_time
+    # What the controller costs per call depends on the machine: it goes under `timing`, so
+    # everything outside `timing` is the same for the same scenario and seed.
+    controller = dict(result.controller or {})
+    controller_timing = controller.pop("act", None)
     report: dict[str, Any] = {
         "version": REPORT_VERSION,
         "scenario": scenario.name,
         "source": scenario.source,
         "backend": result.backend,
         "mode": scenario.mode,
-        "controller": result.controller,
+        "controller": controller,
         "faults": scenario.physics.faults.in_force(),
         "mapping": scenario.mapping if result.backend == "mujoco" else None,
         "complete": result.complete,
@@ -88,6 +92,7 @@ def build_report(result: RunResult) -> dict[str, Any]:
             "simulated_s": simulated,
             "steps_per_s": result.steps / result.wall_s if result.wall_s > 0 else None,
             "realtime_factor": simulated / result.wall_s if result.wall_s > 0 else None,
+            "controller_act": controller_timing,
             "machine": platform.machine(),
             "python": platform.python_version(),
         },

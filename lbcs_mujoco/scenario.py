@@ -24,7 +24,7 @@ import yaml
 
 from .errors import ScenarioError
 from .faults import SENSOR_CHANNELS, Faults, SensorNoise
-from .policies.kinds import ENGINES, KINDS
+from .policies.kinds import DEFAULT_ENGINE, ENGINES, KINDS
 
 MODES = ("exact", "paper")
 MAPPINGS = ("plain", "inverse-dynamics", "ackermann")
@@ -109,7 +109,7 @@ class ControllerSpec:
     implementation of the LbCS equations evaluates L and the boid law (`controller.engine`)."""
 
     kind: str = "lbcs"
-    engine: str = "numpy"
+    engine: str = DEFAULT_ENGINE
     params: tuple[tuple[str, float], ...] = ()  # (name, value), every parameter of the kind
 
     def param(self, name: str) -> float:
@@ -394,7 +394,7 @@ class _Validator:
         (policies/kinds.py), a number at or above its minimum."""
         kind_name = self.choice(section.get("kind", "lbcs"), "controller.kind", tuple(KINDS))
         kind = KINDS[kind_name]
-        engine = self.choice(section.get("engine", ENGINES[0]), "controller.engine", ENGINES)
+        engine = self.choice(section.get("engine", DEFAULT_ENGINE), "controller.engine", ENGINES)
         raw = self.mapping(section.get("params", {}), "controller.params", set(kind.params),
                            set())
         params = []

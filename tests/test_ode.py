@@ -82,7 +82,10 @@ CROWDED = {"name": "b", "radius": 0.3, "positions": [[20, 10], [20.62, 10], [20,
 
 
 def crowded_start():
-    scenario = make_scenario(time={"duration": 1, "dt": 0.01}, swarms=[CROWDED])
+    # the numpy engine: the negative control below patches integrate.MAX_SPLIT_DEPTH, which
+    # the compiled kernels read only when they are compiled
+    scenario = make_scenario(time={"duration": 1, "dt": 0.01}, swarms=[CROWDED],
+                             controller={"engine": "numpy"})
     cars = np.zeros((1, 5))
     cars[:, :3] = scenario.cars.start
     controller = Controller(scenario)

@@ -72,4 +72,5 @@ KINDS: dict[str, Kind] = {
                 }),
 }
 
-ENGINES = ("numpy", "compiled")  # numpy (the reference) stays the default for now
+ENGINES = ("numpy", "compiled")  # numpy: the readable reference; compiled: numba kernels
+DEFAULT_ENGINE = "compiled"

@@ -198,7 +198,7 @@ def report_cells(report: dict) -> dict[str, str]:
     clearances = [car[key] for car in cars for key in CLEARANCES if car[key] is not None]
     reached = all(car["reached"] for car in cars)
     qp = (report.get("controller") or {}).get("qp") or {}
-    act = (report.get("controller") or {}).get("act") or {}
+    act = report["timing"].get("controller_act") or {}
     acted = act.get("calls", 0) >= report["timing"]["steps"] and act.get("per_call_s")
     return {
         "outcome": outcome(report),
