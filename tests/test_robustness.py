@@ -27,8 +27,9 @@ def test_robustness_study_runs_and_finds_the_delay_that_breaks_the_car(tmp_yaml,
     proc = run_cli(*_args(path, out))
     assert proc.returncode == 0, proc.stderr
     rows = list(csv.DictReader((out / "robustness.csv").open()))
-    assert [(r["level"], r["seed"]) for r in rows] == [("0.0", "0"), ("0.0", "1"),
-                                                       ("0.3", "0"), ("0.3", "1")]
+    assert [(r["fault"], r["level"], r["seed"]) for r in rows] == [
+        ("(none)", "0.0", "0"), ("(none)", "0.0", "1"),
+        ("actuation_delay", "0.3", "0"), ("actuation_delay", "0.3", "1")]
     summary = json.loads((out / "summary.json").read_text())
     curve = summary["faults"][0]["controllers"][0]
     on_time, late = curve["levels"]
@@ -50,9 +51,9 @@ def test_break_level_is_the_first_level_below_ninety_percent():
     plan.faults = [FaultLevels("mass_error", (0.0, 0.2, 0.5))]
     plan.controllers = ("lbcs",)
     passes = {0.0: 10, 0.2: 9, 0.5: 3}  # 9/10 is not below 90 %: the break is at 0.5
-    rows = {("mass_error", level, "lbcs", seed): {"passed": "true" if seed < k else "false",
-                                                  "complete": "true", "collisions": "0",
-                                                  "min_clearance": "1", "A.reached": "false"}
+    rows = {("(none)" if level == 0 else "mass_error", level, "lbcs", seed):
+            {"passed": "true" if seed < k else "false", "complete": "true", "collisions": "0",
+             "min_clearance": "1", "A.reached": "false"}
             for level, k in passes.items() for seed in range(10)}
     curve = summarize(plan, rows)["faults"][0]["controllers"][0]
     assert BREAK_SUCCESS == 0.9 and curve["break_level"] == 0.5
@@ -70,3 +71,17 @@ def test_bad_robustness_options_exit_2(tmp_yaml, tmp_path):
         proc = run_cli(*_args(path, tmp_path / "bad", *extra))
         assert proc.returncode == 2, (extra, proc.stderr)
         assert message in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_the_fault_free_runs_are_shared_by_every_fault(tmp_yaml, tmp_path):
+    """Two faults with a neutral level each (0, and 1 for boid_speed_factor): the fault-free
+    runs run once per seed and count for both."""
+    path = tmp_yaml(scenario_dict(time={"duration": 1, "dt": 0.01}))
+    from lbcs_mujoco.study.grid import parse_seeds
+    from lbcs_mujoco.study.robustness import build_plan, parse_faults
+
+    plan = build_plan(path, parse_seeds("0:3"), [parse_faults("actuation_delay=0,0.3"),
+                                                 parse_faults("boid_speed_factor=1,2")],
+                      ["lbcs"], "ode")
+    assert [t["fault"] for t in plan.tasks].count("(none)") == 3
+    assert len(plan.tasks) == 9

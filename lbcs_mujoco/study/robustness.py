@@ -6,7 +6,9 @@
 
 One fault at a time: for every `--faults NAME=L1,L2,...`, every level, every controller and
 every seed, the scenario runs with `physics.faults.NAME` at that level and every other fault
-off (as the file has them). Each seed regenerates the generated swarms and the fault noise
+as the file has them. A fault's neutral level (0, or 1 for `boid_speed_factor`) is the
+fault-free run, the same for every fault: it runs once per controller and seed, filed under
+the fault `(none)`. Each seed regenerates the generated swarms and the fault noise
 (`study.grid.apply_seed`), so two controllers at one level and seed meet the same swarm and
 the same noise. NAME is a key of `physics.faults` (`actuation_delay`, `mass_error`,
 `sensor_noise.position`, ...).
@@ -56,6 +58,10 @@ BREAK_SUCCESS = 0.9  # the break point: the first level whose success rate is be
 FAULT_NAMES = (*(f"sensor_noise.{c}" for c in SENSOR_CHANNELS), "actuation_delay",
                "actuation_noise", "mass_error", "inertia_error", "friction",
                "boid_speed_factor")
+# The level at which a fault is off: those runs are the fault-free runs, the same for every
+# fault, so they run once per controller and seed under the fault name NO_FAULT.
+NEUTRAL = {name: 0.0 for name in FAULT_NAMES} | {"boid_speed_factor": 1.0}
+NO_FAULT = "(none)"
 
 
 @dataclass(frozen=True)
@@ -129,16 +135,23 @@ def build_plan(path: str | Path, seeds: range, faults: list[FaultLevels],
     plan = Plan(source=source, name=base.name, backend=backend, mapping=mapping,
                 faults=faults, controllers=tuple(controllers), seeds=seeds,
                 car_names=list(base.cars.names))
+    neutral_done: set[str] = set()
     for fault in faults:
         tokens = parse_key_path(f"physics.faults.{fault.name}")
         for level in fault.levels:
             for kind in controllers:
                 edited = _edited(raw, tokens, level, kind, mapping, source, base.name)
                 scenario_from_dict(edited, source, base.name)  # exit 2 on a bad level
+                name = _row_fault(fault.name, level)
+                if name == NO_FAULT:
+                    if kind in neutral_done:
+                        continue
+                    neutral_done.add(kind)
                 for seed in seeds:
                     seeded, _ = seeded_raw(edited, seed, 0.0, source)
                     plan.tasks.append({"raw": seeded, "source": source, "backend": backend,
-                                       "fault": fault.name, "level": value_text(level),
+                                       "fault": name, "level": value_text(_row_level(name,
+                                                                                     level)),
                                        "controller": kind, "seed": seed})
     plan.fingerprint = fingerprint({
         "scenario_sha256": hashlib.sha256(text.encode("utf-8")).hexdigest(),
@@ -146,6 +159,17 @@ def build_plan(path: str | Path, seeds: range, faults: list[FaultLevels],
         "faults": [[f.name, list(f.levels)] for f in faults], "header": plan.header,
         "version": SPEC_VERSION})
     return plan
+
+
+def _row_fault(name: str, level: float) -> str:
+    """The fault a row is filed under: NO_FAULT at the fault's neutral level (the fault-free
+    run, shared by every fault), else the fault's name."""
+    return NO_FAULT if level == NEUTRAL[name] else name
+
+
+def _row_level(filed: str, level: float) -> float:
+    """The level a row is filed under: 0 for the shared fault-free runs."""
+    return 0.0 if filed == NO_FAULT else level
 
 
 def _edited(raw: dict, tokens: tuple, level: float, kind: str, mapping: str | None,
@@ -182,8 +206,9 @@ def summarize(plan: Plan, rows: dict[tuple, dict[str, str]]) -> dict[str, Any]:
         for kind in plan.controllers:
             levels = []
             for level in fault.levels:
+                filed = _row_fault(fault.name, level)
                 mine = [rows[key] for seed in plan.seeds
-                        if (key := (fault.name, level, kind, seed)) in rows]
+                        if (key := (filed, _row_level(filed, level), kind, seed)) in rows]
                 levels.append({"level": level, **outcome_rates(mine)})
             broken = [b["level"] for b in levels
                       if b["success_rate"] is not None and b["success_rate"] < BREAK_SUCCESS]
