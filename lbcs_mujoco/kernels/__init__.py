@@ -23,11 +23,14 @@ with cache_location(Path(__file__).resolve().parent):
         CompiledIdealStepper,
         compile_kernels,
     )
+    from .monitor import CompiledMonitor
+    from .readout import CompiledReadout, any_collision
 
 from ..scenario import Scenario
 
 __all__ = ["CompiledBoidStepper", "CompiledController", "CompiledIdealStepper",
-           "compile_kernels", "make_engine"]
+           "CompiledMonitor", "CompiledReadout", "any_collision", "compile_kernels",
+           "make_engine"]
 
 
 def make_engine(scenario: Scenario, engine: str, mode: str | None = None) -> tuple:

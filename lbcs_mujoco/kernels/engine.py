@@ -25,7 +25,7 @@ from ..errors import DivergenceError
 from ..integrate import L_ROUNDOFF, MAX_SPLIT_DEPTH
 from ..scenario import Scenario
 from . import evaluation as kernels
-from . import stepping
+from . import glue, stepping
 from .evaluation import (
     ALPHA,
     BAD_SHAPE,
@@ -68,6 +68,7 @@ ENTRY_POINTS = (  # in dependency order: a later one's calls reuse an earlier on
     (stepping.ideal_step, (_F1, _I1, _IN, _IN, _IN, _IN, _F8, _F8, _B, _I8, _F8, _F1, _F2, _F2,
                            _F2, _F2, _F2)),
     (stepping.boid_step, (_F1, _I1, _IN, _IN, _IN, _B, _F8, _I8, _F1, _F2)),
+    *glue.ENTRY_POINTS,  # the per-step glue: monitor, MuJoCo readout, contact test
 )
 _compiled = False
 

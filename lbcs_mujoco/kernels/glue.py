@@ -1,0 +1,273 @@
+"""The per-step work around the LbCS kernels, compiled: the monitor's update and the MuJoCo
+state readout, each one call per control step, and the contact scan's common case.
+
+    code, boid_walls = monitor_step(params, sp, boid_radius, acc, counts, last, car_state,
+                                    boid_pos, S_raw, M_raw, min_Q, t, last_t, boid_walls,
+                                    steer_in, compute_steer, steer, command)
+    finite = read_cars(qpos, qvel, adr, geometry, theta, state, slip, max_slip, max_residual,
+                       previous, sigma, dt, track, error_sq, command_sq)
+    hit = any_collision(contact_geom, collides)
+
+Each is the numpy reference's arithmetic written out per car and per boid, in its order of
+operations (monitor.Monitor.update with its trackers and `steering_angle`;
+mujoco_backend.CarReadout.read, `_position_law_residual` and `_AccelerationTracker.update`;
+the first test of ContactLog.update). Minima and maxima follow np.minimum / np.maximum, a NaN
+on either side giving NaN. The wrappers (monitor.CompiledMonitor, readout.CompiledReadout)
+own the arrays; the tolerances and speeds of monitor.py come in `sp` at run time, so a cached
+kernel never keeps an old constant.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit, types
+
+from .jit import INLINE, JIT
+
+# Rows of `acc` (float, (MONITOR_ROWS, m)): each row is one Monitor or tracker field.
+(MIN_BOIDS, MIN_CARS, MIN_WALLS, MAX_SPEED, MAX_YAW, MAX_STEER, INSIDE_SINCE, PATH, STALL,
+ EFFORT) = range(10)
+MONITOR_ROWS = 10
+# Rows of `counts` (int64, (COUNT_ROWS, m)).
+VIOLATED, AT_LIMIT, CLOSE = range(3)
+COUNT_ROWS = 3
+# Rows of `params` (float, (PARAM_ROWS, m)): per car.
+P_RADIUS, P_V_MAX, P_W_MAX, P_PHI_MAX, P_WHEELBASE, P_TARGET_X, P_TARGET_Y, P_TOLERANCE = \
+    range(8)
+PARAM_ROWS = 8
+# Entries of `sp`: workspace, then monitor.py's constants.
+S_WIDTH, S_HEIGHT, S_HOLD_SPEED, S_STEER_TOLERANCE, S_DISCOMFORT, S_STALL_SPEED = range(6)
+SCALARS = 6
+# Bits of monitor_step's code.
+TOUCHING = 1  # a boid touches a wall, or min Q <= 0 (or NaN): the overlap scan must run
+COMMAND_FINITE = 2  # every entry of the command is finite
+
+
+@njit(**INLINE)
+def _min(a: float, b: float) -> float:
+    """np.minimum(a, b): a if a <= b or a is NaN, else b (NaN wins)."""
+    return a if (a <= b or a != a) else b
+
+
+@njit(**INLINE)
+def _max(a: float, b: float) -> float:
+    """np.maximum(a, b): a if a >= b or a is NaN, else b (NaN wins)."""
+    return a if (a >= b or a != a) else b
+
+
+@njit(**INLINE)
+def _clearance(half_gap: float, radius_sum: float) -> float:
+    """Disk clearance sqrt(max(2 h + r^2, 0)) - r from a pair potential h = (|a - b|^2 - r^2)/2
+    (monitor._clearance)."""
+    square = 2.0 * half_gap + radius_sum * radius_sum
+    return math.sqrt(_max(square, 0.0)) - radius_sum
+
+
+@njit(**INLINE)
+def _wall(x: float, y: float, r: float, width: float, height: float) -> float:
+    """min(x - r, y - r, b1 - x - r, b2 - y - r): the disk's distance to the nearest wall."""
+    return _min(_min(_min(x - r, y - r), width - x - r), height - y - r)
+
+
+@njit(**JIT)
+def monitor_step(params, sp, boid_radius, acc, counts, last, car_state, boid_pos, S_raw, M_raw,
+                 min_Q, t, last_t, boid_walls, steer_in, compute_steer, steer, command):
+    """One control step of the monitor, in place (monitor.Monitor.update). Per car k:
+
+    - steer_k = atan(P_k w_k / v_k) where |v_k| >= hold speed, else 0 (`steering_angle`),
+      into `steer`; with `compute_steer` False it is `steer_in`'s;
+    - clearances: to the boids min_i sqrt(max(2 S_ik + (rb_i + rv_k)^2, 0)) - (rb_i + rv_k),
+      to the cars the same over M_kl (m > 1), to the walls min WV_ks; running minima;
+    - running maxima of |v_k| / v_max, |w_k| / w_max, |steer_k| / phi_max; counts of
+      |steer_k| / phi_max > 1 + tol (violated) and >= 1 - tol (at the limit);
+    - inside_since: NaN while |p_k - target_k| > tolerance, else the first t inside;
+    - since `last_t` (if t > last_t, dt = t - last_t): path += |p_k - p_k(last)|,
+      effort += ((v_k - v_k(last))^2 + (w_k - w_k(last))^2) / dt^2 dt, stall += dt where
+      |v_k| < stall speed outside the tolerance; close += (nearest clearance < discomfort);
+      `last` = the state.
+
+    Boids: the minimum over i of min WB_is folded into `boid_walls` (Python's min). Returns
+    (code, boid_walls): code has TOUCHING when a WB_is <= 0 or not min_Q > 0, COMMAND_FINITE
+    when every command entry is finite."""
+    m, n = car_state.shape[0], boid_pos.shape[0]
+    width, height = sp[S_WIDTH], sp[S_HEIGHT]
+    hold, tolerance = sp[S_HOLD_SPEED], sp[S_STEER_TOLERANCE]
+    above, below = 1.0 + tolerance, 1.0 - tolerance
+    code = COMMAND_FINITE
+    for k in range(command.shape[0]):
+        for c in range(command.shape[1]):
+            if not math.isfinite(command[k, c]):
+                code = 0
+    moved = t > last_t  # False for the first step (last_t NaN)
+    dt = t - last_t
+    for k in range(m):
+        r = params[P_RADIUS, k]
+        px, py, v, w = car_state[k, 0], car_state[k, 1], car_state[k, 3], car_state[k, 4]
+        nearest = math.inf
+        if n > 0:
+            nearest = _clearance(S_raw[0, k], boid_radius[0] + r)
+            for i in range(1, n):
+                nearest = _min(nearest, _clearance(S_raw[i, k], boid_radius[i] + r))
+            acc[MIN_BOIDS, k] = _min(acc[MIN_BOIDS, k], nearest)
+        if m > 1:
+            to_cars = _clearance(M_raw[k, 0], r + params[P_RADIUS, 0])
+            for j in range(1, m):
+                to_cars = _min(to_cars, _clearance(M_raw[k, j], r + params[P_RADIUS, j]))
+            acc[MIN_CARS, k] = _min(acc[MIN_CARS, k], to_cars)
+            nearest = _min(nearest, to_cars)
+        acc[MIN_WALLS, k] = _min(acc[MIN_WALLS, k], _wall(px, py, r, width, height))
+        acc[MAX_SPEED, k] = _max(acc[MAX_SPEED, k], abs(v) / params[P_V_MAX, k])
+        acc[MAX_YAW, k] = _max(acc[MAX_YAW, k], abs(w) / params[P_W_MAX, k])
+        if compute_steer:
+            s = math.atan(params[P_WHEELBASE, k] * w / v) if abs(v) >= hold else 0.0
+        else:
+            s = steer_in[k]
+        steer[k] = s
+        ratio = abs(s) / params[P_PHI_MAX, k]
+        acc[MAX_STEER, k] = _max(acc[MAX_STEER, k], ratio)
+        counts[VIOLATED, k] += 1 if ratio > above else 0
+        counts[AT_LIMIT, k] += 1 if ratio >= below else 0
+        dx, dy = px - params[P_TARGET_X, k], py - params[P_TARGET_Y, k]
+        outside = math.sqrt(dx * dx + dy * dy) > params[P_TOLERANCE, k]
+        if outside:
+            acc[INSIDE_SINCE, k] = math.nan
+        elif math.isnan(acc[INSIDE_SINCE, k]):
+            acc[INSIDE_SINCE, k] = t
+        if moved:
+            acc[PATH, k] += math.hypot(px - last[k, 0], py - last[k, 1])
+            rate_v, rate_w = (v - last[k, 3]) / dt, (w - last[k, 4]) / dt
+            acc[EFFORT, k] += (rate_v * rate_v + rate_w * rate_w) * dt
+            acc[STALL, k] += dt * (1.0 if (abs(v) < sp[S_STALL_SPEED] and outside) else 0.0)
+        counts[CLOSE, k] += 1 if nearest < sp[S_DISCOMFORT] else 0
+        for c in range(5):
+            last[k, c] = car_state[k, c]
+    if n > 0:
+        touching = not min_Q > 0
+        walls = _wall(boid_pos[0, 0], boid_pos[0, 1], boid_radius[0], width, height)
+        touching |= walls <= 0
+        for i in range(1, n):
+            wall = _wall(boid_pos[i, 0], boid_pos[i, 1], boid_radius[i], width, height)
+            touching |= wall <= 0
+            walls = _min(walls, wall)
+        if walls < boid_walls:
+            boid_walls = walls
+        if touching:
+            code |= TOUCHING
+    return code, boid_walls
+
+
+@njit(**JIT)
+def nearest_clearance(boid_pos, radius, k, dist, clear) -> float:
+    """min over boids i, and over the k boids j != i nearest to i by centre distance, of
+    |b_i - b_j| - (rb_i + rb_j) (monitor.Monitor.sample's k-nearest-neighbour clearance, by
+    brute force: each i keeps its k nearest so far in `dist`, `clear` (k,), sorted); NaN when
+    a position is not finite, inf when no pair."""
+    n = boid_pos.shape[0]
+    for i in range(n):
+        if not (math.isfinite(boid_pos[i, 0]) and math.isfinite(boid_pos[i, 1])):
+            return math.nan
+    best = math.inf
+    for i in range(n):
+        xi, yi, ri = boid_pos[i, 0], boid_pos[i, 1], radius[i]
+        count = 0
+        for j in range(n):
+            if j == i:
+                continue
+            dx, dy = xi - boid_pos[j, 0], yi - boid_pos[j, 1]
+            d = math.sqrt(dx * dx + dy * dy)
+            if count < k:
+                slot = count
+                count += 1
+            elif d < dist[k - 1]:
+                slot = k - 1
+            else:
+                continue
+            while slot > 0 and dist[slot - 1] > d:  # insertion: keep dist sorted
+                dist[slot], clear[slot] = dist[slot - 1], clear[slot - 1]
+                slot -= 1
+            dist[slot], clear[slot] = d, d - (ri + radius[j])
+        for q in range(count):
+            best = _min(best, clear[q])
+    return best
+
+
+@njit(**INLINE)
+def _wrap(angle: float) -> float:
+    """(angle + pi) mod 2 pi - pi, the mod taking the divisor's sign (mujoco_backend._wrap)."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@njit(**JIT)
+def read_cars(qpos, qvel, adr, geometry, theta, state, slip, max_slip, max_residual, previous,
+              sigma, dt, track, error_sq, command_sq) -> bool:
+    """The cars' states from MuJoCo's qpos, qvel, in place (CarReadout.read and what folds
+    it in). False, touching nothing, when a qpos entry is not finite. Per car k, with the free
+    joint at qpos adr[k, 0] (x y z qw qx qy qz) and qvel adr[k, 1] (vx vy vz world, angular
+    velocity in the body frame), rear axle offset a = geometry[k, 0], half length geometry[k, 1]:
+
+    - yaw = atan2(2 (qw qz + qx qy), 1 - 2 (qy^2 + qz^2)); theta += wrap(yaw - theta);
+    - w = R e_z . omega, R e_z = (2 (qx qz - qw qy), 2 (qy qz + qw qx), 1 - 2 (qx^2 + qy^2));
+    - rear axle velocity u = (vx, vy) - a w n, h = (cos theta, sin theta), n = (-sin, cos);
+      v = u . h, slip = u . n; state = (x, y, theta, v, w);
+    - max_slip = max(max_slip, |slip|); max_residual = max(max_residual, |(vx, vy) -
+      (v cos th - (L/2) w sin th, v sin th + (L/2) w cos th)|) (eq. 1's position law);
+    - with `track`: error_sq += ((state - previous)[v, w] / dt - sigma)^2,
+      command_sq += sigma^2 (_AccelerationTracker)."""
+    for j in range(qpos.shape[0]):
+        if not math.isfinite(qpos[j]):
+            return False
+    for k in range(theta.shape[0]):
+        a, d = adr[k, 0], adr[k, 1]
+        qw, qx, qy, qz = qpos[a + 3], qpos[a + 4], qpos[a + 5], qpos[a + 6]
+        yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        th = theta[k] + _wrap(yaw - theta[k])
+        theta[k] = th
+        w = (2.0 * (qx * qz - qw * qy) * qvel[d + 3] + 2.0 * (qy * qz + qw * qx) * qvel[d + 4]
+             + (1.0 - 2.0 * (qx * qx + qy * qy)) * qvel[d + 5])
+        cos, sin = math.cos(th), math.sin(th)
+        turn = geometry[k, 0] * w
+        ux, uy = qvel[d] - turn * -sin, qvel[d + 1] - turn * cos
+        v = ux * cos + uy * sin
+        lateral = ux * -sin + uy * cos
+        state[k, 0], state[k, 1], state[k, 2] = qpos[a], qpos[a + 1], th
+        state[k, 3], state[k, 4] = v, w
+        slip[k] = lateral
+        max_slip[k] = _max(max_slip[k], abs(lateral))
+        half = geometry[k, 1]
+        ex = qvel[d] - (v * cos - half * w * sin)
+        ey = qvel[d + 1] - (v * sin + half * w * cos)
+        max_residual[k] = _max(max_residual[k], math.sqrt(ex * ex + ey * ey))
+        if track:
+            for c in range(2):
+                achieved = (state[k, 3 + c] - previous[k, 3 + c]) / dt
+                error = achieved - sigma[k, c]
+                error_sq[k, c] += error * error
+                command_sq[k, c] += sigma[k, c] * sigma[k, c]
+    return True
+
+
+@njit(**JIT)
+def any_collision(contact_geom, collides) -> bool:
+    """Whether a contact joins two geoms that both collide (neither is the ground): the
+    first test of ContactLog.update, over MuJoCo's contact.geom (ncon, 2)."""
+    for c in range(contact_geom.shape[0]):
+        if collides[contact_geom[c, 0]] and collides[contact_geom[c, 1]]:
+            return True
+    return False
+
+
+_F1, _F2 = types.float64[::1], types.float64[:, ::1]
+_I2 = types.int64[:, ::1]
+_F8, _B = types.float64, types.boolean
+# The caller's arrays are taken read-only in any layout (engine.py's convention).
+_IN1 = types.Array(types.float64, 1, "A", readonly=True)
+_IN2 = types.Array(types.float64, 2, "A", readonly=True)
+_GEOM = types.Array(types.int32, 2, "A", readonly=True)
+ENTRY_POINTS = (
+    (monitor_step, (_F2, _F1, _F1, _F2, _I2, _F2, _IN2, _IN2, _IN2, _IN2, _F8, _F8, _F8, _F8,
+                    _IN1, _B, _F1, _IN2)),
+    (read_cars, (_IN1, _IN1, _I2, _F2, _F1, _F2, _F1, _F1, _F1, _IN2, _IN2, _F8, _B, _F2, _F2)),
+    (any_collision, (_GEOM, types.Array(types.boolean, 1, "C", readonly=True))),
+    (nearest_clearance, (_IN2, _F1, types.int64, _F1, _F1)),
+)
