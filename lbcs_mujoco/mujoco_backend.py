@@ -23,6 +23,7 @@ The ode reference of the same scenario (a second Simulation) gives the tracking 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import replace
 
 import mujoco
@@ -78,9 +79,13 @@ class CarReadout:
 class ContactLog:
     """Collisions from MuJoCo contacts: one entry per contact episode of a pair of bodies."""
 
-    def __init__(self, scene: SceneModel) -> None:
+    def __init__(self, scene: SceneModel,
+                 any_collision: Callable[[np.ndarray, np.ndarray], bool] | None = None) -> None:
         model = scene.model
         self._collides = np.asarray(scene.geom_role) != ROLE_GROUND  # (ngeom,) not the ground
+        # The compiled engine's test of the common case (kernels.any_collision): whether any
+        # contact.geom row joins two colliding geoms; None: the numpy test below only.
+        self._any_collision = any_collision
         # Walls are geoms of the world body: name them by geom (wall_left, ...), cars and
         # boids by body (A/chassis, boid/bees/3).
         self.body_names = [model.geom(g).name if model.geom_bodyid[g] == 0
@@ -93,6 +98,10 @@ class ContactLog:
         hold only wheel-ground contacts: those return after one masked lookup."""
         ncon = data.ncon
         if ncon == 0 and not self._open:
+            return
+        if self._any_collision is not None \
+                and not self._any_collision(data.contact.geom, self._collides):
+            self._open.clear()
             return
         geoms = data.contact.geom[:ncon]
         collides = self._collides[geoms]
@@ -126,8 +135,11 @@ class MujocoPhysics:
     backend = "mujoco"
 
     def __init__(self, scenario: Scenario, controller: Controller, capacity: int,
-                 boid_stepper: type = BoidStepper) -> None:
+                 boid_stepper: type = BoidStepper, engine: str = "numpy") -> None:
         self.scenario = scenario
+        # engine "compiled": the readout, its checks and the contact test run as compiled
+        # calls (kernels.CompiledReadout, kernels.any_collision); "numpy": the code below.
+        self.engine = engine
         faults = scenario.physics.faults
         if faults.friction is not None:  # a slippery (or grippier) floor: tyres and ground
             scenario = replace(scenario, physics=replace(scenario.physics,
@@ -145,6 +157,11 @@ class MujocoPhysics:
         self.model.opt.timestep = scenario.dt / self.substeps
         self.delay_substeps = delay_slots(faults.actuation_delay, self.model.opt.timestep)
         self.capacity = capacity  # rows of the recorded series (the recorder's capacity)
+        # The boids' rows of data.mocap_pos: a slice when consecutive (a cheaper write).
+        mocap = np.asarray(self.scene.boid_mocap)
+        first = int(mocap[0]) if len(mocap) else 0
+        consecutive = np.array_equal(mocap, np.arange(first, first + len(mocap)))
+        self._boid_rows = slice(first, first + len(mocap)) if consecutive else mocap
 
     def reset(self) -> tuple[np.ndarray, np.ndarray]:
         """Back to the scenario's start; returns the measured (car_state, boid_pos)."""
@@ -154,13 +171,24 @@ class MujocoPhysics:
         self._write_boids(boid_pos)
         mujoco.mj_forward(self.model, self.data)
         self.readout = CarReadout(self.scene, scenario.cars.start[:, 2])
-        self.contacts = ContactLog(self.scene)
         self.accel = _AccelerationTracker(m)
         self.max_slip = np.zeros(m)
         self.max_residual = np.zeros(m)
         self.slip_series = np.full((self.capacity, m), np.nan)
         self.qpos_series = np.full((self.capacity, self.model.nq), np.nan)  # for rendering
-        self.car_state, self.slip = self.readout.read(self.data)
+        if self.engine == "compiled":
+            from .kernels import CompiledReadout, any_collision
+
+            self.contacts = ContactLog(self.scene, any_collision)
+            # Folds slip and residual as it reads: `observe` has nothing left to do.
+            self._compiled_readout = CompiledReadout(self.readout, scenario.cars.length / 2,
+                                                     self.max_slip, self.max_residual,
+                                                     self.accel)
+            self.car_state, self.slip = self._compiled_readout.read(self.data, None, None, 0.0)
+        else:
+            self.contacts = ContactLog(self.scene)
+            self._compiled_readout = None
+            self.car_state, self.slip = self.readout.read(self.data)
         self.delay = DelayLine(self.delay_substeps, np.zeros(self.model.nu))
         return self.car_state, boid_pos
 
@@ -179,15 +207,24 @@ class MujocoPhysics:
                 data.ctrl[:] = self.delay.push(commanded)
             mujoco.mj_step(self.model, data)
             self.contacts.update(t + (sub + 1) * dt / self.substeps, data)
+        previous = car_state
+        if self._compiled_readout is not None:
+            measured = self._compiled_readout.read(data, previous, sigma, dt)
+            if measured is None:
+                raise DivergenceError(t + dt, "MuJoCo state is not finite")
+            self.car_state, self.slip = measured
+            return self.car_state, boid_pos, None
         if not np.all(np.isfinite(data.qpos)):
             raise DivergenceError(t + dt, "MuJoCo state is not finite")
-        previous = car_state
         self.car_state, self.slip = self.readout.read(data)
         self.accel.update(previous, self.car_state, sigma, dt)
         return self.car_state, boid_pos, None
 
     def observe(self, car_state: np.ndarray) -> None:
-        """Rear-axle slip and the eq. (1) position-law residual at the current state."""
+        """Rear-axle slip and the eq. (1) position-law residual at the current state (the
+        compiled readout folds them in as it reads)."""
+        if self._compiled_readout is not None:
+            return
         np.maximum(self.max_slip, np.abs(self.slip), out=self.max_slip)
         residual = _position_law_residual(self.readout.centre_velocity(self.data), car_state,
                                           self.scenario.cars.length / 2)
@@ -234,8 +271,8 @@ class MujocoPhysics:
         return physics, extra
 
     def _write_boids(self, boid_pos: np.ndarray) -> None:
-        self.data.mocap_pos[self.scene.boid_mocap, 0:2] = boid_pos
-        self.data.mocap_pos[self.scene.boid_mocap, 2] = self.scene.boid_z
+        self.data.mocap_pos[self._boid_rows, 0:2] = boid_pos  # a slice when contiguous
+        self.data.mocap_pos[self._boid_rows, 2] = self.scene.boid_z
 
 
 class _AccelerationTracker:

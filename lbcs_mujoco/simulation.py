@@ -68,9 +68,15 @@ class Simulation:
         """The parts for `scenario`: the LbCS field, the car controller, the physics."""
         self.scenario = scenario
         self.faults = scenario.physics.faults
+        # Fixed for the run, read every step (each property walks the dataclass's fields).
+        self._sampled, self._sensor_noise = self.faults.sampled, self.faults.sensor_noise.active
         self.engine = engine_in_use(scenario)
         self.field, ideal_stepper, boid_stepper = _make_engine(boids_at_their_speed(scenario),
                                                                self.engine)
+        # The compiled engine's monitor also gives the steering angle and whether the command
+        # is finite, in its one call per step (kernels.CompiledMonitor.observe).
+        self._monitor_class = _monitor_class(self.engine)
+        self._monitor_observes = self._monitor_class is not Monitor
         self.policy = policy if policy is not None else make_policy(scenario, self.field)
         # The lbcs policy's sigma is the field's own: one evaluation per state serves both.
         self._shares_field = self.policy.continuous_law is self.field
@@ -80,7 +86,7 @@ class Simulation:
             from .mujoco_backend import MujocoPhysics
 
             self._physics = MujocoPhysics(scenario, self.field, Recorder(scenario).capacity,
-                                          boid_stepper)
+                                          boid_stepper, self.engine)
 
     # -- state ----------------------------------------------------------------------------------
 
@@ -142,7 +148,7 @@ class Simulation:
             self._build(scenario, None if self._shares_field else self.policy)
         started = time.perf_counter()
         self._wall = 0.0
-        self.monitor = Monitor(self.scenario)
+        self.monitor = self._monitor_class(self.scenario)
         self.recorder = Recorder(self.scenario)
         self.policy.reset()
         self._step, self._stop, self._recorded_step = 0, None, -1
@@ -204,7 +210,7 @@ class Simulation:
 
     def _advance(self, sigma: np.ndarray | None) -> None:
         t = self.t
-        continuous = sigma is None and self._shares_field and not self.faults.sampled
+        continuous = sigma is None and self._shares_field and not self._sampled
         command = self._injector.actuate(self._command if sigma is None else sigma)
         try:
             car, boid, ev = self._physics.advance(t, self._car, self._boid, self._ev, command,
@@ -221,7 +227,7 @@ class Simulation:
         """(LbCS evaluation, the controller's sigma) at the current state; `ev` is the
         evaluation there if the physics already made it (the ode steppers do). With sensor
         noise the controller sees a noisy state; the LbCS evaluation is of the true one."""
-        if self.faults.sensor_noise.active:
+        if self._sensor_noise:
             ev = ev if ev is not None else self.field.evaluate(self._car, self._boid)
             seen_car, seen_boid = self._injector.observe(self._car, self._boid)
             sigma = np.asarray(self.policy.act(self.t, seen_car, seen_boid), dtype=float)
@@ -243,11 +249,14 @@ class Simulation:
         """Fold the current state into the checks; record it at a sample time, at the end,
         or when it leaves the domain of L (which ends the run)."""
         t, ev, car = self.t, self._ev, self._car
-        valid = ev.in_domain and bool(np.all(np.isfinite(self._command))) \
-            and self._seen_violation is None
-        steer = steering_angle(car, self.scenario.cars.wheelbase)
+        if self._monitor_observes:
+            steer, finite = self.monitor.observe(t, car, self._boid, ev, self._command)
+        else:
+            finite = bool(np.all(np.isfinite(self._command)))
+            steer = steering_angle(car, self.scenario.cars.wheelbase)
+            self.monitor.update(t, car, self._boid, steer, ev)
+        valid = ev.in_domain and finite and self._seen_violation is None
         self._physics.observe(car)
-        self.monitor.update(t, car, self._boid, steer, ev)
         # dL/dt along the motion the command asks for: the law's own (ev.dLdt) under the
         # LbCS law, the chain rule under any other sigma (a baseline, a noisy view).
         self._dLdt = ev.dLdt if self._command is ev.sigma or not valid else \
@@ -311,6 +320,15 @@ def _make_engine(scenario: Scenario, engine: str) -> tuple:
 
         return make_engine(scenario, engine)
     return Controller(scenario), IdealStepper, BoidStepper
+
+
+def _monitor_class(engine: str) -> type[Monitor]:
+    """monitor.Monitor, or under the compiled engine its compiled twin."""
+    if engine == "compiled":
+        from .kernels import CompiledMonitor
+
+        return CompiledMonitor
+    return Monitor
 
 
 def boids_at_their_speed(scenario: Scenario) -> Scenario:
