@@ -19,7 +19,6 @@ from conftest import REPO, make_scenario
 
 from lbcs_mujoco.controller import Controller
 from lbcs_mujoco.kernels import CompiledMonitor, CompiledReadout, any_collision
-from lbcs_mujoco.kernels.monitor import BRUTE_FORCE_BOIDS
 from lbcs_mujoco.model import ROLE_BOID, ROLE_CHASSIS, ROLE_GROUND, ROLE_WALL, ROLE_WHEEL
 from lbcs_mujoco.monitor import Monitor, steering_angle
 from lbcs_mujoco.mujoco_backend import (
@@ -198,10 +197,11 @@ def test_monitor_overlap_episodes_match_reference():
     assert monitor_mismatches(compiled, reference) == []
 
 
-@pytest.mark.parametrize("n", [1, 2, 5, 9, 10, 40, BRUTE_FORCE_BOIDS, BRUTE_FORCE_BOIDS + 1])
+@pytest.mark.parametrize("n", [1, 2, 5, 9, 10, 40, 300])
 def test_sample_matches_the_kd_tree(n):
-    """The brute-force k nearest neighbours give the KD-tree's clearance, mixed radii and
-    overlapping boids included; a non-finite position folds nothing in either."""
+    """The grid's k nearest neighbours give the KD-tree's clearance, mixed radii and
+    overlapping boids included, for boids spread out, in tight clusters and on a line; a
+    non-finite position folds nothing in either."""
     rng = np.random.default_rng(n)
     columns = math.ceil(math.sqrt(n))
     side = 2.0 * columns + 2
@@ -213,8 +213,12 @@ def test_sample_matches_the_kd_tree(n):
                              cars=[{"name": "A", "start": [side + 15, side / 2, 0.0],
                                     "target": [side + 25, side / 2, 0.0]}], swarms=swarms)
     reference, compiled = Monitor(scenario), CompiledMonitor(scenario)
-    for _ in range(4):
-        boids = rng.uniform(0, side, (n, 2))  # overlaps allowed: sample only measures
+    centres = rng.uniform(0, side, (3, 2))
+    spreads = [rng.uniform(0, side, (n, 2)),  # overlaps allowed: sample only measures
+               centres[rng.integers(3, size=n)] + rng.normal(0, 0.5, (n, 2)),
+               np.column_stack([rng.uniform(0, side, n), np.full(n, side / 2)])]
+    for boids in spreads * 2:
+        boids = boids + rng.normal(0, 0.05, boids.shape)
         reference.sample(boids)
         compiled.sample(boids)
         assert mismatches(compiled.boid_min_clearance_boids,
@@ -226,6 +230,42 @@ def test_sample_matches_the_kd_tree(n):
     compiled.sample(broken - 1.0)
     assert compiled.boid_min_clearance_boids == before == reference.boid_min_clearance_boids
     assert math.isfinite(before) == (n >= 2)
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_sample_counts_only_the_k_nearest(seed):
+    """Two big boids 1.2 apart, each with eight small ones at 1.0 on its far side: each big
+    boid is the other's ninth nearest, so the big pair, the closest by clearance, is not in
+    the KD-tree's answer; the grid must find every one of the eight and skip the pair too
+    (a missed neighbour lets the big pair in). Small boids farther out change the grid."""
+    rng = np.random.default_rng(seed)
+    half = np.linspace(np.pi / 2, 3 * np.pi / 2, 8)
+    far_side = np.column_stack([np.cos(half), np.sin(half)])  # around A, away from B
+    gap = 1.2
+    positions = np.vstack([[0.0, 0.0], [gap, 0.0], far_side, [gap, 0.0] - far_side])
+    extra = rng.uniform(-6, 6, (rng.integers(0, 30), 2))
+    extra = extra[np.minimum(np.linalg.norm(extra, axis=1),
+                             np.linalg.norm(extra - [gap, 0.0], axis=1)) > 1.5]
+    positions = np.vstack([positions, extra])
+    n = len(positions)
+    turn = rng.uniform(0, 2 * np.pi)
+    rotation = np.array([[np.cos(turn), -np.sin(turn)], [np.sin(turn), np.cos(turn)]])
+    positions = positions @ rotation.T + 10 + rng.normal(0, 0.01, (n, 2))
+    scenario = make_scenario(workspace={"width": 60, "height": 40}, swarms=[
+        {"name": "big", "radius": 2.0, "positions": [[10.0, 4.0], [20.0, 4.0]]},
+        {"name": "small", "radius": 0.01,
+         "positions": [[4.0 + 0.5 * (i % 40), 30.0 + 0.5 * (i // 40)] for i in range(n - 2)]}],
+        cars=[{"name": "A", "start": [45, 10, 0.0], "target": [55, 10, 0.0]}])
+    reference, compiled = Monitor(scenario), CompiledMonitor(scenario)
+    reference.sample(positions)
+    compiled.sample(positions)
+    radius = scenario.boids.radius
+    gaps = np.linalg.norm(positions[:, None] - positions[None], axis=2)
+    clearance = gaps - (radius[:, None] + radius[None])
+    all_pairs = clearance[np.triu_indices(n, 1)].min()
+    assert reference.boid_min_clearance_boids > all_pairs + 1.0
+    assert mismatches(compiled.boid_min_clearance_boids,
+                      reference.boid_min_clearance_boids) == []
 
 
 def random_mujoco_state(data: mujoco.MjData, scene, rng: np.random.Generator) -> None:

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit, types
 
 from .jit import INLINE, JIT
@@ -157,36 +158,85 @@ def monitor_step(params, sp, boid_radius, acc, counts, last, car_state, boid_pos
     return code, boid_walls
 
 
+@njit(**INLINE)
+def _keep_nearest(d: float, c: float, count: int, k: int, dist, clear) -> int:
+    """Insert the pair (distance d, clearance c) into the k nearest so far (`dist`, `clear`,
+    the first `count` sorted by distance) if it is one of them; returns the new count."""
+    if count < k:
+        slot = count
+        count += 1
+    elif d < dist[k - 1]:
+        slot = k - 1
+    else:
+        return count
+    while slot > 0 and dist[slot - 1] > d:
+        dist[slot], clear[slot] = dist[slot - 1], clear[slot - 1]
+        slot -= 1
+    dist[slot], clear[slot] = d, c
+    return count
+
+
 @njit(**JIT)
 def nearest_clearance(boid_pos, radius, k, dist, clear) -> float:
     """min over boids i, and over the k boids j != i nearest to i by centre distance, of
-    |b_i - b_j| - (rb_i + rb_j) (monitor.Monitor.sample's k-nearest-neighbour clearance, by
-    brute force: each i keeps its k nearest so far in `dist`, `clear` (k,), sorted); NaN when
-    a position is not finite, inf when no pair."""
+    |b_i - b_j| - (rb_i + rb_j): monitor.Monitor.sample's k-nearest-neighbour clearance
+    (KD-tree there). Here a uniform grid over the boids' bounding box, about one boid per cell
+    of side h: each i visits the rings of cells around its own (Chebyshev distance r = 0, 1,
+    ...) and keeps its k nearest so far (`dist`, `clear`, k floats each); it stops after ring
+    r once it has k within r h, since every boid beyond ring r is farther than r h. NaN when a
+    position is not finite; inf for fewer than two boids."""
     n = boid_pos.shape[0]
     for i in range(n):
         if not (math.isfinite(boid_pos[i, 0]) and math.isfinite(boid_pos[i, 1])):
             return math.nan
+    if n < 2 or k < 1:
+        return math.inf
+    x0, x1, y0, y1 = boid_pos[0, 0], boid_pos[0, 0], boid_pos[0, 1], boid_pos[0, 1]
+    for i in range(1, n):
+        x0, x1 = min(x0, boid_pos[i, 0]), max(x1, boid_pos[i, 0])
+        y0, y1 = min(y0, boid_pos[i, 1]), max(y1, boid_pos[i, 1])
+    # Side: ~one boid per cell of the box, at least 1/n of its longer edge (so at most
+    # ~3n + 1 cells however flat the box).
+    side = max(math.sqrt((x1 - x0) * (y1 - y0) / n), max(x1 - x0, y1 - y0) / n, 1e-12)
+    gx, gy = int((x1 - x0) / side) + 1, int((y1 - y0) / side) + 1
+    cell = np.empty(n, dtype=np.int64)
+    start = np.zeros(gx * gy + 1, dtype=np.int64)
+    for i in range(n):
+        cx = min(int((boid_pos[i, 0] - x0) / side), gx - 1)
+        cy = min(int((boid_pos[i, 1] - y0) / side), gy - 1)
+        cell[i] = cx + gx * cy
+        start[cell[i] + 1] += 1
+    for c in range(gx * gy):
+        start[c + 1] += start[c]
+    order, filled = np.empty(n, dtype=np.int64), start[:-1].copy()
+    for i in range(n):
+        order[filled[cell[i]]] = i
+        filled[cell[i]] += 1
     best = math.inf
     for i in range(n):
         xi, yi, ri = boid_pos[i, 0], boid_pos[i, 1], radius[i]
+        cx, cy = cell[i] % gx, cell[i] // gx
         count = 0
-        for j in range(n):
-            if j == i:
-                continue
-            dx, dy = xi - boid_pos[j, 0], yi - boid_pos[j, 1]
-            d = math.sqrt(dx * dx + dy * dy)
-            if count < k:
-                slot = count
-                count += 1
-            elif d < dist[k - 1]:
-                slot = k - 1
-            else:
-                continue
-            while slot > 0 and dist[slot - 1] > d:  # insertion: keep dist sorted
-                dist[slot], clear[slot] = dist[slot - 1], clear[slot - 1]
-                slot -= 1
-            dist[slot], clear[slot] = d, d - (ri + radius[j])
+        for r in range(max(gx, gy)):
+            for dy in range(-r, r + 1):
+                y = cy + dy
+                if y < 0 or y >= gy:
+                    continue
+                step = 1 if (dy == -r or dy == r) else 2 * r  # the ring only
+                for dx in range(-r, r + 1, max(step, 1)):
+                    x = cx + dx
+                    if x < 0 or x >= gx:
+                        continue
+                    c = x + gx * y
+                    for q in range(start[c], start[c + 1]):
+                        j = order[q]
+                        if j == i:
+                            continue
+                        ex, ey = xi - boid_pos[j, 0], yi - boid_pos[j, 1]
+                        d = math.sqrt(ex * ex + ey * ey)
+                        count = _keep_nearest(d, d - (ri + radius[j]), count, k, dist, clear)
+            if count == k and dist[k - 1] <= r * side:
+                break
         for q in range(count):
             best = _min(best, clear[q])
     return best

@@ -8,9 +8,10 @@ The fields, trackers and summaries are the reference's: the per-car arrays (min_
 max_*_ratio, inside_since, the trackers' accumulators) are rows of two arrays the kernel
 updates in place, so they read as before. What stays Python: the step counters, and the
 boid overlap scan (`Monitor._update_boids`), entered only when the kernel reports a boid on a
-wall or min Q <= 0, or while an overlap episode is open. `sample` finds the same k nearest
-neighbours by brute force in one compiled call up to BRUTE_FORCE_BOIDS boids, and is the
-reference's KD-tree beyond. The Lyapunov tracker is the reference's own.
+wall or min Q <= 0, or while an overlap episode is open. `sample` finds the KD-tree's k
+nearest neighbours on a uniform grid in one compiled call (3 us at n = 20 against the
+KD-tree's 35 us; 0.6 ms at n = 1000 against 1.9 ms). The Lyapunov tracker is the
+reference's own.
 """
 
 from __future__ import annotations
@@ -37,9 +38,6 @@ from .glue import (
 # monitor.Monitor.sample's neighbours: the k = min(n, NEIGHBOURS) nearest by the KD-tree, the
 # boid itself among them.
 NEIGHBOURS = 9
-# Up to this many boids `sample` is one compiled brute-force pass (n^2 distances: 2 us at
-# n = 20 against the KD-tree's 30 us); beyond, the KD-tree's n log n wins (n = 256: even).
-BRUTE_FORCE_BOIDS = 128
 # (tracker or None for the monitor itself, field): glue's rows of `acc`, then of `counts`.
 FLOAT_FIELDS = ((None, "min_clearance_boids"), (None, "min_clearance_cars"),
                 (None, "min_clearance_walls"), (None, "max_speed_ratio"),
@@ -125,12 +123,8 @@ class CompiledMonitor(reference.Monitor):
 
     def sample(self, boid_pos: np.ndarray) -> None:
         """Boid-boid minimum clearance at a record time, as monitor.Monitor.sample: over each
-        boid's k nearest neighbours (glue.nearest_clearance up to BRUTE_FORCE_BOIDS boids)."""
-        n = len(self._boid_radius)
-        if n > BRUTE_FORCE_BOIDS:
-            super().sample(boid_pos)
-            return
-        if n < 2:
+        boid's k nearest neighbours (glue.nearest_clearance)."""
+        if len(self._boid_radius) < 2:
             return
         k, dist, clear = self._neighbours
         value = nearest_clearance(_f8(boid_pos), self._boid_radius, k, dist, clear)
