@@ -8,6 +8,9 @@
 integrate.IdealStepper, integrate.BoidStepper) behind the same three names. The first
 compiled engine of a process compiles the kernels, or loads them from numba's cache (see
 jit.py for where it lives); a compiling run prints one line with the time it took.
+
+The per-step glue around them under the compiled engine (glue.py): `CompiledMonitor` (a
+monitor.Monitor), and for the MuJoCo backend `CompiledReadout` and `any_collision`.
 """
 
 from __future__ import annotations

@@ -1,5 +1,6 @@
 """The per-step work around the LbCS kernels, compiled: the monitor's update and the MuJoCo
-state readout, each one call per control step, and the contact scan's common case.
+state readout, each one call per control step, the contact scan's common case, and the
+boid-boid clearance sampled at the record times.
 
     code, boid_walls = monitor_step(params, sp, boid_radius, acc, counts, last, car_state,
                                     boid_pos, S_raw, M_raw, min_Q, t, last_t, boid_walls,
@@ -7,11 +8,13 @@ state readout, each one call per control step, and the contact scan's common cas
     finite = read_cars(qpos, qvel, adr, geometry, theta, state, slip, max_slip, max_residual,
                        previous, sigma, dt, track, error_sq, command_sq)
     hit = any_collision(contact_geom, collides)
+    clearance = nearest_clearance(boid_pos, radius, k, dist, clear)
 
 Each is the numpy reference's arithmetic written out per car and per boid, in its order of
 operations (monitor.Monitor.update with its trackers and `steering_angle`;
 mujoco_backend.CarReadout.read, `_position_law_residual` and `_AccelerationTracker.update`;
-the first test of ContactLog.update). Minima and maxima follow np.minimum / np.maximum, a NaN
+the first test of ContactLog.update; Monitor.sample's k nearest neighbours, found on a grid
+instead of a KD-tree). Minima and maxima follow np.minimum / np.maximum, a NaN
 on either side giving NaN. The wrappers (monitor.CompiledMonitor, readout.CompiledReadout)
 own the arrays; the tolerances and speeds of monitor.py come in `sp` at run time, so a cached
 kernel never keeps an old constant.
