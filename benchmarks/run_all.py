@@ -3,9 +3,12 @@
     python benchmarks/run_all.py [out.json] [--quick]
     python -m lbcs_mujoco bench [-o out.json] [--quick]
 
-Sections: `controller` (bench_controller.py), `physics` (bench_physics.py) and `render`
-(render_bench.py, when rendering is available). Medians over repeats, all measured in this
-run, side by side, so ratios are meaningful on a shared machine; absolute figures are not.
+Sections: `controller` (bench_controller.py: the numpy controller), `kernels`
+(bench_kernels.py: numpy against compiled evaluations and steps, the JIT), `loop`
+(bench_loop.py: the control loop against the physics floor, numpy and compiled), `physics`
+(bench_physics.py) and `render` (render_bench.py, when rendering is available). Medians over
+repeats, all measured in this run, side by side, so ratios are meaningful on a shared machine;
+absolute figures are not.
 """
 
 from __future__ import annotations
@@ -21,6 +24,8 @@ if str(HERE) not in sys.path:
 
 import lbcs_mujoco  # noqa: E402, F401, I001 - first: sets BLAS threads before numpy loads
 import bench_controller  # noqa: E402
+import bench_kernels  # noqa: E402
+import bench_loop  # noqa: E402
 import bench_physics  # noqa: E402
 from common import machine  # noqa: E402
 
@@ -29,6 +34,8 @@ def run_all(out: Path, quick: bool = False) -> dict:
     started = time.perf_counter()
     results: dict = {"machine": machine(), "quick": quick}
     results["controller"] = bench_controller.run(quick)
+    results["kernels"] = bench_kernels.run(quick)
+    results["loop"] = bench_loop.run(quick)
     results["physics"] = bench_physics.run(quick)
     try:
         import render_bench
