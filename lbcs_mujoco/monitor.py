@@ -25,7 +25,9 @@ from .controller import Evaluation
 from .scenario import Scenario
 
 STEER_HOLD_SPEED = 1e-3  # |v| below which the steering angle is held at 0 (mujoco-notes.md)
-STEER_TOLERANCE = 1e-9  # relative: |phi| / phi_max beyond 1 + this breaks bound ii
+# Relative: |phi| / phi_max beyond 1 + this breaks bound ii. MuJoCo's soft contacts let an
+# ackermann car held on the steering limit creep ~1e-4 past it (single_car: 1.00009).
+STEER_TOLERANCE = 1e-3
 DISCOMFORT_CLEARANCE = 0.2  # closer than this to a boid or another car is "too close" (CrowdNav)
 STALL_SPEED = 0.05  # |v| below this away from the target counts as stalled
 
@@ -207,8 +209,7 @@ class SteeringTracker:
     """The paper's bound ii, |w| <= |v| tan(phi_max) / P, i.e. |phi| <= phi_max for the
     steering angle phi = atan(P w / v) (`steering_angle`), over the control steps: the fraction
     of steps beyond phi_max (the time fraction, dt being fixed) and the fraction at or beyond
-    it (where `steering_limit: clip` is active). STEER_TOLERANCE absorbs the round-off of a
-    state projected exactly onto the limit."""
+    it (where `steering_limit: clip` is active), both within STEER_TOLERANCE."""
 
     def __init__(self, phi_max: np.ndarray) -> None:
         self.phi_max = np.asarray(phi_max, dtype=float)

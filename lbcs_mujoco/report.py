@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from .monitor import STEER_TOLERANCE
 from .run_result import RunResult
 
 REPORT_VERSION = 1
@@ -141,7 +142,8 @@ def claims(result: RunResult, cars: list[dict], boids: dict, collisions: list | 
     violated = steering["violated_fraction"]
     found.append(_claim(
         "bound_ii", "|w| <= |v| tan(phi_max) / P for every car: the steering angle "
-        "atan(P w / v) within phi_max", all(f == 0 for f in violated),
+        f"atan(P w / v) within phi_max (+{100 * STEER_TOLERANCE:g} %)",
+        all(f == 0 for f in violated),
         f"beyond phi_max {100 * max(violated):.2f} % of the time, max ratio {max(steer):.3f}",
         violated_fraction=violated, max_steer_ratio=steer,
         max_yaw_rate_ratio=[row["max_yaw_rate_ratio"] for row in cars]))
