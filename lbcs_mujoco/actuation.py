@@ -23,7 +23,8 @@ from the steering angle, w = v tan(phi) / P, so sigma2 becomes an angle, not a t
 
 with the angle held while |v + sigma1 h| < HOLD_SPEED. F is the power balance of the kinematic
 car, F v = d/dt (m_eff v^2 / 2 + I_R w^2 / 2) with w = k v (docs/model.md). Every clip (angle,
-traction) is counted and reported, and so is the rear wheels' spin.
+traction) is counted and reported, and so is the rear wheels' spin. The held angle and the
+counters start afresh at a period that begins at `data.time` 0 (after `mj_resetData`).
 
 `physics.barrier_guard` g > 0 wraps any mapping in `BarrierGuard`: sigma is held over a whole
 control period, so a car riding the v_max barrier can cross it before the next evaluation;
@@ -43,9 +44,9 @@ from .model import SceneModel, ackermann_wheel_angles, mapping_terms
 from .monitor import steering_angle
 
 STEER_SERVO_LIMIT = 1.5  # rad, the steering hinges' range in models/car.xml
-# m/s: below this predicted |v| the ackermann steering angle is held. 0.01 (the first
-# prototype's) held it through the paper scenario's 250 s creep to the target: 0.062 from the
-# steering-limited ideal run instead of 0.008.
+# m/s: below this predicted |v| the ackermann steering angle is held. 0.01 held it through the
+# paper scenario's 250 s creep to the target: 0.062 from the steering-limited ideal run
+# instead of 0.008.
 HOLD_SPEED = 1e-3
 TRACTION_FRACTION = 0.8  # of mu N_rear: the drive force the ackermann mapping asks of the tyres
 
@@ -152,7 +153,10 @@ class AckermannMapping(Actuation):
         rear_load = terms.mass * gravity * (self.wheelbase - a) / self.wheelbase
         motor_force = 2 * model.actuator_ctrlrange[self.wheel_motor[:, 0], 1] / self.radius
         self.max_drive_force = np.minimum(TRACTION_FRACTION * mu * rear_load, motor_force)
-        m = scene.car_count
+        self._start(scene.car_count)
+
+    def _start(self, m: int) -> None:
+        """The held angle and the counters of a fresh run."""
         self.angle = np.zeros(m)  # the bicycle angle phi last commanded (held near standstill)
         self.steps = 0
         self.steer_clipped = np.zeros(m, dtype=int)
@@ -188,6 +192,8 @@ class AckermannMapping(Actuation):
         return np.clip(force, -self.max_drive_force, self.max_drive_force)
 
     def apply(self, data: mujoco.MjData, car_state: np.ndarray, sigma: np.ndarray) -> None:
+        if data.time == 0.0:
+            self._start(len(car_state))
         self.steps += 1
         self._measure_spin(data, car_state)
         phi = self.steering(car_state, sigma)
@@ -233,7 +239,7 @@ class BarrierGuard(Actuation):
         self.name = inner.name
         self.cap = np.stack([(1 - guard) * v_max, (1 - guard) * w_max], axis=1)  # (m, 2)
         self.steps = 0
-        self.limited = np.zeros((len(v_max), 2), dtype=int)
+        self.limited = np.zeros(self.cap.shape, dtype=int)
 
     def limit(self, car_state: np.ndarray, sigma: np.ndarray) -> np.ndarray:
         """(m, 2) sigma within the caps at the end of the period (counted where it changed)."""
@@ -243,6 +249,9 @@ class BarrierGuard(Actuation):
         return guarded
 
     def apply(self, data: mujoco.MjData, car_state: np.ndarray, sigma: np.ndarray) -> None:
+        if data.time == 0.0:  # a fresh run (after mj_resetData): fresh counters
+            self.steps = 0
+            self.limited[:] = 0
         self.steps += 1
         self.inner.apply(data, car_state, self.limit(car_state, sigma))
 

@@ -174,6 +174,28 @@ def test_ackermann_reference_and_unlimited_distance_are_reported():
     assert np.abs(unlimited - reference.trajectory.cars).max() > 1e-3  # the limit mattered
 
 
+def test_reset_starts_the_held_angle_and_the_counters_afresh():
+    """A second run after Simulation.reset() is the first one again, counters included:
+    300 periods each, not 600."""
+    scenario = make_scenario(**{**TURN, "time": {"duration": 3, "dt": 0.01},
+                                "physics": {"barrier_guard": 0.001}})
+    sim = Simulation(scenario, "mujoco")
+
+    def run() -> tuple[np.ndarray, dict]:
+        while not sim.done:
+            sim.step(n=100)
+        result = sim.result(compute_reference=False)
+        return result.trajectory.cars, result.physics["details"]
+
+    first_cars, first = run()
+    sim.reset()
+    second_cars, second = run()
+    np.testing.assert_array_equal(first_cars, second_cars)
+    assert first == second and first["max_wheel_spin"][0] > 0
+    guard = sim._physics.actuation
+    assert guard.steps == 300 and guard.inner.steps == 300
+
+
 def test_ackermann_validation_names_the_key():
     with pytest.raises(ScenarioError, match=r"physics\.front_wheels"):
         make_scenario(mapping="ackermann", physics={"front_wheels": "caster"})
