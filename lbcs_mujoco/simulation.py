@@ -186,7 +186,9 @@ class Simulation:
                compute_reference: bool = True) -> RunResult:
         """The run so far as a RunResult. On MuJoCo the tracking error needs the ode run of
         the same scenario: `reference` if given, else (with `compute_reference`, and unless
-        the run was interrupted) it is run here, a second Simulation on ode."""
+        the run was interrupted) it is run here, a second Simulation on ode (`run_reference`:
+        the steering-limited one under `mapping: ackermann`, whose unlimited twin gives the
+        extra array `ode_unlimited_cars`)."""
         trajectory = self.recorder.finish()
         interrupted = self.stop_reason is not None and \
             self.stop_reason.startswith("interrupted by")
