@@ -14,11 +14,20 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from conftest import BASE, REPO, write_yaml
 
 from lbcs_mujoco.outputs import MANIFEST_NAME
 
-SINGLE_CAR = REPO / "scenarios" / "single_car.yaml"  # 12000 steps: > 10 s on either backend
+SINGLE_CAR = REPO / "scenarios" / "single_car.yaml"
+
+
+def slow_single_car(folder: Path) -> Path:
+    """single_car (12000 steps) on the numpy engine: > 5 s on either backend, so a signal
+    2-3 s in lands in the loop (the compiled engine finishes an ode run in about a second)."""
+    raw = yaml.safe_load(SINGLE_CAR.read_text(encoding="utf-8"))
+    raw.setdefault("controller", {})["engine"] = "numpy"
+    return write_yaml(folder / "single_car_numpy.yaml", raw)
 STOP_WITHIN_S = 5.0  # the design says ~1 s; slack for a busy 2-core CI machine
 
 
@@ -83,7 +92,7 @@ def report_period(out: Path) -> float:
                                                       (signal.SIGTERM, "SIGTERM", 143)])
 def test_signal_stops_the_ode_run_and_saves_it(tmp_path: Path, sig, name, status):
     out = tmp_path / "out"
-    proc = start_run(SINGLE_CAR, out)
+    proc = start_run(slow_single_car(tmp_path), out)
     wait_until_running(proc, out)
     took, _, stderr = interrupt(proc, sig, after=2.0)
     assert proc.returncode == status, stderr
@@ -94,7 +103,7 @@ def test_signal_stops_the_ode_run_and_saves_it(tmp_path: Path, sig, name, status
 
 def test_sigint_stops_the_mujoco_run_and_saves_it(tmp_path: Path):
     out = tmp_path / "out"
-    proc = start_run(SINGLE_CAR, out, backend="mujoco")
+    proc = start_run(slow_single_car(tmp_path), out, backend="mujoco")
     wait_until_running(proc, out)
     took, _, stderr = interrupt(proc, signal.SIGINT, after=3.0)
     assert proc.returncode == 130, stderr
