@@ -54,6 +54,7 @@ from .tracking import BoidVelocityEstimate, TrackingLaw
 
 SLACK_QUADRATIC, SLACK_LINEAR = 1e4, 1e3
 SLACK_ACTIVE = 1e-6  # delta above this counts the step as slack-active
+_INWARD = np.array([[-1.0], [1.0]])  # -n per wall pair (low, high): n = +axis, -axis
 
 
 class CbfPolicy(Policy):
@@ -86,6 +87,7 @@ class CbfPolicy(Policy):
         weights = np.column_stack([np.ones(m), self.half ** 2]).ravel()  # (2m,)
         self.weights = weights
         self.P = np.diag(np.concatenate([2 * weights, [2 * SLACK_QUADRATIC]]))
+        self._caps = np.column_stack([self.law.v_cap, self.law.w_cap]).ravel()  # (2m,)
         self._wall_rows = np.arange(4 * m)  # row 4k + s: car k, wall s
         self._wall_cols = 2 * np.repeat(np.arange(m), 4)  # car k's sigma1 column
         self.boid_velocity = BoidVelocityEstimate()
@@ -108,13 +110,13 @@ class CbfPolicy(Policy):
         law = self.law
         nominal = law.sigma(car_state, law.attraction(car_state))  # (m, 2)
         G, h = self.rows(car_state, boid_pos, boid_vel)
-        v, w = car_state[:, 3], car_state[:, 4]
-        k = self.speed_decay
-        lb = np.column_stack([-k * (law.v_cap + v), -k * (law.w_cap + w)]).ravel()
-        ub = np.column_stack([k * (law.v_cap - v), k * (law.w_cap - w)]).ravel()
-        q = np.concatenate([-2 * self.weights * nominal.ravel(), [SLACK_LINEAR]])
-        x = qpsolvers.daqp_solve_qp(self.P, q, G, h, lb=np.append(lb, 0.0),
-                                    ub=np.append(ub, np.inf))
+        k, speed = self.speed_decay, car_state[:, 3:5].ravel()  # v_1, w_1, v_2, ...
+        size = 2 * self.m + 1
+        lb, ub, q = np.zeros(size), np.full(size, np.inf), np.full(size, SLACK_LINEAR)
+        lb[:-1] = -k * (self._caps + speed)
+        ub[:-1] = k * (self._caps - speed)
+        q[:-1] = -2 * self.weights * nominal.ravel()
+        x = qpsolvers.daqp_solve_qp(self.P, q, G, h, lb=lb, ub=ub)
         self.solves += 1
         self.max_rows = max(self.max_rows, len(h))
         if x is None or not np.all(np.isfinite(x)):
@@ -142,12 +144,12 @@ class CbfPolicy(Policy):
         G = np.zeros((count, 2 * m + 1))
         G[:, -1] = -1.0
         h = np.empty(count)
-        # Walls (left, bottom, right, top): normals +x, +y, -x, -y; h = WV - margin.
-        G[self._wall_rows, self._wall_cols] = -np.concatenate([e, -e], axis=1).ravel()
-        G[self._wall_rows, self._wall_cols + 1] = -np.concatenate([f, -f], axis=1).ravel()
-        wall_h = np.concatenate([p - self.wall_low[:, None], self.wall_high - p], axis=1)
-        h[:4 * m] = (np.concatenate([d0, -d0], axis=1) + 2 * lam * np.concatenate(
-            [pd, -pd], axis=1) + lam * lam * wall_h).ravel()
+        # Walls (left, bottom, right, top): normals +x, +y, -x, -y; h = WV - margin. A row
+        # reads -(n . B sigma) - delta <= n . (d0 + 2 lam p') + lam^2 h.
+        G[self._wall_rows, self._wall_cols] = (e[:, None, :] * _INWARD).ravel()
+        G[self._wall_rows, self._wall_cols + 1] = (f[:, None, :] * _INWARD).ravel()
+        h[:4 * m] = (-(d0 + 2 * lam * pd)[:, None, :] * _INWARD).ravel() + lam * lam * (
+            np.concatenate([p - self.wall_low[:, None], self.wall_high - p], axis=1).ravel())
         start = 4 * m
         if boids:
             k, i, diff, dist_sq = boids

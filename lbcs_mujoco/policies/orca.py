@@ -8,8 +8,9 @@ Each control step: every car is an RVO2 agent (radius rv + margin, max speed v_c
 velocity the tracking law's attraction to its target, current velocity p' of eq. (1)); the
 boids near a car (centre distance below neighbor_dist) are RVO2 agents driven from outside:
 their position, velocity (estimated from consecutive positions) and preferred velocity (the
-same) are overwritten, their maxNeighbors is 0 (they plan nothing) and their max speed is
-unbounded, so RVO2 moves them exactly as they were moving. The walls are four static RVO2
+same) are overwritten, their maxNeighbors is 0 and their obstacle horizon ~0 (they plan
+nothing, not even against the walls) and their max speed is unbounded, so RVO2 moves them
+exactly as they were moving. The walls are four static RVO2
 obstacles. The velocity RVO2 gives each car is its desired centre velocity u_k.
 
 Half the avoidance. RVO2 builds every agent-agent ORCA half-plane for reciprocity: it
@@ -44,6 +45,7 @@ from .tracking import BoidVelocityEstimate, TrackingLaw, centre_velocity
 PASSES = 3  # RVO2 solves per control step (module docstring: 1 - 2^-3 of a boid's avoidance)
 MAX_NEIGHBORS = 32  # nearest agents each car's ORCA considers
 BOID_MAX_SPEED = 1e6  # the boids are moved by their estimated velocity, never clipped
+BOID_OBSTACLE_HORIZON = 1e-9  # s: no wall ever reshapes a boid agent's velocity
 PARKED = -1e6  # where unused boid agents wait, far from every car
 
 
@@ -81,6 +83,7 @@ class OrcaPolicy(Policy):
             sim.set_agent_max_speed(agent, float(self.law.v_cap[k]))
         self.sim = sim
         self.slots: list[int] = []  # RVO2 agent ids of the boid agents
+        self.slot_radius = np.zeros(0)  # the radius each slot has in RVO2
         self.in_use = 0  # slots holding a boid since the last step
         self.max_near = 0
 
@@ -128,12 +131,16 @@ class OrcaPolicy(Policy):
             slot = sim.add_agent((PARKED, PARKED))
             sim.set_agent_max_neighbors(slot, 0)
             sim.set_agent_max_speed(slot, BOID_MAX_SPEED)
+            sim.set_agent_time_horizon_obst(slot, BOID_OBSTACLE_HORIZON)
             self.slots.append(slot)
-        for slot, i in zip(self.slots, near.tolist(), strict=False):
-            vel = (float(boid_vel[i, 0]), float(boid_vel[i, 1]))
-            sim.set_agent_radius(slot, float(self.boid_radius[i]))
-            sim.set_agent_velocity(slot, vel)
-            sim.set_agent_pref_velocity(slot, vel)
+            self.slot_radius = np.append(self.slot_radius, np.nan)  # set when first used
+        radius = self.boid_radius[near]
+        for j in np.flatnonzero(radius != self.slot_radius[:len(near)]).tolist():
+            sim.set_agent_radius(self.slots[j], float(radius[j]))
+        self.slot_radius[:len(near)] = radius
+        for slot, vel in zip(self.slots, boid_vel[near].tolist(), strict=False):
+            sim.set_agent_velocity(slot, tuple(vel))
+            sim.set_agent_pref_velocity(slot, tuple(vel))
         for j in range(len(near), self.in_use):
             slot = self.slots[j]
             sim.set_agent_position(slot, (PARKED - 10.0 * j, PARKED))
