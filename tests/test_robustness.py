@@ -65,7 +65,7 @@ def test_bad_robustness_options_exit_2(tmp_yaml, tmp_path):
     path = tmp_yaml(scenario_dict(**SHORT))
     for extra, message in ((["--faults", "gremlins=1"], "--faults 'gremlins=1'"),
                            (["--faults", "mass_error=a"], "the levels must be numbers"),
-                           (["--controllers", "mpc"], "--controllers 'mpc'"),
+                           (["--controllers", "mpc"], "--controllers: unknown kind 'mpc'"),
                            (["--faults", "actuation_noise=0", "--faults", "mass_error=-2"],
                             "physics.faults.mass_error: must be > -1")):
         proc = run_cli(*_args(path, tmp_path / "bad", *extra))

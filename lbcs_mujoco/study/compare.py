@@ -36,11 +36,9 @@ where it does not act once per step (lbcs on ode integrates its law at every RK4
 from __future__ import annotations
 
 import argparse
-import copy
 import hashlib
 import math
 import re
-import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -49,17 +47,17 @@ from typing import Any
 
 import yaml
 
-from ..errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGNAL, ScenarioError
-from ..outputs import OutputDir, OutputDirError, atomic_write_file, atomic_write_json
+from ..errors import EXIT_OK
+from ..outputs import OutputDir, atomic_write_file, atomic_write_json
 from ..policies import check_available
 from ..policies.kinds import KINDS
 from ..resources import default_output_root, resolve_scenario
 from ..scenario import MAPPINGS, parse_scenario, read_scenario_text, scenario_from_dict
 from ..signals import SignalFlag
 from .batch import run_batch
-from .engines import EngineError, check_engine
+from .command import check_options, guarded, prepare_out, progress_choice, unfinished
 from .errors import StudyError
-from .grid import parse_seeds, seeded_raw
+from .grid import parse_controllers, parse_seeds, seeded_raw, with_controller
 from .plots import plot_rates
 from .runs import cell
 from .stats import QUANTILES, failure_kinds, floats, quantiles, wilson_interval
@@ -104,34 +102,6 @@ class Plan:
     tasks: list[dict] = field(default_factory=list)
     redraws: int = 0
     fingerprint: str = ""
-
-
-def parse_controllers(text: str) -> list[str]:
-    """`lbcs,cbf,orca,apf` -> the kinds, each known and listed once."""
-    kinds = [part.strip() for part in text.split(",") if part.strip()]
-    if not kinds:
-        raise StudyError(f"--controllers {text!r}: expected kinds such as lbcs,cbf,orca,apf")
-    for i, kind in enumerate(kinds):
-        if kind not in KINDS:
-            raise StudyError(f"--controllers: unknown kind {kind!r} (expected one of "
-                             f"{', '.join(KINDS)})")
-        if kinds.index(kind) != i:
-            raise StudyError(f"--controllers: {kind} listed twice")
-    return kinds
-
-
-def with_controller(raw: dict, kind: str, mapping: str | None = None) -> dict:
-    """A copy of the raw scenario driven by `kind`: its parameters are kept when the file
-    names that kind, else the kind's defaults; `mapping` replaces the file's."""
-    edited = copy.deepcopy(raw)
-    section = dict(edited.get("controller") or {})
-    if section.get("kind", "lbcs") != kind:
-        section.pop("params", None)
-    section["kind"] = kind
-    edited["controller"] = section
-    if mapping:
-        edited["mapping"] = mapping
-    return edited
 
 
 def build_plan(paths: Sequence[str | Path], controllers: Sequence[str], seeds: range,
@@ -438,45 +408,23 @@ def run_compare(plan: Plan, out: OutputDir, engine: str = "local", workers: int 
 
 def cmd_compare(args: argparse.Namespace) -> int:
     """The `compare` command: exit 0 completed, 1 an engine broke, 2 bad input, 130/143."""
-    try:
-        return _cmd_compare(args)
-    except (ScenarioError, OutputDirError, StudyError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except EngineError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return EXIT_FAILED
+    return guarded(_cmd_compare, args)
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
     seeds = parse_seeds(args.seeds)
     controllers = parse_controllers(args.controllers)
-    if args.workers is not None and args.workers < 1:
-        raise StudyError(f"--workers {args.workers}: must be >= 1")
-    if args.ray_address and args.engine != "ray":
-        raise StudyError("--ray-address needs --engine ray")
-    check_engine(args.engine)
+    check_options(args)
     plan = build_plan([resolve_scenario(name) for name in args.scenarios], controllers, seeds,
                       args.backend, args.mapping)
-    out = OutputDir.prepare(Path(args.out) if args.out else default_output_root() / "compare",
-                            force=args.force)
-    if args.force and holds_other_study(out.path, CSV_NAME, SPEC_NAME, plan.fingerprint):
-        for name in (CSV_NAME, SPEC_NAME):  # start over: only files this tool wrote
-            if name in out.written():
-                (out.path / name).unlink(missing_ok=True)
+    out = prepare_out(args, default_output_root() / "compare", CSV_NAME, SPEC_NAME,
+                      plan.fingerprint, claim_parent=False)
     with SignalFlag() as flag:
         result = run_compare(plan, out, engine=args.engine, workers=args.workers,
-                             ray_address=args.ray_address,
-                             progress=False if args.quiet else (True if args.progress else None),
+                             ray_address=args.ray_address, progress=progress_choice(args),
                              should_stop=flag.reason)
-    if result.signal_name:
-        print(f"interrupted ({result.signal_name}) after {result.kept + result.ran} of "
-              f"{len(plan.tasks)} runs; rerun the same command to resume", file=sys.stderr)
-        return EXIT_SIGNAL.get(result.signal_name, EXIT_FAILED)
-    if not result.complete:
-        print("error: the comparison did not complete; rerun the same command to resume",
-              file=sys.stderr)
-        return EXIT_FAILED
+    if (status := unfinished(result, len(plan.tasks), "comparison")) is not None:
+        return status
     if not args.quiet:
         print(format_console(result.summary or {}))
     print(f"outputs: {out.path}")

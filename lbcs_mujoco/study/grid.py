@@ -13,6 +13,8 @@
   start x, y uniformly within a disk of radius R. If that start is invalid (a boid on a car,
   a car in a wall margin), the draw is repeated with `[s, i, own_seed, attempt]` (and the
   jitter stream's attempt), so every seed yields a valid start, deterministically.
+- `parse_controllers("lbcs,cbf")` and `with_controller(raw, kind, mapping)`: the controller
+  axis of compare and robustness (the kind's default parameters unless the file names it).
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ import numpy as np
 import yaml
 
 from ..errors import ScenarioError
+from ..policies.kinds import KINDS
 from ..scenario import scenario_from_dict
 from .errors import StudyError
 
@@ -231,3 +234,31 @@ def _kind(value: Any) -> str:
     if isinstance(value, dict):
         return "a mapping"
     return f"{type(value).__name__} {value!r}"[:60]
+
+
+def parse_controllers(text: str) -> list[str]:
+    """`lbcs,cbf,orca,apf` -> the kinds, each known and listed once."""
+    kinds = [part.strip() for part in text.split(",") if part.strip()]
+    if not kinds:
+        raise StudyError(f"--controllers {text!r}: expected kinds such as lbcs,cbf,orca,apf")
+    for i, kind in enumerate(kinds):
+        if kind not in KINDS:
+            raise StudyError(f"--controllers: unknown kind {kind!r} (expected one of "
+                             f"{', '.join(KINDS)})")
+        if kinds.index(kind) != i:
+            raise StudyError(f"--controllers: {kind} listed twice")
+    return kinds
+
+
+def with_controller(raw: dict, kind: str, mapping: str | None = None) -> dict:
+    """A copy of the raw scenario driven by `kind`: its parameters are kept when the file
+    names that kind, else the kind's defaults; `mapping` replaces the file's."""
+    edited = copy.deepcopy(raw)
+    section = dict(edited.get("controller") or {})
+    if section.get("kind", "lbcs") != kind:
+        section.pop("params", None)
+    section["kind"] = kind
+    edited["controller"] = section
+    if mapping:
+        edited["mapping"] = mapping
+    return edited

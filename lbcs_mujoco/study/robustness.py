@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import hashlib
 import math
-import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,17 +33,24 @@ from typing import Any
 
 import yaml
 
-from ..errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGNAL, ScenarioError
+from ..errors import EXIT_BAD_INPUT, EXIT_OK
 from ..faults import SENSOR_CHANNELS
-from ..outputs import OutputDir, OutputDirError, atomic_write_file, atomic_write_json
-from ..policies.kinds import KINDS
+from ..outputs import OutputDir, atomic_write_file, atomic_write_json
 from ..resources import default_output_root, resolve_scenario
 from ..scenario import MAPPINGS, parse_scenario, read_scenario_text, scenario_from_dict
 from ..signals import SignalFlag
 from .batch import run_batch
-from .engines import EngineError, check_engine
+from .command import check_options, guarded, prepare_out, progress_choice, unfinished
 from .errors import StudyError
-from .grid import parse_key_path, parse_seeds, seeded_raw, set_key_path, value_text
+from .grid import (
+    parse_controllers,
+    parse_key_path,
+    parse_seeds,
+    seeded_raw,
+    set_key_path,
+    value_text,
+    with_controller,
+)
 from .plots import plot_rate_curves
 from .runs import run_cells, run_columns
 from .stats import outcome_rates
@@ -88,17 +94,6 @@ def parse_faults(text: str) -> FaultLevels:
     if len(set(levels)) != len(levels):
         raise StudyError(f"--faults {text!r}: a level is given twice")
     return FaultLevels(name, tuple(sorted(levels)))
-
-
-def parse_controllers(text: str) -> tuple[str, ...]:
-    kinds = tuple(k.strip() for k in text.split(",") if k.strip())
-    unknown = [k for k in kinds if k not in KINDS]
-    if not kinds or unknown:
-        raise StudyError(f"--controllers {text!r}: expected a comma-separated list of "
-                         f"{', '.join(KINDS)}")
-    if len(set(kinds)) != len(kinds):
-        raise StudyError(f"--controllers {text!r}: a controller is given twice")
-    return kinds
 
 
 @dataclass
@@ -174,18 +169,9 @@ def _row_level(filed: str, level: float) -> float:
 
 def _edited(raw: dict, tokens: tuple, level: float, kind: str, mapping: str | None,
             source: str, name: str) -> dict:
-    """`raw` with the fault at `level`, controller `kind` (its default parameters unless the
-    file's kind is the same) and the mapping."""
-    import copy
-
-    edited = copy.deepcopy(raw)
+    """`raw` driven by `kind` (grid.with_controller) with the fault at `level`."""
+    edited = with_controller(raw, kind, mapping)
     set_key_path(edited, tokens, level, source)
-    controller = edited.setdefault("controller", {})
-    if controller.get("kind", "lbcs") != kind:
-        controller.pop("params", None)
-        controller["kind"] = kind
-    if mapping is not None:
-        edited["mapping"] = mapping
     edited.setdefault("name", name)
     return edited
 
@@ -318,49 +304,25 @@ def run_robustness(plan: Plan, out: OutputDir, engine: str = "local",
 
 def cmd_robustness(args: argparse.Namespace) -> int:
     """`study robustness`: exit 0 completed, 1 an engine broke, 2 bad input, 130/143 stopped."""
-    try:
-        return _cmd_robustness(args)
-    except (ScenarioError, OutputDirError, StudyError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except EngineError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return EXIT_FAILED
+    return guarded(_cmd_robustness, args)
 
 
 def _cmd_robustness(args: argparse.Namespace) -> int:
     if not args.faults:
         raise StudyError("--faults NAME=L1,L2,...: give at least one fault (e.g. "
                          "--faults sensor_noise.position=0,0.02,0.05)")
-    if args.workers is not None and args.workers < 1:
-        raise StudyError(f"--workers {args.workers}: must be >= 1")
-    check_engine(args.engine)
+    check_options(args)
     plan = build_plan(resolve_scenario(args.scenario), parse_seeds(args.seeds),
                       [parse_faults(t) for t in args.faults],
                       parse_controllers(args.controllers), args.backend, args.mapping)
-    out_dir = Path(args.out) if args.out else \
-        default_output_root() / plan.name / "robustness"
-    out = OutputDir.prepare(out_dir, force=args.force)
-    if args.force and holds_other_study(out.path, CSV_NAME, SPEC_NAME, plan.fingerprint):
-        for name in (CSV_NAME, SPEC_NAME):
-            if name in out.written():
-                (out.path / name).unlink(missing_ok=True)
-    if not args.out:
-        OutputDir(out_dir.parent).claim(out_dir.name)
+    out = prepare_out(args, default_output_root() / plan.name / "robustness", CSV_NAME,
+                      SPEC_NAME, plan.fingerprint)
     with SignalFlag() as flag:
         outcome = run_robustness(plan, out, engine=args.engine, workers=args.workers,
-                                 ray_address=args.ray_address,
-                                 progress=False if args.quiet else
-                                 (True if args.progress else None),
+                                 ray_address=args.ray_address, progress=progress_choice(args),
                                  should_stop=flag.reason)
-    if outcome.signal_name:
-        print(f"interrupted ({outcome.signal_name}) after {outcome.kept + outcome.ran} of "
-              f"{len(plan.tasks)} runs; rerun the same command to resume", file=sys.stderr)
-        return EXIT_SIGNAL.get(outcome.signal_name, EXIT_FAILED)
-    if not outcome.complete:
-        print("error: the study did not complete; rerun the same command to resume",
-              file=sys.stderr)
-        return EXIT_FAILED
+    if (status := unfinished(outcome, len(plan.tasks), "study")) is not None:
+        return status
     if not args.quiet:
         print(format_markdown(outcome.summary))
         print(f"outputs: {out.path}")

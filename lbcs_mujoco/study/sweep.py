@@ -25,7 +25,6 @@ import argparse
 import hashlib
 import math
 import re
-import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,14 +32,14 @@ from typing import Any
 
 import yaml
 
-from ..errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGNAL, ScenarioError
-from ..outputs import OutputDir, OutputDirError, atomic_write_json
+from ..errors import EXIT_OK
+from ..outputs import OutputDir, atomic_write_json
 from ..policies import check_available
 from ..resources import default_output_root, resolve_scenario
 from ..scenario import parse_scenario, read_scenario_text, scenario_from_dict
 from ..signals import SignalFlag
 from .batch import run_batch
-from .engines import EngineError, check_engine
+from .command import check_options, guarded, prepare_out, progress_choice, unfinished
 from .errors import StudyError
 from .grid import Vary, grid_points, parse_seeds, parse_vary, seeded_raw, value_text
 from .plots import plot_histogram, plot_rates
@@ -235,14 +234,7 @@ def run_sweep(plan: Plan, out: OutputDir, engine: str = "local", workers: int | 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     """The `sweep` command: exit 0 completed, 1 an engine broke, 2 bad input, 130/143 stopped."""
-    try:
-        return _cmd_sweep(args)
-    except (ScenarioError, OutputDirError, StudyError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except EngineError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return EXIT_FAILED
+    return guarded(_cmd_sweep, args)
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
@@ -250,34 +242,17 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     varies = [parse_vary(text) for text in args.vary]
     if args.jitter < 0 or not math.isfinite(args.jitter):
         raise StudyError(f"--jitter {args.jitter:g}: must be a finite radius >= 0")
-    if args.workers is not None and args.workers < 1:
-        raise StudyError(f"--workers {args.workers}: must be >= 1")
-    if args.ray_address and args.engine != "ray":
-        raise StudyError("--ray-address needs --engine ray")
-    check_engine(args.engine)  # e.g. ray not installed: exit 2 before anything is written
+    check_options(args)  # e.g. ray not installed: before anything is written
     plan = build_plan(resolve_scenario(args.scenario), seeds, varies, args.backend, args.jitter,
                       controller=args.controller)
-    out_dir = Path(args.out) if args.out else default_output_root() / plan.name / "sweep"
-    out = OutputDir.prepare(out_dir, force=args.force)
-    if args.force and holds_other_study(out.path, CSV_NAME, SPEC_NAME, plan.fingerprint):
-        for name in (CSV_NAME, SPEC_NAME):  # start over: only files this tool wrote
-            if name in out.written():
-                (out.path / name).unlink(missing_ok=True)
-    if not args.out:
-        OutputDir(out_dir.parent).claim(out_dir.name)  # so `run` still owns renders/<name>/
+    out = prepare_out(args, default_output_root() / plan.name / "sweep", CSV_NAME, SPEC_NAME,
+                      plan.fingerprint)
     with SignalFlag() as flag:
         outcome = run_sweep(plan, out, engine=args.engine, workers=args.workers,
-                            ray_address=args.ray_address,
-                            progress=False if args.quiet else (True if args.progress else None),
+                            ray_address=args.ray_address, progress=progress_choice(args),
                             should_stop=flag.reason)
-    if outcome.signal_name:
-        print(f"interrupted ({outcome.signal_name}) after {outcome.kept + outcome.ran} of "
-              f"{len(plan.tasks)} runs; rerun the same command to resume", file=sys.stderr)
-        return EXIT_SIGNAL.get(outcome.signal_name, EXIT_FAILED)
-    if not outcome.complete:
-        print("error: the sweep did not complete; rerun the same command to resume",
-              file=sys.stderr)
-        return EXIT_FAILED
+    if (status := unfinished(outcome, len(plan.tasks), "sweep")) is not None:
+        return status
     summary = outcome.summary or {}
     if not args.quiet:
         print(format_summary(summary))
