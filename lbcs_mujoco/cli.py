@@ -45,6 +45,7 @@ from .resources import (
 from .scenario import MAPPINGS, MODES, Scenario, load_scenario
 from .signals import SignalFlag
 from .study.compare import add_compare_parser
+from .study.robustness import add_study_parser
 from .study.sweep import add_sweep_parser
 from .viewer import add_view_parser
 
@@ -297,5 +298,6 @@ def _parser() -> argparse.ArgumentParser:
     bench.set_defaults(handler=cmd_bench)
     add_sweep_parser(commands)
     add_compare_parser(commands)
+    add_study_parser(commands)
     add_view_parser(commands)
     return parser
