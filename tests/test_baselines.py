@@ -59,7 +59,7 @@ def run(raw: dict, backend: str = "ode", policy_factory=None) -> dict:
 
 
 @pytest.mark.parametrize("backend", ["ode", "mujoco"])
-@pytest.mark.parametrize("kind", [*BASELINES, pytest.param("lbcs", marks=pytest.mark.slow)])
+@pytest.mark.parametrize("kind", [*BASELINES, "lbcs"])
 def test_every_kind_reaches_single_car_without_collision(kind: str, backend: str) -> None:
     duration = 80.0 if kind == "lbcs" else 25.0  # lbcs arrives at ~66 s, the others at ~21 s
     report = run(single_car(kind, duration), backend)
