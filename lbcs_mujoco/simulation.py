@@ -267,7 +267,8 @@ class Simulation:
             self.monitor.lyapunov.update(t, ev.L, self._dLdt)
         if self.recorder.due(self._step) or self._step == self.scenario.steps or not valid:
             self._record(steer)
-        if not valid and self._seen_violation is not None:
+        if not valid and ev.in_domain and self._seen_violation is not None:
+            # the true state is fine: only the noisy view left the domain
             self._stop = {"time": t, "reason": "sensor noise put the measured state outside "
                           f"the controller's domain: {self._seen_violation}"}
         elif not valid:

@@ -174,3 +174,20 @@ def test_a_study_seed_reseeds_the_fault_noise():
     seeds = [apply_seed(raw, s)["physics"]["faults"]["seed"] for s in (0, 1, 0)]
     assert seeds[0] == seeds[2] != seeds[1]
     assert "physics" not in apply_seed(scenario_dict(), 3)  # no faults: nothing added
+
+
+def test_a_noisy_view_outside_the_domain_stops_the_run_and_says_so():
+    """Position noise of 0.5 next to a boid puts the measured car inside the boid's disk:
+    the run stops naming the noise, while the true state is still in the domain."""
+    scenario = make_scenario(**SHORT, swarms=[{"name": "rock", "radius": 0.3,
+                                               "positions": [[10.2, 11.3]],
+                                               "gains": {"alpha": 1e-6}}],
+                             physics={"faults": {"sensor_noise": {"position": 0.5},
+                                                 "seed": 1}})
+    sim = Simulation(scenario, "ode")
+    while not sim.done:
+        sim.step()
+    assert sim.stop_reason is not None
+    assert sim.stop_reason.startswith("sensor noise put the measured state outside"), \
+        sim.stop_reason
+    assert sim.evaluation.in_domain  # the truth was fine
