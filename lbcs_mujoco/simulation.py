@@ -78,6 +78,7 @@ class Simulation:
         self._monitor_class = _monitor_class(self.engine)
         self._monitor_observes = self._monitor_class is not Monitor
         self.policy = policy if policy is not None else make_policy(scenario, self.field)
+        self._given_policy = policy is not None  # a caller's policy survives reset(scenario)
         # The lbcs policy's sigma is the field's own: one evaluation per state serves both.
         self._shares_field = self.policy.continuous_law is self.field
         if self.backend == "ode":
@@ -145,7 +146,7 @@ class Simulation:
         """Back to t = 0. A `scenario` of the same shape (cars, boids, backend-relevant keys)
         replaces the current one first, e.g. with regenerated swarms (`study.grid`)."""
         if scenario is not None and scenario is not self.scenario:
-            self._build(scenario, None if self._shares_field else self.policy)
+            self._build(scenario, self.policy if self._given_policy else None)
         started = time.perf_counter()
         self._wall = 0.0
         self.monitor = self._monitor_class(self.scenario)

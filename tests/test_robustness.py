@@ -85,3 +85,16 @@ def test_the_fault_free_runs_are_shared_by_every_fault(tmp_yaml, tmp_path):
                       ["lbcs"], "ode")
     assert [t["fault"] for t in plan.tasks].count("(none)") == 3
     assert len(plan.tasks) == 9
+
+
+def test_a_stop_on_a_cars_disk_is_a_collision_but_a_noisy_view_is_not():
+    from lbcs_mujoco.study.stats import outcome
+
+    row = {"passed": "false", "complete": "false", "collisions": "", "min_clearance": "0.1",
+           "A.reached": "false"}
+    assert outcome({**row, "failure": "stopped at t = 3.0000: boid 3 - car A overlap"}) \
+        == "collision"
+    assert outcome({**row, "failure": "stopped at t = 3.0000: car A speed bound"}) == "diverged"
+    assert outcome({**row, "failure": "stopped at t = 3.0000: sensor noise put the measured "
+                           "state outside the controller's domain: boid 3 - car A overlap"}) \
+        == "diverged"

@@ -170,3 +170,23 @@ def test_dLdt_under_another_sigma_is_the_chain_rule_along_it():
     behind = field.lyapunov(car - h * xdot, boids - h * ev.boid_vel)
     assert along == pytest.approx((ahead - behind) / (2 * h), rel=1e-5)
     assert along != pytest.approx(ev.dLdt, rel=1e-3)  # the sigma terms mattered
+
+
+def test_reset_with_another_scenario_rebuilds_the_controller_of_its_kind():
+    """A policy made from the scenario follows the new scenario (its targets); one the caller
+    gave is kept."""
+    from lbcs_mujoco.policies.lbcs import LbcsPolicy
+
+    moved = scenario_dict(**SHORT)
+    moved["cars"][0]["target"] = [30, 12, 0.0]
+    from lbcs_mujoco.scenario import scenario_from_dict
+
+    sim = Simulation(make_scenario(**SHORT), "ode")
+    sim.reset(scenario=scenario_from_dict(moved, "moved.yaml"))
+    assert sim.policy.controller is sim.field
+    np.testing.assert_array_equal(sim.scenario.cars.target[0], [30, 12, 0.0])
+    assert sim.command[0, 0] != Simulation(make_scenario(**SHORT), "ode").command[0, 0]
+    mine = LbcsPolicy(sim.field)
+    kept = Simulation(make_scenario(**SHORT), "ode", policy=mine)
+    kept.reset(scenario=scenario_from_dict(moved, "moved.yaml"))
+    assert kept.policy is mine

@@ -7,7 +7,10 @@
     batch    the missing tasks of a store run through an engine, with a progress bar
     stats    success rates with Wilson intervals, quantiles, the summary of a group of rows
     plots    rates with their intervals against a level, histograms
+    command  what every study command does around its batch (errors, folder, signals)
     sweep    the `sweep` study: one scenario, a grid of --vary edits times many seeds
+    compare  controllers side by side: scenarios x controllers x seeds
+    robustness  success against fault levels, one fault at a time, per controller
 
 Nothing here knows another study's rows: a study names its identity columns (the sweep:
 point, seed) and its tasks, and the parts run, store and summarise them.

@@ -60,7 +60,7 @@ from .errors import StudyError
 from .grid import parse_controllers, parse_seeds, seeded_raw, with_controller
 from .plots import plot_rates
 from .runs import cell
-from .stats import QUANTILES, failure_kinds, floats, quantiles, wilson_interval
+from .stats import CAR_COLLISION, QUANTILES, failure_kinds, floats, quantiles, wilson_interval
 from .store import RowStore, fingerprint, holds_other_study
 
 CSV_NAME, SPEC_NAME = "compare.csv", "compare.json"
@@ -75,7 +75,6 @@ OUTCOMES = ("success", "collision", "diverged", "timeout", "other")
 SUMMARY_METRICS = ("time_to_target", "path_length", "min_clearance", "discomfort",
                    "stall_time", "control_effort", "max_speed_ratio", "act_us")
 CLEARANCES = ("min_clearance_boids", "min_clearance_cars", "min_clearance_walls")
-_CAR_COLLISION = re.compile(r"\bcars? \S+.*\b(overlap|wall)$")  # domain terms naming a car
 
 
 # ---------------------------------------------------------------------------------------------
@@ -195,7 +194,7 @@ def outcome(report: dict) -> str:
     cars = report["cars"]
     reason = (report["stop"] or {}).get("reason", "")
     touched = any(car[key] is not None and car[key] <= 0 for car in cars for key in CLEARANCES)
-    if report["collisions"] or touched or _CAR_COLLISION.search(reason):
+    if report["collisions"] or touched or CAR_COLLISION.search(reason):
         return "collision"
     if report["stop"] is not None:
         return "diverged"

@@ -44,11 +44,15 @@ def quantiles(values: Sequence[float],
 
 
 OUTCOMES = ("success", "collision", "diverged", "timeout", "other")
+# A run that stopped on a domain term naming a car's disk (`boid 3 - car A overlap`,
+# `cars A-B overlap`, `car A left wall`): on ode that is the collision itself.
+CAR_COLLISION = re.compile(r"\bcars? \S+.*\b(overlap|wall)$")
 
 
 def outcome(row: Row) -> str:
     """What one run came to: `success` (every check passed); `collision` (a MuJoCo contact,
-    or a protective-disk clearance <= 0, which is the ode backend's collision); `diverged`
+    a protective-disk clearance <= 0, or a stop on a term naming a car's disk: the ode
+    backend's collision); `diverged`
     (the run stopped early: it left the domain of L or crashed); `timeout` (it ran to the end
     without a collision but a car is not at its target); `other` (another check failed, e.g.
     a speed bound)."""
@@ -56,7 +60,11 @@ def outcome(row: Row) -> str:
         return "success"
     contacts = row.get("collisions", "")
     clearance = row.get("min_clearance", "")
-    if (contacts not in ("", "0")) or (clearance != "" and float(clearance) <= 0):
+    stopped_on = row.get("failure", "").partition(": ")[2] if row["complete"] != "true" else ""
+    if stopped_on.startswith("sensor noise"):  # only the noisy view touched: not a collision
+        stopped_on = ""
+    if (contacts not in ("", "0")) or (clearance != "" and float(clearance) <= 0) \
+            or CAR_COLLISION.search(stopped_on):
         return "collision"
     if row["complete"] != "true":
         return "diverged"
