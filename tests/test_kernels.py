@@ -15,7 +15,7 @@ import textwrap
 
 import numpy as np
 import pytest
-from conftest import REPO, make_scenario
+from conftest import MULTI, REPO, make_scenario
 
 from lbcs_mujoco.controller import Controller, Evaluation
 from lbcs_mujoco.errors import DivergenceError
@@ -35,27 +35,6 @@ TOLERANCE = 1e-12
 RUN_TOLERANCE = 1e-9
 ARRAYS = ("sigma", "boid_vel", "f", "g", "boid_grad", "S_raw", "M_raw")
 
-# Three cars, two swarms of different radii, per-agent gains: every term of lbcs-math.md.
-MULTI = dict(
-    workspace={"width": 30, "height": 30},
-    cars=[
-        {"name": "A", "start": [6, 6, 0.3], "target": [24, 24, 0.5],
-         "gains": {"tau": [0.05, 0.07, 0.09, 0.11], "varphi": 0.3, "xi": [0.02, 0.03],
-                   "delta": [10, 12]}},
-        {"name": "B", "start": [24, 6, 2.0], "target": [6, 24, 1.0],
-         "gains": {"tau": 0.2, "varphi": 0.5, "xi": 0.05, "delta": 5}},
-        {"name": "C", "start": [15, 26, -1.0], "target": [15, 4, -1.5],
-         "gains": {"tau": 0.1, "varphi": 0.2, "xi": 0.01, "delta": 8}},
-    ],
-    swarms=[
-        {"name": "bees", "radius": 0.3, "count": 7, "center": [12, 15], "spread": 1.5,
-         "seed": 4, "gains": {"gamma": 0.05, "eta": [0.1, 0.2, 0.3, 0.4], "beta": 0.2,
-                              "sigma": 5, "alpha": [1.0, 2.0]}},
-        {"name": "wasps", "radius": 0.5, "count": 5, "center": [18, 15], "spread": 1.5,
-         "seed": 5, "gains": {"gamma": 0.02, "eta": 0.3, "beta": 0.4, "sigma": 8,
-                              "alpha": 0.5}},
-    ],
-)
 # MULTI with terms switched off: walls of one car, car-car gain of one car (its pairs stay
 # on through the others), a speed bound, a boid wall, the boid-boid and boid-car terms of
 # one swarm (pairs with the other swarm stay on).
