@@ -22,13 +22,15 @@ from .store import RowStore
 
 @dataclass
 class Batch:
-    """What a batch did: complete (every task has its row), rows run now and kept."""
+    """What a batch did: complete (every task has its row), rows run now and kept; a study
+    sets `summary` once every run has its row."""
 
     complete: bool
     ran: int
     kept: int
     wall_s: float
     signal_name: str | None = None
+    summary: dict | None = None
 
 
 def run_batch(function: TaskFunction, tasks: list[dict], store: RowStore, *, label: str,

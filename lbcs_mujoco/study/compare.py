@@ -54,7 +54,7 @@ from ..policies.kinds import KINDS
 from ..resources import default_output_root, resolve_scenario
 from ..scenario import MAPPINGS, parse_scenario, read_scenario_text, scenario_from_dict
 from ..signals import SignalFlag
-from .batch import run_batch
+from .batch import Batch, run_batch
 from .command import check_options, guarded, prepare_out, progress_choice, unfinished
 from .errors import StudyError
 from .grid import parse_controllers, parse_seeds, seeded_raw, with_controller
@@ -354,21 +354,9 @@ def _median(q: dict[str, float] | None, digits: int) -> str:
 # Running a plan
 
 
-@dataclass
-class CompareOutcome:
-    """What `run_compare` did; `summary` once every run has its row."""
-
-    complete: bool
-    ran: int
-    kept: int
-    wall_s: float
-    signal_name: str | None = None
-    summary: dict | None = None
-
-
 def run_compare(plan: Plan, out: OutputDir, engine: str = "local", workers: int | None = None,
                 ray_address: str | None = None, progress: bool | None = None,
-                should_stop: Callable[[], str | None] | None = None) -> CompareOutcome:
+                should_stop: Callable[[], str | None] | None = None) -> Batch:
     """Run the missing runs of `plan` into `out`; then the summary, tables and plots."""
     if holds_other_study(out.path, CSV_NAME, SPEC_NAME, plan.fingerprint):
         raise StudyError(f"{out.path}: holds a different comparison (scenarios, controllers, "
@@ -385,8 +373,6 @@ def run_compare(plan: Plan, out: OutputDir, engine: str = "local", workers: int 
     batch = run_batch(run_task, plan.tasks, store, label=f"compare [{plan.backend}]",
                       engine=engine, workers=workers, ray_address=ray_address,
                       progress=progress, should_stop=should_stop)
-    result = CompareOutcome(complete=batch.complete, ran=batch.ran, kept=batch.kept,
-                            wall_s=batch.wall_s, signal_name=batch.signal_name)
     if batch.complete:
         summary = summarize(plan, store.rows)
         run_wall = sum(floats([store.rows[store.key_of(t)] for t in plan.tasks], "wall_s"))
@@ -397,8 +383,8 @@ def run_compare(plan: Plan, out: OutputDir, engine: str = "local", workers: int 
         atomic_write_file(out.file(MARKDOWN_NAME),
                           lambda tmp: tmp.write_text(format_markdown(summary), encoding="utf-8"))
         write_plots(plan, summary, store.rows, out)
-        result.summary = summary
-    return result
+        batch.summary = summary
+    return batch
 
 
 # ---------------------------------------------------------------------------------------------

@@ -39,7 +39,7 @@ from ..outputs import OutputDir, atomic_write_file, atomic_write_json
 from ..resources import default_output_root, resolve_scenario
 from ..scenario import MAPPINGS, parse_scenario, read_scenario_text, scenario_from_dict
 from ..signals import SignalFlag
-from .batch import run_batch
+from .batch import Batch, run_batch
 from .command import check_options, guarded, prepare_out, progress_choice, unfinished
 from .errors import StudyError
 from .grid import (
@@ -253,20 +253,10 @@ def write_plots(plan: Plan, summary: dict[str, Any], out: OutputDir) -> list[str
     return names
 
 
-@dataclass
-class RobustnessOutcome:
-    complete: bool
-    ran: int
-    kept: int
-    wall_s: float
-    signal_name: str | None = None
-    summary: dict | None = None
-
-
 def run_robustness(plan: Plan, out: OutputDir, engine: str = "local",
                    workers: int | None = None, ray_address: str | None = None,
                    progress: bool | None = None,
-                   should_stop: Callable[[], str | None] | None = None) -> RobustnessOutcome:
+                   should_stop: Callable[[], str | None] | None = None) -> Batch:
     """Run the plan's missing runs into `out`; then the summaries and plots."""
     store = RowStore(out.path / CSV_NAME, plan.header, KEY)
     if holds_other_study(out.path, CSV_NAME, SPEC_NAME, plan.fingerprint):
@@ -283,8 +273,6 @@ def run_robustness(plan: Plan, out: OutputDir, engine: str = "local",
                       label=f"robustness {plan.name} [{plan.backend}]", engine=engine,
                       workers=workers, ray_address=ray_address, progress=progress,
                       should_stop=should_stop)
-    outcome = RobustnessOutcome(complete=batch.complete, ran=batch.ran, kept=batch.kept,
-                                wall_s=batch.wall_s, signal_name=batch.signal_name)
     if batch.complete:
         summary = summarize(plan, store.rows)
         summary["timing"] = {"engine": engine, "workers": workers, "ran": batch.ran,
@@ -294,8 +282,8 @@ def run_robustness(plan: Plan, out: OutputDir, engine: str = "local",
         text = format_markdown(summary)
         atomic_write_file(out.file(REPORT_NAME),
                           lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
-        outcome.summary = summary
-    return outcome
+        batch.summary = summary
+    return batch
 
 
 # ---------------------------------------------------------------------------------------------

@@ -38,7 +38,7 @@ from ..policies import check_available
 from ..resources import default_output_root, resolve_scenario
 from ..scenario import parse_scenario, read_scenario_text, scenario_from_dict
 from ..signals import SignalFlag
-from .batch import run_batch
+from .batch import Batch, run_batch
 from .command import check_options, guarded, prepare_out, progress_choice, unfinished
 from .errors import StudyError
 from .grid import Vary, grid_points, parse_seeds, parse_vary, seeded_raw, value_text
@@ -184,21 +184,9 @@ def _slug(key: str) -> str:
 # Running a plan
 
 
-@dataclass
-class SweepOutcome:
-    """What `run_sweep` did; `summary` once every run has its row."""
-
-    complete: bool
-    ran: int
-    kept: int
-    wall_s: float
-    signal_name: str | None = None
-    summary: dict | None = None
-
-
 def run_sweep(plan: Plan, out: OutputDir, engine: str = "local", workers: int | None = None,
               ray_address: str | None = None, progress: bool | None = None,
-              should_stop: Callable[[], str | None] | None = None) -> SweepOutcome:
+              should_stop: Callable[[], str | None] | None = None) -> Batch:
     """Run the missing runs of `plan` into `out`; writes CSV rows, then summary and plots."""
     store = RowStore(out.path / CSV_NAME, plan.header, KEY)
     if holds_other_study(out.path, CSV_NAME, SPEC_NAME, plan.fingerprint):
@@ -214,8 +202,6 @@ def run_sweep(plan: Plan, out: OutputDir, engine: str = "local", workers: int | 
     batch = run_batch(run_task, plan.tasks, store, label=f"sweep {plan.name} [{plan.backend}]",
                       engine=engine, workers=workers, ray_address=ray_address,
                       progress=progress, should_stop=should_stop)
-    outcome = SweepOutcome(complete=batch.complete, ran=batch.ran, kept=batch.kept,
-                           wall_s=batch.wall_s, signal_name=batch.signal_name)
     if batch.complete:
         summary = summarize(plan, store.rows)
         summary["timing"] = {"engine": engine, "workers": workers, "ran": batch.ran,
@@ -224,8 +210,8 @@ def run_sweep(plan: Plan, out: OutputDir, engine: str = "local", workers: int | 
                              if batch.ran and batch.wall_s else None}
         atomic_write_json(out.file(SUMMARY_NAME), summary)
         write_plots(plan, store.rows, out)
-        outcome.summary = summary
-    return outcome
+        batch.summary = summary
+    return batch
 
 
 # ---------------------------------------------------------------------------------------------
