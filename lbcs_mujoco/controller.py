@@ -36,6 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from .cutoff import band_scale, smoothstep
 from .scenario import Scenario
 
 PAIR_BLOCK_ELEMENTS = 1 << 18  # boid-boid pairs per block: bounds memory, stays in cache
@@ -130,6 +131,9 @@ class Controller:
         self.Q_pair_on = None if np.all(self.beta > 0) else self.beta > 0
         self.S_on = None if np.all(self.sigma_gain > 0) else self.sigma_gain > 0
         self.interaction_radius = scenario.interaction_radius
+        self.interaction_width = scenario.interaction_width
+        self.band_scale = band_scale(self.interaction_radius, self.interaction_width or 0.0) \
+            if self.interaction_radius is not None else 0.0
         # controller.steering_limit: clip bounds the yaw rate by |v| times this curvature.
         self.steering_limit = scenario.steering_limit
         self.max_curvature = np.tan(cars.phi_max) / cars.wheelbase \
@@ -365,26 +369,35 @@ class Controller:
 
     def _near_boid_pairs(self, boid_pos: np.ndarray,
                          R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
-        """`_boid_pairs` with the `interaction_radius` cut-off r_c: only pairs closer than the
-        radius, found with a KD-tree (issue 5). This changes the model: each pair term
-        beta/Q_ij becomes beta (1/Q_ij - 1/Q_c,ij) inside the radius and 0 outside, with
-        Q_c,ij = (r_c^2 - (rb_i + rb_j)^2)/2, so L stays continuous when a pair crosses the
-        radius (the splitting RK4 can still check that L does not rise); the laws are the
-        exact gradient of this truncated L."""
+        """`_boid_pairs` with the `interaction_radius` cut-off r_c (docs/math.md, "The
+        cut-off"): only pairs closer than the radius, found with a KD-tree (issue 5). This
+        changes the model: each pair term beta/Q_ij becomes phi_ij = beta (1/Q_ij - 1/Q_c,ij)
+        S(t_ij), Q_c,ij = (r_c^2 - (rb_i + rb_j)^2)/2, S the smoothstep of `cutoff.py` over
+        [r_c - w, r_c], so L is twice continuously differentiable (w = 0: S = 1 inside r_c,
+        the shifted truncation, whose gradient jumps at r_c). Every sum over 1/Q_ij^2 becomes
+        one over c_ij = -dphi/dQ_ij / beta = S/Q_ij^2 + 2 S'(t_ij) (1/Q_ij - 1/Q_c,ij) /
+        (r_c^2 - (r_c - w)^2); the laws are the exact gradient of this L."""
         n = self.n
         if not np.all(np.isfinite(boid_pos)):
             nan = np.full((n, 2), np.nan)
             return np.full(n, np.nan), nan, nan, np.nan, np.nan
         i, j, Q, raw_min = self._near_pairs(boid_pos)
-        inv = 1.0 / Q
-        shifted = inv - 2.0 / (self.interaction_radius ** 2 - (self.rb[i] + self.rb[j]) ** 2)
-        inv_sum = np.bincount(i, shifted, n) + np.bincount(j, shifted, n)
         diff = boid_pos[i] - boid_pos[j]  # b_i - b_j
-        inv_sq = inv * inv
+        inv = 1.0 / Q
+        radius_sq = self.interaction_radius ** 2
+        shifted = inv - 2.0 / (radius_sq - (self.rb[i] + self.rb[j]) ** 2)
+        coef = inv * inv  # c_ij
+        if self.band_scale > 0:
+            t = np.minimum(1.0, (radius_sq - (diff[:, 0] ** 2 + diff[:, 1] ** 2))
+                           * self.band_scale)
+            switch, slope = smoothstep(t)
+            coef = switch * coef + (2.0 * self.band_scale) * slope * shifted
+            shifted = switch * shifted
+        inv_sum = np.bincount(i, shifted, n) + np.bincount(j, shifted, n)
         Rb = R * self.beta
-        exact = ((Rb[i] + Rb[j]) * inv_sq)[:, None] * diff
-        paper_i = (2.0 * Rb[i] * inv_sq)[:, None] * diff
-        paper_j = (2.0 * Rb[j] * inv_sq)[:, None] * diff
+        exact = ((Rb[i] + Rb[j]) * coef)[:, None] * diff
+        paper_i = (2.0 * Rb[i] * coef)[:, None] * diff
+        paper_j = (2.0 * Rb[j] * coef)[:, None] * diff
         pair_grad = np.empty((n, 2))
         paper_pair_grad = np.empty((n, 2))
         for c in range(2):

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from .cutoff import default_width
 from .errors import ScenarioError
 from .faults import SENSOR_CHANNELS, Faults, SensorNoise
 from .policies.kinds import DEFAULT_ENGINE, ENGINES, KINDS
@@ -132,6 +133,7 @@ class Scenario:
     boids: Boids
     physics: Physics = field(default_factory=Physics)
     interaction_radius: float | None = None  # boid-boid cut-off (a change to the model)
+    interaction_width: float | None = None  # width of its switch (0: the shifted truncation)
     controller: ControllerSpec = field(default_factory=ControllerSpec)
     raw: Any = field(default=None, repr=False, compare=False)  # the validated input mapping
     steering_limit: str = "none"  # `controller.steering_limit`: none (the paper) | clip
@@ -361,8 +363,8 @@ class _Validator:
         if record_period < dt:
             raise self.fail("time.record_period", f"must be >= time.dt ({dt:g})")
         controller = self.mapping(top.get("controller", {}), "controller",
-                                  {"mode", "interaction_radius", "kind", "engine", "params",
-                                   "steering_limit"}, set())
+                                  {"mode", "interaction_radius", "interaction_width", "kind",
+                                   "engine", "params", "steering_limit"}, set())
         spec = self.controller_spec(controller)
         mode = self.choice(controller.get("mode", "exact"), "controller.mode", MODES)
         interaction_radius = None
@@ -383,11 +385,35 @@ class _Validator:
             raise self.fail("controller.interaction_radius",
                             f"must exceed twice the largest boid radius "
                             f"({2 * float(boids.radius.max()):g}) so that no overlap is cut off")
+        interaction_width = self.interaction_width(controller, interaction_radius, boids)
         return Scenario(name=name, source=self.source, description=description.strip(),
                         width=width, height=height, duration=duration, dt=dt,
                         record_period=record_period, mode=mode, mapping=mapping, cars=cars,
                         boids=boids, physics=physics, interaction_radius=interaction_radius,
-                        controller=spec, raw=copy.deepcopy(raw), steering_limit=steering_limit)
+                        interaction_width=interaction_width, controller=spec,
+                        raw=copy.deepcopy(raw), steering_limit=steering_limit)
+
+    def interaction_width(self, controller: dict, radius: float | None,
+                          boids: Boids) -> float | None:
+        """`controller.interaction_width` w of the cut-off's switch (cutoff.py): 0 <= w <
+        r_c - 2 max rb, so the switch never reaches a pair that can touch; 0 keeps the
+        shifted truncation; absent, `cutoff.default_width`. None without a radius."""
+        given = controller.get("interaction_width")
+        if radius is None:
+            if given is not None:
+                raise self.fail("controller.interaction_width",
+                                "needs controller.interaction_radius")
+            return None
+        largest = float(boids.radius.max()) if boids.count else 0.0
+        if given is None:
+            return default_width(radius, largest)
+        width = self.number(given, "controller.interaction_width", nonnegative=True)
+        if width >= radius - 2 * largest:
+            raise self.fail("controller.interaction_width",
+                            f"must be below interaction_radius - twice the largest boid radius "
+                            f"({radius - 2 * largest:g}) so the switch never reaches a pair "
+                            f"that can touch, got {width:g}")
+        return width
 
     def controller_spec(self, section: dict) -> ControllerSpec:
         """`controller.kind`, `.engine` and `.params`: every parameter is one the kind declares

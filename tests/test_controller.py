@@ -167,8 +167,9 @@ def test_interaction_radius_covering_every_pair_equals_all_pairs():
 
 
 def test_interaction_radius_gradient_is_that_of_the_truncated_L():
-    """With a cut-off, the laws are the exact gradient of the truncated, shifted L (no pair
-    near the radius here), and they differ from the all-pairs laws: the model has changed."""
+    """With a cut-off, the laws are the exact gradient of the switched, shifted L (the
+    default width; no pair near the radius here: tests/test_cutoff.py checks the ends of the
+    switch), and they differ from the all-pairs laws: the model has changed."""
     scenario = make_scenario(**MULTI, controller={"interaction_radius": 2.5})
     controller = Controller(scenario)
     cars, boids = random_valid_state(controller, scenario, np.random.default_rng(5))

@@ -519,7 +519,7 @@ def test_steering_limit_is_refused():
 def test_controller_attributes_match_the_reference():
     scenario = scenario_for("multi", 2.5)
     reference, compiled = Controller(scenario, "paper"), CompiledController(scenario, "paper")
-    for name in ("mode", "interaction_radius", "m", "n", "car_names", "steering_limit",
-                 "max_curvature"):
+    for name in ("mode", "interaction_radius", "interaction_width", "m", "n", "car_names",
+                 "steering_limit", "max_curvature"):
         assert getattr(compiled, name) == getattr(reference, name)
     np.testing.assert_array_equal(compiled.half_length, reference.half_length)

@@ -55,6 +55,12 @@ BAD_INPUTS = [
     ({"cars": [{**CAR, "mass": float("nan")}]}, "cars[0].mass", "finite"),
     ({"cars": [{**CAR, "v_max": True}]}, "cars[0].v_max", "expected a number"),
     ({"time": {"duration": 1e6, "dt": 1e-4}}, "time", "exceeds the limit"),
+    ({"controller": {"interaction_width": 0.5}}, "controller.interaction_width",
+     "needs controller.interaction_radius"),
+    ({"controller": {"interaction_radius": 2.0, "interaction_width": 1.4}},
+     "controller.interaction_width", "must be below interaction_radius"),
+    ({"controller": {"interaction_radius": 2.0, "interaction_width": -0.1}},
+     "controller.interaction_width", "must be >= 0"),
 ]
 
 

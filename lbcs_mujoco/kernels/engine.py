@@ -29,6 +29,7 @@ from . import glue, stepping
 from .evaluation import (
     ALPHA,
     BAD_SHAPE,
+    BAND,
     BETA,
     BOID_COLUMNS,
     CAR_COLUMNS,
@@ -121,6 +122,7 @@ class CompiledController:
         ref = self.reference
         self.mode = ref.mode
         self.interaction_radius = ref.interaction_radius
+        self.interaction_width = ref.interaction_width
         self.half_length = ref.half_length
         self.m, self.n = ref.m, ref.n
         self.car_names = ref.car_names
@@ -138,6 +140,7 @@ class CompiledController:
         sp[WIDTH], sp[HEIGHT] = scenario.width, scenario.height
         sp[RADIUS] = self.interaction_radius or 0.0
         sp[EXACT] = 1.0 if self.mode == "exact" else 0.0
+        sp[BAND] = ref.band_scale
         self.packed = pack(cp, bp, sp, ref.swarm_index, len(scenario.boids.swarm_names))
         m, n = self.m, self.n
         self._rows = row_offsets(n, m)

@@ -8,8 +8,10 @@
 Each kernel implements `design/lbcs-math.md` term by term, with its names (WV, U, M, Q, S, K,
 H, f, g, Lx), and the same model choices as the numpy reference: a zero gain switches its term
 off (it adds nothing and is not part of the domain; the *_raw outputs keep it), and with an
-`interaction_radius` r_c each boid pair term beta/Q_ij becomes beta (1/Q_ij - 1/Q_c,ij) for
-|b_i - b_j| <= r_c and 0 beyond, Q_c,ij = (r_c^2 - (rb_i + rb_j)^2)/2.
+`interaction_radius` r_c each boid pair term beta/Q_ij becomes beta (1/Q_ij - 1/Q_c,ij) S(t_ij)
+for |b_i - b_j| <= r_c and 0 beyond, Q_c,ij = (r_c^2 - (rb_i + rb_j)^2)/2, S the smoothstep
+over [r_c - w, r_c] of `cutoff.py` (`interaction_width` w; w = 0: S = 1, the shifted
+truncation).
 
 Few arguments (a compiled call costs ~1 us to enter, ~50 ns more per array): `wf` holds the
 parameters (per car `cp` (m, CAR_COLUMNS), per boid `bp` (n, BOID_COLUMNS), scalars `sp`)
@@ -38,9 +40,10 @@ CAR_COLUMNS = 16
 # bp columns (per boid); SWARM_WEIGHT is 1/n_S of the boid's own swarm
 RB, GAMMA, ETA, BETA, SIGMA, ALPHA, SWARM_WEIGHT = 0, 1, 2, 6, 7, 8, 10
 BOID_COLUMNS = 11
-# sp entries: workspace, cut-off radius (0: all pairs), mode (1: exact)
-WIDTH, HEIGHT, RADIUS, EXACT = 0, 1, 2, 3
-SCALARS = 4
+# sp entries: workspace, cut-off radius (0: all pairs), mode (1: exact), the switch's scale
+# 1/(r_c^2 - (r_c - w)^2) (`cutoff.band_scale`; 0: no switch, the shifted truncation)
+WIDTH, HEIGHT, RADIUS, EXACT, BAND = 0, 1, 2, 3, 4
+SCALARS = 5
 # An evaluation's rows[0] = (L, dL/dt), rows[1] = (min Q over all pairs, 1.0 if in the domain
 # else 0.0); then sigma, boid_vel, g, boid_grad (`row_offsets`).
 BAD_SHAPE = -1  # what boid_velocity_into and barriers_hold return for mismatched arrays
@@ -305,11 +308,14 @@ def _build_grid(n, x, y, r, order, cell_of, start) -> tuple:
 
 
 @njit(**HELPER)
-def _near_pairs(n, x, y, rb, Rb, on, r, order, cell_of, start, close, sorted_work,
+def _near_pairs(n, x, y, rb, Rb, on, r, band, order, cell_of, start, close, sorted_work,
                 inv_sum, plain, weighted) -> tuple:
     """`_all_pairs` with the cut-off radius r: the pairs with |b_i - b_j| <= r, each visited
-    once through a uniform grid (half stencil), the term shifted by 1/Q_c. With `inv_sum`
-    empty only the minima (the barrier check). Returns (min Q over the switched-on close pairs,
+    once through a uniform grid (half stencil), the term shifted by 1/Q_c and, with
+    band = 1/(r^2 - (r - w)^2) > 0, switched: 1/Q - 1/Q_c becomes (1/Q - 1/Q_c) S(t) and 1/Q^2
+    becomes c = S/Q^2 + 2 band S'(t) (1/Q - 1/Q_c), t = min(1, (r^2 - |b_i - b_j|^2) band),
+    S(t) = t^3 (10 - 15 t + 6 t^2) (docs/math.md, "The cut-off"). With `inv_sum` empty only
+    the minima (the barrier check). Returns (min Q over the switched-on close pairs,
     min Q over all close pairs).
 
     For each boid and neighbour cell the close candidates are first listed without a branch
@@ -362,6 +368,13 @@ def _near_pairs(n, x, y, rb, Rb, on, r, order, cell_of, start, close, sorted_wor
                         inv = 1.0 / q
                         shifted = inv - inv_qc
                         cq = inv * inv
+                        if band > 0.0:
+                            t = min(1.0, (r2 - (dx * dx + dy * dy)) * band)
+                            t2 = t * t
+                            switch = t2 * t * (10.0 + t * (6.0 * t - 15.0))
+                            slope = 30.0 * t2 * (1.0 - t) * (1.0 - t)
+                            cq = switch * cq + (2.0 * band) * slope * shifted
+                            shifted = switch * shifted
                         cdx, cdy = cq * dx, cq * dy
                         s0 += shifted
                         s1 += cdx
@@ -481,9 +494,9 @@ def _boid_terms(cp, bp, si, sp, cars, boids, wf, wi, S_raw) -> tuple:
         min_raw = np.nan
     elif n and sp[RADIUS] > 0:
         order, cell_of, close, start = _grid_arrays(wi, n)
-        min_q, min_raw = _near_pairs(n, x, y, rb, Rb, on, sp[RADIUS], order, cell_of, start, close,
-                                     wf[wi[W_SORTED]:wi[W_SORTED + 1]], inv_sum, plain,
-                                     weighted)
+        min_q, min_raw = _near_pairs(n, x, y, rb, Rb, on, sp[RADIUS], sp[BAND], order, cell_of,
+                                     start, close, wf[wi[W_SORTED]:wi[W_SORTED + 1]], inv_sum,
+                                     plain, weighted)
     elif n:
         min_q, min_raw = _all_pairs(n, x, y, rb, Rb, on, all_on, wf[wi[W_TILE]:wi[W_TILE + 1]],
                                     inv_sum, plain, weighted)
@@ -730,8 +743,8 @@ def barriers_hold(wf, wi, cars, boids) -> int:
         order, cell_of, close, start = _grid_arrays(wi, n)
         none = wf[:0]
         min_q, _ = _near_pairs(n, x, y, rb, wf[wi[W_RB_BETA]:wi[W_RB_BETA + 1]], on, sp[RADIUS],
-                               order, cell_of, start, close, wf[wi[W_SORTED]:wi[W_SORTED + 1]],
-                               none, none, none)
+                               sp[BAND], order, cell_of, start, close,
+                               wf[wi[W_SORTED]:wi[W_SORTED + 1]], none, none, none)
     else:
         min_q = _all_pairs_min(n, x, y, rb, on, all_on, wf[wi[W_TILE]:wi[W_TILE + 1]])
     return 1 if min_q > 0 else 0

@@ -46,4 +46,5 @@ class LbcsPolicy(Policy):
     def describe(self) -> dict[str, Any]:
         return {"kind": self.kind, "mode": self.controller.mode,
                 "interaction_radius": self.controller.interaction_radius,
+                "interaction_width": self.controller.interaction_width,
                 "act": self.clock.describe()}
