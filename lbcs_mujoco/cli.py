@@ -144,7 +144,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
         check_rendering(*video.size)  # before the simulation: fail in seconds, write nothing
     options = RunOptions(backend=args.backend, video=not args.no_video, plots=not args.no_plots,
-                         progress=progress, video_options=video)
+                         progress=progress, video_options=video, convergence=args.convergence)
     estimate = estimate_wall_seconds(scenario, args.backend)
     if estimate > LONG_RUN_WARNING_S:
         print(f"warning: {scenario.name}: {scenario.steps} steps with {scenario.boids.count} "
@@ -257,6 +257,10 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--strict", action="store_true",
                      help="exit 1 when one of the paper's claims (report.json `claims`) is "
                      "violated, even if every check passed")
+    run.add_argument("--convergence", action="store_true",
+                     help="run again with finer numerics (rtol/100, or dt/2 under rk4; on "
+                     "mujoco also physics.timestep/2) and say whether the outcome and the "
+                     "claims moved (report.json numerics.convergence)")
     run.add_argument("--force", action="store_true",
                      help="write into --out even if it holds files this tool did not write "
                      "(files with the output names, e.g. report.json, are overwritten)")

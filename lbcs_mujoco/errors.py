@@ -42,3 +42,14 @@ class DivergenceError(RuntimeError):
         self.t = t
         self.term = term
         super().__init__(f"stopped at t = {t:.4f}: {term}")
+
+
+class IntegratorError(DivergenceError):
+    """The error-controlled integrator could not take a step above its floor at time `t`
+    (its error estimate would not shrink): a failure of the numerics, not of the controller.
+    Its stop reason starts with "integrator:" and studies count it as `integrator_failure`."""
+
+    def __init__(self, t: float, step: float) -> None:
+        self.step = step
+        super().__init__(t, f"integrator: step size underflow at t = {t:.6g} "
+                            f"(step {step:.3g} s below the floor)")

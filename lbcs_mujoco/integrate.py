@@ -56,17 +56,22 @@ def _split_step(advance: Callable[[Any, float], Any],
     return _split_step(advance, accept, half, h / 2, depth + 1, counter, fail)
 
 
+def lyapunov_checked(controller: Controller) -> bool:
+    """Whether the ideal stepper rejects a result that raises L: in exact mode along the
+    plain law only. With an interaction_radius the forces jump where a pair crosses the
+    radius, so a step raises L there however small it is; along the steering-limited motion
+    L may rise (the limit is not part of the laws)."""
+    return controller.mode == "exact" and controller.interaction_radius is None \
+        and controller.max_curvature is None
+
+
 class IdealStepper:
     """RK4 on the ideal ODE of eq. (1) for the cars and eq. (3) for the boids."""
 
     def __init__(self, controller: Controller) -> None:
         self.controller = controller
         self._splits = [0]
-        # With an interaction_radius the forces jump where a pair crosses the radius, so RK4
-        # raises L there by more than round-off however small the step: check the domain only.
-        # So does the steering limit (L may rise along the limited motion).
-        self.check_lyapunov = controller.mode == "exact" and controller.interaction_radius is None \
-            and controller.max_curvature is None
+        self.check_lyapunov = lyapunov_checked(controller)
 
     @property
     def splits(self) -> int:

@@ -81,7 +81,8 @@ class Monitor:
         self._overlapping: set[tuple[str, str]] = set()
         self._boid_car_rsum = boids.radius[:, None] + cars.radius[None, :]
         self._car_rsum = cars.radius[:, None] + cars.radius[None, :]
-        self.lyapunov = LyapunovTracker()
+        self.lyapunov = LyapunovTracker(scenario.integration.rtol)
+        self.speeds = SpeedTracker(scenario.dt)
         self.steering = SteeringTracker(cars.phi_max)
         self.motion = MotionTracker(m)
 
@@ -170,11 +171,18 @@ class Monitor:
 
 
 class LyapunovTracker:
-    """dL/dt and the step-to-step change of L over a run (lbcs-math.md, Theorem 2 check)."""
+    """L and dL/dt over a run (docs/numerics.md, "Theorem 2 on L"): a rise is a control step
+    whose L exceeds the previous step's by more than `tolerance` max(1, |L_previous|) (the
+    run's integration.rtol, so an error-controlled integration cannot trip it); the sampled
+    dL/dt is kept as evidence."""
 
-    def __init__(self) -> None:
+    def __init__(self, tolerance: float) -> None:
+        self.tolerance = tolerance
         self.max_dLdt = -math.inf
         self.max_increase = 0.0
+        self.max_increase_time: float | None = None
+        self.rises = 0
+        self.first_rise_time: float | None = None
         self.positive_steps = 0
         self.steps = 0
         self.first_positive_time: float | None = None
@@ -183,7 +191,13 @@ class LyapunovTracker:
 
     def update(self, t: float, L: float, dLdt: float) -> None:
         if self.L_last is not None:
-            self.max_increase = max(self.max_increase, L - self.L_last)
+            rise = L - self.L_last
+            if rise > self.max_increase:
+                self.max_increase, self.max_increase_time = rise, t
+            if rise > self.tolerance * max(1.0, abs(self.L_last)):
+                self.rises += 1
+                if self.first_rise_time is None:
+                    self.first_rise_time = t
         else:
             self.L_first = L
         self.L_last = L
@@ -200,9 +214,47 @@ class LyapunovTracker:
             "L_final": self.L_last,
             "max_dLdt": _finite_or_none(self.max_dLdt),
             "max_increase": self.max_increase,
+            "max_increase_time": self.max_increase_time,
+            "rise_tolerance": self.tolerance,
+            "rises": self.rises,
+            "first_rise_time": self.first_rise_time,
             "positive_dLdt_fraction": self.positive_steps / self.steps if self.steps else None,
             "first_positive_dLdt_time": self.first_positive_time,
         }
+
+
+class SpeedTracker:
+    """The largest speed of any boid and of any car centre seen over the run, measured as the
+    displacement over one control period divided by dt (what the integration produced, not
+    the law's value): a boid that jumps through its neighbours shows here."""
+
+    def __init__(self, dt: float) -> None:
+        self.dt = dt
+        self.max_boid_speed, self.max_car_speed = 0.0, 0.0
+        self.boid: int | None = None
+        self.boid_time: float | None = None
+        self.car_time: float | None = None
+
+    def update(self, t: float, cars_before: np.ndarray, cars_after: np.ndarray,
+               boids_before: np.ndarray, boids_after: np.ndarray) -> None:
+        """Fold in one period ending at t."""
+        if len(boids_after):
+            step = boids_after - boids_before
+            moved = step[:, 0] * step[:, 0] + step[:, 1] * step[:, 1]
+            i = int(np.argmax(moved))
+            speed = math.sqrt(moved[i]) / self.dt
+            if speed > self.max_boid_speed:
+                self.max_boid_speed, self.boid, self.boid_time = speed, i, t
+        step = cars_after[:, :2] - cars_before[:, :2]
+        speed = math.sqrt(float(np.max(step[:, 0] ** 2 + step[:, 1] ** 2))) / self.dt \
+            if len(step) else 0.0
+        if speed > self.max_car_speed:
+            self.max_car_speed, self.car_time = speed, t
+
+    def summary(self) -> dict:
+        return {"max_boid_speed": self.max_boid_speed, "max_boid_speed_boid": self.boid,
+                "max_boid_speed_time": self.boid_time, "max_car_speed": self.max_car_speed,
+                "max_car_speed_time": self.car_time}
 
 
 class SteeringTracker:

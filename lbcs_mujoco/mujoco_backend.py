@@ -1,6 +1,6 @@
 """The MuJoCo backend: the cars are MJCF bodies driven by actuators; boids are mocap spheres.
 
-    physics = MujocoPhysics(scenario, controller, capacity)   # what Simulation(.., "mujoco") steps
+    physics = MujocoPhysics(scenario, controller, capacity, steppers)  # Simulation(.., "mujoco")
     car_state, boid_pos = physics.reset()
     car_state, boid_pos, _ = physics.advance(t, car_state, boid_pos, ev, sigma, False)
     physics.details(trajectory, reference)    # collisions, slip, tracking vs the ode reference
@@ -12,8 +12,9 @@ Each control period `dt` (lbcs-math.md, "From sigma to MuJoCo"; mujoco-notes.md)
    physics carried a car past a barrier) or a non-finite sigma stops the run, naming the term:
    nothing non-finite is ever written to an actuator;
 3. map sigma to the actuators through the scenario's `mapping` (`actuation.py`);
-4. move the boids by RK4 over the period with the cars held (`BoidStepper`, the same law as
-   the ode backend) and write `mocap_pos`;
+4. move the boids over the period with the cars held at their measured state
+   (`steppers.boids`: the same law as the ode backend, error-controlled under dopri5) and
+   write `mocap_pos`;
 5. step the physics `dt / timestep` times, recording every contact between two of {chassis of
    different cars, chassis and boids, chassis and walls} (wheel-ground contacts are not
    collisions; the bitmasks of `model.CONTYPE` admit no other pairs).
@@ -33,11 +34,11 @@ from .actuation import make_actuation
 from .controller import Controller, Evaluation
 from .errors import DivergenceError
 from .faults import DelayLine, delay_slots
-from .integrate import BoidStepper
 from .model import ROLE_GROUND, SceneModel, build_scene, mapping_terms
 from .ode import initial_state
 from .run_result import RunResult
 from .scenario import Scenario
+from .steppers import Steppers, make_steppers
 from .trajectory import Trajectory
 
 
@@ -135,7 +136,7 @@ class MujocoPhysics:
     backend = "mujoco"
 
     def __init__(self, scenario: Scenario, controller: Controller, capacity: int,
-                 boid_stepper: type = BoidStepper, engine: str = "numpy") -> None:
+                 steppers: Steppers | None = None, engine: str = "numpy") -> None:
         self.scenario = scenario
         # engine "compiled": the readout, its checks and the contact test run as compiled
         # calls (kernels.CompiledReadout, kernels.any_collision); "numpy": the code below.
@@ -148,7 +149,10 @@ class MujocoPhysics:
         self.model = self.scene.model
         self.data = mujoco.MjData(self.model)
         self.controller = controller
-        self.boid_stepper = boid_stepper(controller)  # the boids' RK4 (numpy or compiled)
+        # the boids' integrator (numpy or compiled), the run's own when given
+        self.steppers = steppers if steppers is not None else \
+            make_steppers(controller, scenario, engine)
+        self.boid_stepper = self.steppers.boids
         # The mapping's terms come from the nominal model; mass and inertia errors then make
         # the simulated cars differ from it.
         self.actuation = make_actuation(self.scene, scenario.mapping, scenario.cars.wheelbase)
@@ -167,6 +171,7 @@ class MujocoPhysics:
         """Back to the scenario's start; returns the measured (car_state, boid_pos)."""
         scenario, m = self.scenario, self.scenario.cars.count
         mujoco.mj_resetData(self.model, self.data)
+        self.steppers.reset()
         _, boid_pos = initial_state(scenario)
         self._write_boids(boid_pos)
         mujoco.mj_forward(self.model, self.data)
@@ -239,8 +244,11 @@ class MujocoPhysics:
         return f"physics left the controller's domain: {term}"
 
     def integration(self) -> dict:
-        return {"method": "mujoco", "boids": "rk4", "dt": self.scenario.dt,
-                "boid_splits": self.boid_stepper.splits}
+        """The boids' integrator (the cars are MuJoCo's: `physics.details.timestep`)."""
+        return {"method": self.steppers.method, "dt": self.scenario.dt,
+                "cars": "mujoco", "timestep": float(self.model.opt.timestep),
+                "substeps": self.substeps, "boid_splits": self.boid_stepper.splits,
+                **self.steppers.summary(("boids",))}
 
     def details(self, trajectory: Trajectory, reference: RunResult | None
                 ) -> tuple[dict, dict[str, np.ndarray]]:

@@ -1,16 +1,17 @@
-"""The ideal-ODE backend: eq. (1)+(3) integrated by RK4 over each control period.
+"""The ideal-ODE backend: eq. (1)+(3) integrated over each control period.
 
-    physics = OdePhysics(scenario, controller)    # what `Simulation(scenario, "ode")` steps
+    physics = OdePhysics(scenario, steppers)      # what `Simulation(scenario, "ode")` steps
     car_state, boid_pos = physics.reset()
     car_state, boid_pos, ev = physics.advance(t, car_state, boid_pos, ev, sigma, continuous)
 
-This is the reference the MuJoCo backend is compared with. Under the LbCS law (`continuous`)
-sigma is re-evaluated at every RK4 stage, the paper's closed loop (`integrate.IdealStepper`);
-under any other controller, or a sigma given from outside, sigma is held over the period
-(`integrate.HeldSigmaStepper`), late by `physics.faults.actuation_delay` if one is set.
-Steps split near the barriers; a step that still leaves the domain of L raises
-`DivergenceError` naming the broken term. The cars are the ideal model, so there are no
-contacts, slip or tracking here (`details()` is None).
+This is the reference the MuJoCo backend is compared with. `steppers` (steppers.py) are the
+run's integrators, `integration.method` dopri5 (error-controlled) or rk4. Under the LbCS law
+(`continuous`) sigma is re-evaluated at every stage, the paper's closed loop
+(`steppers.ideal`); under any other controller, or a sigma given from outside, sigma is held
+over the period (`steppers.held`), late by `physics.faults.actuation_delay` if one is set.
+A step that leaves the domain of L is rejected and retried smaller; one that still leaves it
+at the smallest step raises `DivergenceError` naming the broken term. The cars are the ideal
+model, so there are no contacts, slip or tracking here (`details()` is None).
 """
 
 from __future__ import annotations
@@ -19,9 +20,9 @@ from collections import deque
 
 import numpy as np
 
-from .controller import Controller, Evaluation
-from .integrate import MAX_SPLIT_DEPTH, HeldSigmaStepper, IdealStepper
+from .controller import Evaluation
 from .scenario import Scenario
+from .steppers import Steppers
 
 
 def initial_state(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
@@ -36,11 +37,10 @@ class OdePhysics:
 
     backend = "ode"
 
-    def __init__(self, scenario: Scenario, controller: Controller,
-                 ideal_stepper: type = IdealStepper) -> None:
+    def __init__(self, scenario: Scenario, steppers: Steppers) -> None:
         self.scenario = scenario
-        self.stepper = ideal_stepper(controller)  # the LbCS law's RK4 (numpy or compiled)
-        self.held = HeldSigmaStepper(controller)
+        self.steppers = steppers
+        self.stepper, self.held = steppers.ideal, steppers.held
         # physics.faults.actuation_delay = whole control periods + a remainder (a multiple of
         # physics.timestep): over [t, t + remainder) the command of (whole + 1) periods ago
         # acts, then the one of `whole` periods ago.
@@ -52,6 +52,7 @@ class OdePhysics:
 
     def reset(self) -> tuple[np.ndarray, np.ndarray]:
         m = self.scenario.cars.count
+        self.steppers.reset()
         # The commands c_{k-a-1}, ..., c_k of the last a + 2 periods (zeros before the first).
         self._commands = deque((np.zeros((m, 2)) for _ in range(self.delay_periods + 2)),
                                maxlen=self.delay_periods + 2)
@@ -87,9 +88,8 @@ class OdePhysics:
         return term
 
     def integration(self) -> dict:
-        return {"method": "rk4", "dt": self.scenario.dt,
-                "splits": self.stepper.splits + self.held.splits,
-                "max_split_depth": MAX_SPLIT_DEPTH}
+        return {"method": self.steppers.method, "dt": self.scenario.dt,
+                **self.steppers.summary(("ideal", "held"))}
 
     def details(self, trajectory: object, reference: object) -> tuple[None, dict]:
         """(physics report section, extra trajectory arrays): the ideal model has neither."""

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 from multiprocessing import get_context
 from typing import TYPE_CHECKING
 
+from .numerics import convergence, refined_scenario
 from .outputs import OutputDir, atomic_write_json
 from .progress import progress_bar
 from .report import build_report
@@ -51,6 +52,7 @@ class RunOptions:
     plots: bool = True
     progress: bool = True
     video_options: VideoOptions | None = None  # None: render.VideoOptions()
+    convergence: bool = False  # run it again with finer numerics (numerics.refined_scenario)
 
 
 # Rough cost model of one controller evaluation on a 2-core CPU (benchmarks/bench_controller):
@@ -121,14 +123,23 @@ def _finish_reference(pending: Future, interrupted: bool) -> RunResult | None:
 
 def run_scenario(scenario: Scenario, out: OutputDir, options: RunOptions,
                  should_stop: StopCheck | None = None) -> dict:
-    """Run and write every output; returns the report dict."""
+    """Run and write every output; returns the report dict. With `options.convergence` the
+    run is repeated with finer numerics and the report's numerics.convergence says whether
+    its verdicts moved."""
     result = run_backend(scenario, options.backend, options.progress, should_stop)
-    return write_outputs(result, out, options, should_stop)
+    refined = None
+    interrupted = result.stop is not None and result.stop["reason"].startswith("interrupted by")
+    if options.convergence and not interrupted:
+        refined = run_backend(refined_scenario(scenario, options.backend), options.backend,
+                              options.progress, should_stop)
+    return write_outputs(result, out, options, should_stop, refined)
 
 
 def write_outputs(result: RunResult, out: OutputDir, options: RunOptions,
-                  should_stop: StopCheck | None = None) -> dict:
-    """trajectory.npz, plots, the MP4 and report.json (last) of a finished run."""
+                  should_stop: StopCheck | None = None, refined: RunResult | None = None
+                  ) -> dict:
+    """trajectory.npz, plots, the MP4 and report.json (last) of a finished run; `refined`
+    is the same run with finer numerics (--convergence)."""
     scenario = result.scenario
     # A re-run into a finished folder first marks the old report as stale, so a kill between
     # the files never leaves a new trajectory beside an old `complete: true` report.
@@ -136,6 +147,9 @@ def write_outputs(result: RunResult, out: OutputDir, options: RunOptions,
                                                 "scenario": scenario.name})
     result.trajectory.save(out.file("trajectory.npz"), extra=result.extra_arrays)
     report = build_report(result)
+    if refined is not None:
+        report["numerics"]["convergence"] = convergence(report, build_report(refined), result,
+                                                        refined)
     outputs: dict = {"plots": [], "video": None}
     report["outputs"] = outputs
     try:

@@ -31,10 +31,11 @@ from typing import Any
 import numpy as np
 
 from .monitor import STEER_TOLERANCE
+from .numerics import format_numerics, numerics_section
+from .outcomes import collision_stop
 from .run_result import RunResult
 
-REPORT_VERSION = 1
-RELATIVE_ROUNDOFF = 1e-9  # of max(1, |L|): a dL/dt or rise of L below this is round-off
+REPORT_VERSION = 2  # 2: theorem2 judged on L itself, the numerics section
 
 
 def build_report(result: RunResult) -> dict[str, Any]:
@@ -83,7 +84,7 @@ def build_report(result: RunResult) -> dict[str, Any]:
         "collisions": collisions,
         "boid_overlaps": monitor.boid_overlaps,
         "lyapunov": monitor.lyapunov.summary(),
-        "integration": result.integration,
+        "numerics": numerics_section(result),
         "tracking": tracking,
         "claims": claims(result, cars, boids, collisions, tracking),
         "physics": physics.get("details"),
@@ -134,6 +135,7 @@ def claims(result: RunResult, cars: list[dict], boids: dict, collisions: list | 
     mujoco = result.backend == "mujoco"
     steering = result.monitor.steering.summary()
     found = [_theorem2(lyapunov, mujoco, scenario.steering_limit)]
+    stopped_on = collision_stop(result.stop)
     speed = [row["max_speed_ratio"] for row in cars]
     found.append(_claim("bound_i", "|v| < v_max for every car (the speed barrier U_k1)",
                         all(r < 1 for r in speed), f"max |v|/v_max {max(speed):.4f}",
@@ -152,14 +154,18 @@ def claims(result: RunResult, cars: list[dict], boids: dict, collisions: list | 
     contacts = len(collisions) if collisions is not None else None
     clear = all(c > 0 for c in clearance) and not contacts and boids["overlaps"] == 0 \
         and all(boids[k] is None or boids[k] > 0 for k in ("min_clearance_boids",
-                                                            "min_clearance_walls"))
+                                                            "min_clearance_walls")) \
+        and stopped_on is None
     found.append(_claim(
         "collision_free", "no two protective disks overlap, no disk crosses a wall"
-        + (", and MuJoCo records no contact between cars, boids and walls" if mujoco else ""),
+        + (", and MuJoCo records no contact between cars, boids and walls" if mujoco else "")
+        + "; a run stopped on an overlap or a wall has collided",
         clear, f"min clearance {min(clearance):.3f}"
         + (f", {contacts} contact(s)" if mujoco else "")
-        + f", {boids['overlaps']} boid overlap(s)",
-        min_clearance=clearance, collisions=contacts, boid_overlaps=boids["overlaps"]))
+        + f", {boids['overlaps']} boid overlap(s)"
+        + (f", stopped on {stopped_on}" if stopped_on else ""),
+        min_clearance=clearance, collisions=contacts, boid_overlaps=boids["overlaps"],
+        stopped_on=stopped_on))
     errors = [row["final_position_error"] for row in cars]
     found.append(_claim(
         "targets_reached", "every car ends within target_tolerance of its target position",
@@ -178,24 +184,33 @@ def claims(result: RunResult, cars: list[dict], boids: dict, collisions: list | 
 
 
 def _theorem2(lyapunov: dict, mujoco: bool, steering_limit: str) -> dict[str, Any]:
-    """dL/dt <= 0 along the run (its true derivative at every control step); on MuJoCo also
-    no rise of L from one measured state to the next, both up to RELATIVE_ROUNDOFF."""
-    scale = RELATIVE_ROUNDOFF * max(1.0, abs(lyapunov["L_initial"] or 0.0))
-    max_dLdt = lyapunov["max_dLdt"]
-    held = max_dLdt is not None and max_dLdt <= scale
-    summary = f"max dL/dt {_num(max_dLdt, 0, 4)} (positive at " \
-              f"{100 * (lyapunov['positive_dLdt_fraction'] or 0):.1f} % of steps)"
-    statement = "dL/dt <= 0 along the run (Theorem 2)"
+    """L does not rise from one control step to the next by more than its tolerance
+    (`monitor.LyapunovTracker`), judged on L itself on both backends; the sampled dL/dt is
+    evidence. On MuJoCo L is evaluated at the measured states, so a rise there comes from the
+    physics (sample-and-hold controls, contacts, the real car), not from the law."""
+    rises, tolerance = lyapunov["rises"], lyapunov["rise_tolerance"]
+    held = rises == 0 and lyapunov["L_initial"] is not None
+    summary = (f"L rose at {rises} control step(s) by more than {tolerance:g} relative"
+               + (f", first at t = {lyapunov['first_rise_time']:.2f}" if rises else "")
+               + f"; largest rise {lyapunov['max_increase']:.3g}"
+               + (f" at t = {lyapunov['max_increase_time']:.2f}"
+                  if lyapunov["max_increase_time"] is not None else "")
+               + f"; sampled dL/dt max {_num(lyapunov['max_dLdt'], 0, 4)} (positive at "
+               f"{100 * (lyapunov['positive_dLdt_fraction'] or 0):.1f} % of steps)")
+    statement = "L does not rise along the run (Theorem 2: dL/dt <= 0)"
     if mujoco:
-        held = held and lyapunov["max_increase"] <= scale
-        summary += f", max rise of L {lyapunov['max_increase']:.3g}"
-        statement += "; L does not rise along the measured states"
+        statement += ", L evaluated at MuJoCo's measured states"
+        if rises:
+            summary += " (on MuJoCo: sample-and-hold controls and contact forces, not the law)"
     if steering_limit == "clip":
         statement += " (along the steering-limited motion)"
-    return _claim("theorem2", statement, held, summary, max_dLdt=max_dLdt,
+    return _claim("theorem2", statement, held, summary, rises=rises,
+                  rise_tolerance=tolerance, first_rise_time=lyapunov["first_rise_time"],
+                  max_increase=lyapunov["max_increase"],
+                  max_increase_time=lyapunov["max_increase_time"],
+                  max_dLdt=lyapunov["max_dLdt"],
                   positive_dLdt_fraction=lyapunov["positive_dLdt_fraction"],
-                  first_positive_dLdt_time=lyapunov["first_positive_dLdt_time"],
-                  max_increase=lyapunov["max_increase"] if mujoco else None)
+                  first_positive_dLdt_time=lyapunov["first_positive_dLdt_time"])
 
 
 def _tracks_ideal(scenario: Any, tracking: dict | None) -> dict[str, Any]:
@@ -257,11 +272,13 @@ def format_summary(report: dict[str, Any]) -> str:
     collisions = report["collisions"]
     lines.append(f"collisions: {'n/a (ode)' if collisions is None else len(collisions)}; "
                  f"boid overlaps: {report['boids']['overlaps']}")
-    monotonic = (lyapunov["max_dLdt"] is not None and lyapunov["max_dLdt"] <= 0)
     lines.append(f"L: {_num(lyapunov['L_initial'], 0, 3)} -> {_num(lyapunov['L_final'], 0, 3)}; "
-                 f"dL/dt <= 0 {'held' if monotonic else 'BROKEN'} "
-                 f"(max {_num(lyapunov['max_dLdt'], 0, 4)}, "
+                 + ("never rose" if not lyapunov["rises"] else
+                    f"ROSE at {lyapunov['rises']} step(s), first at t = "
+                    f"{lyapunov['first_rise_time']:.2f}, largest {lyapunov['max_increase']:.3g}")
+                 + f" (sampled dL/dt max {_num(lyapunov['max_dLdt'], 0, 4)}, "
                  f"positive at {100 * (lyapunov['positive_dLdt_fraction'] or 0):.1f} % of steps)")
+    lines.extend(format_numerics(report["numerics"]))
     tracking = report["tracking"]
     if tracking:
         lines.append(f"tracking vs ode: max {_num(tracking['max_position_error'], 0, 3)}, "

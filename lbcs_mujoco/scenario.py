@@ -35,6 +35,8 @@ MAX_BOIDS = 20000
 MAX_CARS = 200
 MAX_STEPS = 5_000_000
 MAX_SUBSTEPS = 10_000  # physics steps per control step (dt / physics.timestep)
+DEFAULT_TIMESTEP = 0.002  # physics.timestep's default: the largest step <= this dividing dt
+INTEGRATION_METHODS = ("dopri5", "rk4")
 _NAME_OK = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-.")
 
 
@@ -104,6 +106,18 @@ class Physics:
 
 
 @dataclass(frozen=True)
+class Integration:
+    """How every ODE of a run is integrated inside a control period (`integration:`; see
+    docs/numerics.md): `dopri5`, an embedded Dormand-Prince 5(4) pair whose steps are sized
+    by its error estimate against `atol + rtol |y|` (the default), or `rk4`, one classic RK4
+    step per period that halves itself only on a domain exit or (exact mode) a rise of L."""
+
+    method: str = "dopri5"
+    rtol: float = 1e-6
+    atol: float = 1e-8
+
+
+@dataclass(frozen=True)
 class ControllerSpec:
     """Which controller drives the cars (`controller.kind`, `controller.params`) and which
     implementation of the LbCS equations evaluates L and the boid law (`controller.engine`)."""
@@ -135,6 +149,7 @@ class Scenario:
     controller: ControllerSpec = field(default_factory=ControllerSpec)
     raw: Any = field(default=None, repr=False, compare=False)  # the validated input mapping
     steering_limit: str = "none"  # `controller.steering_limit`: none (the paper) | clip
+    integration: Integration = field(default_factory=Integration)
 
     @property
     def steps(self) -> int:
@@ -153,6 +168,22 @@ class Scenario:
                              f"got {limit!r}")
         return replace(self, steering_limit=limit,
                        raw=self._raw_with(("controller", "steering_limit"), limit))
+
+    def with_integration(self, method: str | None = None, rtol: float | None = None,
+                         atol: float | None = None) -> Scenario:
+        """The same scenario with `integration` keys replaced (None keeps a key)."""
+        current = self.integration
+        new = Integration(method=method or current.method,
+                          rtol=current.rtol if rtol is None else rtol,
+                          atol=current.atol if atol is None else atol)
+        raw = self._raw_with(("integration",), {"method": new.method, "rtol": new.rtol,
+                                                "atol": new.atol})
+        return replace(self, integration=new, raw=raw)
+
+    def with_timestep(self, timestep: float) -> Scenario:
+        """The same scenario with `physics.timestep` replaced (it must divide time.dt)."""
+        return replace(self, physics=replace(self.physics, timestep=timestep),
+                       raw=self._raw_with(("physics", "timestep"), timestep))
 
     def with_controller(self, kind: str) -> Scenario:
         """The same scenario driven by controller `kind` with that kind's default parameters
@@ -238,7 +269,7 @@ def scenario_from_dict(raw: Any, source: str, default_name: str = "scenario") ->
 
 
 _TOP_KEYS = {"name", "description", "workspace", "time", "controller", "mapping", "cars", "swarms",
-             "physics"}
+             "physics", "integration"}
 _FAULT_KEYS = {"sensor_noise", "actuation_delay", "actuation_noise", "mass_error",
                "inertia_error", "friction", "boid_speed_factor", "seed"}
 _CAR_KEYS = {"name", "start", "target", "length", "width", "clearance", "wheelbase", "v_max",
@@ -373,6 +404,7 @@ class _Validator:
                                      "controller.steering_limit", STEERING_LIMITS)
         mapping = self.choice(top.get("mapping", DEFAULT_MAPPING), "mapping", MAPPINGS)
         physics = self.physics(top.get("physics", {}), dt)
+        integration = self.integration(top.get("integration", {}))
         cars = self.cars(top["cars"], width, height)
         if mapping == "ackermann":
             self.check_ackermann(top.get("physics", {}), cars)
@@ -387,7 +419,20 @@ class _Validator:
                         width=width, height=height, duration=duration, dt=dt,
                         record_period=record_period, mode=mode, mapping=mapping, cars=cars,
                         boids=boids, physics=physics, interaction_radius=interaction_radius,
-                        controller=spec, raw=copy.deepcopy(raw), steering_limit=steering_limit)
+                        controller=spec, raw=copy.deepcopy(raw), steering_limit=steering_limit,
+                        integration=integration)
+
+    def integration(self, raw: Any) -> Integration:
+        """`integration: {method, rtol, atol}`: a known method, 0 < rtol < 0.1, atol > 0."""
+        section = self.mapping(raw, "integration", {"method", "rtol", "atol"}, set())
+        default = Integration()
+        method = self.choice(section.get("method", default.method), "integration.method",
+                             INTEGRATION_METHODS)
+        rtol = self.number(section.get("rtol", default.rtol), "integration.rtol", positive=True)
+        if not 1e-13 <= rtol < 0.1:
+            raise self.fail("integration.rtol", f"must be in [1e-13, 0.1), got {rtol:g}")
+        atol = self.number(section.get("atol", default.atol), "integration.atol", positive=True)
+        return Integration(method=method, rtol=rtol, atol=atol)
 
     def controller_spec(self, section: dict) -> ControllerSpec:
         """`controller.kind`, `.engine` and `.params`: every parameter is one the kind declares
@@ -410,10 +455,16 @@ class _Validator:
     def physics(self, raw: Any, dt: float) -> Physics:
         section = self.mapping(raw, "physics", {"timestep", "front_wheels", "friction",
                                                 "barrier_guard", "faults"}, set())
-        timestep = self.number(section.get("timestep", min(0.002, dt)), "physics.timestep",
+        default = dt / math.ceil(dt / DEFAULT_TIMESTEP - 1e-9)
+        timestep = self.number(section.get("timestep", default), "physics.timestep",
                                positive=True)
         if timestep > dt:
             raise self.fail("physics.timestep", f"must not exceed time.dt ({dt:g})")
+        substeps = dt / timestep
+        if abs(substeps - round(substeps)) > 1e-9 * substeps:
+            raise self.fail("physics.timestep", f"must divide time.dt ({dt:g}) a whole number "
+                            f"of times, got {timestep:g} ({substeps:.4g} steps per control "
+                            f"period); for example {dt / math.ceil(substeps):g}")
         if dt / timestep > MAX_SUBSTEPS:
             raise self.fail("physics.timestep", f"{dt / timestep:.3g} physics steps per control "
                             f"step (time.dt/physics.timestep) exceeds the limit of "

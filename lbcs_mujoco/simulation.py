@@ -38,12 +38,12 @@ import numpy as np
 from .controller import Controller, Evaluation
 from .errors import DivergenceError
 from .faults import FaultInjector
-from .integrate import BoidStepper, IdealStepper
 from .monitor import Monitor, steering_angle
 from .ode import OdePhysics
 from .policies import Policy, make_policy
 from .run_result import RunResult
 from .scenario import Scenario
+from .steppers import make_steppers
 from .trajectory import Recorder
 
 if TYPE_CHECKING:
@@ -71,8 +71,8 @@ class Simulation:
         # Fixed for the run, read every step (each property walks the dataclass's fields).
         self._sampled, self._sensor_noise = self.faults.sampled, self.faults.sensor_noise.active
         self.engine = engine_in_use(scenario)
-        self.field, ideal_stepper, boid_stepper = _make_engine(boids_at_their_speed(scenario),
-                                                               self.engine)
+        self.field = _make_controller(boids_at_their_speed(scenario), self.engine)
+        steppers = make_steppers(self.field, scenario, self.engine)
         # The compiled engine's monitor also gives the steering angle and whether the command
         # is finite, in its one call per step (kernels.CompiledMonitor.observe).
         self._monitor_class = _monitor_class(self.engine)
@@ -82,12 +82,12 @@ class Simulation:
         # The lbcs policy's sigma is the field's own: one evaluation per state serves both.
         self._shares_field = self.policy.continuous_law is self.field
         if self.backend == "ode":
-            self._physics = OdePhysics(scenario, self.field, ideal_stepper)
+            self._physics = OdePhysics(scenario, steppers)
         else:
             from .mujoco_backend import MujocoPhysics
 
             self._physics = MujocoPhysics(scenario, self.field, Recorder(scenario).capacity,
-                                          boid_stepper, self.engine)
+                                          steppers, self.engine)
 
     # -- state ----------------------------------------------------------------------------------
 
@@ -222,6 +222,7 @@ class Simulation:
             self._finish(err.t, err.term)
             return
         self._step += 1
+        self.monitor.speeds.update(self.t, self._car, car, self._boid, boid)
         self._car, self._boid = car, boid
         self._ev, self._command = self._evaluate(ev)
         self._observe()
@@ -316,14 +317,13 @@ def engine_in_use(scenario: Scenario) -> str:
     return "numpy" if engine == "compiled" and scenario.steering_limit != "none" else engine
 
 
-def _make_engine(scenario: Scenario, engine: str) -> tuple:
-    """(LbCS controller, ideal stepper class, boid stepper class) of `engine`; the numpy
-    engine never imports numba."""
+def _make_controller(scenario: Scenario, engine: str) -> Controller:
+    """The LbCS controller of `engine`; the numpy engine never imports numba."""
     if engine == "compiled":
-        from .kernels import make_engine
+        from .kernels import CompiledController
 
-        return make_engine(scenario, engine)
-    return Controller(scenario), IdealStepper, BoidStepper
+        return CompiledController(scenario)
+    return Controller(scenario)
 
 
 def _monitor_class(engine: str) -> type[Monitor]:

@@ -117,6 +117,21 @@ def test_theorem2_false_in_paper_mode_where_the_true_dLdt_rises():
     assert exact["held"] is True
 
 
+def test_theorem2_is_judged_on_L_itself():
+    """The verdict is the rises of L between control steps beyond rtol: the paper's laws make
+    L rise (the first rise's time is the evidence); the exact laws never do, and their
+    sampled dL/dt is kept as evidence beside it."""
+    base = dict(swarms=[CLUSTERS], time={"duration": 25, "dt": 0.01})
+    paper = claims_of(ode_report(**base, controller={"mode": "paper"}))["theorem2"]
+    evidence = paper["evidence"]
+    assert paper["held"] is False and evidence["rises"] > 0
+    assert 0 < evidence["first_rise_time"] <= 25 and evidence["max_increase"] > 0
+    assert evidence["rise_tolerance"] == 1e-6 and "first at t = " in evidence["summary"]
+    exact = claims_of(ode_report(**base))["theorem2"]
+    assert exact["held"] is True and exact["evidence"]["rises"] == 0
+    assert exact["evidence"]["max_dLdt"] is not None
+
+
 def test_orientations_reached_uses_heading_tolerance():
     """The gentle car ends 0.04 rad off: reached at the default 0.1, not at 0.01."""
     assert claims_of(ode_report(**GENTLE))["orientations_reached"]["held"] is True

@@ -13,7 +13,8 @@ import yaml
 from conftest import REPO, write_yaml
 
 from lbcs_mujoco import cli
-from lbcs_mujoco.study.compare import HEADER, outcome, report_cells
+from lbcs_mujoco.outcomes import run_outcome as outcome
+from lbcs_mujoco.study.compare import HEADER, report_cells
 from lbcs_mujoco.study.grid import seeded_raw
 
 KINDS = "lbcs,cbf,orca,apf"

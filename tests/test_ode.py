@@ -85,7 +85,7 @@ def crowded_start():
     # the numpy engine: the negative control below patches integrate.MAX_SPLIT_DEPTH, which
     # the compiled kernels read only when they are compiled
     scenario = make_scenario(time={"duration": 1, "dt": 0.01}, swarms=[CROWDED],
-                             controller={"engine": "numpy"})
+                             controller={"engine": "numpy"}, integration={"method": "rk4"})
     cars = np.zeros((1, 5))
     cars[:, :3] = scenario.cars.start
     controller = Controller(scenario)

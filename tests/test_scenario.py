@@ -55,7 +55,36 @@ BAD_INPUTS = [
     ({"cars": [{**CAR, "mass": float("nan")}]}, "cars[0].mass", "finite"),
     ({"cars": [{**CAR, "v_max": True}]}, "cars[0].v_max", "expected a number"),
     ({"time": {"duration": 1e6, "dt": 1e-4}}, "time", "exceeds the limit"),
+    ({"time": {"duration": 5, "dt": 0.005}, "physics": {"timestep": 0.002}},
+     "physics.timestep", "must divide time.dt"),
+    ({"physics": {"timestep": 0.003}}, "physics.timestep", "must divide time.dt"),
+    ({"integration": {"method": "euler"}}, "integration.method", "dopri5, rk4"),
+    ({"integration": {"rtol": 0.5}}, "integration.rtol", "[1e-13, 0.1)"),
+    ({"integration": {"atol": 0}}, "integration.atol", "> 0"),
+    ({"integration": {"order": 5}}, "integration.order", "unknown key"),
 ]
+
+
+@pytest.mark.parametrize(("dt", "timestep", "expected"), [
+    (0.01, None, 0.002), (0.005, None, 0.005 / 3), (0.001, None, 0.001), (0.01, 0.001, 0.001),
+    (0.005, 0.0025, 0.0025)])
+def test_physics_timestep_divides_dt(dt, timestep, expected):
+    """The default is the largest step <= 0.002 that divides dt; a given one must divide it
+    (the negative controls are in BAD_INPUTS)."""
+    physics = {} if timestep is None else {"timestep": timestep}
+    scenario = scenario_from_dict(scenario_dict(time={"duration": 1, "dt": dt},
+                                                physics=physics), "ok.yaml")
+    assert scenario.physics.timestep == pytest.approx(expected, rel=1e-12)
+    substeps = scenario.dt / scenario.physics.timestep
+    assert abs(substeps - round(substeps)) < 1e-9
+
+
+def test_cli_validate_names_a_timestep_that_does_not_divide_dt(tmp_yaml):
+    path = tmp_yaml(scenario_dict(time={"duration": 5, "dt": 0.005},
+                                  physics={"timestep": 0.002}))
+    result = run_cli("validate", str(path))
+    assert result.returncode == 2 and "physics.timestep: must divide time.dt" in result.stderr
+    assert "Traceback" not in result.stderr
 
 
 @pytest.mark.parametrize(("changes", "key_path", "words"), BAD_INPUTS,

@@ -20,6 +20,11 @@ from pathlib import Path
 from .jit import cache_location
 
 with cache_location(Path(__file__).resolve().parent):
+    from .adaptive_steppers import (
+        CompiledAdaptiveBoidStepper,
+        CompiledAdaptiveHeldSigmaStepper,
+        CompiledAdaptiveIdealStepper,
+    )
     from .engine import (
         CompiledBoidStepper,
         CompiledController,
@@ -31,9 +36,10 @@ with cache_location(Path(__file__).resolve().parent):
 
 from ..scenario import Scenario
 
-__all__ = ["CompiledBoidStepper", "CompiledController", "CompiledIdealStepper",
-           "CompiledMonitor", "CompiledReadout", "any_collision", "compile_kernels",
-           "make_engine"]
+__all__ = ["CompiledAdaptiveBoidStepper", "CompiledAdaptiveHeldSigmaStepper",
+           "CompiledAdaptiveIdealStepper", "CompiledBoidStepper", "CompiledController",
+           "CompiledIdealStepper", "CompiledMonitor", "CompiledReadout", "any_collision",
+           "compile_kernels", "make_engine"]
 
 
 def make_engine(scenario: Scenario, engine: str, mode: str | None = None) -> tuple:

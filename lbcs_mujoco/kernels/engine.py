@@ -22,10 +22,10 @@ from numba import types
 
 from ..controller import Controller, Evaluation
 from ..errors import DivergenceError
-from ..integrate import L_ROUNDOFF, MAX_SPLIT_DEPTH
+from ..integrate import L_ROUNDOFF, MAX_SPLIT_DEPTH, lyapunov_checked
 from ..scenario import Scenario
+from . import adaptive, glue, stepping
 from . import evaluation as kernels
-from . import glue, stepping
 from .evaluation import (
     ALPHA,
     BAD_SHAPE,
@@ -68,6 +68,9 @@ ENTRY_POINTS = (  # in dependency order: a later one's calls reuse an earlier on
     (stepping.ideal_step, (_F1, _I1, _IN, _IN, _IN, _IN, _F8, _F8, _B, _I8, _F8, _F1, _F2, _F2,
                            _F2, _F2, _F2)),
     (stepping.boid_step, (_F1, _I1, _IN, _IN, _IN, _B, _F8, _I8, _F1, _F2)),
+    (adaptive.ideal_period, (_F1, _I1, _B, _IN, _IN, _IN, _IN, _F8, _F8, _F1, _F1, _F2, _F2,
+                             _F2, _F2, _F2)),
+    (adaptive.boid_period, (_F1, _I1, _IN, _IN, _IN, _B, _F8, _F1, _F1, _F2)),
     *glue.ENTRY_POINTS,  # the per-step glue: monitor, MuJoCo readout, contact test
 )
 _compiled = False
@@ -229,7 +232,7 @@ class CompiledIdealStepper:
         self.controller = controller
         self.half_length = controller.half_length
         self._splits = [0]
-        self.check_lyapunov = controller.mode == "exact" and controller.interaction_radius is None
+        self.check_lyapunov = lyapunov_checked(controller)
         self._work = np.zeros(stepping.ideal_work_size(controller.n, controller.m))
 
     @property

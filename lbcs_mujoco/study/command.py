@@ -24,7 +24,7 @@ from ..errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_SIGNAL, ScenarioError
 from ..outputs import OutputDir, OutputDirError
 from .engines import EngineError, check_engine
 from .errors import StudyError
-from .store import holds_other_study
+from .store import fingerprint, holds_other_study
 
 
 def guarded(body: Callable[[argparse.Namespace], int], args: argparse.Namespace) -> int:
@@ -63,6 +63,42 @@ def prepare_out(args: argparse.Namespace, default_dir: Path, csv_name: str, spec
     if claim_parent and not args.out:
         OutputDir(out_dir.parent).claim(out_dir.name)
     return out
+
+
+def add_convergence_option(parser: argparse.ArgumentParser) -> None:
+    """--convergence: every run once more with finer numerics (numerics.refined_scenario)."""
+    parser.add_argument("--convergence", action="store_true",
+                        help="run every case again with finer numerics (rtol/100, or dt/2 "
+                        "under rk4; on mujoco also physics.timestep/2); the `converged` column "
+                        "says whether its outcome and claims stayed")
+
+
+def with_convergence(plan: Any, on: bool) -> Any:
+    """Mark every task of `plan` for the convergence check; its fingerprint changes with it
+    (a study with and one without it are different studies)."""
+    if on:
+        for task in plan.tasks:
+            task["convergence"] = True
+        plan.fingerprint = fingerprint({"study": plan.fingerprint, "convergence": True})
+    return plan
+
+
+def warn_unconverged(summary: Any) -> None:
+    """One loud line on stderr when some runs' verdicts moved under --convergence."""
+    moved = _sum_key(summary, "not_converged")
+    if moved:
+        print(f"NOT CONVERGED: {moved} run(s) changed outcome or claims with finer numerics "
+              "(the `converged` column): their verdicts are artefacts of the integration",
+              file=sys.stderr)
+
+
+def _sum_key(value: Any, key: str) -> int:
+    if isinstance(value, dict):
+        return int(value.get(key) or 0) + sum(_sum_key(v, key) for k, v in value.items()
+                                              if k != key)
+    if isinstance(value, list):
+        return sum(_sum_key(item, key) for item in value)
+    return 0
 
 
 def progress_choice(args: argparse.Namespace) -> bool | None:

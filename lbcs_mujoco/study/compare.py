@@ -23,9 +23,10 @@ Outputs in `--out DIR` (default `renders/compare/`):
 
 A run's outcome: `success` (every check of `run` passed), `collision` (a car's protective disk
 touched a boid, a car or a wall: the run stopped on that overlap, a clearance <= 0 or a MuJoCo
-contact), `diverged` (the run stopped early for another reason: a speed bound crossed, the
-boids' own barriers), `timeout` (it ran to the end without a collision, a car is not at its
-target) or `other` (another check failed, e.g. |v| reached v_max on MuJoCo).
+contact), `integrator_failure` (the integrator's step fell below its floor: never counted
+against a controller), `diverged` (the run stopped early for another reason: a speed bound
+crossed, the boids' own barriers), `timeout` (it ran to the end without a collision, a car
+is not at its target) or `other` (another check failed, e.g. |v| reached v_max on MuJoCo).
 Per-run metrics (report.json `cars`): time to target is the last car's arrival (every car
 reached), path length, discomfort (fraction of steps with clearance < 0.2 to a boid or another
 car), stall time (|v| < 0.05 away from the target) and control effort (integral of
@@ -48,6 +49,7 @@ from typing import Any
 import yaml
 
 from ..errors import EXIT_OK
+from ..outcomes import CLEARANCES, OUTCOMES, run_outcome
 from ..outputs import OutputDir, atomic_write_file, atomic_write_json
 from ..policies import check_available
 from ..policies.kinds import KINDS
@@ -55,12 +57,21 @@ from ..resources import default_output_root, resolve_scenario
 from ..scenario import MAPPINGS, parse_scenario, read_scenario_text, scenario_from_dict
 from ..signals import SignalFlag
 from .batch import Batch, run_batch
-from .command import check_options, guarded, prepare_out, progress_choice, unfinished
+from .command import (
+    add_convergence_option,
+    check_options,
+    guarded,
+    prepare_out,
+    progress_choice,
+    unfinished,
+    warn_unconverged,
+    with_convergence,
+)
 from .errors import StudyError
 from .grid import parse_controllers, parse_seeds, seeded_raw, with_controller
 from .plots import plot_rates
-from .runs import cell
-from .stats import CAR_COLLISION, QUANTILES, failure_kinds, floats, quantiles, wilson_interval
+from .runs import NUMERICS_COLUMNS, cell, numerics_cells, run_report
+from .stats import QUANTILES, convergence_counts, failure_kinds, floats, quantiles, wilson_interval
 from .store import RowStore, fingerprint, holds_other_study
 
 CSV_NAME, SPEC_NAME = "compare.csv", "compare.json"
@@ -69,12 +80,10 @@ SPEC_VERSION = 1
 KEY = (("scenario", str), ("controller", str), ("seed", int))
 METRICS = ("outcome", "passed", "complete", "time_to_target", "path_length", "min_clearance",
            "discomfort", "stall_time", "control_effort", "max_speed_ratio", "qp_slack_active",
-           "qp_failed", "failure", "act_us", "wall_s")
+           "qp_failed", *NUMERICS_COLUMNS, "failure", "act_us", "wall_s")
 HEADER = [name for name, _ in KEY] + list(METRICS)
-OUTCOMES = ("success", "collision", "diverged", "timeout", "other")
 SUMMARY_METRICS = ("time_to_target", "path_length", "min_clearance", "discomfort",
                    "stall_time", "control_effort", "max_speed_ratio", "act_us")
-CLEARANCES = ("min_clearance_boids", "min_clearance_cars", "min_clearance_walls")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -145,15 +154,14 @@ def build_plan(paths: Sequence[str | Path], controllers: Sequence[str], seeds: r
 
 def run_task(task: dict) -> dict:
     """Run one scenario x controller x seed; its CSV row as strings (a crash is a row too)."""
-    from ..pipeline import simulate
-    from ..report import build_report
 
     start = time.perf_counter()
     row = {"scenario": task["scenario"], "controller": task["controller"],
            "seed": str(task["seed"])}
     try:
         scenario = scenario_from_dict(task["raw"], task["source"], task["scenario"])
-        report = build_report(simulate(scenario, task["backend"], with_reference=False))
+        report = run_report(scenario, task["backend"], task.get("convergence", False),
+                            with_reference=False)
     except Exception as err:  # a run that crashed is a failed run, reported in its row
         return {**row, "outcome": "other", "passed": "false", "complete": "false",
                 "failure": f"error: {type(err).__name__}: {err}".splitlines()[0],
@@ -170,7 +178,7 @@ def report_cells(report: dict) -> dict[str, str]:
     act = report["timing"].get("controller_act") or {}
     acted = act.get("calls", 0) >= report["timing"]["steps"] and act.get("per_call_s")
     return {
-        "outcome": outcome(report),
+        "outcome": run_outcome(report),
         "passed": cell(report["passed"]),
         "complete": cell(report["complete"]),
         "time_to_target": cell(max(car["time_to_target"] for car in cars) if reached else None),
@@ -182,25 +190,10 @@ def report_cells(report: dict) -> dict[str, str]:
         "max_speed_ratio": cell(max(car["max_speed_ratio"] for car in cars)),
         "qp_slack_active": cell(qp.get("slack_active")),
         "qp_failed": cell(qp.get("failed")),
+        **numerics_cells(report),
         "failure": report["failures"][0] if report["failures"] else "",
         "act_us": cell(1e6 * act["per_call_s"] if acted else None),
     }
-
-
-def outcome(report: dict) -> str:
-    """success, collision, diverged, timeout or other (module docstring)."""
-    if report["passed"]:
-        return "success"
-    cars = report["cars"]
-    reason = (report["stop"] or {}).get("reason", "")
-    touched = any(car[key] is not None and car[key] <= 0 for car in cars for key in CLEARANCES)
-    if report["collisions"] or touched or CAR_COLLISION.search(reason):
-        return "collision"
-    if report["stop"] is not None:
-        return "diverged"
-    if not all(car["reached"] for car in cars):
-        return "timeout"
-    return "other"
 
 
 def _mean(values: Any) -> float:
@@ -227,6 +220,7 @@ def summarize_block(rows: Sequence[dict[str, str]]) -> dict[str, Any]:
     block["qp_slack_active_steps"] = sum(int(v) for v in floats(rows, "qp_slack_active"))
     block["qp_failed_steps"] = sum(int(v) for v in floats(rows, "qp_failed"))
     block["failures"] = failure_kinds(rows)
+    block.update(convergence_counts(rows))
     return block
 
 
@@ -251,11 +245,11 @@ def format_markdown(summary: dict) -> str:
     lines = [f"# compare: {', '.join(summary['controllers'])} on {summary['backend']}"
              + (f" ({summary['mapping']})" if summary["mapping"] else "")
              + f", seeds {summary['seeds']}", ""]
-    header = ("| controller | success [95 % CI] | collision | timeout | diverged | time to "
-              "target | path | min clearance | discomfort | stall s | effort | max v/vmax "
-              "| act us |")
+    header = ("| controller | success [95 % CI] | collision | timeout | diverged | integrator "
+              "| time to target | path | min clearance | discomfort | stall s | effort | "
+              "max v/vmax | act us |")
     for name in summary["scenarios"]:
-        lines += [f"## {name}", "", header, "|" + "---|" * 13]
+        lines += [f"## {name}", "", header, "|" + "---|" * 14]
         for block in summary["blocks"]:
             if block["scenario"] != name:
                 continue
@@ -264,6 +258,7 @@ def format_markdown(summary: dict) -> str:
                 f"| {block['controller']} | {_pct(block['success_rate'])} "
                 f"[{_pct(low)}, {_pct(high)}] | {_pct(block['collision_rate'])} | "
                 f"{_pct(block['timeout_rate'])} | {_pct(block['diverged_rate'])} | "
+                f"{_pct(block['integrator_failure_rate'])} | "
                 + " | ".join(_median(block[column], digits) for column, digits in (
                     ("time_to_target", 1), ("path_length", 1), ("min_clearance", 3),
                     ("discomfort", 3), ("stall_time", 1), ("control_effort", 1),
@@ -400,8 +395,9 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     seeds = parse_seeds(args.seeds)
     controllers = parse_controllers(args.controllers)
     check_options(args)
-    plan = build_plan([resolve_scenario(name) for name in args.scenarios], controllers, seeds,
-                      args.backend, args.mapping)
+    plan = with_convergence(build_plan([resolve_scenario(name) for name in args.scenarios],
+                                       controllers, seeds, args.backend, args.mapping),
+                            args.convergence)
     out = prepare_out(args, default_output_root() / "compare", CSV_NAME, SPEC_NAME,
                       plan.fingerprint, claim_parent=False)
     with SignalFlag() as flag:
@@ -412,6 +408,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         return status
     if not args.quiet:
         print(format_console(result.summary or {}))
+    warn_unconverged(result.summary)
     print(f"outputs: {out.path}")
     return EXIT_OK
 
@@ -453,5 +450,6 @@ def add_compare_parser(subparsers: Any) -> argparse.ArgumentParser:
     bars.add_argument("--quiet", action="store_true", help="no progress bar or summary table")
     bars.add_argument("--progress", action="store_true",
                       help="draw the progress bar even when stderr is not a terminal")
+    add_convergence_option(compare)
     compare.set_defaults(handler=cmd_compare)
     return compare

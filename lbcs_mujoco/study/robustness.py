@@ -40,7 +40,16 @@ from ..resources import default_output_root, resolve_scenario
 from ..scenario import MAPPINGS, parse_scenario, read_scenario_text, scenario_from_dict
 from ..signals import SignalFlag
 from .batch import Batch, run_batch
-from .command import check_options, guarded, prepare_out, progress_choice, unfinished
+from .command import (
+    add_convergence_option,
+    check_options,
+    guarded,
+    prepare_out,
+    progress_choice,
+    unfinished,
+    warn_unconverged,
+    with_convergence,
+)
 from .errors import StudyError
 from .grid import (
     parse_controllers,
@@ -180,7 +189,8 @@ def run_task(task: dict) -> dict:
     """One (fault, level, controller, seed): its CSV row."""
     return {"fault": task["fault"], "level": task["level"], "controller": task["controller"],
             "seed": str(task["seed"]),
-            **run_cells(task["raw"], task["source"], task["backend"])}
+            **run_cells(task["raw"], task["source"], task["backend"],
+                        task.get("convergence", False))}
 
 
 def summarize(plan: Plan, rows: dict[tuple, dict[str, str]]) -> dict[str, Any]:
@@ -300,9 +310,10 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
         raise StudyError("--faults NAME=L1,L2,...: give at least one fault (e.g. "
                          "--faults sensor_noise.position=0,0.02,0.05)")
     check_options(args)
-    plan = build_plan(resolve_scenario(args.scenario), parse_seeds(args.seeds),
-                      [parse_faults(t) for t in args.faults],
-                      parse_controllers(args.controllers), args.backend, args.mapping)
+    plan = with_convergence(build_plan(resolve_scenario(args.scenario), parse_seeds(args.seeds),
+                                       [parse_faults(t) for t in args.faults],
+                                       parse_controllers(args.controllers), args.backend,
+                                       args.mapping), args.convergence)
     out = prepare_out(args, default_output_root() / plan.name / "robustness", CSV_NAME,
                       SPEC_NAME, plan.fingerprint)
     with SignalFlag() as flag:
@@ -314,6 +325,7 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
     if not args.quiet:
         print(format_markdown(outcome.summary))
         print(f"outputs: {out.path}")
+    warn_unconverged(outcome.summary)
     return EXIT_OK
 
 
@@ -351,6 +363,7 @@ def add_study_parser(subparsers: Any) -> argparse.ArgumentParser:
     robust.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     robust.add_argument("--progress", action="store_true",
                         help="draw the progress bar even when stderr is not a terminal")
+    add_convergence_option(robust)
     robust.set_defaults(handler=cmd_robustness)
     study.set_defaults(handler=lambda _args: (study.print_help(), EXIT_BAD_INPUT)[1])
     return study

@@ -17,6 +17,8 @@ from typing import Any
 import numpy as np
 from scipy.stats import binomtest
 
+from ..outcomes import CAR_COLLISION
+
 QUANTILES = (0.05, 0.5, 0.95)
 Row = dict[str, str]
 
@@ -43,17 +45,15 @@ def quantiles(values: Sequence[float],
     return {f"q{q:g}": float(np.quantile(values, q)) for q in levels}
 
 
-OUTCOMES = ("success", "collision", "diverged", "timeout", "other")
-# A run that stopped on a domain term naming a car's disk (`boid 3 - car A overlap`,
-# `cars A-B overlap`, `car A left wall`): on ode that is the collision itself.
-CAR_COLLISION = re.compile(r"\bcars? \S+.*\b(overlap|wall)$")
+OUTCOMES = ("success", "collision", "diverged", "integrator_failure", "timeout", "other")
 
 
 def outcome(row: Row) -> str:
     """What one run came to: `success` (every check passed); `collision` (a MuJoCo contact,
     a protective-disk clearance <= 0, or a stop on a term naming a car's disk: the ode
-    backend's collision); `diverged`
-    (the run stopped early: it left the domain of L or crashed); `timeout` (it ran to the end
+    backend's collision); `integrator_failure` (the integrator's step fell below its floor:
+    the numerics failed, not the controller); `diverged` (the run stopped early: it left the
+    domain of L or crashed); `timeout` (it ran to the end
     without a collision but a car is not at its target); `other` (another check failed, e.g.
     a speed bound)."""
     if row["passed"] == "true":
@@ -67,7 +67,7 @@ def outcome(row: Row) -> str:
             or CAR_COLLISION.search(stopped_on):
         return "collision"
     if row["complete"] != "true":
-        return "diverged"
+        return "integrator_failure" if "integrator:" in stopped_on else "diverged"
     if any(key.endswith(".reached") and value == "false" for key, value in row.items()):
         return "timeout"
     return "other"
@@ -83,8 +83,9 @@ def outcome_rates(rows: Sequence[Row]) -> dict[str, Any]:
     block: dict[str, Any] = {"runs": n, "passed": passed,
                              "success_rate": passed / n if n else None,
                              "wilson_95": list(interval) if interval else None}
-    for kind in OUTCOMES[1:4]:
+    for kind in OUTCOMES[1:5]:
         block[f"{kind}_rate"] = kinds.count(kind) / n if n else None
+    block.update(convergence_counts(rows))
     return block
 
 
@@ -96,6 +97,14 @@ def failure_kinds(rows: Sequence[Row]) -> dict[str, int]:
             kind = re.sub(r"(?<![A-Za-z_])[-+]?\d[\d.e+-]*", "#", row["failure"])
             kinds[kind] = kinds.get(kind, 0) + 1
     return dict(sorted(kinds.items(), key=lambda kv: -kv[1]))
+
+
+def convergence_counts(rows: Sequence[Row]) -> dict[str, Any]:
+    """After --convergence: how many runs were checked and how many verdicts moved when the
+    numerics were refined (`not_converged`: those runs' outcome or claims are artefacts)."""
+    checked = [row for row in rows if row.get("converged")]
+    return {"convergence_checked": len(checked),
+            "not_converged": sum(row["converged"] == "false" for row in checked)}
 
 
 def summarize_group(rows: Sequence[Row], car_names: Sequence[str]) -> dict[str, Any]:

@@ -39,7 +39,16 @@ from ..resources import default_output_root, resolve_scenario
 from ..scenario import parse_scenario, read_scenario_text, scenario_from_dict
 from ..signals import SignalFlag
 from .batch import Batch, run_batch
-from .command import check_options, guarded, prepare_out, progress_choice, unfinished
+from .command import (
+    add_convergence_option,
+    check_options,
+    guarded,
+    prepare_out,
+    progress_choice,
+    unfinished,
+    warn_unconverged,
+    with_convergence,
+)
 from .errors import StudyError
 from .grid import Vary, grid_points, parse_seeds, parse_vary, seeded_raw, value_text
 from .plots import plot_histogram, plot_rates
@@ -123,7 +132,8 @@ def build_plan(path: str | Path, seeds: range, varies: list[Vary], backend: str,
 def run_task(task: dict) -> dict:
     """Run one (grid point, seed) and return its CSV row as a dict of strings."""
     return {"point": str(task["point"]), "seed": str(task["seed"]), **task["values"],
-            **run_cells(task["raw"], task["source"], task["backend"])}
+            **run_cells(task["raw"], task["source"], task["backend"],
+                        task.get("convergence", False))}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -229,8 +239,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     if args.jitter < 0 or not math.isfinite(args.jitter):
         raise StudyError(f"--jitter {args.jitter:g}: must be a finite radius >= 0")
     check_options(args)  # e.g. ray not installed: before anything is written
-    plan = build_plan(resolve_scenario(args.scenario), seeds, varies, args.backend, args.jitter,
-                      controller=args.controller)
+    plan = with_convergence(build_plan(resolve_scenario(args.scenario), seeds, varies,
+                                       args.backend, args.jitter, controller=args.controller),
+                            args.convergence)
     out = prepare_out(args, default_output_root() / plan.name / "sweep", CSV_NAME, SPEC_NAME,
                       plan.fingerprint)
     with SignalFlag() as flag:
@@ -242,6 +253,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     summary = outcome.summary or {}
     if not args.quiet:
         print(format_summary(summary))
+    warn_unconverged(summary)
     print(f"outputs: {out.path}")
     return EXIT_OK
 
@@ -302,5 +314,6 @@ def add_sweep_parser(subparsers: Any) -> argparse.ArgumentParser:
     sweep.add_argument("--quiet", action="store_true", help="no progress bar or summary table")
     sweep.add_argument("--progress", action="store_true",
                        help="draw the progress bar even when stderr is not a terminal")
+    add_convergence_option(sweep)
     sweep.set_defaults(handler=cmd_sweep)
     return sweep

@@ -1,0 +1,289 @@
+"""One control period of the Dormand-Prince 5(4) pair as a single compiled call: the compiled
+twins of `adaptive.AdaptiveIdealStepper`, `AdaptiveHeldSigmaStepper` and `AdaptiveBoidStepper`.
+
+    status = ideal_period(wf, wi, held, cars, boids, sigma, vel, L, dt, tol, stats,
+                          out_cars, out_boids, rows, f, nm)
+    status = boid_period(wf, wi, cars, boids, vel, has_vel, dt, tol, stats, out)
+
+The rules, constants and the order of every sum are `dopri5.py`'s (docs/numerics.md), so the
+two agree to round-off: stages in tableau order, a domain exit halves the step, an error norm
+(max over components of |h sum E_i k_i| / (atol + rtol max(|y|, |y_new|))) above 1 shrinks it
+by max(FAC_MIN, SAFETY err^(-1/5)), a rise of L (`check_lyapunov`) halves it; below the floor a
+domain exit is FAILED (the candidate goes to the out arrays for naming the term), an error is
+UNDERFLOW, a rise of L is accepted. `tol` = (rtol, atol, floor, check_lyapunov, roundoff);
+`stats` (STATS floats, kept across calls by the caller) holds the carried step proposal and
+the counts. `held`: the cars' sigma is `sigma` throughout (else the law's at every stage, and
+`sigma`, `vel`, `L` are the evaluation at the start).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .evaluation import (
+    BAD_SHAPE,
+    CAR_COLUMNS,
+    M_AT,
+    N_AT,
+    W_CP,
+    boid_velocity_into,
+    car_derivative,
+    evaluate_into,
+    row_offsets,
+)
+from .jit import INLINE, JIT
+
+OK, FAILED, UNDERFLOW = 0, 1, 2
+# stats entries
+H_NEXT, ACCEPTED, REJ_DOMAIN, REJ_ERROR, REJ_LYAPUNOV, AT_FLOOR, MIN_STEP, FAIL_AT = range(8)
+STATS = 8
+# tol entries
+RTOL, ATOL, FLOOR, CHECK_L, ROUNDOFF = range(5)
+
+# dopri5.py's tableau and constants (kept equal there by tests/test_dopri5.py)
+_A = np.array([[0.0, 0.0, 0.0, 0.0, 0.0],
+               [1 / 5, 0.0, 0.0, 0.0, 0.0],
+               [3 / 40, 9 / 40, 0.0, 0.0, 0.0],
+               [44 / 45, -56 / 15, 32 / 9, 0.0, 0.0],
+               [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729, 0.0],
+               [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656]])
+_B = np.array([35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84])
+_E = np.array([-71 / 57600, 0.0, 71 / 16695, -71 / 1920, 17253 / 339200, -22 / 525, 1 / 40])
+_SAFETY, _FAC_MIN, _FAC_MAX, _EXPONENT, _STRETCH = 0.9, 0.2, 10.0, -1 / 5, 1e-3
+
+
+def tableau() -> tuple:
+    """The kernels' (A, B, E, SAFETY, FAC_MIN, FAC_MAX, STRETCH), for the test against
+    dopri5.py's."""
+    return _A, _B, _E, _SAFETY, _FAC_MIN, _FAC_MAX, _STRETCH
+
+
+@njit(**INLINE)
+def _stage(y, k, weights, count, h, out) -> None:
+    """out = y + h (w_0 k_0 + w_1 k_1 + ...), over the first `count` slopes, in order."""
+    flat_y, flat_out = y.reshape(-1), out.reshape(-1)
+    size = flat_y.shape[0]
+    for c in range(size):
+        acc = weights[0] * k[0].reshape(-1)[c]
+        for j in range(1, count):
+            acc = acc + weights[j] * k[j].reshape(-1)[c]
+        flat_out[c] = flat_y[c] + h * acc
+
+
+@njit(**INLINE)
+def _error_norm(y, y_new, k, h, rtol, atol, current) -> float:
+    """max(current, max_c |h sum_i E_i k_i[c]| / (atol + rtol max(|y|, |y_new|)))."""
+    flat_y, flat_new = y.reshape(-1), y_new.reshape(-1)
+    worst = current
+    for c in range(flat_y.shape[0]):
+        acc = _E[0] * k[0].reshape(-1)[c]
+        for j in range(1, 7):
+            acc = acc + _E[j] * k[j].reshape(-1)[c]
+        scale = atol + rtol * max(abs(flat_y[c]), abs(flat_new[c]))
+        ratio = abs(h * acc) / scale
+        if not ratio <= worst:  # NaN propagates as "too large"
+            worst = ratio if ratio == ratio else np.inf
+    return worst
+
+
+@njit(**INLINE)
+def _factor(err, facmax) -> float:
+    """The step's growth after an accepted step of error `err`."""
+    if err == 0.0:
+        return _FAC_MAX
+    return min(facmax, max(_FAC_MIN, _SAFETY * err ** _EXPONENT))
+
+
+@njit(**INLINE)
+def _copy_evaluation(rows, f, nm, rows_to, f_to, nm_to) -> None:
+    rows_to[:] = rows
+    f_to[:] = f
+    nm_to[:] = nm
+
+
+@njit(**INLINE)
+def _slopes(cp, held, sigma, x, rows, r_sigma, r_vel, r_g, kx, kb) -> None:
+    """The slope at x whose evaluation is `rows`: eq. (1) under the law's or the held sigma,
+    the boid law (eq. 3)."""
+    if held:
+        car_derivative(cp, x, sigma, kx)
+    else:
+        car_derivative(cp, x, rows[r_sigma:r_vel], kx)
+    kb[:] = rows[r_vel:r_g]
+
+
+@njit(**JIT)
+def ideal_period(wf, wi, held, cars, boids, sigma, vel, L, dt, tol, stats, out_cars,
+                 out_boids, rows, f, nm) -> int:
+    """One period dt of `adaptive.AdaptiveIdealStepper` (`held` False) or
+    `AdaptiveHeldSigmaStepper` (`held` True) from (cars, boids); the end state to out_cars,
+    out_boids and its evaluation to (rows, f, nm) (OK), or the candidate that broke the
+    domain at the floor (FAILED), or the last valid state at an underflow (UNDERFLOW; the time
+    of failure, from the period's start, in stats[FAIL_AT]). BAD_SHAPE for mismatched arrays."""
+    m, n = cars.shape[0], boids.shape[0]
+    r_sigma, r_vel, r_g, _, r_end = row_offsets(n, m)
+    if not (m == wi[M_AT] and n == wi[N_AT] and cars.shape[1] == 5 and boids.shape[1] == 2
+            and sigma.shape[0] == m and sigma.shape[1] == 2 and vel.shape[0] == n
+            and vel.shape[1] == 2 and out_cars.shape[0] == m and out_boids.shape[0] == n
+            and rows.shape[0] == r_end):
+        return BAD_SHAPE
+    cp = wf[wi[W_CP]:wi[W_CP + 1]].reshape((m, CAR_COLUMNS))
+    rtol, atol, floor = tol[RTOL], tol[ATOL], tol[FLOOR]
+    check_lyapunov, roundoff = tol[CHECK_L] > 0 and not held, tol[ROUNDOFF]
+    x, b = cars.copy(), boids.copy()
+    xs, bs = np.empty((m, 5)), np.empty((n, 2))
+    kx, kb = np.empty((7, m, 5)), np.empty((7, n, 2))
+    ev_rows, ev_f, ev_nm = np.empty((r_end, 2)), np.empty((m, 3)), np.empty((n + m, m))
+    st_rows, st_f, st_nm = np.empty((r_end, 2)), np.empty((m, 3)), np.empty((n + m, m))
+    if held:  # the start's evaluation gives the boid law there
+        evaluate_into(wf, wi, x, b, ev_rows, ev_f, ev_nm)
+        if not ev_rows[1, 1] > 0:
+            out_cars[:] = x
+            out_boids[:] = b
+            return FAILED
+    else:
+        ev_rows[r_sigma:r_vel] = sigma
+        ev_rows[r_vel:r_g] = vel
+        ev_rows[0, 0] = L
+    _slopes(cp, held, sigma, x, ev_rows, r_sigma, r_vel, r_g, kx[0], kb[0])
+    done, facmax = 0.0, _FAC_MAX
+    h = min(stats[H_NEXT], dt)
+    while True:
+        remaining = dt - done
+        proposal = h
+        last = h * (1 + _STRETCH) >= remaining
+        if last:
+            h = remaining
+        reason, err, broke_stage = 0, 0.0, False  # reason 1 domain, 2 error, 3 lyapunov
+        for stage in range(1, 6):
+            _stage(x, kx, _A[stage], stage, h, xs)
+            _stage(b, kb, _A[stage], stage, h, bs)
+            evaluate_into(wf, wi, xs, bs, st_rows, st_f, st_nm)
+            if not st_rows[1, 1] > 0:
+                reason, broke_stage = 1, True
+                break
+            _slopes(cp, held, sigma, xs, st_rows, r_sigma, r_vel, r_g, kx[stage], kb[stage])
+        if reason == 0:
+            _stage(x, kx, _B, 6, h, out_cars)
+            _stage(b, kb, _B, 6, h, out_boids)
+            evaluate_into(wf, wi, out_cars, out_boids, rows, f, nm)
+            if not rows[1, 1] > 0:
+                reason = 1
+            else:
+                _slopes(cp, held, sigma, out_cars, rows, r_sigma, r_vel, r_g, kx[6], kb[6])
+                err = _error_norm(x, out_cars, kx, h, rtol, atol, 0.0)
+                err = _error_norm(b, out_boids, kb, h, rtol, atol, err)
+                if not err <= 1.0:
+                    reason = 2
+                elif check_lyapunov and not (ev_rows[0, 0] + roundoff
+                                             * max(1.0, abs(ev_rows[0, 0])) >= rows[0, 0]):
+                    reason = 3
+        if reason == 1:
+            stats[REJ_DOMAIN] += 1
+        elif reason == 2:
+            stats[REJ_ERROR] += 1
+        elif reason == 3:
+            stats[REJ_LYAPUNOV] += 1
+        if reason != 0:
+            shrunk = h * max(_FAC_MIN, _SAFETY * err ** _EXPONENT) if reason == 2 else h / 2
+            if shrunk >= floor:
+                h, facmax = shrunk, 1.0
+                continue
+            if reason == 1:
+                if broke_stage:  # the candidate to name is the stage
+                    out_cars[:] = xs
+                    out_boids[:] = bs
+                stats[FAIL_AT] = done
+                return FAILED
+            if reason == 2:
+                out_cars[:] = x
+                out_boids[:] = b
+                _copy_evaluation(ev_rows, ev_f, ev_nm, rows, f, nm)
+                stats[FAIL_AT] = done
+                return UNDERFLOW
+            stats[AT_FLOOR] += 1  # reason 3 at the floor: accept the valid state
+        stats[ACCEPTED] += 1
+        stats[MIN_STEP] = min(stats[MIN_STEP], h)
+        factor = _factor(err, facmax) if reason == 0 else 1.0
+        if last:
+            if reason == 0:
+                stats[H_NEXT] = max(h * factor, proposal)
+            return OK
+        x[:] = out_cars
+        b[:] = out_boids
+        _copy_evaluation(rows, f, nm, ev_rows, ev_f, ev_nm)
+        kx[0] = kx[6]
+        kb[0] = kb[6]
+        done += h
+        if reason == 0:
+            h *= factor
+            facmax = _FAC_MAX
+
+
+@njit(**JIT)
+def boid_period(wf, wi, cars, boids, vel, has_vel, dt, tol, stats, out) -> int:
+    """One period dt of `adaptive.AdaptiveBoidStepper`: the boids alone, the cars held at
+    `cars`, bounded by the boids' own barriers (WB, Q, S). `vel` is the boid law at `boids`
+    when `has_vel`. `out` (n, 2) receives the end (OK), the candidate that broke a barrier at
+    the floor (FAILED) or the last valid boids (UNDERFLOW). BAD_SHAPE for mismatched arrays."""
+    n = boids.shape[0]
+    if not (n == wi[N_AT] and boids.shape[1] == 2 and vel.shape[0] == n and vel.shape[1] == 2
+            and out.shape[0] == n and cars.shape[0] == wi[M_AT] and cars.shape[1] == 5):
+        return BAD_SHAPE
+    rtol, atol, floor = tol[RTOL], tol[ATOL], tol[FLOOR]
+    b, bs, kb = boids.copy(), np.empty((n, 2)), np.empty((7, n, 2))
+    if has_vel:
+        kb[0] = vel
+    elif boid_velocity_into(wf, wi, cars, b, kb[0]) <= 0:
+        out[:] = b
+        return FAILED
+    done, facmax = 0.0, _FAC_MAX
+    h = min(stats[H_NEXT], dt)
+    while True:
+        remaining = dt - done
+        proposal = h
+        last = h * (1 + _STRETCH) >= remaining
+        if last:
+            h = remaining
+        reason, err, broke_stage = 0, 0.0, False
+        for stage in range(1, 6):
+            _stage(b, kb, _A[stage], stage, h, bs)
+            if boid_velocity_into(wf, wi, cars, bs, kb[stage]) <= 0:
+                reason, broke_stage = 1, True
+                break
+        if reason == 0:
+            _stage(b, kb, _B, 6, h, out)
+            if boid_velocity_into(wf, wi, cars, out, kb[6]) <= 0:
+                reason = 1
+            else:
+                err = _error_norm(b, out, kb, h, rtol, atol, 0.0)
+                if not err <= 1.0:
+                    reason = 2
+        if reason == 1:
+            stats[REJ_DOMAIN] += 1
+        elif reason == 2:
+            stats[REJ_ERROR] += 1
+        if reason != 0:
+            shrunk = h * max(_FAC_MIN, _SAFETY * err ** _EXPONENT) if reason == 2 else h / 2
+            if shrunk >= floor:
+                h, facmax = shrunk, 1.0
+                continue
+            stats[FAIL_AT] = done
+            if reason == 1:
+                if broke_stage:
+                    out[:] = bs
+                return FAILED
+            out[:] = b
+            return UNDERFLOW
+        stats[ACCEPTED] += 1
+        stats[MIN_STEP] = min(stats[MIN_STEP], h)
+        factor = _factor(err, facmax)
+        if last:
+            stats[H_NEXT] = max(h * factor, proposal)
+            return OK
+        b[:] = out
+        kb[0] = kb[6]
+        done += h
+        h *= factor
+        facmax = _FAC_MAX

@@ -1,0 +1,144 @@
+"""The compiled dopri5 steppers behind `adaptive.py`'s interface.
+
+    stepper = CompiledAdaptiveIdealStepper(controller, integration, dt)
+    car_state, boid_pos, ev = stepper.step(t, car_state, boid_pos, ev, h)
+    held = CompiledAdaptiveHeldSigmaStepper(controller, integration, dt)
+    boids = CompiledAdaptiveBoidStepper(controller, integration, dt)
+
+Each period is one compiled call (adaptive.py in this package); the counts live in a float
+array the kernels update (`CompiledStepControl`, with `dopri5.StepControl`'s `summary`). The
+error path names the broken term with the numpy reference's `domain_violation`, as the RK4
+steppers do.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..controller import Evaluation
+from ..dopri5 import DOMAIN, ERROR, FLOOR_FRACTION, LYAPUNOV
+from ..errors import DivergenceError, IntegratorError
+from ..integrate import L_ROUNDOFF, lyapunov_checked
+from ..scenario import Integration
+from . import adaptive
+from .engine import CompiledController
+from .evaluation import BAD_SHAPE
+
+
+class CompiledStepControl:
+    """The tolerances and counts of one compiled stepper (`stats` is the kernels' array)."""
+
+    def __init__(self, integration: Integration, dt: float, check_lyapunov: bool) -> None:
+        self.floor = dt * FLOOR_FRACTION
+        self.tol = np.array([integration.rtol, integration.atol, self.floor,
+                             1.0 if check_lyapunov else 0.0, L_ROUNDOFF])
+        self.stats = np.zeros(adaptive.STATS)
+        self.reset()
+
+    def reset(self) -> None:
+        self.stats[:] = 0.0
+        self.stats[adaptive.H_NEXT] = np.inf
+        self.stats[adaptive.MIN_STEP] = np.inf
+
+    @property
+    def rejected(self) -> dict[str, int]:
+        s = self.stats
+        return {DOMAIN: int(s[adaptive.REJ_DOMAIN]), ERROR: int(s[adaptive.REJ_ERROR]),
+                LYAPUNOV: int(s[adaptive.REJ_LYAPUNOV])}
+
+    def summary(self) -> dict:
+        """As dopri5.StepControl.summary."""
+        accepted = int(self.stats[adaptive.ACCEPTED])
+        return {"accepted_steps": accepted, "rejected_steps": sum(self.rejected.values()),
+                "rejected_by": self.rejected,
+                "accepted_at_floor": int(self.stats[adaptive.AT_FLOOR]),
+                "min_step": None if accepted == 0 else float(self.stats[adaptive.MIN_STEP])}
+
+
+class _CompiledAdaptive:
+    def __init__(self, controller: CompiledController, integration: Integration, dt: float,
+                 check_lyapunov: bool = False) -> None:
+        self.controller = controller
+        self.control = CompiledStepControl(integration, dt, check_lyapunov)
+
+    @property
+    def splits(self) -> int:
+        return sum(self.control.rejected.values())
+
+    def reset(self) -> None:
+        self.control.reset()
+
+    def _fail(self, status: int, t: float, cars: np.ndarray, boids: np.ndarray,
+              boids_only: bool = False) -> None:
+        at = t + float(self.control.stats[adaptive.FAIL_AT])
+        if status == adaptive.UNDERFLOW:
+            raise IntegratorError(at, self.control.floor)
+        term = self.controller.domain_violation(cars, boids, boids_only=boids_only)
+        raise DivergenceError(at, term or ("boid integration left the domain of L"
+                                           if boids_only else "the state left the domain of L"))
+
+
+class CompiledAdaptiveIdealStepper(_CompiledAdaptive):
+    """`adaptive.AdaptiveIdealStepper` with each period one compiled call."""
+
+    def __init__(self, controller: CompiledController, integration: Integration,
+                 dt: float) -> None:
+        super().__init__(controller, integration, dt, lyapunov_checked(controller))
+
+    def step(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, ev: Evaluation,
+             h: float) -> tuple[np.ndarray, np.ndarray, Evaluation]:
+        return _ideal(self, False, t, car_state, boid_pos, ev.sigma, ev.boid_vel, float(ev.L),
+                      h)
+
+
+class CompiledAdaptiveHeldSigmaStepper(_CompiledAdaptive):
+    """`adaptive.AdaptiveHeldSigmaStepper` with each period one compiled call."""
+
+    def step(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, sigma: np.ndarray,
+             h: float) -> tuple[np.ndarray, np.ndarray, Evaluation]:
+        ctrl = self.controller
+        return _ideal(self, True, t, car_state, boid_pos, np.asarray(sigma, dtype=float),
+                      np.empty((ctrl.n, 2)), 0.0, h)
+
+
+def _ideal(stepper: _CompiledAdaptive, held: bool, t: float, car_state: np.ndarray,
+           boid_pos: np.ndarray, sigma: np.ndarray, vel: np.ndarray, L: float, h: float
+           ) -> tuple[np.ndarray, np.ndarray, Evaluation]:
+    ctrl, control = stepper.controller, stepper.control
+    cars, boids = np.empty((ctrl.m, 5)), np.empty((ctrl.n, 2))
+    rows, f, nm = ctrl.new_evaluation()
+    status = adaptive.ideal_period(*ctrl.packed, held, *_inputs(car_state, boid_pos, sigma, vel),
+                                   L, float(h), control.tol, control.stats, cars, boids, rows,
+                                   f, nm)
+    if status == BAD_SHAPE:
+        raise ValueError(ctrl._shape_error(car_state, boid_pos) + " (or a wrong sigma)")
+    if status != adaptive.OK:
+        stepper._fail(status, t, cars, boids)
+    return cars, boids, ctrl.wrap(rows, f, nm)
+
+
+class CompiledAdaptiveBoidStepper(_CompiledAdaptive):
+    """`adaptive.AdaptiveBoidStepper` with each period one compiled call."""
+
+    def step(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, h: float,
+             velocity: np.ndarray | None = None) -> np.ndarray:
+        ctrl = self.controller
+        if ctrl.n == 0:
+            return boid_pos
+        out = np.empty((ctrl.n, 2))
+        known = velocity is not None
+        status = adaptive.boid_period(*ctrl.packed, *_inputs(car_state, boid_pos,
+                                                             velocity if known else out),
+                                      known, float(h), self.control.tol, self.control.stats,
+                                      out)
+        if status == BAD_SHAPE:
+            raise ValueError(ctrl._shape_error(car_state, boid_pos) + " (or a wrong velocity)")
+        if status != adaptive.OK:
+            self._fail(status, t, car_state, out, boids_only=True)
+        return out
+
+
+def _inputs(*arrays: object) -> tuple:
+    """The arrays as float64 (the kernels take any layout, read-only included)."""
+    return tuple(a if isinstance(a, np.ndarray) and a.dtype == np.float64
+                 else np.asarray(a, dtype=np.float64) for a in arrays)

@@ -1,0 +1,51 @@
+"""What a run came to, from its report: the outcome studies count, and the stop that was a
+collision.
+
+    kind = run_outcome(report)        # success | collision | diverged | integrator_failure | ...
+    term = collision_stop(report["stop"])   # "boid 3 - car A overlap", or None
+"""
+
+from __future__ import annotations
+
+import re
+
+# A domain term naming an overlap or a disk through a wall: the collision a stop prevented.
+COLLISION_TERM = re.compile(r"(overlap|wall)$")
+# ... and one naming a car's disk (`boid 3 - car A overlap`, `cars A-B overlap`, `car A left
+# wall`): on ode that is the car's collision itself.
+CAR_COLLISION = re.compile(r"\bcars? \S+.*\b(overlap|wall)$")
+
+OUTCOMES = ("success", "collision", "diverged", "integrator_failure", "timeout", "other")
+CLEARANCES = ("min_clearance_boids", "min_clearance_cars", "min_clearance_walls")
+INTEGRATOR_STOP = "integrator:"  # the stop reason of errors.IntegratorError
+
+
+def run_outcome(report: dict) -> str:
+    """What one run came to: `success` (every check passed); `collision` (a MuJoCo contact,
+    a protective-disk clearance <= 0, or a stop on an overlap or a wall naming a car: the ode
+    backend's collision); `integrator_failure` (the integrator's step fell below its floor: the
+    numerics failed, not the controller); `diverged` (stopped early for another reason: a
+    speed bound crossed, non-finite physics); `timeout` (ran to the end, a car not at its
+    target); `other` (another check failed)."""
+    if report["passed"]:
+        return "success"
+    cars = report["cars"]
+    stop = report["stop"]
+    touched = any(car[key] is not None and car[key] <= 0 for car in cars for key in CLEARANCES)
+    if report["collisions"] or touched or CAR_COLLISION.search(collision_stop(stop) or ""):
+        return "collision"
+    if stop is not None:
+        reason = stop["reason"].rpartition("domain: ")[2]
+        return "integrator_failure" if reason.startswith(INTEGRATOR_STOP) else "diverged"
+    if not all(car["reached"] for car in cars):
+        return "timeout"
+    return "other"
+
+
+def collision_stop(stop: dict | None) -> str | None:
+    """The domain term a run stopped on when it names an overlap or a wall crossing (`boid 3
+    - car A overlap`, `car A left wall`): the collision the stop prevented; else None."""
+    if stop is None:
+        return None
+    term = stop["reason"].rpartition(": ")[2]
+    return term if COLLISION_TERM.search(term) else None

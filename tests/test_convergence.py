@@ -1,0 +1,63 @@
+"""`--convergence` (issue 18): a verdict is reported with whether finer numerics move it.
+
+The smooth base scenario is converged; dense_swarm on MuJoCo under fixed-step RK4 is not (its
+boids jump at ~1000 units/s with the cars held, L rises; at dt/2 neither happens), and the
+console says so loudly. Each run is short: 5-10 simulated seconds.
+"""
+
+from __future__ import annotations
+
+import json
+
+import yaml
+from conftest import REPO, run_cli, scenario_dict
+
+from lbcs_mujoco.numerics import refined_scenario
+from lbcs_mujoco.scenario import load_scenario
+
+
+def test_smooth_scenario_is_converged(tmp_path, tmp_yaml):
+    path = tmp_yaml(scenario_dict(time={"duration": 5, "dt": 0.01}))
+    result = run_cli("run", str(path), "--backend", "ode", "--no-video", "--no-plots",
+                     "--convergence", "--quiet", "--out", str(tmp_path / "out"))
+    assert result.returncode == 1, result.stderr  # 5 s is too short to arrive: a timeout
+    report = json.loads((tmp_path / "out" / "report.json").read_text())
+    check = report["numerics"]["convergence"]
+    assert check["converged"] is True and check["outcome"] == check["refined_outcome"]
+    assert check["refined"] == "rtol 1e-08, atol 1e-10"
+    assert check["max_car_difference"] < 1e-5
+    assert "converged: outcome and claims unchanged" in result.stdout
+    assert "NOT CONVERGED" not in result.stdout
+
+
+def test_rk4_on_dense_swarm_is_not_converged(tmp_path):
+    raw = yaml.safe_load((REPO / "scenarios" / "challenge" / "dense_swarm.yaml").read_text())
+    raw["time"]["duration"] = 10
+    raw["integration"] = {"method": "rk4"}
+    path = tmp_path / "dense_rk4.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    result = run_cli("run", str(path), "--no-video", "--no-plots", "--convergence", "--quiet",
+                     "--out", str(tmp_path / "out"))
+    report = json.loads((tmp_path / "out" / "report.json").read_text())
+    check = report["numerics"]["convergence"]
+    assert check["converged"] is False and "theorem2" in check["changed_claims"]
+    assert check["refined"] == "time.dt 0.005, physics.timestep 0.001"
+    assert report["numerics"]["max_boid_speed"] > 100  # the jumps the refined run does not have
+    assert "NOT CONVERGED" in result.stdout
+    # the same file under dopri5 (the default) is converged
+    raw["integration"] = {"method": "dopri5"}
+    path.write_text(yaml.safe_dump(raw))
+    result = run_cli("run", str(path), "--no-video", "--no-plots", "--convergence", "--quiet",
+                     "--out", str(tmp_path / "out5"))
+    report = json.loads((tmp_path / "out5" / "report.json").read_text())
+    assert report["numerics"]["convergence"]["converged"] is True, result.stdout
+    assert report["numerics"]["max_boid_speed"] < 20
+
+
+def test_refined_scenario_halves_what_each_method_has():
+    scenario = load_scenario(REPO / "scenarios" / "crossing.yaml")
+    finer = refined_scenario(scenario, "mujoco")
+    assert finer.integration.rtol == scenario.integration.rtol / 100
+    assert finer.dt == scenario.dt and finer.physics.timestep == scenario.physics.timestep / 2
+    rk4 = refined_scenario(scenario.with_integration(method="rk4"), "ode")
+    assert rk4.dt == scenario.dt / 2 and rk4.physics.timestep == scenario.physics.timestep
