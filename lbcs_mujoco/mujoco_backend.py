@@ -14,7 +14,8 @@ Each control period `dt` (lbcs-math.md, "From sigma to MuJoCo"; mujoco-notes.md)
 3. map sigma to the actuators through the scenario's `mapping` (`actuation.py`);
 4. move the boids over the period with the cars held at their measured state
    (`steppers.boids`: the same law as the ode backend, error-controlled under dopri5) and
-   write `mocap_pos`;
+   write `mocap_pos`; with `physics.boid_coupling: substep` the boids move over each physics
+   step instead, the cars' centres read from MuJoCo before it (docs/numerics.md);
 5. step the physics `dt / timestep` times, recording every contact between two of {chassis of
    different cars, chassis and boids, chassis and walls} (wheel-ground contacts are not
    collisions; the bitmasks of `model.CONTYPE` admit no other pairs).
@@ -204,14 +205,21 @@ class MujocoPhysics:
         step the physics; returns the measured state (the evaluation there is the caller's)."""
         data, dt = self.data, self.scenario.dt
         self.actuation.apply(data, car_state, sigma)
-        boid_pos = self.boid_stepper.step(t, car_state, boid_pos, dt, ev.boid_vel)
-        self._write_boids(boid_pos)
+        per_substep = self.scenario.physics.boid_coupling == "substep"
+        if not per_substep:
+            boid_pos = self.boid_stepper.step(t, car_state, boid_pos, dt, ev.boid_vel)
+            self._write_boids(boid_pos)
         commanded = data.ctrl.copy() if self.delay_substeps else None
+        h = dt / self.substeps
         for sub in range(self.substeps):
+            if per_substep:  # the boids over this physics step, the cars where MuJoCo has them
+                boid_pos = self.boid_stepper.step(t + sub * h, self._cars_now(car_state, sub),
+                                                  boid_pos, h, ev.boid_vel if sub == 0 else None)
+                self._write_boids(boid_pos)
             if commanded is not None:  # the actuators get the command of `delay` ago
                 data.ctrl[:] = self.delay.push(commanded)
             mujoco.mj_step(self.model, data)
-            self.contacts.update(t + (sub + 1) * dt / self.substeps, data)
+            self.contacts.update(t + (sub + 1) * h, data)
         previous = car_state
         if self._compiled_readout is not None:
             measured = self._compiled_readout.read(data, previous, sigma, dt)
@@ -224,6 +232,15 @@ class MujocoPhysics:
         self.car_state, self.slip = self.readout.read(data)
         self.accel.update(previous, self.car_state, sigma, dt)
         return self.car_state, boid_pos, None
+
+    def _cars_now(self, car_state: np.ndarray, sub: int) -> np.ndarray:
+        """The cars as the boids' law sees them at physics step `sub` of the period: the
+        measured state with the centres where MuJoCo has them now (the law uses only them)."""
+        if sub == 0:
+            return car_state
+        cars = car_state.copy()
+        cars[:, :2] = self.data.qpos[self.readout.qpos_adr[:, None] + np.arange(2)[None, :]]
+        return cars
 
     def observe(self, car_state: np.ndarray) -> None:
         """Rear-axle slip and the eq. (1) position-law residual at the current state (the

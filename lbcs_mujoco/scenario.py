@@ -31,6 +31,9 @@ MAPPINGS = ("plain", "inverse-dynamics", "ackermann")
 DEFAULT_MAPPING = "inverse-dynamics"
 STEERING_LIMITS = ("none", "clip")
 FRONT_WHEELS = ("caster", "steered")
+# physics.boid_coupling: the boids are integrated over the control period with the cars held at
+# its start (period), or over each physics step with the cars where MuJoCo has them (substep)
+BOID_COUPLINGS = ("period", "substep")
 MAX_BOIDS = 20000
 MAX_CARS = 200
 MAX_STEPS = 5_000_000
@@ -103,6 +106,7 @@ class Physics:
     friction: float = 1.0
     faults: Faults = field(default_factory=Faults)  # physics.faults, all off by default
     barrier_guard: float = 0.0
+    boid_coupling: str = "period"  # how the cars enter the boids' law (BOID_COUPLINGS)
 
 
 @dataclass(frozen=True)
@@ -454,7 +458,8 @@ class _Validator:
 
     def physics(self, raw: Any, dt: float) -> Physics:
         section = self.mapping(raw, "physics", {"timestep", "front_wheels", "friction",
-                                                "barrier_guard", "faults"}, set())
+                                                "barrier_guard", "faults", "boid_coupling"},
+                               set())
         default = dt / math.ceil(dt / DEFAULT_TIMESTEP - 1e-9)
         timestep = self.number(section.get("timestep", default), "physics.timestep",
                                positive=True)
@@ -478,8 +483,10 @@ class _Validator:
             raise self.fail("physics.barrier_guard", f"must be < 0.5 (a fraction of v_max and "
                             f"w_max), got {guard:g}")
         faults = self.faults(section.get("faults", {}), timestep)
+        coupling = self.choice(section.get("boid_coupling", "period"), "physics.boid_coupling",
+                               BOID_COUPLINGS)
         return Physics(timestep=timestep, front_wheels=front, friction=friction,
-                       barrier_guard=guard, faults=faults)
+                       barrier_guard=guard, faults=faults, boid_coupling=coupling)
 
     def faults(self, raw: Any, timestep: float) -> Faults:
         """`physics.faults` (faults.py): every value checked, the delay a whole number of

@@ -359,6 +359,7 @@ class TeeMonitor:
         self.reference, self.compiled = Monitor(scenario), CompiledMonitor(scenario)
         self.lyapunov = self.reference.lyapunov  # not compiled: the Simulation updates it
         self.compiled.lyapunov = self.lyapunov
+        self.speeds = self.compiled.speeds = self.reference.speeds  # the Simulation updates it
 
     def observe(self, t, car_state, boid_pos, ev, command):
         steer = steering_angle(car_state, self.reference.scenario.cars.wheelbase)

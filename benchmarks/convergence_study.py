@@ -1,0 +1,85 @@
+"""The convergence study behind the default integration tolerances (docs/numerics.md).
+
+    python benchmarks/convergence_study.py [--backends ode,mujoco] [--scenarios a,b]
+        [--rtols 1e-4,1e-5,1e-6,1e-7,1e-9] [-o benchmarks/results/convergence.json]
+
+Every bundled and challenge scenario (lbcs, its own seed) is run under dopri5 at each rtol
+(atol = rtol / 100), and under rk4, on each backend. For each run: the outcome, every claim's
+verdict, the final car positions, the accepted and rejected steps and the wall time. Against
+the tightest rtol of the same scenario and backend: the largest final position difference
+and whether the outcome and the claims agree. A default is sound when, at it, every
+scenario's outcome and claims equal the tightest run's.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from common import machine
+
+from lbcs_mujoco.outcomes import run_outcome
+from lbcs_mujoco.pipeline import simulate
+from lbcs_mujoco.report import build_report
+from lbcs_mujoco.resources import bundled_scenarios
+from lbcs_mujoco.scenario import load_scenario
+
+HERE = Path(__file__).resolve().parent
+HEAVY = {"large_swarm", "challenge/crowd_1000", "paper"}  # minutes per run on MuJoCo
+
+
+def one_run(scenario, backend: str) -> dict:
+    started = time.perf_counter()
+    report = build_report(simulate(scenario, backend, with_reference=False))
+    numerics = report["numerics"]
+    return {"outcome": run_outcome(report),
+            "claims": {claim["id"]: claim["held"] for claim in report["claims"]
+                       if claim["id"] != "tracks_ideal"},
+            "final": [[car["final_position_error"], car["time_to_target"]]
+                      for car in report["cars"]],
+            "accepted": numerics.get("accepted_steps"), "rejected": numerics.get("rejected_steps"),
+            "max_boid_speed": numerics["max_boid_speed"], "L_rises": report["lyapunov"]["rises"],
+            "wall_s": time.perf_counter() - started}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--backends", default="ode,mujoco")
+    parser.add_argument("--scenarios", default="", help="names (default: every bundled one)")
+    parser.add_argument("--rtols", default="1e-4,1e-5,1e-6,1e-7,1e-9")
+    parser.add_argument("--skip-heavy-mujoco", action="store_true",
+                        help="leave paper, large_swarm and crowd_1000 out on mujoco")
+    parser.add_argument("-o", "--output", default=str(HERE / "results" / "convergence.json"))
+    args = parser.parse_args()
+    names = args.scenarios.split(",") if args.scenarios else sorted(bundled_scenarios())
+    rtols = [float(text) for text in args.rtols.split(",")]
+    tightest = min(rtols)
+    results = []
+    for backend in args.backends.split(","):
+        for name in names:
+            if backend == "mujoco" and args.skip_heavy_mujoco and name in HEAVY:
+                continue
+            base = load_scenario(bundled_scenarios()[name])
+            runs = {f"dopri5 {rtol:g}": one_run(base.with_integration(
+                method="dopri5", rtol=rtol, atol=rtol / 100), backend) for rtol in rtols}
+            runs["rk4"] = one_run(base.with_integration(method="rk4"), backend)
+            reference = runs[f"dopri5 {tightest:g}"]
+            for run in runs.values():
+                run["same_outcome_and_claims"] = (run["outcome"] == reference["outcome"]
+                                                  and run["claims"] == reference["claims"])
+                run["final_error_difference"] = max(
+                    abs(a[0] - b[0]) for a, b in zip(run["final"], reference["final"],
+                                                     strict=True))
+            results.append({"scenario": name, "backend": backend, "runs": runs})
+            print(name, backend, {key: (run["outcome"], run["same_outcome_and_claims"],
+                                        f"{run['final_error_difference']:.2e}",
+                                        f"{run['wall_s']:.1f}s") for key, run in runs.items()},
+                  flush=True)
+            Path(args.output).write_text(json.dumps({"machine": machine(), "rtols": rtols,
+                                                     "results": results}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
