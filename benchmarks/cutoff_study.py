@@ -6,9 +6,10 @@ truncation (interaction_width 0) and the smooth switch.
     python benchmarks/cutoff_study.py --quick          # shorter runs (a smoke test)
     python benchmarks/cutoff_study.py --part rises --widths 0 0.425 --dts 0.01
 
-`rises`: large_swarm (or `--scenario`) on ode under today's RK4, per width and dt: the
-control periods in which L rose (L_k > L_{k-1}), the largest rise and its time, the
-integrator's splits, and how many close pairs sit within 0.01 of r_c at the end.
+`rises`: large_swarm (or `--scenario`) on ode under fixed-step RK4 (`--method dopri5`: the
+error-controlled integrator), per width and dt: the control periods in which L rose
+(L_k > L_{k-1}), the largest rise and its time, the integrator's splits (rk4) or rejected
+steps (dopri5), and how many close pairs sit within 0.01 of r_c at the end.
 `--check-lyapunov` also turns on the exact mode's "L must not rise" step acceptance (the
 stepper's own check), to see whether the cut-off run can live with it.
 
@@ -32,6 +33,7 @@ import numpy as np
 from common import machine, median_time
 
 from lbcs_mujoco.cutoff import default_width
+from lbcs_mujoco.kernels.adaptive import CHECK_L
 from lbcs_mujoco.resources import resolve_scenario
 from lbcs_mujoco.scenario import Scenario, load_scenario, scenario_from_dict
 from lbcs_mujoco.simulation import Simulation
@@ -41,11 +43,13 @@ NEAR_KINK = 0.01  # a close pair within this of r_c "sits on the kink"
 
 
 def variant(name: str, width: float | None, dt: float, duration: float | None = None,
-            swarms: int | None = None, radius: float | None = 2.0) -> Scenario:
+            swarms: int | None = None, radius: float | None = 2.0,
+            method: str = "rk4") -> Scenario:
     """Bundled scenario `name` with the cut-off's width (None: the default), dt, duration,
-    its first `swarms` swarms, or all pairs (radius None)."""
+    its first `swarms` swarms, or all pairs (radius None), integrated with `method`."""
     raw = copy.deepcopy(load_scenario(resolve_scenario(name)).raw)
     raw["time"]["dt"] = dt
+    raw["integration"] = {**raw.get("integration", {}), "method": method}
     if duration is not None:
         raw["time"]["duration"] = duration
     if swarms is not None:
@@ -62,7 +66,9 @@ def run_rises(scenario: Scenario, check_lyapunov: bool) -> dict:
     """Step `scenario` on ode, recording L at each control step."""
     sim = Simulation(scenario, backend="ode")
     stepper = sim._physics.stepper
-    if check_lyapunov:
+    if check_lyapunov and hasattr(stepper, "control"):  # dopri5 (compiled)
+        stepper.control.tol[CHECK_L] = 1.0
+    elif check_lyapunov:  # rk4
         stepper.check_lyapunov = True
     L = [sim.evaluation.L]
     started = time.perf_counter()
@@ -76,7 +82,9 @@ def run_rises(scenario: Scenario, check_lyapunov: bool) -> dict:
     boids, r = sim.boid_pos, scenario.interaction_radius
     gaps = np.linalg.norm(boids[:, None] - boids[None], axis=2)[np.triu_indices(len(boids), 1)]
     close = gaps[gaps < r]
+    steps = stepper.control.summary() if hasattr(stepper, "control") else None
     return {"width": scenario.interaction_width, "dt": scenario.dt,
+            "method": scenario.integration.method, "steps": steps,
             "check_lyapunov": check_lyapunov, "t_end": sim.t, "stop": sim.stop_reason,
             "periods": len(rise), "rises": int((rise > 0).sum()),
             "max_rise": float(rise[worst]), "max_rise_t": (worst + 1) * scenario.dt,
@@ -155,6 +163,8 @@ def main() -> None:
     parser.add_argument("--dts", type=float, nargs="*", default=[0.01, 0.005])
     parser.add_argument("--duration", type=float, default=None)
     parser.add_argument("--check-lyapunov", action="store_true")
+    parser.add_argument("--method", choices=("rk4", "dopri5"), default="rk4",
+                        help="integration.method of the `rises` runs (rk4: fixed-step RK4)")
     parser.add_argument("--scenario", default="large_swarm",
                         help="bundled scenario of the `rises` part (e.g. challenge/crowd_1000)")
     parser.add_argument("--out", type=Path, default=RESULTS)
@@ -164,7 +174,8 @@ def main() -> None:
     if args.part in ("rises", "all"):
         duration = args.duration or (10.0 if args.quick else None)
         results["rises"] = {"scenario": f"{args.scenario}, ode, exact, r_c 2", "rows": [
-            run_rises(variant(args.scenario, w, dt, duration), args.check_lyapunov)
+            run_rises(variant(args.scenario, w, dt, duration, method=args.method),
+                      args.check_lyapunov)
             for w in widths for dt in args.dts]}
         for row in results["rises"]["rows"]:
             print(json.dumps(row), flush=True)
