@@ -3,8 +3,9 @@ by side in one process.
 
     python benchmarks/bench_loop.py [out.json] [--quick]
 
-Per scenario (paper, crossing, large_swarm) and engine (numpy, compiled), medians over
-repeats, each repeat measuring in turn along the same two runs (after a warm-up):
+Per scenario (paper, crossing, large_swarm), engine and integration method (numpy dopri5,
+compiled rk4, compiled dopri5: `ROWS`), medians over repeats, each repeat measuring in turn
+along the same two runs (after a warm-up):
 - `floor_s`: one control period of bare physics, `mj_step` x substeps from a copy of the
   simulation's MjData, at each state along the run (the physics floor);
 - `mujoco_step_s`: one control step of `Simulation(.., "mujoco")`, and `ratio_to_floor`;
@@ -15,7 +16,8 @@ repeats, each repeat measuring in turn along the same two runs (after a warm-up)
 - the real-time factors dt / step on both backends.
 For the compiled engine, `breakdown_s` splits a MuJoCo control step by part (wrapped calls,
 their overhead included; `rest` is the Simulation's own Python; medians per part).
-`targets` states issue 11's loop targets and whether this run met them. Ratios measured in
+`targets` states the loop targets (issue 11's, kept by issue 18 under dopri5, the default) and
+whether this run's compiled dopri5 rows met them. Ratios measured in
 one run are what count on a shared machine; absolute figures are not.
 """
 
@@ -41,7 +43,7 @@ from lbcs_mujoco.scenario import load_scenario  # noqa: E402
 from lbcs_mujoco.simulation import Simulation  # noqa: E402
 
 SCENARIOS = ("paper", "crossing", "large_swarm")
-ENGINES = ("numpy", "compiled")
+ROWS = (("numpy", "dopri5"), ("compiled", "rk4"), ("compiled", "dopri5"))  # engine, method
 # Control steps per timed block and warm-up steps, per (engine, small or large swarm).
 BLOCK = {("compiled", False): 300, ("compiled", True): 30, ("numpy", False): 60,
          ("numpy", True): 6}
@@ -56,8 +58,9 @@ TARGETS = (("paper", "ratio_to_own_mj_step", "<=", 2.5), ("paper", "ratio_to_flo
            ("large_swarm", "mujoco_realtime_factor", ">=", 10.0))
 
 
-def scenario_for(name: str, engine: str):
+def scenario_for(name: str, engine: str, method: str = "dopri5"):
     scenario = load_scenario(HERE.parent / "scenarios" / f"{name}.yaml")
+    scenario = scenario.with_integration(method=method)
     return replace(scenario, controller=replace(scenario.controller, engine=engine))
 
 
@@ -146,8 +149,8 @@ def breakdown(sim: Simulation, steps: int) -> dict[str, float]:
     return parts
 
 
-def measure(name: str, engine: str, quick: bool) -> dict:
-    scenario = scenario_for(name, engine)
+def measure(name: str, engine: str, quick: bool, method: str = "dopri5") -> dict:
+    scenario = scenario_for(name, engine, method)
     large = scenario.boids.count > 100
     block, warmup = BLOCK[(engine, large)], WARMUP[large]
     repeats = 2 if quick else REPEATS
@@ -166,7 +169,8 @@ def measure(name: str, engine: str, quick: bool) -> dict:
         samples["in_loop_step_s"].append(step)
         samples["in_loop_mj_step_s"].append(own)
         samples["ode_step_s"].append(timed_steps(ode_sim, block))
-    row = {"scenario": name, "engine": mujoco_sim.engine, "boids": scenario.boids.count,
+    row = {"scenario": name, "engine": mujoco_sim.engine, "method": method,
+           "boids": scenario.boids.count,
            "cars": scenario.cars.count, "dt": scenario.dt,
            "substeps": mujoco_sim._physics.substeps, "steps_per_block": block,
            "repeats": repeats}
@@ -179,7 +183,7 @@ def measure(name: str, engine: str, quick: bool) -> dict:
     if engine == "compiled":
         parts = [breakdown(mujoco_sim, block) for _ in range(repeats)]
         row["breakdown_s"] = {key: statistics.median(p[key] for p in parts) for key in parts[0]}
-    print(f"{name:12s} {engine:8s} floor {row['floor_s'] * 1e6:8.1f} us  mujoco "
+    print(f"{name:12s} {engine:8s} {method:6s} floor {row['floor_s'] * 1e6:8.1f} us  mujoco "
           f"{row['mujoco_step_s'] * 1e6:9.1f} us (x{row['ratio_to_floor']:.2f} floor, "
           f"x{row['ratio_to_own_mj_step']:.2f} own mj_step, RTF "
           f"{row['mujoco_realtime_factor']:.1f})  ode {row['ode_step_s'] * 1e6:9.1f} us "
@@ -188,8 +192,9 @@ def measure(name: str, engine: str, quick: bool) -> dict:
 
 
 def targets(rows: list[dict]) -> list[dict]:
-    """Issue 11's loop targets against this run's compiled rows."""
-    compiled = {row["scenario"]: row for row in rows if row["engine"] == "compiled"}
+    """The loop targets against this run's compiled dopri5 rows."""
+    compiled = {row["scenario"]: row for row in rows
+                if row["engine"] == "compiled" and row["method"] == "dopri5"}
     checks = []
     for name, field, sense, bound in TARGETS:
         value = compiled[name][field] if name in compiled else None
@@ -200,7 +205,8 @@ def targets(rows: list[dict]) -> list[dict]:
 
 
 def run(quick: bool = False) -> dict:
-    rows = [measure(name, engine, quick) for name in SCENARIOS for engine in ENGINES]
+    rows = [measure(name, engine, quick, method) for name in SCENARIOS
+            for engine, method in ROWS]
     return {"rows": rows, "targets": targets(rows), "quick": quick}
 
 

@@ -46,11 +46,12 @@ def kernel_table(kernels: dict) -> str:
 
 
 def loop_table(loop: dict) -> str:
-    lines = ["| scenario | engine | physics floor (`mj_step` x 5) | MuJoCo control step | "
-             "step / floor | real-time factor, MuJoCo | real-time factor, ode |",
-             "|---|---|---|---|---|---|---|"]
+    lines = ["| scenario | engine | integration | physics floor (`mj_step` x 5) | MuJoCo control "
+             "step | step / floor | real-time factor, MuJoCo | real-time factor, ode |",
+             "|---|---|---|---|---|---|---|---|"]
     for row in loop["rows"]:
-        lines.append(f"| {row['scenario']} | {row['engine']} | {_us(row['floor_s'])} | "
+        lines.append(f"| {row['scenario']} | {row['engine']} | {row.get('method', 'rk4')} | "
+                     f"{_us(row['floor_s'])} | "
                      f"{_us(row['mujoco_step_s'])} | {row['ratio_to_floor']:.2f} | "
                      f"{row['mujoco_realtime_factor']:.1f} | {row['ode_realtime_factor']:.1f} |")
     return "\n".join(lines)

@@ -86,6 +86,12 @@ class Monitor:
         self.steering = SteeringTracker(cars.phi_max)
         self.motion = MotionTracker(m)
 
+    def track_speeds(self, t: float, cars_before: np.ndarray, cars_after: np.ndarray,
+                     boids_before: np.ndarray, boids_after: np.ndarray) -> None:
+        """The period ending at t into `speeds` (the compiled monitor: one kernel call)."""
+        self.speeds.update(t, *largest_moves(cars_before, cars_after, boids_before,
+                                             boids_after))
+
     def update(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, steer: np.ndarray,
                ev: Evaluation) -> None:
         """Fold one control step's state (and the controller's evaluation there) in."""
@@ -226,7 +232,8 @@ class LyapunovTracker:
 class SpeedTracker:
     """The largest speed of any boid and of any car centre seen over the run, measured as the
     displacement over one control period divided by dt (what the integration produced, not
-    the law's value): a boid that jumps through its neighbours shows here."""
+    the law's value): a boid that jumps through its neighbours shows here. Fed by
+    `Monitor.track_speeds` with one period's largest squared displacements."""
 
     def __init__(self, dt: float) -> None:
         self.dt = dt
@@ -235,26 +242,31 @@ class SpeedTracker:
         self.boid_time: float | None = None
         self.car_time: float | None = None
 
-    def update(self, t: float, cars_before: np.ndarray, cars_after: np.ndarray,
-               boids_before: np.ndarray, boids_after: np.ndarray) -> None:
-        """Fold in one period ending at t."""
-        if len(boids_after):
-            step = boids_after - boids_before
-            moved = step[:, 0] * step[:, 0] + step[:, 1] * step[:, 1]
-            i = int(np.argmax(moved))
-            speed = math.sqrt(moved[i]) / self.dt
-            if speed > self.max_boid_speed:
-                self.max_boid_speed, self.boid, self.boid_time = speed, i, t
-        step = cars_after[:, :2] - cars_before[:, :2]
-        speed = math.sqrt(float(np.max(step[:, 0] ** 2 + step[:, 1] ** 2))) / self.dt \
-            if len(step) else 0.0
-        if speed > self.max_car_speed:
-            self.max_car_speed, self.car_time = speed, t
+    def update(self, t: float, boid_sq: float, boid: int, car_sq: float) -> None:
+        """Fold in one period ending at t: the largest squared displacement of a boid (and
+        which, -1 for none) and of a car centre."""
+        if boid >= 0 and boid_sq > (self.max_boid_speed * self.dt) ** 2:
+            self.max_boid_speed, self.boid, self.boid_time = math.sqrt(boid_sq) / self.dt, \
+                int(boid), t
+        if car_sq > (self.max_car_speed * self.dt) ** 2:
+            self.max_car_speed, self.car_time = math.sqrt(car_sq) / self.dt, t
 
     def summary(self) -> dict:
         return {"max_boid_speed": self.max_boid_speed, "max_boid_speed_boid": self.boid,
                 "max_boid_speed_time": self.boid_time, "max_car_speed": self.max_car_speed,
                 "max_car_speed_time": self.car_time}
+
+
+def largest_moves(cars_before: np.ndarray, cars_after: np.ndarray, boids_before: np.ndarray,
+                  boids_after: np.ndarray) -> tuple[float, int, float]:
+    """(largest squared boid displacement, its boid (-1 without boids), largest squared car
+    centre displacement) over one period."""
+    step = boids_after - boids_before
+    moved = np.einsum("ic,ic->i", step, step)
+    boid = int(np.argmax(moved)) if len(moved) else -1
+    cars = cars_after[:, :2] - cars_before[:, :2]
+    car = float(np.einsum("kc,kc->k", cars, cars).max()) if len(cars) else 0.0
+    return (float(moved[boid]) if boid >= 0 else 0.0), boid, car
 
 
 class SteeringTracker:

@@ -222,7 +222,7 @@ class Simulation:
             self._finish(err.t, err.term)
             return
         self._step += 1
-        self.monitor.speeds.update(self.t, self._car, car, self._boid, boid)
+        self.monitor.track_speeds(self.t, self._car, car, self._boid, boid)
         self._car, self._boid = car, boid
         self._ev, self._command = self._evaluate(ev)
         self._observe()

@@ -18,9 +18,9 @@ import pytest
 from conftest import REPO, make_scenario
 
 from lbcs_mujoco.controller import Controller
-from lbcs_mujoco.kernels import CompiledMonitor, CompiledReadout, any_collision
+from lbcs_mujoco.kernels import CompiledMonitor, CompiledReadout, any_collision, glue
 from lbcs_mujoco.model import ROLE_BOID, ROLE_CHASSIS, ROLE_GROUND, ROLE_WALL, ROLE_WHEEL
-from lbcs_mujoco.monitor import Monitor, steering_angle
+from lbcs_mujoco.monitor import Monitor, largest_moves, steering_angle
 from lbcs_mujoco.mujoco_backend import (
     CarReadout,
     ContactLog,
@@ -56,7 +56,8 @@ SCENARIOS = {
     "no_boids": dict(cars=THREE_CARS["cars"][:2], workspace=THREE_CARS["workspace"], swarms=[]),
 }
 # The CompiledMonitor's own buffers, beyond the reference's fields.
-OWN_FIELDS = {"_acc", "_counts", "_params", "_sp", "_boid_radius", "_no_command", "_steer",
+OWN_FIELDS = {"_moves",
+              "_acc", "_counts", "_params", "_sp", "_boid_radius", "_no_command", "_steer",
               "_neighbours"}
 
 
@@ -359,7 +360,15 @@ class TeeMonitor:
         self.reference, self.compiled = Monitor(scenario), CompiledMonitor(scenario)
         self.lyapunov = self.reference.lyapunov  # not compiled: the Simulation updates it
         self.compiled.lyapunov = self.lyapunov
-        self.speeds = self.compiled.speeds = self.reference.speeds  # the Simulation updates it
+        self.speeds = self.compiled.speeds = self.reference.speeds
+
+    def track_speeds(self, t, cars_before, cars_after, boids_before, boids_after):
+        arrays = [np.asarray(a, dtype=float) for a in (cars_before, cars_after, boids_before,
+                                                       boids_after)]
+        expected, got = largest_moves(*arrays), np.empty(3)
+        glue.largest_moves(*arrays, got)
+        assert (got[0], int(got[1]), got[2]) == expected, t
+        self.reference.track_speeds(t, cars_before, cars_after, boids_before, boids_after)
 
     def observe(self, t, car_state, boid_pos, ev, command):
         steer = steering_angle(car_state, self.reference.scenario.cars.wheelbase)

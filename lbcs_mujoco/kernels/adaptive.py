@@ -64,10 +64,11 @@ def _stage(y, k, weights, count, h, out) -> None:
     """out = y + h (w_0 k_0 + w_1 k_1 + ...), over the first `count` slopes, in order."""
     flat_y, flat_out = y.reshape(-1), out.reshape(-1)
     size = flat_y.shape[0]
+    flat_k = k.reshape((k.shape[0], size))
     for c in range(size):
-        acc = weights[0] * k[0].reshape(-1)[c]
+        acc = weights[0] * flat_k[0, c]
         for j in range(1, count):
-            acc = acc + weights[j] * k[j].reshape(-1)[c]
+            acc = acc + weights[j] * flat_k[j, c]
         flat_out[c] = flat_y[c] + h * acc
 
 
@@ -75,11 +76,12 @@ def _stage(y, k, weights, count, h, out) -> None:
 def _error_norm(y, y_new, k, h, rtol, atol, current) -> float:
     """max(current, max_c |h sum_i E_i k_i[c]| / (atol + rtol max(|y|, |y_new|)))."""
     flat_y, flat_new = y.reshape(-1), y_new.reshape(-1)
+    flat_k = k.reshape((7, flat_y.shape[0]))
     worst = current
     for c in range(flat_y.shape[0]):
-        acc = _E[0] * k[0].reshape(-1)[c]
+        acc = _E[0] * flat_k[0, c]
         for j in range(1, 7):
-            acc = acc + _E[j] * k[j].reshape(-1)[c]
+            acc = acc + _E[j] * flat_k[j, c]
         scale = atol + rtol * max(abs(flat_y[c]), abs(flat_new[c]))
         ratio = abs(h * acc) / scale
         if not ratio <= worst:  # NaN propagates as "too large"

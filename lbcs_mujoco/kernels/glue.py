@@ -310,6 +310,25 @@ def any_collision(contact_geom, collides) -> bool:
     return False
 
 
+@njit(**JIT)
+def largest_moves(cars_before, cars_after, boids_before, boids_after, out) -> None:
+    """monitor.SpeedTracker's one pass: out = (the largest squared displacement of a boid,
+    that boid, the largest squared displacement of a car centre) over one control period."""
+    best, index = 0.0, -1.0
+    for i in range(boids_after.shape[0]):
+        dx = boids_after[i, 0] - boids_before[i, 0]
+        dy = boids_after[i, 1] - boids_before[i, 1]
+        moved = dx * dx + dy * dy
+        if moved > best or index < 0:
+            best, index = moved, float(i)
+    car = 0.0
+    for k in range(cars_after.shape[0]):
+        dx = cars_after[k, 0] - cars_before[k, 0]
+        dy = cars_after[k, 1] - cars_before[k, 1]
+        car = max(car, dx * dx + dy * dy)
+    out[0], out[1], out[2] = best, index, car
+
+
 _F1, _F2 = types.float64[::1], types.float64[:, ::1]
 _I2 = types.int64[:, ::1]
 _F8, _B = types.float64, types.boolean
@@ -323,4 +342,5 @@ ENTRY_POINTS = (
     (read_cars, (_IN1, _IN1, _I2, _F2, _F1, _F2, _F1, _F1, _F1, _IN2, _IN2, _F8, _B, _F2, _F2)),
     (any_collision, (_GEOM, types.Array(types.boolean, 1, "C", readonly=True))),
     (nearest_clearance, (_IN2, _F1, types.int64, _F1, _F1)),
+    (largest_moves, (_IN2, _IN2, _IN2, _IN2, _F1)),
 )

@@ -31,6 +31,7 @@ from .glue import (
     PARAM_ROWS,
     SCALARS,
     TOUCHING,
+    largest_moves,
     monitor_step,
     nearest_clearance,
 )
@@ -72,6 +73,7 @@ class CompiledMonitor(reference.Monitor):
         self._boid_radius = np.array(boids.radius, dtype=np.float64)  # writable, C order
         self._no_command = np.zeros((0, 2))
         self._steer = np.empty(m)
+        self._moves = np.empty(3)
         k = min(boids.count, NEIGHBOURS) - 1  # neighbours of each boid, itself apart
         self._neighbours = (max(k, 0), np.empty(max(k, 1)), np.empty(max(k, 1)))
 
@@ -120,6 +122,14 @@ class CompiledMonitor(reference.Monitor):
         if code & TOUCHING or self._overlapping:
             self._update_boids(t, boid_pos, ev.min_Q_raw)
         return code
+
+    def track_speeds(self, t: float, cars_before: np.ndarray, cars_after: np.ndarray,
+                     boids_before: np.ndarray, boids_after: np.ndarray) -> None:
+        """As monitor.Monitor.track_speeds, the displacements one compiled call."""
+        out = self._moves
+        largest_moves(_f8(cars_before), _f8(cars_after), _f8(boids_before), _f8(boids_after),
+                      out)
+        self.speeds.update(t, out[0], int(out[1]), out[2])
 
     def sample(self, boid_pos: np.ndarray) -> None:
         """Boid-boid minimum clearance at a record time, as monitor.Monitor.sample: over each
