@@ -2,6 +2,7 @@
 
     python benchmarks/convergence_study.py [--backends ode,mujoco] [--scenarios a,b]
         [--rtols 1e-4,1e-5,1e-6,1e-7,1e-9] [-o benchmarks/results/convergence.json]
+    python benchmarks/convergence_study.py --table results/convergence_ode.json ...
 
 Every bundled and challenge scenario (lbcs, its own seed) is run under dopri5 at each rtol
 (atol = rtol / 100), and under rk4, on each backend. For each run: the outcome, every claim's
@@ -44,8 +45,33 @@ def one_run(scenario, backend: str) -> dict:
             "wall_s": time.perf_counter() - started}
 
 
+def table(paths: list[str]) -> str:
+    """The docs' Markdown table from result files: per scenario and backend, each setting's
+    largest final-position difference to the tightest run, and whether outcome and claims
+    agree with it (yes / NO)."""
+    lines, header = [], None
+    for path in paths:
+        data = json.loads(Path(path).read_text())
+        keys = [f"dopri5 {rtol:g}" for rtol in data["rtols"]] + ["rk4"]
+        if header is None:
+            header = keys
+            lines += ["| scenario | backend | outcome | " + " | ".join(
+                f"{key.replace('dopri5 ', 'rtol ')}" for key in keys) + " |",
+                "|---|---|---|" + "---|" * len(keys)]
+        for entry in data["results"]:
+            runs = entry["runs"]
+            cells = [f"{runs[key]['final_error_difference']:.0e}"
+                     + ("" if runs[key]["same_outcome_and_claims"] else " NO")
+                     for key in header]
+            lines.append(f"| {entry['scenario']} | {entry['backend']} | "
+                         f"{runs[header[-2]]['outcome']} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--table", nargs="+", metavar="JSON",
+                        help="print the Markdown table of these result files and exit")
     parser.add_argument("--backends", default="ode,mujoco")
     parser.add_argument("--scenarios", default="", help="names (default: every bundled one)")
     parser.add_argument("--rtols", default="1e-4,1e-5,1e-6,1e-7,1e-9")
@@ -53,6 +79,9 @@ def main() -> None:
                         help="leave paper, large_swarm and crowd_1000 out on mujoco")
     parser.add_argument("-o", "--output", default=str(HERE / "results" / "convergence.json"))
     args = parser.parse_args()
+    if args.table:
+        print(table(args.table))
+        return
     names = args.scenarios.split(",") if args.scenarios else sorted(bundled_scenarios())
     rtols = [float(text) for text in args.rtols.split(",")]
     tightest = min(rtols)

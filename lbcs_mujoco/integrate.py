@@ -9,8 +9,8 @@
 
 Near a bound of L (v close to v_max, two disks close) a plain RK4 step can jump out of the
 domain of L (issue 2: v went from 0.995 to -64 in one dt = 0.01 step). So a step whose stages
-or result leave the domain, or (exact mode, ideal stepper, no interaction_radius) whose
-result raises L by more than round-off, is split into two halves, recursively down to
+or result leave the domain, or (exact mode, ideal stepper, L smooth: `lyapunov_checked`)
+whose result raises L by more than round-off, is split into two halves, recursively down to
 `MAX_SPLIT_DEPTH` (dt / 2^12). A step that still leaves the domain at that depth raises
 `DivergenceError` naming the broken term; a step that stays in the domain but raises L at
 that depth is accepted (and the rise shows in the report's `lyapunov.max_increase`).
@@ -58,11 +58,12 @@ def _split_step(advance: Callable[[Any, float], Any],
 
 def lyapunov_checked(controller: Controller) -> bool:
     """Whether the ideal stepper rejects a result that raises L: in exact mode along the
-    plain law only. With an interaction_radius the forces jump where a pair crosses the
-    radius, so a step raises L there however small it is; along the steering-limited motion
-    L may rise (the limit is not part of the laws)."""
-    return controller.mode == "exact" and controller.interaction_radius is None \
-        and controller.max_curvature is None
+    plain law, all pairs or the smooth cut-off. With the old shifted truncation
+    (`interaction_width: 0`) the forces jump where a pair crosses the radius, so a step
+    raises L there however small it is; along the steering-limited motion L may rise (the
+    limit is not part of the laws)."""
+    smooth = controller.interaction_radius is None or (controller.interaction_width or 0) > 0
+    return controller.mode == "exact" and smooth and controller.max_curvature is None
 
 
 class IdealStepper:
