@@ -24,7 +24,9 @@ HERE = Path(__file__).resolve().parent
 if str(HERE) not in sys.path:
     sys.path.insert(0, str(HERE))
 
-import lbcs_mujoco  # noqa: E402, F401, I001 - first: sets BLAS threads before numpy loads
+from lbcs_mujoco.threads import limit_threads  # noqa: E402 - first: before numpy loads
+
+limit_threads()
 import numpy as np  # noqa: E402
 from common import machine, median_time, start_state, synthetic_scenario  # noqa: E402
 

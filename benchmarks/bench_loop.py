@@ -35,10 +35,12 @@ HERE = Path(__file__).resolve().parent
 if str(HERE) not in sys.path:
     sys.path.insert(0, str(HERE))
 
-import lbcs_mujoco  # noqa: E402, F401, I001 - first: sets BLAS threads before numpy loads
-import mujoco  # noqa: E402
+from lbcs_mujoco.threads import limit_threads  # noqa: E402 - first: before numpy loads
+
+limit_threads()
 from common import machine  # noqa: E402
 
+from lbcs_mujoco._mujoco import mujoco  # noqa: E402
 from lbcs_mujoco.scenario import load_scenario  # noqa: E402
 from lbcs_mujoco.simulation import Simulation  # noqa: E402
 

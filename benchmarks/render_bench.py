@@ -29,7 +29,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-import lbcs_mujoco  # noqa: E402, F401 - configures MUJOCO_GL before mujoco is imported
+import lbcs_mujoco._mujoco  # noqa: E402, F401 - configures MUJOCO_GL before mujoco is imported
 from lbcs_mujoco.gl import check_rendering, requested_gl  # noqa: E402
 from lbcs_mujoco.pipeline import simulate  # noqa: E402
 from lbcs_mujoco.render import (  # noqa: E402

@@ -22,7 +22,9 @@ HERE = Path(__file__).resolve().parent
 if str(HERE) not in sys.path:
     sys.path.insert(0, str(HERE))
 
-import lbcs_mujoco  # noqa: E402, F401, I001 - first: sets BLAS threads before numpy loads
+from lbcs_mujoco.threads import limit_threads  # noqa: E402 - first: before numpy loads
+
+limit_threads()
 import bench_controller  # noqa: E402
 import bench_kernels  # noqa: E402
 import bench_loop  # noqa: E402

@@ -5,27 +5,30 @@
     sim = lbcs_mujoco.Simulation(scenario, backend="mujoco")   # step it yourself
     report, arrays = lbcs_mujoco.run(scenario, backend="ode")  # or run it to the end
 
-Two things happen at import, before numpy or mujoco load, each respecting what the user set:
-- BLAS/OpenMP threads default to 1: the controller's matrix products are thin ((rows, n) by
-  (n, 6)), and threads only contend; measured at n = 1000 on 2 cores, 11 ms per evaluation on
-  one thread against 24-28 ms on two (benchmarks/bench_controller.py). Sweeps parallelise over
-  processes instead.
-- `gl.configure_gl()` picks the OpenGL backend, because MuJoCo reads `MUJOCO_GL` once, at
-  import (see lbcs_mujoco/gl.py).
+Importing the package changes nothing in the process: no environment variable is set and
+numpy, numba and mujoco load only when a name below is first used. Two settings are made
+later, where they are needed:
+- `MUJOCO_GL` is chosen (gl.configure_gl, honouring the user's) just before the package
+  first imports mujoco, which reads it once, at import.
+- BLAS/OpenMP threads are limited to one only by the command line and in study worker
+  processes (threads.py); a program embedding the package keeps its own thread settings.
 """
 
-import os
+from __future__ import annotations
 
-for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_variable, "1")
+import importlib
+from typing import Any
 
-from .gl import configure_gl  # noqa: E402
+_EXPORTS = {"RunOutput": ".api", "run": ".api", "Controller": ".controller",
+            "Scenario": ".scenario", "load_scenario": ".scenario", "Simulation": ".simulation"}
 
-configure_gl()
+__all__ = sorted(_EXPORTS)
 
-from .api import RunOutput, run  # noqa: E402
-from .controller import Controller  # noqa: E402
-from .scenario import Scenario, load_scenario  # noqa: E402
-from .simulation import Simulation  # noqa: E402
 
-__all__ = ["Controller", "RunOutput", "Scenario", "Simulation", "load_scenario", "run"]
+def __getattr__(name: str) -> Any:
+    """The public names, imported on first use (PEP 562)."""
+    if name not in _EXPORTS:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(_EXPORTS[name], __name__), name)
+    globals()[name] = value
+    return value

@@ -37,9 +37,9 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from typing import Any
 
-import mujoco
 import numpy as np
 
+from ._mujoco import mujoco
 from .model import SceneModel, ackermann_wheel_angles, mapping_terms
 from .monitor import steering_angle
 

@@ -2,8 +2,9 @@
 
     python -m lbcs_mujoco run paper [--backend mujoco|ode] [--no-video] ...
         [--fps 30] [--speed S] [--size 1280x720] [--camera top|chase|free] [--quality low]
-    python -m lbcs_mujoco validate scenarios/*.yaml
+    python -m lbcs_mujoco validate scenarios/*.yaml [--strict]
     python -m lbcs_mujoco list
+    python -m lbcs_mujoco docs                # where the documentation pages are
     python -m lbcs_mujoco model scenarios/paper.yaml -o paper.xml [--mapping ackermann]
     python -m lbcs_mujoco --version
 
@@ -22,6 +23,7 @@ needs no OpenGL),
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -38,11 +40,13 @@ from .resources import (
     bundled_scenario_folder,
     bundled_scenarios,
     default_output_root,
+    docs_folder,
     package_version,
     resolve_scenario,
     scenario_files,
 )
 from .scenario import MAPPINGS, MODES, Scenario, load_scenario
+from .scenario_warnings import scenario_warnings
 from .signals import SignalFlag
 from .study.compare import add_compare_parser
 from .study.robustness import add_study_parser
@@ -94,6 +98,10 @@ def cmd_validate(args: argparse.Namespace) -> int:
             continue
         print(f"{path}: ok ({scenario.cars.count} cars, {scenario.boids.count} boids in "
               f"{len(scenario.boids.swarm_names)} swarms, {scenario.steps} steps)")
+        for line in scenario_warnings(scenario):
+            print(f"warning: {line}", file=sys.stderr)
+            if args.strict:
+                status = EXIT_BAD_INPUT
     return status
 
 
@@ -116,6 +124,20 @@ def cmd_list(args: argparse.Namespace) -> int:
         except ScenarioError as err:
             text = f"INVALID: {err.key_path}: {err.message}"
         print(f"{label:<{width}}  {text}")
+    return EXIT_OK
+
+
+def cmd_docs(args: argparse.Namespace) -> int:
+    folder = docs_folder()
+    pages = sorted(folder.rglob("*.md"))
+    if not pages:
+        raise PackageDataError(f"{folder}: no documentation pages found (reinstall lbcs_mujoco)")
+    print(f"{folder}: the documentation of lbcs_mujoco {package_version()}, Markdown pages:")
+    width = max(len(str(page.relative_to(folder))) for page in pages)
+    for page in pages:
+        title = next((line.lstrip("# ").strip() for line in
+                      page.read_text(encoding="utf-8").splitlines() if line.startswith("#")), "")
+        print(f"  {page.relative_to(folder)!s:<{width}}  {title}")
     return EXIT_OK
 
 
@@ -152,6 +174,11 @@ def cmd_run(args: argparse.Namespace) -> int:
               "(raise time.dt, shorten time.duration or set controller.interaction_radius)",
               file=sys.stderr)
     out = OutputDir.prepare(out_dir, force=args.force)
+    earlier = out.earlier_source()
+    if earlier is not None and not args.overwrite and not _same_file(earlier, scenario.source):
+        raise UsageError(f"{out_dir}: holds the outputs of another scenario file named "
+                         f"{scenario.name!r} ({earlier}); choose another --out or pass "
+                         "--overwrite")
     print(f"scenario: {path}", flush=True)
     with SignalFlag() as stop_flag:
         report = run_scenario(scenario, out, options, should_stop=stop_flag.reason)
@@ -171,6 +198,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.strict and any(claim["held"] is False for claim in report["claims"]):
         return EXIT_FAILED
     return EXIT_OK if report["passed"] else EXIT_FAILED
+
+
+def _same_file(a: str, b: str) -> bool:
+    """Whether two scenario sources name one file (a bundled name and its path included)."""
+    return a == b or os.path.realpath(a) == os.path.realpath(b)
 
 
 def _video_options(args: argparse.Namespace, progress: bool) -> VideoOptions:
@@ -264,6 +296,10 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--force", action="store_true",
                      help="write into --out even if it holds files this tool did not write "
                      "(files with the output names, e.g. report.json, are overwritten)")
+    run.add_argument("--overwrite", action="store_true",
+                     help="replace the outputs of another scenario file with the same name "
+                     "(without it such a folder is refused); a rerun of the same file always "
+                     "replaces its earlier outputs, leaving none of them behind")
     bars = run.add_mutually_exclusive_group()
     bars.add_argument("--quiet", action="store_true", help="no progress bar")
     bars.add_argument("--progress", action="store_true",
@@ -273,9 +309,14 @@ def _parser() -> argparse.ArgumentParser:
 
     validate = commands.add_parser("validate", help="check scenario files without running",
                                    description="Validate scenario files; exit 2 if any is "
-                                   "invalid (one line per problem).")
+                                   "invalid (one line per problem). Warnings (one line each on "
+                                   "stderr) exit 0 unless --strict.")
     validate.add_argument("scenarios", nargs="+",
                           help="scenario YAML files or names of bundled scenarios")
+    validate.add_argument("--strict", action="store_true",
+                          help="exit 2 on a warning too (a car that will ride its speed "
+                          "barrier, a heading outside [-2 pi, 2 pi], a swarm reaching a car's "
+                          "start disk; docs/scenarios.md)")
     validate.set_defaults(handler=cmd_validate)
 
     listing = commands.add_parser("list", help="list the bundled scenarios",
@@ -293,9 +334,18 @@ def _parser() -> argparse.ArgumentParser:
                        help="the cars of this mapping (ackermann: wheel-driven, Ackermann-"
                        "steered; overrides the scenario)")
     model.set_defaults(handler=cmd_model)
-    bench = commands.add_parser("bench", help="run the benchmark suite, write one JSON",
+    docs = commands.add_parser("docs", help="print where the documentation pages are",
+                               description="Print the folder of the Markdown documentation "
+                               "that ships with the package, and its pages.")
+    docs.set_defaults(handler=cmd_docs)
+    # `bench` runs the scripts of a source checkout's benchmarks/: an installed package has
+    # none, so there the command is left out of --help (and says so when called).
+    in_checkout = (REPO_ROOT / "benchmarks" / "run_all.py").exists()
+    bench = commands.add_parser("bench", help="run the benchmark suite, write one JSON (in a "
+                                "source checkout)" if in_checkout else argparse.SUPPRESS,
                                 description="Run benchmarks/ (controller, physics, scenarios, "
-                                "render) in one process; medians over repeats.")
+                                "render) in one process; medians over repeats. Needs a source "
+                                "checkout (the benchmark scripts do not ship in the package).")
     bench.add_argument("-o", "--output", default=str(REPO_ROOT / "benchmarks" / "results" /
                                                      "bench.json"), help="JSON file to write")
     bench.add_argument("--quick", action="store_true", help="fewer sizes and repeats")

@@ -31,9 +31,9 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import mujoco
 import numpy as np
 
+from ._mujoco import mujoco
 from .resources import car_xml_path
 from .scenario import FRONT_WHEELS, Scenario
 

@@ -24,7 +24,11 @@ from scipy.spatial import cKDTree
 from .controller import Evaluation
 from .scenario import Scenario
 
-STEER_HOLD_SPEED = 1e-3  # |v| below which the steering angle is held at 0 (mujoco-notes.md)
+STEER_HOLD_SPEED = 1e-3  # |v| below which the recorded steering angle is 0 (docs/math.md)
+# |v| below which a car stands still for bound ii: atan(P w / v) no longer says how the wheels
+# are turned (any w, however small, reads as a full lock as v -> 0), so these steps count for
+# neither max_steer_ratio nor the bound_ii fractions, and bounds.png leaves them out.
+STANDSTILL_SPEED = 0.01
 # Relative: |phi| / phi_max beyond 1 + this breaks bound ii. MuJoCo's soft contacts let an
 # ackermann car held on the steering limit creep ~1e-4 past it (single_car: 1.00009).
 STEER_TOLERANCE = 1e-3
@@ -111,8 +115,10 @@ class Monitor:
                    out=self.max_speed_ratio)
         np.maximum(self.max_yaw_rate_ratio, np.abs(car_state[:, 4]) / cars.w_max,
                    out=self.max_yaw_rate_ratio)
-        np.maximum(self.max_steer_ratio, np.abs(steer) / cars.phi_max, out=self.max_steer_ratio)
-        self.steering.update(steer)
+        moving = np.abs(car_state[:, 3]) >= STANDSTILL_SPEED
+        ratio = np.where(moving, np.abs(steer) / cars.phi_max, 0.0)
+        np.maximum(self.max_steer_ratio, ratio, out=self.max_steer_ratio)
+        self.steering.update(ratio)
         error = np.linalg.norm(p - cars.target[:, :2], axis=1)
         outside = error > cars.target_tolerance
         self.inside_since[outside] = math.nan
@@ -273,7 +279,8 @@ class SteeringTracker:
     """The paper's bound ii, |w| <= |v| tan(phi_max) / P, i.e. |phi| <= phi_max for the
     steering angle phi = atan(P w / v) (`steering_angle`), over the control steps: the fraction
     of steps beyond phi_max (the time fraction, dt being fixed) and the fraction at or beyond
-    it (where `steering_limit: clip` is active), both within STEER_TOLERANCE."""
+    it (where `steering_limit: clip` is active), both within STEER_TOLERANCE. Steps where a car
+    stands still (|v| < STANDSTILL_SPEED) count as within the bound: its ratio is given as 0."""
 
     def __init__(self, phi_max: np.ndarray) -> None:
         self.phi_max = np.asarray(phi_max, dtype=float)
@@ -281,8 +288,8 @@ class SteeringTracker:
         self.violated = np.zeros(len(self.phi_max), dtype=int)
         self.at_limit = np.zeros(len(self.phi_max), dtype=int)
 
-    def update(self, steer: np.ndarray) -> None:
-        ratio = np.abs(steer) / self.phi_max
+    def update(self, ratio: np.ndarray) -> None:
+        """Fold in one step's |phi| / phi_max per car (0 at standstill)."""
         self.steps += 1
         self.violated += ratio > 1 + STEER_TOLERANCE
         self.at_limit += ratio >= 1 - STEER_TOLERANCE

@@ -28,9 +28,9 @@ import math
 from collections.abc import Callable
 from dataclasses import replace
 
-import mujoco
 import numpy as np
 
+from ._mujoco import mujoco
 from .actuation import make_actuation
 from .controller import Controller, Evaluation
 from .errors import DivergenceError

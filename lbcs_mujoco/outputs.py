@@ -7,6 +7,12 @@ Every file is written under a temporary name in the same folder and renamed into
 killed process never leaves a truncated file under a final name. A folder is ours when it is
 new, empty, or holds only names the tool writes (`MANIFEST_NAME` lists what it wrote there);
 anything else is refused unless `force`. The tool never deletes a file it did not write.
+
+A run owns its folder: before writing, it removes what an earlier run wrote there
+(`start_over`, every name the manifest lists), so a rerun with fewer outputs (`--no-plots`)
+leaves none of the earlier run's files beside its report. `earlier_source` says which
+scenario file the earlier run came from, so the command line can refuse to replace the outputs
+of another file that has the same `name:` (exit 2 unless `--overwrite`).
 """
 
 from __future__ import annotations
@@ -99,6 +105,24 @@ class OutputDir:
                                      " choose another --out or pass --force")
         path.mkdir(parents=True, exist_ok=True)
         return out
+
+    def start_over(self) -> None:
+        """Remove every file an earlier run wrote here (the manifest's names) and empty the
+        manifest; files this tool did not write stay."""
+        for name in sorted(self.written()):
+            if Path(name).name == name and name != MANIFEST_NAME:  # never outside the folder
+                (self.path / name).unlink(missing_ok=True)
+        atomic_write_json(self._manifest, [])
+
+    def earlier_source(self) -> str | None:
+        """The scenario file of the run whose report.json is here (None: no report)."""
+        if "report.json" not in self.written():
+            return None
+        try:
+            report = json.loads((self.path / "report.json").read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            return None
+        return report.get("source") if isinstance(report, dict) else None
 
     def written(self) -> set[str]:
         try:

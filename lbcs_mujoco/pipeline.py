@@ -6,7 +6,8 @@ plots, video, report.json.
 
 `simulate` is the thin driver every batch front end shares (run, sweep): it steps a
 `Simulation` to the end, polls the stop flag between control periods and advances a progress
-callback. A MuJoCo run's ode reference runs in a second process while MuJoCo runs when the
+callback. A MuJoCo run's ode reference runs in a second process (the kernels compiled
+first, in this one, so it loads them from the cache) while MuJoCo runs when the
 run is long and a second core exists, else in this process afterwards.
 
 Files are written atomically; `report.json` goes last, so a folder whose report says
@@ -34,7 +35,7 @@ from .progress import progress_bar
 from .report import build_report
 from .run_result import RunResult
 from .scenario import Scenario
-from .simulation import Simulation, run_reference
+from .simulation import Simulation, prepare_engine, run_reference
 
 Progress = Callable[[int], None]
 StopCheck = Callable[[], str | None]
@@ -75,7 +76,9 @@ def simulate(scenario: Scenario, backend: str, on_step: Progress | None = None,
     """Drive a Simulation of `scenario` on `backend` to its end; never raises on divergence
     or interrupt (the result's `stop` says). `on_step(steps)` follows progress; a reason from
     `should_stop()` interrupts. On MuJoCo, `reference` is the ode run for the tracking error
-    (computed here when None, unless `with_reference` is False)."""
+    (computed here when None, unless `with_reference` is False). The kernels are compiled
+    here before the reference's process starts, which then loads them from the cache."""
+    prepare_engine(scenario)
     pending = _start_reference(scenario) if backend == "mujoco" and reference is None \
         and with_reference else None
     sim = Simulation(scenario, backend)
@@ -95,7 +98,9 @@ def simulate(scenario: Scenario, backend: str, on_step: Progress | None = None,
 
 def run_backend(scenario: Scenario, backend: str, progress: bool = False,
                 should_stop: StopCheck | None = None) -> RunResult:
-    """`simulate` with a progress bar when `progress` is set."""
+    """`simulate` with a progress bar when `progress` is set (opened after the kernels are
+    compiled: the notice gets its own line and the bar's rate counts only the steps)."""
+    prepare_engine(scenario)
     with progress_bar(scenario.steps, f"{scenario.name} [{backend}]", enabled=progress) as bar:
         return simulate(scenario, backend, on_step=bar, should_stop=should_stop)
 
@@ -141,8 +146,10 @@ def write_outputs(result: RunResult, out: OutputDir, options: RunOptions,
     """trajectory.npz, plots, the MP4 and report.json (last) of a finished run; `refined`
     is the same run with finer numerics (--convergence)."""
     scenario = result.scenario
-    # A re-run into a finished folder first marks the old report as stale, so a kill between
-    # the files never leaves a new trajectory beside an old `complete: true` report.
+    # The folder is this run's: what an earlier run wrote goes first (outputs.py), and the
+    # report is written as stale at once, so a kill between the files never leaves a new
+    # trajectory beside an old `complete: true` report.
+    out.start_over()
     atomic_write_json(out.file("report.json"), {"complete": False, "status": "writing outputs",
                                                 "scenario": scenario.name})
     result.trajectory.save(out.file("trajectory.npz"), extra=result.extra_arrays)

@@ -8,7 +8,9 @@
   to come faint), start, target with its heading, the car's footprint and protective disk at
   that instant, and the boids coloured by swarm.
 - `lyapunov.png`: L(t) and dL/dt (which Theorem 2 says stays <= 0).
-- `bounds.png`: v, w and the steering angle phi against +-v_max, +-w_max, +-phi_max.
+- `bounds.png`: v, w and the steering angle phi against +-v_max, +-w_max, +-phi_max; phi is
+  left out (a gap) where the car stands still, |v| < monitor.STANDSTILL_SPEED, where
+  atan(P w / v) does not say how its wheels are turned.
 - `clearance.png`: car-boid, car-car and car-wall clearance (protective disks) against zero.
 - `tracking.png`, MuJoCo runs only (`ode_cars` and `slip` in `extra`): the MuJoCo path over the
   ideal ode path, the position error between them, and the rear axle's lateral slip.
@@ -31,7 +33,7 @@ from matplotlib.patches import Circle, Polygon, Rectangle
 from .model import _CAR_PALETTE as CAR_PALETTE
 from .model import _PALETTE as SWARM_PALETTE
 from .model import WALL_THICKNESS
-from .monitor import pair_clearance, wall_clearance
+from .monitor import STANDSTILL_SPEED, pair_clearance, wall_clearance
 from .outputs import OutputDir, atomic_write_file
 from .scenario import Scenario
 from .trajectory import Trajectory
@@ -132,9 +134,11 @@ def bounds_figure(scenario: Scenario, trajectory: Trajectory) -> Figure:
     figure = Figure(figsize=(9, 8), layout="constrained")
     axes = figure.subplots(3, 1, sharex=True)
     t = trajectory.t
+    standstill = np.abs(trajectory.cars[:, :, 3]) < STANDSTILL_SPEED
     series = (("v [m/s]", trajectory.cars[:, :, 3], cars.v_max),
               ("w [rad/s]", trajectory.cars[:, :, 4], cars.w_max),
-              ("steering phi [rad]", trajectory.steer, cars.phi_max))
+              (f"steering phi [rad] (|v| >= {STANDSTILL_SPEED:g})",
+               np.where(standstill, np.nan, trajectory.steer), cars.phi_max))
     for ax, (label, values, bound) in zip(axes, series, strict=True):
         for k, name in enumerate(cars.names):
             color = _car_color(k)

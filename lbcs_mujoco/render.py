@@ -29,10 +29,10 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-import mujoco
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
+from ._mujoco import mujoco
 from .gl import configure_ffmpeg
 from .model import SceneModel, build_scene
 from .outputs import atomic_write_file

@@ -6,7 +6,10 @@
 A run passes when it completed, every car reached its target, every clearance stayed
 positive, the speed and yaw-rate bounds held (ratio <= 1) and MuJoCo recorded no collision.
 The steering-angle ratio is reported but not a pass criterion: eq. (1) bounds the yaw rate,
-not phi = atan(P w / v), which any car exceeds when it turns while almost stopped.
+not phi = atan(P w / v), which any car exceeds when it turns while almost stopped (steps at
+|v| < monitor.STANDSTILL_SPEED count for neither the ratio nor bound_ii: docs/math.md).
+A car that missed its target says why in `failure_kind` and `failure_detail`
+(failure_kinds.py: stopped, overshoot, held, slow, wandering; docs/failures.md).
 Fields only the MuJoCo backend fills (collisions, tracking, lateral slip) are null for `ode`.
 Each car's row also says how it moved: path_length, discomfort, stall_time, control_effort
 (`monitor.MotionTracker`).
@@ -30,12 +33,17 @@ from typing import Any
 
 import numpy as np
 
+from .failure_kinds import classify, describe
 from .monitor import STEER_TOLERANCE
 from .numerics import format_numerics, numerics_section
 from .outcomes import collision_stop
 from .run_result import RunResult
 
 REPORT_VERSION = 2  # 2: theorem2 judged on L itself, the numerics section
+# The console's line above the claims table: what decides the exit status (cli.cmd_run).
+CHECKED_CLAIMS = ("targets_reached", "collision_free", "bound_i")  # also checks (`failures`)
+CLAIMS_HEADER = (f"claims: a NO sets exit status 1 only with --strict; {', '.join(CHECKED_CLAIMS)}"
+                 " have checks of their own (FAILED below), which always do")
 
 
 def build_report(result: RunResult) -> dict[str, Any]:
@@ -50,6 +58,9 @@ def build_report(result: RunResult) -> dict[str, Any]:
             row["max_wheel_spin"] = value
     for row, motion in zip(cars, monitor.motion.summary(), strict=True):
         row.update(motion)  # path_length, discomfort, stall_time, control_effort
+    for k, row in enumerate(cars):  # why a car missed (failure_kinds.py); null if it arrived
+        row["failure_kind"], row["failure_detail"] = classify(
+            scenario, result.trajectory, k, result.stop, row["reached"])
     collisions = physics.get("collisions") if result.physics is not None else None
     boids = monitor.boid_summary()
     failures = _failures(result, cars, boids, collisions)
@@ -111,7 +122,7 @@ def _failures(result: RunResult, cars: list[dict], boids: dict,
         name = row["name"]
         if not row["reached"]:
             failures.append(f"car {name} missed its target "
-                            f"(error {row['final_position_error']:.3f})")
+                            f"(error {row['final_position_error']:.3f}): {row['failure_kind']}")
         for key in ("min_clearance_boids", "min_clearance_cars", "min_clearance_walls"):
             if row[key] is not None and row[key] <= 0:
                 failures.append(f"car {name} {key} = {row[key]:.4f}")
@@ -268,6 +279,10 @@ def format_summary(report: dict[str, Any]) -> str:
             f"{_num(row['final_heading_error'], 8, 3)} {_num(min(clearances), 7, 3)} "
             f"{_num(row['max_speed_ratio'], 7, 3)} {_num(row['max_yaw_rate_ratio'], 7, 3)} "
             f"{_num(row['max_steer_ratio'], 7, 3)} {_num(row['max_lateral_slip'], 7, 3)}")
+    for row in report["cars"]:
+        if row.get("failure_kind"):
+            lines.append(f"car {row['name']} missed: "
+                         + describe(row["failure_kind"], row["failure_detail"]))
     lyapunov = report["lyapunov"]
     collisions = report["collisions"]
     lines.append(f"collisions: {'n/a (ode)' if collisions is None else len(collisions)}; "
@@ -293,6 +308,7 @@ def format_summary(report: dict[str, Any]) -> str:
                      f"clipped {100 * max(details['traction_clipped_fraction']):.1f} %, "
                      f"steering clipped {100 * max(details['steer_clipped_fraction']):.1f} % "
                      "of the control periods")
+    lines.append(CLAIMS_HEADER)
     lines.append(f"{'claim':<21} {'held':<5} evidence")
     for claim in report["claims"]:
         held = {True: "yes", False: "NO", None: "-"}[claim["held"]]

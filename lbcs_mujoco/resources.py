@@ -25,6 +25,7 @@ from .errors import ScenarioError
 
 MODELS_PACKAGE = "lbcs_mujoco.models"
 SCENARIOS_PACKAGE = "lbcs_mujoco.scenarios"
+DOCS_PACKAGE = "lbcs_mujoco.docs"
 SUFFIX = ".yaml"
 
 
@@ -52,6 +53,11 @@ def package_folder(package: str) -> Path:
         raise PackageDataError(f"{package}: {folder} is not a folder on the file system "
                                  "(install lbcs_mujoco unzipped)")
     return folder
+
+
+def docs_folder() -> Path:
+    """The folder of the Markdown documentation that ships with lbcs_mujoco (docs/)."""
+    return package_folder(DOCS_PACKAGE)
 
 
 def car_xml_path() -> Path:

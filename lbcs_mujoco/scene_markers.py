@@ -23,9 +23,9 @@ from __future__ import annotations
 
 import math
 
-import mujoco
 import numpy as np
 
+from ._mujoco import mujoco
 from .model import SceneModel
 from .scenario import Scenario
 

@@ -317,6 +317,17 @@ def engine_in_use(scenario: Scenario) -> str:
     return "numpy" if engine == "compiled" and scenario.steering_limit != "none" else engine
 
 
+def prepare_engine(scenario: Scenario) -> None:
+    """Compile (or load from numba's cache) the kernels of `scenario`'s engine now, in this
+    process: a caller about to start other processes (the ode reference, study workers) or a
+    progress bar calls it first, so a cold cache is compiled once, announced on a line of its
+    own, and the compile is not counted in a bar's rate. The numpy engine needs nothing."""
+    if scenario.controller.engine == "compiled":
+        from .kernels import compile_kernels
+
+        compile_kernels()
+
+
 def _make_controller(scenario: Scenario, engine: str) -> Controller:
     """The LbCS controller of `engine`; the numpy engine never imports numba."""
     if engine == "compiled":

@@ -42,6 +42,7 @@ from collections.abc import Callable
 import numpy as np
 
 from .errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGNAL
+from .scenario import MAPPINGS
 from .simulation import BACKENDS, Simulation
 
 # mujoco, and the modules that import it, load when a window opens, not with the CLI.
@@ -59,6 +60,8 @@ def display_problem() -> str | None:
     """Why no viewer window can be opened here (one line), or None if one can."""
     if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         return "no display (DISPLAY and WAYLAND_DISPLAY are not set)"
+    from ._mujoco import mujoco
+
     try:
         import glfw
         import mujoco.viewer  # noqa: F401 - fails here, not in the viewer's thread
@@ -90,9 +93,8 @@ class LiveView:
         self.sim, self.speed = sim, float(speed)
         self.paused = False
         self.rate = 0.0  # simulated seconds per wall second, smoothed over frames
-        import mujoco
-
         from . import scene_markers as markers
+        from ._mujoco import mujoco
         from .model import build_scene
 
         scenario = sim.scenario
@@ -246,8 +248,7 @@ class LiveView:
         return trail_points(np.array(times), np.array(points), len(times) - 1, self._trail_s)
 
     def _draw(self) -> None:
-        import mujoco
-
+        from ._mujoco import mujoco
         from .scene_markers import add_targets, add_trails, overlay_text
 
         handle, sim = self.handle, self.sim
@@ -294,6 +295,9 @@ def add_view_parser(subparsers: argparse._SubParsersAction) -> None:
                       "placed kinematically)")
     view.add_argument("--speed", type=_speed, default=1.0, metavar="S",
                       help="simulated seconds per wall second (1)")
+    view.add_argument("--mapping", choices=MAPPINGS,
+                      help="sigma-to-force mapping for mujoco (overrides the scenario, as in "
+                      "run)")
     view.set_defaults(handler=cmd_view)
 
 
@@ -305,6 +309,8 @@ def cmd_view(args: argparse.Namespace) -> int:
     from .signals import SignalFlag
 
     scenario = load_scenario(resolve_scenario(args.scenario))
+    if args.mapping:
+        scenario = scenario.with_mapping(args.mapping)
     problem = display_problem()
     if problem is not None:
         print(f"error: view needs a window: {problem}; `python -m lbcs_mujoco run "
@@ -312,8 +318,10 @@ def cmd_view(args: argparse.Namespace) -> int:
         return EXIT_BAD_INPUT
     sim = Simulation(scenario, args.backend)
     with SignalFlag() as stop_flag:
+        opened = time.perf_counter()
         with LiveView(sim, args.speed) as live:
             live.run(should_stop=stop_flag.reason)
+        watched = time.perf_counter() - opened
         if not sim.done:
             sim.interrupt(stop_flag.signal_name or CLOSED_BY)
         reference = None
@@ -324,9 +332,18 @@ def cmd_view(args: argparse.Namespace) -> int:
             reference = ideal if ideal.complete else None
         report = build_report(sim.result(reference=reference, compute_reference=False))
     print(format_summary(report))
+    print(watched_line(sim.t, watched, args.speed))
     if stop_flag.signal_name:
         return EXIT_SIGNAL[stop_flag.signal_name]
     return EXIT_OK if report["passed"] else EXIT_FAILED
+
+
+def watched_line(simulated_s: float, watched_s: float, speed: float) -> str:
+    """The viewer's last line: how long the window was watched and the speed achieved (the
+    summary's `steps in ... s` line above is the stepping time alone)."""
+    achieved = simulated_s / watched_s if watched_s > 0 else math.nan
+    return (f"watched {watched_s:.1f} s for {simulated_s:.2f} simulated s: {achieved:.2f}x "
+            f"achieved (asked {speed:g}x); the line above is the stepping time alone")
 
 
 def _speed(text: str) -> float:

@@ -10,7 +10,10 @@ from pathlib import Path
 import pytest
 import yaml
 
+from lbcs_mujoco.gl import configure_gl
 from lbcs_mujoco.scenario import Scenario, scenario_from_dict
+
+configure_gl()  # before a test module imports mujoco itself (MuJoCo reads MUJOCO_GL once)
 
 REPO = Path(__file__).resolve().parents[1]
 SCENARIOS = sorted((REPO / "scenarios").glob("*.yaml"))

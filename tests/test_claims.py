@@ -12,7 +12,7 @@ from conftest import make_scenario, run_cli, scenario_dict
 from lbcs_mujoco.controller import Controller, steering_limited_car_derivative
 from lbcs_mujoco.errors import ScenarioError
 from lbcs_mujoco.pipeline import simulate
-from lbcs_mujoco.report import build_report, format_summary
+from lbcs_mujoco.report import CHECKED_CLAIMS, CLAIMS_HEADER, build_report, format_summary
 
 CLAIMS = ["theorem2", "bound_i", "bound_ii", "collision_free", "targets_reached",
           "orientations_reached"]
@@ -72,6 +72,10 @@ def test_strict_exits_1_on_a_violated_claim(tmp_path, tmp_yaml):
     strict = run_cli(*base, "--strict", "--out", str(tmp_path / "strict"))
     assert strict.returncode == 1, strict.stdout + strict.stderr
     assert "bound_ii              NO" in strict.stdout
+    # the table says which claims decide the exit status (a lenient NO exits 0 above)
+    header = lenient.stdout.splitlines().index(CLAIMS_HEADER)
+    assert lenient.stdout.splitlines()[header + 1].startswith("claim ")
+    assert "--strict" in CLAIMS_HEADER and all(c in CLAIMS_HEADER for c in CHECKED_CLAIMS)
     report = json.loads((tmp_path / "strict" / "report.json").read_text())
     assert report["passed"] and claims_of(report)["bound_ii"]["held"] is False
 
@@ -208,3 +212,11 @@ def test_steering_limit_is_validated():
     assert make_scenario().steering_limit == "none"
     with pytest.raises(ScenarioError, match=r"cars\[0\]\.heading_tolerance"):
         make_scenario(cars=[{**GENTLE["cars"][0], "heading_tolerance": 0}])
+
+
+def test_report_records_the_steering_limit():
+    """report.json's controller section says which motion was integrated (issue 19)."""
+    short = {"swarms": [], "time": {"duration": 0.5, "dt": 0.01}}
+    assert ode_report(**short)["controller"]["steering_limit"] == "none"
+    clipped = ode_report(**short, controller={"steering_limit": "clip"})
+    assert clipped["controller"]["steering_limit"] == "clip"

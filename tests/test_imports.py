@@ -9,9 +9,15 @@ a circle. A package's `__init__` is not an implicit dependency of its submodules
 from __future__ import annotations
 
 import ast
+import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 from conftest import REPO
+
+from lbcs_mujoco.threads import THREAD_VARIABLES, limit_threads
 
 PACKAGE = "lbcs_mujoco"
 Graph = dict[str, set[str]]
@@ -110,3 +116,52 @@ def test_import_graph_sees_a_cycle_through_a_lazy_import(tmp_path: Path) -> None
     assert graph["pkg.sub.low"] == {"pkg.top"}
     assert graph["pkg.sub.other"] == {"pkg.sub.low"}
     assert find_cycle(graph) == ["pkg.sub.low", "pkg.top", "pkg.sub.low"]
+
+
+# Importing the package changes nothing in its host process (issue 19): no variable set, and
+# the public names still resolve. Run in a fresh interpreter so nothing was imported before.
+_ENVIRON_PROBE = """
+import json, os, sys
+before = dict(os.environ)
+import {statement}
+after = dict(os.environ)
+print(json.dumps({{k: [before.get(k), after.get(k)] for k in set(before) | set(after)
+                  if before.get(k) != after.get(k)}}))
+"""
+
+
+def _environ_changes(statement: str, environ: dict[str, str]) -> dict:
+    out = subprocess.run([sys.executable, "-c", _ENVIRON_PROBE.format(statement=statement)],
+                         env=environ, capture_output=True, text=True, check=True, cwd=REPO)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def _clean_environ() -> dict[str, str]:
+    drop = (*THREAD_VARIABLES, "MUJOCO_GL", "PYOPENGL_PLATFORM")
+    return {k: v for k, v in os.environ.items() if k not in drop}
+
+
+def test_import_lbcs_mujoco_leaves_os_environ_unchanged() -> None:
+    assert _environ_changes("lbcs_mujoco; lbcs_mujoco.Simulation; lbcs_mujoco.run",
+                            _clean_environ()) == {}
+
+
+def test_environ_probe_sees_a_change() -> None:
+    """Negative control: the package's mujoco import does choose MUJOCO_GL (it must, before
+    mujoco loads), and the command line's entry limits the threads; the probe sees both."""
+    changes = _environ_changes("lbcs_mujoco._mujoco", _clean_environ())
+    assert "MUJOCO_GL" in changes  # (mujoco then sets PYOPENGL_PLATFORM itself)
+    assert changes["MUJOCO_GL"][0] is None
+    environ = _clean_environ()
+    limit_threads(environ)
+    assert {environ[v] for v in THREAD_VARIABLES} == {"1"}
+
+
+def test_cli_entry_limits_threads_and_keeps_a_users_value() -> None:
+    code = ("import os, sys; sys.argv = ['lbcs-mujoco', '--version']\n"
+            "from lbcs_mujoco.__main__ import entry\nentry()\n"
+            "print(os.environ['OMP_NUM_THREADS'], os.environ['MKL_NUM_THREADS'])")
+    environ = {**_clean_environ(), "MKL_NUM_THREADS": "3"}
+    out = subprocess.run([sys.executable, "-c", code], env=environ, capture_output=True,
+                         text=True, check=True, cwd=REPO).stdout
+    assert out.strip().splitlines()[-1] == "1 3"

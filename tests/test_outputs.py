@@ -74,15 +74,40 @@ def test_a_second_run_into_the_tools_own_folder_is_allowed(tmp_path: Path):
     second = run_ode_cli(scenario, out)
     assert second.returncode == first.returncode, second.stderr
     assert {p.name for p in out.iterdir()} == names
-    # With plots too, then without: the plots of the first run stay (never deleted).
+
+
+def test_a_rerun_without_plots_leaves_no_png_of_the_earlier_run(tmp_path: Path):
+    """A run owns its folder (issue 19): what the earlier run wrote goes, a user's file stays."""
+    scenario = write_yaml(tmp_path / "short.yaml", SHORT)
+    out = tmp_path / "out"
     with_plots = run_cli("run", str(scenario), "--backend", "ode", "--no-video", "--quiet",
                          "--out", str(out), timeout=300)
     assert with_plots.returncode in (0, 1), with_plots.stderr
-    pngs = sorted(p.name for p in out.glob("*.png"))
-    assert pngs
-    again = run_ode_cli(scenario, out)
-    assert again.returncode in (0, 1)
-    assert sorted(p.name for p in out.glob("*.png")) == pngs
+    assert sorted(p.name for p in out.glob("*.png"))  # the control: the plots were written
+    (out / "notes.txt").write_text("mine", encoding="utf-8")
+    again = run_ode_cli(scenario, out, "--force")
+    assert again.returncode in (0, 1), again.stderr
+    assert list(out.glob("*.png")) == []
+    assert OutputDir(out).written() == {"report.json", "trajectory.npz"}
+    assert (out / "notes.txt").read_text(encoding="utf-8") == "mine"
+
+
+def test_another_file_with_the_same_name_is_refused_unless_overwrite(tmp_path: Path):
+    first, second = tmp_path / "a", tmp_path / "b"
+    first.mkdir()
+    second.mkdir()
+    one = write_yaml(first / "same.yaml", SHORT)
+    other = write_yaml(second / "same.yaml", SHORT)  # the same `name: base`
+    out = tmp_path / "out"
+    assert run_ode_cli(one, out).returncode in (0, 1)
+    assert run_ode_cli(one, out).returncode in (0, 1)  # control: the same file reruns
+    refused = run_ode_cli(other, out)
+    assert refused.returncode == 2
+    assert refused.stderr.count("\n") == 1 and str(one) in refused.stderr
+    assert "--overwrite" in refused.stderr
+    assert json.loads((out / "report.json").read_text())["source"] == str(one)
+    assert run_ode_cli(other, out, "--overwrite").returncode in (0, 1)
+    assert json.loads((out / "report.json").read_text())["source"] == str(other)
 
 
 def test_empty_existing_folder_is_fine_and_a_file_as_out_is_refused(tmp_path: Path):

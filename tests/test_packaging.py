@@ -216,6 +216,12 @@ def test_a_wheel_works_from_any_directory(tmp_path: Path):
     nested = ok("run", "probe/nested/short", "--backend", "ode", "--no-video", "--no-plots",
                 "--out", "nested")
     assert f"scenario: {package / 'scenarios' / 'probe' / 'nested' / 'short.yaml'}" in nested
+    docs = ok("docs")  # the docs ship in the wheel, and the installed copy says where
+    assert docs.startswith(f"{package / 'docs'}: ") and "math.md" in docs
+    assert (package / "docs" / "math.md").is_file()
+    assert "bench" not in ok("--help")  # no benchmark scripts in a wheel: hidden
+    status, _, stderr = cli("bench")
+    assert status == 2 and "source checkout" in stderr
     ok("model", "single_car", "-o", "x.xml")
     assert "<mujoco" in (work / "x.xml").read_text(encoding="utf-8")
 

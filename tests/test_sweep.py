@@ -328,7 +328,10 @@ def test_runs_that_all_fail_report_success_zero(tmp_path: Path) -> None:
     assert point["success_rate"] == 0.0 and point["passed"] == 0
     assert point["wilson_95"] == pytest.approx(list(stats.wilson_interval(0, 4)))
     assert point["time_to_target"]["A"] is None
-    assert point["failures"] == {"car A missed its target (error #)": 4}
+    assert point["failures"] == {"car A missed its target (error #): slow": 4}
+    # grouped by why (issue 19): every car was still approaching when its second ran out
+    assert {r["A.failure_kind"] for r in rows} == {"slow"}
+    assert point["missed_target"] == {"slow": 4}
     assert (out / "success.png").exists()
 
 
@@ -419,3 +422,12 @@ def test_local_engine_maps_any_task_function() -> None:
     tasks = [{"k": k} for k in range(5)]
     rows = list(make_engine("local", workers=2, tasks=len(tasks)).run(_square, tasks))
     assert sorted(rows, key=lambda r: int(r["k"])) == [_square(t) for t in tasks]
+
+
+def test_missed_counts_group_cars_by_failure_kind() -> None:
+    assert stats.missed_counts(["held;slow", "", "held", "overshoot"]) == {
+        "held": 2, "slow": 1, "overshoot": 1}
+    assert stats.missed_counts(["", ""]) == {}  # control: runs whose cars all arrived
+    rows = [{"A.failure_kind": "held", "B.failure_kind": ""},
+            {"A.failure_kind": "slow", "B.failure_kind": "held"}]
+    assert stats.missed_kinds(rows, ["A", "B"]) == {"held": 2, "slow": 1}

@@ -145,6 +145,8 @@ def test_window_shows_the_car_and_a_signal_prints_the_summary(xvfb, short_yaml, 
     assert view.returncode == 130, err
     assert f"live ({backend}, exact" in out
     assert "interrupted by SIGINT" in out and "FAILED" in out
+    watched = out.strip().splitlines()[-1]  # the watched wall time, not the stepping time
+    assert watched.startswith("watched ") and "x achieved (asked 1x)" in watched
 
 
 def test_space_pauses_backspace_resets_and_closing_ends(xvfb, short_yaml):

@@ -10,6 +10,11 @@ action), every other car gets the sigma the scenario's controller asks for (`sim
 and the boids keep their law. Actions beyond the Box are clipped to it; an action of another
 shape, or with a non-finite entry, raises ValueError.
 
+The action Box is +-ACTION_SCALE (v_max, w_max) of the car, in sigma's units. With
+`normalize_actions=True` (recommended for RL: stable-baselines3 and most agents expect a
+symmetric Box in [-1, 1]) it is [-1, 1] x [-1, 1] instead, and an action a means the sigma
+a * ACTION_SCALE (v_max, w_max): the same sigma the raw Box gives for that scaled action.
+
 Observation (float32, in the car's frame: x ahead, y to its left):
 - the target: its position relative to the car (2), sin and cos of the heading error (2);
 - the car's v and w (2);
@@ -67,14 +72,15 @@ class CarSwarmEnv(gymnasium.Env):
     `scenario`: a Scenario, a YAML path or a bundled scenario's name; `backend`: mujoco or
     ode; `car`: the index of the controlled car; `residual`: the action is added to LbCS's
     sigma; `boids_observed`: the k nearest boids in the observation; `render_mode`: None or
-    "rgb_array" (the top view of the video, RENDER_SIZE).
+    "rgb_array" (the top view of the video, RENDER_SIZE); `normalize_actions`: the action Box
+    is [-1, 1]^2, scaled to the raw bounds (module docstring).
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 30}
 
     def __init__(self, scenario: Scenario | str | Path, backend: str = "mujoco", car: int = 0,
                  residual: bool = False, boids_observed: int = BOIDS_OBSERVED,
-                 render_mode: str | None = None) -> None:
+                 render_mode: str | None = None, normalize_actions: bool = False) -> None:
         if not isinstance(scenario, Scenario):
             from ..resources import resolve_scenario
 
@@ -93,9 +99,12 @@ class CarSwarmEnv(gymnasium.Env):
         self.render_mode = render_mode
         self.sim = Simulation(scenario, backend)
         cars = scenario.cars
-        bound = ACTION_SCALE * np.array([cars.v_max[self.car], cars.w_max[self.car]])
-        self.action_space = spaces.Box(-bound.astype(np.float32), bound.astype(np.float32),
-                                       dtype=np.float32)
+        # sigma = action * action_scale: the raw bounds, or 1 with the raw Box
+        self.sigma_bound = ACTION_SCALE * np.array([cars.v_max[self.car], cars.w_max[self.car]])
+        self.normalize_actions = bool(normalize_actions)
+        self.action_scale = self.sigma_bound if self.normalize_actions else np.ones(2)
+        bound = (np.ones(2) if self.normalize_actions else self.sigma_bound).astype(np.float32)
+        self.action_space = spaces.Box(-bound, bound, dtype=np.float32)
         size = 6 + 5 * self.k + 6 * (m - 1)
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(size,), dtype=np.float32)
         self._renderer = None
@@ -141,8 +150,7 @@ class CarSwarmEnv(gymnasium.Env):
         render_mode is "rgb_array"."""
         if self.render_mode is None:
             return None
-        import mujoco
-
+        from .._mujoco import mujoco
         from ..scene_markers import add_targets, arrow_z, car_colours, fit_distance, pose_scene
 
         sim = self.sim
@@ -186,7 +194,8 @@ class CarSwarmEnv(gymnasium.Env):
         bad = np.flatnonzero(~np.isfinite(array))
         if len(bad):
             raise ValueError(f"action[{bad[0]}] is not finite ({array[bad[0]]!r})")
-        return np.clip(array, self.action_space.low, self.action_space.high)
+        clipped = np.clip(array, self.action_space.low, self.action_space.high)
+        return clipped * self.action_scale  # the car's sigma
 
     def _target_distance(self) -> float:
         k = self.car

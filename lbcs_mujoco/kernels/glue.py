@@ -41,8 +41,9 @@ P_RADIUS, P_V_MAX, P_W_MAX, P_PHI_MAX, P_WHEELBASE, P_TARGET_X, P_TARGET_Y, P_TO
     range(8)
 PARAM_ROWS = 8
 # Entries of `sp`: workspace, then monitor.py's constants.
-S_WIDTH, S_HEIGHT, S_HOLD_SPEED, S_STEER_TOLERANCE, S_DISCOMFORT, S_STALL_SPEED = range(6)
-SCALARS = 6
+S_WIDTH, S_HEIGHT, S_HOLD_SPEED, S_STEER_TOLERANCE, S_DISCOMFORT, S_STALL_SPEED, \
+    S_STANDSTILL = range(7)
+SCALARS = 7
 # Bits of monitor_step's code.
 TOUCHING = 1  # a boid touches a wall, or min Q <= 0 (or NaN): the overlap scan must run
 COMMAND_FINITE = 2  # every entry of the command is finite
@@ -84,7 +85,8 @@ def monitor_step(params, sp, boid_radius, acc, counts, last, car_state, boid_pos
     - clearances: to the boids min_i sqrt(max(2 S_ik + (rb_i + rv_k)^2, 0)) - (rb_i + rv_k),
       to the cars the same over M_kl (m > 1), to the walls min WV_ks; running minima;
     - running maxima of |v_k| / v_max, |w_k| / w_max, |steer_k| / phi_max; counts of
-      |steer_k| / phi_max > 1 + tol (violated) and >= 1 - tol (at the limit);
+      |steer_k| / phi_max > 1 + tol (violated) and >= 1 - tol (at the limit); the steering
+      ratio is 0 where |v_k| < standstill speed;
     - inside_since: NaN while |p_k - target_k| > tolerance, else the first t inside;
     - since `last_t` (if t > last_t, dt = t - last_t): path += |p_k - p_k(last)|,
       effort += ((v_k - v_k(last))^2 + (w_k - w_k(last))^2) / dt^2 dt, stall += dt where
@@ -128,7 +130,7 @@ def monitor_step(params, sp, boid_radius, acc, counts, last, car_state, boid_pos
         else:
             s = steer_in[k]
         steer[k] = s
-        ratio = abs(s) / params[P_PHI_MAX, k]
+        ratio = abs(s) / params[P_PHI_MAX, k] if abs(v) >= sp[S_STANDSTILL] else 0.0
         acc[MAX_STEER, k] = _max(acc[MAX_STEER, k], ratio)
         counts[VIOLATED, k] += 1 if ratio > above else 0
         counts[AT_LIMIT, k] += 1 if ratio >= below else 0

@@ -68,7 +68,8 @@ class CompiledMonitor(reference.Monitor):
         assert self._params.shape == (PARAM_ROWS, m)
         self._sp = np.array([scenario.width, scenario.height, reference.STEER_HOLD_SPEED,
                              reference.STEER_TOLERANCE, reference.DISCOMFORT_CLEARANCE,
-                             reference.STALL_SPEED], dtype=np.float64)
+                             reference.STALL_SPEED, reference.STANDSTILL_SPEED],
+                            dtype=np.float64)
         assert len(self._sp) == SCALARS
         self._boid_radius = np.array(boids.radius, dtype=np.float64)  # writable, C order
         self._no_command = np.zeros((0, 2))

@@ -47,4 +47,5 @@ class LbcsPolicy(Policy):
         return {"kind": self.kind, "mode": self.controller.mode,
                 "interaction_radius": self.controller.interaction_radius,
                 "interaction_width": self.controller.interaction_width,
+                "steering_limit": self.controller.steering_limit,
                 "act": self.clock.describe()}

@@ -51,6 +51,7 @@ def run_batch(function: TaskFunction, tasks: list[dict], store: RowStore, *, lab
         with progress_bar(len(tasks), label, enabled=progress, unit="run", every=1,
                           initial=kept) as advance:
             if todo:
+                _prepare_kernels(todo, engine)
                 runner = make_engine(engine, workers=workers, ray_address=ray_address,
                                      tasks=len(todo))
                 for row in runner.run(function, todo, should_stop=should_stop):
@@ -66,3 +67,16 @@ def run_batch(function: TaskFunction, tasks: list[dict], store: RowStore, *, lab
         store.finish()
     return Batch(complete=complete, ran=ran, kept=kept, wall_s=wall,
                  signal_name=None if complete else stopped)
+
+
+def _prepare_kernels(tasks: list[dict], engine: str) -> None:
+    """Before local workers start: compile the kernels here once when a task's scenario
+    (`raw`) uses the compiled engine, so the workers load them from the cache instead of each
+    compiling the same code at the same time on a cold cache. Ray workers may be elsewhere."""
+    from ..policies.kinds import DEFAULT_ENGINE
+
+    if engine == "local" and any((task.get("raw", {}).get("controller") or {}).get(
+            "engine", DEFAULT_ENGINE) == "compiled" for task in tasks):
+        from ..kernels import compile_kernels
+
+        compile_kernels()

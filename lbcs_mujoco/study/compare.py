@@ -71,7 +71,15 @@ from .errors import StudyError
 from .grid import parse_controllers, parse_seeds, seeded_raw, with_controller
 from .plots import plot_rates
 from .runs import NUMERICS_COLUMNS, cell, numerics_cells, run_report
-from .stats import QUANTILES, convergence_counts, failure_kinds, floats, quantiles, wilson_interval
+from .stats import (
+    QUANTILES,
+    convergence_counts,
+    failure_kinds,
+    floats,
+    missed_counts,
+    quantiles,
+    wilson_interval,
+)
 from .store import RowStore, fingerprint, holds_other_study
 
 CSV_NAME, SPEC_NAME = "compare.csv", "compare.json"
@@ -80,7 +88,7 @@ SPEC_VERSION = 1
 KEY = (("scenario", str), ("controller", str), ("seed", int))
 METRICS = ("outcome", "passed", "complete", "time_to_target", "path_length", "min_clearance",
            "discomfort", "stall_time", "control_effort", "max_speed_ratio", "qp_slack_active",
-           "qp_failed", *NUMERICS_COLUMNS, "failure", "act_us", "wall_s")
+           "qp_failed", *NUMERICS_COLUMNS, "failure", "missed", "act_us", "wall_s")
 HEADER = [name for name, _ in KEY] + list(METRICS)
 SUMMARY_METRICS = ("time_to_target", "path_length", "min_clearance", "discomfort",
                    "stall_time", "control_effort", "max_speed_ratio", "act_us")
@@ -192,6 +200,7 @@ def report_cells(report: dict) -> dict[str, str]:
         "qp_failed": cell(qp.get("failed")),
         **numerics_cells(report),
         "failure": report["failures"][0] if report["failures"] else "",
+        "missed": ";".join(car["failure_kind"] for car in cars if car["failure_kind"]),
         "act_us": cell(1e6 * act["per_call_s"] if acted else None),
     }
 
@@ -220,6 +229,7 @@ def summarize_block(rows: Sequence[dict[str, str]]) -> dict[str, Any]:
     block["qp_slack_active_steps"] = sum(int(v) for v in floats(rows, "qp_slack_active"))
     block["qp_failed_steps"] = sum(int(v) for v in floats(rows, "qp_failed"))
     block["failures"] = failure_kinds(rows)
+    block["missed_target"] = missed_counts(row.get("missed", "") for row in rows)
     block.update(convergence_counts(rows))
     return block
 

@@ -27,10 +27,11 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
+from ..threads import THREAD_VARIABLES
 from .errors import StudyError
 
 ENGINES = ("local", "ray")
-WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+WORKER_ENV = dict.fromkeys(THREAD_VARIABLES, "1")
 RAY_MISSING = "the ray engine needs `pip install lbcs_mujoco[ray]`"
 POLL_S = 0.2
 StopCheck = Callable[[], str | None]

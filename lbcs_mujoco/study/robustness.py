@@ -62,7 +62,7 @@ from .grid import (
 )
 from .plots import plot_rate_curves
 from .runs import run_cells, run_columns
-from .stats import outcome_rates
+from .stats import missed_kinds, outcome_rates
 from .store import RowStore, fingerprint, holds_other_study
 
 CSV_NAME, SPEC_NAME, SUMMARY_NAME, REPORT_NAME = ("robustness.csv", "robustness.json",
@@ -194,7 +194,8 @@ def run_task(task: dict) -> dict:
 
 
 def summarize(plan: Plan, rows: dict[tuple, dict[str, str]]) -> dict[str, Any]:
-    """Per fault, controller and level: outcome rates; per fault and controller: the break
+    """Per fault, controller and level: outcome rates and why cars missed their targets
+    (`missed_target`: counts per failure kind); per fault and controller: the break
     point (the first level with success < BREAK_SUCCESS, None if none)."""
     faults = []
     for fault in plan.faults:
@@ -205,7 +206,8 @@ def summarize(plan: Plan, rows: dict[tuple, dict[str, str]]) -> dict[str, Any]:
                 filed = _row_fault(fault.name, level)
                 mine = [rows[key] for seed in plan.seeds
                         if (key := (filed, _row_level(filed, level), kind, seed)) in rows]
-                levels.append({"level": level, **outcome_rates(mine)})
+                levels.append({"level": level, **outcome_rates(mine),
+                               "missed_target": missed_kinds(mine, plan.car_names)})
             broken = [b["level"] for b in levels
                       if b["success_rate"] is not None and b["success_rate"] < BREAK_SUCCESS]
             curves.append({"controller": kind, "levels": levels,

@@ -16,8 +16,9 @@ from typing import Any
 
 from ..scenario import Scenario, scenario_from_dict
 
-CAR_FIELDS = ("reached", "time_to_target", "min_clearance_boids", "min_clearance_cars",
-              "min_clearance_walls")
+CLEARANCE_FIELDS = ("min_clearance_boids", "min_clearance_cars", "min_clearance_walls")
+# failure_kind: why the car missed (report.json cars[k].failure_kind), "" when it arrived.
+CAR_FIELDS = ("reached", "time_to_target", *CLEARANCE_FIELDS, "failure_kind")
 
 
 def run_columns(car_names: Sequence[str]) -> list[str]:
@@ -74,7 +75,7 @@ def run_cells(raw: dict, source: str, backend: str,
     for car in report["cars"]:
         for item in CAR_FIELDS:
             row[f"{car['name']}.{item}"] = cell(car[item])
-        clearances += [car[k] for k in CAR_FIELDS[2:] if car[k] is not None]
+        clearances += [car[k] for k in CLEARANCE_FIELDS if car[k] is not None]
     row["min_clearance"] = cell(min(clearances) if clearances else None)
     collisions = report["collisions"]
     row["collisions"] = cell(None if collisions is None else len(collisions))

@@ -11,7 +11,7 @@ identify them, so a study groups its rows as it likes and summarises each group 
 from __future__ import annotations
 
 import re
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from typing import Any
 
 import numpy as np
@@ -99,6 +99,23 @@ def failure_kinds(rows: Sequence[Row]) -> dict[str, int]:
     return dict(sorted(kinds.items(), key=lambda kv: -kv[1]))
 
 
+def missed_counts(kinds: Iterable[str]) -> dict[str, int]:
+    """How often a car missed its target for each reason (report.json's failure_kind: held,
+    slow, overshoot, stopped, wandering; several cars' kinds of one run joined by ";"), the
+    most common first."""
+    counts: dict[str, int] = {}
+    for cell_text in kinds:
+        for kind in filter(None, cell_text.split(";")):
+            counts[kind] = counts.get(kind, 0) + 1
+    return dict(sorted(counts.items(), key=lambda kv: -kv[1]))
+
+
+def missed_kinds(rows: Sequence[Row], car_names: Sequence[str]) -> dict[str, int]:
+    """missed_counts over the per-car `NAME.failure_kind` cells of sweep and robustness rows."""
+    return missed_counts(row.get(f"{name}.failure_kind", "") for row in rows
+                         for name in car_names)
+
+
 def convergence_counts(rows: Sequence[Row]) -> dict[str, Any]:
     """After --convergence: how many runs were checked and how many verdicts moved when the
     numerics were refined (`not_converged`: those runs' outcome or claims are artefacts)."""
@@ -113,6 +130,7 @@ def summarize_group(rows: Sequence[Row], car_names: Sequence[str]) -> dict[str, 
     block = outcome_rates(rows)
     block["failed_runs"] = block["runs"] - block["passed"]
     block["failures"] = failure_kinds(rows)
+    block["missed_target"] = missed_kinds(rows, car_names)
     block["time_to_target"] = {name: quantiles(floats(rows, f"{name}.time_to_target"))
                                for name in car_names}
     for column in ("min_clearance", "max_dLdt", "tracking_error"):
