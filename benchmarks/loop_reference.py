@@ -1,4 +1,4 @@
-"""A plain Python-loop transcription of the exact LbCS laws (lbcs-math.md), the way the paper's
+"""A plain Python-loop transcription of the exact LbCS laws (docs/math.md), the way the paper's
 authors would have coded it: float arithmetic, one loop per sum, no numpy in the sums.
 
     sigma, boid_vel, L = loop_controller(scenario, car_state, boid_pos)

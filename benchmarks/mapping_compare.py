@@ -9,7 +9,7 @@ both; `ackermann` with the steering-limited ideal run (`controller.steering_limi
 its distance to the unlimited one is given beside it. The guard part runs inverse-dynamics with
 `physics.barrier_guard` 0.001 on the same scenarios and on RIDE (a car riding the v_max
 barrier, tests/test_ackermann.py), against the unguarded run: which runs it rescues, and what it
-costs in time to target. `--markdown` prints the README's tables from the JSON rows.
+costs in time to target. `--markdown` prints the tables of docs/real-car.md from the JSON rows.
 """
 
 from __future__ import annotations
@@ -94,7 +94,7 @@ def run(names: list[str] | None, mappings: tuple[str, ...], guard: bool) -> dict
 
 
 def markdown(results: dict) -> str:
-    """The README's scenario x mapping table and the guard table."""
+    """docs/real-car.md's scenario x mapping table and the guard table."""
     lines = ["| scenario | mapping | reached (time to target) | tracking vs its ideal run "
              "(max, per car) | to the unlimited ideal run | beyond phi_max / clipped | rear "
              "slip | wheel spin | collisions | claims not held | real time |",

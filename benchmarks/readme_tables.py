@@ -1,4 +1,4 @@
-"""The README's performance tables, made from the benchmark JSON (never typed by hand).
+"""docs/performance.md's tables, made from the benchmark JSON (never typed by hand).
 
     python benchmarks/readme_tables.py [results/kernels.json] [results/loop.json]
 

@@ -1,4 +1,4 @@
-"""The command line: parse, call, print (architecture.md, "Run outputs" and exit codes).
+"""The command line: parse, call, print (docs/running.md; docs/outputs.md, "Exit status").
 
     python -m lbcs_mujoco run paper [--backend mujoco|ode] [--no-video] ...
         [--fps 30] [--speed S] [--size 1280x720] [--camera top|chase|free] [--quality low]
@@ -67,7 +67,9 @@ class UsageError(Exception):
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = _parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
+    args.argv = argv  # report.html's rerun command
     if not args.version and not hasattr(args, "handler"):
         parser.print_help()
         return EXIT_BAD_INPUT
@@ -166,7 +168,8 @@ def cmd_run(args: argparse.Namespace) -> int:
 
         check_rendering(*video.size)  # before the simulation: fail in seconds, write nothing
     options = RunOptions(backend=args.backend, video=not args.no_video, plots=not args.no_plots,
-                         progress=progress, video_options=video, convergence=args.convergence)
+                         progress=progress, video_options=video, convergence=args.convergence,
+                         html=not args.no_html)
     estimate = estimate_wall_seconds(scenario, args.backend)
     if estimate > LONG_RUN_WARNING_S:
         print(f"warning: {scenario.name}: {scenario.steps} steps with {scenario.boids.count} "
@@ -180,8 +183,11 @@ def cmd_run(args: argparse.Namespace) -> int:
                          f"{scenario.name!r} ({earlier}); choose another --out or pass "
                          "--overwrite")
     print(f"scenario: {path}", flush=True)
+    from .pages.run_page import RunPage, rerun_command
+
+    page = RunPage.for_file(scenario, rerun_command(args.argv))
     with SignalFlag() as stop_flag:
-        report = run_scenario(scenario, out, options, should_stop=stop_flag.reason)
+        report = run_scenario(scenario, out, options, should_stop=stop_flag.reason, page=page)
     from .report import format_summary
 
     print(format_summary(report))
@@ -192,6 +198,8 @@ def cmd_run(args: argparse.Namespace) -> int:
               f"{rendered['wall_s']:.1f} s = {1000 * rendered['per_frame_s']:.0f} ms/frame)")
     elif rendered:
         print(f"video: not written ({rendered['stopped']})")
+    if report["outputs"]["html"]:
+        print(f"page: {out.path / report['outputs']['html']}")
     print(f"outputs: {out.path}")
     if stop_flag.signal_name:
         return EXIT_SIGNAL[stop_flag.signal_name]
@@ -258,7 +266,8 @@ def _parser() -> argparse.ArgumentParser:
 
     run = commands.add_parser("run", help="run a scenario and write video, plots and report",
                               description="Run one scenario; writes DIR/trajectory.npz, "
-                              "DIR/report.json, plots and DIR/<name>.mp4 (DIR defaults to "
+                              "DIR/report.json, DIR/report.html, plots and DIR/<name>.mp4 "
+                              "(DIR defaults to "
                               "renders/<name>/). Exit 0 passed, 1 a check failed, 2 bad input.")
     run.add_argument("scenario", help=SCENARIO_HELP)
     run.add_argument("--backend", choices=("mujoco", "ode"), default="mujoco",
@@ -286,6 +295,9 @@ def _parser() -> argparse.ArgumentParser:
                      help="low: no MSAA, shadows or reflections (default, fast on CPU); "
                      "medium: 4x MSAA; high: 4x MSAA, shadows and reflections")
     run.add_argument("--no-plots", action="store_true", help="do not write PNG plots")
+    run.add_argument("--no-html", action="store_true",
+                     help="do not write report.html (the run's page: verdict, claims, video, "
+                     "plots, scenario and the command that reruns it)")
     run.add_argument("--strict", action="store_true",
                      help="exit 1 when one of the paper's claims (report.json `claims`) is "
                      "violated, even if every check passed")

@@ -6,7 +6,7 @@
     ev.boid_vel   # (n, 2) vb, wb for the boids
     ev.L, ev.dLdt
 
-Implements `design/lbcs-math.md` term by term, with its names (`WV`, `U`, `M`, `Q`, `S`, `K`,
+Implements docs/math.md term by term, with its names (`WV`, `U`, `M`, `Q`, `S`, `K`,
 `H`, `f`, `g`, `Lx`). Pure numpy, vectorized over all pairs; it never imports mujoco, so one
 controller drives both backends. `dLdt` is always the true derivative of L along the ideal
 dynamics of eq. (1)+(3) under the laws of the chosen mode: in `exact` mode it equals the
@@ -62,7 +62,7 @@ class Evaluation:
 
 @dataclass(frozen=True)
 class BoidTerms:
-    """The boids' potentials and pair sums (lbcs-math.md, "Potentials"), cars held fixed."""
+    """The boids' potentials and pair sums (docs/math.md, the Lyapunov function), cars held."""
 
     WB: np.ndarray  # (n, 4)
     S: np.ndarray  # (n, m) boid-car
@@ -82,7 +82,7 @@ class BoidTerms:
 
 @dataclass(frozen=True)
 class CarTerms:
-    """The cars' potentials (lbcs-math.md, "Potentials")."""
+    """The cars' potentials (docs/math.md, "The Lyapunov function")."""
 
     WV: np.ndarray  # (m, 4)
     U: np.ndarray  # (m, 2)
@@ -153,7 +153,7 @@ class Controller:
     # -- public ---------------------------------------------------------------------------------
 
     def evaluate(self, car_state: np.ndarray, boid_pos: np.ndarray) -> Evaluation:
-        """L, gradient, controls and dL/dt at one state (lbcs-math.md, all sections)."""
+        """L, gradient, controls and dL/dt at one state (docs/math.md, every section)."""
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             car = self.car_terms(car_state)
             boid = self.boid_terms(car_state, boid_pos)
@@ -172,7 +172,7 @@ class Controller:
                           S_raw=boid.S_raw, M_raw=car.M_raw, min_Q_raw=boid.min_Q_raw)
 
     def lyapunov(self, car_state: np.ndarray, boid_pos: np.ndarray) -> float:
-        """L alone (lbcs-math.md, "Potentials"); NaN outside the domain."""
+        """L alone (docs/math.md, "The Lyapunov function"); NaN outside the domain."""
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             car = self.car_terms(car_state)
             boid = self.boid_terms(car_state, boid_pos)
@@ -227,7 +227,7 @@ class Controller:
                          boids_only: bool = False) -> str | None:
         """Name the first broken term of the domain of L (`car A speed bound`, `boids 3-7
         overlap`), or None inside. Non-finite values count as broken. `boids_only` ignores the
-        cars' own terms (WV, U, M), as mujoco-notes.md asks of the boid integrator."""
+        cars' own terms (WV, U, M), as docs/model.md asks of the boid integrator."""
         names = self.car_names
         if not np.all(np.isfinite(car_state)):
             return f"car {names[int(np.argwhere(~np.isfinite(car_state))[0][0])]} state is " \
@@ -277,7 +277,7 @@ class Controller:
     # -- potentials -----------------------------------------------------------------------------
 
     def car_terms(self, car_state: np.ndarray) -> CarTerms:
-        """WV, U, M, G, V, K (lbcs-math.md, "Potentials (corrected)")."""
+        """WV, U, M, G, V, K (docs/math.md, "The Lyapunov function")."""
         p, th = car_state[:, :2], car_state[:, 2]
         v, w = car_state[:, 3], car_state[:, 4]
         rv = self.rv[:, None]
@@ -335,7 +335,7 @@ class Controller:
 
     def _boid_pairs(self, boid_pos: np.ndarray,
                     R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
-        """One pass over the boid-boid pairs Q_ij (lbcs-math.md), in row blocks.
+        """One pass over the boid-boid pairs Q_ij (docs/math.md), in row blocks.
 
         Returns sum_j 1/Q_ij, the exact pair gradient sum_j (R_i beta_i + R_j beta_j)/Q_ij^2
         (b_i - b_j), the paper's sum_j 2 R_i beta_i/Q_ij^2 (b_i - b_j), min Q over the active
@@ -442,7 +442,7 @@ class Controller:
 
     def _Q_blocks(self, boid_pos: np.ndarray):
         """Yield (start, stop, Q[start:stop], raw min) over row blocks; Q_ii and switched-off
-        pairs are +inf (lbcs-math.md, Q_ij = (|b_i - b_j|^2 - (rb_i + rb_j)^2) / 2); the raw
+        pairs are +inf (docs/math.md, Q_ij = (|b_i - b_j|^2 - (rb_i + rb_j)^2) / 2); the raw
         min includes the switched-off pairs (None when there are none). Q is a view of a
         work array that the next block (or call) overwrites: use it before advancing."""
         x, y = boid_pos[:, 0], boid_pos[:, 1]
@@ -489,7 +489,7 @@ class Controller:
         return ratio[:, 2:4] - ratio[:, 0:2]
 
     def _car_gradient(self, car: CarTerms, boid: BoidTerms) -> tuple[np.ndarray, np.ndarray]:
-        """Exact f_k1, f_k2, f_k3 and g_k1, g_k2 (lbcs-math.md, "Exact gradient", car k)."""
+        """Exact f_k1, f_k2, f_k3 and g_k1, g_k2 (docs/math.md, "The exact gradient", car k)."""
         G = car.G[:, None]
         f_xy = car.dpt * (1.0 + car.K[:, None]) + G * self._wall_gradient(self.tau, car.WV)
         if self.m > 1:
@@ -505,7 +505,7 @@ class Controller:
         return f, g
 
     def _boid_gradient(self, boid: BoidTerms) -> np.ndarray:
-        """Exact Lx_i, Ly_i, with the centroid coupling (lbcs-math.md, "Exact gradient", boid i)."""
+        """Exact Lx_i, Ly_i, with the centroid coupling (docs/math.md, exact gradient, boid i)."""
         if self.n == 0:
             return np.zeros((0, 2))
         A_e = (self.gamma + boid.H)[:, None] * boid.e

@@ -1,4 +1,4 @@
-"""Error types that carry what a user needs to fix the problem (architecture.md, exit codes).
+"""Error types that carry what a user needs to fix the problem (docs/outputs.md, "Exit status").
 
     try:
         scenario = load_scenario("scenarios/paper.yaml")
@@ -12,7 +12,7 @@ of L; backends catch it, save what they have and report it (exit 1).
 
 from __future__ import annotations
 
-# Exit status of every command (architecture.md): passed, a check failed, bad input, signals.
+# Exit status of every command (docs/outputs.md): passed, a check failed, bad input, signals.
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 EXIT_SIGNAL = {"SIGINT": 130, "SIGTERM": 143}
 

@@ -2,7 +2,7 @@
 
     stepper = IdealStepper(controller)                  # cars and boids, eq. (1)+(3)
     car_state, boid_pos, ev = stepper.step(t, car_state, boid_pos, ev, dt)
-    boids = BoidStepper(controller)                      # boids only, cars held (mujoco-notes.md)
+    boids = BoidStepper(controller)                      # boids only, cars held (docs/model.md)
     boid_pos = boids.step(t, car_state, boid_pos, dt)
     held = HeldSigmaStepper(controller)                  # eq. (1)+(3), sigma held over the step
     car_state, boid_pos, ev = held.step(t, car_state, boid_pos, sigma, dt)
@@ -121,7 +121,7 @@ class IdealStepper:
 
 class BoidStepper:
     """RK4 for the boids alone over one control period, the cars held at their measured state
-    (mujoco-notes.md, "Boids"). Halving looks only at the boids' own barriers (WB, Q, S), never
+    (docs/model.md, the boids). Halving looks only at the boids' own barriers (WB, Q, S), never
     at the cars' terms: those are the physics' business."""
 
     def __init__(self, controller: Controller) -> None:

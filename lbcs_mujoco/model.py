@@ -5,7 +5,7 @@
     data.ctrl[scene.drive_actuator] = force            # (m,) N along each heading, at the rear axle
     data.mocap_pos[scene.boid_mocap, :2] = boid_pos    # (n, 2)
 
-Everything is composed with `mujoco.MjSpec` (mujoco-notes.md, "The car model"; style.md); the
+Everything is composed with `mujoco.MjSpec` (docs/model.md, "The car"); the
 only file read is the one-car template. Per-car names are prefixed `"<car name>/"` (`A/chassis`,
 `A/drive`), boids are bodies `boid/<swarm>/<i>`. All index arrays of `SceneModel` are read-only
 numpy arrays over cars `(m, ...)`, boids `(n,)` or geoms `(ngeom,)`.
@@ -16,13 +16,12 @@ Things to trip on:
   the angular velocity in the chassis frame (MuJoCo's free-joint convention).
 - Contacts are filtered by bitmasks (`CONTYPE`): wheels touch only the ground; chassis touch
   walls, other chassis and boids; boids touch only chassis. So a contact in `data.contact` between
-  two of chassis / boid / wall geoms is a collision in the sense of architecture.md.
+  two of chassis / boid / wall geoms is a collision (docs/outputs.md, "Clearance and collisions").
 - Boid spheres sit at the chassis mid-height, so a sphere meets a box exactly where their
   protective footprints (disk against rectangle) meet in the plane. Mocap bodies have infinite
   mass: a boid in real contact shoves the car.
 - m and I come from the compiled model (`car_mass_properties`, `mapping_terms`), never from the
-  YAML, so an edit of the template cannot desync the mapping (lbcs-math.md, "From sigma to
-  MuJoCo").
+  YAML, so an edit of the template cannot desync the mapping (docs/model.md, "The mappings").
 """
 
 from __future__ import annotations
@@ -154,7 +153,7 @@ class MappingTerms:
 
 def load_car_spec(length: float, width: float, wheelbase: float, mass: float,
                   front_wheels: str = "caster", friction: float = 1.0) -> mujoco.MjSpec:
-    """One car: `models/car.xml` rescaled to L, l, P and total mass (mujoco-notes.md).
+    """One car: `models/car.xml` rescaled to L, l, P and total mass (docs/model.md, "The car").
 
     The chassis box is L x l; the rear wheels sit at x = -L/2, the front axle at -L/2 + P,
     both at y = +-(l/2 - wheel half-width), so the wheels stay inside the footprint. Wheel radius
@@ -376,7 +375,7 @@ def front_axle(scenario: Scenario) -> str:
 def car_mass_properties(scene: SceneModel) -> tuple[np.ndarray, np.ndarray]:
     """(mass (m,), inertia about the vertical through the centre (m,)) of each whole car.
 
-    Read from the compiled model at its start pose (lbcs-math.md, "From sigma to MuJoCo"): the
+    Read from the compiled model at its start pose (docs/model.md, "The mappings"): the
     mass is `body_subtreemass` of the chassis; the inertia sums, over every body of the car,
     its principal inertia rotated to the world (`ximat`) plus the parallel-axis term
     `m ((x - cx)^2 + (y - cy)^2)` about the centre site. This is the car with its joints locked
@@ -400,7 +399,7 @@ def car_mass_properties(scene: SceneModel) -> tuple[np.ndarray, np.ndarray]:
 
 
 def mapping_terms(scene: SceneModel) -> MappingTerms:
-    """Effective terms of the complete inverse-dynamics mapping (mujoco-notes.md, "The mapping").
+    """Effective terms of the complete inverse-dynamics mapping (docs/model.md, "The mappings").
 
     With v the speed of the rear axle along the heading, w the yaw rate, a the rear-axle-to-
     centre distance (= L/2, the centre of mass is the centre), and wheel i at (x_i, y_i) from
@@ -415,7 +414,7 @@ def mapping_terms(scene: SceneModel) -> MappingTerms:
     A rear wheel rolls along the heading only, so its rolling mass resists v' (and y_i w');
     a ball caster rolls in every direction, so its rolling mass acts like a point mass at the
     front axle (x_i = P), which also gives it a share of the centripetal term. With
-    mu_f = 0 = mu_r this is lbcs-math.md's inverse-dynamics formula. For `steered` front wheels
+    mu_f = 0 = mu_r this is the plain rigid-car inverse (docs/model.md). For `steered` front wheels
     the same front terms are used (exact at zero steering angle only). Neglected: the caster
     balls' spin about the vertical is free, not locked as I_c counts it (~1e-4 of I_c).
     """

@@ -1,4 +1,4 @@
-"""Per-control-step safety checks shared by both backends (architecture.md, report fields).
+"""Per-control-step safety checks shared by both backends (docs/outputs.md, "report.json").
 
     monitor = Monitor(scenario)
     for each control step:
@@ -9,9 +9,10 @@
 
 Every quantity is updated at every control step (not only at the decimated record times), so
 a minimum clearance or a bound ratio cannot hide between two samples. Clearance is between
-protective disks, `|p_k - b_i| - (rv_k + rb_i)` (architecture.md); the wall clearance is
-min WV_ks. Boid-boid and boid-wall clearances are the geometric checks that stand in for
-contacts, because MuJoCo's mocap boids never collide with each other or with the world.
+protective disks, `|p_k - b_i| - (rv_k + rb_i)` (docs/outputs.md, "Clearance and collisions");
+the wall clearance is min WV_ks. Boid-boid and boid-wall clearances are the geometric checks
+that stand in for contacts, because MuJoCo's mocap boids never collide with each other or
+with the world.
 """
 
 from __future__ import annotations
@@ -37,8 +38,9 @@ STALL_SPEED = 0.05  # |v| below this away from the target counts as stalled
 
 
 def steering_angle(car_state: np.ndarray, wheelbase: np.ndarray) -> np.ndarray:
-    """phi = atan(P w / v), the angle a real car's front wheels need (lbcs-math.md); held at 0
-    where |v| < STEER_HOLD_SPEED, since it flips by 90 degrees as v changes sign."""
+    """phi = atan(P w / v), the angle a real car's front wheels need (docs/model.md, "The
+    steering angle a real car needs"); held at 0 where |v| < STEER_HOLD_SPEED, since it flips by
+    90 degrees as v changes sign."""
     v, w = car_state[:, 3], car_state[:, 4]
     moving = np.abs(v) >= STEER_HOLD_SPEED
     safe_v = np.where(moving, v, 1.0)
@@ -153,7 +155,7 @@ class Monitor:
                                             float(clearance.min()))
 
     def car_summary(self, final_car_state: np.ndarray) -> list[dict]:
-        """Per-car report fields (architecture.md) except the MuJoCo-only lateral slip."""
+        """Per-car report fields (docs/outputs.md, report.json) but the MuJoCo-only lateral slip."""
         cars = self.scenario.cars
         position_error = np.linalg.norm(final_car_state[:, :2] - cars.target[:, :2], axis=1)
         heading_error = final_car_state[:, 2] - cars.target[:, 2]
@@ -348,7 +350,7 @@ class MotionTracker:
 
 
 def _clearance(half_gap: np.ndarray, radius_sum: np.ndarray) -> np.ndarray:
-    """Disk clearance from a pair potential (|a - b|^2 - r^2) / 2 (lbcs-math.md's M, Q, S)."""
+    """Disk clearance from a pair potential (|a - b|^2 - r^2) / 2 (docs/math.md's M, Q, S)."""
     return np.sqrt(np.maximum(2.0 * half_gap + radius_sum * radius_sum, 0.0)) - radius_sum
 
 

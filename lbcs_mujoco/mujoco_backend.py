@@ -5,7 +5,7 @@
     car_state, boid_pos, _ = physics.advance(t, car_state, boid_pos, ev, sigma, False)
     physics.details(trajectory, reference)    # collisions, slip, tracking vs the ode reference
 
-Each control period `dt` (lbcs-math.md, "From sigma to MuJoCo"; mujoco-notes.md):
+Each control period `dt` (docs/model.md, "The mappings" and "The boids on MuJoCo"):
 1. read every car's state from MuJoCo: centre position, yaw (unwrapped continuously), v = the
    rear-axle velocity along the heading, w = the yaw rate;
 2. the simulation evaluates the controller there; a state outside the domain of L (the

@@ -1,4 +1,4 @@
-"""Safe output files: atomic writes and an output folder the tool owns (architecture.md, outputs).
+"""Safe output files: atomic writes and an output folder the tool owns (docs/outputs.md).
 
     out = OutputDir.prepare("renders/paper", force=False)   # refuses a folder of foreign files
     atomic_write_json(out.path / "report.json", report)

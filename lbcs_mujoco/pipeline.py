@@ -1,5 +1,5 @@
 """One run from scenario to files: a Simulation driven to its end, then trajectory.npz,
-plots, video, report.json.
+plots, video, report.html, report.json.
 
     result = simulate(scenario, "mujoco")          # a RunResult (the ode reference included)
     report = run_scenario(scenario, OutputDir.prepare("renders/x"), RunOptions(backend="ode"))
@@ -14,8 +14,10 @@ Files are written atomically; `report.json` goes last, so a folder whose report 
 `complete: true` holds a whole run. A diverged or interrupted run still writes its
 trajectory and a report with `complete: false` and the stop time and reason. The plots
 (`plots.py`) and the MP4 (`render.py`, after the simulation, from the recorded samples) are
-listed in the report under `outputs`; a signal during rendering abandons the video (no
-partial MP4) and still writes the report. Check `gl.check_rendering()` before a run that
+listed in the report under `outputs`, and so is `report.html` (`pages.run_page`: the run's
+page, written after the plots and the video and before report.json; `RunOptions(html=False)`
+skips it); a signal during rendering abandons the video (no partial MP4) and still writes the
+report. Check `gl.check_rendering()` before a run that
 renders, so a machine without OpenGL fails before the simulation, not after it.
 """
 
@@ -43,6 +45,7 @@ PARALLEL_REFERENCE_STEPS = 20000  # below this a second process costs more than 
 STEPS_PER_CALL = 200  # control periods per Simulation.step call between polls of the flag
 
 if TYPE_CHECKING:
+    from .pages.run_page import RunPage
     from .render import VideoOptions
 
 
@@ -54,6 +57,7 @@ class RunOptions:
     progress: bool = True
     video_options: VideoOptions | None = None  # None: render.VideoOptions()
     convergence: bool = False  # run it again with finer numerics (numerics.refined_scenario)
+    html: bool = True  # report.html
 
 
 # Rough cost model of one controller evaluation on a 2-core CPU (benchmarks/bench_controller):
@@ -127,24 +131,26 @@ def _finish_reference(pending: Future, interrupted: bool) -> RunResult | None:
 
 
 def run_scenario(scenario: Scenario, out: OutputDir, options: RunOptions,
-                 should_stop: StopCheck | None = None) -> dict:
-    """Run and write every output; returns the report dict. With `options.convergence` the
-    run is repeated with finer numerics and the report's numerics.convergence says whether
-    its verdicts moved."""
+                 should_stop: StopCheck | None = None, page: RunPage | None = None) -> dict:
+    """Run and write every output; returns the report dict (`page`: see write_outputs). With
+    `options.convergence` the run is repeated with finer numerics and the report's
+    numerics.convergence says whether its verdicts moved."""
     result = run_backend(scenario, options.backend, options.progress, should_stop)
     refined = None
     interrupted = result.stop is not None and result.stop["reason"].startswith("interrupted by")
     if options.convergence and not interrupted:
         refined = run_backend(refined_scenario(scenario, options.backend), options.backend,
                               options.progress, should_stop)
-    return write_outputs(result, out, options, should_stop, refined)
+    return write_outputs(result, out, options, should_stop, refined, page)
 
 
 def write_outputs(result: RunResult, out: OutputDir, options: RunOptions,
-                  should_stop: StopCheck | None = None, refined: RunResult | None = None
-                  ) -> dict:
-    """trajectory.npz, plots, the MP4 and report.json (last) of a finished run; `refined`
-    is the same run with finer numerics (--convergence)."""
+                  should_stop: StopCheck | None = None, refined: RunResult | None = None,
+                  page: RunPage | None = None) -> dict:
+    """trajectory.npz, plots, the MP4, report.html and report.json (last) of a finished run;
+    `refined` is the same run with finer numerics (--convergence); `page` gives report.html
+    its scenario text and rerun command (None: the scenario's file and a `run` command of it
+    into `out` on this backend)."""
     scenario = result.scenario
     # The folder is this run's: what an earlier run wrote goes first (outputs.py), and the
     # report is written as stale at once, so a kill between the files never leaves a new
@@ -157,7 +163,7 @@ def write_outputs(result: RunResult, out: OutputDir, options: RunOptions,
     if refined is not None:
         report["numerics"]["convergence"] = convergence(report, build_report(refined), result,
                                                         refined)
-    outputs: dict = {"plots": [], "video": None}
+    outputs: dict = {"plots": [], "video": None, "html": None}
     report["outputs"] = outputs
     try:
         if options.plots:
@@ -166,9 +172,21 @@ def write_outputs(result: RunResult, out: OutputDir, options: RunOptions,
             outputs["plots"] = write_plots(scenario, result.trajectory, result.extra_arrays, out)
         if options.video:
             outputs["video"] = _render(scenario, result, out, options, should_stop)
+        if options.html:
+            outputs["html"] = _page(result, report, out, page)
     finally:
         atomic_write_json(out.file("report.json"), report)
     return report
+
+
+def _page(result: RunResult, report: dict, out: OutputDir, page: RunPage | None) -> str:
+    from .pages.run_page import RunPage, rerun_command, write_run_page
+
+    if page is None:
+        command = rerun_command(["run", result.scenario.source, "--backend", result.backend,
+                                 "--out", str(out.path)])
+        page = RunPage.for_file(result.scenario, command)
+    return write_run_page(out, report, page)
 
 
 def _render(scenario: Scenario, result: RunResult, out: OutputDir, options: RunOptions,

@@ -1,4 +1,4 @@
-"""`report.json` and the console summary of a run (architecture.md, "Run outputs").
+"""`report.json` and the console summary of a run (docs/outputs.md, "report.json").
 
     report = build_report(result)        # a JSON-ready dict; report["passed"]
     print(format_summary(report))

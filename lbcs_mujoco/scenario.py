@@ -1,4 +1,4 @@
-"""Scenario files: YAML in, a frozen `Scenario` of numpy arrays out (architecture.md).
+"""Scenario files: YAML in, a frozen `Scenario` of numpy arrays out (docs/scenarios.md).
 
     scenario = load_scenario("scenarios/paper.yaml")
     scenario.cars.start        # (m, 3) x, y, theta
@@ -51,7 +51,7 @@ def _readonly(array: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Cars:
-    """The m cars, one row per car (lbcs-math.md, "State" and "Potentials")."""
+    """The m cars, one row per car (docs/math.md: the state and the Lyapunov function)."""
 
     names: tuple[str, ...]
     start: np.ndarray  # (m, 3) x, y, theta of the disk centre
@@ -98,7 +98,7 @@ class Boids:
 
 @dataclass(frozen=True)
 class Physics:
-    """MuJoCo-only settings (mujoco-notes.md): physics timestep, front axle, tyre friction, and
+    """MuJoCo-only settings (docs/model.md): physics timestep, front axle, tyre friction, and
     `barrier_guard`, the fraction of v_max and w_max that a held control period may not use
     up (0: off; actuation.BarrierGuard)."""
 
@@ -699,7 +699,7 @@ class _Validator:
 
     def check_inside(self, position: Any, radius: float, width: float, height: float,
                      key_path: str) -> None:
-        """The disk must lie strictly inside the walls: WV > 0 (lbcs-math.md)."""
+        """The disk must lie strictly inside the walls: WV > 0 (docs/math.md, the domain of L)."""
         x, y = float(position[0]), float(position[1])
         margins = {"left wall": x - radius, "bottom wall": y - radius,
                    "right wall": width - x - radius, "top wall": height - y - radius}
@@ -710,7 +710,7 @@ class _Validator:
                 raise self.fail(key_path, f"({x:g}, {y:g}) with radius {radius:.3g} is {where}")
 
     def check_start_overlaps(self, cars: Cars, boids: Boids) -> None:
-        """Start disks may not overlap: M, Q, S > 0 at t = 0 (lbcs-math.md, domain of L)."""
+        """Start disks may not overlap: M, Q, S > 0 at t = 0 (docs/math.md, the domain of L)."""
         car_xy, boid_xy = cars.start[:, :2], boids.start
         overlap = _first_overlap(car_xy, cars.radius, car_xy, cars.radius, same=True)
         if overlap is not None:

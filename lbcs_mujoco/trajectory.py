@@ -1,4 +1,4 @@
-"""The recorded run: `trajectory.npz` arrays, sampled every `record_period` (architecture.md).
+"""The recorded run: `trajectory.npz` arrays, sampled every `record_period` (docs/outputs.md).
 
     recorder = Recorder(scenario)
     recorder.record(t, car_state, boid_pos, L, dLdt, sigma, steer)   # at sample times only

@@ -67,7 +67,7 @@ def tmp_yaml(tmp_path: Path):
     return write
 
 
-# Three cars, two swarms of different radii, per-agent gains: every term of lbcs-math.md.
+# Three cars, two swarms of different radii, per-agent gains: every term of docs/math.md.
 MULTI = dict(
     workspace={"width": 30, "height": 30},
     cars=[

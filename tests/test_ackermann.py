@@ -256,7 +256,7 @@ def test_barrier_guard_limits_sigma_to_the_caps():
 @pytest.mark.parametrize("path", scenario_params())
 def test_bundled_scenario_reaches_on_the_ackermann_car(path):
     """Not asserted: bound_ii, which the measured states break on large_swarm (a steering
-    ratio of 1.08 for 0.09 % of the time near standstill: the tyres' creep, README)."""
+    ratio of 1.08 for 0.09 % of the time near standstill: the tyres' creep, docs/real-car.md)."""
     report = build_report(simulate(load_scenario(path).with_mapping("ackermann"), "mujoco"))
     assert report["complete"], report["stop"]
     assert report["collisions"] == []

@@ -38,7 +38,8 @@ def parked(tmp_path: Path) -> Path:
 
 
 def compare(*args: str) -> int:
-    return cli.main(["compare", *args, "--quiet"])
+    """The compare command, keeping no run's folder (tests/test_pages.py checks those)."""
+    return cli.main(["compare", *args, "--quiet", "--keep-runs", "none"])
 
 
 def rows(folder: Path) -> list[dict[str, str]]:
@@ -174,7 +175,8 @@ def test_two_scenarios_of_one_name_exit_2(tmp_path, capsys) -> None:
 
 def test_sweep_controller_runs_what_compare_runs(tmp_path) -> None:
     scenario = tiny(tmp_path, duration=1.0)
-    common = [str(scenario), "--seeds", "0:1", "--backend", "ode", "--workers", "1"]
+    common = [str(scenario), "--seeds", "0:1", "--backend", "ode", "--workers", "1",
+              "--keep-runs", "none"]
     assert cli.main(["sweep", *common, "--controller", "apf", "--quiet",
                      "--out", str(tmp_path / "apf")]) == 0
     assert cli.main(["sweep", *common, "--quiet", "--out", str(tmp_path / "lbcs")]) == 0

@@ -1,4 +1,4 @@
-"""The controller against lbcs-math.md: gradient, laws, dL/dt, and the paper mode's flaws."""
+"""The controller against docs/math.md: gradient, laws, dL/dt, and the paper mode's flaws."""
 
 from __future__ import annotations
 
@@ -184,7 +184,7 @@ def test_interaction_radius_gradient_is_that_of_the_truncated_L():
 
 
 def test_vectorized_controller_equals_the_loop_transcription():
-    """An independent plain-loop transcription of lbcs-math.md (benchmarks/loop_reference.py)
+    """An independent plain-loop transcription of docs/math.md (benchmarks/loop_reference.py)
     gives the same sigma, boid velocities and L to 1e-12."""
     spec = importlib.util.spec_from_file_location(
         "loop_reference", REPO / "benchmarks" / "loop_reference.py")

@@ -177,7 +177,7 @@ def test_model_command_writes_a_loadable_composed_model(tmp_path):
 
 
 def test_steered_front_wheels_run_and_are_reported():
-    """The over-constrained alternative to the casters (mujoco-notes.md) runs; its steering
+    """The over-constrained alternative to the casters (docs/model.md, "The car") runs; its steering
     servo follows atan(P w / v) and the report says which front axle was used."""
     scenario = make_scenario(physics={"front_wheels": "steered"}, mapping="inverse-dynamics",
                              time={"duration": 6, "dt": 0.01},

@@ -37,7 +37,7 @@ def test_exact_mode_L_never_increases_and_dLdt_matches_the_samples():
 
 
 def test_paper_mode_lets_L_increase_where_exact_does_not():
-    """lbcs-math.md: a car driving between two clusters of one swarm makes the true dL/dt
+    """docs/math.md: a car driving between two clusters of one swarm makes the true dL/dt
     positive in `paper` mode; `exact` mode stays negative on the same scenario."""
     clusters = {"name": "pair", "radius": 0.3, "gains": {"sigma": 20, "gamma": 0.01},
                 "positions": [[18, 12.3], [18.8, 12.6], [19.5, 12.2], [18, 7.7], [18.8, 7.4],

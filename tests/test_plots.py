@@ -33,7 +33,7 @@ def test_ode_run_writes_every_plot_and_lists_them(tmp_path):
     for name in PLOT_NAMES:
         _assert_real_png(out.path / name)
     assert not (out.path / TRACKING_NAME).exists()  # ode: no MuJoCo-vs-ideal figure
-    assert report["outputs"] == {"plots": list(PLOT_NAMES), "video": None}
+    assert report["outputs"] == {"plots": list(PLOT_NAMES), "video": None, "html": "report.html"}
     assert not list(out.path.glob("*.mp4"))
     assert not list(out.path.glob(".*.tmp")) and not list(out.path.glob(".*.png"))
     assert set(PLOT_NAMES) <= out.written()
@@ -64,7 +64,7 @@ def test_cli_no_video_writes_plots_but_no_mp4_and_no_plots_writes_none(tmp_path,
     assert result.returncode in (0, 1), result.stderr
     assert not list(bare.glob("*.png")) and not list(bare.glob("*.mp4"))
     report = json.loads((bare / "report.json").read_text())
-    assert report["outputs"] == {"plots": [], "video": None}
+    assert report["outputs"] == {"plots": [], "video": None, "html": "report.html"}
 
 
 def test_sampled_clearances_agree_with_the_per_step_monitor():

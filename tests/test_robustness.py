@@ -16,7 +16,7 @@ SHORT = {"time": {"duration": 4, "dt": 0.01}}
 def _args(path, out, *extra: str) -> list[str]:
     return ["study", "robustness", str(path), "--seeds", "0:2", "--backend", "ode",
             "--faults", "actuation_delay=0,0.3", "--out", str(out), "--workers", "1",
-            "--quiet", *extra]
+            "--quiet", "--keep-runs", "none", *extra]
 
 
 def test_robustness_study_runs_and_finds_the_delay_that_breaks_the_car(tmp_yaml, tmp_path):

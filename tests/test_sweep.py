@@ -43,7 +43,8 @@ def _write(tmp_path: Path, raw: dict = TINY, name: str = "tiny.yaml") -> Path:
 
 
 def _sweep(*args: str) -> int:
-    return cli_main(["sweep", *args, "--quiet"])
+    """The sweep command, keeping no run's folder (tests/test_pages.py checks those)."""
+    return cli_main(["sweep", *args, "--quiet", "--keep-runs", "none"])
 
 
 def _rows(out: Path) -> list[dict[str, str]]:

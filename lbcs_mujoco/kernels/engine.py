@@ -152,7 +152,7 @@ class CompiledController:
     # -- the reference's interface --------------------------------------------------------------
 
     def evaluate(self, car_state: np.ndarray, boid_pos: np.ndarray) -> Evaluation:
-        """L, gradient, controls and dL/dt at one state (lbcs-math.md, all sections)."""
+        """L, gradient, controls and dL/dt at one state (docs/math.md, every section)."""
         rows_shape, f_shape, nm_shape = self._shapes  # the hot path: _call and
         rows, f, nm = np.empty(rows_shape), np.empty(f_shape), np.empty(nm_shape)  # inlined
         wf, wi = self.packed
@@ -166,7 +166,7 @@ class CompiledController:
         return self.wrap(rows, f, nm)
 
     def lyapunov(self, car_state: np.ndarray, boid_pos: np.ndarray) -> float:
-        """L alone (lbcs-math.md, "Potentials"); NaN outside the domain."""
+        """L alone (docs/math.md, "The Lyapunov function"); NaN outside the domain."""
         ev = self.evaluate(car_state, boid_pos)
         return ev.L if ev.in_domain else float("nan")
 

@@ -5,7 +5,7 @@
     code = boid_velocity_into(wf, wi, car_state, boid_pos, velocity)
     code = barriers_hold(wf, wi, car_state, boid_pos)
 
-Each kernel implements `design/lbcs-math.md` term by term, with its names (WV, U, M, Q, S, K,
+Each kernel implements docs/math.md term by term, with its names (WV, U, M, Q, S, K,
 H, f, g, Lx), and the same model choices as the numpy reference: a zero gain switches its term
 off (it adds nothing and is not part of the domain; the *_raw outputs keep it), and with an
 `interaction_radius` r_c each boid pair term beta/Q_ij becomes beta (1/Q_ij - 1/Q_c,ij) S(t_ij)
@@ -127,7 +127,7 @@ def _grid_arrays(wi: np.ndarray, n: int) -> tuple:
 @njit(**INLINE)
 def _car_terms(cp, sp, cars, wf, wi, M_raw) -> bool:
     """WV, U, M (raw, inf on the diagonal), K, G, V and (p - target, theta - p3) into the work
-    array; whether every switched-on WV, U, M is > 0 (lbcs-math.md, "Potentials (corrected)")."""
+    array; whether every switched-on WV, U, M is > 0 (docs/math.md, "The Lyapunov function")."""
     m = cars.shape[0]
     WV = wf[wi[W_WV]:wi[W_WV + 1]]
     U = wf[wi[W_U]:wi[W_U + 1]]
@@ -185,7 +185,7 @@ def _car_terms(cp, sp, cars, wf, wi, M_raw) -> bool:
 
 @njit(**INLINE)
 def _all_pairs(n, x, y, rb, Rb, on, all_on, tile, inv_sum, plain, weighted) -> tuple:
-    """Q_ij over all pairs (lbcs-math.md): per boid sum_j 1/Q_ij, sum_j c_ij (b_i - b_j) and
+    """Q_ij over all pairs (docs/math.md): per boid sum_j 1/Q_ij, sum_j c_ij (b_i - b_j) and
     sum_j c_ij R_j beta_j (b_i - b_j), c = 1/Q^2, over the switched-on pairs (beta_i or
     beta_j > 0); returns (min Q over those, min Q over all pairs)."""
     T = TILE
@@ -403,7 +403,7 @@ def _near_pairs(n, x, y, rb, Rb, on, r, band, order, cell_of, start, close, sort
 @njit(**HELPER)
 def _boid_terms(cp, bp, si, sp, cars, boids, wf, wi, S_raw) -> tuple:
     """WB, S (raw into S_raw), R, H, e = b - c_S and the boid-pair sums, the cars at `cars`
-    (lbcs-math.md, "Potentials"); returns (whether every switched-on WB, Q, S is > 0, min Q
+    (docs/math.md, the Lyapunov function); returns (whether every switched-on WB, Q, S is > 0, min Q
     over all pairs). Non-finite positions: not ok, the pair sums and min Q NaN."""
     n, m = boids.shape[0], cars.shape[0]
     x = wf[wi[W_X]:wi[W_X + 1]]
@@ -513,7 +513,7 @@ def _boid_terms(cp, bp, si, sp, cars, boids, wf, wi, S_raw) -> tuple:
 
 @njit(**HELPER)
 def _boid_gradients(bp, si, wf, wi, n, m, exact, paper) -> None:
-    """Lx_i, Ly_i (n, 2) into `exact` (dL/db_i with the centroid coupling: lbcs-math.md,
+    """Lx_i, Ly_i (n, 2) into `exact` (dL/db_i with the centroid coupling: docs/math.md,
     "Exact gradient", boid i) and into `paper` (the printed law: first factor
     gamma + sum beta/Q, factor 2 R beta/Q^2, no coupling term), each unless empty."""
     R = wf[wi[W_R]:wi[W_R + 1]]
@@ -556,7 +556,7 @@ def _boid_gradients(bp, si, wf, wi, n, m, exact, paper) -> None:
 @njit(**INLINE)
 def _car_gradients(cp, cars, wf, wi, M_raw, n, m, f, g, paper_f) -> None:
     """f (m, 3) = the exact f_k1, f_k2, f_k3 = dL/d(x, y, theta) and g (m, 2) = g_k1, g_k2
-    (lbcs-math.md, "Exact gradient", car k); unless empty, `paper_f` = the printed f_k1, f_k2
+    (docs/math.md, "The exact gradient", car k); unless empty, `paper_f` = the printed f_k1, f_k2
     (no boid terms, coefficient (G_k + G_l) varphi_k / M_kl^2) and f_k3 = 0."""
     WV = wf[wi[W_WV]:wi[W_WV + 1]]
     U = wf[wi[W_U]:wi[W_U + 1]]
@@ -602,7 +602,7 @@ def _car_gradients(cp, cars, wf, wi, M_raw, n, m, f, g, paper_f) -> None:
 @njit(**INLINE)
 def _car_laws(cp, cars, f, g, sigma) -> None:
     """sigma1 = -(delta1 v + f1 cos th + f2 sin th)/g1,
-    sigma2 = -(delta2 w + (L/2)(f2 cos th - f1 sin th) + f3)/g2 (lbcs-math.md, control laws)."""
+    sigma2 = -(delta2 w + (L/2)(f2 cos th - f1 sin th) + f3)/g2 (docs/math.md, control laws)."""
     for k in range(cars.shape[0]):
         th, v, w = cars[k, 2], cars[k, 3], cars[k, 4]
         cos, sin = np.cos(th), np.sin(th)
@@ -636,7 +636,7 @@ def _shapes_ok(wi, cars, boids) -> bool:
 
 @njit(**JIT)
 def evaluate_into(wf, wi, cars, boids, rows, f, nm) -> bool:
-    """One evaluation (lbcs-math.md, all sections): into `rows` L, dL/dt (the exact gradient
+    """One evaluation (docs/math.md, every section): into `rows` L, dL/dt (the exact gradient
     dotted with the state derivative the mode's laws give), min Q over all pairs, in_domain,
     sigma, boid_vel, g, boid_grad (the exact gradient; `row_offsets`), into `f` the exact
     f, into `nm` S_raw over M_raw. False, and nothing computed, when a shape is wrong."""

@@ -4,7 +4,7 @@
     sigma = policy.act(t, car_state, boid_pos)
     policy.describe()["qp"]                    # solves, failed, slack_active, max_slack, ...
 
-The disk centre p_k is L/2 ahead of the rear axle, so eq. (1) gives (lbcs-math.md, "State")
+The disk centre p_k is L/2 ahead of the rear axle, so eq. (1) gives (docs/math.md, "State")
 
     p'' = B(theta) sigma + d0,   B = R(theta) diag(1, L/2),   d0 = R(theta) (-(L/2) w^2, v w)
 

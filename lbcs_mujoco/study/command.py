@@ -24,6 +24,7 @@ from ..errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_SIGNAL, ScenarioError
 from ..outputs import OutputDir, OutputDirError
 from .engines import EngineError, check_engine
 from .errors import StudyError
+from .runs import KEEP_CHOICES
 from .store import fingerprint, holds_other_study
 
 
@@ -118,3 +119,13 @@ def unfinished(outcome: Any, total: int, what: str) -> int | None:
               file=sys.stderr)
         return EXIT_FAILED
     return None
+
+
+def add_keep_option(parser: argparse.ArgumentParser) -> None:
+    """`--keep-runs [failed|all|none]`: which runs keep their folder (runs.keep_run)."""
+    parser.add_argument("--keep-runs", nargs="?", const="all", default="failed",
+                        choices=KEEP_CHOICES, metavar="WHICH",
+                        help="keep each run's folder under DIR/runs/ (trajectory, plots, "
+                        "report.json, report.html, scenario.yaml; no video) and link it from "
+                        "DIR/index.html: --keep-runs keeps every run, --keep-runs none none; "
+                        "default: the failed runs. Applies to the runs that run now")

@@ -19,7 +19,9 @@ Outputs in `--out DIR` (default `renders/compare/`):
   quantiles (5, 50, 95 %) of time to target, path length, min clearance, discomfort, stall
   time, control effort, max v/v_max and the controller's compute per step;
 - `success_<scenario>.png` (success with intervals per controller) and
-  `time_vs_clearance_<scenario>.png` (each run's time to target against its min clearance).
+  `time_vs_clearance_<scenario>.png` (each run's time to target against its min clearance);
+- `index.html`: the study's page (`study.index_page`), linking `runs/<scenario>_<controller>_
+  seed<S>/report.html` of every kept run (the failed ones; every one with `--keep-runs`).
 
 A run's outcome: `success` (every check of `run` passed), `collision` (a car's protective disk
 touched a boid, a car or a wall: the run stopped on that overlap, a clearance <= 0 or a MuJoCo
@@ -59,6 +61,7 @@ from ..signals import SignalFlag
 from .batch import Batch, run_batch
 from .command import (
     add_convergence_option,
+    add_keep_option,
     check_options,
     guarded,
     prepare_out,
@@ -69,8 +72,9 @@ from .command import (
 )
 from .errors import StudyError
 from .grid import parse_controllers, parse_seeds, seeded_raw, with_controller
+from .index_page import INDEX_NAME, StudyPage, pct, run_links, with_interval, write_index
 from .plots import plot_rates
-from .runs import NUMERICS_COLUMNS, cell, numerics_cells, run_report
+from .runs import NUMERICS_COLUMNS, RUNS_FOLDER, cell, keep_spec, numerics_cells, run_report
 from .stats import (
     QUANTILES,
     convergence_counts,
@@ -169,12 +173,13 @@ def run_task(task: dict) -> dict:
     try:
         scenario = scenario_from_dict(task["raw"], task["source"], task["scenario"])
         report = run_report(scenario, task["backend"], task.get("convergence", False),
-                            with_reference=False)
+                            with_reference=False, keep=task.get("keep"))
+        wall = time.perf_counter() - start - report["timing"]["kept_s"]
     except Exception as err:  # a run that crashed is a failed run, reported in its row
         return {**row, "outcome": "other", "passed": "false", "complete": "false",
                 "failure": f"error: {type(err).__name__}: {err}".splitlines()[0],
                 "wall_s": cell(time.perf_counter() - start)}
-    return {**row, **report_cells(report), "wall_s": cell(time.perf_counter() - start)}
+    return {**row, **report_cells(report), "wall_s": cell(wall)}
 
 
 def report_cells(report: dict) -> dict[str, str]:
@@ -313,6 +318,32 @@ def write_plots(plan: Plan, summary: dict, rows: dict[tuple, dict[str, str]],
                                 f"{entry.name} [{plan.backend}]")
 
 
+def write_page(plan: Plan, summary: dict, rows: dict[tuple, dict[str, str]],
+               tasks: list[dict], out: OutputDir, store: RowStore) -> None:
+    """index.html: a row per scenario x controller, the plots, the failures, every run."""
+    table = [[block["scenario"], block["controller"], str(block["runs"]),
+              with_interval(block["success_rate"], block["success_wilson_95"]),
+              with_interval(block["collision_rate"], block["collision_wilson_95"]),
+              pct(block["timeout_rate"]), pct(block["diverged_rate"]),
+              _median(block["time_to_target"], 1), _median(block["min_clearance"], 3)]
+             for block in summary["blocks"]]
+    page = StudyPage(
+        title=f"compare: {', '.join(plan.controllers)} [{plan.backend}]",
+        facts=[("scenarios", ", ".join(f"{e.name} ({e.source})" for e in plan.scenarios)),
+               ("controllers", ", ".join(plan.controllers)),
+               ("backend", plan.backend + (f", mapping {plan.mapping}" if plan.mapping else "")),
+               ("seeds", summary["seeds"])],
+        header=["scenario", "controller", "runs", "success [95 % Wilson]",
+                "collision [95 % Wilson]", "timeout", "diverged",
+                "time to target: median [5 %, 95 %]", "min clearance: median [5 %, 95 %]"],
+        table=table, plots=[name for e in plan.scenarios for name in plot_names(e.name)],
+        files=[CSV_NAME, SUMMARY_NAME, MARKDOWN_NAME, SPEC_NAME])
+    ordered = [(key, rows[key]) for e in plan.scenarios for kind in plan.controllers
+               for seed in plan.seeds if (key := (e.name, kind, seed)) in rows]
+    write_index(out, page, ordered, [name for name, _ in KEY], lambda row: row["outcome"],
+                run_links(out, tasks, store.key_of))
+
+
 def _plot_time_vs_clearance(path: Path, groups: dict[str, list[dict[str, str]]],
                             duration: float, title: str) -> None:
     """Each run: min clearance (x) against time to target (y); runs where a car did not
@@ -361,8 +392,10 @@ def _median(q: dict[str, float] | None, digits: int) -> str:
 
 def run_compare(plan: Plan, out: OutputDir, engine: str = "local", workers: int | None = None,
                 ray_address: str | None = None, progress: bool | None = None,
-                should_stop: Callable[[], str | None] | None = None) -> Batch:
-    """Run the missing runs of `plan` into `out`; then the summary, tables and plots."""
+                should_stop: Callable[[], str | None] | None = None,
+                keep: str = "failed") -> Batch:
+    """Run the missing runs of `plan` into `out`; then the summary, tables, plots and
+    index.html. `keep`: which runs keep their folder (runs.KEEP_CHOICES)."""
     if holds_other_study(out.path, CSV_NAME, SPEC_NAME, plan.fingerprint):
         raise StudyError(f"{out.path}: holds a different comparison (scenarios, controllers, "
                          "backend or mapping changed); choose another --out, or pass --force "
@@ -374,13 +407,15 @@ def run_compare(plan: Plan, out: OutputDir, engine: str = "local", workers: int 
         "sources": [e.source for e in plan.scenarios], "controllers": plan.controllers,
         "backend": plan.backend, "mapping": plan.mapping,
         "seeds": f"{plan.seeds.start}:{plan.seeds.stop}", "columns": HEADER})
-    out.claim(CSV_NAME)
-    batch = run_batch(run_task, plan.tasks, store, label=f"compare [{plan.backend}]",
+    out.claim(CSV_NAME, RUNS_FOLDER)
+    tasks = [{**task, "keep": keep_spec(out, keep, task["scenario"], task["controller"],
+                                        f"seed{task['seed']}")} for task in plan.tasks]
+    batch = run_batch(run_task, tasks, store, label=f"compare [{plan.backend}]",
                       engine=engine, workers=workers, ray_address=ray_address,
                       progress=progress, should_stop=should_stop)
     if batch.complete:
         summary = summarize(plan, store.rows)
-        run_wall = sum(floats([store.rows[store.key_of(t)] for t in plan.tasks], "wall_s"))
+        run_wall = sum(floats([store.rows[store.key_of(t)] for t in tasks], "wall_s"))
         summary["timing"] = {"engine": engine, "workers": workers, "ran": batch.ran,
                              "kept": batch.kept, "wall_s": batch.wall_s,
                              "runs_wall_s": run_wall}
@@ -388,6 +423,7 @@ def run_compare(plan: Plan, out: OutputDir, engine: str = "local", workers: int 
         atomic_write_file(out.file(MARKDOWN_NAME),
                           lambda tmp: tmp.write_text(format_markdown(summary), encoding="utf-8"))
         write_plots(plan, summary, store.rows, out)
+        write_page(plan, summary, store.rows, tasks, out, store)
         batch.summary = summary
     return batch
 
@@ -413,13 +449,14 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     with SignalFlag() as flag:
         result = run_compare(plan, out, engine=args.engine, workers=args.workers,
                              ray_address=args.ray_address, progress=progress_choice(args),
-                             should_stop=flag.reason)
+                             should_stop=flag.reason, keep=args.keep_runs)
     if (status := unfinished(result, len(plan.tasks), "comparison")) is not None:
         return status
     if not args.quiet:
         print(format_console(result.summary or {}))
     warn_unconverged(result.summary)
     print(f"outputs: {out.path}")
+    print(f"page: {out.path / INDEX_NAME}")
     return EXIT_OK
 
 
@@ -431,7 +468,8 @@ def add_compare_parser(subparsers: Any) -> argparse.ArgumentParser:
         "swarms for every controller); writes DIR/compare.csv (a row per run), "
         "DIR/summary.json and DIR/summary.md (success rate with 95 % Wilson interval, "
         "collision and timeout rates, time to target, path length, clearance, discomfort, "
-        "stall time, control effort, compute per step) and plots. Rerunning resumes. Exit 0 "
+        "stall time, control effort, compute per step), plots, DIR/index.html and DIR/runs/ "
+        "(the failed runs' folders; every run's with --keep-runs). Rerunning resumes. Exit 0 "
         "completed (whatever the runs found), 2 bad input, 130/143 interrupted.")
     compare.add_argument("scenarios", nargs="+", metavar="SCENARIO",
                          help="scenario YAML files or names of bundled scenarios")
@@ -453,6 +491,7 @@ def add_compare_parser(subparsers: Any) -> argparse.ArgumentParser:
                          help="Ray cluster address (default $RAY_ADDRESS, else a local Ray)")
     compare.add_argument("--out", metavar="DIR",
                          help="output folder (default renders/compare/)")
+    add_keep_option(compare)
     compare.add_argument("--force", action="store_true",
                          help="write into --out even if it holds files this tool did not "
                          "write, or a different comparison (whose rows are then discarded)")

@@ -17,8 +17,10 @@ Outputs in `--out DIR` (default `renders/<name>/robustness/`): `robustness.csv` 
 fault x level x controller x seed, resumable like the sweep's), `robustness.json` (what the
 study is), `summary.json` and `summary.md` (per fault, controller and level: the success,
 collision, timeout and diverged rates with the success rate's 95 % Wilson interval, and the
-break point: the first level whose success rate is below 90 %) and one plot per fault
-(`robustness_<NAME>.png`: success against the level, a curve per controller).
+break point: the first level whose success rate is below 90 %), one plot per fault
+(`robustness_<NAME>.png`: success against the level, a curve per controller), `index.html`
+(the study's page: `study.index_page`) and `runs/<fault>_<level>_<controller>_seed<S>/` for
+each kept run (the failed ones; every one with `--keep-runs`: `study.runs`).
 """
 
 from __future__ import annotations
@@ -42,6 +44,7 @@ from ..signals import SignalFlag
 from .batch import Batch, run_batch
 from .command import (
     add_convergence_option,
+    add_keep_option,
     check_options,
     guarded,
     prepare_out,
@@ -60,9 +63,10 @@ from .grid import (
     value_text,
     with_controller,
 )
+from .index_page import INDEX_NAME, StudyPage, pct, run_links, with_interval, write_index
 from .plots import plot_rate_curves
-from .runs import run_cells, run_columns
-from .stats import missed_kinds, outcome_rates
+from .runs import RUNS_FOLDER, keep_spec, run_cells, run_columns
+from .stats import missed_kinds, outcome, outcome_rates
 from .store import RowStore, fingerprint, holds_other_study
 
 CSV_NAME, SPEC_NAME, SUMMARY_NAME, REPORT_NAME = ("robustness.csv", "robustness.json",
@@ -190,7 +194,7 @@ def run_task(task: dict) -> dict:
     return {"fault": task["fault"], "level": task["level"], "controller": task["controller"],
             "seed": str(task["seed"]),
             **run_cells(task["raw"], task["source"], task["backend"],
-                        task.get("convergence", False))}
+                        task.get("convergence", False), task.get("keep"))}
 
 
 def summarize(plan: Plan, rows: dict[tuple, dict[str, str]]) -> dict[str, Any]:
@@ -265,11 +269,42 @@ def write_plots(plan: Plan, summary: dict[str, Any], out: OutputDir) -> list[str
     return names
 
 
+def write_page(plan: Plan, summary: dict[str, Any], rows: dict[tuple, dict[str, str]],
+               tasks: list[dict], out: OutputDir, store: RowStore) -> None:
+    """index.html: a row per fault, controller and level, the plots, the failures, every run."""
+    table = [[fault["fault"], curve["controller"], f"{block['level']:g}", str(block["runs"]),
+              with_interval(block["success_rate"], block["wilson_95"]),
+              pct(block["collision_rate"]), pct(block["timeout_rate"]),
+              pct(block["diverged_rate"]),
+              "-" if curve["break_level"] is None else f"{curve['break_level']:g}"]
+             for fault in summary["faults"] for curve in fault["controllers"]
+             for block in curve["levels"]]
+    page = StudyPage(
+        title=f"robustness of {plan.name} [{plan.backend}]",
+        facts=[("scenario", plan.source),
+               ("backend", plan.backend + (f", mapping {plan.mapping}" if plan.mapping else "")),
+               ("controllers", ", ".join(plan.controllers)),
+               ("faults", "; ".join(f"{f.name} = {', '.join(f'{x:g}' for x in f.levels)}"
+                                    for f in plan.faults)),
+               ("seeds", summary["seeds"])],
+        header=["fault", "controller", "level", "runs", "success [95 % Wilson]", "collision",
+                "timeout", "diverged", "break level"],
+        table=table, plots=list(summary["plots"]),
+        files=[CSV_NAME, SUMMARY_NAME, REPORT_NAME, SPEC_NAME],
+        notes=[f"Break level: the first level whose success rate is below "
+               f"{BREAK_SUCCESS:.0%}; the fault-free runs are filed under the fault {NO_FAULT} "
+               "and count as every fault's neutral level."])
+    write_index(out, page, sorted(rows.items()), [name for name, _ in KEY], outcome,
+                run_links(out, tasks, store.key_of))
+
+
 def run_robustness(plan: Plan, out: OutputDir, engine: str = "local",
                    workers: int | None = None, ray_address: str | None = None,
                    progress: bool | None = None,
-                   should_stop: Callable[[], str | None] | None = None) -> Batch:
-    """Run the plan's missing runs into `out`; then the summaries and plots."""
+                   should_stop: Callable[[], str | None] | None = None,
+                   keep: str = "failed") -> Batch:
+    """Run the plan's missing runs into `out`; then the summaries, plots and index.html.
+    `keep`: which runs keep their folder (runs.KEEP_CHOICES)."""
     store = RowStore(out.path / CSV_NAME, plan.header, KEY)
     if holds_other_study(out.path, CSV_NAME, SPEC_NAME, plan.fingerprint):
         raise StudyError(f"{out.path}: holds a different robustness study; choose another "
@@ -280,8 +315,11 @@ def run_robustness(plan: Plan, out: OutputDir, engine: str = "local",
         "backend": plan.backend, "mapping": plan.mapping, "controllers": plan.controllers,
         "faults": {f.name: list(f.levels) for f in plan.faults},
         "seeds": f"{plan.seeds.start}:{plan.seeds.stop}", "columns": plan.header})
-    out.claim(CSV_NAME)
-    batch = run_batch(run_task, plan.tasks, store,
+    out.claim(CSV_NAME, RUNS_FOLDER)
+    tasks = [{**task, "keep": keep_spec(out, keep, task["fault"], task["level"],
+                                        task["controller"], f"seed{task['seed']}")}
+             for task in plan.tasks]
+    batch = run_batch(run_task, tasks, store,
                       label=f"robustness {plan.name} [{plan.backend}]", engine=engine,
                       workers=workers, ray_address=ray_address, progress=progress,
                       should_stop=should_stop)
@@ -294,6 +332,7 @@ def run_robustness(plan: Plan, out: OutputDir, engine: str = "local",
         text = format_markdown(summary)
         atomic_write_file(out.file(REPORT_NAME),
                           lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
+        write_page(plan, summary, store.rows, tasks, out, store)
         batch.summary = summary
     return batch
 
@@ -319,15 +358,16 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
     out = prepare_out(args, default_output_root() / plan.name / "robustness", CSV_NAME,
                       SPEC_NAME, plan.fingerprint)
     with SignalFlag() as flag:
-        outcome = run_robustness(plan, out, engine=args.engine, workers=args.workers,
-                                 ray_address=args.ray_address, progress=progress_choice(args),
-                                 should_stop=flag.reason)
-    if (status := unfinished(outcome, len(plan.tasks), "study")) is not None:
+        batch = run_robustness(plan, out, engine=args.engine, workers=args.workers,
+                               ray_address=args.ray_address, progress=progress_choice(args),
+                               should_stop=flag.reason, keep=args.keep_runs)
+    if (status := unfinished(batch, len(plan.tasks), "study")) is not None:
         return status
     if not args.quiet:
-        print(format_markdown(outcome.summary))
+        print(format_markdown(batch.summary))
         print(f"outputs: {out.path}")
-    warn_unconverged(outcome.summary)
+        print(f"page: {out.path / INDEX_NAME}")
+    warn_unconverged(batch.summary)
     return EXIT_OK
 
 
@@ -341,7 +381,8 @@ def add_study_parser(subparsers: Any) -> argparse.ArgumentParser:
         description="For each --faults NAME=L1,L2,... (one fault at a time), each level, "
         "each controller and each seed, run SCENARIO with that fault; writes DIR/"
         "robustness.csv, summary.json, summary.md (rates with Wilson intervals, the level "
-        "where success first drops below 90 %) and a plot per fault. Rerunning resumes.")
+        "where success first drops below 90 %), a plot per fault, DIR/index.html and DIR/runs/ "
+        "(the failed runs' folders; every run's with --keep-runs). Rerunning resumes.")
     robust.add_argument("scenario", help="scenario YAML file, or the name of a bundled one")
     robust.add_argument("--seeds", default="0:20", metavar="A:B",
                         help="seeds A..B-1 per level (default 0:20)")
@@ -360,6 +401,7 @@ def add_study_parser(subparsers: Any) -> argparse.ArgumentParser:
     robust.add_argument("--ray-address", metavar="ADDR", help="Ray cluster address")
     robust.add_argument("--out", metavar="DIR",
                         help="output folder (default renders/<name>/robustness/)")
+    add_keep_option(robust)
     robust.add_argument("--force", action="store_true",
                         help="write into --out even if it holds other files or study")
     robust.add_argument("--quiet", action="store_true", help="no progress bar or summary")

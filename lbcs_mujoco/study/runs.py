@@ -5,17 +5,34 @@
 Every study's row holds these cells after its own identity columns (`run_columns` names them
 in order, `wall_s` last: the only cell that depends on the machine). A run that raises is a
 failed run, reported in its cells, never an exception out of a worker.
+
+A task may carry `keep` (`keep_spec`): then the run's own folder `runs/<name>/` in the study's
+folder is written as `run` writes one (trajectory.npz, plots, report.json, report.html; no
+video) beside `scenario.yaml`, the scenario exactly as the study ran it, which
+`python -m lbcs_mujoco run` reruns to the same numbers (the page gives the command). Which
+runs keep their folder: `failed` (the default of every study), `all` (`--keep-runs`) or
+`none`. Keeping a folder changes no cell of the row.
 """
 
 from __future__ import annotations
 
 import math
+import re
 import time
 from collections.abc import Sequence
-from typing import Any
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import yaml
 
 from ..scenario import Scenario, scenario_from_dict
 
+if TYPE_CHECKING:
+    from ..outputs import OutputDir
+    from ..run_result import RunResult
+
+RUNS_FOLDER, SCENARIO_NAME = "runs", "scenario.yaml"
+KEEP_CHOICES = ("failed", "all", "none")
 CLEARANCE_FIELDS = ("min_clearance_boids", "min_clearance_cars", "min_clearance_walls")
 # failure_kind: why the car missed (report.json cars[k].failure_kind), "" when it arrived.
 CAR_FIELDS = ("reached", "time_to_target", *CLEARANCE_FIELDS, "failure_kind")
@@ -32,9 +49,12 @@ NUMERICS_COLUMNS = ("max_boid_speed", "L_rises", "converged")
 
 
 def run_report(scenario: Scenario, backend: str, convergence: bool = False,
-               with_reference: bool = True) -> dict:
+               with_reference: bool = True, keep: dict[str, str] | None = None) -> dict:
     """The run's report.json dict; with `convergence` the run is repeated with finer
-    numerics and the report's numerics.convergence filled (numerics.py)."""
+    numerics and the report's numerics.convergence filled (numerics.py); `keep`
+    (`keep_spec`): write the run's folder when it asks for this run (`keep_run`; the
+    seconds that took are `timing.kept_s` of the returned dict, after the folder's
+    report.json was written)."""
     from ..numerics import convergence as check
     from ..numerics import refined_scenario
     from ..pipeline import simulate
@@ -42,10 +62,14 @@ def run_report(scenario: Scenario, backend: str, convergence: bool = False,
 
     result = simulate(scenario, backend, with_reference=with_reference)
     report = build_report(result)
+    finer = None
     if convergence:
         finer = simulate(refined_scenario(scenario, backend), backend,
                          with_reference=with_reference)
         report["numerics"]["convergence"] = check(report, build_report(finer), result, finer)
+    started = time.perf_counter()
+    keep_run(result, report, keep, finer)
+    report["timing"]["kept_s"] = time.perf_counter() - started  # not in the row's wall_s
     return report
 
 
@@ -59,13 +83,14 @@ def numerics_cells(report: dict) -> dict[str, str]:
             "converged": cell(None if check is None else check["converged"])}
 
 
-def run_cells(raw: dict, source: str, backend: str,
-              convergence: bool = False) -> dict[str, str]:
-    """Run the scenario `raw` (validated by `scenario_from_dict`) and return its cells."""
+def run_cells(raw: dict, source: str, backend: str, convergence: bool = False,
+              keep: dict[str, str] | None = None) -> dict[str, str]:
+    """Run the scenario `raw` (validated by `scenario_from_dict`) and return its cells
+    (`convergence`, `keep`: see run_report)."""
     start = time.perf_counter()
     try:
         scenario: Scenario = scenario_from_dict(raw, source, raw.get("name", "scenario"))
-        report = run_report(scenario, backend, convergence)
+        report = run_report(scenario, backend, convergence, keep=keep)
     except Exception as err:  # a run that crashed is a failed run, reported in its row
         return {"passed": "false", "complete": "false",
                 "failure": f"error: {type(err).__name__}: {err}".splitlines()[0],
@@ -96,3 +121,44 @@ def cell(value: Any) -> str:
     if isinstance(value, float):
         return repr(value) if math.isfinite(value) else ""
     return str(value)
+
+
+def keep_spec(out: OutputDir, which: str, *parts: Any) -> dict[str, str]:
+    """What a task carries so that its run keeps `runs/<name>/` in the study's folder `out`
+    (`which`: one of KEEP_CHOICES; the name joins `parts`, e.g. point0, seed3)."""
+    name = "_".join(re.sub(r"[^A-Za-z0-9.-]+", "_", str(part)).strip("_") for part in parts)
+    return {"which": which, "folder": str(out.path / RUNS_FOLDER / name)}
+
+
+def run_folder(task: dict) -> str | None:
+    """The kept folder of a task's run relative to the study's folder, where it may have
+    one."""
+    keep = task.get("keep")
+    return None if not keep else f"{RUNS_FOLDER}/{Path(keep['folder']).name}"
+
+
+def keep_run(result: RunResult, report: dict[str, Any], keep: dict[str, str] | None,
+             refined: RunResult | None = None) -> bool:
+    """Write the run's folder if `keep` asks for this run (every run, or a failed one);
+    `refined`: the same run with finer numerics, for the report's numerics.convergence."""
+    from ..outputs import OutputDir, atomic_write_file
+    from ..pages.run_page import RunPage, rerun_command
+    from ..pipeline import RunOptions, write_outputs
+
+    if not keep or keep["which"] == "none" or (keep["which"] == "failed" and report["passed"]):
+        return False
+    folder = Path(keep["folder"])
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    out = OutputDir.prepare(folder, force=True)  # the study owns its runs/ folder
+    scenario = result.scenario
+    text = yaml.safe_dump({"name": scenario.name, **scenario.raw}, sort_keys=False)
+    atomic_write_file(out.file(SCENARIO_NAME),
+                      lambda tmp: tmp.write_text(text, encoding="utf-8"))
+    command = rerun_command(["run", str(folder / SCENARIO_NAME), "--backend", result.backend,
+                             "--no-video", "--out", str(folder),
+                             *(["--convergence"] if refined is not None else [])])
+    page = RunPage(scenario.description, f"The scenario as the study ran it ({SCENARIO_NAME} "
+                   f"in this folder; from {scenario.source}):", text, command)
+    write_outputs(result, out, RunOptions(backend=result.backend, video=False, progress=False),
+                  refined=refined, page=page)
+    return True

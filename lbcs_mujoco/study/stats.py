@@ -94,7 +94,7 @@ def failure_kinds(rows: Sequence[Row]) -> dict[str, int]:
     kinds: dict[str, int] = {}
     for row in rows:
         if row["failure"]:
-            kind = re.sub(r"(?<![A-Za-z_])[-+]?\d[\d.e+-]*", "#", row["failure"])
+            kind = failure_kind(row["failure"])
             kinds[kind] = kinds.get(kind, 0) + 1
     return dict(sorted(kinds.items(), key=lambda kv: -kv[1]))
 
@@ -114,6 +114,12 @@ def missed_kinds(rows: Sequence[Row], car_names: Sequence[str]) -> dict[str, int
     """missed_counts over the per-car `NAME.failure_kind` cells of sweep and robustness rows."""
     return missed_counts(row.get(f"{name}.failure_kind", "") for row in rows
                          for name in car_names)
+
+
+def failure_kind(failure: str) -> str:
+    """A run's first failure with its numbers masked as # (`car A missed its target (error
+    #)`): the runs that failed the same way share it."""
+    return re.sub(r"(?<![A-Za-z_])[-+]?\d[\d.e+-]*", "#", failure)
 
 
 def convergence_counts(rows: Sequence[Row]) -> dict[str, Any]:

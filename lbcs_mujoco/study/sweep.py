@@ -15,8 +15,10 @@ keyed by (point, seed), appended and fsynced as runs finish, sorted by grid poin
 when the sweep completes; `wall_s` is the last column and the only one that depends on the
 machine), `sweep.json` (what the sweep is, so a rerun can tell it is the same sweep),
 `summary.json` (per grid point: the success rate and its 95 % Wilson interval, collision
-rate, quantiles of time to target and min clearance) and PNG plots. Rerunning the same
-command resumes: rows already in the CSV are kept and only missing runs run.
+rate, quantiles of time to target and min clearance), PNG plots, `index.html` (the study's
+page: `study.index_page`) and `runs/point<P>_seed<S>/` for each kept run (the failed ones;
+every one with `--keep-runs`: `study.runs`). Rerunning the same command resumes: rows
+already in the CSV are kept and only missing runs run.
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ from ..signals import SignalFlag
 from .batch import Batch, run_batch
 from .command import (
     add_convergence_option,
+    add_keep_option,
     check_options,
     guarded,
     prepare_out,
@@ -51,9 +54,10 @@ from .command import (
 )
 from .errors import StudyError
 from .grid import Vary, grid_points, parse_seeds, parse_vary, seeded_raw, value_text
+from .index_page import INDEX_NAME, StudyPage, run_links, with_interval, write_index
 from .plots import plot_histogram, plot_rates
-from .runs import run_cells, run_columns
-from .stats import QUANTILES, floats, outcome_rates, summarize_group
+from .runs import RUNS_FOLDER, keep_spec, run_cells, run_columns
+from .stats import QUANTILES, floats, outcome, outcome_rates, summarize_group
 from .store import RowStore, fingerprint, holds_other_study
 
 CSV_NAME, SPEC_NAME, SUMMARY_NAME = "sweep.csv", "sweep.json", "summary.json"
@@ -133,7 +137,7 @@ def run_task(task: dict) -> dict:
     """Run one (grid point, seed) and return its CSV row as a dict of strings."""
     return {"point": str(task["point"]), "seed": str(task["seed"]), **task["values"],
             **run_cells(task["raw"], task["source"], task["backend"],
-                        task.get("convergence", False))}
+                        task.get("convergence", False), task.get("keep"))}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -186,6 +190,29 @@ def write_plots(plan: Plan, rows: dict[tuple, dict[str, str]], out: OutputDir) -
                    title=f"{title}, {len(values)} runs")
 
 
+def write_page(plan: Plan, summary: dict[str, Any], rows: dict[tuple, dict[str, str]],
+               tasks: list[dict], out: OutputDir, store: RowStore) -> None:
+    """index.html: the table per grid point, the plots, the failures, a link per kept run."""
+    keys = [v.key for v in plan.varies]
+    table = [[*(block["values"][k] for k in keys), str(block["runs"]),
+              with_interval(block["success_rate"], block["wilson_95"]),
+              with_interval(block["collision_rate"], None), str(block["failed_runs"])]
+             for block in summary["points"]]
+    page = StudyPage(
+        title=f"sweep of {plan.name} [{plan.backend}]",
+        facts=[("scenario", plan.source), ("backend", plan.backend),
+               ("seeds", summary["seeds"]), ("jitter", f"{plan.jitter:g}"),
+               ("vary", "; ".join(f"{k} = {', '.join(v)}" for k, v in summary["vary"].items())
+                or "(none)"), ("runs", f"{summary['runs']} of {summary['planned_runs']}")],
+        header=[*keys, "runs", "success [95 % Wilson]", "collision", "failed runs"],
+        table=table, plots=[*plot_files(plan), HIST_NAME],
+        files=[CSV_NAME, SUMMARY_NAME, SPEC_NAME])
+    ordered = [((p, s), rows[(p, s)]) for p in range(len(plan.points)) for s in plan.seeds
+               if (p, s) in rows]
+    write_index(out, page, ordered, ["point", *keys, "seed"], outcome,
+                run_links(out, tasks, store.key_of))
+
+
 def _slug(key: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", key.replace("[", "_").replace("]", "")).strip("_")
 
@@ -196,8 +223,10 @@ def _slug(key: str) -> str:
 
 def run_sweep(plan: Plan, out: OutputDir, engine: str = "local", workers: int | None = None,
               ray_address: str | None = None, progress: bool | None = None,
-              should_stop: Callable[[], str | None] | None = None) -> Batch:
-    """Run the missing runs of `plan` into `out`; writes CSV rows, then summary and plots."""
+              should_stop: Callable[[], str | None] | None = None,
+              keep: str = "failed") -> Batch:
+    """Run the missing runs of `plan` into `out`; writes CSV rows, then summary, plots and
+    index.html. `keep`: which runs keep their folder (runs.KEEP_CHOICES)."""
     store = RowStore(out.path / CSV_NAME, plan.header, KEY)
     if holds_other_study(out.path, CSV_NAME, SPEC_NAME, plan.fingerprint):
         raise StudyError(f"{out.path}: holds a different sweep (scenario, backend, --vary or "
@@ -208,8 +237,10 @@ def run_sweep(plan: Plan, out: OutputDir, engine: str = "local", workers: int | 
         "backend": plan.backend, "jitter": plan.jitter,
         "vary": {v.key: [value_text(x) for x in v.values] for v in plan.varies},
         "seeds": f"{plan.seeds.start}:{plan.seeds.stop}", "columns": plan.header})
-    out.claim(CSV_NAME)
-    batch = run_batch(run_task, plan.tasks, store, label=f"sweep {plan.name} [{plan.backend}]",
+    out.claim(CSV_NAME, RUNS_FOLDER)
+    tasks = [{**task, "keep": keep_spec(out, keep, f"point{task['point']}", f"seed{task['seed']}")}
+             for task in plan.tasks]
+    batch = run_batch(run_task, tasks, store, label=f"sweep {plan.name} [{plan.backend}]",
                       engine=engine, workers=workers, ray_address=ray_address,
                       progress=progress, should_stop=should_stop)
     if batch.complete:
@@ -220,6 +251,7 @@ def run_sweep(plan: Plan, out: OutputDir, engine: str = "local", workers: int | 
                              if batch.ran and batch.wall_s else None}
         atomic_write_json(out.file(SUMMARY_NAME), summary)
         write_plots(plan, store.rows, out)
+        write_page(plan, summary, store.rows, tasks, out, store)
         batch.summary = summary
     return batch
 
@@ -245,16 +277,17 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     out = prepare_out(args, default_output_root() / plan.name / "sweep", CSV_NAME, SPEC_NAME,
                       plan.fingerprint)
     with SignalFlag() as flag:
-        outcome = run_sweep(plan, out, engine=args.engine, workers=args.workers,
+        batch = run_sweep(plan, out, engine=args.engine, workers=args.workers,
                             ray_address=args.ray_address, progress=progress_choice(args),
-                            should_stop=flag.reason)
-    if (status := unfinished(outcome, len(plan.tasks), "sweep")) is not None:
+                            should_stop=flag.reason, keep=args.keep_runs)
+    if (status := unfinished(batch, len(plan.tasks), "sweep")) is not None:
         return status
-    summary = outcome.summary or {}
+    summary = batch.summary or {}
     if not args.quiet:
         print(format_summary(summary))
     warn_unconverged(summary)
     print(f"outputs: {out.path}")
+    print(f"page: {out.path / INDEX_NAME}")
     return EXIT_OK
 
 
@@ -282,7 +315,8 @@ def add_sweep_parser(subparsers: Any) -> argparse.ArgumentParser:
         "sweep", help="Monte-Carlo sweep: a grid of --vary edits times many seeds",
         description="Run SCENARIO for every seed and every combination of --vary values, in "
         "parallel; writes DIR/sweep.csv (a row per run), DIR/summary.json (success rate with "
-        "95 % Wilson interval, collision rate, quantiles per grid point) and plots. Rerunning "
+        "95 % Wilson interval, collision rate, quantiles per grid point), plots, DIR/index.html "
+        "and DIR/runs/ (the failed runs' folders; every run's with --keep-runs). Rerunning "
         "the same command resumes. Exit 0 completed (whatever the runs found), 2 bad input, "
         "130/143 interrupted.")
     sweep.add_argument("scenario", help="scenario YAML file, or the name of a bundled one")
@@ -307,6 +341,7 @@ def add_sweep_parser(subparsers: Any) -> argparse.ArgumentParser:
                        help="Ray cluster address (default $RAY_ADDRESS, else a local Ray)")
     sweep.add_argument("--out", metavar="DIR", help="output folder (default "
                        "renders/<name>/sweep/)")
+    add_keep_option(sweep)
     sweep.add_argument("--force", action="store_true",
                        help="write into --out even if it holds files this tool did not write, "
                        "or a different sweep (whose rows are then discarded); the same sweep "
