@@ -26,7 +26,12 @@ from lbcs_mujoco.kernels import (
     CompiledIdealStepper,
     make_engine,
 )
-from lbcs_mujoco.kernels.jit import cache_location, choose_cache_dir, user_cache_dir
+from lbcs_mujoco.kernels.jit import (
+    cache_location,
+    choose_cache_dir,
+    kernel_digest,
+    user_cache_dir,
+)
 from lbcs_mujoco.ode import initial_state
 from lbcs_mujoco.policies.kinds import ENGINES
 from lbcs_mujoco.scenario import load_scenario
@@ -466,8 +471,26 @@ def test_cache_location_is_restored(tmp_path, monkeypatch):
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
     monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
     with cache_location(blocked):
-        assert config.CACHE_DIR == str(tmp_path / "lbcs_mujoco" / "numba")
+        assert config.CACHE_DIR == str(tmp_path / "lbcs_mujoco" / "numba"
+                                       / f"lbcs_kernels-{kernel_digest(blocked)}")
     assert config.CACHE_DIR == saved
+
+
+def test_the_cache_folder_follows_every_kernel_file(tmp_path):
+    """numba checks only a function's own file: a change to any kernel file must move the
+    cache to a new folder (a stale inlined evaluation would otherwise be loaded)."""
+    package = tmp_path / "kernels"
+    package.mkdir()
+    (package / "evaluation.py").write_text("x = 1\n")
+    (package / "stepping.py").write_text("y = 2\n")
+    first = kernel_digest(package)
+    assert kernel_digest(package) == first  # negative control: nothing changed, same folder
+    (package / "evaluation.py").write_text("x = 3\n")
+    assert kernel_digest(package) != first
+    with cache_location(package):
+        from numba.core import config
+
+        assert config.CACHE_DIR.startswith(str(package / "__pycache__" / "lbcs_kernels-"))
 
 
 NOTICE_SCRIPT = textwrap.dedent("""

@@ -7,14 +7,19 @@ numba caches next to the source (`kernels/__pycache__`) when that directory is w
 editable install, or a regular one into a user-owned environment. When it is not (a system
 or read-only install), the kernels cache into the user cache dir instead,
 `$XDG_CACHE_HOME/lbcs_mujoco/numba` (default `~/.cache/lbcs_mujoco/numba`). A
-`NUMBA_CACHE_DIR` the user set always wins. The choice is made for this package's functions
-only: numba's own setting is restored once they are decorated, so other numba code in the
-process is unaffected.
+`NUMBA_CACHE_DIR` the user set always wins. Inside that place the kernels go into a folder
+named after a digest of every kernel source file and numba's version (`kernel_digest`):
+numba checks only the timestamp of a function's own file, so a kernel that inlines code
+from a changed file would otherwise load its stale machine code; with the digest any
+change of any kernel file compiles afresh (an older folder can be deleted). The choice is
+made for this package's functions only: numba's own setting is restored once they are
+decorated, so other numba code in the process is unaffected.
 """
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import os
 import sys
 import tempfile
@@ -63,15 +68,28 @@ def choose_cache_dir(package_dir: Path, environ: Mapping[str, str]) -> str | Non
     return str(user_cache_dir(environ))
 
 
+def kernel_digest(package_dir: Path) -> str:
+    """12 hex digits of sha256 over numba's version and every `*.py` of `package_dir`
+    (names and contents, in name order)."""
+    import numba
+
+    digest = hashlib.sha256(numba.__version__.encode())
+    for path in sorted(package_dir.glob("*.py")):
+        digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()[:12]
+
+
 @contextlib.contextmanager
 def cache_location(package_dir: Path) -> Iterator[None]:
     """Decorate the kernels inside this block: numba picks each function's cache directory
-    when it is decorated (numba.core.config.CACHE_DIR), and the setting is restored after."""
+    when it is decorated (numba.core.config.CACHE_DIR), and the setting is restored after.
+    The directory is `choose_cache_dir`'s (or the package's __pycache__) / lbcs_kernels-
+    <kernel_digest>."""
     from numba.core import config
 
-    chosen = choose_cache_dir(package_dir, os.environ)
+    base = choose_cache_dir(package_dir, os.environ) or str(package_dir / "__pycache__")
     saved = config.CACHE_DIR
-    config.CACHE_DIR = chosen or ""
+    config.CACHE_DIR = str(Path(base) / f"lbcs_kernels-{kernel_digest(package_dir)}")
     try:
         yield
     finally:
