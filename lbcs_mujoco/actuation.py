@@ -123,7 +123,7 @@ class AckermannMapping(Actuation):
 
     name = "ackermann"
 
-    def __init__(self, scene: SceneModel, wheelbase: np.ndarray) -> None:
+    def __init__(self, scene: SceneModel, wheelbase: np.ndarray, engine: str = "numpy") -> None:
         if scene.drive != "wheels":
             raise ValueError("the ackermann mapping needs the wheel-driven car "
                              "(build_scene of a scenario with mapping: ackermann)")
@@ -153,15 +153,28 @@ class AckermannMapping(Actuation):
         rear_load = terms.mass * gravity * (self.wheelbase - a) / self.wheelbase
         motor_force = 2 * model.actuator_ctrlrange[self.wheel_motor[:, 0], 1] / self.radius
         self.max_drive_force = np.minimum(TRACTION_FRACTION * mu * rear_load, motor_force)
+        # Under controller.engine: compiled, `apply` is one compiled call (kernels.ackermann)
+        # of the same steps; the methods below are the readable reference.
+        self._kernel = None
+        if engine == "compiled":
+            from .kernels import ackermann_apply, ackermann_params, compile_kernels
+
+            compile_kernels()
+            self._kernel = ackermann_apply
+            self._params = ackermann_params(self, HOLD_SPEED)
+            self._index = tuple(np.array(a, dtype=np.int64) for a in (
+                self.steer_servo, self.steer_qpos, self.wheel_motor, self.roll_dof))
+            self._geometry = (np.array(self.front_y, dtype=float),
+                              np.array(self.rear_y, dtype=float))
         self._start(scene.car_count)
 
     def _start(self, m: int) -> None:
         """The held angle and the counters of a fresh run."""
         self.angle = np.zeros(m)  # the bicycle angle phi last commanded (held near standstill)
         self.steps = 0
-        self.steer_clipped = np.zeros(m, dtype=int)
-        self.steer_held = np.zeros(m, dtype=int)
-        self.traction_clipped = np.zeros(m, dtype=int)
+        # Clipped angle, held angle, clipped traction: one array (the compiled call's).
+        self._counts = np.zeros((m, 3), dtype=np.int64)
+        self.steer_clipped, self.steer_held, self.traction_clipped = self._counts.T
         self.max_steer_demand_ratio = np.zeros(m)
         self.max_wheel_spin = np.zeros(m)
 
@@ -177,7 +190,8 @@ class AckermannMapping(Actuation):
         np.maximum(self.max_steer_demand_ratio, ratio, out=self.max_steer_demand_ratio)
         self.steer_clipped += ratio > 1
         self.steer_held += ~moving
-        self.angle = np.where(moving, np.clip(demand, -self.phi_max, self.phi_max), self.angle)
+        self.angle[:] = np.where(moving, np.clip(demand, -self.phi_max, self.phi_max),
+                                 self.angle)
         return self.angle
 
     def drive_force(self, sigma: np.ndarray, hinge_angles: np.ndarray) -> np.ndarray:
@@ -195,6 +209,11 @@ class AckermannMapping(Actuation):
         if data.time == 0.0:
             self._start(len(car_state))
         self.steps += 1
+        if self._kernel is not None:
+            self._kernel(self._params, *self._geometry, *self._index, car_state, sigma,
+                         data.qpos, data.qvel, data.ctrl, self.angle,
+                         self.max_steer_demand_ratio, self.max_wheel_spin, self._counts)
+            return
         self._measure_spin(data, car_state)
         phi = self.steering(car_state, sigma)
         wheels = ackermann_wheel_angles(np.tan(phi) / self.wheelbase, self.wheelbase,
@@ -261,13 +280,15 @@ class BarrierGuard(Actuation):
                 "guard_limited_fraction": (self.limited / steps).tolist()}
 
 
-def make_actuation(scene: SceneModel, mapping: str, wheelbase: np.ndarray) -> Actuation:
+def make_actuation(scene: SceneModel, mapping: str, wheelbase: np.ndarray,
+                   engine: str = "numpy") -> Actuation:
     """The actuation named by the scenario's `mapping` for the cars of `scene`, inside a
-    `BarrierGuard` when the scene's scenario sets `physics.barrier_guard`."""
+    `BarrierGuard` when the scene's scenario sets `physics.barrier_guard`; under the
+    "compiled" engine the ackermann mapping is one compiled call per period."""
     if mapping in ("plain", "inverse-dynamics"):
         actuation: Actuation = ChassisForceMapping(scene, mapping, wheelbase)
     elif mapping == "ackermann":
-        actuation = AckermannMapping(scene, wheelbase)
+        actuation = AckermannMapping(scene, wheelbase, engine)
     else:
         raise ValueError(f"unknown mapping {mapping!r}")
     scenario = scene.scenario

@@ -18,7 +18,9 @@ Each control period `dt` (docs/model.md, "The mappings" and "The boids on MuJoCo
    step instead, the cars' centres read from MuJoCo before it (docs/numerics.md);
 5. step the physics `dt / timestep` times, recording every contact between two of {chassis of
    different cars, chassis and boids, chassis and walls} (wheel-ground contacts are not
-   collisions; the bitmasks of `model.CONTYPE` admit no other pairs).
+   collisions; the bitmasks of `model.CONTYPE` admit no other pairs). With many boids, those
+   out of every car's reach over the period are left out of collision detection first
+   (`contact_gate.ContactGate`): they could not touch a car, so the contacts are unchanged.
 The ode reference of the same scenario (a second Simulation) gives the tracking errors.
 """
 
@@ -32,6 +34,8 @@ import numpy as np
 
 from ._mujoco import mujoco
 from .actuation import make_actuation
+from .contact_gate import MIN_BOIDS as GATE_MIN_BOIDS
+from .contact_gate import ContactGate
 from .controller import Controller, Evaluation
 from .errors import DivergenceError
 from .faults import DelayLine, delay_slots
@@ -156,7 +160,8 @@ class MujocoPhysics:
         self.boid_stepper = self.steppers.boids
         # The mapping's terms come from the nominal model; mass and inertia errors then make
         # the simulated cars differ from it.
-        self.actuation = make_actuation(self.scene, scenario.mapping, scenario.cars.wheelbase)
+        self.actuation = make_actuation(self.scene, scenario.mapping, scenario.cars.wheelbase,
+                                        engine)
         _apply_model_errors(self.scene, faults.mass_error, faults.inertia_error)
         self.substeps = max(1, round(scenario.dt / scenario.physics.timestep))
         self.model.opt.timestep = scenario.dt / self.substeps
@@ -167,6 +172,10 @@ class MujocoPhysics:
         first = int(mocap[0]) if len(mocap) else 0
         consecutive = np.array_equal(mocap, np.arange(first, first + len(mocap)))
         self._boid_rows = slice(first, first + len(mocap)) if consecutive else mocap
+        # Boids out of every car's reach leave the broad phase (contact_gate.py); the
+        # contacts, and so the physics, stay those of the ungated model.
+        self.gate = ContactGate(self.scene, engine=engine) \
+            if self.scene.boid_count >= GATE_MIN_BOIDS else None
 
     def reset(self) -> tuple[np.ndarray, np.ndarray]:
         """Back to the scenario's start; returns the measured (car_state, boid_pos)."""
@@ -175,6 +184,8 @@ class MujocoPhysics:
         self.steppers.reset()
         _, boid_pos = initial_state(scenario)
         self._write_boids(boid_pos)
+        if self.gate is not None:
+            self.gate.reset()
         mujoco.mj_forward(self.model, self.data)
         self.readout = CarReadout(self.scene, scenario.cars.start[:, 2])
         self.accel = _AccelerationTracker(m)
@@ -209,13 +220,18 @@ class MujocoPhysics:
         if not per_substep:
             boid_pos = self.boid_stepper.step(t, car_state, boid_pos, dt, ev.boid_vel)
             self._write_boids(boid_pos)
+            if self.gate is not None:
+                self.gate.update(car_state, boid_pos, sigma, ev.boid_vel)
         commanded = data.ctrl.copy() if self.delay_substeps else None
         h = dt / self.substeps
         for sub in range(self.substeps):
             if per_substep:  # the boids over this physics step, the cars where MuJoCo has them
-                boid_pos = self.boid_stepper.step(t + sub * h, self._cars_now(car_state, sub),
-                                                  boid_pos, h, ev.boid_vel if sub == 0 else None)
+                cars_now = self._cars_now(car_state, sub)
+                boid_pos = self.boid_stepper.step(t + sub * h, cars_now, boid_pos, h,
+                                                  ev.boid_vel if sub == 0 else None)
                 self._write_boids(boid_pos)
+                if self.gate is not None:  # the boids moved: decide again, a period's margin
+                    self.gate.update(cars_now, boid_pos, sigma, ev.boid_vel)
             if commanded is not None:  # the actuators get the command of `delay` ago
                 data.ctrl[:] = self.delay.push(commanded)
             mujoco.mj_step(self.model, data)

@@ -70,7 +70,7 @@ class Simulation:
         self.faults = scenario.physics.faults
         # Fixed for the run, read every step (each property walks the dataclass's fields).
         self._sampled, self._sensor_noise = self.faults.sampled, self.faults.sensor_noise.active
-        self.engine = engine_in_use(scenario)
+        self.engine = scenario.controller.engine
         self.field = _make_controller(boids_at_their_speed(scenario), self.engine)
         steppers = make_steppers(self.field, scenario, self.engine)
         # The compiled engine's monitor also gives the steering angle and whether the command
@@ -307,14 +307,6 @@ class Simulation:
         if self.backend != "mujoco":
             raise AttributeError("model and data exist on the mujoco backend only")
         return self._physics
-
-
-def engine_in_use(scenario: Scenario) -> str:
-    """`controller.engine`, except that the compiled kernels do not implement
-    `controller.steering_limit: clip`: such a run (an ackermann run's reference among them)
-    uses the numpy engine."""
-    engine = scenario.controller.engine
-    return "numpy" if engine == "compiled" and scenario.steering_limit != "none" else engine
 
 
 def prepare_engine(scenario: Scenario) -> None:

@@ -68,11 +68,17 @@ def test_compiled_engine_is_bit_identical_across_processes() -> None:
     assert len(outputs[0]) > 0 and outputs[0] == outputs[1]
 
 
-def test_steering_limit_runs_on_the_numpy_engine() -> None:
-    """The kernels do not implement steering_limit: clip; such a run uses numpy and says so."""
-    base = _with_engine(fixture_scenario("crossing"), "compiled")
-    result = simulate(replace(base.with_steering_limit("clip"), duration=0.5), "ode")
-    assert result.integration["engine"] == "numpy"
+def test_steering_limit_runs_on_the_compiled_engine() -> None:
+    """steering_limit: clip is in the kernels (issue 22): such a run stays compiled and says
+    so, and its states agree with the numpy engine's (to 1e-6: the limit's branch is picked
+    on round-off, tests/test_steering_kernels.py)."""
+    runs = {}
+    for engine in ("compiled", "numpy"):
+        base = _with_engine(fixture_scenario("crossing"), engine)
+        result = simulate(replace(base.with_steering_limit("clip"), duration=0.5), "ode")
+        assert result.integration["engine"] == engine
+        runs[engine] = result.trajectory.cars
+    np.testing.assert_allclose(runs["compiled"], runs["numpy"], rtol=0, atol=1e-6)
 
 
 def test_bad_engine_exits_2_naming_the_key(tmp_yaml) -> None:

@@ -476,9 +476,10 @@ def test_cache_location_is_restored(tmp_path, monkeypatch):
     assert config.CACHE_DIR == saved
 
 
-def test_the_cache_folder_follows_every_kernel_file(tmp_path):
+def test_the_cache_folder_follows_every_kernel_file(tmp_path, monkeypatch):
     """numba checks only a function's own file: a change to any kernel file must move the
     cache to a new folder (a stale inlined evaluation would otherwise be loaded)."""
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
     package = tmp_path / "kernels"
     package.mkdir()
     (package / "evaluation.py").write_text("x = 1\n")
@@ -531,12 +532,6 @@ def test_engine_registered_and_made():
     assert (ideal, boid) == (IdealStepper, BoidStepper)
     with pytest.raises(ValueError, match="engine"):
         make_engine(scenario, "fortran")
-
-
-def test_steering_limit_is_refused():
-    """The kernels implement plain eq. (1): a steering-limited scenario must not run on them."""
-    with pytest.raises(ValueError, match="steering_limit"):
-        CompiledController(make_scenario(controller={"steering_limit": "clip"}))
 
 
 def test_controller_attributes_match_the_reference():

@@ -10,7 +10,9 @@ compiled engine of a process compiles the kernels, or loads them from numba's ca
 jit.py for where it lives); a compiling run prints one line with the time it took.
 
 The per-step glue around them under the compiled engine (glue.py): `CompiledMonitor` (a
-monitor.Monitor), and for the MuJoCo backend `CompiledReadout` and `any_collision`.
+monitor.Monitor), and for the MuJoCo backend `CompiledReadout`, `any_collision`, contact
+gating's `gate_update` and the ackermann mapping's `ackermann_apply`; for the cbf baseline
+its QP rows, `cbf_rows`.
 """
 
 from __future__ import annotations
@@ -20,26 +22,42 @@ from pathlib import Path
 from .jit import cache_location
 
 with cache_location(Path(__file__).resolve().parent):
+    from .ackermann import ackermann_apply, ackermann_params
     from .adaptive_steppers import (
         CompiledAdaptiveBoidStepper,
         CompiledAdaptiveHeldSigmaStepper,
         CompiledAdaptiveIdealStepper,
     )
+    from .cbf import cbf_rows
     from .engine import (
         CompiledBoidStepper,
         CompiledController,
         CompiledIdealStepper,
         compile_kernels,
     )
+    from .gate import gate_update
     from .monitor import CompiledMonitor
     from .readout import CompiledReadout, any_collision
 
 from ..scenario import Scenario
 
-__all__ = ["CompiledAdaptiveBoidStepper", "CompiledAdaptiveHeldSigmaStepper",
-           "CompiledAdaptiveIdealStepper", "CompiledBoidStepper", "CompiledController",
-           "CompiledIdealStepper", "CompiledMonitor", "CompiledReadout", "any_collision",
-           "compile_kernels", "make_engine"]
+__all__ = [
+    "CompiledAdaptiveBoidStepper",
+    "CompiledAdaptiveHeldSigmaStepper",
+    "CompiledAdaptiveIdealStepper",
+    "CompiledBoidStepper",
+    "CompiledController",
+    "CompiledIdealStepper",
+    "CompiledMonitor",
+    "CompiledReadout",
+    "ackermann_apply",
+    "ackermann_params",
+    "any_collision",
+    "cbf_rows",
+    "compile_kernels",
+    "gate_update",
+    "make_engine",
+]
 
 
 def make_engine(scenario: Scenario, engine: str, mode: str | None = None) -> tuple:

@@ -13,7 +13,10 @@ domain exit is FAILED (the candidate goes to the out arrays for naming the term)
 UNDERFLOW, a rise of L is accepted. `tol` = (rtol, atol, floor, check_lyapunov, roundoff);
 `stats` (STATS floats, kept across calls by the caller) holds the carried step proposal and
 the counts. `held`: the cars' sigma is `sigma` throughout (else the law's at every stage, and
-`sigma`, `vel`, `L` are the evaluation at the start).
+`sigma`, `vel`, `L` are the evaluation at the start). Under the packed steering limit (CLIP,
+`controller.steering_limit: clip`) every slope is the steering-limited motion and every
+step's result is projected onto |w| <= kappa_max |v| before it is evaluated, as in
+adaptive.py.
 """
 
 from __future__ import annotations
@@ -24,15 +27,20 @@ from numba import njit
 from .evaluation import (
     BAD_SHAPE,
     CAR_COLUMNS,
+    CLIP,
+    HALF_LENGTH,
+    KAPPA,
     M_AT,
     N_AT,
     W_CP,
+    W_SP,
     boid_velocity_into,
     car_derivative,
     evaluate_into,
     row_offsets,
 )
 from .jit import INLINE, JIT
+from .steering import project_steering_into, steering_limited_car_derivative
 
 OK, FAILED, UNDERFLOW = 0, 1, 2
 # stats entries
@@ -105,13 +113,22 @@ def _copy_evaluation(rows, f, nm, rows_to, f_to, nm_to) -> None:
 
 
 @njit(**INLINE)
-def _slopes(cp, held, sigma, x, rows, r_sigma, r_vel, r_g, kx, kb) -> None:
-    """The slope at x whose evaluation is `rows`: eq. (1) under the law's or the held sigma,
-    the boid law (eq. 3)."""
-    if held:
-        car_derivative(cp, x, sigma, kx)
+def _car_motion(cp, clip, x, sigma, kx) -> None:
+    """`Controller.car_motion`: eq. (1), or the steering-limited motion under `clip`."""
+    if clip:
+        steering_limited_car_derivative(cp[:, KAPPA], cp[:, HALF_LENGTH], x, sigma, kx)
     else:
-        car_derivative(cp, x, rows[r_sigma:r_vel], kx)
+        car_derivative(cp, x, sigma, kx)
+
+
+@njit(**INLINE)
+def _slopes(cp, clip, held, sigma, x, rows, r_sigma, r_vel, r_g, kx, kb) -> None:
+    """The slope at x whose evaluation is `rows`: eq. (1) (steering-limited under `clip`)
+    under the law's or the held sigma, the boid law (eq. 3)."""
+    if held:
+        _car_motion(cp, clip, x, sigma, kx)
+    else:
+        _car_motion(cp, clip, x, rows[r_sigma:r_vel], kx)
     kb[:] = rows[r_vel:r_g]
 
 
@@ -131,6 +148,7 @@ def ideal_period(wf, wi, held, cars, boids, sigma, vel, L, dt, tol, stats, out_c
             and rows.shape[0] == r_end):
         return BAD_SHAPE
     cp = wf[wi[W_CP]:wi[W_CP + 1]].reshape((m, CAR_COLUMNS))
+    clip = wf[wi[W_SP] + CLIP] > 0  # controller.steering_limit: clip
     rtol, atol, floor = tol[RTOL], tol[ATOL], tol[FLOOR]
     check_lyapunov, roundoff = tol[CHECK_L] > 0 and not held, tol[ROUNDOFF]
     x, b = cars.copy(), boids.copy()
@@ -148,7 +166,7 @@ def ideal_period(wf, wi, held, cars, boids, sigma, vel, L, dt, tol, stats, out_c
         ev_rows[r_sigma:r_vel] = sigma
         ev_rows[r_vel:r_g] = vel
         ev_rows[0, 0] = L
-    _slopes(cp, held, sigma, x, ev_rows, r_sigma, r_vel, r_g, kx[0], kb[0])
+    _slopes(cp, clip, held, sigma, x, ev_rows, r_sigma, r_vel, r_g, kx[0], kb[0])
     done, facmax = 0.0, _FAC_MAX
     h = min(stats[H_NEXT], dt)
     while True:
@@ -165,15 +183,17 @@ def ideal_period(wf, wi, held, cars, boids, sigma, vel, L, dt, tol, stats, out_c
             if not st_rows[1, 1] > 0:
                 reason, broke_stage = 1, True
                 break
-            _slopes(cp, held, sigma, xs, st_rows, r_sigma, r_vel, r_g, kx[stage], kb[stage])
+            _slopes(cp, clip, held, sigma, xs, st_rows, r_sigma, r_vel, r_g, kx[stage], kb[stage])
         if reason == 0:
             _stage(x, kx, _B, 6, h, out_cars)
+            if clip:  # every result onto |w| <= kappa_max |v| (adaptive._IdealSystem)
+                project_steering_into(cp[:, KAPPA], out_cars)
             _stage(b, kb, _B, 6, h, out_boids)
             evaluate_into(wf, wi, out_cars, out_boids, rows, f, nm)
             if not rows[1, 1] > 0:
                 reason = 1
             else:
-                _slopes(cp, held, sigma, out_cars, rows, r_sigma, r_vel, r_g, kx[6], kb[6])
+                _slopes(cp, clip, held, sigma, out_cars, rows, r_sigma, r_vel, r_g, kx[6], kb[6])
                 err = _error_norm(x, out_cars, kx, h, rtol, atol, 0.0)
                 err = _error_norm(b, out_boids, kb, h, rtol, atol, err)
                 if not err <= 1.0:

@@ -24,7 +24,7 @@ from ..controller import Controller, Evaluation
 from ..errors import DivergenceError
 from ..integrate import L_ROUNDOFF, MAX_SPLIT_DEPTH, lyapunov_checked
 from ..scenario import Scenario
-from . import adaptive, glue, stepping
+from . import ackermann, adaptive, cbf, gate, glue, stepping
 from . import evaluation as kernels
 from .evaluation import (
     ALPHA,
@@ -33,12 +33,14 @@ from .evaluation import (
     BETA,
     BOID_COLUMNS,
     CAR_COLUMNS,
+    CLIP,
     DELTA,
     ETA,
     EXACT,
     GAMMA,
     HALF_LENGTH,
     HEIGHT,
+    KAPPA,
     RADIUS,
     RB,
     RV,
@@ -73,6 +75,9 @@ ENTRY_POINTS = (  # in dependency order: a later one's calls reuse an earlier on
                              _F2, _F2, _F2)),
     (adaptive.boid_period, (_F1, _I1, _IN, _IN, _IN, _B, _F8, _F1, _F1, _F2)),
     *glue.ENTRY_POINTS,  # the per-step glue: monitor, MuJoCo readout, contact test
+    *gate.ENTRY_POINTS,  # contact gating's switches
+    *ackermann.ENTRY_POINTS,  # the ackermann mapping's period
+    *cbf.ENTRY_POINTS,  # the cbf baseline's QP rows
 )
 _compiled = False
 
@@ -116,10 +121,6 @@ class CompiledController:
     """`controller.Controller` compiled: same constructor, same evaluations to round-off."""
 
     def __init__(self, scenario: Scenario, mode: str | None = None) -> None:
-        if scenario.steering_limit != "none":
-            raise ValueError(f"controller.steering_limit: {scenario.steering_limit} is not in "
-                             "the compiled engine (plain eq. (1) only); use controller.engine: "
-                             "numpy")
         compile_kernels()
         self.reference = Controller(scenario, mode)
         ref = self.reference
@@ -135,6 +136,8 @@ class CompiledController:
         cp[:, TAU:TAU + 4], cp[:, VARPHI], cp[:, XI:XI + 2] = ref.tau, ref.varphi, ref.xi
         cp[:, DELTA:DELTA + 2], cp[:, TARGET:TARGET + 3] = ref.delta, ref.target
         cp[:, HALF_LENGTH] = ref.half_length
+        if ref.max_curvature is not None:  # controller.steering_limit: clip
+            cp[:, KAPPA] = ref.max_curvature
         bp = np.zeros((self.n, BOID_COLUMNS))
         bp[:, RB], bp[:, GAMMA], bp[:, ETA:ETA + 4] = ref.rb, ref.gamma, ref.eta
         bp[:, BETA], bp[:, SIGMA], bp[:, ALPHA:ALPHA + 2] = ref.beta, ref.sigma_gain, ref.alpha
@@ -144,6 +147,7 @@ class CompiledController:
         sp[RADIUS] = self.interaction_radius or 0.0
         sp[EXACT] = 1.0 if self.mode == "exact" else 0.0
         sp[BAND] = ref.band_scale
+        sp[CLIP] = 1.0 if ref.max_curvature is not None else 0.0
         self.packed = pack(cp, bp, sp, ref.swarm_index, len(scenario.boids.swarm_names))
         m, n = self.m, self.n
         self._rows = row_offsets(n, m)
@@ -193,8 +197,9 @@ class CompiledController:
         return self.reference.domain_violation(car_state, boid_pos, boids_only)
 
     def car_motion(self, car_state: np.ndarray, sigma: np.ndarray) -> np.ndarray:
-        """(m, 5) eq. (1) under sigma, as the numpy reference's (the kernels implement no
-        steering limit: the simulation runs such a scenario on the numpy engine)."""
+        """(m, 5) the cars' state derivative under sigma, the numpy reference's: eq. (1), or
+        the steering-limited motion with `steering_limit: clip` (the compiled ideal stepper
+        has its own, kernels.steering)."""
         return self.reference.car_motion(car_state, sigma)
 
     def dLdt_under(self, car_state: np.ndarray, ev: Evaluation, sigma: np.ndarray) -> float:
@@ -203,7 +208,8 @@ class CompiledController:
         return self.reference.dLdt_under(car_state, ev, sigma)
 
     def project_steering(self, car_state: np.ndarray) -> np.ndarray:
-        """`car_state` itself: without a steering limit there is nothing to project."""
+        """The numpy reference's `project_steering`: w clipped to |w| <= kappa_max |v| with
+        `steering_limit: clip`, `car_state` itself without."""
         return self.reference.project_steering(car_state)
 
     # -- for the steppers -----------------------------------------------------------------------

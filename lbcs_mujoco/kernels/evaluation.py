@@ -33,17 +33,20 @@ import numpy as np
 from numba import njit
 
 from .jit import HELPER, INLINE, JIT
+from .steering import limited_rates
 
 # cp columns (per car)
 RV, V_MAX_SQ, W_MAX_SQ, TAU, VARPHI, XI, DELTA, TARGET, HALF_LENGTH = 0, 1, 2, 3, 7, 8, 10, 12, 15
-CAR_COLUMNS = 16
+KAPPA = 16  # kappa_max = tan(phi_max) / P, read under the steering limit only (steering.py)
+CAR_COLUMNS = 17
 # bp columns (per boid); SWARM_WEIGHT is 1/n_S of the boid's own swarm
 RB, GAMMA, ETA, BETA, SIGMA, ALPHA, SWARM_WEIGHT = 0, 1, 2, 6, 7, 8, 10
 BOID_COLUMNS = 11
 # sp entries: workspace, cut-off radius (0: all pairs), mode (1: exact), the switch's scale
-# 1/(r_c^2 - (r_c - w)^2) (`cutoff.band_scale`; 0: no switch, the shifted truncation)
-WIDTH, HEIGHT, RADIUS, EXACT, BAND = 0, 1, 2, 3, 4
-SCALARS = 5
+# 1/(r_c^2 - (r_c - w)^2) (`cutoff.band_scale`; 0: no switch, the shifted truncation),
+# steering limit (1: clip)
+WIDTH, HEIGHT, RADIUS, EXACT, BAND, CLIP = 0, 1, 2, 3, 4, 5
+SCALARS = 6
 # An evaluation's rows[0] = (L, dL/dt), rows[1] = (min Q over all pairs, 1.0 if in the domain
 # else 0.0); then sigma, boid_vel, g, boid_grad (`row_offsets`).
 BAD_SHAPE = -1  # what boid_velocity_into and barriers_hold return for mismatched arrays
@@ -637,7 +640,8 @@ def _shapes_ok(wi, cars, boids) -> bool:
 @njit(**JIT)
 def evaluate_into(wf, wi, cars, boids, rows, f, nm) -> bool:
     """One evaluation (docs/math.md, every section): into `rows` L, dL/dt (the exact gradient
-    dotted with the state derivative the mode's laws give), min Q over all pairs, in_domain,
+    dotted with the state derivative the mode's laws give, along the steering-limited motion
+    under sp[CLIP]), min Q over all pairs, in_domain,
     sigma, boid_vel, g, boid_grad (the exact gradient; `row_offsets`), into `f` the exact
     f, into `nm` S_raw over M_raw. False, and nothing computed, when a shape is wrong."""
     m, n, cp, bp, si, sp = _params(wf, wi)
@@ -666,17 +670,21 @@ def evaluate_into(wf, wi, cars, boids, rows, f, nm) -> bool:
     V = wf[wi[W_V]:wi[W_V + 1]]
     R = wf[wi[W_R]:wi[W_R + 1]]
     H = wf[wi[W_H]:wi[W_H + 1]]
+    clip = sp[CLIP] > 0
     chain = 0.0
     speed = 0.0
     car_L = 0.0
     for k in range(m):
         th, v, w = cars[k, 2], cars[k, 3], cars[k, 4]
+        w_eff, w_dot = w, sigma[k, 1]  # eq. (1); the steering-limited motion under clip
+        if clip:
+            w_eff, w_dot = limited_rates(cp[k, KAPPA], v, w, sigma[k, 0], sigma[k, 1])
         cos, sin = np.cos(th), np.sin(th)
-        lever = cp[k, HALF_LENGTH] * w
+        lever = cp[k, HALF_LENGTH] * w_eff
         chain += f[k, 0] * (v * cos - lever * sin)
         chain += f[k, 1] * (v * sin + lever * cos)
-        chain += f[k, 2] * w
-        speed += (v * g[k, 0]) * sigma[k, 0] + (w * g[k, 1]) * sigma[k, 1]
+        chain += f[k, 2] * w_eff
+        speed += (v * g[k, 0]) * sigma[k, 0] + (w * g[k, 1]) * w_dot
         car_L += V[k] + G[k] * K[k]
     boid = 0.0
     boid_L = 0.0

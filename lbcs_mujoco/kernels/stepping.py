@@ -21,9 +21,13 @@ from numba import njit
 from .evaluation import (
     BAD_SHAPE,
     CAR_COLUMNS,
+    CLIP,
+    HALF_LENGTH,
+    KAPPA,
     M_AT,
     N_AT,
     W_CP,
+    W_SP,
     barriers_hold,
     boid_velocity_into,
     car_derivative,
@@ -31,6 +35,7 @@ from .evaluation import (
     row_offsets,
 )
 from .jit import INLINE, JIT
+from .steering import project_steering_into, steering_limited_car_derivative
 
 OK, FAILED = 0, 1
 
@@ -75,16 +80,24 @@ def _evaluate(wf, wi, x, b, ev) -> bool:
 
 @njit(**INLINE)
 def _rk4_ideal(wf, wi, x, b, ev, h, xs, bs, kx, kb, x_new, b_new, ev_stage, ev_new) -> bool:
-    """Classic RK4 on eq. (1)+(3) from (x, b), whose evaluation `ev` gives k1. True: the
+    """Classic RK4 on eq. (1)+(3) from (x, b), whose evaluation `ev` gives k1; under the
+    packed steering limit (CLIP) each stage's car motion is the steering-limited one and the
+    result's w is projected onto |w| <= kappa_max |v| (`integrate.IdealStepper`). True: the
     result is in (x_new, b_new, ev_new); False: a stage left the domain, and the candidate
     is that stage, in (xs, bs, ev_stage)."""
     m, n = x.shape[0], b.shape[0]
     cp = wf[wi[W_CP]:wi[W_CP + 1]].reshape((m, CAR_COLUMNS))
+    clip = wf[wi[W_SP] + CLIP] > 0  # controller.steering_limit: clip
     r_sigma, r_vel, r_g = row_offsets(n, m)[:3]
     sixth = h / 6.0
     for stage in range(4):
         rows = ev[0] if stage == 0 else ev_stage[0]
-        car_derivative(cp, x if stage == 0 else xs, rows[r_sigma:r_vel], kx[stage])
+        if clip:
+            steering_limited_car_derivative(cp[:, KAPPA], cp[:, HALF_LENGTH],
+                                            x if stage == 0 else xs, rows[r_sigma:r_vel],
+                                            kx[stage])
+        else:
+            car_derivative(cp, x if stage == 0 else xs, rows[r_sigma:r_vel], kx[stage])
         kb[stage] = rows[r_vel:r_g]
         final = stage == 3
         step = (1.0 if stage == 2 else 0.5) * h
@@ -103,6 +116,8 @@ def _rk4_ideal(wf, wi, x, b, ev, h, xs, bs, kx, kb, x_new, b_new, ev_stage, ev_n
                                                          + 2 * kb[2, i, c]) + kb[3, i, c])
                 else:
                     target_b[i, c] = b[i, c] + step * kb[stage, i, c]
+        if final and clip:
+            project_steering_into(cp[:, KAPPA], target_x)
         inside = _evaluate(wf, wi, target_x, target_b, ev_new if final else ev_stage)
         if not (final or inside):
             return False

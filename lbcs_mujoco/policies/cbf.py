@@ -28,7 +28,11 @@ with n = (p_k - q) / |p_k - q| and h' = 2 (p_k - q) . dp'. The speed rows are ha
     -speed_decay (v_cap + v) <= sigma1 <= speed_decay (v_cap - v), the same for sigma2 with w.
 
 Cost: sum_k (sigma1 - nom1)^2 + (L/2)^2 (sigma2 - nom2)^2 (the centre acceleration error) +
-SLACK_QUADRATIC delta^2 + SLACK_LINEAR delta, solved by daqp through qpsolvers. The linear
+SLACK_QUADRATIC delta^2 + SLACK_LINEAR delta, solved by daqp. `solver="daqp"` (the default)
+calls `daqp.solve` directly with the arrays qpsolvers' `daqp_solve_qp` would build (the box
+bounds first, then G x <= h above -1e30), so both give the same sigma; `solver="qpsolvers"`
+goes through qpsolvers, the documented interface, whose conversions cost ~4 times daqp's
+solve on these small QPs (benchmarks/bench_policies.py measures both). The linear
 slack cost is an exact penalty, so delta > 0 (counted as `slack_active`) essentially only when
 the hard QP has no solution (a ring of boids closing in). With the slack the QP is always
 feasible; a solver failure (`failed`) falls back to braking (v_d = w_d = 0).
@@ -44,6 +48,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import daqp
 import numpy as np
 import qpsolvers
 
@@ -54,6 +59,8 @@ from .tracking import BoidVelocityEstimate, TrackingLaw
 
 SLACK_QUADRATIC, SLACK_LINEAR = 1e4, 1e3
 SLACK_ACTIVE = 1e-6  # delta above this counts the step as slack-active
+NO_LOWER = -1e30  # daqp's "no lower bound" (qpsolvers' choice for G x <= h rows)
+SOLVERS = ("daqp", "qpsolvers")
 _INWARD = np.array([[-1.0], [1.0]])  # -n per wall pair (low, high): n = +axis, -axis
 
 
@@ -61,8 +68,15 @@ class CbfPolicy(Policy):
     kind = "cbf"
 
     def __init__(self, scenario: Scenario, params: dict[str, float],
-                 avoid_boids: bool = True) -> None:
-        """`avoid_boids=False` drops the boid rows (the negative control of the tests)."""
+                 avoid_boids: bool = True, solver: str = "daqp",
+                 engine: str | None = None) -> None:
+        """`avoid_boids=False` drops the boid rows (the negative control of the tests);
+        `solver` is "daqp" (called directly) or "qpsolvers" (module docstring); `engine`
+        (default the scenario's `controller.engine`) "compiled" builds the rows in one
+        compiled call (kernels.cbf), "numpy" with `rows` below."""
+        if solver not in SOLVERS:
+            raise ValueError(f"solver: expected one of {', '.join(SOLVERS)}, got {solver!r}")
+        self.solver = solver
         self.params = dict(params)
         self.law = TrackingLaw(scenario, params)
         self.lam, self.margin = params["decay"], params["margin"]
@@ -92,7 +106,28 @@ class CbfPolicy(Policy):
         self._wall_cols = 2 * np.repeat(np.arange(m), 4)  # car k's sigma1 column
         self.boid_velocity = BoidVelocityEstimate()
         self.clock = ActClock()
+        self._kernel = None
+        if (engine or scenario.controller.engine) == "compiled":
+            self._compile(scenario.boids.count)
         self.reset()
+
+    def _compile(self, n: int) -> None:
+        """The compiled rows' parameters (kernels.cbf's layout)."""
+        from ..kernels import cbf_rows, compile_kernels
+        from ..kernels.cbf import BOID_KEEP, BOID_REACH, CAR_KEEP, CAR_REACH, PARAMS
+
+        compile_kernels()
+        m = self.m
+        self._kernel = cbf_rows
+        self._params = np.empty((m, PARAMS))
+        self._params[:, :4] = np.column_stack([self.half, self.wall_low, self.wall_high])
+        self._params[:, 4] = self.lam
+        self._reach = np.zeros((4, m, max(n, m)))
+        self._reach[BOID_REACH, :, :n], self._reach[BOID_KEEP, :, :n] = \
+            self.boid_reach_sq, self.boid_keep_sq
+        self._reach[CAR_REACH, :, :m], self._reach[CAR_KEEP, :, :m] = \
+            self.car_reach_sq, self.car_keep_sq
+        self._most_rows = 4 * m + m * n + m * (m - 1) // 2
 
     def reset(self) -> None:
         self.boid_velocity.reset()
@@ -112,11 +147,21 @@ class CbfPolicy(Policy):
         G, h = self.rows(car_state, boid_pos, boid_vel)
         k, speed = self.speed_decay, car_state[:, 3:5].ravel()  # v_1, w_1, v_2, ...
         size = 2 * self.m + 1
-        lb, ub, q = np.zeros(size), np.full(size, np.inf), np.full(size, SLACK_LINEAR)
-        lb[:-1] = -k * (self._caps + speed)
-        ub[:-1] = k * (self._caps - speed)
+        q = np.full(size, SLACK_LINEAR)
         q[:-1] = -2 * self.weights * nominal.ravel()
-        x = qpsolvers.daqp_solve_qp(self.P, q, G, h, lb=lb, ub=ub)
+        # The bounds as daqp takes them: x (box, delta >= 0 unbounded above), then G x <= h.
+        upper, lower = np.empty(size + len(h)), np.full(size + len(h), NO_LOWER)
+        lower[:size - 1] = -k * (self._caps + speed)
+        lower[size - 1] = 0.0
+        upper[:size - 1] = k * (self._caps - speed)
+        upper[size - 1] = np.inf
+        upper[size:] = h
+        if self.solver == "daqp":
+            x, _, exitflag, _ = daqp.solve(self.P, q, G, upper, lower,
+                                           np.zeros(len(upper), dtype=np.intc))
+            x = x if exitflag > 0 else None
+        else:
+            x = qpsolvers.daqp_solve_qp(self.P, q, G, h, lb=lower[:size], ub=upper[:size])
         self.solves += 1
         self.max_rows = max(self.max_rows, len(h))
         if x is None or not np.all(np.isfinite(x)):
@@ -131,7 +176,13 @@ class CbfPolicy(Policy):
              boid_vel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(G (rows, 2m + 1), h (rows,)) of G x <= h, x = (sigma_1, ..., sigma_m, delta):
         4 wall rows per car, then the boid rows, then the car-car rows (module docstring).
-        A row of car k with normal n has the coefficients -n^T B_k = -(n . e_k, n . f_k)."""
+        A row of car k with normal n has the coefficients -n^T B_k = -(n . e_k, n . f_k).
+        Under the compiled engine one kernels.cbf call builds the same rows."""
+        if self._kernel is not None:
+            G, h = np.empty((self._most_rows, 2 * self.m + 1)), np.empty(self._most_rows)
+            count = self._kernel(self._params, self._reach, car_state, boid_pos, boid_vel,
+                                 self.avoid_boids, G, h)
+            return G[:count], h[:count]
         m, lam = self.m, self.lam
         p = car_state[:, :2]
         e, f, d0 = centre_acceleration_terms(car_state, self.half)
@@ -206,7 +257,8 @@ class CbfPolicy(Policy):
 
     def describe(self) -> dict[str, Any]:
         return {"kind": self.kind, "params": self.params,
-                "qp": {"solver": "daqp", "solves": self.solves, "failed": self.failed,
+                "qp": {"solver": "daqp" if self.solver == "daqp" else "daqp (qpsolvers)",
+                       "solves": self.solves, "failed": self.failed,
                        "slack_active": self.slack_active, "max_slack": self.max_slack,
                        "max_rows": self.max_rows}, "act": self.clock.describe()}
 

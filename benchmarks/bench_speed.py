@@ -1,0 +1,208 @@
+"""Speed on every path (issue 22): the ackermann car against inverse dynamics, contact gating on
+large_swarm, the compiled steering limit, cbf's QP through daqp directly.
+
+    python benchmarks/bench_speed.py [out.json] [--quick]     # default results/speed.json
+    python benchmarks/bench_speed.py [out.json] --markdown    # the README's table from it
+
+- `mapping`: paper and crossing on MuJoCo (controller.engine: compiled, no ode reference),
+  inverse-dynamics and ackermann runs interleaved, `repeats` of each; real-time factor =
+  simulated s / wall s of the run, the best of the repeats (the least disturbed on a shared
+  machine) and the ratio ackermann / inverse-dynamics. Target: >= 0.8.
+- `gating`: large_swarm on MuJoCo (integration.method: rk4, see `gating`) with contact gating
+  (the default) and without (the gate removed); the real-time factors and, per control
+  period, how many boids the gate had on (mean, 99 % quantile, max). Target >= 10x. Beside
+  it, a few periods of the default dopri5.
+- `clip`: the steering-limited ideal run (`controller.steering_limit: clip`, an ackermann run's
+  reference) of paper on the ode backend, compiled against numpy.
+- `cbf`: cbf `act` at 100 boids and 1 car (bench_policies.crossing_scene, recorded states
+  replayed): rows compiled or numpy, daqp called directly or through qpsolvers (numpy rows
+  through qpsolvers is the path before issue 22); medians. Target <= 100 us.
+
+Everything runs in this one process, side by side, and the load average before and after
+is recorded: ratios within this run are what the numbers mean.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import statistics
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+from bench_policies import crossing_scene, recorded_states
+from common import machine
+
+from lbcs_mujoco.pipeline import simulate
+from lbcs_mujoco.policies.cbf import SOLVERS, CbfPolicy
+from lbcs_mujoco.scenario import Scenario, load_scenario
+from lbcs_mujoco.simulation import Simulation
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent
+DOPRI5_PERIODS = 20
+TARGETS = {"ackermann_over_inverse_dynamics": 0.8, "large_swarm_rtf": 10.0, "cbf_act_us": 100.0}
+
+
+def scenario(name: str, duration: float | None = None) -> Scenario:
+    loaded = load_scenario(REPO / "scenarios" / f"{name}.yaml")
+    return loaded if duration is None else replace(loaded, duration=duration)
+
+
+def mapping_rows(quick: bool) -> list[dict]:
+    rows = []
+    repeats = 1 if quick else 2
+    for name in ("paper", "crossing"):
+        base = scenario(name, 60.0 if quick else None)
+        factors: dict[str, list[float]] = {"inverse-dynamics": [], "ackermann": []}
+        for _ in range(repeats):
+            for mapping in factors:
+                result = simulate(base.with_mapping(mapping), "mujoco", with_reference=False)
+                factors[mapping].append(result.steps * base.dt / result.wall_s)
+        best = {mapping: max(values) for mapping, values in factors.items()}
+        rows.append({"scenario": name, "simulated_s": base.duration, "rtf": factors,
+                     "best_rtf": best,
+                     "ratio": best["ackermann"] / best["inverse-dynamics"],
+                     "target": TARGETS["ackermann_over_inverse_dynamics"]})
+        print(f"{name}: ackermann / inverse-dynamics {rows[-1]['ratio']:.2f}", file=sys.stderr)
+    return rows
+
+
+def gating(quick: bool) -> dict:
+    """With `integration.method: rk4`: under dopri5 (the default since issue 18) the boids'
+    stepping of large_swarm takes ~90 steps per period and dominates everything else; its
+    cost per period is measured apart, over DOPRI5_PERIODS."""
+    base = scenario("large_swarm", 10.0 if quick else 40.0)
+    base = replace(base, integration=replace(base.integration, method="rk4"))
+    out: dict = {"simulated_s": base.duration, "boids": base.boids.count,
+                 "integration": "rk4"}
+    for gated in (True, False):
+        sim = Simulation(base, "mujoco")
+        if not gated:
+            sim._physics.gate = None  # every boid in the broad phase, as before the gate
+        counts = []
+        started = time.perf_counter()
+        while not sim.done:
+            sim.step()
+            if gated:
+                counts.append(int(np.count_nonzero(sim._physics.gate.on)))
+        wall = time.perf_counter() - started
+        key = "gated" if gated else "ungated"
+        out[key] = {"rtf": sim.steps * base.dt / wall, "steps": sim.steps,
+                    "collisions": len(sim.collisions)}
+        if gated:
+            out[key]["on_per_step"] = {"mean": float(np.mean(counts)),
+                                      "q99": float(np.quantile(counts, 0.99)),
+                                      "max": int(np.max(counts))}
+        print(f"large_swarm {key}: {out[key]['rtf']:.1f}x", file=sys.stderr)
+    out["speedup"] = out["gated"]["rtf"] / out["ungated"]["rtf"]
+    out["target_rtf"] = TARGETS["large_swarm_rtf"]
+    sim = Simulation(replace(base, integration=replace(base.integration, method="dopri5")),
+                     "mujoco")
+    started = time.perf_counter()
+    sim.step(n=DOPRI5_PERIODS)
+    out["dopri5_gated"] = {"periods": DOPRI5_PERIODS,
+                           "ms_per_period": 1e3 * (time.perf_counter() - started)
+                           / DOPRI5_PERIODS,
+                           "boid_steps": sim._physics.steppers.summary(("boids",))}
+    return out
+
+
+def clip(quick: bool) -> dict:
+    base = scenario("paper", 60.0 if quick else 200.0).with_steering_limit("clip")
+    out: dict = {"scenario": "paper", "simulated_s": base.duration}
+    for engine in ("compiled", "numpy"):
+        case = replace(base, controller=replace(base.controller, engine=engine))
+        result = simulate(case, "ode")
+        out[engine] = {"rtf": result.steps * base.dt / result.wall_s,
+                       "engine": result.integration["engine"]}
+    out["speedup"] = out["compiled"]["rtf"] / out["numpy"]["rtf"]
+    return out
+
+
+def cbf(quick: bool) -> dict:
+    base = crossing_scene(1, duration=30.0).with_controller("cbf")
+    states = recorded_states(base, 3000, 10 if quick else 5)
+    params = dict(base.controller.params)
+    policies = {f"{engine} rows, {solver}": CbfPolicy(base, params, solver=solver,
+                                                      engine=engine)
+                for engine in ("compiled", "numpy") for solver in SOLVERS}
+    samples: dict[str, list[float]] = {name: [] for name in policies}
+    for _ in range(3):  # interleaved passes; each policy replays from a reset
+        for name, policy in policies.items():
+            policy.reset()
+            for t, cars, boids in states:
+                started = time.perf_counter()
+                policy.act(t, cars, boids)
+                samples[name].append(time.perf_counter() - started)
+    out = {name: {"median_us": 1e6 * statistics.median(values),
+                  "q90_us": 1e6 * float(np.quantile(values, 0.9))}
+           for name, values in samples.items()}
+    return {"boids": 100, "cars": 1, "calls": len(states), "act": out,
+            "qp_max_rows": policies["compiled rows, daqp"].describe()["qp"]["max_rows"],
+            "target_us": TARGETS["cbf_act_us"]}
+
+
+def run(quick: bool = False) -> dict:
+    load = {"before": os.getloadavg()}
+    results = {"machine": machine(), "quick": quick, "mapping": mapping_rows(quick),
+               "gating": gating(quick), "clip": clip(quick), "cbf": cbf(quick)}
+    load["after"] = os.getloadavg()
+    results["load_average"] = load
+    return results
+
+
+def markdown(results: dict) -> str:
+    """The README's table: each measurement beside its target."""
+    lines = ["| measurement | this run | target |", "|---|---|---|"]
+    for row in results["mapping"]:
+        best = row["best_rtf"]
+        lines.append(f"| {row['scenario']} on MuJoCo: ackermann / inverse-dynamics real-time "
+                     f"factor | {best['ackermann']:.1f}x / {best['inverse-dynamics']:.1f}x = "
+                     f"{row['ratio']:.2f} | >= {row['target']} |")
+    gate = results["gating"]
+    on = gate["gated"]["on_per_step"]
+    lines.append(f"| large_swarm on MuJoCo ({gate['simulated_s']:g} s, rk4), gated / ungated | "
+                 f"{gate['gated']['rtf']:.1f}x / {gate['ungated']['rtf']:.1f}x (x"
+                 f"{gate['speedup']:.2f}); boids on per period: mean {on['mean']:.1f}, 99 % "
+                 f"{on['q99']:.0f}, max {on['max']} of {gate['boids']} | >= "
+                 f"{gate['target_rtf']:g}x |")
+    dopri5 = gate["dopri5_gated"]
+    lines.append(f"| large_swarm on MuJoCo under dopri5 (the default), gated | "
+                 f"{dopri5['ms_per_period']:.0f} ms per period "
+                 f"({dopri5['boid_steps']['accepted_steps'] / dopri5['periods']:.0f} boid "
+                 f"steps per period) | - |")
+    clip_row = results["clip"]
+    lines.append(f"| paper's steering-limited ode run ({clip_row['simulated_s']:g} s), compiled "
+                 f"/ numpy | {clip_row['compiled']['rtf']:.0f}x / {clip_row['numpy']['rtf']:.1f}x "
+                 f"(x{clip_row['speedup']:.0f}) | - |")
+    act = results["cbf"]["act"]
+    lines.append("| cbf act, 100 boids, 1 car (median): compiled rows + daqp / numpy rows + "
+                 "daqp / numpy rows + qpsolvers (before) | "
+                 f"{act['compiled rows, daqp']['median_us']:.0f} / "
+                 f"{act['numpy rows, daqp']['median_us']:.0f} / "
+                 f"{act['numpy rows, qpsolvers']['median_us']:.0f} us | <= "
+                 f"{results['cbf']['target_us']:g} us |")
+    load = results["load_average"]
+    lines.append("")
+    lines.append(f"Load average (1 min) {load['before'][0]:.1f} before, {load['after'][0]:.1f} "
+                 f"after, on {results['machine']['cpus']} cores.")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    args = [a for a in sys.argv[1:] if not a.startswith("--")]
+    out = Path(args[0] if args else HERE / "results" / "speed.json")
+    if "--markdown" in sys.argv:
+        print(markdown(json.loads(out.read_text())))
+        sys.exit(0)
+    started = time.perf_counter()
+    results = run("--quick" in sys.argv)
+    results["wall_s"] = time.perf_counter() - started
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(results, indent=2) + "\n")
+    print(f"wrote {out} ({results['wall_s']:.0f} s)", file=sys.stderr)
+    print(markdown(results))

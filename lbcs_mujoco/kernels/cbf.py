@@ -1,0 +1,106 @@
+"""cbf's QP rows, compiled: the twin of `policies.cbf.CbfPolicy.rows` (its module docstring
+gives the rows).
+
+    count = cbf_rows(params, reach, car_state, boid_pos, boid_vel, avoid_boids, G, h)
+
+`params` (m, PARAMS): L/2, the wall bounds low (x, y >= low) and high_x, high_y (x, y <= high)
+per car; `reach` (4, m, max(n, m)): the squared sensing reach and the squared kept distance D^2
+of the car-boid pairs (planes 0, 1) and of the car-car pairs (planes 2, 3). G (4m + mn +
+m(m-1)/2, 2m + 1) and h receive the rows in the reference's order, each row written whole:
+4 wall rows per car, the boid rows of car k = 0.. and boid i = 0.. within sensing range,
+the car-car rows of the pairs (k, l > k) within sensing range. Returns the row count. The
+operations are the reference's, in its order, so the rows agree to round-off.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, types
+
+from .jit import INLINE, JIT
+
+HALF, LOW, HIGH_X, HIGH_Y, LAM = range(5)
+PARAMS = 5
+BOID_REACH, BOID_KEEP, CAR_REACH, CAR_KEEP = range(4)
+
+
+@njit(**JIT)
+def cbf_rows(params, reach, car_state, boid_pos, boid_vel, avoid_boids, G, h) -> int:
+    """The QP rows G x <= h of one state (module docstring)."""
+    m, n = car_state.shape[0], boid_pos.shape[0]
+    lam = params[0, LAM]
+    terms = np.empty((m, 3, 2))  # d0, e, f per car: p'' = e sigma1 + f sigma2 + d0
+    pd = np.empty((m, 2))
+    for k in range(m):
+        half, v, w = params[k, HALF], car_state[k, 3], car_state[k, 4]
+        c, s = np.cos(car_state[k, 2]), np.sin(car_state[k, 2])
+        terms[k, 1, 0], terms[k, 1, 1] = c, s
+        terms[k, 2, 0], terms[k, 2, 1] = half * -s, half * c
+        vw, hw2 = v * w, half * w * w
+        terms[k, 0, 0], terms[k, 0, 1] = vw * -s - hw2 * c, vw * c - hw2 * s
+        for a in range(2):
+            pd[k, a] = v * terms[k, 1, a] + w * terms[k, 2, a]
+    G[:, :] = 0.0
+    G[:, -1] = -1.0
+    for k in range(m):
+        px, py = car_state[k, 0], car_state[k, 1]
+        clear = (px - params[k, LOW], py - params[k, LOW], params[k, HIGH_X] - px,
+                 params[k, HIGH_Y] - py)
+        for wall in range(4):
+            axis, sign = wall % 2, -1.0 if wall < 2 else 1.0
+            row = 4 * k + wall
+            G[row, 2 * k] = terms[k, 1, axis] * sign
+            G[row, 2 * k + 1] = terms[k, 2, axis] * sign
+            acc = terms[k, 0, axis] + 2 * lam * pd[k, axis]
+            h[row] = -acc * sign + lam * lam * clear[wall]
+    count = 4 * m
+    if avoid_boids:
+        for k in range(m):
+            for i in range(n):
+                dx, dy = car_state[k, 0] - boid_pos[i, 0], car_state[k, 1] - boid_pos[i, 1]
+                dist_sq = dx * dx + dy * dy
+                if not dist_sq < reach[BOID_REACH, k, i]:
+                    continue
+                dots0 = dx * terms[k, 0, 0] + dy * terms[k, 0, 1]
+                rx, ry = pd[k, 0] - boid_vel[i, 0], pd[k, 1] - boid_vel[i, 1]
+                dist = math.sqrt(dist_sq)
+                h[count] = _bound(lam, dx, dy, rx, ry, dist_sq, reach[BOID_KEEP, k, i], dots0,
+                                  dist)
+                G[count, 2 * k] = -((dx * terms[k, 1, 0] + dy * terms[k, 1, 1]) / dist)
+                G[count, 2 * k + 1] = -((dx * terms[k, 2, 0] + dy * terms[k, 2, 1]) / dist)
+                count += 1
+    for a in range(m):
+        for b in range(a + 1, m):
+            dx, dy = car_state[a, 0] - car_state[b, 0], car_state[a, 1] - car_state[b, 1]
+            dist_sq = dx * dx + dy * dy
+            if not dist_sq < reach[CAR_REACH, a, b]:
+                continue
+            dots0 = (dx * terms[a, 0, 0] + dy * terms[a, 0, 1]) \
+                - (dx * terms[b, 0, 0] + dy * terms[b, 0, 1])
+            rx, ry = pd[a, 0] - pd[b, 0], pd[a, 1] - pd[b, 1]
+            dist = math.sqrt(dist_sq)
+            h[count] = _bound(lam, dx, dy, rx, ry, dist_sq, reach[CAR_KEEP, a, b], dots0, dist)
+            G[count, 2 * a] = -((dx * terms[a, 1, 0] + dy * terms[a, 1, 1]) / dist)
+            G[count, 2 * a + 1] = -((dx * terms[a, 2, 0] + dy * terms[a, 2, 1]) / dist)
+            G[count, 2 * b] = (dx * terms[b, 1, 0] + dy * terms[b, 1, 1]) / dist
+            G[count, 2 * b + 1] = (dx * terms[b, 2, 0] + dy * terms[b, 2, 1]) / dist
+            count += 1
+    return count
+
+
+@njit(**INLINE)
+def _bound(lam, dx, dy, rx, ry, dist_sq, keep_sq, dots0, dist) -> float:
+    """(2 |dp'|^2 + 2 lam h' + lam^2 h + 2 d . d0) / (2 |d|), h' = 2 d . dp'."""
+    rel_sq = rx * rx + ry * ry
+    h_dot = 2 * (dx * rx + dy * ry)
+    return (2 * rel_sq + 2 * lam * h_dot + lam * lam * (dist_sq - keep_sq) + 2 * dots0) \
+        / (2 * dist)
+
+
+_IN2 = types.Array(types.float64, 2, "A", readonly=True)
+ENTRY_POINTS = (
+    (cbf_rows, (types.float64[:, ::1], types.float64[:, :, ::1], _IN2, _IN2, _IN2,
+                types.boolean, types.float64[:, ::1], types.float64[::1])),
+)
