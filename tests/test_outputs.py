@@ -88,7 +88,7 @@ def test_a_rerun_without_plots_leaves_no_png_of_the_earlier_run(tmp_path: Path):
     again = run_ode_cli(scenario, out, "--force")
     assert again.returncode in (0, 1), again.stderr
     assert list(out.glob("*.png")) == []
-    assert OutputDir(out).written() == {"report.json", "trajectory.npz"}
+    assert OutputDir(out).written() == {"report.json", "trajectory.npz", "report.html"}
     assert (out / "notes.txt").read_text(encoding="utf-8") == "mine"
 
 

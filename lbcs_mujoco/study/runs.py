@@ -152,8 +152,6 @@ def keep_run(result: RunResult, report: dict[str, Any], keep: dict[str, str] | N
     out = OutputDir.prepare(folder, force=True)  # the study owns its runs/ folder
     scenario = result.scenario
     text = yaml.safe_dump({"name": scenario.name, **scenario.raw}, sort_keys=False)
-    atomic_write_file(out.file(SCENARIO_NAME),
-                      lambda tmp: tmp.write_text(text, encoding="utf-8"))
     command = rerun_command(["run", str(folder / SCENARIO_NAME), "--backend", result.backend,
                              "--no-video", "--out", str(folder),
                              *(["--convergence"] if refined is not None else [])])
@@ -161,4 +159,7 @@ def keep_run(result: RunResult, report: dict[str, Any], keep: dict[str, str] | N
                    f"in this folder; from {scenario.source}):", text, command)
     write_outputs(result, out, RunOptions(backend=result.backend, video=False, progress=False),
                   refined=refined, page=page)
+    # after the outputs: write_outputs first removes what an earlier run wrote here
+    atomic_write_file(out.file(SCENARIO_NAME),
+                      lambda tmp: tmp.write_text(text, encoding="utf-8"))
     return True
