@@ -36,6 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from .options import LbcsOptions, auto_delta, range_cutoff, ranged_reciprocal
 from .scenario import Scenario
 
 PAIR_BLOCK_ELEMENTS = 1 << 18  # boid-boid pairs per block: bounds memory, stays in cache
@@ -72,11 +73,12 @@ class BoidTerms:
     inv_Q_sum: np.ndarray  # (n,) sum_j 1/Q_ij
     pair_grad: np.ndarray  # (n, 2) sum_j (R_i b_i + R_j b_j)/Q_ij^2 (b_i - b_j), beta included
     paper_pair_grad: np.ndarray  # (n, 2) sum_j 2 R_i beta_i / Q_ij^2 (b_i - b_j)
-    car_coef: np.ndarray  # (n, m) R_i sigma_i / S_ik^2
+    car_coef: np.ndarray  # (n, m) W_i sigma_i / S_ik^2 (W_i sigma_i (-psi'(S_ik)) with a range)
     min_Q: float
     min_Q_raw: float  # min Q over all pairs, switched-off ones included
     S_raw: np.ndarray  # (n, m) S before switching off zero-gain terms
     ok: bool  # WB, Q, S all > 0
+    W: np.ndarray  # (n,) the avoidance weight: R_i, or R_i + r0 with `weight_floor`
 
 
 @dataclass(frozen=True)
@@ -94,6 +96,7 @@ class CarTerms:
     V: np.ndarray  # (m,)
     K: np.ndarray  # (m,)
     ok: bool  # WV, U, M all > 0
+    M_slope: np.ndarray | None = None  # (m, m) -psi'(M) with `avoid_range` (else 1/M^2)
 
 
 class Controller:
@@ -109,7 +112,12 @@ class Controller:
         self.half_length = cars.length / 2
         self.rv = cars.radius
         self.v_max, self.w_max = cars.v_max, cars.w_max
-        self.tau, self.varphi, self.xi, self.delta = cars.tau, cars.varphi, cars.xi, cars.delta
+        self.tau, self.varphi, self.xi = cars.tau, cars.varphi, cars.xi
+        # The options beyond the paper (options.py, docs/math.md), all off by default.
+        self.options = options = LbcsOptions.of(scenario)
+        self.delta = auto_delta(cars.delta, cars.start, cars.target, cars.v_max,
+                                options.delta_auto)
+        self.weight_floor, self.circulation = options.weight_floor, options.circulation
         self.rb = boids.radius
         self.gamma, self.eta, self.beta = boids.gamma, boids.eta, boids.beta
         self.sigma_gain, self.alpha = boids.sigma, boids.alpha
@@ -121,6 +129,12 @@ class Controller:
         self.car_rsum_sq = (self.rv[:, None] + self.rv[None, :]) ** 2
         self.boid_car_rsum_sq = (self.rb[:, None] + self.rv[None, :]) ** 2
         self.v_max_sq, self.w_max_sq = self.v_max ** 2, self.w_max ** 2
+        self.boid_car_cutoff = self.car_cutoff = None  # S_c, M_c with `avoid_range`
+        if options.avoid_range > 0:
+            self.boid_car_cutoff = range_cutoff(self.rb[:, None] + self.rv[None, :],
+                                                options.avoid_range)
+            self.car_cutoff = range_cutoff(self.rv[:, None] + self.rv[None, :],
+                                           options.avoid_range)
         # A zero gain switches its term off (issue 2): such a term is not part of the domain.
         self.active_WV = np.all(self.tau > 0)
         self.active_U = np.all(self.xi > 0)
@@ -293,10 +307,15 @@ class Controller:
         dist_sq = dpt[:, 0] ** 2 + dpt[:, 1] ** 2
         G = 0.5 * (dist_sq + dth * dth)
         V = 0.5 * (dist_sq + v * v + w * w)
-        K = ((self.tau / WV_on).sum(axis=1) + self.varphi * (1.0 / M).sum(axis=1)
+        M_slope = None
+        if self.car_cutoff is None:
+            inv_M = 1.0 / M
+        else:
+            inv_M, M_slope = ranged_reciprocal(M, self.car_cutoff)
+        K = ((self.tau / WV_on).sum(axis=1) + self.varphi * inv_M.sum(axis=1)
              + (self.xi / U_on).sum(axis=1))
         return CarTerms(WV=WV_on, U=U_on, dp=dp, M=M, M_raw=M_raw, dpt=dpt, dth=dth, G=G, V=V,
-                        K=K, ok=ok)
+                        K=K, ok=ok, M_slope=M_slope)
 
     def boid_terms(self, car_state: np.ndarray, boid_pos: np.ndarray) -> BoidTerms:
         """WB, Q, S, R, H and the boid-boid pair sums, with the cars at `car_state`."""
@@ -306,7 +325,8 @@ class Controller:
             return BoidTerms(WB=np.zeros((0, 4)), S=np.zeros((0, m)), dbc=np.zeros((0, m, 2)),
                              e=empty, R=np.zeros(0), H=np.zeros(0), inv_Q_sum=np.zeros(0),
                              pair_grad=empty, paper_pair_grad=empty, car_coef=np.zeros((0, m)),
-                             min_Q=np.inf, min_Q_raw=np.inf, S_raw=np.zeros((0, m)), ok=True)
+                             min_Q=np.inf, min_Q_raw=np.inf, S_raw=np.zeros((0, m)), ok=True,
+                             W=np.zeros(0))
         rb = self.rb[:, None]
         WB = np.concatenate([boid_pos - rb, self.b - boid_pos - rb], axis=1)
         if not self.active_WB:
@@ -318,16 +338,21 @@ class Controller:
             S = np.where(self.S_on[:, None], S, np.inf)
         e = boid_pos - self._swarm_mean(boid_pos)[self.swarm_index]
         R = 0.5 * (e[:, 0] ** 2 + e[:, 1] ** 2)
-        inv_S = 1.0 / S
-        inv_Q_sum, pair_grad, paper_pair_grad, min_Q, min_Q_raw = self._boid_pairs(boid_pos, R)
+        W = R + self.weight_floor if self.weight_floor else R  # the avoidance weight
+        inv_Q_sum, pair_grad, paper_pair_grad, min_Q, min_Q_raw = self._boid_pairs(boid_pos, W)
+        if self.boid_car_cutoff is None:
+            inv_S = 1.0 / S
+            car_coef = (W * self.sigma_gain)[:, None] * inv_S * inv_S
+        else:
+            inv_S, slope_S = ranged_reciprocal(S, self.boid_car_cutoff)
+            car_coef = (W * self.sigma_gain)[:, None] * slope_S
         H = ((self.eta / WB).sum(axis=1) + self.beta * inv_Q_sum
              + self.sigma_gain * inv_S.sum(axis=1))
-        car_coef = (R * self.sigma_gain)[:, None] * inv_S * inv_S
         ok = bool(WB.min() > 0 and min_Q > 0 and (S.min() > 0 if m else True))
         return BoidTerms(WB=WB, S=S, dbc=dbc, e=e, R=R, H=H, inv_Q_sum=inv_Q_sum,
                          pair_grad=pair_grad, paper_pair_grad=paper_pair_grad,
                          car_coef=car_coef, min_Q=min_Q, min_Q_raw=min_Q_raw, S_raw=S_raw,
-                         ok=ok)
+                         ok=ok, W=W)
 
     def _boid_pairs(self, boid_pos: np.ndarray,
                     R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
@@ -452,7 +477,11 @@ class Controller:
             yield start, stop, Q, raw_min
 
     def _lyapunov(self, car: CarTerms, boid: BoidTerms) -> float:
-        """L = sum_i R_i (gamma_i + H_i) + sum_k (V_k + G_k K_k)."""
+        """L = sum_i R_i (gamma_i + H_i) + sum_k (V_k + G_k K_k); with `weight_floor` r0,
+        L = sum_i (R_i gamma_i + (R_i + r0) H_i) + sum_k (V_k + G_k K_k)."""
+        if self.weight_floor:
+            return float(np.dot(boid.R, self.gamma) + np.dot(boid.W, boid.H)
+                         + np.sum(car.V + car.G * car.K))
         return float(np.dot(boid.R, self.gamma + boid.H) + np.sum(car.V + car.G * car.K))
 
     def _build_swarm_matrix(self) -> np.ndarray | None:
@@ -481,7 +510,10 @@ class Controller:
         f_xy = car.dpt * (1.0 + car.K[:, None]) + G * self._wall_gradient(self.tau, car.WV)
         if self.m > 1:
             Gphi = car.G * self.varphi
-            coef = (Gphi[:, None] + Gphi[None, :]) / (car.M * car.M)
+            if car.M_slope is None:
+                coef = (Gphi[:, None] + Gphi[None, :]) / (car.M * car.M)
+            else:
+                coef = (Gphi[:, None] + Gphi[None, :]) * car.M_slope
             f_xy -= np.einsum("kl,klc->kc", coef, car.dp)
         if self.n:
             f_xy += np.einsum("ik,ikc->kc", boid.car_coef, boid.dbc)
@@ -497,7 +529,7 @@ class Controller:
             return np.zeros((0, 2))
         A_e = (self.gamma + boid.H)[:, None] * boid.e
         grad = A_e - self._swarm_mean(A_e)[self.swarm_index]
-        grad += boid.R[:, None] * self._wall_gradient(self.eta, boid.WB)
+        grad += boid.W[:, None] * self._wall_gradient(self.eta, boid.WB)
         grad -= boid.pair_grad
         if self.m:
             grad -= np.einsum("ik,ikc->ic", boid.car_coef, boid.dbc)
@@ -508,7 +540,8 @@ class Controller:
         G = car.G[:, None]
         f_xy = car.dpt * (1.0 + car.K[:, None]) + G * self._wall_gradient(self.tau, car.WV)
         if self.m > 1:
-            coef = (car.G[:, None] + car.G[None, :]) * self.varphi[:, None] / (car.M * car.M)
+            coef = (car.G[:, None] + car.G[None, :]) * self.varphi[:, None]
+            coef = coef / (car.M * car.M) if car.M_slope is None else coef * car.M_slope
             f_xy -= np.einsum("kl,klc->kc", coef, car.dp)
         f = np.zeros((self.m, 3))
         f[:, 0:2] = f_xy
@@ -520,7 +553,7 @@ class Controller:
         if self.n == 0:
             return np.zeros((0, 2))
         first = self.gamma + self.beta * boid.inv_Q_sum
-        grad = first[:, None] * boid.e + boid.R[:, None] * self._wall_gradient(self.eta, boid.WB)
+        grad = first[:, None] * boid.e + boid.W[:, None] * self._wall_gradient(self.eta, boid.WB)
         grad -= boid.paper_pair_grad
         if self.m:
             grad -= np.einsum("ik,ikc->ic", boid.car_coef, boid.dbc)
@@ -530,13 +563,17 @@ class Controller:
 
     def _car_laws(self, car_state: np.ndarray, f: np.ndarray, g: np.ndarray) -> np.ndarray:
         """sigma1 = -(delta1 v + f1 cos + f2 sin)/g1,
-        sigma2 = -(delta2 w + (L/2)(f2 cos - f1 sin) + f3)/g2."""
+        sigma2 = -(delta2 w + (L/2)(f2 cos - f1 sin) + f3)/g2; with `circulation` c, plus
+        c (-w / g1, v / g2), along which v g1 sigma1 + w g2 sigma2 (so dL/dt) is unchanged."""
         th, v, w = car_state[:, 2], car_state[:, 3], car_state[:, 4]
         cos, sin = np.cos(th), np.sin(th)
         sigma = np.empty((self.m, 2))
         sigma[:, 0] = -(self.delta[:, 0] * v + f[:, 0] * cos + f[:, 1] * sin) / g[:, 0]
         sigma[:, 1] = -(self.delta[:, 1] * w + self.half_length * (f[:, 1] * cos - f[:, 0] * sin)
                         + f[:, 2]) / g[:, 1]
+        if self.circulation:
+            sigma[:, 0] -= self.circulation * w / g[:, 0]
+            sigma[:, 1] += self.circulation * v / g[:, 1]
         return sigma
 
     def _chain_rule_dLdt(self, car_state: np.ndarray, f: np.ndarray, g: np.ndarray,

@@ -395,12 +395,16 @@ class _Validator:
         kind_name = self.choice(section.get("kind", "lbcs"), "controller.kind", tuple(KINDS))
         kind = KINDS[kind_name]
         engine = self.choice(section.get("engine", DEFAULT_ENGINE), "controller.engine", ENGINES)
-        raw = self.mapping(section.get("params", {}), "controller.params", set(kind.params),
-                           set())
+        allowed = set(kind.params) | ({"preset"} if kind.presets else set())
+        raw = self.mapping(section.get("params", {}), "controller.params", allowed, set())
+        preset: dict[str, float] = {}
+        if "preset" in raw:
+            preset = kind.presets[self.choice(raw["preset"], "controller.params.preset",
+                                              tuple(kind.presets))]
         params = []
         for name, param in kind.params.items():
             key_path = f"controller.params.{name}"
-            value = self.number(raw.get(name, param.default), key_path)
+            value = self.number(raw.get(name, preset.get(name, param.default)), key_path)
             if value < param.minimum or (param.strict and value == param.minimum):
                 relation = ">" if param.strict else ">="
                 raise self.fail(key_path, f"must be {relation} {param.minimum:g}, got {value:g}")

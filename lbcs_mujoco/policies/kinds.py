@@ -1,6 +1,8 @@
 """The controller kinds a scenario may name (`controller.kind`) and their parameters.
 
-    KINDS["lbcs"].params      # {} : LbCS takes its gains from the cars and swarms
+    KINDS["lbcs"].params      # LbCS takes its gains from the cars and swarms; its params are
+                              # the options beyond the paper, all off by default (docs/math.md)
+    KINDS["lbcs"].presets["robust"]   # a named set of params: `controller.params: {preset: robust}`
     check_params("cbf", {...}) # validated in scenario.py, so a bad key exits 2 naming its path
 
 Pure data: importing this module imports no solver, so a scenario validates without the
@@ -30,6 +32,8 @@ class Kind:
     params: dict[str, Param] = field(default_factory=dict)
     extra: str | None = None  # the pip extra it needs, e.g. "baselines"
     modules: tuple[str, ...] = ()  # the importable modules that extra provides
+    # Named parameter sets (`controller.params: {preset: NAME}`, other keys override them).
+    presets: dict[str, dict[str, float]] = field(default_factory=dict)
 
 
 # The velocity-level baselines share these (policies/tracking.py): the cars' bounds scaled by
@@ -43,8 +47,28 @@ _TRACKING = {
                         "(target - p), 1/s, capped at the speed bound"),
 }
 
+# The LbCS options beyond the paper (docs/math.md, "Options beyond the paper"): each 0 is the
+# paper's scheme, bit for bit.
+_LBCS = {
+    "avoid_range": Param(0.0, 0.0, doc="disk clearance beyond which a car-boid S and a car-car "
+                         "M term vanish (a C2 cut-off of 1/S); 0: no range (the paper)"),
+    "weight_floor": Param(0.0, 0.0, doc="r0: boid i's avoidance terms weighted by R_i + r0 "
+                          "instead of R_i, so a boid at its centroid is avoided; 0: the paper"),
+    "circulation": Param(0.0, 0.0, doc="c: sigma += c (-w / g1, v / g2), a turn that leaves "
+                         "dL/dt unchanged; 0: off"),
+    "delay": Param(0.0, 0.0, doc="known actuation delay, s: the law is evaluated at the car "
+                   "state predicted over it under the commands in flight; 0: off"),
+    "speed_guard": Param(0.0, 0.0, doc="g < 1: sigma limited so that the speed and yaw rate "
+                         "predicted at the end of the command's period stay within (1 - g) "
+                         "v_max and w_max; 0: off"),
+    "delta_auto": Param(0.0, 0.0, doc="f: delta_1 raised to at least |start - target| / "
+                        "(f v_max), so the car does not ride its speed barrier; 0: off"),
+}
+ROBUST = {"avoid_range": 1.5, "weight_floor": 0.5, "delta_auto": 0.8}
+
 KINDS: dict[str, Kind] = {
-    "lbcs": Kind("lbcs", "the Lyapunov-based control scheme of the paper (sigma from L)"),
+    "lbcs": Kind("lbcs", "the Lyapunov-based control scheme of the paper (sigma from L)",
+                 _LBCS, presets={"robust": ROBUST}),
     "cbf": Kind("cbf", "CBF-QP: the tracking law to the target filtered by one joint QP with "
                 "exponential CBFs (boids, cars, walls) and hard speed rows", {
                     **_TRACKING,
@@ -71,6 +95,9 @@ KINDS: dict[str, Kind] = {
                                        "which an obstacle does not repel"),
                 }),
 }
+
+# Named rows of `compare --controllers`: a kind with one of its presets.
+VARIANTS: dict[str, tuple[str, str]] = {"lbcs-robust": ("lbcs", "robust")}
 
 ENGINES = ("numpy", "compiled")  # numpy: the readable reference; compiled: numba kernels
 DEFAULT_ENGINE = "compiled"
