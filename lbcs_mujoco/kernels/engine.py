@@ -28,10 +28,12 @@ from . import evaluation as kernels
 from . import glue, stepping
 from .evaluation import (
     ALPHA,
+    AVOID_RANGE,
     BAD_SHAPE,
     BETA,
     BOID_COLUMNS,
     CAR_COLUMNS,
+    CIRCULATION,
     DELTA,
     ETA,
     EXACT,
@@ -49,6 +51,7 @@ from .evaluation import (
     V_MAX_SQ,
     VARPHI,
     W_MAX_SQ,
+    WEIGHT_FLOOR,
     WIDTH,
     XI,
     pack,
@@ -138,6 +141,9 @@ class CompiledController:
         sp[WIDTH], sp[HEIGHT] = scenario.width, scenario.height
         sp[RADIUS] = self.interaction_radius or 0.0
         sp[EXACT] = 1.0 if self.mode == "exact" else 0.0
+        options = ref.options
+        sp[AVOID_RANGE], sp[WEIGHT_FLOOR] = options.avoid_range, options.weight_floor
+        sp[CIRCULATION] = options.circulation
         self.packed = pack(cp, bp, sp, ref.swarm_index, len(scenario.boids.swarm_names))
         m, n = self.m, self.n
         self._rows = row_offsets(n, m)

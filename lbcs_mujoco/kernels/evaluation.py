@@ -38,9 +38,10 @@ CAR_COLUMNS = 16
 # bp columns (per boid); SWARM_WEIGHT is 1/n_S of the boid's own swarm
 RB, GAMMA, ETA, BETA, SIGMA, ALPHA, SWARM_WEIGHT = 0, 1, 2, 6, 7, 8, 10
 BOID_COLUMNS = 11
-# sp entries: workspace, cut-off radius (0: all pairs), mode (1: exact)
-WIDTH, HEIGHT, RADIUS, EXACT = 0, 1, 2, 3
-SCALARS = 4
+# sp entries: workspace, cut-off radius (0: all pairs), mode (1: exact), then the options
+# beyond the paper (0: off; options.py): avoid_range, weight_floor r0, circulation c
+WIDTH, HEIGHT, RADIUS, EXACT, AVOID_RANGE, WEIGHT_FLOOR, CIRCULATION = 0, 1, 2, 3, 4, 5, 6
+SCALARS = 7
 # An evaluation's rows[0] = (L, dL/dt), rows[1] = (min Q over all pairs, 1.0 if in the domain
 # else 0.0); then sigma, boid_vel, g, boid_grad (`row_offsets`).
 BAD_SHAPE = -1  # what boid_velocity_into and barriers_hold return for mismatched arrays
@@ -122,6 +123,17 @@ def _grid_arrays(wi: np.ndarray, n: int) -> tuple:
 
 
 @njit(**INLINE)
+def _ranged(S, radius_sum, avoid_range) -> tuple:
+    """(psi(S), -psi'(S)) of the ranged barrier psi = u^3 / S, u = max(0, 1 - S / S_c),
+    S_c = a (2 rs + a) / 2 (options.ranged_reciprocal, docs/math.md "Avoidance with a range")."""
+    cutoff = 0.5 * avoid_range * (2.0 * radius_sum + avoid_range)
+    u = 1.0 - S / cutoff
+    if not u > 0:
+        return 0.0, 0.0
+    return (u * u * u) / S, ((u * u) / (S * S)) * (u + 3.0 * S / cutoff)
+
+
+@njit(**INLINE)
 def _car_terms(cp, sp, cars, wf, wi, M_raw) -> bool:
     """WV, U, M (raw, inf on the diagonal), K, G, V and (p - target, theta - p3) into the work
     array; whether every switched-on WV, U, M is > 0 (lbcs-math.md, "Potentials (corrected)")."""
@@ -162,7 +174,10 @@ def _car_terms(cp, sp, cars, wf, wi, M_raw) -> bool:
         for l in range(m):
             if l != k and cp[k, VARPHI] + cp[l, VARPHI] > 0:
                 ok = ok and M_raw[k, l] > 0
-                pair += 1.0 / M_raw[k, l]
+                if sp[AVOID_RANGE] > 0:
+                    pair += _ranged(M_raw[k, l], rv + cp[l, RV], sp[AVOID_RANGE])[0]
+                else:
+                    pair += 1.0 / M_raw[k, l]
         bound = 0.0
         for u in range(2):
             xi = cp[k, XI + u]
@@ -431,7 +446,8 @@ def _boid_terms(cp, bp, si, sp, cars, boids, wf, wi, S_raw) -> tuple:
         ex, ey = x[i] - centroid[2 * s], y[i] - centroid[2 * s + 1]
         e[2 * i], e[2 * i + 1] = ex, ey
         R[i] = 0.5 * (ex * ex + ey * ey)
-        Rb[i] = R[i] * bp[i, BETA]
+        W = R[i] + sp[WEIGHT_FLOOR] if sp[WEIGHT_FLOOR] > 0 else R[i]  # the avoidance weight
+        Rb[i] = W * bp[i, BETA]
         total = 0.0
         grad_x = 0.0
         grad_y = 0.0
@@ -468,11 +484,18 @@ def _boid_terms(cp, bp, si, sp, cars, boids, wf, wi, S_raw) -> tuple:
             S = 0.5 * ((dx * dx + dy * dy) - rs * rs)
             S_raw[i, k] = S
             inv = 0.0
+            slope = 0.0
             if sigma > 0:
                 ok = ok and S > 0
-                inv = 1.0 / S
+                if sp[AVOID_RANGE] > 0:
+                    inv, slope = _ranged(S, rs, sp[AVOID_RANGE])
+                else:
+                    inv = 1.0 / S
             inv_S[i * m + k] = inv
-            car_coef[i * m + k] = ((R[i] * sigma) * inv) * inv
+            if sp[AVOID_RANGE] > 0:
+                car_coef[i * m + k] = (W * sigma) * slope
+            else:
+                car_coef[i * m + k] = ((W * sigma) * inv) * inv
             total += inv
         sum_inv_S[i] = total
     min_q, min_raw = _INF, _INF
@@ -514,6 +537,7 @@ def _boid_gradients(bp, si, wf, wi, n, m, exact, paper) -> None:
     plain = wf[wi[W_PLAIN]:wi[W_PLAIN + 1]]
     weighted = wf[wi[W_WEIGHTED]:wi[W_WEIGHTED + 1]]
     mean = wf[wi[W_MEAN]:wi[W_MEAN + 1]]
+    floor = wf[wi[W_SP] + WEIGHT_FLOOR]
     with_exact, with_paper = exact.shape[0] > 0, paper.shape[0] > 0
     if with_exact:
         mean[:] = 0.0
@@ -523,6 +547,7 @@ def _boid_gradients(bp, si, wf, wi, n, m, exact, paper) -> None:
             mean[2 * s] += bp[i, SWARM_WEIGHT] * (factor * e[2 * i])
             mean[2 * s + 1] += bp[i, SWARM_WEIGHT] * (factor * e[2 * i + 1])
     for i in range(n):
+        W = R[i] + floor if floor > 0 else R[i]  # the avoidance weight R_i (+ r0)
         for c in range(2):
             a = 2 * i + c
             cars = 0.0
@@ -530,12 +555,12 @@ def _boid_gradients(bp, si, wf, wi, n, m, exact, paper) -> None:
                 cars += car_coef[i * m + k] * dbc[2 * (i * m + k) + c]
             if with_exact:
                 value = (bp[i, GAMMA] + H[i]) * e[a] - mean[2 * si[i] + c]
-                value += R[i] * wall_grad[a]
+                value += W * wall_grad[a]
                 value -= Rb[i] * plain[a] + weighted[a]
                 exact[i, c] = value - cars
             if with_paper:
                 first = bp[i, GAMMA] + bp[i, BETA] * inv_sum[i]
-                value = first * e[a] + R[i] * wall_grad[a]
+                value = first * e[a] + W * wall_grad[a]
                 value -= (2.0 * Rb[i]) * plain[a]
                 paper[i, c] = value - cars
 
@@ -559,6 +584,7 @@ def _car_gradients(cp, cars, wf, wi, M_raw, n, m, f, g, paper_f) -> None:
             boid_sums[2 * k] += car_coef[i * m + k] * dbc[2 * (i * m + k)]
             boid_sums[2 * k + 1] += car_coef[i * m + k] * dbc[2 * (i * m + k) + 1]
     with_paper = paper_f.shape[0] > 0
+    avoid_range = wf[wi[W_SP] + AVOID_RANGE]
     for k in range(m):
         for c in range(2):
             low = high = 0.0  # tau_k(c+1) / WV^2 and tau_k(c+3) / WV^2, 0 when switched off
@@ -573,6 +599,11 @@ def _car_gradients(cp, cars, wf, wi, M_raw, n, m, f, g, paper_f) -> None:
                 if l != k and cp[k, VARPHI] + cp[l, VARPHI] > 0:
                     M = M_raw[k, l]
                     d = cars[k, c] - cars[l, c]
+                    if avoid_range > 0:  # -psi'(M) in place of 1/M^2
+                        slope = _ranged(M, cp[k, RV] + cp[l, RV], avoid_range)[1]
+                        exact_pairs += ((G[k] * cp[k, VARPHI] + G[l] * cp[l, VARPHI]) * slope) * d
+                        paper_pairs += (((G[k] + G[l]) * cp[k, VARPHI]) * slope) * d
+                        continue
                     exact_pairs += ((G[k] * cp[k, VARPHI] + G[l] * cp[l, VARPHI]) / (M * M)) * d
                     paper_pairs += (((G[k] + G[l]) * cp[k, VARPHI]) / (M * M)) * d
             f[k, c] = (base - exact_pairs) + boid_sums[2 * k + c]
@@ -587,9 +618,10 @@ def _car_gradients(cp, cars, wf, wi, M_raw, n, m, f, g, paper_f) -> None:
 
 
 @njit(**INLINE)
-def _car_laws(cp, cars, f, g, sigma) -> None:
+def _car_laws(cp, cars, f, g, sigma, circulation) -> None:
     """sigma1 = -(delta1 v + f1 cos th + f2 sin th)/g1,
-    sigma2 = -(delta2 w + (L/2)(f2 cos th - f1 sin th) + f3)/g2 (lbcs-math.md, control laws)."""
+    sigma2 = -(delta2 w + (L/2)(f2 cos th - f1 sin th) + f3)/g2 (lbcs-math.md, control laws);
+    with a circulation c > 0 plus c (-w / g1, v / g2), which leaves dL/dt unchanged."""
     for k in range(cars.shape[0]):
         th, v, w = cars[k, 2], cars[k, 3], cars[k, 4]
         cos, sin = np.cos(th), np.sin(th)
@@ -597,6 +629,9 @@ def _car_laws(cp, cars, f, g, sigma) -> None:
         sigma[k, 1] = -((cp[k, DELTA + 1] * w + cp[k, HALF_LENGTH] * (f[k, 1] * cos
                                                                      - f[k, 0] * sin))
                         + f[k, 2]) / g[k, 1]
+        if circulation > 0:
+            sigma[k, 0] -= circulation * w / g[k, 0]
+            sigma[k, 1] += circulation * v / g[k, 1]
 
 
 @njit(**HELPER)
@@ -644,7 +679,7 @@ def evaluate_into(wf, wi, cars, boids, rows, f, nm) -> bool:
         law_grad = wf[wi[W_LAW]:wi[W_LAW + 1]].reshape((n, 2))
     _car_gradients(cp, cars, wf, wi, M_raw, n, m, f, g, f[:0] if exact else law_f)
     _boid_gradients(bp, si, wf, wi, n, m, grad, grad[:0] if exact else law_grad)
-    _car_laws(cp, cars, law_f, g, sigma)
+    _car_laws(cp, cars, law_f, g, sigma, sp[CIRCULATION])
     for i in range(n):
         vel[i, 0] = -bp[i, ALPHA] * law_grad[i, 0]
         vel[i, 1] = -bp[i, ALPHA + 1] * law_grad[i, 1]
@@ -671,6 +706,8 @@ def evaluate_into(wf, wi, cars, boids, rows, f, nm) -> bool:
         boid += grad[i, 0] * vel[i, 0]
         boid += grad[i, 1] * vel[i, 1]
         boid_L += R[i] * (bp[i, GAMMA] + H[i])
+        if sp[WEIGHT_FLOOR] > 0:  # L's avoidance part weighted by R_i + r0
+            boid_L += sp[WEIGHT_FLOOR] * H[i]
     rows[0, 0], rows[0, 1] = boid_L + car_L, (chain + speed) + boid
     rows[1, 0], rows[1, 1] = min_raw, 1.0 if car_ok and boid_ok else 0.0
     return True
