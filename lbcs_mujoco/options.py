@@ -17,6 +17,8 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+CRITICAL_DAMPING = 2.0  # delta_1 of the critically damped x'' + delta_1 x' + x = 0
+
 
 @dataclass(frozen=True)
 class LbcsOptions:
@@ -44,17 +46,18 @@ class LbcsOptions:
 
 def auto_delta(delta: np.ndarray, start: np.ndarray, target: np.ndarray, v_max: np.ndarray,
                fraction: float) -> np.ndarray:
-    """(m, 2) delta with delta_1 raised to at least d_0 / (fraction v_max), d_0 = |start -
-    target| of each car's disk centre (docs/math.md, "delta auto"): the speed at which the
-    damping delta_1 v balances the attraction (about d_0 early on) stays below
-    fraction * v_max. `fraction` 0 returns `delta` itself."""
+    """(m, 2) delta with delta_1 = max(2, d_0 / (fraction v_max)), d_0 = |start - target| of
+    each car's disk centre (docs/math.md, "delta auto"): the cruise speed at which the damping
+    delta_1 v balances the attraction (about d_0 early on) stays below fraction * v_max, and
+    never below the critical damping 2 of the linearised approach x'' + delta_1 x' + x = 0.
+    `fraction` 0 returns `delta` itself."""
     if fraction <= 0:
         return delta
     d0 = np.hypot(*(start[:, :2] - target[:, :2]).T)
-    raised = delta.copy()
-    raised[:, 0] = np.maximum(delta[:, 0], d0 / (fraction * v_max))
-    raised.setflags(write=False)
-    return raised
+    chosen = delta.copy()
+    chosen[:, 0] = np.maximum(CRITICAL_DAMPING, d0 / (fraction * v_max))
+    chosen.setflags(write=False)
+    return chosen
 
 
 def ranged_reciprocal(S: np.ndarray, cutoff: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -128,6 +128,7 @@ class CompiledController:
         self.m, self.n = ref.m, ref.n
         self.car_names = ref.car_names
         self.steering_limit, self.max_curvature = ref.steering_limit, ref.max_curvature
+        self.options, self.v_max, self.w_max = ref.options, ref.v_max, ref.w_max
         cp = np.zeros((self.m, CAR_COLUMNS))
         cp[:, RV], cp[:, V_MAX_SQ], cp[:, W_MAX_SQ] = ref.rv, ref.v_max_sq, ref.w_max_sq
         cp[:, TAU:TAU + 4], cp[:, VARPHI], cp[:, XI:XI + 2] = ref.tau, ref.varphi, ref.xi

@@ -50,7 +50,7 @@ def make_policy(scenario: Scenario, field: Controller) -> Policy:
     if kind == "lbcs":
         from .lbcs import LbcsPolicy
 
-        return LbcsPolicy(field)
+        return LbcsPolicy(field, scenario.dt)
     if kind == "cbf":
         from .cbf import CbfPolicy
 

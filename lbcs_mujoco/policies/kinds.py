@@ -61,8 +61,8 @@ _LBCS = {
     "speed_guard": Param(0.0, 0.0, doc="g < 1: sigma limited so that the speed and yaw rate "
                          "predicted at the end of the command's period stay within (1 - g) "
                          "v_max and w_max; 0: off"),
-    "delta_auto": Param(0.0, 0.0, doc="f: delta_1 raised to at least |start - target| / "
-                        "(f v_max), so the car does not ride its speed barrier; 0: off"),
+    "delta_auto": Param(0.0, 0.0, doc="f: delta_1 set to max(2, |start - target| / (f v_max)), "
+                        "so the car cruises below f v_max, off its speed barrier; 0: off"),
 }
 ROBUST = {"avoid_range": 1.5, "weight_floor": 0.5, "delta_auto": 0.8}
 

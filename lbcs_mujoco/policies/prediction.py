@@ -1,0 +1,81 @@
+"""Delay compensation for the LbCS law (`controller.params.delay`, `.speed_guard`).
+
+    predictor = Predictor(controller, dt, delay=0.05, guard=0.1)
+    car_ahead = predictor.predict(car_state)          # where the cars are when a command acts
+    sigma = predictor.guard(car_ahead, law_sigma)     # speed barrier for the held period
+    predictor.issued(sigma)                           # the command joins those in flight
+
+docs/math.md, "Delay compensation": a command issued at t acts over [t + D, t + D + dt], held
+(D the actuation delay, dt the control period). The state at t + D follows from the measured
+state under the commands already in flight (those issued over (t - D, t), zero before the
+first, as the delayed actuators give); the law is evaluated there. The guard then limits the
+command so that v + sigma1 dt and w + sigma2 dt, from the predicted state, stay within
+(1 - g) v_max and (1 - g) w_max: the held-sigma barrier guard, moved to the state at which
+the command acts. The boids are held where they are seen over the prediction.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+
+SUBSTEPS = 2  # RK4 steps per piece of constant command in the prediction
+
+
+class Predictor:
+    """The commands in flight of one policy, and the state they lead to."""
+
+    def __init__(self, controller, dt: float, delay: float, guard: float) -> None:
+        self.controller, self.dt, self.delay = controller, dt, delay
+        self.periods = int(np.ceil(delay / dt - 1e-9))  # commands that can still be in flight
+        self.cap = np.stack([(1.0 - guard) * controller.v_max,
+                             (1.0 - guard) * controller.w_max], axis=1) if guard > 0 else None
+        self.reset()
+
+    def reset(self) -> None:
+        self._flight: deque = deque(maxlen=max(self.periods, 1))  # newest last
+        self._zero = np.zeros((self.controller.m, 2))
+
+    def issued(self, sigma: np.ndarray) -> None:
+        """Record the command issued now (call once per control period, after `predict`)."""
+        if self.periods:
+            self._flight.append(np.array(sigma, dtype=float))
+
+    def _acting(self, lag: float) -> np.ndarray:
+        """The command acting `lag` s after now: the one issued (delay - lag) s ago, i.e.
+        `ceil((delay - lag) / dt)` periods back (zero when none was issued yet)."""
+        back = int(np.ceil((self.delay - lag) / self.dt - 1e-9))
+        if back <= 0 or back > len(self._flight):
+            return self._zero
+        return self._flight[-back]
+
+    def predict(self, car_state: np.ndarray) -> np.ndarray:
+        """(m, 5) the cars at now + delay under the commands in flight (eq. (1), RK4 over each
+        piece of constant command)."""
+        state = np.array(car_state, dtype=float)
+        if self.delay <= 0:
+            return state
+        # pieces [a, b) of the delay window over which one command acts
+        edges = sorted({0.0, self.delay, *(self.delay - j * self.dt
+                                           for j in range(1, self.periods + 1)
+                                           if 0 < self.delay - j * self.dt < self.delay)})
+        motion = self.controller.car_motion
+        for a, b in zip(edges[:-1], edges[1:], strict=True):
+            sigma = self._acting(a)
+            h = (b - a) / SUBSTEPS
+            for _ in range(SUBSTEPS):
+                k1 = motion(state, sigma)
+                k2 = motion(state + 0.5 * h * k1, sigma)
+                k3 = motion(state + 0.5 * h * k2, sigma)
+                k4 = motion(state + h * k3, sigma)
+                state = state + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+        return state
+
+    def guard(self, car_ahead: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+        """(m, 2) sigma limited so that (v, w) + sigma dt from `car_ahead` stays within the
+        caps (1 - g) (v_max, w_max); a car predicted past a cap is braked back to it."""
+        if self.cap is None:
+            return sigma
+        now = car_ahead[:, 3:5]
+        return np.clip(sigma, (-self.cap - now) / self.dt, (self.cap - now) / self.dt)
