@@ -408,6 +408,8 @@ class _Validator:
             if value < param.minimum or (param.strict and value == param.minimum):
                 relation = ">" if param.strict else ">="
                 raise self.fail(key_path, f"must be {relation} {param.minimum:g}, got {value:g}")
+            if not value < param.below:
+                raise self.fail(key_path, f"must be < {param.below:g}, got {value:g}")
             params.append((name, value))
         return ControllerSpec(kind=kind_name, engine=engine, params=tuple(params))
 

@@ -23,6 +23,7 @@ class Param:
     minimum: float = 0.0
     strict: bool = False  # True: the value must exceed `minimum`
     doc: str = ""
+    below: float = float("inf")  # the value must be below this
 
 
 @dataclass(frozen=True)
@@ -58,7 +59,7 @@ _LBCS = {
                          "dL/dt unchanged; 0: off"),
     "delay": Param(0.0, 0.0, doc="known actuation delay, s: the law is evaluated at the car "
                    "state predicted over it under the commands in flight; 0: off"),
-    "speed_guard": Param(0.0, 0.0, doc="g < 1: sigma limited so that the speed and yaw rate "
+    "speed_guard": Param(0.0, 0.0, below=1.0, doc="g < 1: sigma limited so that the speed and yaw rate "
                          "predicted at the end of the command's period stay within (1 - g) "
                          "v_max and w_max; 0: off"),
     "delta_auto": Param(0.0, 0.0, doc="f: delta_1 set to max(2, |start - target| / (f v_max)), "
