@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .options import LbcsOptions, auto_delta, range_cutoff, ranged_reciprocal
+from .options import LbcsOptions, auto_delta, cruise_damping, range_cutoff, ranged_reciprocal
 from .scenario import Scenario
 
 PAIR_BLOCK_ELEMENTS = 1 << 18  # boid-boid pairs per block: bounds memory, stays in cache
@@ -97,6 +97,7 @@ class CarTerms:
     K: np.ndarray  # (m,)
     ok: bool  # WV, U, M all > 0
     M_slope: np.ndarray | None = None  # (m, m) -psi'(M) with `avoid_range` (else 1/M^2)
+    attraction: np.ndarray | None = None  # (m,) 1 / sqrt(1 + d^2 / c^2) with `cruise`
 
 
 class Controller:
@@ -115,8 +116,10 @@ class Controller:
         self.tau, self.varphi, self.xi = cars.tau, cars.varphi, cars.xi
         # The options beyond the paper (options.py, docs/math.md), all off by default.
         self.options = options = LbcsOptions.of(scenario)
-        self.delta = auto_delta(cars.delta, cars.start, cars.target, cars.v_max,
-                                options.delta_auto)
+        self.delta = cruise_damping(auto_delta(cars.delta, cars.start, cars.target,
+                                               cars.v_max, options.delta_auto), options.cruise)
+        # `cruise`: the scale c of the pseudo-Huber attraction (None: the paper's d^2 / 2)
+        self.cruise_scale = 2.0 * options.cruise * cars.v_max if options.cruise > 0 else None
         self.weight_floor, self.circulation = options.weight_floor, options.circulation
         self.rb = boids.radius
         self.gamma, self.eta, self.beta = boids.gamma, boids.eta, boids.beta
@@ -306,7 +309,14 @@ class Controller:
         dth = th - self.target[:, 2]
         dist_sq = dpt[:, 0] ** 2 + dpt[:, 1] ** 2
         G = 0.5 * (dist_sq + dth * dth)
-        V = 0.5 * (dist_sq + v * v + w * w)
+        attraction = None
+        if self.cruise_scale is None:
+            V = 0.5 * (dist_sq + v * v + w * w)
+        else:  # c^2 (sqrt(1 + d^2 / c^2) - 1) + (v^2 + w^2) / 2, gradient factor 1 / sqrt(...)
+            c_sq = self.cruise_scale ** 2
+            root = np.sqrt(1.0 + dist_sq / c_sq)
+            V = c_sq * (root - 1.0) + 0.5 * (v * v + w * w)
+            attraction = 1.0 / root
         M_slope = None
         if self.car_cutoff is None:
             inv_M = 1.0 / M
@@ -315,7 +325,7 @@ class Controller:
         K = ((self.tau / WV_on).sum(axis=1) + self.varphi * inv_M.sum(axis=1)
              + (self.xi / U_on).sum(axis=1))
         return CarTerms(WV=WV_on, U=U_on, dp=dp, M=M, M_raw=M_raw, dpt=dpt, dth=dth, G=G, V=V,
-                        K=K, ok=ok, M_slope=M_slope)
+                        K=K, ok=ok, M_slope=M_slope, attraction=attraction)
 
     def boid_terms(self, car_state: np.ndarray, boid_pos: np.ndarray) -> BoidTerms:
         """WB, Q, S, R, H and the boid-boid pair sums, with the cars at `car_state`."""
@@ -504,10 +514,19 @@ class Controller:
         ratio = gains / (walls * walls)
         return ratio[:, 2:4] - ratio[:, 0:2]
 
+    @staticmethod
+    def _attraction(car: CarTerms) -> np.ndarray:
+        """(m, 2) d(V_k + G_k K_k)/dp_k without the walls' and pairs' K gradients:
+        (p_k - target_k)(1 + K_k), or (p_k - target_k)(1 / sqrt(1 + d^2 / c^2) + K_k) with
+        `cruise`."""
+        if car.attraction is None:
+            return car.dpt * (1.0 + car.K[:, None])
+        return car.dpt * (car.attraction + car.K)[:, None]
+
     def _car_gradient(self, car: CarTerms, boid: BoidTerms) -> tuple[np.ndarray, np.ndarray]:
         """Exact f_k1, f_k2, f_k3 and g_k1, g_k2 (lbcs-math.md, "Exact gradient", car k)."""
         G = car.G[:, None]
-        f_xy = car.dpt * (1.0 + car.K[:, None]) + G * self._wall_gradient(self.tau, car.WV)
+        f_xy = self._attraction(car) + G * self._wall_gradient(self.tau, car.WV)
         if self.m > 1:
             Gphi = car.G * self.varphi
             if car.M_slope is None:
@@ -538,7 +557,7 @@ class Controller:
     def _paper_car_gradient(self, car: CarTerms) -> np.ndarray:
         """f_k1, f_k2 as printed (typo W_kl -> M_kl fixed): no boid terms, no f_k3."""
         G = car.G[:, None]
-        f_xy = car.dpt * (1.0 + car.K[:, None]) + G * self._wall_gradient(self.tau, car.WV)
+        f_xy = self._attraction(car) + G * self._wall_gradient(self.tau, car.WV)
         if self.m > 1:
             coef = (car.G[:, None] + car.G[None, :]) * self.varphi[:, None]
             coef = coef / (car.M * car.M) if car.M_slope is None else coef * car.M_slope

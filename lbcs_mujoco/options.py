@@ -6,6 +6,7 @@ default so that the paper's scheme stays the default, bit for bit.
     options.circulation                         # a change of the car laws that keeps dL/dt
     options.delay, options.speed_guard          # the sampled law: prediction and guard
     options.delta_auto                          # delta_1 from the start-target distance
+    options.cruise                              # a saturated attraction (a change of L)
 
 Each option and its proof sketch (dL/dt <= 0, or where it does not hold) is in docs/math.md,
 "Options beyond the paper"; the parameters and their docs are declared in policies/kinds.py.
@@ -27,7 +28,8 @@ class LbcsOptions:
     circulation: float = 0.0  # c: sigma += c (-w / g1, v / g2)
     delay: float = 0.0  # known actuation delay, s
     speed_guard: float = 0.0  # g: the predicted end-of-period speed within (1 - g) v_max
-    delta_auto: float = 0.0  # f: delta_1 >= |start - target| / (f v_max)
+    delta_auto: float = 0.0  # f: delta_1 = max(2, |start - target| / (f v_max))
+    cruise: float = 0.0  # f: pseudo-Huber attraction of scale c = 2 f v_max, delta_1 = 2
 
     @classmethod
     def of(cls, scenario) -> LbcsOptions:
@@ -56,6 +58,17 @@ def auto_delta(delta: np.ndarray, start: np.ndarray, target: np.ndarray, v_max: 
     d0 = np.hypot(*(start[:, :2] - target[:, :2]).T)
     chosen = delta.copy()
     chosen[:, 0] = np.maximum(CRITICAL_DAMPING, d0 / (fraction * v_max))
+    chosen.setflags(write=False)
+    return chosen
+
+
+def cruise_damping(delta: np.ndarray, fraction: float) -> np.ndarray:
+    """(m, 2) delta with delta_1 = 2 under `cruise` (docs/math.md, "Cruise"): the critical
+    damping of the linearised approach; `fraction` 0 returns `delta` itself."""
+    if fraction <= 0:
+        return delta
+    chosen = delta.copy()
+    chosen[:, 0] = CRITICAL_DAMPING
     chosen.setflags(write=False)
     return chosen
 

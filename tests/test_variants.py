@@ -11,21 +11,24 @@ import pytest
 import yaml
 from conftest import MULTI, REPO, make_scenario
 from test_baselines import parked_boid, run
-from test_controller import analytic_car_gradient, numeric_gradient, random_valid_state, \
-    relative_error
+from test_controller import (
+    analytic_car_gradient,
+    numeric_gradient,
+    random_valid_state,
+    relative_error,
+)
 
 from lbcs_mujoco.controller import Controller
 from lbcs_mujoco.errors import ScenarioError
 from lbcs_mujoco.options import ranged_reciprocal
 from lbcs_mujoco.pipeline import run_backend
 from lbcs_mujoco.policies.kinds import KINDS
-from lbcs_mujoco.scenario import scenario_from_dict
 
 OFF = {name: 0.0 for name in KINDS["lbcs"].params}
 # MULTI's test states have car-boid clearances of 6-20 and car-car ones of 16-23: a range of
 # 12 cuts some car-boid pairs, one of 20 some car-car pairs (checked below).
 L_OPTIONS = [{"avoid_range": 12.0}, {"avoid_range": 20.0}, {"weight_floor": 0.7},
-             {"avoid_range": 12.0, "weight_floor": 0.7}]
+             {"cruise": 0.5}, {"avoid_range": 12.0, "weight_floor": 0.7, "cruise": 0.5}]
 
 
 def multi(params: dict, mode: str = "exact", engine: str = "numpy"):
@@ -148,9 +151,9 @@ def test_circulation_changes_sigma_but_not_dLdt() -> None:
 
 
 @pytest.mark.parametrize("params", [{"avoid_range": 1.5}, {"weight_floor": 0.5},
-                                    {"circulation": 0.3}, {"delta_auto": 0.8},
+                                    {"circulation": 0.3}, {"delta_auto": 0.8}, {"cruise": 0.8},
                                     {"avoid_range": 1.5, "weight_floor": 0.5,
-                                     "circulation": 0.3, "delta_auto": 0.8}])
+                                     "circulation": 0.3, "cruise": 0.8}])
 def test_dLdt_nonpositive_along_an_ode_run_with_the_option_on(params: dict) -> None:
     scenario = make_scenario(**MULTI, time={"duration": 4, "dt": 0.01},
                              controller={"params": params})
@@ -237,3 +240,21 @@ def test_preset_robust_sets_its_params_and_a_key_overrides_it() -> None:
 def test_bad_option_names_its_key(params: dict, path: str) -> None:
     with pytest.raises(ScenarioError, match=path.replace(".", r"\.")):
         make_scenario(controller={"params": params})
+
+
+def test_compare_has_an_lbcs_robust_row(tmp_path) -> None:
+    """`compare --controllers lbcs,lbcs-robust` on the parked lone boid: the paper's weights
+    collide (the negative control), the preset passes."""
+    import csv
+
+    from conftest import write_yaml
+
+    from lbcs_mujoco import cli
+
+    scenario = write_yaml(tmp_path / "parked.yaml", parked_boid("lbcs", duration=40.0))
+    out = tmp_path / "cmp"
+    assert cli.main(["compare", str(scenario), "--controllers", "lbcs,lbcs-robust", "--seeds",
+                     "0:1", "--backend", "ode", "--out", str(out), "--quiet"]) == 0
+    with open(out / "compare.csv", encoding="utf-8", newline="") as handle:
+        outcome = {row["controller"]: row["outcome"] for row in csv.DictReader(handle)}
+    assert outcome == {"lbcs": "collision", "lbcs-robust": "success"}

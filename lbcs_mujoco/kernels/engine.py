@@ -34,6 +34,7 @@ from .evaluation import (
     BOID_COLUMNS,
     CAR_COLUMNS,
     CIRCULATION,
+    CRUISE,
     DELTA,
     ETA,
     EXACT,
@@ -134,6 +135,8 @@ class CompiledController:
         cp[:, TAU:TAU + 4], cp[:, VARPHI], cp[:, XI:XI + 2] = ref.tau, ref.varphi, ref.xi
         cp[:, DELTA:DELTA + 2], cp[:, TARGET:TARGET + 3] = ref.delta, ref.target
         cp[:, HALF_LENGTH] = ref.half_length
+        if ref.cruise_scale is not None:
+            cp[:, CRUISE] = ref.cruise_scale
         bp = np.zeros((self.n, BOID_COLUMNS))
         bp[:, RB], bp[:, GAMMA], bp[:, ETA:ETA + 4] = ref.rb, ref.gamma, ref.eta
         bp[:, BETA], bp[:, SIGMA], bp[:, ALPHA:ALPHA + 2] = ref.beta, ref.sigma_gain, ref.alpha

@@ -33,8 +33,10 @@ from numba import njit
 from .jit import HELPER, INLINE, JIT
 
 # cp columns (per car)
-RV, V_MAX_SQ, W_MAX_SQ, TAU, VARPHI, XI, DELTA, TARGET, HALF_LENGTH = 0, 1, 2, 3, 7, 8, 10, 12, 15
-CAR_COLUMNS = 16
+# CRUISE: the scale c of the `cruise` attraction (0: the paper's |p - target|^2 / 2)
+RV, V_MAX_SQ, W_MAX_SQ, TAU, VARPHI, XI, DELTA, TARGET, HALF_LENGTH, CRUISE = \
+    0, 1, 2, 3, 7, 8, 10, 12, 15, 16
+CAR_COLUMNS = 17
 # bp columns (per boid); SWARM_WEIGHT is 1/n_S of the boid's own swarm
 RB, GAMMA, ETA, BETA, SIGMA, ALPHA, SWARM_WEIGHT = 0, 1, 2, 6, 7, 8, 10
 BOID_COLUMNS = 11
@@ -191,7 +193,11 @@ def _car_terms(cp, sp, cars, wf, wi, M_raw) -> bool:
         dist_sq = dx * dx + dy * dy
         G[k] = 0.5 * (dist_sq + dth * dth)
         v, w = cars[k, 3], cars[k, 4]
-        V[k] = 0.5 * ((dist_sq + v * v) + w * w)
+        c = cp[k, CRUISE]
+        if c > 0:  # c^2 (sqrt(1 + d^2 / c^2) - 1) + (v^2 + w^2) / 2
+            V[k] = (c * c) * (np.sqrt(1.0 + dist_sq / (c * c)) - 1.0) + 0.5 * (v * v + w * w)
+        else:
+            V[k] = 0.5 * ((dist_sq + v * v) + w * w)
     return ok
 
 
@@ -586,13 +592,17 @@ def _car_gradients(cp, cars, wf, wi, M_raw, n, m, f, g, paper_f) -> None:
     with_paper = paper_f.shape[0] > 0
     avoid_range = wf[wi[W_SP] + AVOID_RANGE]
     for k in range(m):
+        pull = 1.0  # dV/dp = pull (p - target): 1, or 1 / sqrt(1 + d^2 / c^2) with `cruise`
+        if cp[k, CRUISE] > 0:
+            d_sq = dp3[3 * k] * dp3[3 * k] + dp3[3 * k + 1] * dp3[3 * k + 1]
+            pull = 1.0 / np.sqrt(1.0 + d_sq / (cp[k, CRUISE] * cp[k, CRUISE]))
         for c in range(2):
             low = high = 0.0  # tau_k(c+1) / WV^2 and tau_k(c+3) / WV^2, 0 when switched off
             if cp[k, TAU + c] > 0:
                 low = cp[k, TAU + c] / (WV[4 * k + c] * WV[4 * k + c])
             if cp[k, TAU + c + 2] > 0:
                 high = cp[k, TAU + c + 2] / (WV[4 * k + c + 2] * WV[4 * k + c + 2])
-            base = dp3[3 * k + c] * (1.0 + K[k]) + G[k] * (high - low)
+            base = dp3[3 * k + c] * (pull + K[k]) + G[k] * (high - low)
             exact_pairs = 0.0
             paper_pairs = 0.0
             for l in range(m):

@@ -59,9 +59,12 @@ _LBCS = {
                          "dL/dt unchanged; 0: off"),
     "delay": Param(0.0, 0.0, doc="known actuation delay, s: the law is evaluated at the car "
                    "state predicted over it under the commands in flight; 0: off"),
-    "speed_guard": Param(0.0, 0.0, below=1.0, doc="g < 1: sigma limited so that the speed and yaw rate "
-                         "predicted at the end of the command's period stay within (1 - g) "
-                         "v_max and w_max; 0: off"),
+    "speed_guard": Param(0.0, 0.0, below=1.0, doc="g < 1: sigma limited so that the speed "
+                         "and yaw rate predicted at the end of the command's period stay "
+                         "within (1 - g) v_max and w_max; 0: off"),
+    "cruise": Param(0.0, 0.0, below=1.0, doc="f: the attraction |p - target|^2 / 2 of V becomes "
+                    "c^2 (sqrt(1 + d^2 / c^2) - 1), c = 2 f v_max, with delta_1 = 2: the car "
+                    "cruises at about f v_max and ends critically damped; 0: off"),
     "delta_auto": Param(0.0, 0.0, doc="f: delta_1 set to max(2, |start - target| / (f v_max)), "
                         "so the car cruises below f v_max, off its speed barrier; 0: off"),
 }

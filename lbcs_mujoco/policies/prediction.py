@@ -16,6 +16,7 @@ the command acts. The boids are held where they are seen over the prediction.
 
 from __future__ import annotations
 
+import itertools
 from collections import deque
 
 import numpy as np
@@ -61,7 +62,7 @@ class Predictor:
                                            for j in range(1, self.periods + 1)
                                            if 0 < self.delay - j * self.dt < self.delay)})
         motion = self.controller.car_motion
-        for a, b in zip(edges[:-1], edges[1:], strict=True):
+        for a, b in itertools.pairwise(edges):
             sigma = self._acting(a)
             h = (b - a) / SUBSTEPS
             for _ in range(SUBSTEPS):

@@ -50,7 +50,7 @@ import yaml
 from ..errors import EXIT_OK
 from ..outputs import OutputDir, atomic_write_file, atomic_write_json
 from ..policies import check_available
-from ..policies.kinds import KINDS
+from ..policies.kinds import KINDS, VARIANTS
 from ..resources import default_output_root, resolve_scenario
 from ..scenario import MAPPINGS, parse_scenario, read_scenario_text, scenario_from_dict
 from ..signals import SignalFlag
@@ -107,7 +107,7 @@ def build_plan(paths: Sequence[str | Path], controllers: Sequence[str], seeds: r
                backend: str, mapping: str | None = None) -> Plan:
     """Load every scenario, drive it by every controller under every seed; validate all."""
     for kind in controllers:
-        check_available(kind, "--controllers")
+        check_available(VARIANTS[kind][0] if kind in VARIANTS else kind, "--controllers")
     entries: list[ScenarioEntry] = []
     for path in paths:
         path = Path(path)
@@ -429,8 +429,9 @@ def add_compare_parser(subparsers: Any) -> argparse.ArgumentParser:
     compare.add_argument("scenarios", nargs="+", metavar="SCENARIO",
                          help="scenario YAML files or names of bundled scenarios")
     compare.add_argument("--controllers", default=",".join(KINDS), metavar="K1,K2,...",
-                         help=f"controller kinds (default {','.join(KINDS)}); cbf and orca "
-                         "need pip install 'lbcs_mujoco[baselines]'")
+                         help=f"controller kinds (default {','.join(KINDS)}) or named variants "
+                         f"({', '.join(VARIANTS)}: lbcs with params {{preset: robust}}); cbf "
+                         "and orca need pip install 'lbcs_mujoco[baselines]'")
     compare.add_argument("--seeds", default="0:10", metavar="A:B",
                          help="seeds A..B-1 (default 0:10); each regenerates every generated "
                          "swarm")

@@ -32,7 +32,7 @@ import numpy as np
 import yaml
 
 from ..errors import ScenarioError
-from ..policies.kinds import KINDS
+from ..policies.kinds import KINDS, VARIANTS
 from ..scenario import scenario_from_dict
 from .errors import StudyError
 
@@ -237,14 +237,16 @@ def _kind(value: Any) -> str:
 
 
 def parse_controllers(text: str) -> list[str]:
-    """`lbcs,cbf,orca,apf` -> the kinds, each known and listed once."""
+    """`lbcs,cbf,orca,apf,lbcs-robust` -> the kinds and named variants (a kind with one of
+    its presets, kinds.VARIANTS), each known and listed once."""
     kinds = [part.strip() for part in text.split(",") if part.strip()]
     if not kinds:
         raise StudyError(f"--controllers {text!r}: expected kinds such as lbcs,cbf,orca,apf")
+    known = (*KINDS, *VARIANTS)
     for i, kind in enumerate(kinds):
-        if kind not in KINDS:
+        if kind not in known:
             raise StudyError(f"--controllers: unknown kind {kind!r} (expected one of "
-                             f"{', '.join(KINDS)})")
+                             f"{', '.join(known)})")
         if kinds.index(kind) != i:
             raise StudyError(f"--controllers: {kind} listed twice")
     return kinds
@@ -252,10 +254,14 @@ def parse_controllers(text: str) -> list[str]:
 
 def with_controller(raw: dict, kind: str, mapping: str | None = None) -> dict:
     """A copy of the raw scenario driven by `kind`: its parameters are kept when the file
-    names that kind, else the kind's defaults; `mapping` replaces the file's."""
+    names that kind, else the kind's defaults; a variant (`lbcs-robust`) is its kind with
+    `params: {preset: ...}` alone; `mapping` replaces the file's."""
     edited = copy.deepcopy(raw)
     section = dict(edited.get("controller") or {})
-    if section.get("kind", "lbcs") != kind:
+    if kind in VARIANTS:
+        kind, preset = VARIANTS[kind]
+        section["params"] = {"preset": preset}
+    elif section.get("kind", "lbcs") != kind:
         section.pop("params", None)
     section["kind"] = kind
     edited["controller"] = section
