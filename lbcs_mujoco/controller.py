@@ -31,6 +31,7 @@ are taken relative to the boids' mean first, so that product loses no precision.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import numpy as np
@@ -96,7 +97,7 @@ class CarTerms:
     V: np.ndarray  # (m,)
     K: np.ndarray  # (m,)
     ok: bool  # WV, U, M all > 0
-    M_slope: np.ndarray | None = None  # (m, m) -psi'(M) with `avoid_range` (else 1/M^2)
+    M_slope: np.ndarray | None = None  # (m, m) -psi'(M) with `car_range` (else 1/M^2)
     attraction: np.ndarray | None = None  # (m,) 1 / sqrt(1 + d^2 / c^2) with `cruise`
 
 
@@ -132,12 +133,14 @@ class Controller:
         self.car_rsum_sq = (self.rv[:, None] + self.rv[None, :]) ** 2
         self.boid_car_rsum_sq = (self.rb[:, None] + self.rv[None, :]) ** 2
         self.v_max_sq, self.w_max_sq = self.v_max ** 2, self.w_max ** 2
-        self.boid_car_cutoff = self.car_cutoff = None  # S_c, M_c with `avoid_range`
+        # S_c with `avoid_range`, M_c with `car_range` (None: the paper's 1/S, 1/M)
+        self.boid_car_cutoff = self.car_cutoff = None
         if options.avoid_range > 0:
             self.boid_car_cutoff = range_cutoff(self.rb[:, None] + self.rv[None, :],
                                                 options.avoid_range)
+        if options.car_range > 0:
             self.car_cutoff = range_cutoff(self.rv[:, None] + self.rv[None, :],
-                                           options.avoid_range)
+                                           options.car_range)
         # A zero gain switches its term off (issue 2): such a term is not part of the domain.
         self.active_WV = np.all(self.tau > 0)
         self.active_U = np.all(self.xi > 0)
@@ -183,6 +186,14 @@ class Controller:
         return Evaluation(L=L, dLdt=dLdt, sigma=sigma, boid_vel=boid_vel, f=f, g=g,
                           boid_grad=boid_grad, in_domain=car.ok and boid.ok,
                           S_raw=boid.S_raw, M_raw=car.M_raw, min_Q_raw=boid.min_Q_raw)
+
+    def retargeted(self, target: np.ndarray) -> Controller:
+        """This controller with the cars' targets (m, 3) replaced: the L of the `escape`
+        sub-goals (its own work arrays; gains, options and delta unchanged)."""
+        twin = copy.copy(self)
+        twin.target = np.asarray(target, dtype=float)
+        twin._block_x, twin._block_y = np.empty_like(self._block_x), np.empty_like(self._block_y)
+        return twin
 
     def lyapunov(self, car_state: np.ndarray, boid_pos: np.ndarray) -> float:
         """L alone (lbcs-math.md, "Potentials"); NaN outside the domain."""

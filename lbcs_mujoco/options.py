@@ -2,11 +2,13 @@
 default so that the paper's scheme stays the default, bit for bit.
 
     options = LbcsOptions.of(scenario)          # all zero unless controller.kind is lbcs
-    options.avoid_range, options.weight_floor   # changes of L (docs/math.md)
+    options.avoid_range, options.car_range      # changes of L (docs/math.md)
+    options.weight_floor                        # a change of L
     options.circulation                         # a change of the car laws that keeps dL/dt
     options.delay, options.speed_guard          # the sampled law: prediction and guard
     options.delta_auto                          # delta_1 from the start-target distance
     options.cruise                              # a saturated attraction (a change of L)
+    options.escape                              # switched sub-goals for held cars
 
 Each option and its proof sketch (dL/dt <= 0, or where it does not hold) is in docs/math.md,
 "Options beyond the paper"; the parameters and their docs are declared in policies/kinds.py.
@@ -23,13 +25,15 @@ CRITICAL_DAMPING = 2.0  # delta_1 of the critically damped x'' + delta_1 x' + x 
 
 @dataclass(frozen=True)
 class LbcsOptions:
-    avoid_range: float = 0.0  # clearance beyond which S and M terms vanish (C2)
+    avoid_range: float = 0.0  # clearance beyond which car-boid S terms vanish (C2)
+    car_range: float = 0.0  # clearance beyond which car-car M terms vanish (C2)
     weight_floor: float = 0.0  # r0: boid avoidance weight R_i + r0
     circulation: float = 0.0  # c: sigma += c (-w / g1, v / g2)
     delay: float = 0.0  # known actuation delay, s
     speed_guard: float = 0.0  # g: the predicted end-of-period speed within (1 - g) v_max
     delta_auto: float = 0.0  # f: delta_1 = max(2, |start - target| / (f v_max))
     cruise: float = 0.0  # f: pseudo-Huber attraction of scale c = 2 f v_max, delta_1 = 2
+    escape: float = 0.0  # dwell T, s: switched sub-goals for held cars
 
     @classmethod
     def of(cls, scenario) -> LbcsOptions:
@@ -41,9 +45,10 @@ class LbcsOptions:
 
     @property
     def sampled(self) -> bool:
-        """Whether the law needs the commands it issued (delay prediction, speed guard): then
-        it is a sampled controller, not a continuous state feedback."""
-        return self.delay > 0 or self.speed_guard > 0
+        """Whether the law keeps state between calls (the commands in flight for the delay
+        prediction and the speed guard, the modes of escape): then it is a sampled
+        controller, not a continuous state feedback."""
+        return self.delay > 0 or self.speed_guard > 0 or self.escape > 0
 
 
 def auto_delta(delta: np.ndarray, start: np.ndarray, target: np.ndarray, v_max: np.ndarray,

@@ -27,8 +27,9 @@ from lbcs_mujoco.policies.kinds import KINDS
 OFF = {name: 0.0 for name in KINDS["lbcs"].params}
 # MULTI's test states have car-boid clearances of 6-20 and car-car ones of 16-23: a range of
 # 12 cuts some car-boid pairs, one of 20 some car-car pairs (checked below).
-L_OPTIONS = [{"avoid_range": 12.0}, {"avoid_range": 20.0}, {"weight_floor": 0.7},
-             {"cruise": 0.5}, {"avoid_range": 12.0, "weight_floor": 0.7, "cruise": 0.5}]
+L_OPTIONS = [{"avoid_range": 12.0}, {"car_range": 20.0}, {"weight_floor": 0.7},
+             {"cruise": 0.5},
+             {"avoid_range": 12.0, "car_range": 20.0, "weight_floor": 0.7, "cruise": 0.5}]
 
 
 def multi(params: dict, mode: str = "exact", engine: str = "numpy"):
@@ -97,8 +98,9 @@ def test_option_gradient_matches_finite_differences(params: dict, seed: int) -> 
 def test_range_cuts_some_pairs_and_keeps_others_in_the_gradient_test_states() -> None:
     """The states above exercise both sides of the cut-off, for S (range 12) and for M
     (range 20): else the gradient test would not see the cut."""
-    for avoid_range, terms, cutoff in ((12.0, "S", "boid_car_cutoff"), (20.0, "M", "car_cutoff")):
-        scenario = multi({"avoid_range": avoid_range})
+    for option, terms, cutoff in (({"avoid_range": 12.0}, "S", "boid_car_cutoff"),
+                                  ({"car_range": 20.0}, "M", "car_cutoff")):
+        scenario = multi(option)
         controller = Controller(scenario)
         inside = outside = False
         for seed in (0, 1):
@@ -150,9 +152,10 @@ def test_circulation_changes_sigma_but_not_dLdt() -> None:
 # -- dL/dt along ideal runs ---------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("params", [{"avoid_range": 1.5}, {"weight_floor": 0.5},
-                                    {"circulation": 0.3}, {"delta_auto": 0.8}, {"cruise": 0.8},
-                                    {"avoid_range": 1.5, "weight_floor": 0.5,
+@pytest.mark.parametrize("params", [{"avoid_range": 1.5}, {"car_range": 1.5},
+                                    {"weight_floor": 0.5}, {"circulation": 0.3},
+                                    {"delta_auto": 0.8}, {"cruise": 0.8},
+                                    {"avoid_range": 1.5, "car_range": 1.5, "weight_floor": 0.5,
                                      "circulation": 0.3, "cruise": 0.8}])
 def test_dLdt_nonpositive_along_an_ode_run_with_the_option_on(params: dict) -> None:
     scenario = make_scenario(**MULTI, time={"duration": 4, "dt": 0.01},
@@ -258,3 +261,24 @@ def test_compare_has_an_lbcs_robust_row(tmp_path) -> None:
     with open(out / "compare.csv", encoding="utf-8", newline="") as handle:
         outcome = {row["controller"]: row["outcome"] for row in csv.DictReader(handle)}
     assert outcome == {"lbcs": "collision", "lbcs-robust": "success"}
+
+
+def dense_swarm(params: dict) -> dict:
+    raw = yaml.safe_load((REPO / "scenarios" / "challenge" / "dense_swarm.yaml").read_text(
+        encoding="utf-8"))
+    raw["controller"]["params"] = params
+    return raw
+
+
+def test_escape_leaves_the_held_equilibrium_of_dense_swarm() -> None:
+    """dense_swarm on the ideal backend: with the ranged, floored, cruising L the car is held
+    in front of the swarm (the negative control); with escape it switches to a sub-goal
+    beside the swarm, comes back and arrives, within duration / dwell switches."""
+    base = {"cruise": 0.8, "avoid_range": 1.5, "weight_floor": 0.5, "speed_guard": 0.05}
+    held = run(dense_swarm(base))
+    assert held["complete"] and not held["cars"][0]["reached"]
+    assert held["cars"][0]["final_position_error"] > 5.0
+    escaped = run(dense_swarm({**base, "escape": 3.0}))
+    assert escaped["complete"] and escaped["cars"][0]["reached"], escaped["failures"]
+    assert 1 <= escaped["controller"]["escape_switches"] <= 120 / 3.0
+    assert escaped["cars"][0]["min_clearance_boids"] > 0

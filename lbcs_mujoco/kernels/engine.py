@@ -14,6 +14,7 @@ reference's own `domain_violation`, so both engines name the same term.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from collections.abc import Callable
 
@@ -33,6 +34,7 @@ from .evaluation import (
     BETA,
     BOID_COLUMNS,
     CAR_COLUMNS,
+    CAR_RANGE,
     CIRCULATION,
     CRUISE,
     DELTA,
@@ -51,6 +53,7 @@ from .evaluation import (
     TAU,
     V_MAX_SQ,
     VARPHI,
+    W_CP,
     W_MAX_SQ,
     WEIGHT_FLOOR,
     WIDTH,
@@ -130,6 +133,7 @@ class CompiledController:
         self.car_names = ref.car_names
         self.steering_limit, self.max_curvature = ref.steering_limit, ref.max_curvature
         self.options, self.v_max, self.w_max = ref.options, ref.v_max, ref.w_max
+        self.rv = ref.rv
         cp = np.zeros((self.m, CAR_COLUMNS))
         cp[:, RV], cp[:, V_MAX_SQ], cp[:, W_MAX_SQ] = ref.rv, ref.v_max_sq, ref.w_max_sq
         cp[:, TAU:TAU + 4], cp[:, VARPHI], cp[:, XI:XI + 2] = ref.tau, ref.varphi, ref.xi
@@ -147,7 +151,7 @@ class CompiledController:
         sp[EXACT] = 1.0 if self.mode == "exact" else 0.0
         options = ref.options
         sp[AVOID_RANGE], sp[WEIGHT_FLOOR] = options.avoid_range, options.weight_floor
-        sp[CIRCULATION] = options.circulation
+        sp[CIRCULATION], sp[CAR_RANGE] = options.circulation, options.car_range
         self.packed = pack(cp, bp, sp, ref.swarm_index, len(scenario.boids.swarm_names))
         m, n = self.m, self.n
         self._rows = row_offsets(n, m)
@@ -168,6 +172,22 @@ class CompiledController:
         if not ok:
             raise ValueError(self._shape_error(car_state, boid_pos))
         return self.wrap(rows, f, nm)
+
+    @property
+    def target(self) -> np.ndarray:
+        """(m, 3) the cars' targets (the reference's)."""
+        return self.reference.target
+
+    def retargeted(self, target: np.ndarray) -> CompiledController:
+        """This controller with the cars' targets (m, 3) replaced (`escape`): its own packed
+        parameters and work, the reference retargeted alike."""
+        twin = copy.copy(self)
+        twin.reference = self.reference.retargeted(target)
+        wf, wi = self.packed[0].copy(), self.packed[1].copy()
+        cp = wf[wi[W_CP]:wi[W_CP + 1]].reshape((self.m, CAR_COLUMNS))
+        cp[:, TARGET:TARGET + 3] = twin.reference.target
+        twin.packed = (wf, wi)
+        return twin
 
     def lyapunov(self, car_state: np.ndarray, boid_pos: np.ndarray) -> float:
         """L alone (lbcs-math.md, "Potentials"); NaN outside the domain."""

@@ -41,9 +41,9 @@ CAR_COLUMNS = 17
 RB, GAMMA, ETA, BETA, SIGMA, ALPHA, SWARM_WEIGHT = 0, 1, 2, 6, 7, 8, 10
 BOID_COLUMNS = 11
 # sp entries: workspace, cut-off radius (0: all pairs), mode (1: exact), then the options
-# beyond the paper (0: off; options.py): avoid_range, weight_floor r0, circulation c
-WIDTH, HEIGHT, RADIUS, EXACT, AVOID_RANGE, WEIGHT_FLOOR, CIRCULATION = 0, 1, 2, 3, 4, 5, 6
-SCALARS = 7
+# beyond the paper (0: off; options.py): avoid_range, weight_floor r0, circulation c, car_range
+WIDTH, HEIGHT, RADIUS, EXACT, AVOID_RANGE, WEIGHT_FLOOR, CIRCULATION, CAR_RANGE = range(8)
+SCALARS = 8
 # An evaluation's rows[0] = (L, dL/dt), rows[1] = (min Q over all pairs, 1.0 if in the domain
 # else 0.0); then sigma, boid_vel, g, boid_grad (`row_offsets`).
 BAD_SHAPE = -1  # what boid_velocity_into and barriers_hold return for mismatched arrays
@@ -176,8 +176,8 @@ def _car_terms(cp, sp, cars, wf, wi, M_raw) -> bool:
         for l in range(m):
             if l != k and cp[k, VARPHI] + cp[l, VARPHI] > 0:
                 ok = ok and M_raw[k, l] > 0
-                if sp[AVOID_RANGE] > 0:
-                    pair += _ranged(M_raw[k, l], rv + cp[l, RV], sp[AVOID_RANGE])[0]
+                if sp[CAR_RANGE] > 0:
+                    pair += _ranged(M_raw[k, l], rv + cp[l, RV], sp[CAR_RANGE])[0]
                 else:
                     pair += 1.0 / M_raw[k, l]
         bound = 0.0
@@ -590,7 +590,7 @@ def _car_gradients(cp, cars, wf, wi, M_raw, n, m, f, g, paper_f) -> None:
             boid_sums[2 * k] += car_coef[i * m + k] * dbc[2 * (i * m + k)]
             boid_sums[2 * k + 1] += car_coef[i * m + k] * dbc[2 * (i * m + k) + 1]
     with_paper = paper_f.shape[0] > 0
-    avoid_range = wf[wi[W_SP] + AVOID_RANGE]
+    car_range = wf[wi[W_SP] + CAR_RANGE]
     for k in range(m):
         pull = 1.0  # dV/dp = pull (p - target): 1, or 1 / sqrt(1 + d^2 / c^2) with `cruise`
         if cp[k, CRUISE] > 0:
@@ -609,8 +609,8 @@ def _car_gradients(cp, cars, wf, wi, M_raw, n, m, f, g, paper_f) -> None:
                 if l != k and cp[k, VARPHI] + cp[l, VARPHI] > 0:
                     M = M_raw[k, l]
                     d = cars[k, c] - cars[l, c]
-                    if avoid_range > 0:  # -psi'(M) in place of 1/M^2
-                        slope = _ranged(M, cp[k, RV] + cp[l, RV], avoid_range)[1]
+                    if car_range > 0:  # -psi'(M) in place of 1/M^2
+                        slope = _ranged(M, cp[k, RV] + cp[l, RV], car_range)[1]
                         exact_pairs += ((G[k] * cp[k, VARPHI] + G[l] * cp[l, VARPHI]) * slope) * d
                         paper_pairs += (((G[k] + G[l]) * cp[k, VARPHI]) * slope) * d
                         continue

@@ -50,7 +50,7 @@ def make_policy(scenario: Scenario, field: Controller) -> Policy:
     if kind == "lbcs":
         from .lbcs import LbcsPolicy
 
-        return LbcsPolicy(field, scenario.dt)
+        return LbcsPolicy(field, scenario)
     if kind == "cbf":
         from .cbf import CbfPolicy
 

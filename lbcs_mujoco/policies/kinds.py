@@ -51,8 +51,10 @@ _TRACKING = {
 # The LbCS options beyond the paper (docs/math.md, "Options beyond the paper"): each 0 is the
 # paper's scheme, bit for bit.
 _LBCS = {
-    "avoid_range": Param(0.0, 0.0, doc="disk clearance beyond which a car-boid S and a car-car "
-                         "M term vanish (a C2 cut-off of 1/S); 0: no range (the paper)"),
+    "avoid_range": Param(0.0, 0.0, doc="disk clearance beyond which a car-boid term 1/S_ik "
+                         "vanishes (a C2 cut-off); 0: no range (the paper)"),
+    "car_range": Param(0.0, 0.0, doc="disk clearance beyond which a car-car term 1/M_kl "
+                       "vanishes (a C2 cut-off); 0: no range (the paper)"),
     "weight_floor": Param(0.0, 0.0, doc="r0: boid i's avoidance terms weighted by R_i + r0 "
                           "instead of R_i, so a boid at its centroid is avoided; 0: the paper"),
     "circulation": Param(0.0, 0.0, doc="c: sigma += c (-w / g1, v / g2), a turn that leaves "
@@ -65,10 +67,14 @@ _LBCS = {
     "cruise": Param(0.0, 0.0, below=1.0, doc="f: the attraction |p - target|^2 / 2 of V becomes "
                     "c^2 (sqrt(1 + d^2 / c^2) - 1), c = 2 f v_max, with delta_1 = 2: the car "
                     "cruises at about f v_max and ends critically damped; 0: off"),
+    "escape": Param(0.0, 0.0, doc="dwell T, s: a car held T seconds short of its target "
+                    "switches to a sub-goal beside its path, and back (docs/math.md); 0: off"),
     "delta_auto": Param(0.0, 0.0, doc="f: delta_1 set to max(2, |start - target| / (f v_max)), "
                         "so the car cruises below f v_max, off its speed barrier; 0: off"),
 }
-ROBUST = {"avoid_range": 1.5, "weight_floor": 0.5, "delta_auto": 0.8}
+# The combination measured best on the challenge set (docs/variants.md).
+ROBUST = {"avoid_range": 1.5, "weight_floor": 0.5, "cruise": 0.8, "escape": 3.0,
+          "speed_guard": 0.05}
 
 KINDS: dict[str, Kind] = {
     "lbcs": Kind("lbcs", "the Lyapunov-based control scheme of the paper (sigma from L)",

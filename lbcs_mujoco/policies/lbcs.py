@@ -1,71 +1,87 @@
 """The paper's controller as a policy: sigma = the LbCS laws at the measured state.
 
-    policy = LbcsPolicy(Controller(scenario), scenario.dt)
+    policy = LbcsPolicy(Controller(scenario), scenario)
     sigma = policy.act(t, car_state, boid_pos)     # == controller.evaluate(...).sigma
 
 The evaluation behind sigma (L, dL/dt, the boid law, the pair terms) is kept, so the
-simulation evaluates each state once. With the options `delay` or `speed_guard`
-(`controller.params`, docs/math.md "Delay compensation") the law is a sampled controller: it
-is evaluated at the car state predicted at the time its command acts and guarded there
-(prediction.Predictor); it is then no continuous law of the measured state, so the ideal
-backend holds its sigma over each control period and the simulation evaluates L itself.
+simulation evaluates each state once. With the options `delay`, `speed_guard` or `escape`
+(`controller.params`, docs/math.md) the law keeps state between calls: it is evaluated at the
+car state predicted at the time its command acts and guarded there (prediction.Predictor),
+by the controller of the cars' current modes (escape.Escape). It is then no continuous law of
+the measured state, so the ideal backend holds its sigma over each control period and the
+simulation evaluates the scenario's L itself.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..controller import Controller, Evaluation
 from .base import Policy
 from .clock import ActClock
+from .escape import Escape
 from .prediction import Predictor
+
+if TYPE_CHECKING:
+    from ..scenario import Scenario
 
 
 class LbcsPolicy(Policy):
     kind = "lbcs"
 
-    def __init__(self, controller: Controller, dt: float | None = None) -> None:
+    def __init__(self, controller: Controller, scenario: Scenario | None = None) -> None:
         self.controller = controller
         self._evaluation: Evaluation | None = None
         self.clock = ActClock()
         options = controller.options
-        self.predictor = None
-        if options.sampled:
-            if dt is None:
-                raise ValueError("controller.params delay and speed_guard need the control "
-                                 "period: LbcsPolicy(controller, dt)")
-            self.predictor = Predictor(controller, dt, options.delay, options.speed_guard)
+        self.predictor: Predictor | None = None
+        self.escape: Escape | None = None
+        if options.sampled and scenario is None:
+            raise ValueError("controller.params delay, speed_guard and escape need the "
+                             "scenario: LbcsPolicy(controller, scenario)")
+        if options.delay > 0 or options.speed_guard > 0:
+            self.predictor = Predictor(controller, scenario.dt, options.delay,
+                                       options.speed_guard)
+        if options.escape > 0:
+            self.escape = Escape(controller, scenario.dt, options.escape,
+                                 scenario.cars.target_tolerance,
+                                 (scenario.width, scenario.height))
 
     def reset(self) -> None:
         self._evaluation = None
         self.clock.reset()
-        if self.predictor is not None:
-            self.predictor.reset()
+        for part in (self.predictor, self.escape):
+            if part is not None:
+                part.reset()
 
     def act(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray) -> np.ndarray:
         with self.clock:
-            if self.predictor is None:
+            if self.predictor is None and self.escape is None:
                 self._evaluation = self.controller.evaluate(car_state, boid_pos)
                 return self._evaluation.sigma
-            ahead = self.predictor.predict(car_state)
-            ev = self.controller.evaluate(ahead, boid_pos)
+            law = self.controller if self.escape is None else \
+                self.escape.update(car_state, boid_pos)
+            ahead = car_state if self.predictor is None else self.predictor.predict(car_state)
+            ev = law.evaluate(ahead, boid_pos)
             if not ev.in_domain:  # the prediction left the domain: the measured state's law
-                ahead, ev = car_state, self.controller.evaluate(car_state, boid_pos)
-            sigma = self.predictor.guard(ahead, ev.sigma)
-            self.predictor.issued(sigma)
+                ahead, ev = car_state, law.evaluate(car_state, boid_pos)
+            sigma = ev.sigma
+            if self.predictor is not None:
+                sigma = self.predictor.guard(ahead, sigma)
+                self.predictor.issued(sigma)
         return sigma
 
     @property
     def evaluation(self) -> Evaluation | None:
-        """The evaluation at the measured state behind the last sigma (None for the sampled
-        law, whose sigma is the law at a predicted state)."""
+        """The evaluation at the measured state behind the last sigma (None for the law that
+        keeps state, whose sigma is another L's or that at a predicted state)."""
         return self._evaluation
 
     @property
     def continuous_law(self) -> Controller | None:
-        return self.controller if self.predictor is None else None
+        return self.controller if self.predictor is None and self.escape is None else None
 
     def describe(self) -> dict[str, Any]:
         described = {"kind": self.kind, "mode": self.controller.mode,
@@ -75,4 +91,6 @@ class LbcsPolicy(Policy):
                    if value}
         if options:
             described["params"] = options
+        if self.escape is not None:
+            described["escape_switches"] = self.escape.switches
         return described
