@@ -19,6 +19,13 @@ motion an Ackermann car can make); sigma is the same law, and `dLdt` is the true
 along the limited motion, so it can be positive in either mode. `car_motion` and
 `project_steering` are what the integrators call; both are plain eq. (1) without the limit.
 
+The options beyond the paper that change L or the laws (`controller.params` of the lbcs kind,
+options.py, docs/math.md "Options beyond the paper"), all off by default: `avoid_range` and
+`car_range` (each 1/S, 1/M a C2 ranged barrier psi), `weight_floor` (W_i = R_i + r0 weights
+boid i's avoidance terms), `circulation` (sigma += c (-w / g1, v / g2)), `cruise` (a
+pseudo-Huber attraction in V), `delta_auto`; `retargeted` gives the L of other targets (the
+`escape` sub-goals). With every option off each expression is the paper's, in its order.
+
 Outside the domain of L (a WV, WB, U, M, Q or S <= 0) `ev.in_domain` is False and the values
 are not meaningful; `domain_violation` names the broken term. Nothing here raises on that.
 A term whose gain is zero is switched off: it adds nothing and is not part of the domain.

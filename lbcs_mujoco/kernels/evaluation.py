@@ -11,6 +11,11 @@ off (it adds nothing and is not part of the domain; the *_raw outputs keep it), 
 `interaction_radius` r_c each boid pair term beta/Q_ij becomes beta (1/Q_ij - 1/Q_c,ij) for
 |b_i - b_j| <= r_c and 0 beyond, Q_c,ij = (r_c^2 - (rb_i + rb_j)^2)/2.
 
+The options beyond the paper that change L or the laws are compiled too (options.py,
+docs/math.md): `avoid_range` and `car_range` (`_ranged`: psi(S) = u^3 / S in place of 1/S,
+-psi'(S) in place of 1/S^2), `weight_floor` (R_i + r0 as the avoidance weight), `circulation`
+(in `_car_laws`) and `cruise` (the column CRUISE: the attraction factor 1/sqrt(1 + d^2/c^2)).
+
 Few arguments (a compiled call costs ~1 us to enter, ~50 ns more per array): `wf` holds the
 parameters (per car `cp` (m, CAR_COLUMNS), per boid `bp` (n, BOID_COLUMNS), scalars `sp`)
 and then the float work parts, `wi` the sizes, the parts' offsets, each boid's swarm and the
