@@ -7,7 +7,7 @@ equilibria").
 Each car is in one of two modes: aiming at its target (mode 0, the scenario's L) or at a
 sub-goal (mode 1, the same L with that car's target replaced). A car in mode 0 that has been
 held (|v| < 5 % of v_max, |w| < 5 % of w_max) for `dwell` seconds outside twice its target
-tolerance switches to a sub-goal: OFFSET_RADII car radii ahead and to the side, away from the
+tolerance switches to a sub-goal: AHEAD_RADII car radii ahead and SIDE_RADII to the side, away from the
 nearby boids' centroid; it switches back once it is within its tolerance of the sub-goal or
 has been held there for `dwell` seconds (then its next sub-goal is on the other side). Within
 a mode the law is the exact gradient law of that mode's L, so that L does not rise; every switch
@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 HOLD_FRACTION = 0.05  # held: |v| and |w| below this fraction of v_max, w_max
-OFFSET_RADII = 4.0  # the sub-goal's distance, in car radii, forward and to the side each
+AHEAD_RADII, SIDE_RADII = 4.0, 4.0  # the sub-goal's offset in car radii: forward, sideways
 NEAR_RADII = 8.0  # boids within this many car radii choose the side
 
 
@@ -74,7 +74,7 @@ class Escape:
 
     def _sub_goal(self, k: int, p: np.ndarray, target: np.ndarray,
                   boid_pos: np.ndarray) -> np.ndarray:
-        """(x, y, heading): OFFSET_RADII radii forward and as far to the side, away from the
+        """(x, y, heading): AHEAD_RADII radii forward and SIDE_RADII to the side, away from the
         nearby boids (alternating on later switches), inside the walls; the heading faces the
         target."""
         ahead = target[:2] - p
@@ -87,8 +87,8 @@ class Escape:
             self.side[k] = 1.0 if lateral >= 0 else -1.0
         elif self.failed[k]:
             self.side[k] = -self.side[k]
-        offset = OFFSET_RADII * self.rv[k]
-        xy = np.clip(p + offset * (ahead + self.side[k] * normal), self.low[k], self.high[k])
+        offset = self.rv[k] * (AHEAD_RADII * ahead + SIDE_RADII * self.side[k] * normal)
+        xy = np.clip(p + offset, self.low[k], self.high[k])
         heading = np.arctan2(*(target[:2] - xy)[::-1])
         # the nearest angle to the car's own heading target (theta is not wrapped in G)
         heading += 2 * np.pi * np.round((target[2] - heading) / (2 * np.pi))
