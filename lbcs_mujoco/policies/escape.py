@@ -10,9 +10,9 @@ held (|v| < 5 % of v_max, |w| < 5 % of w_max) for `dwell` seconds outside twice 
 tolerance switches to a sub-goal: AHEAD_RADII car radii ahead and SIDE_RADII to the side,
 away from the nearby boids' centroid; it switches back once it is within its tolerance of the
 sub-goal or has been held there for `dwell` seconds (then its next sub-goal is on the other
-side). Within a mode the law is the exact gradient law of that mode's L, so that L does not rise; every switch
-needs `dwell` seconds of holding first, so a run of length T switches at most T / dwell times
-per car (no chattering). Across a switch the scenario's L may rise: the guarantee is per mode.
+side). Within a mode the law is the exact gradient law of that mode's L, so that L does not
+rise; every switch needs `dwell` seconds of holding first, so a run of length T switches at
+most T / dwell times per car (no chattering). Across a switch the scenario's L may rise: the guarantee is per mode.
 """
 
 from __future__ import annotations
