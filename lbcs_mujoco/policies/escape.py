@@ -1,7 +1,7 @@
 """Switched sub-goals for held cars (`controller.params.escape`, docs/math.md "Leaving
 equilibria").
 
-    escape = Escape(controller, dt, dwell=5.0, tolerance=scenario.cars.target_tolerance)
+    escape = Escape(controller, dt, 3.0, scenario.cars.target_tolerance, (width, height))
     law = escape.update(car_state, boid_pos)    # the controller whose law drives the cars now
 
 Each car is in one of two modes: aiming at its target (mode 0, the scenario's L) or at a
@@ -12,7 +12,8 @@ away from the nearby boids' centroid; it switches back once it is within its tol
 sub-goal or has been held there for `dwell` seconds (then its next sub-goal is on the other
 side). Within a mode the law is the exact gradient law of that mode's L, so that L does not
 rise; every switch needs `dwell` seconds of holding first, so a run of length T switches at
-most T / dwell times per car (no chattering). Across a switch the scenario's L may rise: the guarantee is per mode.
+most T / dwell times per car (no chattering). Across a switch the scenario's L may rise: the
+guarantee is per mode.
 """
 
 from __future__ import annotations
