@@ -6,7 +6,7 @@
     ev.boid_vel   # (n, 2) vb, wb for the boids
     ev.L, ev.dLdt
 
-Implements `design/lbcs-math.md` term by term, with its names (`WV`, `U`, `M`, `Q`, `S`, `K`,
+Implements docs/math.md term by term, with its names (`WV`, `U`, `M`, `Q`, `S`, `K`,
 `H`, `f`, `g`, `Lx`). Pure numpy, vectorized over all pairs; it never imports mujoco, so one
 controller drives both backends. `dLdt` is always the true derivative of L along the ideal
 dynamics of eq. (1)+(3) under the laws of the chosen mode: in `exact` mode it equals the
@@ -44,6 +44,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from .cutoff import band_scale, smoothstep
 from .options import LbcsOptions, auto_delta, cruise_damping, range_cutoff, ranged_reciprocal
 from .scenario import Scenario
 
@@ -70,7 +71,7 @@ class Evaluation:
 
 @dataclass(frozen=True)
 class BoidTerms:
-    """The boids' potentials and pair sums (lbcs-math.md, "Potentials"), cars held fixed."""
+    """The boids' potentials and pair sums (docs/math.md, the Lyapunov function), cars held."""
 
     WB: np.ndarray  # (n, 4)
     S: np.ndarray  # (n, m) boid-car
@@ -91,7 +92,7 @@ class BoidTerms:
 
 @dataclass(frozen=True)
 class CarTerms:
-    """The cars' potentials (lbcs-math.md, "Potentials")."""
+    """The cars' potentials (docs/math.md, "The Lyapunov function")."""
 
     WV: np.ndarray  # (m, 4)
     U: np.ndarray  # (m, 2)
@@ -157,6 +158,9 @@ class Controller:
         self.Q_pair_on = None if np.all(self.beta > 0) else self.beta > 0
         self.S_on = None if np.all(self.sigma_gain > 0) else self.sigma_gain > 0
         self.interaction_radius = scenario.interaction_radius
+        self.interaction_width = scenario.interaction_width
+        self.band_scale = band_scale(self.interaction_radius, self.interaction_width or 0.0) \
+            if self.interaction_radius is not None else 0.0
         # controller.steering_limit: clip bounds the yaw rate by |v| times this curvature.
         self.steering_limit = scenario.steering_limit
         self.max_curvature = np.tan(cars.phi_max) / cars.wheelbase \
@@ -176,7 +180,7 @@ class Controller:
     # -- public ---------------------------------------------------------------------------------
 
     def evaluate(self, car_state: np.ndarray, boid_pos: np.ndarray) -> Evaluation:
-        """L, gradient, controls and dL/dt at one state (lbcs-math.md, all sections)."""
+        """L, gradient, controls and dL/dt at one state (docs/math.md, every section)."""
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             car = self.car_terms(car_state)
             boid = self.boid_terms(car_state, boid_pos)
@@ -203,7 +207,7 @@ class Controller:
         return twin
 
     def lyapunov(self, car_state: np.ndarray, boid_pos: np.ndarray) -> float:
-        """L alone (lbcs-math.md, "Potentials"); NaN outside the domain."""
+        """L alone (docs/math.md, "The Lyapunov function"); NaN outside the domain."""
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             car = self.car_terms(car_state)
             boid = self.boid_terms(car_state, boid_pos)
@@ -258,7 +262,7 @@ class Controller:
                          boids_only: bool = False) -> str | None:
         """Name the first broken term of the domain of L (`car A speed bound`, `boids 3-7
         overlap`), or None inside. Non-finite values count as broken. `boids_only` ignores the
-        cars' own terms (WV, U, M), as mujoco-notes.md asks of the boid integrator."""
+        cars' own terms (WV, U, M), as docs/model.md asks of the boid integrator."""
         names = self.car_names
         if not np.all(np.isfinite(car_state)):
             return f"car {names[int(np.argwhere(~np.isfinite(car_state))[0][0])]} state is " \
@@ -308,7 +312,7 @@ class Controller:
     # -- potentials -----------------------------------------------------------------------------
 
     def car_terms(self, car_state: np.ndarray) -> CarTerms:
-        """WV, U, M, G, V, K (lbcs-math.md, "Potentials (corrected)")."""
+        """WV, U, M, G, V, K (docs/math.md, "The Lyapunov function")."""
         p, th = car_state[:, :2], car_state[:, 2]
         v, w = car_state[:, 3], car_state[:, 4]
         rv = self.rv[:, None]
@@ -384,7 +388,7 @@ class Controller:
 
     def _boid_pairs(self, boid_pos: np.ndarray,
                     R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
-        """One pass over the boid-boid pairs Q_ij (lbcs-math.md), in row blocks.
+        """One pass over the boid-boid pairs Q_ij (docs/math.md), in row blocks.
 
         Returns sum_j 1/Q_ij, the exact pair gradient sum_j (R_i beta_i + R_j beta_j)/Q_ij^2
         (b_i - b_j), the paper's sum_j 2 R_i beta_i/Q_ij^2 (b_i - b_j), min Q over the active
@@ -418,26 +422,35 @@ class Controller:
 
     def _near_boid_pairs(self, boid_pos: np.ndarray,
                          R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
-        """`_boid_pairs` with the `interaction_radius` cut-off r_c: only pairs closer than the
-        radius, found with a KD-tree (issue 5). This changes the model: each pair term
-        beta/Q_ij becomes beta (1/Q_ij - 1/Q_c,ij) inside the radius and 0 outside, with
-        Q_c,ij = (r_c^2 - (rb_i + rb_j)^2)/2, so L stays continuous when a pair crosses the
-        radius (the splitting RK4 can still check that L does not rise); the laws are the
-        exact gradient of this truncated L."""
+        """`_boid_pairs` with the `interaction_radius` cut-off r_c (docs/math.md, "The
+        cut-off"): only pairs closer than the radius, found with a KD-tree (issue 5). This
+        changes the model: each pair term beta/Q_ij becomes phi_ij = beta (1/Q_ij - 1/Q_c,ij)
+        S(t_ij), Q_c,ij = (r_c^2 - (rb_i + rb_j)^2)/2, S the smoothstep of `cutoff.py` over
+        [r_c - w, r_c], so L is twice continuously differentiable (w = 0: S = 1 inside r_c,
+        the shifted truncation, whose gradient jumps at r_c). Every sum over 1/Q_ij^2 becomes
+        one over c_ij = -dphi/dQ_ij / beta = S/Q_ij^2 + 2 S'(t_ij) (1/Q_ij - 1/Q_c,ij) /
+        (r_c^2 - (r_c - w)^2); the laws are the exact gradient of this L."""
         n = self.n
         if not np.all(np.isfinite(boid_pos)):
             nan = np.full((n, 2), np.nan)
             return np.full(n, np.nan), nan, nan, np.nan, np.nan
         i, j, Q, raw_min = self._near_pairs(boid_pos)
-        inv = 1.0 / Q
-        shifted = inv - 2.0 / (self.interaction_radius ** 2 - (self.rb[i] + self.rb[j]) ** 2)
-        inv_sum = np.bincount(i, shifted, n) + np.bincount(j, shifted, n)
         diff = boid_pos[i] - boid_pos[j]  # b_i - b_j
-        inv_sq = inv * inv
+        inv = 1.0 / Q
+        radius_sq = self.interaction_radius ** 2
+        shifted = inv - 2.0 / (radius_sq - (self.rb[i] + self.rb[j]) ** 2)
+        coef = inv * inv  # c_ij
+        if self.band_scale > 0:
+            t = np.minimum(1.0, (radius_sq - (diff[:, 0] ** 2 + diff[:, 1] ** 2))
+                           * self.band_scale)
+            switch, slope = smoothstep(t)
+            coef = switch * coef + (2.0 * self.band_scale) * slope * shifted
+            shifted = switch * shifted
+        inv_sum = np.bincount(i, shifted, n) + np.bincount(j, shifted, n)
         Rb = R * self.beta
-        exact = ((Rb[i] + Rb[j]) * inv_sq)[:, None] * diff
-        paper_i = (2.0 * Rb[i] * inv_sq)[:, None] * diff
-        paper_j = (2.0 * Rb[j] * inv_sq)[:, None] * diff
+        exact = ((Rb[i] + Rb[j]) * coef)[:, None] * diff
+        paper_i = (2.0 * Rb[i] * coef)[:, None] * diff
+        paper_j = (2.0 * Rb[j] * coef)[:, None] * diff
         pair_grad = np.empty((n, 2))
         paper_pair_grad = np.empty((n, 2))
         for c in range(2):
@@ -482,7 +495,7 @@ class Controller:
 
     def _Q_blocks(self, boid_pos: np.ndarray):
         """Yield (start, stop, Q[start:stop], raw min) over row blocks; Q_ii and switched-off
-        pairs are +inf (lbcs-math.md, Q_ij = (|b_i - b_j|^2 - (rb_i + rb_j)^2) / 2); the raw
+        pairs are +inf (docs/math.md, Q_ij = (|b_i - b_j|^2 - (rb_i + rb_j)^2) / 2); the raw
         min includes the switched-off pairs (None when there are none). Q is a view of a
         work array that the next block (or call) overwrites: use it before advancing."""
         x, y = boid_pos[:, 0], boid_pos[:, 1]
@@ -542,7 +555,7 @@ class Controller:
         return car.dpt * (car.attraction + car.K)[:, None]
 
     def _car_gradient(self, car: CarTerms, boid: BoidTerms) -> tuple[np.ndarray, np.ndarray]:
-        """Exact f_k1, f_k2, f_k3 and g_k1, g_k2 (lbcs-math.md, "Exact gradient", car k)."""
+        """Exact f_k1, f_k2, f_k3 and g_k1, g_k2 (docs/math.md, "The exact gradient", car k)."""
         G = car.G[:, None]
         f_xy = self._attraction(car) + G * self._wall_gradient(self.tau, car.WV)
         if self.m > 1:
@@ -561,7 +574,7 @@ class Controller:
         return f, g
 
     def _boid_gradient(self, boid: BoidTerms) -> np.ndarray:
-        """Exact Lx_i, Ly_i, with the centroid coupling (lbcs-math.md, "Exact gradient", boid i)."""
+        """Exact Lx_i, Ly_i, with the centroid coupling (docs/math.md, exact gradient, boid i)."""
         if self.n == 0:
             return np.zeros((0, 2))
         A_e = (self.gamma + boid.H)[:, None] * boid.e

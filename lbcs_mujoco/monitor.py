@@ -1,4 +1,4 @@
-"""Per-control-step safety checks shared by both backends (architecture.md, report fields).
+"""Per-control-step safety checks shared by both backends (docs/outputs.md, "report.json").
 
     monitor = Monitor(scenario)
     for each control step:
@@ -9,9 +9,10 @@
 
 Every quantity is updated at every control step (not only at the decimated record times), so
 a minimum clearance or a bound ratio cannot hide between two samples. Clearance is between
-protective disks, `|p_k - b_i| - (rv_k + rb_i)` (architecture.md); the wall clearance is
-min WV_ks. Boid-boid and boid-wall clearances are the geometric checks that stand in for
-contacts, because MuJoCo's mocap boids never collide with each other or with the world.
+protective disks, `|p_k - b_i| - (rv_k + rb_i)` (docs/outputs.md, "Clearance and collisions");
+the wall clearance is min WV_ks. Boid-boid and boid-wall clearances are the geometric checks
+that stand in for contacts, because MuJoCo's mocap boids never collide with each other or
+with the world.
 """
 
 from __future__ import annotations
@@ -24,7 +25,11 @@ from scipy.spatial import cKDTree
 from .controller import Evaluation
 from .scenario import Scenario
 
-STEER_HOLD_SPEED = 1e-3  # |v| below which the steering angle is held at 0 (mujoco-notes.md)
+STEER_HOLD_SPEED = 1e-3  # |v| below which the recorded steering angle is 0 (docs/math.md)
+# |v| below which a car stands still for bound ii: atan(P w / v) no longer says how the wheels
+# are turned (any w, however small, reads as a full lock as v -> 0), so these steps count for
+# neither max_steer_ratio nor the bound_ii fractions, and bounds.png leaves them out.
+STANDSTILL_SPEED = 0.01
 # Relative: |phi| / phi_max beyond 1 + this breaks bound ii. MuJoCo's soft contacts let an
 # ackermann car held on the steering limit creep ~1e-4 past it (single_car: 1.00009).
 STEER_TOLERANCE = 1e-3
@@ -33,8 +38,9 @@ STALL_SPEED = 0.05  # |v| below this away from the target counts as stalled
 
 
 def steering_angle(car_state: np.ndarray, wheelbase: np.ndarray) -> np.ndarray:
-    """phi = atan(P w / v), the angle a real car's front wheels need (lbcs-math.md); held at 0
-    where |v| < STEER_HOLD_SPEED, since it flips by 90 degrees as v changes sign."""
+    """phi = atan(P w / v), the angle a real car's front wheels need (docs/model.md, "The
+    steering angle a real car needs"); held at 0 where |v| < STEER_HOLD_SPEED, since it flips by
+    90 degrees as v changes sign."""
     v, w = car_state[:, 3], car_state[:, 4]
     moving = np.abs(v) >= STEER_HOLD_SPEED
     safe_v = np.where(moving, v, 1.0)
@@ -111,8 +117,10 @@ class Monitor:
                    out=self.max_speed_ratio)
         np.maximum(self.max_yaw_rate_ratio, np.abs(car_state[:, 4]) / cars.w_max,
                    out=self.max_yaw_rate_ratio)
-        np.maximum(self.max_steer_ratio, np.abs(steer) / cars.phi_max, out=self.max_steer_ratio)
-        self.steering.update(steer)
+        moving = np.abs(car_state[:, 3]) >= STANDSTILL_SPEED
+        ratio = np.where(moving, np.abs(steer) / cars.phi_max, 0.0)
+        np.maximum(self.max_steer_ratio, ratio, out=self.max_steer_ratio)
+        self.steering.update(ratio)
         error = np.linalg.norm(p - cars.target[:, :2], axis=1)
         outside = error > cars.target_tolerance
         self.inside_since[outside] = math.nan
@@ -147,7 +155,7 @@ class Monitor:
                                             float(clearance.min()))
 
     def car_summary(self, final_car_state: np.ndarray) -> list[dict]:
-        """Per-car report fields (architecture.md) except the MuJoCo-only lateral slip."""
+        """Per-car report fields (docs/outputs.md, report.json) but the MuJoCo-only lateral slip."""
         cars = self.scenario.cars
         position_error = np.linalg.norm(final_car_state[:, :2] - cars.target[:, :2], axis=1)
         heading_error = final_car_state[:, 2] - cars.target[:, 2]
@@ -273,7 +281,8 @@ class SteeringTracker:
     """The paper's bound ii, |w| <= |v| tan(phi_max) / P, i.e. |phi| <= phi_max for the
     steering angle phi = atan(P w / v) (`steering_angle`), over the control steps: the fraction
     of steps beyond phi_max (the time fraction, dt being fixed) and the fraction at or beyond
-    it (where `steering_limit: clip` is active), both within STEER_TOLERANCE."""
+    it (where `steering_limit: clip` is active), both within STEER_TOLERANCE. Steps where a car
+    stands still (|v| < STANDSTILL_SPEED) count as within the bound: its ratio is given as 0."""
 
     def __init__(self, phi_max: np.ndarray) -> None:
         self.phi_max = np.asarray(phi_max, dtype=float)
@@ -281,8 +290,8 @@ class SteeringTracker:
         self.violated = np.zeros(len(self.phi_max), dtype=int)
         self.at_limit = np.zeros(len(self.phi_max), dtype=int)
 
-    def update(self, steer: np.ndarray) -> None:
-        ratio = np.abs(steer) / self.phi_max
+    def update(self, ratio: np.ndarray) -> None:
+        """Fold in one step's |phi| / phi_max per car (0 at standstill)."""
         self.steps += 1
         self.violated += ratio > 1 + STEER_TOLERANCE
         self.at_limit += ratio >= 1 - STEER_TOLERANCE
@@ -341,7 +350,7 @@ class MotionTracker:
 
 
 def _clearance(half_gap: np.ndarray, radius_sum: np.ndarray) -> np.ndarray:
-    """Disk clearance from a pair potential (|a - b|^2 - r^2) / 2 (lbcs-math.md's M, Q, S)."""
+    """Disk clearance from a pair potential (|a - b|^2 - r^2) / 2 (docs/math.md's M, Q, S)."""
     return np.sqrt(np.maximum(2.0 * half_gap + radius_sum * radius_sum, 0.0)) - radius_sum
 
 

@@ -1,4 +1,4 @@
-"""Scenario files: YAML in, a frozen `Scenario` of numpy arrays out (architecture.md).
+"""Scenario files: YAML in, a frozen `Scenario` of numpy arrays out (docs/scenarios.md).
 
     scenario = load_scenario("scenarios/paper.yaml")
     scenario.cars.start        # (m, 3) x, y, theta
@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from .cutoff import default_width
 from .errors import ScenarioError
 from .faults import SENSOR_CHANNELS, Faults, SensorNoise
 from .policies.kinds import DEFAULT_ENGINE, ENGINES, KINDS
@@ -50,7 +51,7 @@ def _readonly(array: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Cars:
-    """The m cars, one row per car (lbcs-math.md, "State" and "Potentials")."""
+    """The m cars, one row per car (docs/math.md: the state and the Lyapunov function)."""
 
     names: tuple[str, ...]
     start: np.ndarray  # (m, 3) x, y, theta of the disk centre
@@ -97,7 +98,7 @@ class Boids:
 
 @dataclass(frozen=True)
 class Physics:
-    """MuJoCo-only settings (mujoco-notes.md): physics timestep, front axle, tyre friction, and
+    """MuJoCo-only settings (docs/model.md): physics timestep, front axle, tyre friction, and
     `barrier_guard`, the fraction of v_max and w_max that a held control period may not use
     up (0: off; actuation.BarrierGuard)."""
 
@@ -150,6 +151,7 @@ class Scenario:
     boids: Boids
     physics: Physics = field(default_factory=Physics)
     interaction_radius: float | None = None  # boid-boid cut-off (a change to the model)
+    interaction_width: float | None = None  # width of its switch (0: the shifted truncation)
     controller: ControllerSpec = field(default_factory=ControllerSpec)
     raw: Any = field(default=None, repr=False, compare=False)  # the validated input mapping
     steering_limit: str = "none"  # `controller.steering_limit`: none (the paper) | clip
@@ -396,8 +398,8 @@ class _Validator:
         if record_period < dt:
             raise self.fail("time.record_period", f"must be >= time.dt ({dt:g})")
         controller = self.mapping(top.get("controller", {}), "controller",
-                                  {"mode", "interaction_radius", "kind", "engine", "params",
-                                   "steering_limit"}, set())
+                                  {"mode", "interaction_radius", "interaction_width", "kind",
+                                   "engine", "params", "steering_limit"}, set())
         spec = self.controller_spec(controller)
         mode = self.choice(controller.get("mode", "exact"), "controller.mode", MODES)
         interaction_radius = None
@@ -419,12 +421,36 @@ class _Validator:
             raise self.fail("controller.interaction_radius",
                             f"must exceed twice the largest boid radius "
                             f"({2 * float(boids.radius.max()):g}) so that no overlap is cut off")
+        interaction_width = self.interaction_width(controller, interaction_radius, boids)
         return Scenario(name=name, source=self.source, description=description.strip(),
                         width=width, height=height, duration=duration, dt=dt,
                         record_period=record_period, mode=mode, mapping=mapping, cars=cars,
                         boids=boids, physics=physics, interaction_radius=interaction_radius,
-                        controller=spec, raw=copy.deepcopy(raw), steering_limit=steering_limit,
+                        interaction_width=interaction_width, controller=spec,
+                        raw=copy.deepcopy(raw), steering_limit=steering_limit,
                         integration=integration)
+
+    def interaction_width(self, controller: dict, radius: float | None,
+                          boids: Boids) -> float | None:
+        """`controller.interaction_width` w of the cut-off's switch (cutoff.py): 0 <= w <
+        r_c - 2 max rb, so the switch never reaches a pair that can touch; 0 keeps the
+        shifted truncation; absent, `cutoff.default_width`. None without a radius."""
+        given = controller.get("interaction_width")
+        if radius is None:
+            if given is not None:
+                raise self.fail("controller.interaction_width",
+                                "needs controller.interaction_radius")
+            return None
+        largest = float(boids.radius.max()) if boids.count else 0.0
+        if given is None:
+            return default_width(radius, largest)
+        width = self.number(given, "controller.interaction_width", nonnegative=True)
+        if width >= radius - 2 * largest:
+            raise self.fail("controller.interaction_width",
+                            f"must be below interaction_radius - twice the largest boid radius "
+                            f"({radius - 2 * largest:g}) so the switch never reaches a pair "
+                            f"that can touch, got {width:g}")
+        return width
 
     def integration(self, raw: Any) -> Integration:
         """`integration: {method, rtol, atol}`: a known method, 0 < rtol < 0.1, atol > 0."""
@@ -679,7 +705,7 @@ class _Validator:
 
     def check_inside(self, position: Any, radius: float, width: float, height: float,
                      key_path: str) -> None:
-        """The disk must lie strictly inside the walls: WV > 0 (lbcs-math.md)."""
+        """The disk must lie strictly inside the walls: WV > 0 (docs/math.md, the domain of L)."""
         x, y = float(position[0]), float(position[1])
         margins = {"left wall": x - radius, "bottom wall": y - radius,
                    "right wall": width - x - radius, "top wall": height - y - radius}
@@ -690,7 +716,7 @@ class _Validator:
                 raise self.fail(key_path, f"({x:g}, {y:g}) with radius {radius:.3g} is {where}")
 
     def check_start_overlaps(self, cars: Cars, boids: Boids) -> None:
-        """Start disks may not overlap: M, Q, S > 0 at t = 0 (lbcs-math.md, domain of L)."""
+        """Start disks may not overlap: M, Q, S > 0 at t = 0 (docs/math.md, the domain of L)."""
         car_xy, boid_xy = cars.start[:, :2], boids.start
         overlap = _first_overlap(car_xy, cars.radius, car_xy, cars.radius, same=True)
         if overlap is not None:

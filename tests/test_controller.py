@@ -1,4 +1,4 @@
-"""The controller against lbcs-math.md: gradient, laws, dL/dt, and the paper mode's flaws."""
+"""The controller against docs/math.md: gradient, laws, dL/dt, and the paper mode's flaws."""
 
 from __future__ import annotations
 
@@ -167,8 +167,9 @@ def test_interaction_radius_covering_every_pair_equals_all_pairs():
 
 
 def test_interaction_radius_gradient_is_that_of_the_truncated_L():
-    """With a cut-off, the laws are the exact gradient of the truncated, shifted L (no pair
-    near the radius here), and they differ from the all-pairs laws: the model has changed."""
+    """With a cut-off, the laws are the exact gradient of the switched, shifted L (the
+    default width; no pair near the radius here: tests/test_cutoff.py checks the ends of the
+    switch), and they differ from the all-pairs laws: the model has changed."""
     scenario = make_scenario(**MULTI, controller={"interaction_radius": 2.5})
     controller = Controller(scenario)
     cars, boids = random_valid_state(controller, scenario, np.random.default_rng(5))
@@ -183,7 +184,7 @@ def test_interaction_radius_gradient_is_that_of_the_truncated_L():
 
 
 def test_vectorized_controller_equals_the_loop_transcription():
-    """An independent plain-loop transcription of lbcs-math.md (benchmarks/loop_reference.py)
+    """An independent plain-loop transcription of docs/math.md (benchmarks/loop_reference.py)
     gives the same sigma, boid velocities and L to 1e-12."""
     spec = importlib.util.spec_from_file_location(
         "loop_reference", REPO / "benchmarks" / "loop_reference.py")

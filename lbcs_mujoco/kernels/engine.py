@@ -31,6 +31,7 @@ from .evaluation import (
     ALPHA,
     AVOID_RANGE,
     BAD_SHAPE,
+    BAND,
     BETA,
     BOID_COLUMNS,
     CAR_COLUMNS,
@@ -131,6 +132,7 @@ class CompiledController:
         ref = self.reference
         self.mode = ref.mode
         self.interaction_radius = ref.interaction_radius
+        self.interaction_width = ref.interaction_width
         self.half_length = ref.half_length
         self.m, self.n = ref.m, ref.n
         self.car_names = ref.car_names
@@ -152,6 +154,7 @@ class CompiledController:
         sp[WIDTH], sp[HEIGHT] = scenario.width, scenario.height
         sp[RADIUS] = self.interaction_radius or 0.0
         sp[EXACT] = 1.0 if self.mode == "exact" else 0.0
+        sp[BAND] = ref.band_scale
         options = ref.options
         sp[AVOID_RANGE], sp[WEIGHT_FLOOR] = options.avoid_range, options.weight_floor
         sp[CIRCULATION], sp[CAR_RANGE] = options.circulation, options.car_range
@@ -163,7 +166,7 @@ class CompiledController:
     # -- the reference's interface --------------------------------------------------------------
 
     def evaluate(self, car_state: np.ndarray, boid_pos: np.ndarray) -> Evaluation:
-        """L, gradient, controls and dL/dt at one state (lbcs-math.md, all sections)."""
+        """L, gradient, controls and dL/dt at one state (docs/math.md, every section)."""
         rows_shape, f_shape, nm_shape = self._shapes  # the hot path: _call and
         rows, f, nm = np.empty(rows_shape), np.empty(f_shape), np.empty(nm_shape)  # inlined
         wf, wi = self.packed
@@ -193,7 +196,7 @@ class CompiledController:
         return twin
 
     def lyapunov(self, car_state: np.ndarray, boid_pos: np.ndarray) -> float:
-        """L alone (lbcs-math.md, "Potentials"); NaN outside the domain."""
+        """L alone (docs/math.md, "The Lyapunov function"); NaN outside the domain."""
         ev = self.evaluate(car_state, boid_pos)
         return ev.L if ev.in_domain else float("nan")
 

@@ -5,11 +5,13 @@
     code = boid_velocity_into(wf, wi, car_state, boid_pos, velocity)
     code = barriers_hold(wf, wi, car_state, boid_pos)
 
-Each kernel implements `design/lbcs-math.md` term by term, with its names (WV, U, M, Q, S, K,
+Each kernel implements docs/math.md term by term, with its names (WV, U, M, Q, S, K,
 H, f, g, Lx), and the same model choices as the numpy reference: a zero gain switches its term
 off (it adds nothing and is not part of the domain; the *_raw outputs keep it), and with an
-`interaction_radius` r_c each boid pair term beta/Q_ij becomes beta (1/Q_ij - 1/Q_c,ij) for
-|b_i - b_j| <= r_c and 0 beyond, Q_c,ij = (r_c^2 - (rb_i + rb_j)^2)/2.
+`interaction_radius` r_c each boid pair term beta/Q_ij becomes beta (1/Q_ij - 1/Q_c,ij) S(t_ij)
+for |b_i - b_j| <= r_c and 0 beyond, Q_c,ij = (r_c^2 - (rb_i + rb_j)^2)/2, S the smoothstep
+over [r_c - w, r_c] of `cutoff.py` (`interaction_width` w; w = 0: S = 1, the shifted
+truncation).
 
 The options beyond the paper that change L or the laws are compiled too (options.py,
 docs/math.md): `avoid_range` and `car_range` (`_ranged`: psi(S) = u^3 / S in place of 1/S,
@@ -45,10 +47,12 @@ CAR_COLUMNS = 17
 # bp columns (per boid); SWARM_WEIGHT is 1/n_S of the boid's own swarm
 RB, GAMMA, ETA, BETA, SIGMA, ALPHA, SWARM_WEIGHT = 0, 1, 2, 6, 7, 8, 10
 BOID_COLUMNS = 11
-# sp entries: workspace, cut-off radius (0: all pairs), mode (1: exact), then the options
-# beyond the paper (0: off; options.py): avoid_range, weight_floor r0, circulation c, car_range
-WIDTH, HEIGHT, RADIUS, EXACT, AVOID_RANGE, WEIGHT_FLOOR, CIRCULATION, CAR_RANGE = range(8)
-SCALARS = 8
+# sp entries: workspace, cut-off radius (0: all pairs), mode (1: exact), the switch's scale
+# 1/(r_c^2 - (r_c - w)^2) (`cutoff.band_scale`; 0: no switch, the shifted truncation), then the
+# options beyond the paper (0: off; options.py): avoid_range, weight_floor r0, circulation c,
+# car_range
+WIDTH, HEIGHT, RADIUS, EXACT, BAND, AVOID_RANGE, WEIGHT_FLOOR, CIRCULATION, CAR_RANGE = range(9)
+SCALARS = 9
 # An evaluation's rows[0] = (L, dL/dt), rows[1] = (min Q over all pairs, 1.0 if in the domain
 # else 0.0); then sigma, boid_vel, g, boid_grad (`row_offsets`).
 BAD_SHAPE = -1  # what boid_velocity_into and barriers_hold return for mismatched arrays
@@ -143,7 +147,7 @@ def _ranged(S, radius_sum, avoid_range) -> tuple:
 @njit(**INLINE)
 def _car_terms(cp, sp, cars, wf, wi, M_raw) -> bool:
     """WV, U, M (raw, inf on the diagonal), K, G, V and (p - target, theta - p3) into the work
-    array; whether every switched-on WV, U, M is > 0 (lbcs-math.md, "Potentials (corrected)")."""
+    array; whether every switched-on WV, U, M is > 0 (docs/math.md, "The Lyapunov function")."""
     m = cars.shape[0]
     WV = wf[wi[W_WV]:wi[W_WV + 1]]
     U = wf[wi[W_U]:wi[W_U + 1]]
@@ -208,7 +212,7 @@ def _car_terms(cp, sp, cars, wf, wi, M_raw) -> bool:
 
 @njit(**INLINE)
 def _all_pairs(n, x, y, rb, Rb, on, all_on, tile, inv_sum, plain, weighted) -> tuple:
-    """Q_ij over all pairs (lbcs-math.md): per boid sum_j 1/Q_ij, sum_j c_ij (b_i - b_j) and
+    """Q_ij over all pairs (docs/math.md): per boid sum_j 1/Q_ij, sum_j c_ij (b_i - b_j) and
     sum_j c_ij R_j beta_j (b_i - b_j), c = 1/Q^2, over the switched-on pairs (beta_i or
     beta_j > 0); returns (min Q over those, min Q over all pairs)."""
     T = TILE
@@ -331,11 +335,14 @@ def _build_grid(n, x, y, r, order, cell_of, start) -> tuple:
 
 
 @njit(**HELPER)
-def _near_pairs(n, x, y, rb, Rb, on, r, order, cell_of, start, close, sorted_work,
+def _near_pairs(n, x, y, rb, Rb, on, r, band, order, cell_of, start, close, sorted_work,
                 inv_sum, plain, weighted) -> tuple:
     """`_all_pairs` with the cut-off radius r: the pairs with |b_i - b_j| <= r, each visited
-    once through a uniform grid (half stencil), the term shifted by 1/Q_c. With `inv_sum`
-    empty only the minima (the barrier check). Returns (min Q over the switched-on close pairs,
+    once through a uniform grid (half stencil), the term shifted by 1/Q_c and, with
+    band = 1/(r^2 - (r - w)^2) > 0, switched: 1/Q - 1/Q_c becomes (1/Q - 1/Q_c) S(t) and 1/Q^2
+    becomes c = S/Q^2 + 2 band S'(t) (1/Q - 1/Q_c), t = min(1, (r^2 - |b_i - b_j|^2) band),
+    S(t) = t^3 (10 - 15 t + 6 t^2) (docs/math.md, "The cut-off"). With `inv_sum` empty only
+    the minima (the barrier check). Returns (min Q over the switched-on close pairs,
     min Q over all close pairs).
 
     For each boid and neighbour cell the close candidates are first listed without a branch
@@ -388,6 +395,13 @@ def _near_pairs(n, x, y, rb, Rb, on, r, order, cell_of, start, close, sorted_wor
                         inv = 1.0 / q
                         shifted = inv - inv_qc
                         cq = inv * inv
+                        if band > 0.0:
+                            t = min(1.0, (r2 - (dx * dx + dy * dy)) * band)
+                            t2 = t * t
+                            switch = t2 * t * (10.0 + t * (6.0 * t - 15.0))
+                            slope = 30.0 * t2 * (1.0 - t) * (1.0 - t)
+                            cq = switch * cq + (2.0 * band) * slope * shifted
+                            shifted = switch * shifted
                         cdx, cdy = cq * dx, cq * dy
                         s0 += shifted
                         s1 += cdx
@@ -416,7 +430,7 @@ def _near_pairs(n, x, y, rb, Rb, on, r, order, cell_of, start, close, sorted_wor
 @njit(**HELPER)
 def _boid_terms(cp, bp, si, sp, cars, boids, wf, wi, S_raw) -> tuple:
     """WB, S (raw into S_raw), R, H, e = b - c_S and the boid-pair sums, the cars at `cars`
-    (lbcs-math.md, "Potentials"); returns (whether every switched-on WB, Q, S is > 0, min Q
+    (docs/math.md, the Lyapunov function); returns (whether every switched-on WB, Q, S is > 0, min Q
     over all pairs). Non-finite positions: not ok, the pair sums and min Q NaN."""
     n, m = boids.shape[0], cars.shape[0]
     x = wf[wi[W_X]:wi[W_X + 1]]
@@ -515,9 +529,9 @@ def _boid_terms(cp, bp, si, sp, cars, boids, wf, wi, S_raw) -> tuple:
         min_raw = np.nan
     elif n and sp[RADIUS] > 0:
         order, cell_of, close, start = _grid_arrays(wi, n)
-        min_q, min_raw = _near_pairs(n, x, y, rb, Rb, on, sp[RADIUS], order, cell_of, start, close,
-                                     wf[wi[W_SORTED]:wi[W_SORTED + 1]], inv_sum, plain,
-                                     weighted)
+        min_q, min_raw = _near_pairs(n, x, y, rb, Rb, on, sp[RADIUS], sp[BAND], order, cell_of,
+                                     start, close, wf[wi[W_SORTED]:wi[W_SORTED + 1]], inv_sum,
+                                     plain, weighted)
     elif n:
         min_q, min_raw = _all_pairs(n, x, y, rb, Rb, on, all_on, wf[wi[W_TILE]:wi[W_TILE + 1]],
                                     inv_sum, plain, weighted)
@@ -534,7 +548,7 @@ def _boid_terms(cp, bp, si, sp, cars, boids, wf, wi, S_raw) -> tuple:
 
 @njit(**HELPER)
 def _boid_gradients(bp, si, wf, wi, n, m, exact, paper) -> None:
-    """Lx_i, Ly_i (n, 2) into `exact` (dL/db_i with the centroid coupling: lbcs-math.md,
+    """Lx_i, Ly_i (n, 2) into `exact` (dL/db_i with the centroid coupling: docs/math.md,
     "Exact gradient", boid i) and into `paper` (the printed law: first factor
     gamma + sum beta/Q, factor 2 R beta/Q^2, no coupling term), each unless empty."""
     R = wf[wi[W_R]:wi[W_R + 1]]
@@ -579,7 +593,7 @@ def _boid_gradients(bp, si, wf, wi, n, m, exact, paper) -> None:
 @njit(**INLINE)
 def _car_gradients(cp, cars, wf, wi, M_raw, n, m, f, g, paper_f) -> None:
     """f (m, 3) = the exact f_k1, f_k2, f_k3 = dL/d(x, y, theta) and g (m, 2) = g_k1, g_k2
-    (lbcs-math.md, "Exact gradient", car k); unless empty, `paper_f` = the printed f_k1, f_k2
+    (docs/math.md, "The exact gradient", car k); unless empty, `paper_f` = the printed f_k1, f_k2
     (no boid terms, coefficient (G_k + G_l) varphi_k / M_kl^2) and f_k3 = 0."""
     WV = wf[wi[W_WV]:wi[W_WV + 1]]
     U = wf[wi[W_U]:wi[W_U + 1]]
@@ -635,7 +649,7 @@ def _car_gradients(cp, cars, wf, wi, M_raw, n, m, f, g, paper_f) -> None:
 @njit(**INLINE)
 def _car_laws(cp, cars, f, g, sigma, circulation) -> None:
     """sigma1 = -(delta1 v + f1 cos th + f2 sin th)/g1,
-    sigma2 = -(delta2 w + (L/2)(f2 cos th - f1 sin th) + f3)/g2 (lbcs-math.md, control laws);
+    sigma2 = -(delta2 w + (L/2)(f2 cos th - f1 sin th) + f3)/g2 (docs/math.md, control laws);
     with a circulation c > 0 plus c (-w / g1, v / g2), which leaves dL/dt unchanged."""
     for k in range(cars.shape[0]):
         th, v, w = cars[k, 2], cars[k, 3], cars[k, 4]
@@ -673,7 +687,7 @@ def _shapes_ok(wi, cars, boids) -> bool:
 
 @njit(**JIT)
 def evaluate_into(wf, wi, cars, boids, rows, f, nm) -> bool:
-    """One evaluation (lbcs-math.md, all sections): into `rows` L, dL/dt (the exact gradient
+    """One evaluation (docs/math.md, every section): into `rows` L, dL/dt (the exact gradient
     dotted with the state derivative the mode's laws give), min Q over all pairs, in_domain,
     sigma, boid_vel, g, boid_grad (the exact gradient; `row_offsets`), into `f` the exact
     f, into `nm` S_raw over M_raw. False, and nothing computed, when a shape is wrong."""
@@ -782,8 +796,8 @@ def barriers_hold(wf, wi, cars, boids) -> int:
         order, cell_of, close, start = _grid_arrays(wi, n)
         none = wf[:0]
         min_q, _ = _near_pairs(n, x, y, rb, wf[wi[W_RB_BETA]:wi[W_RB_BETA + 1]], on, sp[RADIUS],
-                               order, cell_of, start, close, wf[wi[W_SORTED]:wi[W_SORTED + 1]],
-                               none, none, none)
+                               sp[BAND], order, cell_of, start, close,
+                               wf[wi[W_SORTED]:wi[W_SORTED + 1]], none, none, none)
     else:
         min_q = _all_pairs_min(n, x, y, rb, on, all_on, wf[wi[W_TILE]:wi[W_TILE + 1]])
     return 1 if min_q > 0 else 0

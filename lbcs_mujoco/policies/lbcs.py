@@ -86,6 +86,8 @@ class LbcsPolicy(Policy):
     def describe(self) -> dict[str, Any]:
         described = {"kind": self.kind, "mode": self.controller.mode,
                      "interaction_radius": self.controller.interaction_radius,
+                     "interaction_width": self.controller.interaction_width,
+                     "steering_limit": self.controller.steering_limit,
                      "act": self.clock.describe()}
         options = {name: value for name, value in vars(self.controller.options).items()
                    if value}

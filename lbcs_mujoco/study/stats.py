@@ -11,7 +11,7 @@ identify them, so a study groups its rows as it likes and summarises each group 
 from __future__ import annotations
 
 import re
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from typing import Any
 
 import numpy as np
@@ -94,9 +94,32 @@ def failure_kinds(rows: Sequence[Row]) -> dict[str, int]:
     kinds: dict[str, int] = {}
     for row in rows:
         if row["failure"]:
-            kind = re.sub(r"(?<![A-Za-z_])[-+]?\d[\d.e+-]*", "#", row["failure"])
+            kind = failure_kind(row["failure"])
             kinds[kind] = kinds.get(kind, 0) + 1
     return dict(sorted(kinds.items(), key=lambda kv: -kv[1]))
+
+
+def missed_counts(kinds: Iterable[str]) -> dict[str, int]:
+    """How often a car missed its target for each reason (report.json's failure_kind: held,
+    slow, overshoot, stopped, wandering; several cars' kinds of one run joined by ";"), the
+    most common first."""
+    counts: dict[str, int] = {}
+    for cell_text in kinds:
+        for kind in filter(None, cell_text.split(";")):
+            counts[kind] = counts.get(kind, 0) + 1
+    return dict(sorted(counts.items(), key=lambda kv: -kv[1]))
+
+
+def missed_kinds(rows: Sequence[Row], car_names: Sequence[str]) -> dict[str, int]:
+    """missed_counts over the per-car `NAME.failure_kind` cells of sweep and robustness rows."""
+    return missed_counts(row.get(f"{name}.failure_kind", "") for row in rows
+                         for name in car_names)
+
+
+def failure_kind(failure: str) -> str:
+    """A run's first failure with its numbers masked as # (`car A missed its target (error
+    #)`): the runs that failed the same way share it."""
+    return re.sub(r"(?<![A-Za-z_])[-+]?\d[\d.e+-]*", "#", failure)
 
 
 def convergence_counts(rows: Sequence[Row]) -> dict[str, Any]:
@@ -113,6 +136,7 @@ def summarize_group(rows: Sequence[Row], car_names: Sequence[str]) -> dict[str, 
     block = outcome_rates(rows)
     block["failed_runs"] = block["runs"] - block["passed"]
     block["failures"] = failure_kinds(rows)
+    block["missed_target"] = missed_kinds(rows, car_names)
     block["time_to_target"] = {name: quantiles(floats(rows, f"{name}.time_to_target"))
                                for name in car_names}
     for column in ("min_clearance", "max_dLdt", "tracking_error"):
