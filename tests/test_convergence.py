@@ -9,11 +9,14 @@ from __future__ import annotations
 
 import json
 
+import pytest
 import yaml
 from conftest import REPO, run_cli, scenario_dict
 
 from lbcs_mujoco.numerics import refined_scenario
-from lbcs_mujoco.scenario import load_scenario
+from lbcs_mujoco.pipeline import simulate
+from lbcs_mujoco.report import build_report
+from lbcs_mujoco.scenario import load_scenario, scenario_from_dict
 
 
 def test_smooth_scenario_is_converged(tmp_path, tmp_yaml):
@@ -61,3 +64,22 @@ def test_refined_scenario_halves_what_each_method_has():
     assert finer.dt == scenario.dt and finer.physics.timestep == scenario.physics.timestep / 2
     rk4 = refined_scenario(scenario.with_integration(method="rk4"), "ode")
     assert rk4.dt == scenario.dt / 2 and rk4.physics.timestep == scenario.physics.timestep
+
+
+@pytest.mark.slow
+def test_theorem2_on_large_swarm_old_truncation_false_switch_true():
+    """The old shifted truncation (interaction_width 0) lets L rise on large_swarm: theorem2,
+    judged on L, is false with the time of the first rise (18.7 s under rk4 at dt 0.01); the
+    smooth switch (the default width) keeps it (the negative control of each other)."""
+    raw = yaml.safe_load((REPO / "scenarios" / "large_swarm.yaml").read_text())
+    raw["time"]["duration"] = 20
+    raw["integration"] = {"method": "rk4"}
+    verdicts = {}
+    for width in (0, None):
+        case = {**raw, "controller": dict(raw["controller"])}
+        if width is not None:
+            case["controller"]["interaction_width"] = width
+        report = build_report(simulate(scenario_from_dict(case, "large_swarm.yaml"), "ode"))
+        verdicts[width] = {c["id"]: c for c in report["claims"]}["theorem2"]
+    assert verdicts[0]["held"] is False and verdicts[0]["evidence"]["first_rise_time"] > 0
+    assert verdicts[None]["held"] is True and verdicts[None]["evidence"]["rises"] == 0
