@@ -18,10 +18,10 @@ Semantics a caller can trip on:
   state; they are replaced, not updated, by `step`, so keep a copy if you need an old one.
 - The state at every control step is evaluated once: `evaluation` is the LbCS evaluation at
   the current state (L, dL/dt, the boid law, the LbCS sigma). Under the lbcs controller on the
-  ode backend, sigma is re-evaluated at every RK4 stage (the paper's closed loop); anything
+  ode backend, sigma is re-evaluated at every integrator stage (the paper's closed loop); anything
   else (another controller kind, `step(sigma=...)`, every MuJoCo step) holds sigma over the
   period. So `step(sigma=sim.evaluation.sigma)` equals `step()` bit for bit on MuJoCo, and to
-  the RK4 sample-and-hold difference on ode.
+  the sample-and-hold difference on ode.
 - A step that leaves the domain of L (divergence) or an interrupt (`interrupt`) ends the run:
   `done` is True, `stop_reason` says why, and the last valid state is kept and recorded.
   `step` on a finished simulation raises RuntimeError; `reset()` starts again.

@@ -39,7 +39,7 @@ next such seed from `self.np_random`. Swarms given by `positions` never change.
 Things to trip on:
 - With `residual=True` and action 0 the car follows LbCS: on MuJoCo bit for bit the run
   `run` makes; on ode sigma is held over each period (`Simulation.step(sigma=...)`) where
-  `run` re-evaluates it at every RK4 stage, so the runs agree only to that difference.
+  `run` re-evaluates it at every integrator stage, so the runs agree only to that difference.
 - A reset with a seed builds the scenario's MuJoCo model anew (its swarms changed).
 """
 

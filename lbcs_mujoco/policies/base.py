@@ -13,7 +13,7 @@ keeps no reference to the simulation (highway-env's rule: a controller never rea
 simulator).
 
 `continuous_law` is the LbCS controller when the policy is a state-feedback law that the ideal
-backend may integrate exactly (re-evaluated at every RK4 stage, the paper's closed loop); for
+backend may integrate exactly (re-evaluated at every integrator stage, the paper's closed loop); for
 every other policy it is None and the ideal backend holds sigma over each control period.
 """
 

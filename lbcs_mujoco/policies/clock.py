@@ -4,7 +4,7 @@
         ...
     self.clock.describe()         # {"calls": ..., "wall_s": ..., "per_call_s": ...}
 
-Under lbcs on the ideal backend the law is integrated at every RK4 stage (the simulation's
+Under lbcs on the ideal backend the law is integrated at every integrator stage (the simulation's
 continuous law), so `act` runs once per run, not once per step, and `per_call_s` is not a
 compute per step; the compare study leaves it out there.
 """

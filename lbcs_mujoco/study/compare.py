@@ -33,7 +33,7 @@ Per-run metrics (report.json `cars`): time to target is the last car's arrival (
 reached), path length, discomfort (fraction of steps with clearance < 0.2 to a boid or another
 car), stall time (|v| < 0.05 away from the target) and control effort (integral of
 |(v', w')|^2) are averages over the cars; `act_us` is the controller's mean `act` time, empty
-where it does not act once per step (lbcs on ode integrates its law at every RK4 stage).
+where it does not act once per step (lbcs on ode integrates its law at every integrator stage).
 """
 
 from __future__ import annotations
