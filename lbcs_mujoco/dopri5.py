@@ -91,11 +91,16 @@ class StepControl:
 
     def summary(self) -> dict:
         """The counts for the report's numerics section."""
-        return {"accepted_steps": self.accepted,
-                "rejected_steps": sum(self.rejected.values()),
-                "rejected_by": dict(self.rejected),
-                "accepted_at_floor": self.accepted_at_floor,
-                "min_step": None if self.accepted == 0 else self.min_step}
+        return step_summary(self.accepted, self.rejected, self.accepted_at_floor,
+                            self.min_step)
+
+
+def step_summary(accepted: int, rejected: dict[str, int], accepted_at_floor: int,
+                 min_step: float) -> dict:
+    """One stepper's counts as the report's numerics section gives them (both engines)."""
+    return {"accepted_steps": accepted, "rejected_steps": sum(rejected.values()),
+            "rejected_by": dict(rejected), "accepted_at_floor": accepted_at_floor,
+            "min_step": None if accepted == 0 else min_step}
 
 
 def advance(system: System, y: np.ndarray, k: np.ndarray, payload: Any, dt: float,

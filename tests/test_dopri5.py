@@ -36,7 +36,7 @@ from lbcs_mujoco.kernels import (
     CompiledAdaptiveIdealStepper,
     CompiledController,
 )
-from lbcs_mujoco.kernels.adaptive import tableau
+from lbcs_mujoco.kernels.adaptive import FLOOR, tableau
 from lbcs_mujoco.ode import initial_state
 from lbcs_mujoco.outcomes import run_outcome
 from lbcs_mujoco.pipeline import simulate
@@ -223,7 +223,7 @@ def test_step_size_underflow_is_an_integrator_failure(engine):
     if engine == "numpy":
         stepper.control.floor = scenario.dt / 2
     else:
-        stepper.control.tol[2] = scenario.dt / 2
+        stepper.control.tol[FLOOR] = scenario.dt / 2
     sim.step(n=100)
     assert sim.done and sim.stop_reason.startswith("integrator: step size underflow at t = 0 ")
     report = build_report(sim.result(compute_reference=False))

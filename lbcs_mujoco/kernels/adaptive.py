@@ -45,6 +45,7 @@ from .steering import project_steering_into, steering_limited_car_derivative
 OK, FAILED, UNDERFLOW = 0, 1, 2
 # stats entries
 H_NEXT, ACCEPTED, REJ_DOMAIN, REJ_ERROR, REJ_LYAPUNOV, AT_FLOOR, MIN_STEP, FAIL_AT = range(8)
+assert (REJ_ERROR, REJ_LYAPUNOV) == (REJ_DOMAIN + 1, REJ_DOMAIN + 2)  # _rejected's offsets
 STATS = 8
 # tol entries
 RTOL, ATOL, FLOOR, CHECK_L, ROUNDOFF = range(5)
@@ -103,6 +104,21 @@ def _factor(err, facmax) -> float:
     if err == 0.0:
         return _FAC_MAX
     return min(facmax, max(_FAC_MIN, _SAFETY * err ** _EXPONENT))
+
+
+@njit(**INLINE)
+def _rejected(stats, reason, h, err) -> float:
+    """Count a step rejected for `reason` (1 domain, 2 error, 3 a rise of L: the stats
+    entries REJ_DOMAIN, REJ_ERROR, REJ_LYAPUNOV in that order); the smaller step to try."""
+    stats[REJ_DOMAIN + reason - 1] += 1
+    return h * max(_FAC_MIN, _SAFETY * err ** _EXPONENT) if reason == 2 else h / 2
+
+
+@njit(**INLINE)
+def _accepted(stats, h) -> None:
+    """Count an accepted step of size h."""
+    stats[ACCEPTED] += 1
+    stats[MIN_STEP] = min(stats[MIN_STEP], h)
 
 
 @njit(**INLINE)
@@ -201,14 +217,8 @@ def ideal_period(wf, wi, held, cars, boids, sigma, vel, L, dt, tol, stats, out_c
                 elif check_lyapunov and not (ev_rows[0, 0] + roundoff
                                              * max(1.0, abs(ev_rows[0, 0])) >= rows[0, 0]):
                     reason = 3
-        if reason == 1:
-            stats[REJ_DOMAIN] += 1
-        elif reason == 2:
-            stats[REJ_ERROR] += 1
-        elif reason == 3:
-            stats[REJ_LYAPUNOV] += 1
         if reason != 0:
-            shrunk = h * max(_FAC_MIN, _SAFETY * err ** _EXPONENT) if reason == 2 else h / 2
+            shrunk = _rejected(stats, reason, h, err)
             if shrunk >= floor:
                 h, facmax = shrunk, 1.0
                 continue
@@ -225,8 +235,7 @@ def ideal_period(wf, wi, held, cars, boids, sigma, vel, L, dt, tol, stats, out_c
                 stats[FAIL_AT] = done
                 return UNDERFLOW
             stats[AT_FLOOR] += 1  # reason 3 at the floor: accept the valid state
-        stats[ACCEPTED] += 1
-        stats[MIN_STEP] = min(stats[MIN_STEP], h)
+        _accepted(stats, h)
         factor = _factor(err, facmax) if reason == 0 else 1.0
         if last:
             if reason == 0:
@@ -282,12 +291,8 @@ def boid_period(wf, wi, cars, boids, vel, has_vel, dt, tol, stats, out) -> int:
                 err = _error_norm(b, out, kb, h, rtol, atol, 0.0)
                 if not err <= 1.0:
                     reason = 2
-        if reason == 1:
-            stats[REJ_DOMAIN] += 1
-        elif reason == 2:
-            stats[REJ_ERROR] += 1
         if reason != 0:
-            shrunk = h * max(_FAC_MIN, _SAFETY * err ** _EXPONENT) if reason == 2 else h / 2
+            shrunk = _rejected(stats, reason, h, err)
             if shrunk >= floor:
                 h, facmax = shrunk, 1.0
                 continue
@@ -298,8 +303,7 @@ def boid_period(wf, wi, cars, boids, vel, has_vel, dt, tol, stats, out) -> int:
                 return FAILED
             out[:] = b
             return UNDERFLOW
-        stats[ACCEPTED] += 1
-        stats[MIN_STEP] = min(stats[MIN_STEP], h)
+        _accepted(stats, h)
         factor = _factor(err, facmax)
         if last:
             stats[H_NEXT] = max(h * factor, proposal)

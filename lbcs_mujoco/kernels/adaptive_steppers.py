@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..controller import Evaluation
-from ..dopri5 import DOMAIN, ERROR, FLOOR_FRACTION, LYAPUNOV
+from ..dopri5 import DOMAIN, ERROR, FLOOR_FRACTION, LYAPUNOV, step_summary
 from ..errors import DivergenceError, IntegratorError
 from ..integrate import L_ROUNDOFF, lyapunov_checked
 from ..scenario import Integration
@@ -48,11 +48,9 @@ class CompiledStepControl:
 
     def summary(self) -> dict:
         """As dopri5.StepControl.summary."""
-        accepted = int(self.stats[adaptive.ACCEPTED])
-        return {"accepted_steps": accepted, "rejected_steps": sum(self.rejected.values()),
-                "rejected_by": self.rejected,
-                "accepted_at_floor": int(self.stats[adaptive.AT_FLOOR]),
-                "min_step": None if accepted == 0 else float(self.stats[adaptive.MIN_STEP])}
+        return step_summary(int(self.stats[adaptive.ACCEPTED]), self.rejected,
+                            int(self.stats[adaptive.AT_FLOOR]),
+                            float(self.stats[adaptive.MIN_STEP]))
 
 
 class _CompiledAdaptive:
