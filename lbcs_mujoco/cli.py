@@ -56,7 +56,9 @@ from .viewer import add_view_parser
 if TYPE_CHECKING:
     from .render import VideoOptions
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
+# The benchmark scripts of a source checkout (they do not ship in the package).
+BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
+BENCHMARKS_PRESENT = (BENCHMARKS / "run_all.py").exists()
 LONG_RUN_WARNING_S = 3600.0
 SCENARIO_HELP = "scenario YAML file, or the name of a bundled one (paper; see list)"
 
@@ -68,6 +70,10 @@ class UsageError(Exception):
 def main(argv: Sequence[str] | None = None) -> int:
     parser = _parser()
     argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["bench"] and not BENCHMARKS_PRESENT:
+        print(f"error: {BENCHMARKS}: the benchmark scripts are not here (`bench` needs a source "
+              "checkout)", file=sys.stderr)
+        return EXIT_BAD_INPUT
     args = parser.parse_args(argv)
     args.argv = argv  # report.html's rerun command
     if not args.version and not hasattr(args, "handler"):
@@ -229,11 +235,7 @@ def _video_options(args: argparse.Namespace, progress: bool) -> VideoOptions:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    folder = REPO_ROOT / "benchmarks"
-    if not (folder / "run_all.py").exists():
-        raise UsageError(f"{folder}: the benchmark scripts are not here (a source checkout "
-                         "is needed)")
-    sys.path.insert(0, str(folder))
+    sys.path.insert(0, str(BENCHMARKS))
     from run_all import run_all
 
     run_all(Path(args.output), quick=args.quick)
@@ -351,17 +353,15 @@ def _parser() -> argparse.ArgumentParser:
                                "that ships with the package, and its pages.")
     docs.set_defaults(handler=cmd_docs)
     # `bench` runs the scripts of a source checkout's benchmarks/: an installed package has
-    # none, so there the command is left out of --help (and says so when called).
-    in_checkout = (REPO_ROOT / "benchmarks" / "run_all.py").exists()
-    bench = commands.add_parser("bench", help="run the benchmark suite, write one JSON (in a "
-                                "source checkout)" if in_checkout else argparse.SUPPRESS,
-                                description="Run benchmarks/ (controller, physics, scenarios, "
-                                "render) in one process; medians over repeats. Needs a source "
-                                "checkout (the benchmark scripts do not ship in the package).")
-    bench.add_argument("-o", "--output", default=str(REPO_ROOT / "benchmarks" / "results" /
-                                                     "bench.json"), help="JSON file to write")
-    bench.add_argument("--quick", action="store_true", help="fewer sizes and repeats")
-    bench.set_defaults(handler=cmd_bench)
+    # none, so there the command is not registered (main says why when it is called).
+    if BENCHMARKS_PRESENT:
+        bench = commands.add_parser("bench", help="run the benchmark suite, write one JSON",
+                                    description="Run benchmarks/ (controller, physics, "
+                                    "scenarios, render) in one process; medians over repeats.")
+        bench.add_argument("-o", "--output", default=str(BENCHMARKS / "results" / "bench.json"),
+                           help="JSON file to write")
+        bench.add_argument("--quick", action="store_true", help="fewer sizes and repeats")
+        bench.set_defaults(handler=cmd_bench)
     add_sweep_parser(commands)
     add_compare_parser(commands)
     add_study_parser(commands)

@@ -143,7 +143,7 @@ def build_wheel(tmp_path: Path) -> Path:
     nested scenario `probe/nested/short.yaml` added to check that subfolders ship."""
     source = tmp_path / "source"
     ignore = shutil.ignore_patterns("__pycache__", "*.egg-info")
-    for name in ("lbcs_mujoco", "models", "scenarios"):
+    for name in ("lbcs_mujoco", "models", "scenarios", "docs"):
         shutil.copytree(REPO / name, source / name, ignore=ignore)
     for name in ("pyproject.toml", "README.md"):
         shutil.copy2(REPO / name, source / name)
