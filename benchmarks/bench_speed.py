@@ -14,6 +14,9 @@ large_swarm, the compiled steering limit, cbf's QP through daqp directly.
   it, a few periods of the default dopri5.
 - `clip`: the steering-limited ideal run (`controller.steering_limit: clip`, an ackermann run's
   reference) of paper on the ode backend, compiled against numpy.
+- `held`: the paths that step a held sigma (baselines on the ode backend, an actuation delay
+  on either backend) against the plain lbcs run of the same scenario and backend: paper,
+  real-time factors side by side, the ratio lbcs / other. Target: <= 1.5.
 - `cbf`: cbf `act` at 100 boids and 1 car (bench_policies.crossing_scene, recorded states
   replayed): rows compiled or numpy, daqp called directly or through qpsolvers (numpy rows
   through qpsolvers is the path before issue 22); medians. Target <= 100 us.
@@ -44,7 +47,9 @@ from lbcs_mujoco.simulation import Simulation
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 DOPRI5_PERIODS = 20
-TARGETS = {"ackermann_over_inverse_dynamics": 0.8, "large_swarm_rtf": 10.0, "cbf_act_us": 100.0}
+TARGETS = {"ackermann_over_inverse_dynamics": 0.8, "large_swarm_rtf": 10.0, "cbf_act_us": 100.0,
+           "lbcs_over_held": 1.5}
+DELAY_S = 0.05  # the robustness study's break point on the inverse-dynamics car
 
 
 def scenario(name: str, duration: float | None = None) -> Scenario:
@@ -123,6 +128,34 @@ def clip(quick: bool) -> dict:
     return out
 
 
+def held(quick: bool) -> dict:
+    """paper on the ode backend (lbcs, cbf, apf, orca, lbcs delayed) and on MuJoCo (lbcs, lbcs
+    delayed), no reference run; real-time factor = simulated s / wall s, best of the
+    repeats."""
+    base = scenario("paper", 60.0 if quick else 200.0)
+    delayed = replace(base, physics=replace(
+        base.physics, faults=replace(base.physics.faults, actuation_delay=DELAY_S)))
+    cases = {("ode", "lbcs"): base, ("ode", "cbf"): base.with_controller("cbf"),
+             ("ode", "apf"): base.with_controller("apf"),
+             ("ode", "orca"): base.with_controller("orca"),
+             ("ode", f"lbcs, delay {DELAY_S:g} s"): delayed,
+             ("mujoco", "lbcs"): base, ("mujoco", f"lbcs, delay {DELAY_S:g} s"): delayed}
+    factors: dict[tuple, list[float]] = {key: [] for key in cases}
+    for _ in range(1 if quick else 2):
+        for (backend, name), case in cases.items():
+            result = simulate(case, backend, with_reference=False)
+            factors[(backend, name)].append(result.steps * case.dt / result.wall_s)
+    rows = []
+    for (backend, name), values in factors.items():
+        plain = max(factors[(backend, "lbcs")])
+        rows.append({"backend": backend, "run": name, "rtf": values, "best_rtf": max(values),
+                     "lbcs_over_this": plain / max(values)})
+        print(f"{backend} {name}: {max(values):.0f}x (lbcs / this "
+              f"{rows[-1]['lbcs_over_this']:.2f})", file=sys.stderr)
+    return {"scenario": "paper", "simulated_s": base.duration, "rows": rows,
+            "target": TARGETS["lbcs_over_held"]}
+
+
 def cbf(quick: bool) -> dict:
     base = crossing_scene(1, duration=30.0).with_controller("cbf")
     states = recorded_states(base, 3000, 10 if quick else 5)
@@ -149,7 +182,8 @@ def cbf(quick: bool) -> dict:
 def run(quick: bool = False) -> dict:
     load = {"before": os.getloadavg()}
     results = {"machine": machine(), "quick": quick, "mapping": mapping_rows(quick),
-               "gating": gating(quick), "clip": clip(quick), "cbf": cbf(quick)}
+               "gating": gating(quick), "clip": clip(quick), "held": held(quick),
+               "cbf": cbf(quick)}
     load["after"] = os.getloadavg()
     results["load_average"] = load
     return results
@@ -179,6 +213,13 @@ def markdown(results: dict) -> str:
     lines.append(f"| paper's steering-limited ode run ({clip_row['simulated_s']:g} s), compiled "
                  f"/ numpy | {clip_row['compiled']['rtf']:.0f}x / {clip_row['numpy']['rtf']:.1f}x "
                  f"(x{clip_row['speedup']:.0f}) | - |")
+    held_runs = results["held"]
+    for row in held_runs["rows"]:
+        if row["run"] != "lbcs":
+            plain = row["best_rtf"] * row["lbcs_over_this"]
+            lines.append(f"| paper on {row['backend']} ({held_runs['simulated_s']:g} s): lbcs / "
+                         f"{row['run']} real-time factor | {plain:.0f}x / {row['best_rtf']:.0f}x"
+                         f" = {row['lbcs_over_this']:.2f} | <= {held_runs['target']} |")
     act = results["cbf"]["act"]
     lines.append("| cbf act, 100 boids, 1 car (median): compiled rows + daqp / numpy rows + "
                  "daqp / numpy rows + qpsolvers (before) | "

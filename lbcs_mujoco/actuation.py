@@ -159,7 +159,7 @@ class AckermannMapping(Actuation):
         if engine == "compiled":
             from .kernels import ackermann_apply, ackermann_params, compile_kernels
 
-            compile_kernels()
+            compile_kernels("ackermann")
             self._kernel = ackermann_apply
             self._params = ackermann_params(self, HOLD_SPEED)
             self._index = tuple(np.array(a, dtype=np.int64) for a in (

@@ -51,7 +51,7 @@ class ContactGate:
         if engine == "compiled":
             from .kernels import compile_kernels, gate_update
 
-            compile_kernels()
+            compile_kernels("core")
             self._kernel = gate_update
         self.affinity = int(CONTYPE["boid"][1])
         self.safety = safety

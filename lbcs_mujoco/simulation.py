@@ -315,9 +315,9 @@ def prepare_engine(scenario: Scenario) -> None:
     progress bar calls it first, so a cold cache is compiled once, announced on a line of its
     own, and the compile is not counted in a bar's rate. The numpy engine needs nothing."""
     if scenario.controller.engine == "compiled":
-        from .kernels import compile_kernels
+        from .kernels import compile_kernels, kernel_groups
 
-        compile_kernels()
+        compile_kernels(*kernel_groups(scenario))
 
 
 def _make_controller(scenario: Scenario, engine: str) -> Controller:

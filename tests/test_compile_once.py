@@ -67,3 +67,48 @@ def test_without_the_parent_compile_both_processes_compile(tmp_path: Path) -> No
     (parent and reference process compile the same kernels at the same time)."""
     cold = _run(tmp_path, tmp_path / "cache", "SKIP_PARENT_COMPILE", "cold")
     assert cold.stderr.count(COMPILE_NOTICE) == 2, cold.stderr
+
+
+# ---------------------------------------------------------------------------------------------
+# A run compiles only the kernel groups its scenario calls
+
+
+def test_kernel_groups_follow_the_scenario() -> None:
+    from conftest import make_scenario
+
+    from lbcs_mujoco.kernels import kernel_groups
+
+    assert kernel_groups(make_scenario()) == ("core", "dopri5")
+    assert kernel_groups(make_scenario(integration={"method": "rk4"})) == ("core", "rk4")
+    assert "ackermann" in kernel_groups(make_scenario(mapping="ackermann"))
+    assert "cbf" in kernel_groups(make_scenario(controller={"kind": "cbf"}))
+    assert "cbf" not in kernel_groups(make_scenario(controller={"kind": "apf"}))
+
+
+# In a fresh process: build and step a Simulation, then say which steppers' kernels exist.
+GROUPS_SCRIPT = """
+import json, sys
+from lbcs_mujoco.scenario import load_scenario
+from lbcs_mujoco.simulation import Simulation
+from lbcs_mujoco.kernels import adaptive, cbf, stepping
+sim = Simulation(load_scenario(sys.argv[1]), sys.argv[2])
+sim.step(n=3)
+print(json.dumps({name: bool(kernel.overloads) for name, kernel in (
+    ("rk4", stepping.ideal_step), ("dopri5", adaptive.ideal_period), ("cbf", cbf.cbf_rows))}))
+"""
+
+
+def _loaded(tmp_path: Path, backend: str, **changes: object) -> dict:
+    scenario = write_yaml(tmp_path / "case.yaml", scenario_dict(
+        time={"duration": 1, "dt": 0.01}, **changes))
+    done = subprocess.run([sys.executable, "-c", GROUPS_SCRIPT, str(scenario), backend],
+                          cwd=REPO, capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def test_a_dopri5_run_loads_no_rk4_kernel(tmp_path: Path) -> None:
+    assert _loaded(tmp_path, "ode") == {"rk4": False, "dopri5": True, "cbf": False}
+    # controls: the kernels a scenario does call are there
+    assert _loaded(tmp_path, "mujoco", integration={"method": "rk4"},
+                   controller={"kind": "cbf"}) == {"rk4": True, "dopri5": False, "cbf": True}

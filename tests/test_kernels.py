@@ -130,6 +130,26 @@ def test_evaluation_matches_numpy(name, radius, mode):
         assert compiled.boid_barriers_hold(cars, boids)
 
 
+@pytest.mark.parametrize("name", ["multi", "one_boid", "no_boids"])
+@pytest.mark.parametrize("limit", ["none", "clip"])
+def test_dLdt_under_another_sigma_matches_numpy(name, limit):
+    """The chain rule along a sigma that is not the law's (a baseline's, a delayed one):
+    compiled against the reference on the same evaluation, with and without the steering
+    limit; along the law's own sigma it is the evaluation's dL/dt."""
+    scenario = scenario_for(name, None).with_steering_limit(limit)
+    reference, compiled = Controller(scenario), CompiledController(scenario)
+    rng = np.random.default_rng([list(SCENARIOS).index(name), limit == "clip"])
+    for _ in range(3):
+        cars, boids = random_state(reference, scenario, rng)
+        ev = compiled.evaluate(cars, boids)
+        sigma = rng.normal(0, 1.0, (scenario.cars.count, 2))
+        assert compiled.dLdt_under(cars, ev, sigma) == pytest.approx(
+            reference.dLdt_under(cars, ev, sigma), rel=TOLERANCE, abs=1e-12)
+        assert compiled.dLdt_under(cars, ev, ev.sigma) == pytest.approx(ev.dLdt, rel=1e-12)
+    with pytest.raises(ValueError, match="sigma"):
+        compiled.dLdt_under(cars, ev, np.zeros((scenario.cars.count + 1, 2)))
+
+
 def test_cut_off_pairs_straddle_the_radius():
     """The cut-off comparisons above mean something: some boid pairs of MULTI's random states
     are inside the radius and some outside, and the cut-off changes the laws."""

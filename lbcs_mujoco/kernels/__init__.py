@@ -34,6 +34,7 @@ with cache_location(Path(__file__).resolve().parent):
         CompiledController,
         CompiledIdealStepper,
         compile_kernels,
+        kernel_groups,
     )
     from .gate import gate_update
     from .monitor import CompiledMonitor
@@ -56,6 +57,7 @@ __all__ = [
     "cbf_rows",
     "compile_kernels",
     "gate_update",
+    "kernel_groups",
     "make_engine",
 ]
 

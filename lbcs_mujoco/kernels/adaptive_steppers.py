@@ -21,7 +21,7 @@ from ..errors import DivergenceError, IntegratorError
 from ..integrate import L_ROUNDOFF, lyapunov_checked
 from ..scenario import Integration
 from . import adaptive
-from .engine import CompiledController
+from .engine import CompiledController, compile_kernels
 from .evaluation import BAD_SHAPE
 
 
@@ -56,6 +56,7 @@ class CompiledStepControl:
 class _CompiledAdaptive:
     def __init__(self, controller: CompiledController, integration: Integration, dt: float,
                  check_lyapunov: bool = False) -> None:
+        compile_kernels("dopri5")
         self.controller = controller
         self.control = CompiledStepControl(integration, dt, check_lyapunov)
 

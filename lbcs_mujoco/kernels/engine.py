@@ -71,22 +71,33 @@ _F8, _I8, _B = types.float64, types.int64, types.boolean
 # The caller's arrays (states, sigma, velocities) are taken read-only in any layout, so that
 # the Simulation's read-only views, strided and Fortran arrays go in without a copy.
 _IN = types.Array(types.float64, 2, "A", readonly=True)
-ENTRY_POINTS = (  # in dependency order: a later one's calls reuse an earlier one's code
-    (kernels.evaluate_into, (_F1, _I1, _IN, _IN, _F2, _F2, _F2)),
-    (kernels.boid_velocity_into, (_F1, _I1, _IN, _IN, _F2)),
-    (kernels.barriers_hold, (_F1, _I1, _IN, _IN)),
-    (stepping.ideal_step, (_F1, _I1, _IN, _IN, _IN, _IN, _F8, _F8, _B, _I8, _F8, _F1, _F2, _F2,
-                           _F2, _F2, _F2)),
-    (stepping.boid_step, (_F1, _I1, _IN, _IN, _IN, _B, _F8, _I8, _F1, _F2)),
-    (adaptive.ideal_period, (_F1, _I1, _B, _IN, _IN, _IN, _IN, _F8, _F8, _F1, _F1, _F2, _F2,
-                             _F2, _F2, _F2)),
-    (adaptive.boid_period, (_F1, _I1, _IN, _IN, _IN, _B, _F8, _F1, _F1, _F2)),
-    *glue.ENTRY_POINTS,  # the per-step glue: monitor, MuJoCo readout, contact test
-    *gate.ENTRY_POINTS,  # contact gating's switches
-    *ackermann.ENTRY_POINTS,  # the ackermann mapping's period
-    *cbf.ENTRY_POINTS,  # the cbf baseline's QP rows
-)
-_compiled = False
+# The entry points by what uses them, each group in dependency order (a later entry's calls
+# reuse an earlier one's code): a run compiles only the groups its scenario needs
+# (`kernel_groups`), so a dopri5 run never compiles RK4's steppers nor a lbcs run cbf's rows.
+KERNEL_GROUPS = {
+    "core": (  # the evaluation and the per-step glue: monitor, MuJoCo readout, contact gate
+        (kernels.evaluate_into, (_F1, _I1, _IN, _IN, _F2, _F2, _F2)),
+        (kernels.boid_velocity_into, (_F1, _I1, _IN, _IN, _F2)),
+        (kernels.barriers_hold, (_F1, _I1, _IN, _IN)),
+        (kernels.chain_rule_dLdt, (_F1, _I1, _IN, _IN, _IN, _IN, _IN, _IN)),
+        *glue.ENTRY_POINTS,
+        *gate.ENTRY_POINTS,
+    ),
+    "rk4": (
+        (stepping.ideal_step, (_F1, _I1, _IN, _IN, _IN, _IN, _F8, _F8, _B, _I8, _F8, _F1, _F2,
+                               _F2, _F2, _F2, _F2)),
+        (stepping.boid_step, (_F1, _I1, _IN, _IN, _IN, _B, _F8, _I8, _F1, _F2)),
+    ),
+    "dopri5": (
+        (adaptive.ideal_period, (_F1, _I1, _B, _IN, _IN, _IN, _IN, _F8, _F8, _F1, _F1, _F2,
+                                 _F2, _F2, _F2, _F2)),
+        (adaptive.boid_period, (_F1, _I1, _IN, _IN, _IN, _B, _F8, _F1, _F1, _F2)),
+    ),
+    "ackermann": ackermann.ENTRY_POINTS,  # the ackermann mapping's period
+    "cbf": cbf.ENTRY_POINTS,  # the cbf baseline's QP rows
+}
+ENTRY_POINTS = tuple(entry for group in KERNEL_GROUPS.values() for entry in group)
+_compiled: set[str] = set()
 
 # The Evaluation is built without its frozen dataclass __init__ (1.2 us of a ~4 us call):
 # the instance dict gets exactly its fields, as copy.copy would. `wrap` names them all; this
@@ -99,14 +110,27 @@ if (tuple(field.name for field in dataclasses.fields(Evaluation)) != _EVALUATION
 _new = object.__new__
 
 
-def compile_kernels() -> float | None:
-    """Compile or load every kernel once per process (jit.ensure_compiled: one line on stderr
-    when it compiles). Returns the compile time, None when cached or already done."""
-    global _compiled
-    if _compiled:
+def kernel_groups(scenario: Scenario) -> tuple[str, ...]:
+    """The KERNEL_GROUPS a run of `scenario` calls: the core, its integration method's
+    steppers, the ackermann mapping's and cbf's rows when it uses them."""
+    groups = ["core", scenario.integration.method]
+    if scenario.mapping == "ackermann":
+        groups.append("ackermann")
+    if scenario.controller.kind == "cbf":
+        groups.append("cbf")
+    return tuple(groups)
+
+
+def compile_kernels(*groups: str) -> float | None:
+    """Compile or load the kernels of `groups` (KERNEL_GROUPS' names; all of them when none
+    is named), the core first, each group once per process (jit.ensure_compiled: one line on
+    stderr when it compiles). Returns the compile time, None when cached or already done."""
+    wanted = [name for name in ("core", *(groups or KERNEL_GROUPS)) if name not in _compiled]
+    if not wanted:
         return None
-    elapsed = ensure_compiled(list(ENTRY_POINTS))
-    _compiled = True
+    entries = [entry for name in dict.fromkeys(wanted) for entry in KERNEL_GROUPS[name]]
+    elapsed = ensure_compiled(entries)
+    _compiled.update(wanted)
     return elapsed
 
 
@@ -128,7 +152,7 @@ class CompiledController:
     """`controller.Controller` compiled: same constructor, same evaluations to round-off."""
 
     def __init__(self, scenario: Scenario, mode: str | None = None) -> None:
-        compile_kernels()
+        compile_kernels(*kernel_groups(scenario))  # all a run of it calls: one compile notice
         self.reference = Controller(scenario, mode)
         ref = self.reference
         self.mode = ref.mode
@@ -233,9 +257,15 @@ class CompiledController:
         return self.reference.car_motion(car_state, sigma)
 
     def dLdt_under(self, car_state: np.ndarray, ev: Evaluation, sigma: np.ndarray) -> float:
-        """dL/dt under another sigma than the law's (the numpy reference's chain rule on
-        this evaluation's gradient)."""
-        return self.reference.dLdt_under(car_state, ev, sigma)
+        """dL/dt at the state of `ev` when the cars follow `sigma` (m, 2), not the law's own
+        (the reference's chain rule, compiled; the boids under their law)."""
+        dLdt = _call(kernels.chain_rule_dLdt, self.packed, (car_state, ev.f, ev.g,
+                                                             ev.boid_grad, sigma, ev.boid_vel),
+                     ())
+        if dLdt != dLdt and (np.shape(car_state), np.shape(sigma)) != ((self.m, 5), (self.m, 2)):
+            raise ValueError(f"expected car_state ({self.m}, 5) and sigma ({self.m}, 2), got "
+                             f"{np.shape(car_state)} and {np.shape(sigma)}")
+        return float(dLdt)
 
     def project_steering(self, car_state: np.ndarray) -> np.ndarray:
         """The numpy reference's `project_steering`: w clipped to |w| <= kappa_max |v| with
@@ -268,6 +298,7 @@ class CompiledIdealStepper:
     """`integrate.IdealStepper` with each control period one compiled call."""
 
     def __init__(self, controller: CompiledController) -> None:
+        compile_kernels("rk4")
         self.controller = controller
         self.half_length = controller.half_length
         self._splits = [0]
@@ -301,6 +332,7 @@ class CompiledBoidStepper:
     """`integrate.BoidStepper` with each control period one compiled call."""
 
     def __init__(self, controller: CompiledController) -> None:
+        compile_kernels("rk4")
         self.controller = controller
         self._splits = [0]
         self._work = np.zeros(stepping.boid_work_size(controller.n))

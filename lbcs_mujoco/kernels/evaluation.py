@@ -681,6 +681,31 @@ def car_derivative(cp, cars, sigma, out) -> None:
         out[k, 4] = sigma[k, 1]
 
 
+@njit(**INLINE)
+def _chain_rule(cp, clip, cars, f, g, sigma, grad, vel) -> float:
+    """dL/dt = grad L . x': x' from eq. (1) under `sigma` (the steering-limited motion under
+    `clip`), the boids' from eq. (3) under `vel`; (sum over the cars' pose and speed terms)
+    + sum over the boids' terms."""
+    chain = 0.0
+    speed = 0.0
+    for k in range(cars.shape[0]):
+        th, v, w = cars[k, 2], cars[k, 3], cars[k, 4]
+        w_eff, w_dot = w, sigma[k, 1]  # eq. (1); the steering-limited motion under clip
+        if clip:
+            w_eff, w_dot = limited_rates(cp[k, KAPPA], v, w, sigma[k, 0], sigma[k, 1])
+        cos, sin = np.cos(th), np.sin(th)
+        lever = cp[k, HALF_LENGTH] * w_eff
+        chain += f[k, 0] * (v * cos - lever * sin)
+        chain += f[k, 1] * (v * sin + lever * cos)
+        chain += f[k, 2] * w_eff
+        speed += (v * g[k, 0]) * sigma[k, 0] + (w * g[k, 1]) * w_dot
+    boid = 0.0
+    for i in range(grad.shape[0]):
+        boid += grad[i, 0] * vel[i, 0]
+        boid += grad[i, 1] * vel[i, 1]
+    return (chain + speed) + boid
+
+
 @njit(**HELPER)
 def _shapes_ok(wi, cars, boids) -> bool:
     """Whether cars is (m, 5) and boids (n, 2) for the packed controller."""
@@ -721,31 +746,16 @@ def evaluate_into(wf, wi, cars, boids, rows, f, nm) -> bool:
     V = wf[wi[W_V]:wi[W_V + 1]]
     R = wf[wi[W_R]:wi[W_R + 1]]
     H = wf[wi[W_H]:wi[W_H + 1]]
-    clip = sp[CLIP] > 0
-    chain = 0.0
-    speed = 0.0
     car_L = 0.0
     for k in range(m):
-        th, v, w = cars[k, 2], cars[k, 3], cars[k, 4]
-        w_eff, w_dot = w, sigma[k, 1]  # eq. (1); the steering-limited motion under clip
-        if clip:
-            w_eff, w_dot = limited_rates(cp[k, KAPPA], v, w, sigma[k, 0], sigma[k, 1])
-        cos, sin = np.cos(th), np.sin(th)
-        lever = cp[k, HALF_LENGTH] * w_eff
-        chain += f[k, 0] * (v * cos - lever * sin)
-        chain += f[k, 1] * (v * sin + lever * cos)
-        chain += f[k, 2] * w_eff
-        speed += (v * g[k, 0]) * sigma[k, 0] + (w * g[k, 1]) * w_dot
         car_L += V[k] + G[k] * K[k]
-    boid = 0.0
     boid_L = 0.0
     for i in range(n):
-        boid += grad[i, 0] * vel[i, 0]
-        boid += grad[i, 1] * vel[i, 1]
         boid_L += R[i] * (bp[i, GAMMA] + H[i])
         if sp[WEIGHT_FLOOR] > 0:  # L's avoidance part weighted by R_i + r0
             boid_L += sp[WEIGHT_FLOOR] * H[i]
-    rows[0, 0], rows[0, 1] = boid_L + car_L, (chain + speed) + boid
+    rows[0, 0] = boid_L + car_L
+    rows[0, 1] = _chain_rule(cp, sp[CLIP] > 0, cars, f, g, sigma, grad, vel)
     rows[1, 0], rows[1, 1] = min_raw, 1.0 if car_ok and boid_ok else 0.0
     return True
 
@@ -809,3 +819,16 @@ def barriers_hold(wf, wi, cars, boids) -> int:
     else:
         min_q = _all_pairs_min(n, x, y, rb, on, all_on, wf[wi[W_TILE]:wi[W_TILE + 1]])
     return 1 if min_q > 0 else 0
+
+
+@njit(**JIT)
+def chain_rule_dLdt(wf, wi, cars, f, g, grad, sigma, vel) -> float:
+    """dL/dt under another sigma (m, 2) than the law's (`Controller.dLdt_under`): the chain
+    rule of evaluate_into on an evaluation's exact f (m, 3), g (m, 2) and boid gradient
+    (n, 2), the boids under `vel` (n, 2). NaN for mismatched arrays."""
+    m, n, cp, _, _, sp = _params(wf, wi)
+    if not (cars.shape[0] == m and cars.shape[1] == 5 and f.shape[0] == m and g.shape[0] == m
+            and sigma.shape[0] == m and sigma.shape[1] == 2 and grad.shape[0] == n
+            and vel.shape[0] == n):
+        return np.nan
+    return _chain_rule(cp, sp[CLIP] > 0, cars, f, g, sigma, grad, vel)

@@ -57,7 +57,7 @@ class CompiledMonitor(reference.Monitor):
 
     def __init__(self, scenario: Scenario) -> None:
         super().__init__(scenario)
-        compile_kernels()
+        compile_kernels("core")
         cars, boids, m = scenario.cars, scenario.boids, scenario.cars.count
         self._acc = self._adopt(FLOAT_FIELDS, np.empty((MONITOR_ROWS, m)))
         self._counts = self._adopt(COUNT_FIELDS, np.empty((COUNT_ROWS, m), dtype=np.int64))

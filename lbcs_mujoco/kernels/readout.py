@@ -32,7 +32,7 @@ class CompiledReadout:
 
     def __init__(self, car_readout: object, half_length: np.ndarray, max_slip: np.ndarray,
                  max_residual: np.ndarray, accel: object) -> None:
-        compile_kernels()
+        compile_kernels("core")
         self.theta = car_readout.theta
         self._adr = np.ascontiguousarray(
             np.stack([car_readout.qpos_adr, car_readout.dof_adr], axis=1), dtype=np.int64)

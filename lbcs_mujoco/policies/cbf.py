@@ -116,7 +116,7 @@ class CbfPolicy(Policy):
         from ..kernels import cbf_rows, compile_kernels
         from ..kernels.cbf import BOID_KEEP, BOID_REACH, CAR_KEEP, CAR_REACH, PARAMS
 
-        compile_kernels()
+        compile_kernels("cbf")
         m = self.m
         self._kernel = cbf_rows
         self._params = np.empty((m, PARAMS))

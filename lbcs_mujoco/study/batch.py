@@ -16,6 +16,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from ..progress import progress_bar
+from ..scenario import ScenarioError, scenario_from_dict
 from .engines import TaskFunction, make_engine
 from .store import RowStore
 
@@ -70,13 +71,25 @@ def run_batch(function: TaskFunction, tasks: list[dict], store: RowStore, *, lab
 
 
 def _prepare_kernels(tasks: list[dict], engine: str) -> None:
-    """Before local workers start: compile the kernels here once when a task's scenario
-    (`raw`) uses the compiled engine, so the workers load them from the cache instead of each
-    compiling the same code at the same time on a cold cache. Ray workers may be elsewhere."""
-    from ..policies.kinds import DEFAULT_ENGINE
+    """Before local workers start: compile here once the kernels that the tasks' scenarios
+    (`raw`) call under the compiled engine (kernels.kernel_groups), so the workers load them
+    from the cache instead of each compiling the same code at the same time on a cold cache.
+    Ray workers may be elsewhere."""
+    if engine != "local":
+        return
+    groups: dict[str, None] = {}
+    for task in tasks:
+        if "raw" not in task:
+            continue
+        try:
+            scenario = scenario_from_dict(task["raw"], task.get("source", "task"))
+        except ScenarioError:
+            continue  # its run records the error
+        if scenario.controller.engine == "compiled":
+            from ..kernels import kernel_groups
 
-    if engine == "local" and any((task.get("raw", {}).get("controller") or {}).get(
-            "engine", DEFAULT_ENGINE) == "compiled" for task in tasks):
+            groups.update(dict.fromkeys(kernel_groups(scenario)))
+    if groups:
         from ..kernels import compile_kernels
 
-        compile_kernels()
+        compile_kernels(*groups)
