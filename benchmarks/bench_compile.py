@@ -1,5 +1,7 @@
 """Cold compile of the LbCS kernels: each entry point's compile time in a fresh process with an
-empty numba cache, the warm (cached) load, and the number of specialisations compiled; then
+empty numba cache, the warm (cached) load, and the number of specialisations compiled, for
+every kernel group and for the groups the paper scenario calls (a run compiles only those:
+kernels.kernel_groups); then
 the README's first run (`run paper`, MuJoCo, its ode reference in a second process) cold and
 warm, and cold with the old behaviour (both processes compile at once) for the ratio.
 
@@ -21,44 +23,46 @@ import tempfile
 import time
 from pathlib import Path
 
-RESULTS = Path(__file__).resolve().parent / "results" / "compile.json"
+REPO = Path(__file__).resolve().parents[1]
+RESULTS = REPO / "benchmarks" / "results" / "compile.json"
 
 # Run in the child: compile every entry point in order, timing each, then count what numba
 # compiled (specialisations of every dispatcher in the kernels package, helpers included).
 CHILD = r"""
-import json, time
+import json, sys, time
 started = time.perf_counter()
 from lbcs_mujoco.kernels import engine
 import numba.core.registry
 imported = time.perf_counter() - started
+groups = list(engine.KERNEL_GROUPS) if sys.argv[1] == "all" else sys.argv[1].split(",")
 times = []
-for dispatcher, signature in engine.ENTRY_POINTS:
+for dispatcher, signature in [entry for name in groups for entry in engine.KERNEL_GROUPS[name]]:
     t0 = time.perf_counter()
     dispatcher.compile(signature)
     dispatcher.disable_compile()
     times.append([dispatcher.py_func.__module__ + "." + dispatcher.__name__,
                   time.perf_counter() - t0])
+import importlib, pkgutil
 from numba.core.registry import CPUDispatcher
-import lbcs_mujoco.kernels.evaluation as ev, lbcs_mujoco.kernels.glue as gl
-import lbcs_mujoco.kernels.stepping as st, lbcs_mujoco.kernels.monitor as mo
-import lbcs_mujoco.kernels.readout as ro
+import lbcs_mujoco.kernels as package
 specialisations = {}
-for module in (ev, gl, st, mo, ro):
+for info in pkgutil.iter_modules(package.__path__):
+    module = importlib.import_module(f"{package.__name__}.{info.name}")
     for name, value in vars(module).items():
         if isinstance(value, CPUDispatcher) and value.py_func.__module__ == module.__name__:
             count = len(value.overloads)
             if count:
                 specialisations[module.__name__.rsplit(".", 1)[1] + "." + name] = count
-print(json.dumps({"import_s": imported, "entry_points": times,
+print(json.dumps({"groups": groups, "import_s": imported, "entry_points": times,
                   "total_s": time.perf_counter() - started,
                   "specialisations": specialisations}))
 """
 
 
-def _measure(cache_dir: str) -> dict:
+def _measure(cache_dir: str, groups: str) -> dict:
     env = {**os.environ, "NUMBA_CACHE_DIR": cache_dir}
     load_before = os.getloadavg()[0]
-    out = subprocess.run([sys.executable, "-c", CHILD], env=env, capture_output=True,
+    out = subprocess.run([sys.executable, "-c", CHILD, groups], env=env, capture_output=True,
                          text=True, check=True).stdout
     return {**json.loads(out.strip().splitlines()[-1]), "load_1min_before": load_before,
             "load_1min_after": os.getloadavg()[0]}
@@ -94,8 +98,14 @@ def _run(cache_dir: str, out: str, mode: str, video: bool) -> dict:
 def main() -> None:
     video = "--video" in sys.argv[1:]
     with tempfile.TemporaryDirectory() as cache:
-        cold = _measure(cache)
-        warm = _measure(cache)
+        cold = _measure(cache, "all")
+        warm = _measure(cache, "all")
+    from lbcs_mujoco.kernels.engine import kernel_groups
+    from lbcs_mujoco.scenario import load_scenario
+
+    paper_groups = ",".join(kernel_groups(load_scenario(REPO / "scenarios" / "paper.yaml")))
+    with tempfile.TemporaryDirectory() as cache:
+        paper = _measure(cache, paper_groups)
     runs = []
     with tempfile.TemporaryDirectory() as work:
         for mode in ("NEW", "OLD"):
@@ -104,7 +114,7 @@ def main() -> None:
         runs.append({**_run(os.path.join(work, "cache-NEW"), os.path.join(work, "NEW"), "NEW",
                             video), "cache": "warm"})
     new, old = runs[:2]
-    result = {"cold": cold, "warm": warm, "runs": runs,
+    result = {"cold": cold, "warm": warm, "paper_cold": paper, "runs": runs,
               "cold_run_ratio_old_over_new": old["wall_s"] / new["wall_s"],
               "cpu_count": os.cpu_count(), "python": sys.version.split()[0]}
     RESULTS.parent.mkdir(exist_ok=True)
@@ -114,6 +124,7 @@ def main() -> None:
     for name, seconds in cold["entry_points"]:
         print(f"  {seconds:7.2f} s  {name}")
     print("specialisations:", cold["specialisations"])
+    print(f"the paper run's groups ({paper_groups}) cold: {paper['total_s']:.1f} s")
     for run in runs:
         print(f"run paper ({run['cache']} cache, {run['mode']}): {run['wall_s']:.1f} s, "
               f"{run['compile_notices']} compile notice(s), load "

@@ -12,7 +12,7 @@ jit.py for where it lives); a compiling run prints one line with the time it too
 The per-step glue around them under the compiled engine (glue.py): `CompiledMonitor` (a
 monitor.Monitor), and for the MuJoCo backend `CompiledReadout`, `any_collision`, contact
 gating's `gate_update` and the ackermann mapping's `ackermann_apply`; for the cbf baseline
-its QP rows, `cbf_rows`.
+its QP rows, `cbf_rows`; for the apf baseline its sigma, `apf_sigma`.
 """
 
 from __future__ import annotations
@@ -28,6 +28,7 @@ with cache_location(Path(__file__).resolve().parent):
         CompiledAdaptiveHeldSigmaStepper,
         CompiledAdaptiveIdealStepper,
     )
+    from .apf import apf_sigma
     from .cbf import cbf_rows
     from .engine import (
         CompiledBoidStepper,
@@ -54,6 +55,7 @@ __all__ = [
     "ackermann_apply",
     "ackermann_params",
     "any_collision",
+    "apf_sigma",
     "cbf_rows",
     "compile_kernels",
     "gate_update",

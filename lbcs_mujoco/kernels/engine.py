@@ -25,7 +25,7 @@ from ..controller import Controller, Evaluation
 from ..errors import DivergenceError
 from ..integrate import L_ROUNDOFF, MAX_SPLIT_DEPTH, lyapunov_checked
 from ..scenario import Scenario
-from . import ackermann, adaptive, cbf, gate, glue, stepping
+from . import ackermann, adaptive, apf, cbf, gate, glue, stepping
 from . import evaluation as kernels
 from .evaluation import (
     ALPHA,
@@ -95,6 +95,7 @@ KERNEL_GROUPS = {
     ),
     "ackermann": ackermann.ENTRY_POINTS,  # the ackermann mapping's period
     "cbf": cbf.ENTRY_POINTS,  # the cbf baseline's QP rows
+    "apf": apf.ENTRY_POINTS,  # the apf baseline's sigma
 }
 ENTRY_POINTS = tuple(entry for group in KERNEL_GROUPS.values() for entry in group)
 _compiled: set[str] = set()
@@ -112,12 +113,13 @@ _new = object.__new__
 
 def kernel_groups(scenario: Scenario) -> tuple[str, ...]:
     """The KERNEL_GROUPS a run of `scenario` calls: the core, its integration method's
-    steppers, the ackermann mapping's and cbf's rows when it uses them."""
+    steppers, the ackermann mapping's, and a baseline's own kernel (cbf, apf) when it uses
+    them."""
     groups = ["core", scenario.integration.method]
     if scenario.mapping == "ackermann":
         groups.append("ackermann")
-    if scenario.controller.kind == "cbf":
-        groups.append("cbf")
+    if scenario.controller.kind in ("cbf", "apf"):
+        groups.append(scenario.controller.kind)
     return tuple(groups)
 
 

@@ -13,6 +13,8 @@ distance d0:
 with n_kj the unit vector from q_j to p_k (for a wall, its inward normal); the gradient of
 U = k/2 (1/d - 1/d0)^2. d is floored at D_MIN so a touching obstacle gives a large, finite push.
 The tracking law turns u_k into sigma (clipped to the bounds). Boid velocities are not used.
+Under the compiled engine one call of kernels.apf computes the same sigma (cross-checked in
+tests/test_apf_kernel.py); the methods below are the readable reference.
 Like every potential field it has local minima: a car can stop where attraction and
 repulsion cancel (a symmetric obstacle ahead, two cars head-on), which shows as stall time.
 """
@@ -34,7 +36,10 @@ D_MIN = 1e-3  # floor of the clearance in the repulsion (a finite push at contac
 class ApfPolicy(Policy):
     kind = "apf"
 
-    def __init__(self, scenario: Scenario, params: dict[str, float]) -> None:
+    def __init__(self, scenario: Scenario, params: dict[str, float],
+                 engine: str | None = None) -> None:
+        """`engine` (default the scenario's `controller.engine`): "compiled" computes sigma
+        in one compiled call (kernels.apf), "numpy" with `repulsion` and the tracking law."""
         self.params = dict(params)
         self.law = TrackingLaw(scenario, params)
         self.k_rep, self.d0 = params["repulsion"], params["influence"]
@@ -45,12 +50,36 @@ class ApfPolicy(Policy):
         np.fill_diagonal(self.car_rsum, -np.inf)  # d = inf: a car does not repel itself
         self.size = np.array([scenario.width, scenario.height])
         self.clock = ActClock()
+        self._kernel = None
+        if (engine or scenario.controller.engine) == "compiled":
+            self._compile()
+
+    def _compile(self) -> None:
+        """The compiled sigma's parameters (kernels.apf's layout)."""
+        from ..kernels import apf_sigma, compile_kernels
+        from ..kernels.apf import CAR_PARAMS, GAINS
+
+        compile_kernels("apf")
+        law = self.law
+        self._kernel = apf_sigma
+        self._cars_p = np.empty((len(self.rv), CAR_PARAMS))
+        self._cars_p[:] = np.column_stack([self.rv, law.half_length, law.v_cap, law.w_cap,
+                                           law.target])
+        self._gains = np.empty(GAINS)
+        self._gains[:] = [*law.gain, law.attraction_gain, self.k_rep, self.d0, *self.size]
+        self._boid_rsum = np.ascontiguousarray(self.boid_rsum, dtype=float)
 
     def reset(self) -> None:
         self.clock.reset()
 
     def act(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray) -> np.ndarray:
         with self.clock:
+            if self._kernel is not None:
+                sigma = np.empty((len(self.rv), 2))
+                self._kernel(self._cars_p, self._gains, self._boid_rsum,
+                             np.asarray(car_state, dtype=float),
+                             np.asarray(boid_pos, dtype=float).reshape(-1, 2), sigma)
+                return sigma
             u = self.law.attraction(car_state)
             if self.k_rep > 0:
                 u = u + self.repulsion(car_state[:, :2], boid_pos)
