@@ -7,6 +7,7 @@ warm, and cold with the old behaviour (both processes compile at once) for the r
 
     python benchmarks/bench_compile.py            # writes benchmarks/results/compile.json
     python benchmarks/bench_compile.py --video    # the run with its video, as the README's
+                                                  # (results/compile_video.json)
 
 Every measurement runs in its own subprocess with its own empty NUMBA_CACHE_DIR, so nothing
 compiled earlier in this process or on this machine counts. The load average goes beside each
@@ -24,7 +25,7 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-RESULTS = REPO / "benchmarks" / "results" / "compile.json"
+RESULTS = REPO / "benchmarks" / "results"  # compile.json, compile_video.json with --video
 
 # Run in the child: compile every entry point in order, timing each, then count what numba
 # compiled (specialisations of every dispatcher in the kernels package, helpers included).
@@ -117,8 +118,9 @@ def main() -> None:
     result = {"cold": cold, "warm": warm, "paper_cold": paper, "runs": runs,
               "cold_run_ratio_old_over_new": old["wall_s"] / new["wall_s"],
               "cpu_count": os.cpu_count(), "python": sys.version.split()[0]}
-    RESULTS.parent.mkdir(exist_ok=True)
-    RESULTS.write_text(json.dumps(result, indent=1) + "\n")
+    RESULTS.mkdir(exist_ok=True)
+    (RESULTS / ("compile_video.json" if video else "compile.json")).write_text(
+        json.dumps(result, indent=1) + "\n")
     print(f"cold {cold['total_s']:.1f} s (load {cold['load_1min_before']:.1f}), "
           f"warm {warm['total_s']:.2f} s; entry points:")
     for name, seconds in cold["entry_points"]:

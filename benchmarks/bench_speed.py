@@ -8,10 +8,10 @@ large_swarm, the compiled steering limit, cbf's QP through daqp directly.
   inverse-dynamics and ackermann runs interleaved, `repeats` of each; real-time factor =
   simulated s / wall s of the run, the best of the repeats (the least disturbed on a shared
   machine) and the ratio ackermann / inverse-dynamics. Target: >= 0.8.
-- `gating`: large_swarm on MuJoCo (integration.method: rk4, see `gating`) with contact gating
-  (the default) and without (the gate removed); the real-time factors and, per control
-  period, how many boids the gate had on (mean, 99 % quantile, max). Target >= 10x. Beside
-  it, a few periods of the default dopri5.
+- `gating`: large_swarm on MuJoCo with contact gating (the default) under dopri5 (the
+  default) and rk4, and under rk4 without the gate (removed); the real-time factors and,
+  per control period, how many boids the gate had on (mean, 99 % quantile, max). Target
+  >= 10x.
 - `clip`: the steering-limited ideal run (`controller.steering_limit: clip`, an ackermann run's
   reference) of paper on the ode backend, compiled against numpy.
 - `held`: the paths that step a held sigma (baselines on the ode backend, an actuation delay
@@ -46,7 +46,6 @@ from lbcs_mujoco.simulation import Simulation
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
-DOPRI5_PERIODS = 20
 TARGETS = {"ackermann_over_inverse_dynamics": 0.8, "large_swarm_rtf": 10.0, "cbf_act_us": 100.0,
            "lbcs_over_held": 1.5}
 DELAY_S = 0.05  # the robustness study's break point on the inverse-dynamics car
@@ -77,17 +76,17 @@ def mapping_rows(quick: bool) -> list[dict]:
 
 
 def gating(quick: bool) -> dict:
-    """With `integration.method: rk4`: under dopri5 (the default since issue 18) the boids'
-    stepping of large_swarm takes ~90 steps per period and dominates everything else; its
-    cost per period is measured apart, over DOPRI5_PERIODS."""
+    """large_swarm on MuJoCo under the default dopri5 (gated) and rk4 (gated and ungated, the
+    gate removed: every boid in the broad phase, as before it), the same simulated time;
+    boids the gate had on per control period, boid steps per period."""
     base = scenario("large_swarm", 10.0 if quick else 40.0)
-    base = replace(base, integration=replace(base.integration, method="rk4"))
-    out: dict = {"simulated_s": base.duration, "boids": base.boids.count,
-                 "integration": "rk4"}
-    for gated in (True, False):
-        sim = Simulation(base, "mujoco")
+    out: dict = {"simulated_s": base.duration, "boids": base.boids.count}
+    for key, method, gated in (("dopri5_gated", "dopri5", True), ("gated", "rk4", True),
+                               ("ungated", "rk4", False)):
+        case = replace(base, integration=replace(base.integration, method=method))
+        sim = Simulation(case, "mujoco")
         if not gated:
-            sim._physics.gate = None  # every boid in the broad phase, as before the gate
+            sim._physics.gate = None
         counts = []
         started = time.perf_counter()
         while not sim.done:
@@ -95,24 +94,18 @@ def gating(quick: bool) -> dict:
             if gated:
                 counts.append(int(np.count_nonzero(sim._physics.gate.on)))
         wall = time.perf_counter() - started
-        key = "gated" if gated else "ungated"
-        out[key] = {"rtf": sim.steps * base.dt / wall, "steps": sim.steps,
-                    "collisions": len(sim.collisions)}
+        boids = sim._physics.steppers.summary(("boids",))
+        out[key] = {"integration": method, "rtf": sim.steps * base.dt / wall,
+                    "steps": sim.steps, "collisions": len(sim.collisions),
+                    "boid_steps_per_period": boids["accepted_steps"] / sim.steps
+                    if "accepted_steps" in boids else 1.0}
         if gated:
             out[key]["on_per_step"] = {"mean": float(np.mean(counts)),
-                                      "q99": float(np.quantile(counts, 0.99)),
-                                      "max": int(np.max(counts))}
+                                       "q99": float(np.quantile(counts, 0.99)),
+                                       "max": int(np.max(counts))}
         print(f"large_swarm {key}: {out[key]['rtf']:.1f}x", file=sys.stderr)
     out["speedup"] = out["gated"]["rtf"] / out["ungated"]["rtf"]
     out["target_rtf"] = TARGETS["large_swarm_rtf"]
-    sim = Simulation(replace(base, integration=replace(base.integration, method="dopri5")),
-                     "mujoco")
-    started = time.perf_counter()
-    sim.step(n=DOPRI5_PERIODS)
-    out["dopri5_gated"] = {"periods": DOPRI5_PERIODS,
-                           "ms_per_period": 1e3 * (time.perf_counter() - started)
-                           / DOPRI5_PERIODS,
-                           "boid_steps": sim._physics.steppers.summary(("boids",))}
     return out
 
 
@@ -199,16 +192,14 @@ def markdown(results: dict) -> str:
                      f"{row['ratio']:.2f} | >= {row['target']} |")
     gate = results["gating"]
     on = gate["gated"]["on_per_step"]
-    lines.append(f"| large_swarm on MuJoCo ({gate['simulated_s']:g} s, rk4), gated / ungated | "
-                 f"{gate['gated']['rtf']:.1f}x / {gate['ungated']['rtf']:.1f}x (x"
+    dopri5 = gate["dopri5_gated"]
+    lines.append(f"| large_swarm on MuJoCo ({gate['simulated_s']:g} s), gated: dopri5 (the "
+                 f"default) / rk4; rk4 ungated | {dopri5['rtf']:.1f}x "
+                 f"({dopri5['boid_steps_per_period']:.2f} boid steps per period) / "
+                 f"{gate['gated']['rtf']:.1f}x; {gate['ungated']['rtf']:.1f}x (gate x"
                  f"{gate['speedup']:.2f}); boids on per period: mean {on['mean']:.1f}, 99 % "
                  f"{on['q99']:.0f}, max {on['max']} of {gate['boids']} | >= "
                  f"{gate['target_rtf']:g}x |")
-    dopri5 = gate["dopri5_gated"]
-    lines.append(f"| large_swarm on MuJoCo under dopri5 (the default), gated | "
-                 f"{dopri5['ms_per_period']:.0f} ms per period "
-                 f"({dopri5['boid_steps']['accepted_steps'] / dopri5['periods']:.0f} boid "
-                 f"steps per period) | - |")
     clip_row = results["clip"]
     lines.append(f"| paper's steering-limited ode run ({clip_row['simulated_s']:g} s), compiled "
                  f"/ numpy | {clip_row['compiled']['rtf']:.0f}x / {clip_row['numpy']['rtf']:.1f}x "
