@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 import pytest
+import yaml
 from conftest import REPO, scenario_dict, write_yaml
 
 from lbcs_mujoco.kernels.jit import COMPILE_NOTICE
@@ -112,3 +113,120 @@ def test_a_dopri5_run_loads_no_rk4_kernel(tmp_path: Path) -> None:
     # controls: the kernels a scenario does call are there
     assert _loaded(tmp_path, "mujoco", integration={"method": "rk4"},
                    controller={"kind": "cbf"}) == {"rk4": True, "dopri5": False, "cbf": True}
+
+
+# ---------------------------------------------------------------------------------------------
+# On a cold cache with two cores a helper process compiles the ideal stepper meanwhile
+
+
+# In a fresh process: ensure_compiled of two tiny kernels with a stand-in helper holding the
+# second; prints what was asked of the helper, and the kernels' results.
+RECORDER_SCRIPT = """
+import sys
+sys.path.insert(0, sys.argv[1])
+from numba import types
+from lbcs_mujoco.kernels.jit import ensure_compiled
+import tiny
+entries = [(tiny.twice, (types.float64,)), (tiny.thrice, (types.float64,))]
+class Recorder:
+    entries, calls = entries[1:], []
+    def start(self):
+        self.calls.append("start")
+        return True
+    def wait(self):
+        self.calls.append("wait")
+        return True
+    def stop(self):
+        self.calls.append("stop")
+helper = Recorder()
+ensure_compiled(entries, helper)
+print(",".join(helper.calls) or "-", tiny.twice(2.0), tiny.thrice(2.0))
+"""
+
+
+def test_a_cold_cache_starts_the_helper_and_a_warm_one_does_not(tmp_path: Path) -> None:
+    (tmp_path / "tiny.py").write_text(
+        "from numba import njit\n\n\n@njit(cache=True)\ndef twice(x):\n    return 2 * x\n"
+        "\n\n@njit(cache=True)\ndef thrice(x):\n    return 3 * x\n", encoding="utf-8")
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+
+    def run() -> str:
+        done = subprocess.run([sys.executable, "-c", RECORDER_SCRIPT, str(tmp_path)], cwd=REPO,
+                              env=env, capture_output=True, text=True, timeout=300)
+        assert done.returncode == 0, done.stderr
+        return done.stdout.split()
+
+    assert run() == ["start,wait", "4.0", "6.0"]  # cold: started, waited for, then loaded
+    assert run() == ["-", "4.0", "6.0"]  # warm: no helper
+
+
+def test_the_helper_needs_a_second_core_and_a_group(monkeypatch) -> None:
+    from lbcs_mujoco.kernels import background, engine
+
+    assert engine.helper_entries(["dopri5"]) == [engine.KERNEL_GROUPS["core"][0],
+                                                 engine.KERNEL_GROUPS["dopri5"][0]]
+    monkeypatch.setattr(background, "usable_cores", lambda: 1)
+    assert background.CompileHelper(["dopri5"], []).start() is False
+    monkeypatch.setattr(background, "usable_cores", lambda: 2)
+    assert background.CompileHelper([], []).start() is False
+
+
+# A cold compile of the paper run's groups in a fresh process, the helper as it is (HELPER),
+# never started (SERIAL) or failing at once (BROKEN: its command exits 1); then a short ode
+# run whose final state is saved, and the cache misses of the compile.
+HELPER_SCRIPT = """
+import json, subprocess, sys
+import numpy as np
+from lbcs_mujoco.kernels import background, engine
+if sys.argv[1] == "SERIAL":
+    background.CompileHelper.start = lambda self: False
+if sys.argv[1] == "BROKEN":
+    def broken(self):
+        self._process = subprocess.Popen([sys.executable, "-c", "raise SystemExit(1)"])
+        return True
+    background.CompileHelper.start = broken
+engine.compile_kernels("core", "dopri5")
+misses = sum(sum(d.stats.cache_misses.values()) for d, _ in engine.ENTRY_POINTS)
+from lbcs_mujoco.scenario import load_scenario
+from lbcs_mujoco.simulation import Simulation
+sim = Simulation(load_scenario(sys.argv[2]), "ode")
+while not sim.done:
+    sim.step()
+np.save(sys.argv[3], np.concatenate([sim.car_state.ravel(), sim.boid_pos.ravel()]))
+print(json.dumps({"misses": misses}))
+"""
+
+
+def _compile_and_run(tmp_path: Path, cache: Path, mode: str, name: str) -> tuple[dict, str]:
+    import numpy as np
+
+    scenario = write_yaml(tmp_path / "dense.yaml", {
+        **yaml.safe_load((REPO / "scenarios" / "challenge" / "dense_swarm.yaml")
+                         .read_text(encoding="utf-8")),
+        "time": {"duration": 3, "dt": 0.01}})
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache)}
+    done = subprocess.run([sys.executable, "-c", HELPER_SCRIPT, mode, str(scenario),
+                           str(tmp_path / f"{name}.npy")], cwd=tmp_path, env=env,
+                          capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0, done.stderr
+    return ({**json.loads(done.stdout.strip().splitlines()[-1]),
+             "state": np.load(tmp_path / f"{name}.npy")}, done.stderr)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="the helper needs a second core")
+def test_the_helper_caches_what_a_serial_compile_builds(tmp_path: Path) -> None:
+    import numpy as np
+
+    helped, stderr = _compile_and_run(tmp_path, tmp_path / "helped", "HELPER", "helped")
+    assert stderr.count(COMPILE_NOTICE) == 1, stderr  # one line, the helper is silent
+    serial, _ = _compile_and_run(tmp_path, tmp_path / "serial", "SERIAL", "serial")
+    # the helper compiled the ideal stepper: one miss fewer here than compiling it all
+    assert helped["misses"] == serial["misses"] - 1
+    assert np.array_equal(helped["state"], serial["state"])  # bit for bit
+    warm, stderr = _compile_and_run(tmp_path, tmp_path / "helped", "HELPER", "warm")
+    assert warm["misses"] == 0 and COMPILE_NOTICE not in stderr  # its cache is complete
+    # negative control: a helper that fails at once leaves its kernel to this process
+    broken, _ = _compile_and_run(tmp_path, tmp_path / "broken", "BROKEN", "broken")
+    assert broken["misses"] == serial["misses"]
+    assert np.array_equal(broken["state"], serial["state"])

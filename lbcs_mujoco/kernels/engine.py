@@ -27,6 +27,7 @@ from ..integrate import L_ROUNDOFF, MAX_SPLIT_DEPTH, lyapunov_checked
 from ..scenario import Scenario
 from . import ackermann, adaptive, apf, cbf, gate, glue, stepping
 from . import evaluation as kernels
+from .background import CompileHelper
 from .evaluation import (
     ALPHA,
     AVOID_RANGE,
@@ -98,6 +99,11 @@ KERNEL_GROUPS = {
     "apf": apf.ENTRY_POINTS,  # the apf baseline's sigma
 }
 ENTRY_POINTS = tuple(entry for group in KERNEL_GROUPS.values() for entry in group)
+# On a cold cache the ideal stepper of the integration method (its group's first entry,
+# ideal_step or ideal_period: after the evaluation it calls, the costliest compile) compiles
+# in a helper process (background.py) while this one compiles the rest; the helper compiles
+# the evaluation (the core's first entry) before it, as here, so it caches the same code.
+HELPER_GROUPS = ("rk4", "dopri5")
 _compiled: set[str] = set()
 
 # The Evaluation is built without its frozen dataclass __init__ (1.2 us of a ~4 us call):
@@ -126,14 +132,24 @@ def kernel_groups(scenario: Scenario) -> tuple[str, ...]:
 def compile_kernels(*groups: str) -> float | None:
     """Compile or load the kernels of `groups` (KERNEL_GROUPS' names; all of them when none
     is named), the core first, each group once per process (jit.ensure_compiled: one line on
-    stderr when it compiles). Returns the compile time, None when cached or already done."""
-    wanted = [name for name in ("core", *(groups or KERNEL_GROUPS)) if name not in _compiled]
+    stderr when it compiles; the ideal stepper in a helper process meanwhile, on two cores).
+    Returns the compile time, None when cached or already done."""
+    wanted = list(dict.fromkeys(name for name in ("core", *(groups or KERNEL_GROUPS))
+                                if name not in _compiled))
     if not wanted:
         return None
-    entries = [entry for name in dict.fromkeys(wanted) for entry in KERNEL_GROUPS[name]]
-    elapsed = ensure_compiled(entries)
+    entries = [entry for name in wanted for entry in KERNEL_GROUPS[name]]
+    aside = [name for name in wanted if name in HELPER_GROUPS]
+    helper = CompileHelper(aside, [KERNEL_GROUPS[name][0] for name in aside])
+    elapsed = ensure_compiled(entries, helper if aside else None)
     _compiled.update(wanted)
     return elapsed
+
+
+def helper_entries(groups: list[str]) -> list[tuple]:
+    """What a compile helper compiles for the stepper `groups`: the evaluation, then each
+    group's ideal stepper."""
+    return [KERNEL_GROUPS["core"][0], *(KERNEL_GROUPS[name][0] for name in groups)]
 
 
 def _as_input(value: object) -> np.ndarray:

@@ -1,0 +1,82 @@
+"""A cold compile on two cores: one helper process compiles some kernels into numba's cache
+while the calling process compiles the others, and the caller then loads those from the
+cache.
+
+    helper = CompileHelper(["dopri5"], entries)   # entries: its (dispatcher, signature) pairs
+    if helper.start(): ...                        # False on one core: compile everything here
+    helper.wait()                                 # after the caller's own part; True if it ran
+
+For the stepper groups `engine.helper_entries` names what the helper compiles: the
+evaluation, then the ideal stepper that calls it, as the caller would, so the code it caches
+is what a serial compile builds (the tests compare trajectories bit for bit). It shares the
+caller's environment, hence its cache folder (jit.cache_location). Whatever happens to it,
+the caller compiles or loads every entry itself afterwards: a helper that failed costs
+time, never a kernel.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+
+def usable_cores() -> int:
+    """The cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+class CompileHelper:
+    """A helper process compiling `groups` (engine.KERNEL_GROUPS' names), whose entries are
+    `entries`."""
+
+    def __init__(self, groups: Sequence[str], entries: Sequence[tuple]) -> None:
+        self.groups = list(groups)
+        self.entries = list(entries)
+        self._process: subprocess.Popen | None = None
+
+    def start(self) -> bool:
+        """Start the helper when there is a second core for it; whether it started."""
+        if not self.groups or usable_cores() < 2:
+            return False
+        # the folder holding this package first on the path, however the caller found it
+        root = str(Path(__file__).resolve().parents[2])
+        path = os.environ.get("PYTHONPATH")
+        env = {**os.environ, "PYTHONPATH": root + (os.pathsep + path if path else "")}
+        try:
+            self._process = subprocess.Popen(
+                [sys.executable, "-m", "lbcs_mujoco.kernels.background", *self.groups],
+                env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL)
+        except OSError:
+            return False
+        return True
+
+    def wait(self) -> bool:
+        """Wait for the helper; whether it compiled its groups."""
+        return self._process is not None and self._process.wait() == 0
+
+    def stop(self) -> None:
+        """End the helper now (the caller was interrupted or failed)."""
+        if self._process is not None and self._process.poll() is None:
+            self._process.kill()
+            self._process.wait()
+
+
+def main(groups: Sequence[str]) -> int:
+    """The helper's work: compile `groups` the way the caller would, without a notice."""
+    from .engine import helper_entries
+
+    for dispatcher, signature in helper_entries(groups):
+        dispatcher.compile(signature)
+        dispatcher.disable_compile()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
