@@ -1,7 +1,8 @@
 """Cold compile of the LbCS kernels: each entry point's compile time in a fresh process with an
 empty numba cache, the warm (cached) load, and the number of specialisations compiled, for
 every kernel group and for the groups the paper scenario calls (a run compiles only those:
-kernels.kernel_groups); then
+kernels.kernel_groups), one entry after the other and as a run compiles them (on two cores a
+helper process compiles the ideal stepper meanwhile: kernels/background.py); then
 the README's first run (`run paper`, MuJoCo, its ode reference in a second process) cold and
 warm, and cold with the old behaviour (both processes compile at once) for the ratio.
 
@@ -60,6 +61,26 @@ print(json.dumps({"groups": groups, "import_s": imported, "entry_points": times,
 """
 
 
+# Run in the child: compile_kernels of the groups as a run does (the ideal stepper in a helper
+# process on two cores).
+AS_A_RUN = r"""
+import json, sys, time
+started = time.perf_counter()
+from lbcs_mujoco.kernels import engine
+engine.compile_kernels(*sys.argv[1].split(","))
+print(json.dumps({"groups": sys.argv[1].split(","), "total_s": time.perf_counter() - started}))
+"""
+
+
+def _as_a_run(cache_dir: str, groups: str) -> dict:
+    env = {**os.environ, "NUMBA_CACHE_DIR": cache_dir}
+    load_before = os.getloadavg()[0]
+    out = subprocess.run([sys.executable, "-c", AS_A_RUN, groups], env=env, capture_output=True,
+                         text=True, check=True).stdout
+    return {**json.loads(out.strip().splitlines()[-1]), "load_1min_before": load_before,
+            "load_1min_after": os.getloadavg()[0]}
+
+
 def _measure(cache_dir: str, groups: str) -> dict:
     env = {**os.environ, "NUMBA_CACHE_DIR": cache_dir}
     load_before = os.getloadavg()[0]
@@ -107,6 +128,8 @@ def main() -> None:
     paper_groups = ",".join(kernel_groups(load_scenario(REPO / "scenarios" / "paper.yaml")))
     with tempfile.TemporaryDirectory() as cache:
         paper = _measure(cache, paper_groups)
+    with tempfile.TemporaryDirectory() as cache:
+        paper_as_a_run = _as_a_run(cache, paper_groups)
     runs = []
     with tempfile.TemporaryDirectory() as work:
         for mode in ("NEW", "OLD"):
@@ -115,7 +138,8 @@ def main() -> None:
         runs.append({**_run(os.path.join(work, "cache-NEW"), os.path.join(work, "NEW"), "NEW",
                             video), "cache": "warm"})
     new, old = runs[:2]
-    result = {"cold": cold, "warm": warm, "paper_cold": paper, "runs": runs,
+    result = {"cold": cold, "warm": warm, "paper_cold": paper,
+              "paper_cold_as_a_run": paper_as_a_run, "runs": runs,
               "cold_run_ratio_old_over_new": old["wall_s"] / new["wall_s"],
               "cpu_count": os.cpu_count(), "python": sys.version.split()[0]}
     RESULTS.mkdir(exist_ok=True)
@@ -126,7 +150,8 @@ def main() -> None:
     for name, seconds in cold["entry_points"]:
         print(f"  {seconds:7.2f} s  {name}")
     print("specialisations:", cold["specialisations"])
-    print(f"the paper run's groups ({paper_groups}) cold: {paper['total_s']:.1f} s")
+    print(f"the paper run's groups ({paper_groups}) cold: {paper['total_s']:.1f} s one entry "
+          f"after the other, {paper_as_a_run['total_s']:.1f} s as a run compiles them")
     for run in runs:
         print(f"run paper ({run['cache']} cache, {run['mode']}): {run['wall_s']:.1f} s, "
               f"{run['compile_notices']} compile notice(s), load "

@@ -230,3 +230,22 @@ def test_the_helper_caches_what_a_serial_compile_builds(tmp_path: Path) -> None:
     broken, _ = _compile_and_run(tmp_path, tmp_path / "broken", "BROKEN", "broken")
     assert broken["misses"] == serial["misses"]
     assert np.array_equal(broken["state"], serial["state"])
+
+
+def test_a_study_compiles_the_union_of_its_runs_groups_once(monkeypatch) -> None:
+    import lbcs_mujoco.kernels as kernels
+    from lbcs_mujoco.study.batch import _prepare_kernels
+
+    asked: list[tuple] = []
+    monkeypatch.setattr(kernels, "compile_kernels", lambda *groups: asked.append(groups))
+    lbcs, cbf = scenario_dict(), scenario_dict(controller={"kind": "cbf"})
+    bad = scenario_dict(controller={"kind": "cbf"}, integration={"method": "rk4"},
+                        time={"duration": -1})
+    tasks = [{"raw": lbcs, "seed": 0}, {"raw": lbcs, "seed": 1}, {"raw": cbf, "seed": 0},
+             {"raw": bad, "seed": 0}]
+    _prepare_kernels(tasks, "local")
+    assert asked == [("core", "dopri5", "cbf")]  # the invalid run adds nothing (no rk4)
+    _prepare_kernels(tasks, "ray")
+    numpy_only = scenario_dict(controller={"engine": "numpy"})
+    _prepare_kernels([{"raw": numpy_only, "seed": 0}], "local")
+    assert asked == [("core", "dopri5", "cbf")]  # nothing for Ray workers or numpy runs

@@ -78,13 +78,19 @@ def _prepare_kernels(tasks: list[dict], engine: str) -> None:
     if engine != "local":
         return
     groups: dict[str, None] = {}
+    seen: set[str] = set()
     for task in tasks:
-        if "raw" not in task:
+        raw = task.get("raw")
+        # the groups follow the controller, mapping and integration: one scenario of each
+        key = repr([raw.get(name) for name in ("controller", "mapping", "integration")]) \
+            if isinstance(raw, dict) else None
+        if key is None or key in seen:
             continue
         try:
-            scenario = scenario_from_dict(task["raw"], task.get("source", "task"))
+            scenario = scenario_from_dict(raw, task.get("source", "task"))
         except ScenarioError:
             continue  # its run records the error
+        seen.add(key)
         if scenario.controller.engine == "compiled":
             from ..kernels import kernel_groups
 
