@@ -6,9 +6,10 @@ cache.
     if helper.start(): ...                        # False on one core: compile everything here
     helper.wait()                                 # after the caller's own part; True if it ran
 
-For the stepper groups `engine.helper_entries` names what the helper compiles: the
-evaluation, then the ideal stepper that calls it, as the caller would, so the code it caches
-is what a serial compile builds (the tests compare trajectories bit for bit). It shares the
+The helper process is `python -m lbcs_mujoco.kernels.compile_helper GROUP...`; for the
+stepper groups `engine.helper_entries` names what it compiles: the evaluation, then the
+ideal stepper that calls it, as the caller would, so the code it caches is what a serial
+compile builds (the tests compare trajectories bit for bit). It shares the
 caller's environment, hence its cache folder (jit.cache_location). Whatever happens to it,
 the caller compiles or loads every entry itself afterwards: a helper that failed costs
 time, never a kernel.
@@ -50,7 +51,7 @@ class CompileHelper:
         env = {**os.environ, "PYTHONPATH": root + (os.pathsep + path if path else "")}
         try:
             self._process = subprocess.Popen(
-                [sys.executable, "-m", "lbcs_mujoco.kernels.background", *self.groups],
+                [sys.executable, "-m", "lbcs_mujoco.kernels.compile_helper", *self.groups],
                 env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                 stderr=subprocess.DEVNULL)
         except OSError:
@@ -66,17 +67,3 @@ class CompileHelper:
         if self._process is not None and self._process.poll() is None:
             self._process.kill()
             self._process.wait()
-
-
-def main(groups: Sequence[str]) -> int:
-    """The helper's work: compile `groups` the way the caller would, without a notice."""
-    from .engine import helper_entries
-
-    for dispatcher, signature in helper_entries(groups):
-        dispatcher.compile(signature)
-        dispatcher.disable_compile()
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))
