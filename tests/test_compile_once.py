@@ -249,3 +249,19 @@ def test_a_study_compiles_the_union_of_its_runs_groups_once(monkeypatch) -> None
     numpy_only = scenario_dict(controller={"engine": "numpy"})
     _prepare_kernels([{"raw": numpy_only, "seed": 0}], "local")
     assert asked == [("core", "dopri5", "cbf")]  # nothing for Ray workers or numpy runs
+
+
+def test_no_helper_when_only_other_kernels_are_missing(tmp_path: Path) -> None:
+    """The helper's own kernel cached, another not: this process compiles that one alone."""
+    (tmp_path / "tiny.py").write_text(
+        "from numba import njit\n\n\n@njit(cache=True)\ndef twice(x):\n    return 2 * x\n"
+        "\n\n@njit(cache=True)\ndef thrice(x):\n    return 3 * x\n", encoding="utf-8")
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    warm_thrice = ("import sys; sys.path.insert(0, sys.argv[1]); import tiny; "
+                   "print(tiny.thrice(1.0))")
+    subprocess.run([sys.executable, "-c", warm_thrice, str(tmp_path)], env=env, check=True,
+                   timeout=300, capture_output=True)
+    done = subprocess.run([sys.executable, "-c", RECORDER_SCRIPT, str(tmp_path)], cwd=REPO,
+                          env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["-", "4.0", "6.0"]  # twice compiled here, no helper

@@ -109,14 +109,17 @@ def ensure_compiled(entries: list[tuple[object, tuple]], helper=None) -> float |
     from compiling again: a call with other argument types is a TypeError, never a silent
     recompile, and a later entry calling an earlier one uses its code (by safe conversion).
     When anything has to be compiled, one line on stderr says so with the time it took; a
-    cached run prints nothing. `helper` (background.CompileHelper), on a cold cache, compiles
-    its entries in another process meanwhile; they are loaded here after the others. Returns
-    the compile time in seconds, or None when everything came from the cache."""
+    cached run prints nothing. `helper` (background.CompileHelper), when its entries are not
+    cached, compiles them in another process meanwhile; they are loaded here after the
+    others. Returns the compile time in seconds, or None when everything came from the
+    cache."""
     started = time.perf_counter()
     announced = not all(_in_cache(d, s) for d, s in entries)
     if announced:
         print(COMPILE_NOTICE, end="", file=sys.stderr, flush=True)
-    deferred = helper.entries if announced and helper is not None and helper.start() else []
+    aside = announced and helper is not None and not all(_in_cache(d, s)
+                                                          for d, s in helper.entries)
+    deferred = helper.entries if aside and helper.start() else []
     try:
         for dispatcher, signature in [entry for entry in entries if entry not in deferred]:
             dispatcher.compile(signature)
