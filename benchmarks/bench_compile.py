@@ -72,19 +72,11 @@ print(json.dumps({"groups": sys.argv[1].split(","), "total_s": time.perf_counter
 """
 
 
-def _as_a_run(cache_dir: str, groups: str) -> dict:
+def _measure(cache_dir: str, groups: str, script: str = CHILD) -> dict:
+    """`script` (CHILD or AS_A_RUN) for `groups` in a fresh process with its own cache."""
     env = {**os.environ, "NUMBA_CACHE_DIR": cache_dir}
     load_before = os.getloadavg()[0]
-    out = subprocess.run([sys.executable, "-c", AS_A_RUN, groups], env=env, capture_output=True,
-                         text=True, check=True).stdout
-    return {**json.loads(out.strip().splitlines()[-1]), "load_1min_before": load_before,
-            "load_1min_after": os.getloadavg()[0]}
-
-
-def _measure(cache_dir: str, groups: str) -> dict:
-    env = {**os.environ, "NUMBA_CACHE_DIR": cache_dir}
-    load_before = os.getloadavg()[0]
-    out = subprocess.run([sys.executable, "-c", CHILD, groups], env=env, capture_output=True,
+    out = subprocess.run([sys.executable, "-c", script, groups], env=env, capture_output=True,
                          text=True, check=True).stdout
     return {**json.loads(out.strip().splitlines()[-1]), "load_1min_before": load_before,
             "load_1min_after": os.getloadavg()[0]}
@@ -129,7 +121,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as cache:
         paper = _measure(cache, paper_groups)
     with tempfile.TemporaryDirectory() as cache:
-        paper_as_a_run = _as_a_run(cache, paper_groups)
+        paper_as_a_run = _measure(cache, paper_groups, AS_A_RUN)
     runs = []
     with tempfile.TemporaryDirectory() as work:
         for mode in ("NEW", "OLD"):

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 import yaml
-from common import machine
+from common import machine, write_results
 
 from lbcs_mujoco.controller import Controller
 from lbcs_mujoco.pipeline import simulate
@@ -151,9 +151,4 @@ def run(quick: bool = False) -> dict:
 if __name__ == "__main__":
     args = [a for a in sys.argv[1:] if a != "--quick"]
     out = Path(args[0] if args else HERE / "results" / "policies.json")
-    started = time.perf_counter()
-    results = run("--quick" in sys.argv)
-    results["wall_s"] = time.perf_counter() - started
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(results, indent=2) + "\n")
-    print(f"wrote {out} ({results['wall_s']:.0f} s)", file=sys.stderr)
+    write_results(out, lambda: run("--quick" in sys.argv))

@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 from bench_policies import crossing_scene, recorded_states
-from common import machine
+from common import machine, write_results
 
 from lbcs_mujoco.pipeline import simulate
 from lbcs_mujoco.policies.cbf import SOLVERS, CbfPolicy
@@ -231,10 +231,4 @@ if __name__ == "__main__":
     if "--markdown" in sys.argv:
         print(markdown(json.loads(out.read_text())))
         sys.exit(0)
-    started = time.perf_counter()
-    results = run("--quick" in sys.argv)
-    results["wall_s"] = time.perf_counter() - started
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(results, indent=2) + "\n")
-    print(f"wrote {out} ({results['wall_s']:.0f} s)", file=sys.stderr)
-    print(markdown(results))
+    print(markdown(write_results(out, lambda: run("--quick" in sys.argv))))

@@ -2,14 +2,18 @@
 
     seconds = median_time(lambda: controller.evaluate(x, b), repeats=50)
     scenario = synthetic_scenario(boids=1000, cars=10)
+    results = write_results(out, lambda: run(quick))   # timed, written as JSON
 """
 
 from __future__ import annotations
 
+import json
 import platform
 import statistics
+import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 
@@ -63,3 +67,15 @@ def machine() -> dict:
     return {"machine": platform.machine(), "processor": platform.processor(),
             "cpus": os.cpu_count(), "python": platform.python_version(),
             "numpy": np.__version__}
+
+
+def write_results(out: Path, produce: Callable[[], dict]) -> dict:
+    """`produce()`'s results with their `wall_s`, written to `out` as JSON (one line on stderr
+    says where)."""
+    started = time.perf_counter()
+    results = produce()
+    results["wall_s"] = time.perf_counter() - started
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(results, indent=2) + "\n")
+    print(f"wrote {out} ({results['wall_s']:.0f} s)", file=sys.stderr)
+    return results

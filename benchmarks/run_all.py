@@ -13,9 +13,7 @@ absolute figures are not.
 
 from __future__ import annotations
 
-import json
 import sys
-import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
@@ -29,11 +27,14 @@ import bench_controller  # noqa: E402
 import bench_kernels  # noqa: E402
 import bench_loop  # noqa: E402
 import bench_physics  # noqa: E402
-from common import machine  # noqa: E402
+from common import machine, write_results  # noqa: E402
 
 
 def run_all(out: Path, quick: bool = False) -> dict:
-    started = time.perf_counter()
+    return write_results(out, lambda: _sections(quick))
+
+
+def _sections(quick: bool) -> dict:
     results: dict = {"machine": machine(), "quick": quick}
     results["controller"] = bench_controller.run(quick)
     results["kernels"] = bench_kernels.run(quick)
@@ -45,10 +46,6 @@ def run_all(out: Path, quick: bool = False) -> dict:
         results["render"] = render_bench.run(quick)
     except Exception as err:  # rendering is optional on a machine without GL
         results["render"] = {"skipped": f"{type(err).__name__}: {err}"}
-    results["wall_s"] = time.perf_counter() - started
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(results, indent=2) + "\n")
-    print(f"wrote {out} ({results['wall_s']:.0f} s)", file=sys.stderr)
     return results
 
 

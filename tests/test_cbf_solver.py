@@ -36,14 +36,19 @@ def recorded(scenario, every: int = 4) -> list[tuple]:
     return states
 
 
+def case_scenario(case: str):
+    """The crowd above, or a ring of boids that needs the slack (test_baselines)."""
+    return make_scenario(**CROWD) if case == "crowd" else \
+        scenario_from_dict(ring_scenario(1.43), "ring.yaml")
+
+
 def replay(policy: CbfPolicy, states: list[tuple]) -> np.ndarray:
     return np.array([policy.act(t, cars, boids) for t, cars, boids in states])
 
 
 @pytest.mark.parametrize("case", ["crowd", "ring"])
 def test_direct_daqp_gives_the_qpsolvers_sigma(case):
-    scenario = make_scenario(**CROWD) if case == "crowd" else \
-        scenario_from_dict(ring_scenario(1.43), "ring.yaml")
+    scenario = case_scenario(case)
     states = recorded(scenario)
     params = dict(scenario.controller.params)
     direct = CbfPolicy(scenario, params)
@@ -83,8 +88,7 @@ def row_mismatch(a: CbfPolicy, b: CbfPolicy, states: list[tuple]) -> tuple[float
 
 @pytest.mark.parametrize("case", ["crowd", "ring"])
 def test_compiled_rows_match_numpy(case):
-    scenario = make_scenario(**CROWD) if case == "crowd" else \
-        scenario_from_dict(ring_scenario(1.43), "ring.yaml")
+    scenario = case_scenario(case)
     states = recorded(scenario)
     params = dict(scenario.controller.params)
     compiled = CbfPolicy(scenario, params, engine="compiled")

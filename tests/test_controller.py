@@ -101,15 +101,22 @@ def test_paper_gradient_matches_when_boids_are_far():
     np.testing.assert_allclose(paper_f[:, :2], ev.f[:, :2], rtol=1e-8, atol=1e-9)
 
 
-@pytest.mark.parametrize("seed", [0, 1])
-def test_closed_form_dLdt_equals_chain_rule(seed):
-    scenario, controller, cars, _, ev, fd_cars, fd_boids = evaluated_random_state(seed)
+def assert_closed_form_is_the_chain_rule(scenario, controller, cars, ev, fd_cars,
+                                         fd_boids) -> None:
+    """Exact mode: dL/dt = -sum delta v^2 - sum alpha |Lx|^2 < 0, the evaluation's dL/dt is
+    it, and so is the chain rule with the finite-difference gradient of L."""
     xdot = car_derivative(cars, ev.sigma, scenario.cars.length / 2)
     chain = np.sum(fd_cars * xdot) + np.sum(fd_boids * ev.boid_vel)
     closed = controller.closed_form_dLdt(cars, ev.boid_grad)
     assert closed < 0
     assert ev.dLdt == pytest.approx(closed, rel=1e-9)
     assert chain == pytest.approx(closed, rel=1e-6)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_closed_form_dLdt_equals_chain_rule(seed):
+    scenario, controller, cars, _, ev, fd_cars, fd_boids = evaluated_random_state(seed)
+    assert_closed_form_is_the_chain_rule(scenario, controller, cars, ev, fd_cars, fd_boids)
 
 
 def test_paper_dLdt_is_the_true_derivative_not_the_closed_form():

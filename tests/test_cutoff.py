@@ -8,11 +8,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from conftest import MULTI, make_scenario
-from test_controller import numeric_gradient, relative_error
+from test_controller import (
+    assert_closed_form_is_the_chain_rule,
+    numeric_gradient,
+    relative_error,
+)
 from test_kernels import evaluation_mismatch, random_state
 
 from lbcs_mujoco import controller as controller_module
-from lbcs_mujoco.controller import Controller, car_derivative
+from lbcs_mujoco.controller import Controller
 from lbcs_mujoco.cutoff import default_width, smoothstep
 from lbcs_mujoco.kernels import CompiledController
 from lbcs_mujoco.ode import initial_state
@@ -182,12 +186,7 @@ def test_closed_form_dLdt_equals_chain_rule_with_the_switch(seed):
     assert pairs_in_band(scenario, boids) > 0
     ev = controller.evaluate(cars, boids)
     fd_cars, fd_boids = numeric_gradient(controller, cars, boids)
-    xdot = car_derivative(cars, ev.sigma, scenario.cars.length / 2)
-    chain = np.sum(fd_cars * xdot) + np.sum(fd_boids * ev.boid_vel)
-    closed = controller.closed_form_dLdt(cars, ev.boid_grad)
-    assert closed < 0
-    assert ev.dLdt == pytest.approx(closed, rel=1e-9)
-    assert chain == pytest.approx(closed, rel=1e-6)
+    assert_closed_form_is_the_chain_rule(scenario, controller, cars, ev, fd_cars, fd_boids)
 
 
 def test_negative_control_paper_mode_dLdt_is_not_the_closed_form():
