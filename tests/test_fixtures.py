@@ -1,45 +1,114 @@
-"""Behaviour fixtures (issue 10): the first 5 simulated seconds of two bundled scenarios on both
-backends, saved from main before the Simulation refactor (tests/fixtures/make_fixtures.py).
-Every array must be bit-identical: a refactor that changes one float fails here."""
+"""Behaviour fixtures: the first 5 simulated seconds of two bundled scenarios on both backends
+(tests/fixtures/make_fixtures.py). On the machine a fixture was made on (its stored fingerprint,
+tests/fixtures/machine.py) every array must be bit-identical: a change that moves one float
+fails. Elsewhere every array must lie within the backend's stated tolerance (docs/numerics.md,
+"Across machines"). `test_on_another_machine` runs these checks again, with the compiled kernels'
+whole-run check against the numpy reference (tests/test_engine.py), in a process that compiles
+for a generic CPU with numpy's SIMD dispatch switched off, as another computer would."""
 
 from __future__ import annotations
 
+import os
+import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from lbcs_mujoco.pipeline import run_backend
-
 sys.path.insert(0, str(Path(__file__).resolve().parent / "fixtures"))
-from make_fixtures import BACKENDS, HERE, SCENARIOS, fixture_scenario
+from machine import TOLERANCE, compare_arrays, decode, fingerprint
+from make_fixtures import (
+    BACKENDS,
+    FINGERPRINT_KEY,
+    HERE,
+    SCENARIOS,
+    fixture_arrays,
+    fixture_scenario,
+)
+from perturb import frozen, law_changed
+
+FIXTURES = HERE
+
+# Set in the emulated machine's process: its fingerprint differs, so the tolerance must be used.
+EXPECT_TOLERANCE = "LBCS_FIXTURES_EXPECT_TOLERANCE"
+
+
+def _stored(name: str, backend: str) -> tuple[dict[str, np.ndarray], dict]:
+    with np.load(HERE / f"{name}_{backend}.npz") as data:
+        arrays = {key: data[key] for key in data.files if key != FINGERPRINT_KEY}
+        return arrays, decode(data[FINGERPRINT_KEY])
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("name", SCENARIOS)
-def test_trajectory_bit_identical_to_fixture(name: str, backend: str) -> None:
-    expected = np.load(HERE / f"{name}_{backend}.npz")
-    result = run_backend(fixture_scenario(name), backend)
-    tr = result.trajectory
-    got = {"t": tr.t, "cars": tr.cars, "boids": tr.boids, "L": tr.L, "dLdt": tr.dLdt,
-           "sigma": tr.sigma, "steer": tr.steer}
-    if backend == "mujoco":
-        got["qpos"] = result.extra_arrays["qpos"]
-    assert sorted(got) == sorted(expected.files)
-    for key, value in got.items():
-        np.testing.assert_array_equal(value, expected[key], err_msg=f"{name} {backend} {key}")
+def test_trajectory_matches_fixture(name: str, backend: str) -> None:
+    stored, made_on = _stored(name, backend)
+    got = fixture_arrays(fixture_scenario(name), backend)
+    assert sorted(got) == sorted(stored)
+    how = compare_arrays(got, stored, made_on, backend, label=f"{name} {backend}")
+    if os.environ.get(EXPECT_TOLERANCE):
+        assert how == "tolerance"
 
 
-def test_fixture_check_can_fail() -> None:
-    """Negative control: a one-ulp change to the start of a car is seen."""
-    from dataclasses import replace
+def test_fixtures_know_where_they_were_made() -> None:
+    for name in SCENARIOS:
+        for backend in BACKENDS:
+            made_on = _stored(name, backend)[1]
+            assert set(made_on) == set(fingerprint())
+            assert made_on["numba_cpu"] and made_on["numpy_simd"]
 
+
+def test_exact_check_can_fail() -> None:
+    """Negative control of the exact comparison: a one-ulp change to the start of a car."""
     scenario = fixture_scenario("crossing")
     start = scenario.cars.start.copy()
     start[0, 0] = np.nextafter(start[0, 0], np.inf)
-    start.setflags(write=False)
-    moved = replace(scenario, cars=replace(scenario.cars, start=start))
-    tr = run_backend(replace(moved, duration=0.5), "ode").trajectory
-    expected = np.load(HERE / "crossing_ode.npz")
-    assert not np.array_equal(tr.cars, expected["cars"][: len(tr.t)])
+    moved = replace(scenario, cars=replace(scenario.cars, start=frozen(start)))
+    got = fixture_arrays(moved, "ode")
+    stored = fixture_arrays(scenario, "ode")
+    compare_arrays(stored, stored, fingerprint(), "ode")  # the same run passes exactly
+    with pytest.raises(AssertionError):
+        compare_arrays(got, stored, fingerprint(), "ode")
+    assert compare_arrays(got, stored, None, "ode") == "tolerance"  # round-off is tolerated
+
+
+@pytest.mark.parametrize(("backend", "relative"), [("ode", 1e-9), ("mujoco", 1e-2)])
+def test_toleranced_check_can_fail(backend: str, relative: float) -> None:
+    """Negative control of the toleranced comparison: one constant of the law changed by the
+    smallest relative amount docs/numerics.md says the backend's tolerance still detects."""
+    scenario = fixture_scenario("crossing")
+    stored = fixture_arrays(scenario, backend)
+    got = fixture_arrays(law_changed(scenario, relative), backend)
+    with pytest.raises(AssertionError, match="tolerance"):
+        compare_arrays(got, stored, None, backend)
+    assert TOLERANCE[backend] > 0
+
+
+def _emulated_environment(cache: Path) -> dict[str, str]:
+    """This machine as another computer: numba compiles for a generic x86-64 CPU into its own
+    cache, and numpy's dispatched SIMD levels (everything above its baseline) are switched off."""
+    from numpy._core._multiarray_umath import __cpu_dispatch__
+
+    return {**os.environ, "NUMBA_CPU_NAME": "generic", "NUMBA_CACHE_DIR": str(cache),
+            "NPY_DISABLE_CPU_FEATURES": " ".join(__cpu_dispatch__), EXPECT_TOLERANCE: "1"}
+
+
+@pytest.mark.skipif(bool(os.environ.get(EXPECT_TOLERANCE)), reason="already the other machine")
+def test_on_another_machine(tmp_path: Path) -> None:
+    env = _emulated_environment(tmp_path / "numba")
+    probe = subprocess.run(
+        [sys.executable, "-c", f"import sys; sys.path.insert(0, {str(FIXTURES)!r}); "
+         "import json, machine; print(json.dumps(machine.fingerprint()))"],
+        env=env, capture_output=True, text=True, check=True)
+    assert probe.stdout.strip() != "" and '"numba_cpu": "generic"' in probe.stdout
+    here = Path(__file__).resolve()
+    done = subprocess.run(
+        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", str(here),
+         str(here.parent / "test_engine.py"),
+         "-k", "matches_fixture or (compiled_whole_runs and crossing)"],
+        env=env, capture_output=True, text=True, cwd=here.parents[1])
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-2000:]
+    assert "6 passed" in done.stdout
+    assert any(tmp_path.joinpath("numba").rglob("*.nbi"))  # kernels compiled for "generic"
