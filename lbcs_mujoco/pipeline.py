@@ -13,11 +13,12 @@ run is long and a second core exists, else in this process afterwards.
 Files are written atomically; `report.json` goes last, so a folder whose report says
 `complete: true` holds a whole run. A diverged or interrupted run still writes its
 trajectory and a report with `complete: false` and the stop time and reason. The plots
-(`plots.py`) and the MP4 (`render.py`, after the simulation, from the recorded samples) are
-listed in the report under `outputs`, and so is `report.html` (`pages.run_page`: the run's
-page, written after the plots and the video and before report.json; `RunOptions(html=False)`
-skips it); a signal during rendering abandons the video (no partial MP4) and still writes the
-report. Check `gl.check_rendering()` before a run that
+(`plots.py`; `failure.png` of a failed run: `failure_plot.py`) and the MP4 (`render.py`,
+after the simulation, from the recorded samples) are listed in the report under `outputs`,
+and so is `report.html` (`pages.run_page`: the run's page, written after the plots and the
+video and before report.json; `RunOptions(html=False)` skips it); a signal during rendering
+abandons the video (no partial MP4) and still writes the report. Check
+`gl.check_rendering()` before a run that
 renders, so a machine without OpenGL fails before the simulation, not after it.
 """
 
@@ -58,6 +59,7 @@ class RunOptions:
     video_options: VideoOptions | None = None  # None: render.VideoOptions()
     convergence: bool = False  # run it again with finer numerics (numerics.refined_scenario)
     html: bool = True  # report.html
+    failure_plot: bool = False  # failure.png of a failed run even without `plots`
 
 
 # Rough cost model of one controller evaluation on a 2-core CPU (benchmarks/bench_controller):
@@ -170,6 +172,11 @@ def write_outputs(result: RunResult, out: OutputDir, options: RunOptions,
             from .plots import write_plots
 
             outputs["plots"] = write_plots(scenario, result.trajectory, result.extra_arrays, out)
+        if options.plots or options.failure_plot:
+            from .failure_plot import write_failure_plot
+
+            failure = write_failure_plot(scenario, result.trajectory, report, out)
+            outputs["plots"] += [failure] if failure else []
         if options.video:
             outputs["video"] = _render(scenario, result, out, options, should_stop)
         if options.html:
@@ -181,12 +188,16 @@ def write_outputs(result: RunResult, out: OutputDir, options: RunOptions,
 
 def _page(result: RunResult, report: dict, out: OutputDir, page: RunPage | None) -> str:
     from .pages.run_page import RunPage, rerun_command, write_run_page
+    from .pages.series import page_series
 
     if page is None:
         command = rerun_command(["run", result.scenario.source, "--backend", result.backend,
                                  "--out", str(out.path)])
         page = RunPage.for_file(result.scenario, command)
-    return write_run_page(out, report, page)
+    video = report["outputs"].get("video") or {}
+    series = page_series(result.scenario, result.trajectory,
+                         video_speed=video.get("speed") if video.get("file") else None)
+    return write_run_page(out, report, page, series)
 
 
 def _render(scenario: Scenario, result: RunResult, out: OutputDir, options: RunOptions,

@@ -11,9 +11,13 @@
 - `bounds.png`: v, w and the steering angle phi against +-v_max, +-w_max, +-phi_max; phi is
   left out (a gap) where the car stands still, |v| < monitor.STANDSTILL_SPEED, where
   atan(P w / v) does not say how its wheels are turned.
-- `clearance.png`: car-boid, car-car and car-wall clearance (protective disks) against zero.
+- `clearance.png`: car-boid, car-car and car-wall clearance (protective disks) against zero
+  (a panel only for the pairs the scenario has: a single car has no car-car panel).
 - `tracking.png`, MuJoCo runs only (`ode_cars` and `slip` in `extra`): the MuJoCo path over the
   ideal ode path, the position error between them, and the rear axle's lateral slip.
+
+`failure.png` (a failed run only, `failure_plot.py`) shows where and how it failed.
+`CAPTIONS` gives each figure the sentence the run's page shows under it.
 
 Clearances are recomputed from the recorded samples, so they can miss a minimum between two
 samples; `report.json` has the per-step minima (monitor.py).
@@ -29,6 +33,7 @@ import numpy as np
 from matplotlib.collections import EllipseCollection
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Polygon, Rectangle
+from matplotlib.ticker import FixedLocator, NullLocator
 
 from .model import _CAR_PALETTE as CAR_PALETTE
 from .model import _PALETTE as SWARM_PALETTE
@@ -42,6 +47,23 @@ PLOT_NAMES = ("topview.png", "lyapunov.png", "bounds.png", "clearance.png")
 TRACKING_NAME = "tracking.png"
 INSTANTS = (0.0, 0.2, 0.8, 1.0)  # fractions of the duration (the paper: t = 0, 100, 400, 500)
 DPI = 120
+CAPTIONS = {
+    "topview.png": "Top view at 0, 20, 80 and 100 % of the run: paths (travelled solid, still "
+                   "to come faint), start (o), target (star, heading arrow, tolerance circle), "
+                   "each car's body and protective disk, the boids coloured by swarm.",
+    "lyapunov.png": "The Lyapunov function L(t) and its sampled rate dL/dt, which Theorem 2 "
+                    "says stays <= 0 (dashed line).",
+    "bounds.png": "Speed v, yaw rate w and steering angle phi of each car against their bounds "
+                  "+-v_max, +-w_max, +-phi_max (dashed); phi is left out where the car "
+                  "stands still.",
+    "clearance.png": "Clearance between protective disks, car to boid, car to car and car to "
+                     "wall: a collision below 0.",
+    "tracking.png": "The MuJoCo path over the ideal model's path, the distance between them "
+                    "and the rear axle's lateral slip.",
+    "failure.png": "Where and how the run failed: the end of the run zoomed on each car that "
+                   "failed, what holds it ringed with its share of the repulsion, the final "
+                   "approach drawn strong; right, its distance to the target over time.",
+}
 
 
 def write_plots(scenario: Scenario, trajectory: Trajectory, extra: dict[str, np.ndarray],
@@ -60,7 +82,7 @@ def write_plots(scenario: Scenario, trajectory: Trajectory, extra: dict[str, np.
     names = []
     for name, make in figures:
         figure = make()
-        _save(figure, out.file(name))
+        save_figure(figure, out.file(name))
         names.append(name)
     return names
 
@@ -98,10 +120,11 @@ def topview_figure(scenario: Scenario, trajectory: Trajectory) -> Figure:
     t = trajectory.t
     for ax, fraction in zip(axes, INSTANTS, strict=True):
         i = int(np.argmin(np.abs(t - fraction * scenario.duration)))
-        _workspace(ax, scenario)
+        workspace(ax, scenario)
         _paths(ax, scenario, trajectory, i)
-        _boids(ax, scenario, trajectory.boids[i])
-        ax.set_title(f"t = {t[i]:.4g} s", fontsize=11)
+        boid_disks(ax, scenario, trajectory.boids[i])
+        ax.text(0.02, 0.97, f"t = {t[i]:.4g} s", transform=ax.transAxes, ha="left",
+                va="top", fontsize=11, bbox={"fc": "white", "ec": "0.6", "alpha": 0.85})
     figure.suptitle(f"{scenario.name}: top view", fontsize=13)
     return figure
 
@@ -117,7 +140,10 @@ def lyapunov_figure(scenario: Scenario, trajectory: Trajectory) -> Figure:
         top.set_yscale("log")
     bottom.plot(t, trajectory.dLdt, color="tab:blue", lw=1.0)
     bottom.axhline(0.0, color="k", lw=0.8, ls="--")
-    bottom.set_yscale("symlog", linthresh=_linthresh(trajectory.dLdt))
+    linthresh = symlog_linthresh(trajectory.dLdt)
+    bottom.set_yscale("symlog", linthresh=linthresh)
+    bottom.yaxis.set_major_locator(FixedLocator(symlog_ticks(trajectory.dLdt, linthresh)))
+    bottom.yaxis.set_minor_locator(NullLocator())
     bottom.set_ylabel("dL/dt")
     bottom.set_xlabel("t [s]")
     positive = int(np.sum(trajectory.dLdt > 0))
@@ -141,7 +167,7 @@ def bounds_figure(scenario: Scenario, trajectory: Trajectory) -> Figure:
                np.where(standstill, np.nan, trajectory.steer), cars.phi_max))
     for ax, (label, values, bound) in zip(axes, series, strict=True):
         for k, name in enumerate(cars.names):
-            color = _car_color(k)
+            color = car_color(k)
             ax.plot(t, values[:, k], color=color, lw=1.1, label=name)
             for sign in (1, -1):
                 ax.axhline(sign * float(bound[k]), color=color, lw=0.9, ls="--")
@@ -157,20 +183,17 @@ def bounds_figure(scenario: Scenario, trajectory: Trajectory) -> Figure:
 def clearance_figure(scenario: Scenario, trajectory: Trajectory) -> Figure:
     cars = scenario.cars
     values = clearances(scenario, trajectory)
-    figure = Figure(figsize=(9, 8), layout="constrained")
-    axes = figure.subplots(3, 1, sharex=True)
-    t = trajectory.t
     labels = {"boids": "car-boid", "cars": "car-car", "walls": "car-wall"}
-    for ax, key in zip(axes, ("boids", "cars", "walls"), strict=True):
+    keys = [key for key in labels if np.isfinite(values[key]).any()]
+    figure = Figure(figsize=(9, 1.2 + 2.3 * len(keys)), layout="constrained")
+    axes = np.atleast_1d(figure.subplots(len(keys), 1, sharex=True))
+    t = trajectory.t
+    for ax, key in zip(axes, keys, strict=True):
         series = values[key]
-        if not np.isfinite(series).any():
-            ax.text(0.5, 0.5, f"no {labels[key]} pairs", transform=ax.transAxes,
-                    ha="center", va="center", color="0.4")
-        else:
-            for k, name in enumerate(cars.names):
-                ax.plot(t, series[:, k], color=_car_color(k), lw=1.1, label=name)
-            low = float(np.nanmin(np.where(np.isfinite(series), series, np.nan)))
-            ax.set_title(f"min {low:.3g}", fontsize=9, loc="right")
+        for k, name in enumerate(cars.names):
+            ax.plot(t, series[:, k], color=car_color(k), lw=1.1, label=name)
+        low = float(np.nanmin(np.where(np.isfinite(series), series, np.nan)))
+        ax.set_title(f"min {low:.3g}", fontsize=9, loc="right")
         ax.axhline(0.0, color="k", lw=1.0)
         ax.set_ylabel(f"{labels[key]} [m]")
         ax.grid(alpha=0.3)
@@ -189,11 +212,11 @@ def tracking_figure(scenario: Scenario, trajectory: Trajectory, ode_cars: np.nda
     path_ax = figure.add_subplot(grid[:, 0])
     error_ax = figure.add_subplot(grid[0, 1])
     slip_ax = figure.add_subplot(grid[1, 1], sharex=error_ax)
-    _workspace(path_ax, scenario)
+    workspace(path_ax, scenario)
     t = trajectory.t
     error = np.linalg.norm(trajectory.cars[:, :, :2] - ode_cars[:, :, :2], axis=2)  # (T, m)
     for k, name in enumerate(cars.names):
-        color = _car_color(k)
+        color = car_color(k)
         path_ax.plot(trajectory.cars[:, k, 0], trajectory.cars[:, k, 1], color=color, lw=2.5,
                      label=f"{name} (MuJoCo)")
         path_ax.plot(ode_cars[:, k, 0], ode_cars[:, k, 1], color="k", lw=0.9, ls="--",
@@ -216,15 +239,15 @@ def tracking_figure(scenario: Scenario, trajectory: Trajectory, ode_cars: np.nda
 # Private helpers
 
 
-def _save(figure: Figure, path: Path) -> None:
+def save_figure(figure: Figure, path: Path) -> None:
     atomic_write_file(path, lambda tmp: figure.savefig(tmp, dpi=DPI, format="png"))
 
 
-def _car_color(k: int) -> tuple[float, ...]:
+def car_color(k: int) -> tuple[float, ...]:
     return tuple(CAR_PALETTE[k % len(CAR_PALETTE)])
 
 
-def _workspace(ax, scenario: Scenario) -> None:
+def workspace(ax, scenario: Scenario) -> None:
     b1, b2, w = scenario.width, scenario.height, WALL_THICKNESS
     for x, y, dx, dy in ((-w, -w, w, b2 + 2 * w), (b1, -w, w, b2 + 2 * w),
                          (0, -w, b1, w), (0, b2, b1, w)):
@@ -242,7 +265,7 @@ def _paths(ax, scenario: Scenario, trajectory: Trajectory, i: int) -> None:
     xy = trajectory.cars[:, :, :2]
     arrow = 0.04 * max(scenario.width, scenario.height)
     for k, name in enumerate(cars.names):
-        color = _car_color(k)
+        color = car_color(k)
         ax.plot(xy[:, k, 0], xy[:, k, 1], color=color, lw=0.8, alpha=0.3)
         ax.plot(xy[: i + 1, k, 0], xy[: i + 1, k, 1], color=color, lw=1.6, label=name)
         sx, sy, _ = cars.start[k]
@@ -254,7 +277,7 @@ def _paths(ax, scenario: Scenario, trajectory: Trajectory, i: int) -> None:
         ax.annotate("", xy=(tx + arrow * math.cos(th), ty + arrow * math.sin(th)),
                     xytext=(tx, ty), arrowprops={"arrowstyle": "->", "color": color, "lw": 1.2})
         x, y, theta = trajectory.cars[i, k, :3]
-        ax.add_patch(Polygon(_footprint(x, y, theta, float(cars.length[k]),
+        ax.add_patch(Polygon(footprint(x, y, theta, float(cars.length[k]),
                                         float(cars.width[k])), closed=True, fc=color, ec="k",
                              lw=0.6))
         ax.add_patch(Circle((x, y), float(cars.radius[k]), fc="none", ec=color, lw=0.8,
@@ -263,7 +286,7 @@ def _paths(ax, scenario: Scenario, trajectory: Trajectory, i: int) -> None:
         ax.legend(loc="upper right", fontsize=7)
 
 
-def _boids(ax, scenario: Scenario, positions: np.ndarray) -> None:
+def boid_disks(ax, scenario: Scenario, positions: np.ndarray) -> None:
     boids = scenario.boids
     if not boids.count:
         return
@@ -274,7 +297,7 @@ def _boids(ax, scenario: Scenario, positions: np.ndarray) -> None:
                                         facecolors=colors, edgecolors="k", linewidths=0.3))
 
 
-def _footprint(x: float, y: float, theta: float, length: float, width: float) -> np.ndarray:
+def footprint(x: float, y: float, theta: float, length: float, width: float) -> np.ndarray:
     """(4, 2) corners of the L x l car body centred at (x, y), heading theta."""
     c, s = math.cos(theta), math.sin(theta)
     local = np.array([[length / 2, width / 2], [-length / 2, width / 2],
@@ -282,7 +305,22 @@ def _footprint(x: float, y: float, theta: float, length: float, width: float) ->
     return local @ np.array([[c, s], [-s, c]]) + [x, y]
 
 
-def _linthresh(values: np.ndarray) -> float:
+def symlog_ticks(values: np.ndarray, linthresh: float, per_side: int = 4) -> list[float]:
+    """Ticks of a symlog axis that do not crowd its linear band around 0: 0 and +-10^k for
+    decades beyond 10 linthresh, at most `per_side` on each side (every other decade, or
+    sparser, where the data span more)."""
+    finite = values[np.isfinite(values)]
+    ticks = [0.0]
+    for sign, extent in ((1, finite.max(initial=0.0)), (-1, -finite.min(initial=0.0))):
+        if extent <= 10 * linthresh:
+            continue
+        low, high = math.ceil(math.log10(10 * linthresh)), math.ceil(math.log10(extent))
+        step = max(1, math.ceil((high - low + 1) / per_side))
+        ticks += [sign * 10.0 ** k for k in range(high, low - 1, -step)]
+    return sorted(ticks)
+
+
+def symlog_linthresh(values: np.ndarray) -> float:
     finite = np.abs(values[np.isfinite(values) & (values != 0)])
     if not len(finite):
         return 1e-6

@@ -4,12 +4,19 @@
     with Browser() as browser:             # raises BrowserUnavailable without chromium
         seen = browser.inspect(Path("renders/paper/report.html"))
         seen.text, seen.videos, seen.images, seen.links, seen.problems()
+        seen.overflow          # document width beyond the window's (0: nothing runs off)
+        browser.inspect(page, width=400)                  # as a 400 px wide phone shows it
+        browser.seek(page, 1.5)   # {"current_time", "video_speed", "cursors": [data-t, ...]}
         browser.screenshot(Path("renders/paper/report.html"), Path("docs/images/report.png"))
 
 A page is opened from its file (file:// URL), so it is checked exactly as it lies in its
 folder, offline. `inspect` waits for the document and for every `<video>` to load its
 metadata (or fail), then reads each video's duration, each image's naturalWidth, and every
-link's target: a `#id` must name an element of the page, any other link a file that exists.
+link's target: a `#id` must name an element of the page, any other link a file that exists;
+and whether the document is wider than the window (`scrollWidth > innerWidth`: something runs
+off the side). `width` emulates a window that wide (Chromium's device metrics), so a 400 px
+phone can be checked on any machine. `seek` sets the page's video to a time and reads back
+the plots' time cursors (`data-role="time-cursor"`, `data-t` in simulated seconds).
 """
 
 from __future__ import annotations
@@ -53,7 +60,29 @@ Promise.all([...ready, ...images]).then(() => done({
       ? document.getElementById(a.getAttribute('href').slice(1)) !== null : null})),
   claims: Array.from(document.querySelectorAll('tr.claim')).map(tr => tr.dataset.claim),
   ids: Array.from(document.querySelectorAll('[id]')).map(e => e.id),
+  overflow: document.documentElement.scrollWidth - window.innerWidth,
+  width: window.innerWidth,
+  cursors: Array.from(document.querySelectorAll('[data-role="time-cursor"]'))
+    .map(e => parseFloat(e.getAttribute('data-t'))),
+  load_ms: (() => { const nav = performance.getEntriesByType('navigation')[0];
+                    return nav ? nav.loadEventEnd - nav.startTime : null; })(),
 }));
+"""
+
+_SEEK = """
+const [seconds, done] = [arguments[0], arguments[arguments.length - 1]];
+const video = document.querySelector('video');
+const speed = JSON.parse(document.getElementById('series-data').textContent).video_speed;
+const read = () => done({current_time: video.currentTime, video_speed: speed,
+  cursors: Array.from(document.querySelectorAll('[data-role="time-cursor"]'))
+    .map(e => parseFloat(e.getAttribute('data-t')))});
+const go = () => {
+  video.addEventListener('seeked', () => requestAnimationFrame(() => setTimeout(read, 50)),
+                         {once: true});
+  video.currentTime = seconds;
+};
+if (video.readyState >= 1) { go(); } else {
+  video.addEventListener('loadedmetadata', go, {once: true}); video.load(); }
 """
 
 
@@ -73,6 +102,10 @@ class Seen:
     links: list[dict[str, Any]]
     claims: list[str]
     ids: list[str] = field(default_factory=list)
+    overflow: int = 0
+    width: int = 0
+    cursors: list[float] = field(default_factory=list)
+    load_ms: float | None = None
 
     def broken_links(self) -> list[str]:
         """Links that lead nowhere: a missing `#id`, or a file that does not exist."""
@@ -103,6 +136,8 @@ class Seen:
             if not image["complete"] or image["naturalWidth"] <= 0:
                 found.append(f"image {image['src']} did not load")
         found += [f"link {href} leads nowhere" for href in self.broken_links()]
+        if self.overflow > 0:
+            found.append(f"the page is {self.overflow} px wider than the {self.width} px window")
         return found
 
 
@@ -145,17 +180,45 @@ class Browser:
     def open(self, path: Path) -> None:
         self._driver.get(path.resolve().as_uri())
 
-    def inspect(self, path: Path) -> Seen:
-        """Open the page and read what it shows (module docstring)."""
+    def inspect(self, path: Path, width: int | None = None) -> Seen:
+        """Open the page (in a window `width` px wide; default the browser's) and read what
+        it shows (module docstring)."""
+        self._emulate(width, self.size[1])
         self.open(path)
         seen = self._driver.execute_async_script(_READ_PAGE)
         return Seen(path=path, **seen)
 
-    def screenshot(self, path: Path, png: Path, height: int | None = None) -> None:
-        """A PNG of the page's top `height` pixels (default: the whole page, up to 4000)."""
-        self.inspect(path)  # every image and video loaded
+    def seek(self, path: Path, seconds: float) -> dict[str, Any]:
+        """Open the page, set its video to `seconds` and read the time cursors once the video
+        has sought: {"current_time", "video_speed", "cursors"}."""
+        self._emulate(None, self.size[1])
+        self.open(path)
+        return self._driver.execute_async_script(_SEEK, seconds)
+
+    def print_pdf(self, path: Path) -> bytes:
+        """The page printed to PDF (A4) as Chromium prints it."""
+        import base64
+
+        self._emulate(None, self.size[1])
+        self.open(path)
+        self._driver.execute_async_script(_READ_PAGE)
+        printed = self._driver.execute_cdp_cmd("Page.printToPDF", {"paperWidth": 8.27,
+                                                                  "paperHeight": 11.69})
+        return base64.b64decode(printed["data"])
+
+    def screenshot(self, path: Path, png: Path, height: int | None = None,
+                   width: int | None = None) -> None:
+        """A PNG of the page's top `height` pixels (default: the whole page, up to 4000) in a
+        window `width` px wide (default the browser's)."""
+        self.inspect(path, width)  # every image and video loaded
         full = self._driver.execute_script("return document.documentElement.scrollHeight")
-        self._driver.set_window_size(self.size[0], min(height or full, 4000))
+        self._emulate(width, min(height or full, 4000))
         png.parent.mkdir(parents=True, exist_ok=True)
         self._driver.save_screenshot(str(png))
-        self._driver.set_window_size(*self.size)
+        self._emulate(None, self.size[1])
+
+    def _emulate(self, width: int | None, height: int) -> None:
+        """Show pages in a window `width` x `height` (None: the browser's own width)."""
+        self._driver.execute_cdp_cmd("Emulation.setDeviceMetricsOverride", {
+            "width": width or self.size[0], "height": height, "deviceScaleFactor": 1,
+            "mobile": False})
