@@ -10,7 +10,10 @@ its `qpos` extra array (the real poses, wheels and all); an ode run (no `qpos`) 
 free joint kinematically from (x, y, theta) at its resting height, wheels at qpos0. Boids are the
 mocap spheres at `trajectory.boids`. On top of the model's own geoms go user geoms (each car's
 target disc and heading arrow, a fading trail of its path) and a text line (time, L): the
-markers of `scene_markers.py`, which the live viewer draws too.
+markers of `scene_markers.py`, which the live viewer draws too. Over the rendered image go each
+car's whole path so far (a thin line in its colour; top and free cameras) and its name beside
+it (`_draw_paths_and_labels`). The MP4 is written fast-start (`movflags +faststart`: the moov
+atom before the media data, so a browser starts playing a hosted copy before it has all of it).
 
 Things to trip on:
 - `lbcs_mujoco.gl.configure_gl()` must have run before mujoco was imported (the package's
@@ -47,6 +50,7 @@ from .scene_markers import (
     max_marker_geoms,
     nearest_samples,
     overlay_text,
+    path_points,
     pose_scene,
     rest_heights,
     trail_points,
@@ -122,6 +126,13 @@ def frame_times(t_end: float, fps: float, speed: float) -> np.ndarray:
     return np.arange(count) * step
 
 
+def writer_options(width: int, height: int) -> dict:
+    """mediapy.VideoWriter's options: fast-start MP4 at mediapy's own default quality (qp 20
+    up to 640 x 480, else 28; mediapy drops that default once ffmpeg_args are given)."""
+    return {"qp": 20 if width * height <= 640 * 480 else 28,
+            "ffmpeg_args": ["-movflags", "+faststart"]}
+
+
 def render_video(scenario: Scenario, trajectory: Trajectory, extra: dict[str, np.ndarray],
                  path: str | Path, options: VideoOptions,
                  should_stop: Callable[[], str | None] | None = None) -> dict:
@@ -142,7 +153,8 @@ def render_video(scenario: Scenario, trajectory: Trajectory, extra: dict[str, np
     def write(tmp: Path) -> None:
         nonlocal render_s
         with (FrameRenderer(scenario, trajectory, extra, options) as frames,
-              mediapy.VideoWriter(tmp, shape=(height, width), fps=options.fps) as writer,
+              mediapy.VideoWriter(tmp, shape=(height, width), fps=options.fps,
+                                  **writer_options(width, height)) as writer,
               progress_bar(len(times), f"render {scenario.name}", enabled=options.progress,
                            unit="frame", every=1) as advance):
             for frame_index, (t_frame, sample) in enumerate(zip(times, samples, strict=True)):
@@ -208,6 +220,7 @@ class FrameRenderer:
         self._chase_azimuth: float | None = None
         self._image = np.empty((height, width, 3), dtype=np.uint8)
         self._font = _font(height)
+        self._label_font = _font(int(height * 0.8))
 
     def __enter__(self) -> FrameRenderer:
         return self
@@ -241,6 +254,7 @@ class FrameRenderer:
         add_targets(renderer.scene, self.scenario, self.car_rgba, self._arrow_z)
         self._add_trails(sample)
         renderer.render(out=self._image)
+        self._draw_paths_and_labels(sample)
         self._draw_text(sample)
         return self._image
 
@@ -297,6 +311,32 @@ class FrameRenderer:
         if trail is not None:
             line_px = max(3.0, self.options.size[1] / 120)
             add_trails(self.renderer.scene, *trail, self.car_rgba, line_px)
+
+    def _draw_paths_and_labels(self, sample: int) -> None:
+        """Each car's path up to `sample` (top and free cameras) and its name beside it, in
+        its colour, drawn on the rendered image (PIL)."""
+        traj, width, height = self.trajectory, *self.options.size
+        image = Image.fromarray(self._image)
+        draw = ImageDraw.Draw(image)
+        line = max(1, height // 360)
+        for k, name in enumerate(self.scenario.cars.names):
+            colour = tuple(int(255 * c) for c in self.car_rgba[k][:3])
+            if self.options.camera != "chase":
+                path = path_points(traj.cars[:, k, :2], sample)
+                if len(path) > 1:
+                    pixels = self.project(np.column_stack([path, np.full(len(path), 0.02)]))
+                    draw.line([tuple(p) for p in pixels], fill=colour, width=line)
+            x, y = traj.cars[sample, k, :2]
+            if not (np.isfinite(x) and np.isfinite(y)):
+                continue
+            col, row = self.project(np.array([[x, y, self._arrow_z]]))[0]
+            offset = 0.6 * float(self.scenario.cars.radius[k]) * height / max(
+                self.scenario.height, 1e-9) + 4
+            if 0 <= col < width and 0 <= row < height:
+                draw.text((col + offset, row - offset), name, font=self._label_font,
+                          fill=(255, 255, 255), stroke_width=max(2, line + 1),
+                          stroke_fill=colour, anchor="ld")
+        self._image[:] = np.asarray(image)
 
     def _draw_text(self, sample: int) -> None:
         """`t = ... s   L = ...` in the top-left corner, white on a dark box (PIL)."""

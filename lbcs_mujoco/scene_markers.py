@@ -32,6 +32,7 @@ from .scenario import Scenario
 TRAIL_SEGMENTS = 60
 TRAIL_FRACTION = 0.25  # of the duration a trail reaches back (at least TRAIL_MIN_S)
 TRAIL_MIN_S = 5.0
+PATH_POINTS = 300  # points of a car's whole path drawn over a video frame
 CAMERA_MARGIN = 1.0  # wall thickness and a little air around the workspace in a fitted view
 
 
@@ -147,6 +148,14 @@ def trail_points(t: np.ndarray, cars_xy: np.ndarray, sample: int,
     index[0] = sample
     alpha = 0.85 * (1.0 - ages[: len(times)] / trail_s)
     return cars_xy[index], alpha
+
+
+def path_points(xy: np.ndarray, sample: int, most: int = PATH_POINTS) -> np.ndarray:
+    """(P, 2) one car's path from the first sample to `sample` of `xy` (T, 2), at most `most`
+    points (every k-th sample and `sample` itself), non-finite samples left out."""
+    step = max(1, math.ceil((sample + 1) / most))
+    points = xy[np.unique(np.append(np.arange(0, sample + 1, step), sample))]
+    return points[np.all(np.isfinite(points), axis=1)]
 
 
 def add_trails(scn: mujoco.MjvScene, points: np.ndarray, alpha: np.ndarray,
