@@ -24,7 +24,7 @@ from ..errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_SIGNAL, ScenarioError
 from ..outputs import OutputDir, OutputDirError
 from .engines import EngineError, check_engine
 from .errors import StudyError
-from .runs import KEEP_CHOICES
+from .runs import DEFAULT_KEEP, KEEP_CHOICES
 from .store import fingerprint, holds_other_study
 
 
@@ -123,9 +123,10 @@ def unfinished(outcome: Any, total: int, what: str) -> int | None:
 
 def add_keep_option(parser: argparse.ArgumentParser) -> None:
     """`--keep-runs [failed|all|none]`: which runs keep their folder (runs.keep_run)."""
-    parser.add_argument("--keep-runs", nargs="?", const="all", default="failed",
+    parser.add_argument("--keep-runs", nargs="?", const="all", default=DEFAULT_KEEP,
                         choices=KEEP_CHOICES, metavar="WHICH",
-                        help="keep each run's folder under DIR/runs/ (trajectory, plots, "
-                        "report.json, report.html, scenario.yaml; no video) and link it from "
-                        "DIR/index.html: --keep-runs keeps every run, --keep-runs none none; "
-                        "default: the failed runs. Applies to the runs that run now")
+                        help="which runs keep their folder under DIR/runs/ (trajectory, "
+                        "report.json, report.html with its plots, scenario.yaml, failure.png "
+                        "of a failed run; no video), each linked from DIR/index.html: all "
+                        "(the default; also --keep-runs alone), failed, or none. Applies to "
+                        "the runs that run now")

@@ -18,10 +18,15 @@ Outputs in `--out DIR` (default `renders/compare/`):
   Wilson interval, the collision, timeout and diverged rates (each with its interval),
   quantiles (5, 50, 95 %) of time to target, path length, min clearance, discomfort, stall
   time, control effort, max v/v_max and the controller's compute per step;
-- `success_<scenario>.png` (success with intervals per controller) and
-  `time_vs_clearance_<scenario>.png` (each run's time to target against its min clearance);
-- `index.html`: the study's page (`study.index_page`), linking `runs/<scenario>_<controller>_
-  seed<S>/report.html` of every kept run (the failed ones; every one with `--keep-runs`).
+- `paths_<scenario>.png` (every controller's paths on one top view, each seed faint, the
+  median run by path length strong; from the kept runs' trajectories),
+  `success_<scenario>.png` (per controller its runs as points and its success rate with the
+  Wilson interval) and `time_vs_clearance_<scenario>.png` (each run's time to target against
+  its min clearance);
+- `index.html`: the study's page (`study.index_page`): the summary's columns with units, the
+  plots, and a runs table that sorts and filters, linking `runs/<scenario>_<controller>_
+  seed<S>/report.html` of every kept run (every run by default; `--keep-runs failed` or
+  `none` keep fewer).
 
 A run's outcome: `success` (every check of `run` passed), `collision` (a car's protective disk
 touched a boid, a car or a wall: the run stopped on that overlap, a clearance <= 0 or a MuJoCo
@@ -73,8 +78,17 @@ from .command import (
 from .errors import StudyError
 from .grid import parse_controllers, parse_seeds, seeded_raw, with_controller
 from .index_page import INDEX_NAME, StudyPage, pct, run_links, with_interval, write_index
-from .plots import plot_rates
-from .runs import NUMERICS_COLUMNS, RUNS_FOLDER, cell, keep_spec, numerics_cells, run_report
+from .plots import plot_paths, plot_success
+from .runs import (
+    DEFAULT_KEEP,
+    NUMERICS_COLUMNS,
+    RUNS_FOLDER,
+    cell,
+    keep_spec,
+    numerics_cells,
+    run_folder,
+    run_report,
+)
 from .stats import (
     QUANTILES,
     convergence_counts,
@@ -95,7 +109,19 @@ METRICS = ("outcome", "passed", "complete", "time_to_target", "path_length", "mi
            "qp_failed", *NUMERICS_COLUMNS, "failure", "missed", "act_us", "wall_s")
 HEADER = [name for name, _ in KEY] + list(METRICS)
 SUMMARY_METRICS = ("time_to_target", "path_length", "min_clearance", "discomfort",
-                   "stall_time", "control_effort", "max_speed_ratio", "act_us")
+                   "stall_time", "control_effort", "max_speed_ratio", "L_rises", "act_us")
+# The page's columns of a block's metrics: (column, label with unit, digits).
+PAGE_METRICS = (("time_to_target", "time to target [s]", 1),
+                ("min_clearance", "min clearance [m]", 3),
+                ("L_rises", "L rises [control steps]", 0), ("path_length", "path length [m]", 1),
+                ("discomfort", "discomfort [fraction of time]", 3),
+                ("stall_time", "stall time [s]", 1),
+                ("control_effort", "control effort [integral |(v', w')|^2]", 1),
+                ("max_speed_ratio", "max |v| / v_max", 2), ("act_us", "compute per step [us]", 0))
+# The runs table's metric columns: (CSV column, label with unit).
+RUN_METRICS = (("time_to_target", "time to target [s]"), ("min_clearance", "min clearance [m]"),
+               ("L_rises", "L rises"), ("path_length", "path length [m]"),
+               ("max_speed_ratio", "max |v|/v_max"))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -297,35 +323,75 @@ def format_console(summary: dict) -> str:
     return "\n".join(lines)
 
 
-def plot_names(name: str) -> tuple[str, str]:
+def plot_names(name: str) -> tuple[str, str, str]:
+    """The plot files of one scenario: paths, success, time vs clearance."""
     slug = re.sub(r"[^A-Za-z0-9_.-]+", "_", name)
-    return f"success_{slug}.png", f"time_vs_clearance_{slug}.png"
+    return f"paths_{slug}.png", f"success_{slug}.png", f"time_vs_clearance_{slug}.png"
 
 
 def write_plots(plan: Plan, summary: dict, rows: dict[tuple, dict[str, str]],
-                out: OutputDir) -> None:
-    """Per scenario: success with its interval per controller, and time vs clearance."""
+                out: OutputDir, tasks: Sequence[dict] = ()) -> list[str]:
+    """Per scenario: every controller's paths (from the kept runs of `tasks`; none kept: no
+    figure), success with its interval per controller, and time vs clearance; the files
+    written."""
+    written = []
     for entry in plan.scenarios:
-        success, scatter = plot_names(entry.name)
-        blocks = [b for b in summary["blocks"] if b["scenario"] == entry.name]
-        plot_rates(out.file(success), plan.controllers, plan.controllers, blocks,
-                   xlabel="controller", title=f"{entry.name} [{plan.backend}], "
-                   f"{len(plan.seeds)} seeds")
+        paths_png, success, scatter = plot_names(entry.name)
+        scenario = scenario_from_dict(entry.raw, entry.source, entry.name)
         groups = {kind: [rows[(entry.name, kind, s)] for s in plan.seeds
                          if (entry.name, kind, s) in rows] for kind in plan.controllers}
-        duration = float(scenario_from_dict(entry.raw, entry.source, entry.name).duration)
-        _plot_time_vs_clearance(out.file(scatter), groups, duration,
+        paths = kept_paths(out, [t for t in tasks if t["scenario"] == entry.name], rows)
+        if paths:
+            plot_paths(out.file(paths_png), scenario, paths, title=f"{entry.name} "
+                       f"[{plan.backend}]: paths of every seed, the median run strong")
+            written.append(paths_png)
+        blocks = [b for b in summary["blocks"] if b["scenario"] == entry.name]
+        plot_success(out.file(success), plan.controllers, blocks,
+                     {kind: [row["outcome"] == "success" for row in mine]
+                      for kind, mine in groups.items()},
+                     title=f"{entry.name} [{plan.backend}], {len(plan.seeds)} seeds")
+        _plot_time_vs_clearance(out.file(scatter), groups, float(scenario.duration),
                                 f"{entry.name} [{plan.backend}]")
+        written += [success, scatter]
+    return written
+
+
+def kept_paths(out: OutputDir, tasks: Sequence[dict], rows: dict[tuple, dict[str, str]]
+               ) -> dict[str, list[tuple[Any, bool]]]:
+    """Per controller, (cars' xy (T, m, 2), is_median) of each run of `tasks` whose kept
+    folder holds its trajectory.npz; the median run is the one of median path length (the
+    lower one of an even count)."""
+    import numpy as np
+
+    found: dict[str, list[tuple[float, Any]]] = {}
+    for task in tasks:
+        folder = run_folder(task)
+        npz = out.path / folder / "trajectory.npz" if folder else None
+        row = rows.get((task["scenario"], task["controller"], task["seed"]))
+        if npz is None or row is None or not npz.is_file():
+            continue
+        with np.load(npz) as data:
+            xy = data["cars"][:, :, :2]
+        length = float(row["path_length"]) if row.get("path_length") else math.inf
+        found.setdefault(task["controller"], []).append((length, xy))
+    paths = {}
+    for kind, runs in found.items():
+        order = sorted(range(len(runs)), key=lambda i: runs[i][0])
+        median = order[(len(order) - 1) // 2]
+        paths[kind] = [(xy, i == median) for i, (_, xy) in enumerate(runs)]
+    return paths
 
 
 def write_page(plan: Plan, summary: dict, rows: dict[tuple, dict[str, str]],
-               tasks: list[dict], out: OutputDir, store: RowStore) -> None:
+               tasks: list[dict], out: OutputDir, store: RowStore,
+               plots: Sequence[str] = ()) -> None:
     """index.html: a row per scenario x controller, the plots, the failures, every run."""
     table = [[block["scenario"], block["controller"], str(block["runs"]),
               with_interval(block["success_rate"], block["success_wilson_95"]),
               with_interval(block["collision_rate"], block["collision_wilson_95"]),
-              pct(block["timeout_rate"]), pct(block["diverged_rate"]),
-              _median(block["time_to_target"], 1), _median(block["min_clearance"], 3)]
+              _missed(block),
+              *(_median(block[column], digits) for column, _, digits in PAGE_METRICS),
+              pct(block["diverged_rate"]), pct(block["integrator_failure_rate"])]
              for block in summary["blocks"]]
     page = StudyPage(
         title=f"compare: {', '.join(plan.controllers)} [{plan.backend}]",
@@ -334,14 +400,33 @@ def write_page(plan: Plan, summary: dict, rows: dict[tuple, dict[str, str]],
                ("backend", plan.backend + (f", mapping {plan.mapping}" if plan.mapping else "")),
                ("seeds", summary["seeds"])],
         header=["scenario", "controller", "runs", "success [95 % Wilson]",
-                "collision [95 % Wilson]", "timeout", "diverged",
-                "time to target: median [5 %, 95 %]", "min clearance: median [5 %, 95 %]"],
-        table=table, plots=[name for e in plan.scenarios for name in plot_names(e.name)],
-        files=[CSV_NAME, SUMMARY_NAME, MARKDOWN_NAME, SPEC_NAME])
+                "collision [95 % Wilson]", "short of a target at the end (why)",
+                *(label for _, label, _ in PAGE_METRICS), "diverged", "integrator failure"],
+        table=table, plots=plots,
+        files=[CSV_NAME, SUMMARY_NAME, MARKDOWN_NAME, SPEC_NAME],
+        notes=["Rates over the runs (n: the seeds); metrics: median [5 %, 95 %] over the runs "
+               "that have them (time to target: runs where every car arrived). L rises: "
+               "control steps at which the Lyapunov function L rose (Theorem 2 says none)."])
     ordered = [(key, rows[key]) for e in plan.scenarios for kind in plan.controllers
                for seed in plan.seeds if (key := (e.name, kind, seed)) in rows]
-    write_index(out, page, ordered, [name for name, _ in KEY], lambda row: row["outcome"],
-                run_links(out, tasks, store.key_of))
+    write_index(out, page, ordered, [name for name, _ in KEY], outcome_label,
+                run_links(out, tasks, store.key_of), metrics=RUN_METRICS)
+
+
+def outcome_label(row: dict[str, str]) -> str:
+    """A run's outcome as the page names it: a `timeout` says why its cars missed (`held`,
+    `slow`, ...: report.json's failure kinds), not only that time ran out."""
+    if row["outcome"] == "timeout" and row.get("missed"):
+        return "missed: " + ", ".join(dict.fromkeys(row["missed"].split(";")))
+    return row["outcome"]
+
+
+def _missed(block: dict) -> str:
+    """The timeout rate with how the cars missed: `50 % (held 2, slow 1)`."""
+    kinds = block.get("missed_target") or {}
+    return pct(block["timeout_rate"]) + (" (" + ", ".join(f"{kind} {count}" for kind, count
+                                                          in kinds.items()) + ")"
+                                         if kinds and block["timeout_rate"] else "")
 
 
 def _plot_time_vs_clearance(path: Path, groups: dict[str, list[dict[str, str]]],
@@ -393,7 +478,7 @@ def _median(q: dict[str, float] | None, digits: int) -> str:
 def run_compare(plan: Plan, out: OutputDir, engine: str = "local", workers: int | None = None,
                 ray_address: str | None = None, progress: bool | None = None,
                 should_stop: Callable[[], str | None] | None = None,
-                keep: str = "failed") -> Batch:
+                keep: str = DEFAULT_KEEP) -> Batch:
     """Run the missing runs of `plan` into `out`; then the summary, tables, plots and
     index.html. `keep`: which runs keep their folder (runs.KEEP_CHOICES)."""
     if holds_other_study(out.path, CSV_NAME, SPEC_NAME, plan.fingerprint):
@@ -422,8 +507,8 @@ def run_compare(plan: Plan, out: OutputDir, engine: str = "local", workers: int 
         atomic_write_json(out.file(SUMMARY_NAME), summary)
         atomic_write_file(out.file(MARKDOWN_NAME),
                           lambda tmp: tmp.write_text(format_markdown(summary), encoding="utf-8"))
-        write_plots(plan, summary, store.rows, out)
-        write_page(plan, summary, store.rows, tasks, out, store)
+        plots = write_plots(plan, summary, store.rows, out, tasks)
+        write_page(plan, summary, store.rows, tasks, out, store, plots)
         batch.summary = summary
     return batch
 

@@ -65,7 +65,7 @@ from .grid import (
 )
 from .index_page import INDEX_NAME, StudyPage, pct, run_links, with_interval, write_index
 from .plots import plot_rate_curves
-from .runs import RUNS_FOLDER, keep_spec, run_cells, run_columns
+from .runs import DEFAULT_KEEP, RUNS_FOLDER, keep_spec, run_cells, run_columns
 from .stats import missed_kinds, outcome, outcome_rates
 from .store import RowStore, fingerprint, holds_other_study
 
@@ -302,7 +302,7 @@ def run_robustness(plan: Plan, out: OutputDir, engine: str = "local",
                    workers: int | None = None, ray_address: str | None = None,
                    progress: bool | None = None,
                    should_stop: Callable[[], str | None] | None = None,
-                   keep: str = "failed") -> Batch:
+                   keep: str = DEFAULT_KEEP) -> Batch:
     """Run the plan's missing runs into `out`; then the summaries, plots and index.html.
     `keep`: which runs keep their folder (runs.KEEP_CHOICES)."""
     store = RowStore(out.path / CSV_NAME, plan.header, KEY)

@@ -7,11 +7,12 @@ in order, `wall_s` last: the only cell that depends on the machine). A run that 
 failed run, reported in its cells, never an exception out of a worker.
 
 A task may carry `keep` (`keep_spec`): then the run's own folder `runs/<name>/` in the study's
-folder is written as `run` writes one (trajectory.npz, plots, report.json, report.html; no
-video) beside `scenario.yaml`, the scenario exactly as the study ran it, which
-`python -m lbcs_mujoco run` reruns to the same numbers (the page gives the command). Which
-runs keep their folder: `failed` (the default of every study), `all` (`--keep-runs`) or
-`none`. Keeping a folder changes no cell of the row.
+folder is written as `run --no-video --no-plots` writes one (trajectory.npz, report.json and
+report.html, whose own plots over time and top view are drawn from data in the page; a
+failed run adds failure.png) beside `scenario.yaml`, the scenario exactly as the study ran
+it, which `python -m lbcs_mujoco run` reruns to the same numbers (the page gives the command,
+and links back to the study's index.html). Which runs keep their folder: `all` (the default
+of every study), `failed` or `none`. Keeping a folder changes no cell of the row.
 """
 
 from __future__ import annotations
@@ -33,6 +34,8 @@ if TYPE_CHECKING:
 
 RUNS_FOLDER, SCENARIO_NAME = "runs", "scenario.yaml"
 KEEP_CHOICES = ("failed", "all", "none")
+DEFAULT_KEEP = "all"
+INDEX_FROM_RUN = "../../index.html"  # a kept run's page to its study's index.html
 CLEARANCE_FIELDS = ("min_clearance_boids", "min_clearance_cars", "min_clearance_walls")
 # failure_kind: why the car missed (report.json cars[k].failure_kind), "" when it arrived.
 CAR_FIELDS = ("reached", "time_to_target", *CLEARANCE_FIELDS, "failure_kind")
@@ -156,8 +159,10 @@ def keep_run(result: RunResult, report: dict[str, Any], keep: dict[str, str] | N
                              "--no-video", "--out", str(folder),
                              *(["--convergence"] if refined is not None else [])])
     page = RunPage(scenario.description, f"The scenario as the study ran it ({SCENARIO_NAME} "
-                   f"in this folder; from {scenario.source}):", text, command)
-    write_outputs(result, out, RunOptions(backend=result.backend, video=False, progress=False),
+                   f"in this folder; from {scenario.source}):", text, command,
+                   index=INDEX_FROM_RUN)
+    write_outputs(result, out, RunOptions(backend=result.backend, video=False, plots=False,
+                                          failure_plot=True, progress=False),
                   refined=refined, page=page)
     # after the outputs: write_outputs first removes what an earlier run wrote here
     atomic_write_file(out.file(SCENARIO_NAME),

@@ -56,7 +56,7 @@ from .errors import StudyError
 from .grid import Vary, grid_points, parse_seeds, parse_vary, seeded_raw, value_text
 from .index_page import INDEX_NAME, StudyPage, run_links, with_interval, write_index
 from .plots import plot_histogram, plot_rates
-from .runs import RUNS_FOLDER, keep_spec, run_cells, run_columns
+from .runs import DEFAULT_KEEP, RUNS_FOLDER, keep_spec, run_cells, run_columns
 from .stats import QUANTILES, floats, outcome, outcome_rates, summarize_group
 from .store import RowStore, fingerprint, holds_other_study
 
@@ -224,7 +224,7 @@ def _slug(key: str) -> str:
 def run_sweep(plan: Plan, out: OutputDir, engine: str = "local", workers: int | None = None,
               ray_address: str | None = None, progress: bool | None = None,
               should_stop: Callable[[], str | None] | None = None,
-              keep: str = "failed") -> Batch:
+              keep: str = DEFAULT_KEEP) -> Batch:
     """Run the missing runs of `plan` into `out`; writes CSV rows, then summary, plots and
     index.html. `keep`: which runs keep their folder (runs.KEEP_CHOICES)."""
     store = RowStore(out.path / CSV_NAME, plan.header, KEY)
