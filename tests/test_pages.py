@@ -1,5 +1,9 @@
-"""report.html and index.html (issue 20): what each page holds, and what a person sees of it
-in headless Chromium (tools/browser.py; skipped with a message where chromium is absent)."""
+"""report.html and index.html: what each page holds, and what a person sees of it in headless
+Chromium (tools/browser.py; skipped with a message where chromium is absent): the verdict
+that names why a run failed, the failure figure on a failed run only, the time cursor at the
+video's time after a seek, no horizontal overflow at 400 px or printed, every link resolves,
+the compare's overlay of paths loads, the runs table sorts and filters; each check beside a
+negative control that must fail it."""
 
 from __future__ import annotations
 
@@ -153,14 +157,14 @@ def test_no_html_writes_no_page(tmp_path):
 @pytest.fixture(scope="module")
 def study(tmp_path_factory) -> dict[str, Path]:
     """compare on ode: a scenario that passes and one that times out, 2 seeds; once with
-    --keep-runs (every run kept) and once with the default (the failed runs kept)."""
+    the default (every run kept) and once with --keep-runs failed."""
     root = tmp_path_factory.mktemp("study")
     scenarios = [str(write_yaml(root / f"{name}.yaml", short_raw(name, duration)))
                  for name, duration in (("arrives", 6.0), ("late", 2.0))]
     base = ["compare", *scenarios, "--controllers", "lbcs", "--seeds", "0:2", "--backend",
             "ode", "--workers", "1", "--quiet"]
-    assert cli.main([*base, "--keep-runs", "--out", str(root / "all")]) == 0
-    assert cli.main([*base, "--out", str(root / "failed")]) == 0
+    assert cli.main([*base, "--out", str(root / "all")]) == 0
+    assert cli.main([*base, "--keep-runs", "failed", "--out", str(root / "failed")]) == 0
     return {"all": root / "all", "failed": root / "failed"}
 
 
@@ -178,10 +182,18 @@ def test_index_links_every_kept_run_and_each_link_resolves(study):
             (study["all"] / target).is_file(), href
     for src in found.images:
         assert (study["all"] / src).is_file()
-    assert "Wilson" in text and "late" in text and "timeout" in text
+    assert "Wilson" in text and "late" in text
+    assert "missed: slow" in text  # a timeout says why its car missed
+    for name in ("time to target [s]", "min clearance [m]", "L rises [control steps]",
+                 "path length [m]", "compute per step [us]"):
+        assert name in text, name
+    assert "paths_arrives.png" in found.images and "paths_late.png" in found.images
+    for folder in (study["all"] / "runs").iterdir():  # each kept run links back
+        _, run = page(folder)
+        assert "../../index.html" in run.links
 
 
-def test_by_default_only_the_failed_runs_are_kept_and_linked(study):
+def test_keep_runs_failed_keeps_only_the_failed_runs_and_links_them(study):
     rows = (study["failed"] / "compare.csv").read_text(encoding="utf-8").splitlines()[1:]
     failed = {f"runs/{r.split(',')[0]}_lbcs_seed{r.split(',')[2]}/report.html" for r in rows
               if r.split(",")[3] != "success"}
@@ -256,7 +268,7 @@ def test_compare_index_in_chromium(browser, study, tmp_path):
     assert seen.problems() == []
     reports = [link for link in seen.links if link["href"].startswith("runs/")]
     assert len({link["href"] for link in reports}) == 4
-    assert len(seen.images) == 4  # success and time-vs-clearance per scenario
+    assert len(seen.images) == 6  # paths, success and time-vs-clearance per scenario
     broken = tmp_path / "broken"
     shutil.copytree(study["all"], broken)
     (broken / "runs" / "late_lbcs_seed0" / "report.html").unlink()
@@ -280,3 +292,181 @@ def test_sweep_keeps_its_failed_runs_and_robustness_none_with_keep_runs_none(tmp
     text, found = page(study, "index.html")
     assert not (study / "runs").exists() and _report_links(found) == []
     assert "not kept" in text and "robustness_actuation_delay.png" in found.images
+
+
+# ---------------------------------------------------------------------------------------------
+# Why a run failed, on the page
+
+
+def _verdict(text: str) -> str:
+    return text.split('id="verdict"', 1)[1].split("</div>", 1)[0]
+
+
+def test_the_verdict_names_the_failure_kind_with_its_numbers(runs):
+    report = json.loads((runs["failed"] / "report.json").read_text(encoding="utf-8"))
+    car = report["cars"][0]
+    assert car["failure_kind"] == "slow"
+    verdict = _verdict(page(runs["failed"])[0])
+    rate = f"{car['failure_detail']['approach_rate']:.3g} m/s"
+    assert "car A: slow: still approaching at" in verdict and rate in verdict
+    assert f"~{car['failure_detail']['estimated_more_s']:.0f} s more" in verdict
+    # Negative control: the passed run's verdict names no failure kind.
+    assert "slow" not in _verdict(page(runs["passed"])[0])
+
+
+def test_broken_claims_are_named_in_the_banner_with_their_figures(runs):
+    report = json.loads((runs["passed"] / "report.json").read_text(encoding="utf-8"))
+    scenario = load_scenario(runs["passed"].parent / "passed.yaml")
+    broken = copy.deepcopy(report)
+    claim = next(c for c in broken["claims"] if c["id"] == "bound_ii")
+    claim["held"] = False
+    claim["evidence"].update(max_steer_ratio=[1.2345], violated_fraction=[0.0517])
+    html = render("run.html", **context(broken, RunPage.for_file(scenario, "x"), runs["passed"]))
+    verdict = _verdict(html)
+    assert "PASSED" in verdict and "bound_ii: 1.23 phi_max, beyond it 5.2 % of the time" in verdict
+    assert 'href="#claim-bound_ii"' in verdict and 'id="claim-bound_ii"' in html
+    # Negative control: with every claim held the banner names none.
+    assert all(c["held"] is not False for c in report["claims"])
+    assert "broken-claim" not in _verdict(page(runs["passed"])[0])
+
+
+def test_the_failure_figure_is_on_a_failed_run_only(runs):
+    failed = json.loads((runs["failed"] / "report.json").read_text(encoding="utf-8"))
+    passed = json.loads((runs["passed"] / "report.json").read_text(encoding="utf-8"))
+    assert "failure.png" in failed["outputs"]["plots"]
+    assert (runs["failed"] / "failure.png").is_file()
+    assert "failure.png" not in passed["outputs"]["plots"]
+    assert not (runs["passed"] / "failure.png").exists()
+    assert "failure-figure" in page(runs["failed"])[1].ids
+    assert "failure-figure" not in page(runs["passed"])[1].ids
+
+
+def test_the_cars_table_shows_labels_with_units_not_key_names(runs):
+    text = page(runs["failed"])[0]
+    table = text.split('id="cars-table"', 1)[1].split("</table>", 1)[0]
+    assert "time to target [s]" in table and "min clearance to boids [m]" in table
+    assert "<th>time_to_target</th>" not in table and "still approaching at" in table
+
+
+def test_the_page_embeds_its_plots_over_time_small(runs):
+    text = page(runs["passed"])[0]
+    data = json.loads(text.split('<script type="application/json" id="series-data">', 1)[1]
+                      .split("</script>", 1)[0])
+    assert [panel["id"] for panel in data["panels"]] == ["L", "dLdt", "clearance", "speed",
+                                                         "steering"]
+    report = json.loads((runs["passed"] / "report.json").read_text(encoding="utf-8"))
+    video = report["outputs"]["video"]
+    assert data["video_speed"] == (video["speed"] if video else None)
+    assert len(data["t"]) <= 1500 and all(len(s["y"]) == len(data["t"])
+                                          for panel in data["panels"] for s in panel["series"])
+
+
+# ---------------------------------------------------------------------------------------------
+# What a person sees: the cursor, every width, the links, the overlay, the runs table
+
+
+def _cursor_at(found: dict, seconds: float) -> bool:
+    """Every time cursor at the video's simulated time (one video frame of slack)."""
+    speed = found["video_speed"]
+    return bool(found["cursors"]) and all(
+        abs(t - found["current_time"] * speed) <= speed / 10 + 1e-3 for t in found["cursors"]) \
+        and abs(found["current_time"] - seconds) < 0.06
+
+
+def test_the_time_cursor_is_at_the_videos_time_after_a_seek(browser, runs, tmp_path):
+    report = json.loads((runs["passed"] / "report.json").read_text(encoding="utf-8"))
+    if not report["outputs"]["video"]:
+        pytest.skip("no OpenGL here: no video to seek")
+    for seconds in (0.5, 0.9):
+        found = browser.seek(runs["passed"] / "report.html", seconds)
+        assert len(found["cursors"]) == 5 and _cursor_at(found, seconds), found
+    # Negative control: a page whose script does not listen to its video keeps its cursor.
+    deaf = tmp_path / "deaf"
+    shutil.copytree(runs["passed"], deaf)
+    text = (deaf / "report.html").read_text(encoding="utf-8")
+    (deaf / "report.html").write_text(text.replace('video[data-role=run-video]',
+                                                   'video[data-role=none]'), encoding="utf-8")
+    assert not _cursor_at(browser.seek(deaf / "report.html", 0.5), 0.5)
+
+
+def _widen(page_path: Path) -> None:
+    """Negative control: a wide table outside any scrolling box."""
+    text = page_path.read_text(encoding="utf-8")
+    wide = "<table><tr>" + "".join(f"<td>column_{i}_with_a_long_name</td>"
+                                   for i in range(12)) + "</tr></table>"
+    page_path.write_text(text.replace("<main>", "<main>" + wide, 1), encoding="utf-8")
+
+
+def test_no_page_runs_off_the_side_at_400_px_or_printed(browser, runs, study, tmp_path):
+    pages = [runs["passed"] / "report.html", runs["failed"] / "report.html",
+             study["all"] / "index.html", study["all"] / "runs" / "late_lbcs_seed0" /
+             "report.html"]
+    for path in pages:
+        for width in (400, 1280):
+            seen = browser.inspect(path, width=width)
+            assert seen.width == width and seen.overflow <= 0, (path, width, seen.overflow)
+            assert seen.problems() == [], (path, width)
+        printed = browser.inspect(path, width=794, media="print")  # A4 at 96 dpi
+        assert printed.overflow <= 0, (path, "print")
+    assert browser.print_pdf(pages[1])[:5] == b"%PDF-"
+    for path in (runs["failed"] / "report.html", study["all"] / "index.html"):
+        wide = tmp_path / path.parent.name / path.name
+        shutil.copytree(path.parent, wide.parent)
+        _widen(wide)
+        seen = browser.inspect(wide, width=400)
+        assert seen.overflow > 0 and any("wider than" in p for p in seen.problems())
+
+
+def test_every_link_resolves_and_a_run_page_links_back_to_its_index(browser, study, tmp_path):
+    run = study["all"] / "runs" / "late_lbcs_seed0" / "report.html"
+    seen = browser.inspect(run)
+    assert seen.problems() == []
+    assert any(link["href"] == "../../index.html" for link in seen.links)
+    assert "failure-figure" in seen.ids  # a kept failed run has its failure figure
+    # Negative control: the run's folder without its study around it.
+    alone = tmp_path / "a" / "b" / "late_lbcs_seed0"
+    shutil.copytree(run.parent, alone)
+    assert "link ../../index.html leads nowhere" in browser.inspect(alone /
+                                                                   "report.html").problems()
+
+
+def test_the_compare_overlay_of_paths_loads(browser, study, tmp_path):
+    seen = browser.inspect(study["all"] / "index.html")
+    overlay = [image for image in seen.images if "/paths_" in image["src"]]
+    assert len(overlay) == 2 and all(image["naturalWidth"] > 0 for image in overlay)
+    broken = tmp_path / "broken"
+    shutil.copytree(study["all"], broken)
+    (broken / "paths_late.png").unlink()
+    problems = browser.inspect(broken / "index.html").problems()
+    assert problems == [f"image {(broken / 'paths_late.png').as_uri()} did not load",
+                        "link paths_late.png leads nowhere"]
+
+
+_SORT_AND_FILTER = """
+const table = document.getElementById('runs-table');
+const column = Array.from(table.tHead.rows[0].cells).findIndex(c => c.textContent === 'seed');
+const seeds = () => Array.from(table.tBodies[0].rows).filter(r => !r.hidden)
+  .map(r => r.cells[column].textContent);
+const found = {before: seeds()};
+table.tHead.rows[0].cells[column].click();
+found.ascending = seeds();
+table.tHead.rows[0].cells[column].click();
+found.descending = seeds();
+const box = document.getElementById('runs-filter');
+box.value = arguments[0];
+box.dispatchEvent(new Event('input'));
+found.filtered = Array.from(table.tBodies[0].rows).filter(r => !r.hidden)
+  .map(r => r.cells[0].textContent);
+return found;
+"""
+
+
+def test_the_runs_table_sorts_and_filters(browser, study):
+    found = browser.evaluate(study["all"] / "index.html", _SORT_AND_FILTER, "late")
+    assert found["before"] == ["0", "1", "0", "1"]
+    assert found["ascending"] == ["0", "0", "1", "1"]
+    assert found["descending"] == ["1", "1", "0", "0"]
+    assert found["filtered"] == ["late", "late"]
+    # Negative control: a word no run holds leaves no row.
+    assert browser.evaluate(study["all"] / "index.html", _SORT_AND_FILTER,
+                            "no-such-run")["filtered"] == []

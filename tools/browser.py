@@ -180,13 +180,25 @@ class Browser:
     def open(self, path: Path) -> None:
         self._driver.get(path.resolve().as_uri())
 
-    def inspect(self, path: Path, width: int | None = None) -> Seen:
-        """Open the page (in a window `width` px wide; default the browser's) and read what
-        it shows (module docstring)."""
+    def inspect(self, path: Path, width: int | None = None, media: str = "") -> Seen:
+        """Open the page (in a window `width` px wide, default the browser's; `media`
+        "print" lays it out as printed) and read what it shows (module docstring)."""
         self._emulate(width, self.size[1])
-        self.open(path)
-        seen = self._driver.execute_async_script(_READ_PAGE)
+        self._driver.execute_cdp_cmd("Emulation.setEmulatedMedia", {"media": media})
+        try:
+            self.open(path)
+            seen = self._driver.execute_async_script(_READ_PAGE)
+        finally:
+            self._driver.execute_cdp_cmd("Emulation.setEmulatedMedia", {"media": ""})
         return Seen(path=path, **seen)
+
+    def evaluate(self, path: Path, script: str, *args: Any) -> Any:
+        """Open the page, wait until it has loaded, run `script` (a function body that may
+        read `arguments`) and return what it returns."""
+        self._emulate(None, self.size[1])
+        self.open(path)
+        self._driver.execute_async_script(_READ_PAGE)
+        return self._driver.execute_script(script, *args)
 
     def seek(self, path: Path, seconds: float) -> dict[str, Any]:
         """Open the page, set its video to `seconds` and read the time cursors once the video
