@@ -144,6 +144,9 @@ def lyapunov_figure(scenario: Scenario, trajectory: Trajectory) -> Figure:
     bottom.set_yscale("symlog", linthresh=linthresh)
     bottom.yaxis.set_major_locator(FixedLocator(symlog_ticks(trajectory.dLdt, linthresh)))
     bottom.yaxis.set_minor_locator(NullLocator())
+    finite = trajectory.dLdt[np.isfinite(trajectory.dLdt)]
+    if len(finite):  # no empty positive half when dL/dt stays below 0
+        bottom.set_ylim(top=1.5 * max(float(finite.max()), 0.0) + 3 * linthresh)
     bottom.set_ylabel("dL/dt")
     bottom.set_xlabel("t [s]")
     positive = int(np.sum(trajectory.dLdt > 0))
@@ -314,7 +317,7 @@ def symlog_ticks(values: np.ndarray, linthresh: float, per_side: int = 4) -> lis
     for sign, extent in ((1, finite.max(initial=0.0)), (-1, -finite.min(initial=0.0))):
         if extent <= 10 * linthresh:
             continue
-        low, high = math.ceil(math.log10(10 * linthresh)), math.ceil(math.log10(extent))
+        low, high = math.ceil(math.log10(10 * linthresh)), math.floor(math.log10(extent))
         step = max(1, math.ceil((high - low + 1) / per_side))
         ticks += [sign * 10.0 ** k for k in range(high, low - 1, -step)]
     return sorted(ticks)

@@ -9,9 +9,18 @@ import pytest
 from conftest import make_scenario, run_cli, scenario_dict
 from PIL import Image
 
+from lbcs_mujoco.failure_plot import failed_cars, failure_figure
 from lbcs_mujoco.outputs import OutputDir
 from lbcs_mujoco.pipeline import RunOptions, run_scenario, simulate
-from lbcs_mujoco.plots import PLOT_NAMES, TRACKING_NAME, clearances, write_plots
+from lbcs_mujoco.plots import (
+    PLOT_NAMES,
+    TRACKING_NAME,
+    clearance_figure,
+    clearances,
+    symlog_ticks,
+    write_plots,
+)
+from lbcs_mujoco.report import build_report
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -33,7 +42,9 @@ def test_ode_run_writes_every_plot_and_lists_them(tmp_path):
     for name in PLOT_NAMES:
         _assert_real_png(out.path / name)
     assert not (out.path / TRACKING_NAME).exists()  # ode: no MuJoCo-vs-ideal figure
-    assert report["outputs"] == {"plots": list(PLOT_NAMES), "video": None, "html": "report.html"}
+    failure = [] if report["passed"] else ["failure.png"]  # 3 s: too short to arrive
+    assert report["outputs"] == {"plots": [*PLOT_NAMES, *failure], "video": None,
+                                 "html": "report.html"}
     assert not list(out.path.glob("*.mp4"))
     assert not list(out.path.glob(".*.tmp")) and not list(out.path.glob(".*.png"))
     assert set(PLOT_NAMES) <= out.written()
@@ -95,3 +106,39 @@ def test_clearance_negative_control_detects_overlap():
     assert values["boids"][-1, 0] < 0 < values["boids"][0, 0]
     expected = -(scenario.cars.radius[0] + scenario.boids.radius[0])
     assert values["boids"][-1, 0] == pytest.approx(expected)
+
+
+def test_the_failure_figure_is_drawn_for_a_failed_run_only():
+    scenario = make_scenario(time={"duration": 2, "dt": 0.01})
+    result = simulate(scenario, "ode")
+    report = build_report(result)
+    assert not report["passed"] and report["cars"][0]["failure_kind"]
+    assert failed_cars(scenario, result.trajectory, report) == [(0, len(result.trajectory.t) - 1)]
+    figure = failure_figure(scenario, result.trajectory, report)
+    assert figure is not None and len(figure.axes) == 2
+    assert "distance to target" in figure.axes[1].get_ylabel()
+    # Negative control: the same run marked passed has no failure figure.
+    assert failure_figure(scenario, result.trajectory, {**report, "passed": True}) is None
+
+
+def test_clearance_panels_only_for_the_pairs_there_are():
+    one = make_scenario(time={"duration": 1, "dt": 0.01})
+    two = make_scenario(time={"duration": 1, "dt": 0.01},
+                        cars=[{"name": "A", "start": [8, 10, 0.0], "target": [32, 10, 0.0]},
+                              {"name": "B", "start": [8, 14, 0.0], "target": [32, 14, 0.0]}])
+    labels = []
+    for scenario in (one, two):
+        figure = clearance_figure(scenario, simulate(scenario, "ode").trajectory)
+        labels.append([ax.get_ylabel() for ax in figure.axes])
+    assert labels[0] == ["car-boid [m]", "car-wall [m]"]  # one car: no car-car panel
+    assert labels[1] == ["car-boid [m]", "car-car [m]", "car-wall [m]"]
+
+
+def test_symlog_ticks_leave_the_band_around_zero_clear():
+    values = np.array([-20.0, -1e-3, 0.0, 1e-4])
+    ticks = symlog_ticks(values, linthresh=1e-5)
+    assert 0.0 in ticks and all(t == 0 or abs(t) >= 1e-4 for t in ticks)
+    assert len([t for t in ticks if t < 0]) <= 4 and -10.0 in ticks
+    # Negative control: every decade down to the threshold would crowd the band.
+    crowded = [-(10.0 ** k) for k in range(-5, 2)]
+    assert len(crowded) > len([t for t in ticks if t < 0])

@@ -217,3 +217,59 @@ def test_bogus_mujoco_gl_exits_2_before_running_and_no_video_still_works(tmp_pat
         assert result.returncode in (0, 1), result.stderr
         assert (out / "report.json").is_file() and (out / "topview.png").is_file()
         assert not list(out.glob("*.mp4"))
+
+
+def _top_level_boxes(path) -> list[str]:
+    """The MP4's top-level box types in file order (ftyp, moov, mdat, ...)."""
+    import struct
+
+    data, found, at = path.read_bytes(), [], 0
+    while at + 8 <= len(data):
+        size, kind = struct.unpack(">I4s", data[at: at + 8])
+        if size == 1:
+            size = struct.unpack(">Q", data[at + 8: at + 16])[0]
+        found.append(kind.decode("latin-1"))
+        at += size if size else len(data)
+    return found
+
+
+def _fast_start(path) -> bool:
+    boxes = _top_level_boxes(path)
+    return "moov" in boxes and "mdat" in boxes and boxes.index("moov") < boxes.index("mdat")
+
+
+def test_the_mp4_is_fast_start(mujoco_video, tmp_path):
+    """moov before mdat: a browser plays a hosted copy before it has the whole file."""
+    import subprocess
+
+    _, out = mujoco_video
+    assert _fast_start(out / "short.mp4"), _top_level_boxes(out / "short.mp4")
+    # Negative control: the same stream remuxed by ffmpeg's default puts moov last.
+    plain = tmp_path / "plain.mp4"
+    subprocess.run([configure_ffmpeg(), "-v", "error", "-i", str(out / "short.mp4"), "-c",
+                    "copy", str(plain)], check=True)
+    assert not _fast_start(plain), _top_level_boxes(plain)
+
+
+def test_frames_label_each_car_and_draw_its_path():
+    """The car's name beside it and its whole path so far: the pixels there change when they
+    are drawn, the pixels away from both do not."""
+    raw = scenario_dict(time={"duration": 4, "dt": 0.01})
+    scenario = scenario_from_dict(raw, "t.yaml")
+    trajectory = simulate(scenario, "ode").trajectory
+    options = VideoOptions(size=(640, 480), quality="low")
+    last = len(trajectory.t) - 1
+    with FrameRenderer(scenario, trajectory, {}, options) as frames:
+        drawn = frames.frame(last).copy()
+        frames._draw_paths_and_labels = lambda sample: None
+        bare = frames.frame(last).copy()
+        x, y = trajectory.cars[last, 0, :2]
+        sx, sy = trajectory.cars[0, 0, :2]
+        (col, row), (start_col, start_row), (far_col, far_row) = frames.project(np.array(
+            [[x, y, 0.0], [sx, sy, 0.02], [x, y - 8.0, 0.0]]))
+    changed = np.abs(drawn.astype(int) - bare.astype(int)).sum(axis=2) > 30
+    label = changed[int(row) - 40: int(row), int(col): int(col) + 60]
+    assert label.mean() > 0.02, "no label up and right of the car"
+    assert _window(changed, start_col, start_row, half=3).any(), "no path at the start"
+    # Negative control: 8 m beside the car nothing was drawn.
+    assert not _window(changed, far_col, far_row, half=6).any()
