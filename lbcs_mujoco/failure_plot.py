@@ -107,7 +107,7 @@ def _zoom(ax: Any, scenario: Scenario, trajectory: Trajectory, report: dict[str,
     points = [xy[start: sample + 1, k], [[tx, ty]]]
     for x, y, label in _holders(scenario, trajectory, report, k, sample):
         ax.add_patch(Circle((x, y), 1.9 * _boid_radius(scenario), fc="none", ec="red", lw=1.6))
-        ax.annotate(label, (x, y), xytext=(6, 6), textcoords="offset points", fontsize=8,
+        ax.annotate(label, (x, y), xytext=(12, 10), textcoords="offset points", fontsize=8,
                     color="darkred", bbox={"fc": "white", "ec": "none", "alpha": 0.75})
         points.append([[x, y]])
     box = np.concatenate([np.asarray(p, dtype=float).reshape(-1, 2) for p in points])

@@ -142,3 +142,26 @@ def test_symlog_ticks_leave_the_band_around_zero_clear():
     # Negative control: every decade down to the threshold would crowd the band.
     crowded = [-(10.0 ** k) for k in range(-5, 2)]
     assert len(crowded) > len([t for t in ticks if t < 0])
+
+
+def test_the_failure_figure_rings_what_holds_a_held_car():
+    """Five nearly still boids around the target (tests/test_failure_kinds.py's HELD case)."""
+    scenario = make_scenario(time={"duration": 60, "dt": 0.02}, swarms=[{
+        "name": "bees", "radius": 0.4, "gains": {"alpha": 0.001},
+        "positions": [[33.5, 10], [31, 12.5], [31, 7.5], [34, 12], [34, 8]]}])
+    result = simulate(scenario, "ode")
+    report = build_report(result)
+    car = report["cars"][0]
+    assert car["failure_kind"] == "held"
+    zoom = failure_figure(scenario, result.trajectory, report).axes[0]
+    labels = [text.get_text() for text in zoom.texts if "%" in text.get_text()]
+    holders = [h for h in car["failure_detail"]["holders"] if h["name"].startswith("boid ")]
+    assert labels and len(labels) == min(5, len(holders))
+    assert labels[0] == f"{holders[0]['name'][5:]} {100 * holders[0]['share']:.0f} %"
+    assert "held by boid bees/" in zoom.get_title(loc="left")
+    # Negative control: a car that only ran out of time has nothing ringed.
+    slow = make_scenario(time={"duration": 2, "dt": 0.01})
+    slow_result = simulate(slow, "ode")
+    slow_zoom = failure_figure(slow, slow_result.trajectory,
+                               build_report(slow_result)).axes[0]
+    assert not [text for text in slow_zoom.texts if "%" in text.get_text()]

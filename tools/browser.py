@@ -219,12 +219,19 @@ class Browser:
         return base64.b64decode(printed["data"])
 
     def screenshot(self, path: Path, png: Path, height: int | None = None,
-                   width: int | None = None) -> None:
+                   width: int | None = None, anchor: str | None = None,
+                   seek_s: float | None = None) -> None:
         """A PNG of the page's top `height` pixels (default: the whole page, up to 4000) in a
-        window `width` px wide (default the browser's)."""
+        window `width` px wide (default the browser's); with `anchor`, of the window scrolled
+        to the element of that id; with `seek_s`, the page's video set to that time first."""
         self.inspect(path, width)  # every image and video loaded
+        if seek_s is not None:
+            self._driver.execute_async_script(_SEEK, seek_s)
         full = self._driver.execute_script("return document.documentElement.scrollHeight")
         self._emulate(width, min(height or full, 4000))
+        if anchor:
+            self._driver.execute_script(
+                "document.getElementById(arguments[0]).scrollIntoView()", anchor)
         png.parent.mkdir(parents=True, exist_ok=True)
         self._driver.save_screenshot(str(png))
         self._emulate(None, self.size[1])
