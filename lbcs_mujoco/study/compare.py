@@ -422,9 +422,9 @@ def outcome_label(row: dict[str, str]) -> str:
 
 
 def _missed(block: dict) -> str:
-    """The timeout rate with how the cars missed: `50 % (held 2, slow 1)`."""
+    """The timeout rate with how its cars missed: `50 % (cars held 2, slow 1)`."""
     kinds = block.get("missed_target") or {}
-    return pct(block["timeout_rate"]) + (" (" + ", ".join(f"{kind} {count}" for kind, count
+    return pct(block["timeout_rate"]) + (" (cars " + ", ".join(f"{kind} {count}" for kind, count
                                                           in kinds.items()) + ")"
                                          if kinds and block["timeout_rate"] else "")
 
