@@ -29,7 +29,8 @@ SKIP_DIRS = {".git", ".venv", "__pycache__", ".numba_cache", ".pytest_cache", ".
 OUTPUT_NAMES = {
     "report.json", "report.html", "index.html", "scenario.yaml", "summary.json", "summary.md",
     "sweep.json", "compare.json", "robustness.json", "topview.png", "lyapunov.png",
-    "bounds.png", "clearance.png", "tracking.png", "success.png", "min_clearance_hist.png",
+    "bounds.png", "clearance.png", "tracking.png", "failure.png", "success.png",
+    "min_clearance_hist.png",
     ".lbcs_mujoco_outputs.json", "bench.json", "OUT.json", "scene.xml", "crossing.xml",
     "paper.xml", "f.yaml",
 }

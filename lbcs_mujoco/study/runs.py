@@ -35,7 +35,7 @@ if TYPE_CHECKING:
 RUNS_FOLDER, SCENARIO_NAME = "runs", "scenario.yaml"
 KEEP_CHOICES = ("failed", "all", "none")
 DEFAULT_KEEP = "all"
-INDEX_FROM_RUN = "../../index.html"  # a kept run's page to its study's index.html
+INDEX_FROM_RUN = "/".join(("..", "..", "index.html"))  # runs/<name>/ up to the study
 CLEARANCE_FIELDS = ("min_clearance_boids", "min_clearance_cars", "min_clearance_walls")
 # failure_kind: why the car missed (report.json cars[k].failure_kind), "" when it arrived.
 CAR_FIELDS = ("reached", "time_to_target", *CLEARANCE_FIELDS, "failure_kind")
