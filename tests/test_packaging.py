@@ -234,3 +234,16 @@ def test_a_wheel_works_from_any_directory(tmp_path: Path):
         assert status == 2, (args, stdout, stderr)
         lines = stderr.strip().splitlines()
         assert len(lines) == 1 and missing in lines[0] and "Traceback" not in stderr, lines
+
+
+def test_every_page_template_and_script_ships():
+    """The wheel holds every file the pages read (templates, style, the pages' scripts)."""
+    from fnmatch import fnmatch
+
+    patterns = PYPROJECT["tool"]["setuptools"]["package-data"]["lbcs_mujoco.pages"]
+    folder = REPO / "lbcs_mujoco" / "pages"
+    shipped = [path.relative_to(folder).as_posix() for path in (folder / "templates").iterdir()]
+    assert {"templates/explore.js", "templates/table.js", "templates/run.html"} <= set(shipped)
+    assert all(any(fnmatch(name, p) for p in patterns) for name in shipped), shipped
+    # Negative control: a file of another kind there would not ship.
+    assert not any(fnmatch("templates/notes.txt", p) for p in patterns)
