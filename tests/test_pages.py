@@ -470,3 +470,32 @@ def test_the_runs_table_sorts_and_filters(browser, study):
     # Negative control: a word no run holds leaves no row.
     assert browser.evaluate(study["all"] / "index.html", _SORT_AND_FILTER,
                             "no-such-run")["filtered"] == []
+
+
+_HOVER_AND_ZOOM = """
+const svg = document.querySelector('#panel-L svg');
+const box = svg.getBoundingClientRect();
+const at = (fraction, type, target) => (target || svg).dispatchEvent(new MouseEvent(type, {
+  bubbles: true, clientX: box.left + fraction * box.width, clientY: box.top + box.height / 2}));
+const ticks = () => Array.from(svg.querySelectorAll('text')).map(t => t.textContent)
+  .filter(t => /^[0-9.]+$/.test(t)).map(Number);
+const found = {before: ticks()};
+at(0.5, 'mousemove');
+found.readout = document.querySelector('#panel-L .readout').textContent;
+at(0.3, 'mousedown'); at(arguments[0], 'mousemove'); at(arguments[0], 'mouseup', window);
+found.zoomed = ticks();
+svg.dispatchEvent(new MouseEvent('dblclick', {bubbles: true}));
+found.reset = ticks();
+return found;
+"""
+
+
+def test_hovering_reads_values_and_dragging_zooms(browser, runs):
+    found = browser.evaluate(runs["passed"] / "report.html", _HOVER_AND_ZOOM, 0.6)
+    assert found["readout"].startswith("t = ") and "L " in found["readout"], found
+    before, zoomed = found["before"], found["zoomed"]
+    assert max(zoomed) - min(zoomed) < max(before) - min(before), found  # a narrower span
+    assert found["reset"] == before
+    # Negative control: a press and release on one spot (a click) zooms nothing.
+    clicked = browser.evaluate(runs["passed"] / "report.html", _HOVER_AND_ZOOM, 0.3)
+    assert clicked["zoomed"] == clicked["before"]

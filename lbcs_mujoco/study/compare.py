@@ -342,8 +342,11 @@ def write_plots(plan: Plan, summary: dict, rows: dict[tuple, dict[str, str]],
                          if (entry.name, kind, s) in rows] for kind in plan.controllers}
         paths = kept_paths(out, [t for t in tasks if t["scenario"] == entry.name], rows)
         if paths:
+            kept = sum(len(runs) for runs in paths.values())
+            total = len(plan.controllers) * len(plan.seeds)
+            which = "every run" if kept == total else f"the {kept} kept runs of {total}"
             plot_paths(out.file(paths_png), scenario, paths, title=f"{entry.name} "
-                       f"[{plan.backend}]: paths of every seed, the median run strong")
+                       f"[{plan.backend}]: paths of {which}, the median strong")
             written.append(paths_png)
         blocks = [b for b in summary["blocks"] if b["scenario"] == entry.name]
         plot_success(out.file(success), plan.controllers, blocks,
