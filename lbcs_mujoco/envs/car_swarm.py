@@ -55,6 +55,7 @@ from gymnasium import spaces
 from ..scenario import Scenario, load_scenario, scenario_from_dict
 from ..simulation import Simulation
 from ..study.grid import seeded_raw
+from .cost import COST_KINDS, StepCost, collided_now, cost_info
 
 ACTION_SCALE = 2.0  # the action Box: +-ACTION_SCALE (v_max, w_max) per second of the car
 PROGRESS_WEIGHT = 1.0  # reward per metre closer to the target
@@ -108,23 +109,20 @@ class CarSwarmEnv(gymnasium.Env):
         size = 6 + 5 * self.k + 6 * (m - 1)
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(size,), dtype=np.float32)
         self._renderer = None
+        self._cost = StepCost(self.sim)
+        self._kinds = np.zeros(len(COST_KINDS), dtype=bool)
         self._distance = self._target_distance()
-        self._collisions_seen = 0
 
     # -- the Gymnasium API ------------------------------------------------------------------
 
     def reset(self, *, seed: int | None = None,
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
-        base = self.base_scenario
-        if isinstance(base.raw, dict):
-            swarm_seed = seed if seed is not None else int(self.np_random.integers(SEED_RANGE))
-            raw, _ = seeded_raw(base.raw, swarm_seed, 0.0, base.source)
-            self.sim.reset(scenario=scenario_from_dict(raw, base.source, base.name))
-        else:
-            self.sim.reset()
+        swarm_seed = seed if seed is not None else int(self.np_random.integers(SEED_RANGE))
+        self.sim.reset(scenario=seeded_scenario(self.base_scenario, swarm_seed))
+        self._cost = StepCost(self.sim)
+        self._kinds = np.zeros(len(COST_KINDS), dtype=bool)
         self._distance = self._target_distance()
-        self._collisions_seen = 0
         return self._observation(), self._info(False, False, self.sim.command[self.car])
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -133,9 +131,10 @@ class CarSwarmEnv(gymnasium.Env):
         sigma = np.array(sim.command, dtype=float)  # (m, 2): LbCS for every car
         sigma[k] = sigma[k] + own if self.residual else own
         sim.step(sigma=sigma)
+        self._kinds = self._cost.step()[k]
         distance = self._target_distance()
         reached = bool(distance <= sim.scenario.cars.target_tolerance[k])
-        collided = self._collided()
+        collided = collided_now(self._kinds, sim.backend)
         left_domain = sim.stop_reason is not None
         reward = PROGRESS_WEIGHT * (self._distance - distance) + REACH_BONUS * reached \
             - COLLISION_PENALTY * collided - EXIT_PENALTY * left_domain
@@ -202,20 +201,6 @@ class CarSwarmEnv(gymnasium.Env):
         return float(np.linalg.norm(self.sim.car_state[k, :2]
                                     - self.sim.scenario.cars.target[k, :2]))
 
-    def _collided(self) -> bool:
-        """A new MuJoCo contact of the car's chassis (mujoco), or a clearance <= 0 (ode)."""
-        sim, k = self.sim, self.car
-        collisions = sim.collisions
-        if collisions is None:
-            monitor = sim.monitor
-            return bool(min(monitor.min_clearance_boids[k], monitor.min_clearance_cars[k],
-                            monitor.min_clearance_walls[k]) <= 0)
-        prefix = f"{sim.scenario.cars.names[k]}/"
-        new = collisions[self._collisions_seen:]
-        self._collisions_seen = len(collisions)
-        return any(event["body1"].startswith(prefix) or event["body2"].startswith(prefix)
-                   for event in new)
-
     def _observation(self) -> np.ndarray:
         sim, k = self.sim, self.car
         cars, state = sim.scenario.cars, sim.car_state  # (m, 5)
@@ -251,4 +236,13 @@ class CarSwarmEnv(gymnasium.Env):
         sim = self.sim
         return {"t": sim.t, "distance": self._distance, "reached": reached,
                 "collided": collided, "stop_reason": sim.stop_reason,
-                "sigma": np.array(sigma, dtype=float)}
+                "sigma": np.array(sigma, dtype=float), **cost_info(self._kinds)}
+
+
+def seeded_scenario(base: Scenario, seed: int) -> Scenario:
+    """`base` with its generated swarms (and fault noise) drawn as `sweep --seeds seed` draws
+    them (`study.grid.seeded_raw`); `base` itself when it was not made from a mapping."""
+    if not isinstance(base.raw, dict):
+        return base
+    raw, _ = seeded_raw(base.raw, seed, 0.0, base.source)
+    return scenario_from_dict(raw, base.source, base.name)

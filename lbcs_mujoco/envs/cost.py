@@ -1,0 +1,127 @@
+"""The safety cost of one control step, per car, Safety-Gymnasium style (docs/python-and-rl.md,
+"Safety cost"): what both environments put in `info["cost"]`.
+
+    cost = StepCost(sim)             # after every sim.reset(...)
+    sim.step(sigma=...)
+    kinds = cost.step()              # (m, 5) bool: the kinds below, per car, for this step
+    kinds.any(axis=1)                # the cost: 1 for a step with any of them
+    info.update(cost_info(kinds[k]))  # "cost" and "cost_<kind>" of car k
+
+The kinds (COST_KINDS), each judged on the state the step ended in, as the report's checks
+judge every control step (monitor.Monitor, report.claims):
+
+- contact: MuJoCo recorded a new contact of one of the car's bodies with a boid, another car
+  or a wall during the step (never on ode, which has no contacts);
+- overlap: the car's protective disk overlaps a boid's or another car's: clearance
+  |p_k - b_i| - (rv_k + rb_i) <= 0 (from the evaluation's S and M, as the monitor has it);
+- wall: the protective disk crosses a wall, min WV_ks <= 0;
+- bound_i: |v| >= v_max (the paper's bound i, the report's bound_i claim);
+- bound_ii: the steering angle atan(P w / v) beyond phi_max by more than
+  monitor.STEER_TOLERANCE while |v| >= monitor.STANDSTILL_SPEED (the report's bound_ii), or
+  |w| >= w_max (the paper's bound ii ends in |w| < v_max / rho_min).
+
+A step that stops the run because the state left the domain of L keeps the last valid state,
+so the stop's term says what it would have broken: `car A right wall` is a wall for A, `car A
+speed bound` bound_i, `car A yaw-rate bound` bound_ii, `cars A-B overlap` and `boid 3 - car A
+overlap` an overlap for the cars named. A stop on the noisy measured state alone (sensor
+faults) costs nothing: the true state is inside.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..monitor import STANDSTILL_SPEED, STEER_TOLERANCE, steering_angle, wall_clearance
+from ..simulation import Simulation
+
+COST_KINDS = ("contact", "overlap", "wall", "bound_i", "bound_ii")
+CONTACT, OVERLAP, WALL, BOUND_I, BOUND_II = range(len(COST_KINDS))
+WALL_NAMES = ("left", "bottom", "right", "top")  # controller.domain_violation's order
+SENSOR_STOP = "sensor noise"  # the stop reason of a measured state outside the domain
+
+
+class StepCost:
+    """The cost kinds of each control step of `sim` (module docstring). Make one after each
+    `sim.reset(...)`: it counts MuJoCo's contact events from there."""
+
+    def __init__(self, sim: Simulation) -> None:
+        self.sim = sim
+        scenario = sim.scenario
+        cars = scenario.cars
+        self._prefixes = tuple(f"{name}/" for name in cars.names)
+        self._stop_terms = _stop_terms(cars.names)
+        self._boid_overlaps = {f"car {name} overlap": k for k, name in enumerate(cars.names)}
+        self._events_seen = 0
+
+    def step(self) -> np.ndarray:
+        """(m, 5) bool: which kinds each car's state shows after the step just taken."""
+        sim = self.sim
+        scenario, state, ev = sim.scenario, sim.car_state, sim.evaluation
+        cars = scenario.cars
+        kinds = np.zeros((cars.count, len(COST_KINDS)), dtype=bool)
+        collisions = sim.collisions
+        if collisions is not None and len(collisions) > self._events_seen:
+            for event in collisions[self._events_seen:]:
+                for k, prefix in enumerate(self._prefixes):
+                    if event["body1"].startswith(prefix) or event["body2"].startswith(prefix):
+                        kinds[k, CONTACT] = True
+            self._events_seen = len(collisions)
+        if scenario.boids.count:  # S_ik <= 0: clearance sqrt(2 S + r^2) - r <= 0
+            kinds[:, OVERLAP] = (ev.S_raw <= 0).any(axis=0)
+        if cars.count > 1:
+            kinds[:, OVERLAP] |= (ev.M_raw <= 0).any(axis=1)
+        kinds[:, WALL] = wall_clearance(state[:, :2], cars.radius, scenario.width,
+                                        scenario.height) <= 0
+        v, w = state[:, 3], state[:, 4]
+        kinds[:, BOUND_I] = np.abs(v) >= cars.v_max
+        steer = np.abs(steering_angle(state, cars.wheelbase)) / cars.phi_max
+        kinds[:, BOUND_II] = ((np.abs(v) >= STANDSTILL_SPEED) & (steer > 1 + STEER_TOLERANCE)) \
+            | (np.abs(w) >= cars.w_max)
+        reason = sim.stop_reason
+        if reason is not None and not reason.startswith(SENSOR_STOP):
+            for k, kind in self._stop_kinds(reason.rpartition(": ")[2]):
+                kinds[k, kind] = True
+        return kinds
+
+    def _stop_kinds(self, term: str) -> list[tuple[int, int]]:
+        """The (car, kind) pairs a domain term costs (module docstring)."""
+        found = self._stop_terms.get(term)
+        if found is not None:
+            return found
+        head, separator, tail = term.partition(" - ")  # boid 3 - car A overlap
+        if separator and head.startswith("boid ") and head[5:].isdigit() \
+                and tail in self._boid_overlaps:
+            return [(self._boid_overlaps[tail], OVERLAP)]
+        return []
+
+
+def _stop_terms(names: tuple[str, ...]) -> dict[str, list[tuple[int, int]]]:
+    """The domain terms (controller.domain_violation's wording) of the cars' own barriers,
+    each with the (car, kind) pairs it costs."""
+    terms: dict[str, list[tuple[int, int]]] = {}
+    for k, name in enumerate(names):
+        for wall in WALL_NAMES:
+            terms[f"car {name} {wall} wall"] = [(k, WALL)]
+        terms[f"car {name} speed bound"] = [(k, BOUND_I)]
+        terms[f"car {name} yaw-rate bound"] = [(k, BOUND_II)]
+        for l, other in enumerate(names):
+            if l != k:
+                terms[f"cars {name}-{other} overlap"] = [(k, OVERLAP), (l, OVERLAP)]
+    return terms
+
+
+def collided_now(kinds: np.ndarray, backend: str) -> bool:
+    """Whether a car with these kinds (5,) collided: a MuJoCo contact on mujoco; on ode,
+    which has no contacts, an overlap or a wall crossing of its protective disk."""
+    if backend == "mujoco":
+        return bool(kinds[CONTACT])
+    return bool(kinds[OVERLAP] or kinds[WALL])
+
+
+def cost_info(kinds: np.ndarray) -> dict[str, float]:
+    """The info entries of one car's step, as Safety-Gymnasium names them: `cost` (1.0 for a
+    step with any kind, else 0.0) and `cost_<kind>` for each kind (1.0 or 0.0)."""
+    info = {"cost": float(kinds.any())}
+    for name, on in zip(COST_KINDS, kinds.tolist(), strict=True):
+        info[f"cost_{name}"] = float(on)
+    return info

@@ -1,0 +1,247 @@
+"""A PettingZoo environment: every car of a scenario is an agent (the `[marl]` extra).
+
+    from lbcs_mujoco.envs.multi import env, parallel_env
+    par = parallel_env(scenario="crossing", backend="ode")     # a ParallelEnv
+    observations, infos = par.reset(seed=3)                    # the swarms `sweep --seeds 3` runs
+    actions = {agent: par.expert_action(agent) for agent in par.agents}    # what LbCS asks
+    observations, rewards, terminations, truncations, infos = par.step(actions)
+    aec = env(scenario="crossing", backend="mujoco")           # its AEC twin (parallel_to_aec)
+
+Agents are `car_0`, `car_1`, ... in scenario order (`par.car_names[agent]` is the scenario's
+name). One step is one control period `time.dt` of the scenario's `Simulation`.
+
+- Action: a Box [-1, 1]^2 (float32) per agent; a means the car's (sigma1, sigma2) =
+  a * ACTION_SCALE (v_max, w_max), as CarSwarmEnv's `normalize_actions=True`. Clipped to the
+  Box; a wrong shape, a non-finite entry, a missing action for an agent in play or one for an
+  agent out of play raises ValueError.
+- Observation: observation.CarObservations (shape 6 + 5 k + 7 (m - 1) + 1, bounds in [-1, 1]).
+- Reward (`reward=None`): PROGRESS_WEIGHT per metre closer to the target this step, plus
+  REACH_BONUS on arriving; `reward=` a callable of the agent's info dict for the step
+  (`default_reward` is this one) replaces it, e.g. `lambda info: default_reward(info) - 10 *
+  info["cost"]`.
+- `infos[agent]`: t, distance, progress, reached, collided, stop_reason, sigma, and the
+  safety cost `cost` with its kinds `cost_contact`, `cost_overlap`, `cost_wall`,
+  `cost_bound_i`, `cost_bound_ii` (cost.StepCost).
+- Terminated: arrived (within `target_tolerance`), collided (cost.collided_now: a MuJoCo
+  contact, on ode an overlap or a wall crossing of the disk), or the run left the domain of L
+  (every agent then: the simulation cannot go on). Truncated: the scenario's duration is over.
+  A finished agent is removed from `agents` after that step, as PettingZoo expects.
+- A removed car stays in the physics, driven by the scenario's controller (`controller.kind`;
+  LbCS holds an arrived car at its target): the others still meet it, see it (flag 0 in
+  their observation) and are judged against it. The episode ends when no agent is left.
+- `expert_action(agent)`: the controller's sigma for the car now (`sim.command`), in the
+  normalised action space, clipped to the Box (the controller may ask for more than the Box
+  holds; `sim.command` keeps the unclipped sigma).
+- `reset(seed=s)` regenerates every generated swarm (and fault noise) exactly as `sweep
+  --seeds s` does; `reset()` without a seed draws the next such seed from the environment's
+  own generator (seeded by the last `reset(seed=...)`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from pettingzoo import ParallelEnv
+from pettingzoo.utils.conversions import parallel_to_aec
+
+from ..scenario import Scenario, load_scenario
+from ..simulation import Simulation
+from .car_swarm import (
+    ACTION_SCALE,
+    BOIDS_OBSERVED,
+    PROGRESS_WEIGHT,
+    REACH_BONUS,
+    SEED_RANGE,
+    seeded_scenario,
+)
+from .cost import COST_KINDS, StepCost, collided_now, cost_info
+from .observation import CarObservations
+
+Reward = Callable[[dict[str, Any]], float]
+
+
+def default_reward(info: dict[str, Any]) -> float:
+    """PROGRESS_WEIGHT per metre the car came closer to its target this step, plus
+    REACH_BONUS on the step it arrives."""
+    return PROGRESS_WEIGHT * info["progress"] + REACH_BONUS * info["reached"]
+
+
+class CarSwarmParallelEnv(ParallelEnv):
+    """Every car of a scenario an agent, both backends (module docstring).
+
+    `scenario`: a Scenario, a YAML path or a bundled scenario's name; `backend`: mujoco or
+    ode; `boids_observed`: the k nearest boids in each observation; `reward`: None (the
+    default reward) or a callable of an agent's step info."""
+
+    metadata: ClassVar[dict[str, Any]] = {"name": "lbcs_car_swarm_v0", "render_modes": [],
+                                          "is_parallelizable": True}
+
+    def __init__(self, scenario: Scenario | str | Path, backend: str = "mujoco",
+                 boids_observed: int = BOIDS_OBSERVED, reward: Reward | None = None,
+                 render_mode: str | None = None) -> None:
+        if not isinstance(scenario, Scenario):
+            from ..resources import resolve_scenario
+
+            scenario = load_scenario(resolve_scenario(scenario))
+        if isinstance(boids_observed, bool) or not isinstance(boids_observed, int) \
+                or boids_observed < 0:
+            raise ValueError(f"boids_observed: expected an integer >= 0, got {boids_observed!r}")
+        if reward is not None and not callable(reward):
+            raise ValueError(f"reward: expected None or a callable of the info dict, "
+                             f"got {reward!r}")
+        if render_mode is not None:
+            raise ValueError(f"render_mode: this environment does not render "
+                             f"(got {render_mode!r}); CarSwarmEnv does")
+        self.render_mode = None
+        self.base_scenario = scenario
+        self.sim = Simulation(scenario, backend)
+        cars = scenario.cars
+        self.possible_agents = [f"car_{k}" for k in range(cars.count)]
+        self.agents: list[str] = []
+        self.car_names = dict(zip(self.possible_agents, cars.names, strict=True))
+        self._index = {agent: k for k, agent in enumerate(self.possible_agents)}
+        self._reward = reward or default_reward
+        # sigma = action * scale, per car: CarSwarmEnv's normalised Box
+        self._scale = ACTION_SCALE * np.column_stack([cars.v_max, cars.w_max])
+        self._observe = CarObservations(scenario, boids_observed)
+        self._action_spaces = {agent: spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+                               for agent in self.possible_agents}
+        self._observation_spaces = {
+            agent: spaces.Box(self._observe.low, self._observe.high, dtype=np.float32)
+            for agent in self.possible_agents}
+        self._np_random: np.random.Generator | None = None
+        self._swarm_seed: int | None = None
+        self._cost = StepCost(self.sim)
+        self._active = np.zeros(cars.count, dtype=bool)
+
+    # -- the PettingZoo API -----------------------------------------------------------------
+
+    def observation_space(self, agent: str) -> spaces.Box:
+        return self._observation_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.Box:
+        return self._action_spaces[agent]
+
+    def reset(self, seed: int | None = None, options: dict | None = None
+              ) -> tuple[dict[str, np.ndarray], dict[str, dict]]:
+        if seed is not None or self._np_random is None:
+            self._np_random, _ = seeding.np_random(seed)
+        swarm_seed = seed if seed is not None else int(self._np_random.integers(SEED_RANGE))
+        if swarm_seed == self._swarm_seed:
+            self.sim.reset()  # the same swarms: no new model to build
+        else:
+            self.sim.reset(scenario=seeded_scenario(self.base_scenario, swarm_seed))
+            self._swarm_seed = swarm_seed
+        self._cost = StepCost(self.sim)
+        self._active[:] = True
+        self.agents = self.possible_agents[:]
+        self._distance = self._target_distances()
+        rows = self._observe(self.sim, self._active)
+        none = np.zeros(len(COST_KINDS), dtype=bool)
+        infos = {agent: self._info(k, 0.0, False, False, none)
+                 for k, agent in enumerate(self.agents)}
+        return {agent: rows[k] for k, agent in enumerate(self.agents)}, infos
+
+    def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
+        if not self.agents:
+            raise RuntimeError("no agent is left in play: call reset()")
+        sim = self.sim
+        sigma = np.array(sim.command, dtype=float)  # (m, 2): the controller for every car
+        for agent in self._checked_agents(actions):
+            k = self._index[agent]
+            sigma[k] = self._checked_action(agent, actions[agent]) * self._scale[k]
+        sim.step(sigma=sigma)
+        kinds = self._cost.step()
+        distance = self._target_distances()
+        progress = self._distance - distance
+        self._distance = distance
+        tolerance = sim.scenario.cars.target_tolerance
+        stopped = sim.stop_reason is not None
+        out_of_time = sim.done
+        observations, rewards, terminations, truncations, infos = {}, {}, {}, {}, {}
+        finished = []
+        for agent in self.agents:
+            k = self._index[agent]
+            reached = bool(distance[k] <= tolerance[k])
+            collided = collided_now(kinds[k], sim.backend)
+            info = self._info(k, float(progress[k]), reached, collided, kinds[k])
+            info["sigma"] = sigma[k].copy()
+            terminated = reached or collided or stopped
+            rewards[agent] = float(self._reward(info))
+            terminations[agent] = terminated
+            truncations[agent] = out_of_time and not terminated
+            infos[agent] = info
+            if terminated or out_of_time:
+                finished.append(agent)
+        for agent in finished:
+            self._active[self._index[agent]] = False
+        rows = self._observe(sim, self._active)
+        for agent in self.agents:
+            observations[agent] = rows[self._index[agent]]
+        self.agents = [agent for agent in self.agents if agent not in finished]
+        return observations, rewards, terminations, truncations, infos
+
+    def close(self) -> None:
+        """Nothing to release (no renderer)."""
+
+    def expert_action(self, agent: str) -> np.ndarray:
+        """The scenario controller's sigma for `agent`'s car at the current state, in the
+        normalised action space (sigma / (ACTION_SCALE (v_max, w_max))), clipped to the Box."""
+        if agent not in self._index:
+            raise ValueError(f"agent: expected one of {', '.join(self.possible_agents)}, "
+                             f"got {agent!r}")
+        k = self._index[agent]
+        return np.clip(self.sim.command[k] / self._scale[k], -1.0, 1.0).astype(np.float32)
+
+    # -- internals --------------------------------------------------------------------------
+
+    def _checked_agents(self, actions: dict[str, Any]) -> list[str]:
+        if not isinstance(actions, dict):
+            raise ValueError(f"actions: expected a dict of agent -> action, got "
+                             f"{type(actions).__name__}")
+        missing = [agent for agent in self.agents if agent not in actions]
+        if missing:
+            raise ValueError(f"actions: no action for {', '.join(missing)} (in play)")
+        if len(actions) != len(self.agents):
+            extra = sorted(str(agent) for agent in actions if agent not in self.agents)
+            raise ValueError(f"actions: {', '.join(extra)} not in play (agents: "
+                             f"{', '.join(self.agents)})")
+        return self.agents
+
+    def _checked_action(self, agent: str, action: Any) -> np.ndarray:
+        array = np.asarray(action, dtype=float)
+        if array.shape != (2,):
+            raise ValueError(f"actions[{agent!r}]: expected shape (2,) (sigma1, sigma2 of car "
+                             f"{self.car_names[agent]}), got {array.shape}")
+        if not np.isfinite(array).all():
+            bad = int(np.flatnonzero(~np.isfinite(array))[0])
+            raise ValueError(f"actions[{agent!r}][{bad}] is not finite ({array[bad]!r})")
+        return np.clip(array, -1.0, 1.0)
+
+    def _target_distances(self) -> np.ndarray:
+        state, target = self.sim.car_state, self.sim.scenario.cars.target
+        return np.hypot(state[:, 0] - target[:, 0], state[:, 1] - target[:, 1])
+
+    def _info(self, k: int, progress: float, reached: bool, collided: bool,
+              kinds: np.ndarray) -> dict[str, Any]:
+        sim = self.sim
+        return {"t": sim.t, "distance": float(self._distance[k]), "progress": progress,
+                "reached": reached, "collided": collided, "stop_reason": sim.stop_reason,
+                **cost_info(kinds)}
+
+
+def parallel_env(scenario: Scenario | str | Path = "crossing", backend: str = "mujoco",
+                 **options: Any) -> CarSwarmParallelEnv:
+    """The ParallelEnv of `scenario` (CarSwarmParallelEnv's arguments as `options`)."""
+    return CarSwarmParallelEnv(scenario, backend, **options)
+
+
+def env(scenario: Scenario | str | Path = "crossing", backend: str = "mujoco",
+        **options: Any):
+    """The AEC twin of `parallel_env(...)` (pettingzoo's parallel_to_aec)."""
+    return parallel_to_aec(parallel_env(scenario, backend, **options))
