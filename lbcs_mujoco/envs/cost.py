@@ -29,6 +29,8 @@ faults) costs nothing: the true state is inside.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from ..monitor import STANDSTILL_SPEED, STEER_TOLERANCE, steering_angle, wall_clearance
@@ -53,12 +55,11 @@ class StepCost:
         self._boid_overlaps = {f"car {name} overlap": k for k, name in enumerate(cars.names)}
         self._events_seen = 0
 
-    def step(self) -> np.ndarray:
-        """(m, 5) bool: which kinds each car's state shows after the step just taken."""
+    def step(self, from_state: np.ndarray | None = None) -> np.ndarray:
+        """(m, 5) bool: the kinds of each car for the step just taken. `from_state`: the
+        state's kinds if already computed (the compiled kernel's), else `state_kinds`."""
         sim = self.sim
-        scenario, state, ev = sim.scenario, sim.car_state, sim.evaluation
-        cars = scenario.cars
-        kinds = np.zeros((cars.count, len(COST_KINDS)), dtype=bool)
+        kinds = state_kinds(sim) if from_state is None else from_state
         collisions = sim.collisions
         if collisions is not None and len(collisions) > self._events_seen:
             for event in collisions[self._events_seen:]:
@@ -66,17 +67,6 @@ class StepCost:
                     if event["body1"].startswith(prefix) or event["body2"].startswith(prefix):
                         kinds[k, CONTACT] = True
             self._events_seen = len(collisions)
-        if scenario.boids.count:  # S_ik <= 0: clearance sqrt(2 S + r^2) - r <= 0
-            kinds[:, OVERLAP] = (ev.S_raw <= 0).any(axis=0)
-        if cars.count > 1:
-            kinds[:, OVERLAP] |= (ev.M_raw <= 0).any(axis=1)
-        kinds[:, WALL] = wall_clearance(state[:, :2], cars.radius, scenario.width,
-                                        scenario.height) <= 0
-        v, w = state[:, 3], state[:, 4]
-        kinds[:, BOUND_I] = np.abs(v) >= cars.v_max
-        steer = np.abs(steering_angle(state, cars.wheelbase)) / cars.phi_max
-        kinds[:, BOUND_II] = ((np.abs(v) >= STANDSTILL_SPEED) & (steer > 1 + STEER_TOLERANCE)) \
-            | (np.abs(w) >= cars.w_max)
         reason = sim.stop_reason
         if reason is not None and not reason.startswith(SENSOR_STOP):
             for k, kind in self._stop_kinds(reason.rpartition(": ")[2]):
@@ -95,6 +85,26 @@ class StepCost:
         return []
 
 
+def state_kinds(sim: Simulation) -> np.ndarray:
+    """(m, 5) bool: the overlap, wall, bound_i and bound_ii kinds the simulation's current
+    state shows (module docstring); contact is left False."""
+    scenario, state, ev = sim.scenario, sim.car_state, sim.evaluation
+    cars = scenario.cars
+    kinds = np.zeros((cars.count, len(COST_KINDS)), dtype=bool)
+    if scenario.boids.count:  # S_ik <= 0: clearance sqrt(2 S + r^2) - r <= 0
+        kinds[:, OVERLAP] = (ev.S_raw <= 0).any(axis=0)
+    if cars.count > 1:
+        kinds[:, OVERLAP] |= (ev.M_raw <= 0).any(axis=1)
+    kinds[:, WALL] = wall_clearance(state[:, :2], cars.radius, scenario.width,
+                                    scenario.height) <= 0
+    v, w = state[:, 3], state[:, 4]
+    kinds[:, BOUND_I] = np.abs(v) >= cars.v_max
+    steer = np.abs(steering_angle(state, cars.wheelbase)) / cars.phi_max
+    kinds[:, BOUND_II] = ((np.abs(v) >= STANDSTILL_SPEED) & (steer > 1 + STEER_TOLERANCE)) \
+        | (np.abs(w) >= cars.w_max)
+    return kinds
+
+
 def _stop_terms(names: tuple[str, ...]) -> dict[str, list[tuple[int, int]]]:
     """The domain terms (controller.domain_violation's wording) of the cars' own barriers,
     each with the (car, kind) pairs it costs."""
@@ -110,18 +120,19 @@ def _stop_terms(names: tuple[str, ...]) -> dict[str, list[tuple[int, int]]]:
     return terms
 
 
-def collided_now(kinds: np.ndarray, backend: str) -> bool:
-    """Whether a car with these kinds (5,) collided: a MuJoCo contact on mujoco; on ode,
-    which has no contacts, an overlap or a wall crossing of its protective disk."""
+def collided_now(kinds: Sequence[bool], backend: str) -> bool:
+    """Whether a car with these kinds (5, a row of StepCost.step) collided: a MuJoCo contact
+    on mujoco; on ode, which has no contacts, an overlap or a wall crossing of its disk."""
     if backend == "mujoco":
         return bool(kinds[CONTACT])
     return bool(kinds[OVERLAP] or kinds[WALL])
 
 
-def cost_info(kinds: np.ndarray) -> dict[str, float]:
+def cost_info(kinds: Sequence[bool]) -> dict[str, float]:
     """The info entries of one car's step, as Safety-Gymnasium names them: `cost` (1.0 for a
     step with any kind, else 0.0) and `cost_<kind>` for each kind (1.0 or 0.0)."""
-    info = {"cost": float(kinds.any())}
-    for name, on in zip(COST_KINDS, kinds.tolist(), strict=True):
-        info[f"cost_{name}"] = float(on)
-    return info
+    contact, overlap, wall, bound_i, bound_ii = kinds
+    return {"cost": 1.0 if contact or overlap or wall or bound_i or bound_ii else 0.0,
+            "cost_contact": float(contact), "cost_overlap": float(overlap),
+            "cost_wall": float(wall), "cost_bound_i": float(bound_i),
+            "cost_bound_ii": float(bound_ii)}

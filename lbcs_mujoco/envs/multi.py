@@ -39,9 +39,10 @@ name). One step is one control period `time.dt` of the scenario's `Simulation`.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NoReturn
 
 import numpy as np
 from gymnasium import spaces
@@ -59,7 +60,7 @@ from .car_swarm import (
     SEED_RANGE,
     seeded_scenario,
 )
-from .cost import COST_KINDS, StepCost, collided_now, cost_info
+from .cost import COST_KINDS, StepCost, collided_now, cost_info, state_kinds
 from .observation import CarObservations
 
 Reward = Callable[[dict[str, Any]], float]
@@ -107,17 +108,19 @@ class CarSwarmParallelEnv(ParallelEnv):
         self._index = {agent: k for k, agent in enumerate(self.possible_agents)}
         self._reward = reward or default_reward
         # sigma = action * scale, per car: CarSwarmEnv's normalised Box
-        self._scale = ACTION_SCALE * np.column_stack([cars.v_max, cars.w_max])
-        self._observe = CarObservations(scenario, boids_observed)
+        self._scale = (ACTION_SCALE * np.column_stack([cars.v_max, cars.w_max])).tolist()
+        observe = CarObservations(scenario, boids_observed)
+        self._judge = _make_judge(scenario, observe)
         self._action_spaces = {agent: spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
                                for agent in self.possible_agents}
         self._observation_spaces = {
-            agent: spaces.Box(self._observe.low, self._observe.high, dtype=np.float32)
+            agent: spaces.Box(observe.low, observe.high, dtype=np.float32)
             for agent in self.possible_agents}
         self._np_random: np.random.Generator | None = None
         self._swarm_seed: int | None = None
         self._cost = StepCost(self.sim)
         self._active = np.zeros(cars.count, dtype=bool)
+        self._tolerance = cars.target_tolerance.tolist()
 
     # -- the PettingZoo API -----------------------------------------------------------------
 
@@ -140,37 +143,44 @@ class CarSwarmParallelEnv(ParallelEnv):
         self._cost = StepCost(self.sim)
         self._active[:] = True
         self.agents = self.possible_agents[:]
-        self._distance = self._target_distances()
-        rows = self._observe(self.sim, self._active)
-        none = np.zeros(len(COST_KINDS), dtype=bool)
-        infos = {agent: self._info(k, 0.0, False, False, none)
-                 for k, agent in enumerate(self.agents)}
+        rows, _, distance = self._judge(self.sim, self._active)
+        self._distance = distance.tolist()
+        infos = {agent: self._reset_info(k) for k, agent in enumerate(self.agents)}
         return {agent: rows[k] for k, agent in enumerate(self.agents)}, infos
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
         if not self.agents:
             raise RuntimeError("no agent is left in play: call reset()")
-        sim = self.sim
-        sigma = np.array(sim.command, dtype=float)  # (m, 2): the controller for every car
-        for agent in self._checked_agents(actions):
-            k = self._index[agent]
-            sigma[k] = self._checked_action(agent, actions[agent]) * self._scale[k]
-        sim.step(sigma=sigma)
-        kinds = self._cost.step()
-        distance = self._target_distances()
-        progress = self._distance - distance
-        self._distance = distance
-        tolerance = sim.scenario.cars.target_tolerance
-        stopped = sim.stop_reason is not None
-        out_of_time = sim.done
-        observations, rewards, terminations, truncations, infos = {}, {}, {}, {}, {}
+        sim, index, scale = self.sim, self._index, self._scale
+        sigmas = sim.command.tolist()  # (m, 2): the controller for every car
+        if not isinstance(actions, dict) or len(actions) != len(self.agents):
+            self._refuse(actions)
+        for agent in self.agents:
+            action = actions[agent] if agent in actions else self._refuse(actions)
+            a1, a2 = action.tolist() if type(action) is np.ndarray and action.shape == (2,) \
+                else self._checked_action(agent, action)
+            if not math.isfinite(a1 + a2):
+                self._checked_action(agent, action)  # raises, naming the entry
+            k = index[agent]
+            sigmas[k] = [_unit(a1) * scale[k][0], _unit(a2) * scale[k][1]]
+        sim.step(sigma=np.array(sigmas))
+        rows, from_state, distance = self._judge(sim, self._active)
+        kinds = self._cost.step(from_state).tolist()
+        distances = distance.tolist()
+        progress = [before - now for before, now in zip(self._distance, distances, strict=True)]
+        self._distance = distances
+        tolerance, backend = self._tolerance, sim.backend
+        t, reason, out_of_time = sim.t, sim.stop_reason, sim.done
+        stopped = reason is not None
+        rewards, terminations, truncations, infos = {}, {}, {}, {}
         finished = []
         for agent in self.agents:
-            k = self._index[agent]
-            reached = bool(distance[k] <= tolerance[k])
-            collided = collided_now(kinds[k], sim.backend)
-            info = self._info(k, float(progress[k]), reached, collided, kinds[k])
-            info["sigma"] = sigma[k].copy()
+            k = index[agent]
+            reached = distances[k] <= tolerance[k]
+            collided = collided_now(kinds[k], backend)
+            info = {"t": t, "distance": distances[k], "progress": progress[k],
+                    "reached": reached, "collided": collided, "stop_reason": reason,
+                    "sigma": sigmas[k], **cost_info(kinds[k])}
             terminated = reached or collided or stopped
             rewards[agent] = float(self._reward(info))
             terminations[agent] = terminated
@@ -178,12 +188,13 @@ class CarSwarmParallelEnv(ParallelEnv):
             infos[agent] = info
             if terminated or out_of_time:
                 finished.append(agent)
-        for agent in finished:
-            self._active[self._index[agent]] = False
-        rows = self._observe(sim, self._active)
-        for agent in self.agents:
-            observations[agent] = rows[self._index[agent]]
-        self.agents = [agent for agent in self.agents if agent not in finished]
+        if finished:  # their flag in the others' rows
+            for agent in finished:
+                self._active[index[agent]] = False
+            rows = self._judge(sim, self._active)[0]
+        observations = {agent: rows[index[agent]] for agent in self.agents}
+        if finished:
+            self.agents = [agent for agent in self.agents if agent not in finished]
         return observations, rewards, terminations, truncations, infos
 
     def close(self) -> None:
@@ -200,39 +211,58 @@ class CarSwarmParallelEnv(ParallelEnv):
 
     # -- internals --------------------------------------------------------------------------
 
-    def _checked_agents(self, actions: dict[str, Any]) -> list[str]:
+    def _refuse(self, actions: Any) -> NoReturn:
+        """Raise ValueError saying what is wrong with an `actions` that is not one action
+        for each agent in play."""
         if not isinstance(actions, dict):
             raise ValueError(f"actions: expected a dict of agent -> action, got "
                              f"{type(actions).__name__}")
         missing = [agent for agent in self.agents if agent not in actions]
         if missing:
             raise ValueError(f"actions: no action for {', '.join(missing)} (in play)")
-        if len(actions) != len(self.agents):
-            extra = sorted(str(agent) for agent in actions if agent not in self.agents)
-            raise ValueError(f"actions: {', '.join(extra)} not in play (agents: "
-                             f"{', '.join(self.agents)})")
-        return self.agents
+        extra = sorted(str(agent) for agent in actions if agent not in self.agents)
+        raise ValueError(f"actions: {', '.join(extra)} not in play (agents: "
+                         f"{', '.join(self.agents)})")
 
-    def _checked_action(self, agent: str, action: Any) -> np.ndarray:
+    def _checked_action(self, agent: str, action: Any) -> tuple[float, float]:
+        """The action's two entries (clipped by the caller); ValueError for a wrong shape or
+        a non-finite entry."""
         array = np.asarray(action, dtype=float)
         if array.shape != (2,):
             raise ValueError(f"actions[{agent!r}]: expected shape (2,) (sigma1, sigma2 of car "
                              f"{self.car_names[agent]}), got {array.shape}")
-        if not np.isfinite(array).all():
-            bad = int(np.flatnonzero(~np.isfinite(array))[0])
-            raise ValueError(f"actions[{agent!r}][{bad}] is not finite ({array[bad]!r})")
-        return np.clip(array, -1.0, 1.0)
+        a1, a2 = array.tolist()
+        for c, value in enumerate((a1, a2)):
+            if not math.isfinite(value):
+                raise ValueError(f"actions[{agent!r}][{c}] is not finite ({value!r})")
+        return a1, a2
 
-    def _target_distances(self) -> np.ndarray:
-        state, target = self.sim.car_state, self.sim.scenario.cars.target
-        return np.hypot(state[:, 0] - target[:, 0], state[:, 1] - target[:, 1])
+    def _reset_info(self, k: int) -> dict[str, Any]:
+        return {"t": self.sim.t, "distance": self._distance[k], "progress": 0.0,
+                "reached": False, "collided": False, "stop_reason": None,
+                **cost_info([False] * len(COST_KINDS))}
 
-    def _info(self, k: int, progress: float, reached: bool, collided: bool,
-              kinds: np.ndarray) -> dict[str, Any]:
-        sim = self.sim
-        return {"t": sim.t, "distance": float(self._distance[k]), "progress": progress,
-                "reached": reached, "collided": collided, "stop_reason": sim.stop_reason,
-                **cost_info(kinds)}
+
+def _unit(a: float) -> float:
+    """`a` clipped to [-1, 1]."""
+    return a if -1.0 <= a <= 1.0 else (1.0 if a > 0 else -1.0)
+
+
+def _make_judge(scenario: Scenario, observe: CarObservations
+                ) -> Callable[[Simulation, np.ndarray], tuple[np.ndarray, ...]]:
+    """(sim, active) -> (observation rows, the state's cost kinds, the distances to the
+    targets): the compiled kernel under the compiled engine, else the numpy references
+    (`observe`, cost.state_kinds)."""
+    if scenario.controller.engine == "compiled":
+        from .compiled import CompiledJudge
+
+        return CompiledJudge(scenario, observe)
+    def judge(sim: Simulation, active: np.ndarray) -> tuple[np.ndarray, ...]:
+        state, target = sim.car_state, sim.scenario.cars.target
+        distance = np.hypot(state[:, 0] - target[:, 0], state[:, 1] - target[:, 1])
+        return observe(sim, active), state_kinds(sim), distance
+
+    return judge
 
 
 def parallel_env(scenario: Scenario | str | Path = "crossing", backend: str = "mujoco",
