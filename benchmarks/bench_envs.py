@@ -1,15 +1,20 @@
-"""Steps per second of the Gymnasium environment: one raw env and a SyncVectorEnv of two, on
-both backends, under random actions in the normalised Box (normalize_actions=True).
+"""Steps per second of the Gymnasium environment (one raw env and a SyncVectorEnv of two, on
+both backends, under random actions in the normalised Box, normalize_actions=True) and of the
+PettingZoo environment against the bare `Simulation.step` it wraps.
 
     python benchmarks/bench_envs.py          # writes benchmarks/results/envs.json
 
-Each measurement steps for a fixed number of steps after a warm-up (the kernels compiled or
-loaded, the first episode reset); episodes that end are reset, as an agent's loop does.
+Each Gymnasium measurement steps for a fixed number of steps after a warm-up (the kernels
+compiled or loaded, the first episode reset); episodes that end are reset, as an agent's loop
+does. The multi-agent measurement replays one recorded sequence of actions (LbCS's sigma,
+normalised and clipped, as float32: what expert_action gives) through the env and, as the
+sigma the env applies, through a bare Simulation of the same scene: both follow the same
+states bit for bit, in alternating blocks of MULTI_BLOCK steps so that the machine's load
+changes hit both alike; the overhead is env time / bare time - 1.
 """
 
 from __future__ import annotations
 
-import json
 import os
 import sys
 import time
@@ -24,13 +29,17 @@ from lbcs_mujoco.threads import limit_threads  # noqa: E402 - first: before nump
 limit_threads()
 import gymnasium  # noqa: E402
 import numpy as np  # noqa: E402
-from common import machine  # noqa: E402
+from common import machine, write_results  # noqa: E402
 
 from lbcs_mujoco.envs import CarSwarmEnv  # noqa: E402
+from lbcs_mujoco.envs.multi import CarSwarmParallelEnv  # noqa: E402
+from lbcs_mujoco.simulation import Simulation  # noqa: E402
 
 RESULTS = HERE / "results" / "envs.json"
 SCENARIO = "single_car"
 STEPS = 2000
+MULTI_SCENARIOS = ("crossing", "challenge/crossing4")
+MULTI_STEPS, MULTI_BLOCK, MULTI_REPEATS = 2000, 250, 3
 
 
 def _raw(backend: str) -> float:
@@ -60,7 +69,43 @@ def _vector(backend: str, count: int) -> float:
     return (STEPS // count) * count / (time.perf_counter() - started)
 
 
+def _multi(scenario: str, backend: str) -> dict:
+    """The PettingZoo env's steps per second and the bare Simulation's (module docstring)."""
+    env = CarSwarmParallelEnv(scenario, backend)
+    env.reset(seed=0)
+    bare = Simulation(env.sim.scenario, backend)
+    scale = env.sigma_scale
+    actions, sigmas = [], []
+    for _ in range(MULTI_STEPS):  # the recorded sequence, through the bare simulation
+        action = np.clip(bare.command / scale, -1, 1).astype(np.float32)
+        actions.append({agent: action[k] for k, agent in enumerate(env.possible_agents)})
+        sigmas.append(action.astype(float) * scale)
+        bare.step(sigma=sigmas[-1])
+    env_s = bare_s = 0.0
+    for _ in range(MULTI_REPEATS):
+        env.reset(seed=0)
+        bare.reset()
+        for start in range(0, MULTI_STEPS, MULTI_BLOCK):
+            began = time.perf_counter()
+            for sigma in sigmas[start:start + MULTI_BLOCK]:
+                bare.step(sigma=sigma)
+            between = time.perf_counter()
+            for action in actions[start:start + MULTI_BLOCK]:
+                env.step(action)
+            env_s += time.perf_counter() - between
+            bare_s += between - began
+        assert np.array_equal(env.sim.car_state, bare.car_state)  # the same states
+    steps = MULTI_STEPS * MULTI_REPEATS
+    return {"scenario": scenario, "backend": backend, "cars": len(env.possible_agents),
+            "env_steps_per_s": steps / env_s, "bare_steps_per_s": steps / bare_s,
+            "overhead": env_s / bare_s - 1, "load_1min_before": os.getloadavg()[0]}
+
+
 def main() -> None:
+    write_results(RESULTS, _measure)
+
+
+def _measure() -> dict:
     rows = []
     for backend in ("ode", "mujoco"):
         load = os.getloadavg()[0]
@@ -69,9 +114,16 @@ def main() -> None:
                      "load_1min_before": load})
         print(f"{backend}: raw {rows[-1]['raw_steps_per_s']:.0f} steps/s, SyncVectorEnv x2 "
               f"{rows[-1]['sync_vector_x2_steps_per_s']:.0f} env steps/s (load {load:.1f})")
-    RESULTS.parent.mkdir(exist_ok=True)
-    RESULTS.write_text(json.dumps({"scenario": SCENARIO, "steps": STEPS, "rows": rows,
-                                   "machine": machine()}, indent=1) + "\n")
+    multi = []
+    for scenario in MULTI_SCENARIOS:
+        for backend in ("ode", "mujoco"):
+            multi.append(_multi(scenario, backend))
+            row = multi[-1]
+            print(f"{scenario} {backend}: PettingZoo env {row['env_steps_per_s']:.0f} steps/s, "
+                  f"bare Simulation.step {row['bare_steps_per_s']:.0f} steps/s, overhead "
+                  f"{100 * row['overhead']:.0f} % (load {row['load_1min_before']:.1f})")
+    return {"scenario": SCENARIO, "steps": STEPS, "rows": rows, "multi_steps": MULTI_STEPS,
+            "multi_repeats": MULTI_REPEATS, "multi": multi, "machine": machine()}
 
 
 if __name__ == "__main__":

@@ -107,8 +107,10 @@ class CarSwarmParallelEnv(ParallelEnv):
         self.car_names = dict(zip(self.possible_agents, cars.names, strict=True))
         self._index = {agent: k for k, agent in enumerate(self.possible_agents)}
         self._reward = reward or default_reward
-        # sigma = action * scale, per car: CarSwarmEnv's normalised Box
-        self._scale = (ACTION_SCALE * np.column_stack([cars.v_max, cars.w_max])).tolist()
+        # sigma = action * sigma_scale[k], per car: CarSwarmEnv's normalised Box
+        self.sigma_scale = ACTION_SCALE * np.column_stack([cars.v_max, cars.w_max])
+        self.sigma_scale.setflags(write=False)
+        self._scale = self.sigma_scale.tolist()
         observe = CarObservations(scenario, boids_observed)
         self._judge = _make_judge(scenario, observe)
         self._action_spaces = {agent: spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
@@ -207,7 +209,7 @@ class CarSwarmParallelEnv(ParallelEnv):
             raise ValueError(f"agent: expected one of {', '.join(self.possible_agents)}, "
                              f"got {agent!r}")
         k = self._index[agent]
-        return np.clip(self.sim.command[k] / self._scale[k], -1.0, 1.0).astype(np.float32)
+        return np.clip(self.sim.command[k] / self.sigma_scale[k], -1.0, 1.0).astype(np.float32)
 
     # -- internals --------------------------------------------------------------------------
 
