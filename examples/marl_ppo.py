@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 
+from lbcs_mujoco.envs.cost import COST_KINDS
 from lbcs_mujoco.envs.multi import CarSwarmParallelEnv, default_reward
 from lbcs_mujoco.resources import resolve_scenario
 from lbcs_mujoco.scenario import load_scenario, scenario_from_dict
@@ -38,6 +39,7 @@ from lbcs_mujoco.scenario import load_scenario, scenario_from_dict
 REPEAT = 10  # control periods per decision of the policy
 COLLISION_PENALTY = 10.0
 CONTROLLERS = ("lbcs", "cbf", "orca", "apf")
+COSTS = ("cost", *(f"cost_{kind}" for kind in COST_KINDS))
 
 
 def trained_reward(info: dict[str, Any]) -> float:
@@ -99,25 +101,27 @@ def evaluate(env: CarSwarmParallelEnv, seeds: list[int], act) -> dict[str, Any]:
     cars = []
     for seed in seeds:
         observations, _ = env.reset(seed=seed)
-        cost = dict.fromkeys(env.possible_agents, 0.0)
+        cost = {agent: dict.fromkeys(COSTS, 0.0) for agent in env.possible_agents}
         outcome: dict[str, dict] = {}
         while env.agents:
             observations, _, terminations, truncations, infos = env.step(
                 {agent: act(env, agent, observations[agent]) for agent in env.agents})
             for agent, info in infos.items():
-                cost[agent] += info["cost"]
+                for key in COSTS:
+                    cost[agent][key] += info[key]
                 if terminations[agent] or truncations[agent]:
                     outcome[agent] = {"reached": info["reached"] and not info["collided"],
                                       "collided": info["collided"],
                                       "stop_reason": info["stop_reason"],
                                       "time": info["t"] if info["reached"] else None}
-        cars += [{**outcome[agent], "cost": cost[agent], "seed": seed}
+        cars += [{**outcome[agent], **cost[agent], "seed": seed, "car": env.car_names[agent]}
                  for agent in env.possible_agents]
     times = [car["time"] for car in cars if car["time"] is not None]
     return {"cars": len(cars), "success": sum(car["reached"] for car in cars) / len(cars),
             "collisions": sum(car["collided"] for car in cars),
             "mean_cost": float(np.mean([car["cost"] for car in cars])),
             "cars_with_cost": sum(car["cost"] > 0 for car in cars),
+            "cost_steps_by_kind": {key: sum(car[key] for car in cars) for key in COSTS[1:]},
             "mean_time": float(np.mean(times)) if times else None,
             "stops": sorted({car["stop_reason"] for car in cars if car["stop_reason"]}),
             "per_car": cars}
@@ -166,6 +170,7 @@ def main() -> None:
     model.learn(total_timesteps=args.timesteps)
     train_s = time.perf_counter() - started
     print(f"trained {model.num_timesteps} agent decisions in {train_s:.0f} s", file=sys.stderr)
+    model.save(args.out.with_suffix(".zip"))  # the policy, beside the results
 
     seeds = list(range(args.seeds))
     results = {"scenario": args.scenario, "backend": args.backend, "seeds": seeds,

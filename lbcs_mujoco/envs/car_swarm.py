@@ -28,9 +28,14 @@ Reward, per step: `PROGRESS_WEIGHT` per metre the car came closer to its target 
 collides; `-EXIT_PENALTY` when the run leaves the domain of L (a car past a wall or a
 barrier: the simulation stops).
 
-Terminated: reached, collided (on MuJoCo a contact of the car's chassis with a boid, a car or
-a wall, from the physics; on ode a clearance <= 0 between its protective disk and a boid, a
-car or a wall) or left the domain of L. Truncated: the scenario's duration is over.
+Terminated: reached, collided (cost.collided_now: on MuJoCo a contact of the car's bodies
+with a boid, a car or a wall, from the physics; on ode a clearance <= 0 between its protective
+disk and a boid, a car or a wall, or a stop of the run on such an overlap naming the car) or
+left the domain of L. Truncated: the scenario's duration is over.
+
+Info: t, distance, reached, collided, stop_reason, sigma, and the step's safety cost as
+Safety-Gymnasium names it, `cost` and `cost_<kind>` (cost.StepCost, shared with the
+multi-agent environment).
 
 `reset(seed=s)` regenerates every generated swarm exactly as `sweep --seeds s` does
 (`study.grid.seeded_raw` on the scenario's raw mapping); `reset()` without a seed draws the
