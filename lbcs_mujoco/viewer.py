@@ -38,12 +38,15 @@ import sys
 import threading
 import time
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGNAL
 from .scenario import MAPPINGS
-from .simulation import BACKENDS, Simulation
+
+if TYPE_CHECKING:  # the simulation loads the controller and scipy: only `view` itself does
+    from .simulation import Simulation
 
 # mujoco, and the modules that import it, load when a window opens, not with the CLI.
 
@@ -290,7 +293,7 @@ def add_view_parser(subparsers: argparse._SubParsersAction) -> None:
         "2 bad input or no display.")
     view.add_argument("scenario", help="scenario YAML file, or the name of a bundled one "
                       "(paper; see list)")
-    view.add_argument("--backend", choices=BACKENDS, default="mujoco",
+    view.add_argument("--backend", choices=("mujoco", "ode"), default="mujoco",
                       help="physics (mujoco, default) or the ideal ODE reference (ode, cars "
                       "placed kinematically)")
     view.add_argument("--speed", type=_speed, default=1.0, metavar="S",
@@ -307,6 +310,7 @@ def cmd_view(args: argparse.Namespace) -> int:
     from .resources import resolve_scenario
     from .scenario import load_scenario
     from .signals import SignalFlag
+    from .simulation import Simulation
 
     scenario = load_scenario(resolve_scenario(args.scenario))
     if args.mapping:

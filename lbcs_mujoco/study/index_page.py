@@ -20,8 +20,6 @@ from typing import Any
 import yaml
 
 from ..outputs import OutputDir
-from ..pages import write_page
-from ..pages.run_page import PAGE_NAME
 from ..resources import package_version
 from .runs import SCENARIO_NAME, run_folder
 from .stats import failure_kind
@@ -48,6 +46,8 @@ def run_links(out: OutputDir, tasks: Sequence[dict],
     """Each task's key -> the link to its kept report.html, for the runs whose folder holds
     one and whose scenario.yaml is this task's scenario (not a folder left by another study
     in the same place)."""
+    from ..pages.run_page import PAGE_NAME  # the pages load Jinja2: only a study's end does
+
     links = {}
     for task in tasks:
         folder = run_folder(task)
@@ -72,6 +72,8 @@ def write_index(out: OutputDir, page: StudyPage, rows: Sequence[tuple[tuple, Row
                 identity: Sequence[str], outcome_of: Callable[[Row], str],
                 links: Mapping[tuple, str]) -> str:
     """Write `index.html` into the study's folder `out`; `rows` are (key, row) in order."""
+    from ..pages import write_page
+
     runs, groups = [], {}
     for key, row in rows:
         outcome = outcome_of(row)

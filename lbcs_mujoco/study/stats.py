@@ -15,7 +15,6 @@ from collections.abc import Iterable, Sequence
 from typing import Any
 
 import numpy as np
-from scipy.stats import binomtest
 
 from ..outcomes import CAR_COLLISION
 
@@ -28,6 +27,8 @@ def wilson_interval(successes: int, n: int,
     """The Wilson score interval of a binomial proportion; None when n == 0."""
     if n == 0:
         return None
+    from scipy.stats import binomtest  # 1-2 s to import: only a study's summary needs it
+
     ci = binomtest(successes, n).proportion_ci(confidence_level=confidence, method="wilson")
     return float(ci.low), float(ci.high)
 
