@@ -1,7 +1,7 @@
 """The whole control loop against the physics floor (issue 11), numpy and compiled engines side
 by side in one process.
 
-    python benchmarks/bench_loop.py [out.json] [--quick]
+    python benchmarks/bench_loop.py [out.json] [--quick] [--compiled]   # --compiled: no numpy rows
 
 Per scenario (paper, crossing, large_swarm), engine and integration method (numpy dopri5,
 compiled rk4, compiled dopri5: `ROWS`), medians over repeats, each repeat measuring in turn
@@ -116,10 +116,18 @@ class _Timers:
         self._undo.clear()
 
 
+def wrap_physics_steps(timers: _Timers, physics: object) -> None:
+    """Time the physics steps as "mj_step": the calls from Python, and the compiled call that
+    makes a period's steps (with its contact scan) where the run takes it."""
+    timers.wrap(mujoco, "mj_step", "mj_step")
+    if getattr(physics, "_step_layout", None) is not None:
+        timers.wrap(physics, "_steps_until_collision", "mj_step")
+
+
 def in_loop_mj_step(sim: Simulation, steps: int) -> tuple[float, float]:
     """(seconds per control step, of which mj_step's own) with mj_step wrapped."""
     timers = _Timers()
-    timers.wrap(mujoco, "mj_step", "mj_step")
+    wrap_physics_steps(timers, sim._physics)
     try:
         step = timed_steps(sim, steps)
     finally:
@@ -131,7 +139,7 @@ def breakdown(sim: Simulation, steps: int) -> dict[str, float]:
     """Seconds per control step of each part of a compiled MuJoCo step over `steps` steps
     (wrapped calls)."""
     physics, timers = sim._physics, _Timers()
-    timers.wrap(mujoco, "mj_step", "mj_step")
+    wrap_physics_steps(timers, physics)
     timers.wrap(physics.boid_stepper, "step", "boid_rk4")
     timers.wrap(sim.policy, "act", "evaluation")
     timers.wrap(physics.actuation, "apply", "actuation")
@@ -206,15 +214,15 @@ def targets(rows: list[dict]) -> list[dict]:
     return checks
 
 
-def run(quick: bool = False) -> dict:
+def run(quick: bool = False, compiled_only: bool = False) -> dict:
     rows = [measure(name, engine, quick, method) for name in SCENARIOS
-            for engine, method in ROWS]
+            for engine, method in ROWS if engine == "compiled" or not compiled_only]
     return {"rows": rows, "targets": targets(rows), "quick": quick}
 
 
 if __name__ == "__main__":
-    args = [a for a in sys.argv[1:] if a != "--quick"]
+    args = [a for a in sys.argv[1:] if a not in ("--quick", "--compiled")]
     out = Path(args[0] if args else HERE / "results" / "loop.json")
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"machine": machine(), "loop": run("--quick" in sys.argv)},
-                              indent=2) + "\n")
+    loop = run("--quick" in sys.argv, "--compiled" in sys.argv)
+    out.write_text(json.dumps({"machine": machine(), "loop": loop}, indent=2) + "\n")

@@ -67,7 +67,8 @@ class Actuation(ABC):
 class ChassisForceMapping(Actuation):
     """sigma -> (drive force, steer torque) per car: `plain` or `inverse-dynamics`."""
 
-    def __init__(self, scene: SceneModel, mapping: str, wheelbase: np.ndarray) -> None:
+    def __init__(self, scene: SceneModel, mapping: str, wheelbase: np.ndarray,
+                 engine: str = "numpy") -> None:
         terms = mapping_terms(scene)  # holds car_mass_properties' m and I_c too
         self.name = mapping
         self.mass, self.inertia = terms.mass, terms.inertia_centre
@@ -84,6 +85,18 @@ class ChassisForceMapping(Actuation):
         self.steered = scene.front_wheels == "steered"
         self.steer_servo = scene.steer_servo
         self.wheelbase = wheelbase
+        # Under controller.engine: compiled, `apply` of caster-wheeled cars is one compiled
+        # call (kernels.chassis) of the same arithmetic; `forces` is the readable reference.
+        self._kernel = None
+        if engine == "compiled" and not self.steered:
+            from .kernels import chassis_apply, compile_kernels
+
+            compile_kernels("core")
+            self._kernel = chassis_apply
+            self._terms = tuple(np.ascontiguousarray(a, dtype=np.float64) for a in (
+                self.effective_mass, self.effective_inertia, self.coriolis))
+            self._actuators = tuple(np.ascontiguousarray(a, dtype=np.int64) for a in (
+                self.drive_actuator, self.steer_actuator))
 
     def forces(self, car_state: np.ndarray, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(drive force (m,), steer torque (m,)) for cars (m, 5) and sigma (m, 2)."""
@@ -93,6 +106,9 @@ class ChassisForceMapping(Actuation):
         return force, torque
 
     def apply(self, data: mujoco.MjData, car_state: np.ndarray, sigma: np.ndarray) -> None:
+        if self._kernel is not None:
+            self._kernel(*self._terms, *self._actuators, car_state, sigma, data.ctrl)
+            return
         force, torque = self.forces(car_state, sigma)
         data.ctrl[self.drive_actuator] = force
         data.ctrl[self.steer_actuator] = torque
@@ -284,9 +300,10 @@ def make_actuation(scene: SceneModel, mapping: str, wheelbase: np.ndarray,
                    engine: str = "numpy") -> Actuation:
     """The actuation named by the scenario's `mapping` for the cars of `scene`, inside a
     `BarrierGuard` when the scene's scenario sets `physics.barrier_guard`; under the
-    "compiled" engine the ackermann mapping is one compiled call per period."""
+    "compiled" engine the ackermann mapping, and the chassis mappings of caster-wheeled
+    cars, are one compiled call per period."""
     if mapping in ("plain", "inverse-dynamics"):
-        actuation: Actuation = ChassisForceMapping(scene, mapping, wheelbase)
+        actuation: Actuation = ChassisForceMapping(scene, mapping, wheelbase, engine)
     elif mapping == "ackermann":
         actuation = AckermannMapping(scene, wheelbase, engine)
     else:

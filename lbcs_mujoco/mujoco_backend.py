@@ -99,6 +99,16 @@ class ContactLog:
         self.events: list[dict] = []
         self._open: dict[tuple[int, int], dict] = {}
 
+    @property
+    def collides(self) -> np.ndarray:
+        """(ngeom,) bool: the geoms whose contacts are collisions (all but the ground)."""
+        return self._collides
+
+    @property
+    def in_episode(self) -> bool:
+        """Whether a pair is touching since the last update (an episode is open)."""
+        return bool(self._open)
+
     def update(self, t: float, data: mujoco.MjData) -> None:
         """Fold the contacts after one physics step in (called every substep). Most steps
         hold only wheel-ground contacts: those return after one masked lookup."""
@@ -172,6 +182,7 @@ class MujocoPhysics:
         first = int(mocap[0]) if len(mocap) else 0
         consecutive = np.array_equal(mocap, np.arange(first, first + len(mocap)))
         self._boid_rows = slice(first, first + len(mocap)) if consecutive else mocap
+        self._boid_mocap = np.ascontiguousarray(mocap, dtype=np.int64)  # the compiled write's
         # Boids out of every car's reach leave the broad phase (contact_gate.py); the
         # contacts, and so the physics, stay those of the ungated model.
         self.gate = ContactGate(self.scene, engine=engine) \
@@ -194,7 +205,7 @@ class MujocoPhysics:
         self.slip_series = np.full((self.capacity, m), np.nan)
         self.qpos_series = np.full((self.capacity, self.model.nq), np.nan)  # for rendering
         if self.engine == "compiled":
-            from .kernels import CompiledReadout, any_collision
+            from .kernels import CompiledReadout, any_collision, step_until_collision
 
             self.contacts = ContactLog(self.scene, any_collision)
             # Folds slip and residual as it reads: `observe` has nothing left to do.
@@ -202,9 +213,15 @@ class MujocoPhysics:
                                                      self.max_slip, self.max_residual,
                                                      self.accel)
             self.car_state, self.slip = self._compiled_readout.read(self.data, None, None, 0.0)
+            # The physics steps of a period in one compiled call where it can (advance)
+            from .mujoco_memory import step_layout
+
+            self._step_layout = step_layout(self.model, self.data)
+            self._steps_until_collision = step_until_collision
         else:
             self.contacts = ContactLog(self.scene)
             self._compiled_readout = None
+            self._step_layout = None
             self.car_state, self.slip = self.readout.read(self.data)
         self.delay = DelayLine(self.delay_substeps, np.zeros(self.model.nu))
         return self.car_state, boid_pos
@@ -217,14 +234,27 @@ class MujocoPhysics:
         data, dt = self.data, self.scenario.dt
         self.actuation.apply(data, car_state, sigma)
         per_substep = self.scenario.physics.boid_coupling == "substep"
+        # The boids' mocap write and the physics steps in one compiled call, each step's
+        # contact test with them, until a step has a collision (the log folds that one in
+        # and the period goes on below); from Python with a delay line or an open episode.
+        compiled_steps = self._step_layout is not None and not per_substep \
+            and not self.delay_substeps and not self.contacts.in_episode
         if not per_substep:
             boid_pos = self.boid_stepper.step(t, car_state, boid_pos, dt, ev.boid_vel)
-            self._write_boids(boid_pos)
+            if not compiled_steps:
+                self._write_boids(boid_pos)
             if self.gate is not None:
                 self.gate.update(car_state, boid_pos, sigma, ev.boid_vel)
         commanded = data.ctrl.copy() if self.delay_substeps else None
         h = dt / self.substeps
-        for sub in range(self.substeps):
+        stepped = 0
+        if compiled_steps:
+            stepped, collided = self._steps_until_collision(
+                self._step_layout, self.contacts.collides, self.substeps, data.mocap_pos,
+                self._boid_mocap, boid_pos, self.scene.boid_z)
+            if collided:
+                self.contacts.update(t + stepped * h, data)
+        for sub in range(stepped, self.substeps):
             if per_substep:  # the boids over this physics step, the cars where MuJoCo has them
                 cars_now = self._cars_now(car_state, sub)
                 boid_pos = self.boid_stepper.step(t + sub * h, cars_now, boid_pos, h,

@@ -30,6 +30,7 @@ with cache_location(Path(__file__).resolve().parent):
     )
     from .apf import apf_sigma
     from .cbf import cbf_rows
+    from .chassis import chassis_apply
     from .engine import (
         CompiledBoidStepper,
         CompiledController,
@@ -40,6 +41,7 @@ with cache_location(Path(__file__).resolve().parent):
     from .gate import gate_update
     from .monitor import CompiledMonitor
     from .readout import CompiledReadout, any_collision
+    from .substeps import step_until_collision
 
 from ..scenario import Scenario
 
@@ -57,10 +59,12 @@ __all__ = [
     "any_collision",
     "apf_sigma",
     "cbf_rows",
+    "chassis_apply",
     "compile_kernels",
     "gate_update",
     "kernel_groups",
     "make_engine",
+    "step_until_collision",
 ]
 
 

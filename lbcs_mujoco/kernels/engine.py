@@ -25,7 +25,7 @@ from ..controller import Controller, Evaluation
 from ..errors import DivergenceError
 from ..integrate import L_ROUNDOFF, MAX_SPLIT_DEPTH, lyapunov_checked
 from ..scenario import Scenario
-from . import ackermann, adaptive, apf, cbf, gate, glue, stepping
+from . import ackermann, adaptive, apf, cbf, chassis, gate, glue, stepping, substeps
 from . import evaluation as kernels
 from .background import CompileHelper
 from .evaluation import (
@@ -76,13 +76,16 @@ _IN = types.Array(types.float64, 2, "A", readonly=True)
 # reuse an earlier one's code): a run compiles only the groups its scenario needs
 # (`kernel_groups`), so a dopri5 run never compiles RK4's steppers nor a lbcs run cbf's rows.
 KERNEL_GROUPS = {
-    "core": (  # the evaluation and the per-step glue: monitor, MuJoCo readout, contact gate
+    "core": (  # the evaluation and the per-step glue: monitor, MuJoCo readout, contact
+        # gate, the chassis mappings, the physics steps of a period
         (kernels.evaluate_into, (_F1, _I1, _IN, _IN, _F2, _F2, _F2)),
         (kernels.boid_velocity_into, (_F1, _I1, _IN, _IN, _F2)),
         (kernels.barriers_hold, (_F1, _I1, _IN, _IN)),
         (kernels.chain_rule_dLdt, (_F1, _I1, _IN, _IN, _IN, _IN, _IN, _IN)),
         *glue.ENTRY_POINTS,
         *gate.ENTRY_POINTS,
+        *chassis.ENTRY_POINTS,
+        *substeps.ENTRY_POINTS,
     ),
     "rk4": (
         (stepping.ideal_step, (_F1, _I1, _IN, _IN, _IN, _IN, _F8, _F8, _B, _I8, _F8, _F1, _F2,
