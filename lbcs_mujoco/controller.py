@@ -23,7 +23,8 @@ The options beyond the paper that change L or the laws (`controller.params` of t
 options.py, docs/math.md "Options beyond the paper"), all off by default: `avoid_range` and
 `car_range` (each 1/S, 1/M a C2 ranged barrier psi), `weight_floor` (W_i = R_i + r0 weights
 boid i's avoidance terms), `circulation` (sigma += c (-w / g1, v / g2)), `cruise` (a
-pseudo-Huber attraction in V), `delta_auto`; `retargeted` gives the L of other targets (the
+pseudo-Huber attraction in V), `delta_auto`, `speed_guard` (sigma limited on the side of the
+motion, which adds a term <= 0 to dL/dt); `retargeted` gives the L of other targets (the
 `escape` sub-goals). With every option off each expression is the paper's, in its order.
 
 Outside the domain of L (a WV, WB, U, M, Q or S <= 0) `ev.in_domain` is False and the values
@@ -45,7 +46,15 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .cutoff import band_scale, smoothstep
-from .options import LbcsOptions, auto_delta, cruise_damping, range_cutoff, ranged_reciprocal
+from .options import (
+    LbcsOptions,
+    auto_delta,
+    cruise_damping,
+    guard_sigma,
+    range_cutoff,
+    ranged_reciprocal,
+    speed_guard_caps,
+)
 from .scenario import Scenario
 
 PAIR_BLOCK_ELEMENTS = 1 << 18  # boid-boid pairs per block: bounds memory, stays in cache
@@ -125,11 +134,13 @@ class Controller:
         self.tau, self.varphi, self.xi = cars.tau, cars.varphi, cars.xi
         # The options beyond the paper (options.py, docs/math.md), all off by default.
         self.options = options = LbcsOptions.of(scenario)
-        self.delta = cruise_damping(auto_delta(cars.delta, cars.start, cars.target,
-                                               cars.v_max, options.delta_auto), options.cruise)
         # `cruise`: the scale c of the pseudo-Huber attraction (None: the paper's d^2 / 2)
         self.cruise_scale = 2.0 * options.cruise * cars.v_max if options.cruise > 0 else None
         self.weight_floor, self.circulation = options.weight_floor, options.circulation
+        # `speed_guard` g: the caps (1 - g) (v_max, w_max) and the rate 1/dt of the guard
+        # (options.speed_guard_caps; None: off)
+        self.guard_caps = speed_guard_caps(options.speed_guard, cars.v_max, cars.w_max)
+        self.guard_rate = 1.0 / scenario.dt
         self.rb = boids.radius
         self.gamma, self.eta, self.beta = boids.gamma, boids.eta, boids.beta
         self.sigma_gain, self.alpha = boids.sigma, boids.alpha
@@ -176,6 +187,13 @@ class Controller:
         self._block_x = np.empty((rows, self.n))
         self._block_y = np.empty((rows, self.n))
         self._swarm_matrix = self._build_swarm_matrix()
+        self.delta = auto_delta(cars.delta, cars.start, cars.target, cars.v_max,
+                                options.delta_auto)
+        if options.cruise > 0:  # critical damping 2 sqrt(1 + K_k) at the target, at rest
+            at_rest = np.zeros((self.m, 5))
+            at_rest[:, :3] = self.target
+            with np.errstate(divide="ignore", invalid="ignore"):
+                self.delta = cruise_damping(self.delta, self.car_terms(at_rest).K)
 
     # -- public ---------------------------------------------------------------------------------
 
@@ -338,6 +356,7 @@ class Controller:
             c_sq = self.cruise_scale ** 2
             root = np.sqrt(1.0 + dist_sq / c_sq)
             V = c_sq * (root - 1.0) + 0.5 * (v * v + w * w)
+            G = c_sq * (root - 1.0) + 0.5 * dth * dth  # the same saturated distance in G
             attraction = 1.0 / root
         M_slope = None
         if self.car_cutoff is None:
@@ -548,11 +567,11 @@ class Controller:
     @staticmethod
     def _attraction(car: CarTerms) -> np.ndarray:
         """(m, 2) d(V_k + G_k K_k)/dp_k without the walls' and pairs' K gradients:
-        (p_k - target_k)(1 + K_k), or (p_k - target_k)(1 / sqrt(1 + d^2 / c^2) + K_k) with
-        `cruise`."""
+        (p_k - target_k)(1 + K_k), or (p_k - target_k)(1 + K_k) / sqrt(1 + d^2 / c^2) with
+        `cruise` (whose V and G share the saturated distance)."""
         if car.attraction is None:
             return car.dpt * (1.0 + car.K[:, None])
-        return car.dpt * (car.attraction + car.K)[:, None]
+        return car.dpt * (car.attraction * (1.0 + car.K))[:, None]
 
     def _car_gradient(self, car: CarTerms, boid: BoidTerms) -> tuple[np.ndarray, np.ndarray]:
         """Exact f_k1, f_k2, f_k3 and g_k1, g_k2 (docs/math.md, "The exact gradient", car k)."""
@@ -614,7 +633,8 @@ class Controller:
     def _car_laws(self, car_state: np.ndarray, f: np.ndarray, g: np.ndarray) -> np.ndarray:
         """sigma1 = -(delta1 v + f1 cos + f2 sin)/g1,
         sigma2 = -(delta2 w + (L/2)(f2 cos - f1 sin) + f3)/g2; with `circulation` c, plus
-        c (-w / g1, v / g2), along which v g1 sigma1 + w g2 sigma2 (so dL/dt) is unchanged."""
+        c (-w / g1, v / g2), along which v g1 sigma1 + w g2 sigma2 (so dL/dt) is unchanged;
+        with `speed_guard`, limited on the side of the motion (options.guard_sigma)."""
         th, v, w = car_state[:, 2], car_state[:, 3], car_state[:, 4]
         cos, sin = np.cos(th), np.sin(th)
         sigma = np.empty((self.m, 2))
@@ -624,6 +644,8 @@ class Controller:
         if self.circulation:
             sigma[:, 0] -= self.circulation * w / g[:, 0]
             sigma[:, 1] += self.circulation * v / g[:, 1]
+        if self.guard_caps is not None:
+            return guard_sigma(sigma, car_state[:, 3:5], self.guard_caps, self.guard_rate)
         return sigma
 
     def _chain_rule_dLdt(self, car_state: np.ndarray, f: np.ndarray, g: np.ndarray,

@@ -7,8 +7,9 @@
 This is the reference the MuJoCo backend is compared with. `steppers` (steppers.py) are the
 run's integrators, `integration.method` dopri5 (error-controlled) or rk4. Under the LbCS law
 (`continuous`) sigma is re-evaluated at every stage, the paper's closed loop
-(`steppers.ideal`); under any other controller, or a sigma given from outside, sigma is held
-over the period (`steppers.held`), late by `physics.faults.actuation_delay` if one is set.
+(`steppers.ideal`, integrating the controller last given to `integrate`); under any other
+controller, or a sigma given from outside, sigma is held over the period (`steppers.held`),
+late by `physics.faults.actuation_delay` if one is set.
 A step that leaves the domain of L is rejected and retried smaller; one that still leaves it
 at the smallest step raises `DivergenceError` naming the broken term. The cars are the ideal
 model, so there are no contacts, slip or tracking here (`details()` is None).
@@ -76,6 +77,11 @@ class OdePhysics:
                                                 self.delay_remainder)
         return self.held.step(t + self.delay_remainder, car_state, boid_pos, acting,
                               dt - self.delay_remainder)
+
+    def integrate(self, law: object) -> None:
+        """The controller whose law the next continuous period integrates: the run's field,
+        or the controller of escape's modes (changed at sample instants only)."""
+        self.stepper.controller = law
 
     def observe(self, car_state: np.ndarray) -> None:
         """Per-state physics checks: none in the ideal model."""

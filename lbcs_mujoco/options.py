@@ -5,7 +5,8 @@ default so that the paper's scheme stays the default, bit for bit.
     options.avoid_range, options.car_range      # changes of L (docs/math.md)
     options.weight_floor                        # a change of L
     options.circulation                         # a change of the car laws that keeps dL/dt
-    options.delay, options.speed_guard          # the sampled law: prediction and guard
+    options.delay                               # the sampled law: prediction over the delay
+    options.speed_guard                         # sigma limited on the side of the motion
     options.delta_auto                          # delta_1 from the start-target distance
     options.cruise                              # a saturated attraction (a change of L)
     options.escape                              # switched sub-goals for held cars
@@ -20,7 +21,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-CRITICAL_DAMPING = 2.0  # delta_1 of the critically damped x'' + delta_1 x' + x = 0
+CRITICAL_DAMPING = 2.0  # delta_1 / sqrt(k) of the critically damped x'' + delta_1 x' + k x
 
 
 @dataclass(frozen=True)
@@ -32,7 +33,7 @@ class LbcsOptions:
     delay: float = 0.0  # known actuation delay, s
     speed_guard: float = 0.0  # g: the predicted end-of-period speed within (1 - g) v_max
     delta_auto: float = 0.0  # f: delta_1 = max(2, |start - target| / (f v_max))
-    cruise: float = 0.0  # f: pseudo-Huber attraction of scale c = 2 f v_max, delta_1 = 2
+    cruise: float = 0.0  # f: pseudo-Huber V and G of scale c = 2 f v_max, critically damped
     escape: float = 0.0  # dwell T, s: switched sub-goals for held cars
 
     @classmethod
@@ -45,10 +46,11 @@ class LbcsOptions:
 
     @property
     def sampled(self) -> bool:
-        """Whether the law keeps state between calls (the commands in flight for the delay
-        prediction and the speed guard, the modes of escape): then it is a sampled
-        controller, not a continuous state feedback."""
-        return self.delay > 0 or self.speed_guard > 0 or self.escape > 0
+        """Whether the law needs the commands it issued (the delay prediction): then it is a
+        sampled controller whose sigma is held over each control period. Every other option
+        is a state feedback (escape's within each mode), integrated continuously on the ideal
+        backend (docs/math.md, "Sampled and continuous laws")."""
+        return self.delay > 0
 
 
 def auto_delta(delta: np.ndarray, start: np.ndarray, target: np.ndarray, v_max: np.ndarray,
@@ -67,15 +69,35 @@ def auto_delta(delta: np.ndarray, start: np.ndarray, target: np.ndarray, v_max: 
     return chosen
 
 
-def cruise_damping(delta: np.ndarray, fraction: float) -> np.ndarray:
-    """(m, 2) delta with delta_1 = 2 under `cruise` (docs/math.md, "Cruise"): the critical
-    damping of the linearised approach; `fraction` 0 returns `delta` itself."""
-    if fraction <= 0:
-        return delta
+def cruise_damping(delta: np.ndarray, K_target: np.ndarray) -> np.ndarray:
+    """(m, 2) delta with delta_1 = 2 sqrt(1 + K_k) under `cruise` (docs/math.md, "Cruise"):
+    near the target both V_k and G_k are d^2 / 2, so the approach linearises to
+    x'' + delta_1 x' + (1 + K_k) x = 0, critically damped at delta_1 = 2 sqrt(1 + K_k);
+    `K_target` (m,) is K_k at the cars' targets, at rest."""
     chosen = delta.copy()
-    chosen[:, 0] = CRITICAL_DAMPING
+    chosen[:, 0] = CRITICAL_DAMPING * np.sqrt(1.0 + K_target)
     chosen.setflags(write=False)
     return chosen
+
+
+def speed_guard_caps(guard: float, v_max: np.ndarray, w_max: np.ndarray) -> np.ndarray | None:
+    """(m, 2) the caps (1 - g) (v_max, w_max) of `speed_guard` g; None for g = 0 (off)."""
+    if guard <= 0:
+        return None
+    caps = np.stack([(1.0 - guard) * v_max, (1.0 - guard) * w_max], axis=1)
+    caps.setflags(write=False)
+    return caps
+
+
+def guard_sigma(sigma: np.ndarray, speeds: np.ndarray, caps: np.ndarray,
+                rate: float) -> np.ndarray:
+    """(m, 2) sigma limited on the side of the motion (docs/math.md, "Speed guard"): for
+    s = v (or w) >= 0, sigma <= (c - s) rate; for s < 0, sigma >= (-c - s) rate (c the cap,
+    rate = 1/dt, so s + sigma dt stays within c over a held period). The change adds
+    s g (sigma_guarded - sigma) <= 0 to dL/dt, for g = g1 (or g2) >= 1."""
+    upper = np.where(speeds >= 0, (caps - speeds) * rate, np.inf)
+    lower = np.where(speeds < 0, (-caps - speeds) * rate, -np.inf)
+    return np.minimum(np.maximum(sigma, lower), upper)
 
 
 def ranged_reciprocal(S: np.ndarray, cutoff: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -36,6 +36,7 @@ import numpy as np
 from .failure_kinds import classify, describe
 from .monitor import STEER_TOLERANCE
 from .numerics import format_numerics, numerics_section
+from .options import LbcsOptions
 from .outcomes import collision_stop
 from .run_result import RunResult
 
@@ -145,7 +146,8 @@ def claims(result: RunResult, cars: list[dict], boids: dict, collisions: list | 
     scenario, lyapunov = result.scenario, result.monitor.lyapunov.summary()
     mujoco = result.backend == "mujoco"
     steering = result.monitor.steering.summary()
-    found = [_theorem2(lyapunov, mujoco, scenario.steering_limit)]
+    found = [_theorem2(lyapunov, mujoco, scenario.steering_limit, _sigma_held_by(result),
+                       (result.controller or {}).get("escape"))]
     stopped_on = collision_stop(result.stop)
     speed = [row["max_speed_ratio"] for row in cars]
     found.append(_claim("bound_i", "|v| < v_max for every car (the speed barrier U_k1)",
@@ -194,28 +196,67 @@ def claims(result: RunResult, cars: list[dict], boids: dict, collisions: list | 
     return found
 
 
-def _theorem2(lyapunov: dict, mujoco: bool, steering_limit: str) -> dict[str, Any]:
+def _sigma_held_by(result: RunResult) -> str | None:
+    """What holds the cars' sigma over each control period on the ideal backend, which then
+    gives up the continuous-time argument of Theorem 2 (docs/math.md, "Sampled and
+    continuous laws"): `delay`, or a fault on the controller's view or the actuators. None
+    where the lbcs law is integrated continuously, for other kinds (not LbCS laws) and on
+    MuJoCo, whose actuators always hold it (the claim says so on its own)."""
+    scenario = result.scenario
+    if result.backend == "mujoco" or scenario.controller.kind != "lbcs":
+        return None
+    if scenario.physics.faults.sampled:
+        return "physics.faults (a noisy view or actuators, or an actuation delay)"
+    if LbcsOptions.of(scenario).delay > 0:
+        return "controller.params.delay"
+    return None
+
+
+def _theorem2(lyapunov: dict, mujoco: bool, steering_limit: str, held_by: str | None,
+              escape: dict | None) -> dict[str, Any]:
     """L does not rise from one control step to the next by more than its tolerance
     (`monitor.LyapunovTracker`), judged on L itself on both backends; the sampled dL/dt is
+    evidence. Under `escape` it is judged on the L of the modes in force, period by period
+    between switches (Theorem 2 per mode, `policies.mode_lyapunov`); the scenario's L is
     evidence. On MuJoCo L is evaluated at the measured states, so a rise there comes from the
-    physics (sample-and-hold controls, contacts, the real car), not from the law."""
+    physics (sample-and-hold controls, contacts, the real car), not from the law; where sigma
+    is held on the ideal backend (`held_by`) the statement says that no theorem covers it."""
     rises, tolerance = lyapunov["rises"], lyapunov["rise_tolerance"]
     held = rises == 0 and lyapunov["L_initial"] is not None
-    summary = (f"L rose at {rises} control step(s) by more than {tolerance:g} relative"
+    per_mode: dict[str, Any] = {}
+    if escape is not None:
+        modes = escape["mode_lyapunov"]
+        held = modes["rises"] == 0 and lyapunov["L_initial"] is not None
+        per_mode = {"mode_rises": modes["rises"], "mode_max_increase": modes["max_increase"],
+                    "mode_first_rise_time": modes["first_rise_time"],
+                    "switches": escape["switches"],
+                    "switches_per_car": {car: row["switches"]
+                                         for car, row in escape["per_car"].items()}}
+    summary = "" if escape is None else (
+        f"L of the modes in force rose at {per_mode['mode_rises']} period(s) between "
+        f"{escape['switches']} switch(es) (largest {per_mode['mode_max_increase']:.3g}); "
+        "the scenario's L: ")
+    summary += (f"L rose at {rises} control step(s) by more than {tolerance:g} relative"
                + (f", first at t = {lyapunov['first_rise_time']:.2f}" if rises else "")
                + f"; largest rise {lyapunov['max_increase']:.3g}"
                + (f" at t = {lyapunov['max_increase_time']:.2f}"
                   if lyapunov["max_increase_time"] is not None else "")
                + f"; sampled dL/dt max {_num(lyapunov['max_dLdt'], 0, 4)} (positive at "
                f"{100 * (lyapunov['positive_dLdt_fraction'] or 0):.1f} % of steps)")
-    statement = "L does not rise along the run (Theorem 2: dL/dt <= 0)"
+    statement = "L does not rise along the run (Theorem 2: dL/dt <= 0)" if escape is None \
+        else ("the L of the modes in force does not rise between switches (Theorem 2 per "
+              "mode, escape's switched targets)")
+    if held_by is not None:
+        statement += (f"; sigma held over each control period by {held_by}: no theorem "
+                      "covers a held sigma, so this is measured only")
     if mujoco:
         statement += ", L evaluated at MuJoCo's measured states"
         if rises:
             summary += " (on MuJoCo: sample-and-hold controls and contact forces, not the law)"
     if steering_limit == "clip":
         statement += " (along the steering-limited motion)"
-    return _claim("theorem2", statement, held, summary, rises=rises,
+    return _claim("theorem2", statement, held, summary, **per_mode, held_by=held_by,
+                  rises=rises,
                   rise_tolerance=tolerance, first_rise_time=lyapunov["first_rise_time"],
                   max_increase=lyapunov["max_increase"],
                   max_increase_time=lyapunov["max_increase_time"],

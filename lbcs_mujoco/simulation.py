@@ -18,10 +18,12 @@ Semantics a caller can trip on:
   state; they are replaced, not updated, by `step`, so keep a copy if you need an old one.
 - The state at every control step is evaluated once: `evaluation` is the LbCS evaluation at
   the current state (L, dL/dt, the boid law, the LbCS sigma). Under the lbcs controller on the
-  ode backend, sigma is re-evaluated at every integrator stage (the paper's closed loop); anything
-  else (another controller kind, `step(sigma=...)`, every MuJoCo step) holds sigma over the
-  period. So `step(sigma=sim.evaluation.sigma)` equals `step()` bit for bit on MuJoCo, and to
-  the sample-and-hold difference on ode.
+  ode backend, sigma is re-evaluated at every integrator stage (the paper's closed loop; with
+  `escape`, the law of the cars' modes, switched at sample instants only); anything else
+  (another controller kind, lbcs with `delay`, a fault on the controller's view or the
+  actuators, `step(sigma=...)`, every MuJoCo step) holds sigma over the period. So
+  `step(sigma=sim.evaluation.sigma)` equals `step()` bit for bit on MuJoCo, and to the
+  sample-and-hold difference on ode.
 - A step that leaves the domain of L (divergence) or an interrupt (`interrupt`) ends the run:
   `done` is True, `stop_reason` says why, and the last valid state is kept and recorded.
   `step` on a finished simulation raises RuntimeError; `reset()` starts again.
@@ -80,7 +82,10 @@ class Simulation:
         self.policy = policy if policy is not None else make_policy(scenario, self.field)
         self._given_policy = policy is not None  # a caller's policy survives reset(scenario)
         # The lbcs policy's sigma is the field's own: one evaluation per state serves both.
-        self._shares_field = self.policy.continuous_law is self.field
+        # Under escape's modes the law in force changes at sample instants (`_evaluate`).
+        self._shares_field = self.policy.continuous_law is self.field \
+            and not self.policy.switches_modes
+        self._law_ev: Evaluation | None = None  # the evaluation of the law in force, if not L's
         if self.backend == "ode":
             self._physics = OdePhysics(scenario, steppers)
         else:
@@ -213,10 +218,16 @@ class Simulation:
 
     def _advance(self, sigma: np.ndarray | None) -> None:
         t = self.t
-        continuous = sigma is None and self._shares_field and not self._sampled
+        # The state-feedback law in force (the field's, or that of escape's modes), integrated
+        # continuously on ode; None: sigma held over the period.
+        law = self.policy.continuous_law if sigma is None and not self._sampled else None
+        continuous = law is not None
+        law_ev = self._ev if law is self.field or law is None else self._law_ev
+        if continuous and self.backend == "ode":
+            self._physics.integrate(law)
         command = self._injector.actuate(self._command if sigma is None else sigma)
         try:
-            car, boid, ev = self._physics.advance(t, self._car, self._boid, self._ev, command,
+            car, boid, ev = self._physics.advance(t, self._car, self._boid, law_ev, command,
                                                   continuous)
         except DivergenceError as err:
             self._finish(err.t, err.term)
@@ -224,13 +235,17 @@ class Simulation:
         self._step += 1
         self.monitor.track_speeds(self.t, self._car, car, self._boid, boid)
         self._car, self._boid = car, boid
-        self._ev, self._command = self._evaluate(ev)
+        self._ev, self._command = self._evaluate(ev, law if continuous else self.field)
         self._observe()
 
-    def _evaluate(self, ev: Evaluation | None) -> tuple[Evaluation, np.ndarray]:
+    def _evaluate(self, ev: Evaluation | None,
+                  owner: Controller | None = None) -> tuple[Evaluation, np.ndarray]:
         """(LbCS evaluation, the controller's sigma) at the current state; `ev` is the
-        evaluation there if the physics already made it (the ode steppers do). With sensor
-        noise the controller sees a noisy state; the LbCS evaluation is of the true one."""
+        evaluation there if the physics already made it (the ode steppers do), of the
+        controller `owner` it integrated. With sensor noise the controller sees a noisy state;
+        the LbCS evaluation is of the true one. Under escape's modes the policy acts at every
+        sample instant (its modes may switch there) and the evaluation of the law in force is
+        kept for the next continuous period."""
         if self._sensor_noise:
             ev = ev if ev is not None else self.field.evaluate(self._car, self._boid)
             seen_car, seen_boid = self._injector.observe(self._car, self._boid)
@@ -245,6 +260,14 @@ class Simulation:
                 sigma = self.policy.act(self.t, self._car, self._boid)
                 return self.policy.evaluation, sigma
             return ev, ev.sigma
+        if self.policy.switches_modes:
+            known = (owner, ev) if ev is not None else None
+            sigma = self.policy.act(self.t, self._car, self._boid, known=known)
+            self._law_ev = self.policy.evaluation
+            if ev is None or owner is not self.field:
+                ev = self._law_ev if self.policy.continuous_law is self.field \
+                    and self._law_ev is not None else self.field.evaluate(self._car, self._boid)
+            return ev, np.asarray(sigma, dtype=float)
         if ev is None:
             ev = self.field.evaluate(self._car, self._boid)
         return ev, np.asarray(self.policy.act(self.t, self._car, self._boid), dtype=float)

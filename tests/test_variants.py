@@ -114,7 +114,8 @@ def test_range_cuts_some_pairs_and_keeps_others_in_the_gradient_test_states() ->
 
 
 @pytest.mark.parametrize("mode", ["exact", "paper"])
-@pytest.mark.parametrize("params", [*L_OPTIONS, {"circulation": 0.4}])
+@pytest.mark.parametrize("params", [*L_OPTIONS, {"circulation": 0.4},
+                                    {"speed_guard": 0.5, "circulation": 0.4}])
 def test_compiled_engine_matches_numpy_with_options(params: dict, mode: str) -> None:
     from test_kernels import TOLERANCE, evaluation_mismatch
 
@@ -128,6 +129,9 @@ def test_compiled_engine_matches_numpy_with_options(params: dict, mode: str) -> 
         ev, ref = compiled.evaluate(cars, boids), reference.evaluate(cars, boids)
         assert evaluation_mismatch(ev, ref) == {}
         assert ev.L == pytest.approx(ref.L, rel=TOLERANCE)
+    if "speed_guard" in params:  # the guard binds in these states (else this checks nothing)
+        unguarded = Controller(multi({"circulation": 0.4}, mode))
+        assert not np.array_equal(unguarded.evaluate(cars, boids).sigma, ref.sigma)
 
 
 # -- circulation --------------------------------------------------------------------------------
@@ -273,12 +277,13 @@ def dense_swarm(params: dict) -> dict:
 def test_escape_leaves_the_held_equilibrium_of_dense_swarm() -> None:
     """dense_swarm on the ideal backend: with the ranged, floored, cruising L the car is held
     in front of the swarm (the negative control); with escape it switches to a sub-goal
-    beside the swarm, comes back and arrives, within duration / dwell switches."""
+    beside the swarm, comes back and arrives, within 2 duration / dwell switches per car."""
     base = {"cruise": 0.8, "avoid_range": 1.5, "weight_floor": 0.5, "speed_guard": 0.05}
     held = run(dense_swarm(base))
     assert held["complete"] and not held["cars"][0]["reached"]
     assert held["cars"][0]["final_position_error"] > 5.0
     escaped = run(dense_swarm({**base, "escape": 3.0}))
     assert escaped["complete"] and escaped["cars"][0]["reached"], escaped["failures"]
-    assert 1 <= escaped["controller"]["escape_switches"] <= 120 / 3.0
+    per_car = escaped["controller"]["escape"]["per_car"]["A"]
+    assert 1 <= per_car["switches"] <= 2 * 120 / 3.0
     assert escaped["cars"][0]["min_clearance_boids"] > 0

@@ -44,6 +44,8 @@ from .evaluation import (
     ETA,
     EXACT,
     GAMMA,
+    GUARD,
+    GUARD_RATE,
     HALF_LENGTH,
     HEIGHT,
     KAPPA,
@@ -191,6 +193,8 @@ class CompiledController:
             cp[:, KAPPA] = ref.max_curvature
         if ref.cruise_scale is not None:
             cp[:, CRUISE] = ref.cruise_scale
+        if ref.guard_caps is not None:
+            cp[:, GUARD:GUARD + 2], cp[:, GUARD_RATE] = ref.guard_caps, ref.guard_rate
         bp = np.zeros((self.n, BOID_COLUMNS))
         bp[:, RB], bp[:, GAMMA], bp[:, ETA:ETA + 4] = ref.rb, ref.gamma, ref.eta
         bp[:, BETA], bp[:, SIGMA], bp[:, ALPHA:ALPHA + 2] = ref.beta, ref.sigma_gain, ref.alpha

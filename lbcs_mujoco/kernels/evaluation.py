@@ -16,7 +16,8 @@ truncation).
 The options beyond the paper that change L or the laws are compiled too (options.py,
 docs/math.md): `avoid_range` and `car_range` (`_ranged`: psi(S) = u^3 / S in place of 1/S,
 -psi'(S) in place of 1/S^2), `weight_floor` (R_i + r0 as the avoidance weight), `circulation`
-(in `_car_laws`) and `cruise` (the column CRUISE: the attraction factor 1/sqrt(1 + d^2/c^2)).
+(in `_car_laws`), `cruise` (the column CRUISE: the attraction factor 1/sqrt(1 + d^2/c^2)) and
+`speed_guard` (the columns GUARD, GUARD_RATE, in `_car_laws`).
 
 Few arguments (a compiled call costs ~1 us to enter, ~50 ns more per array): `wf` holds the
 parameters (per car `cp` (m, CAR_COLUMNS), per boid `bp` (n, BOID_COLUMNS), scalars `sp`)
@@ -42,10 +43,11 @@ from .steering import limited_rates
 
 # cp columns (per car)
 # KAPPA: kappa_max = tan(phi_max) / P, read under the steering limit only (steering.py);
-# CRUISE: the scale c of the `cruise` attraction (0: the paper's |p - target|^2 / 2)
-RV, V_MAX_SQ, W_MAX_SQ, TAU, VARPHI, XI, DELTA, TARGET, HALF_LENGTH, KAPPA, CRUISE = \
-    0, 1, 2, 3, 7, 8, 10, 12, 15, 16, 17
-CAR_COLUMNS = 18
+# CRUISE: the scale c of the `cruise` attraction (0: the paper's |p - target|^2 / 2);
+# GUARD, GUARD + 1: the `speed_guard` caps of v and w, GUARD_RATE its 1/dt (0: off)
+RV, V_MAX_SQ, W_MAX_SQ, TAU, VARPHI, XI, DELTA, TARGET, HALF_LENGTH, KAPPA, CRUISE, GUARD, \
+    GUARD_RATE = 0, 1, 2, 3, 7, 8, 10, 12, 15, 16, 17, 18, 20
+CAR_COLUMNS = 21
 # bp columns (per boid); SWARM_WEIGHT is 1/n_S of the boid's own swarm
 RB, GAMMA, ETA, BETA, SIGMA, ALPHA, SWARM_WEIGHT = 0, 1, 2, 6, 7, 8, 10
 BOID_COLUMNS = 11
@@ -206,8 +208,10 @@ def _car_terms(cp, sp, cars, wf, wi, M_raw) -> bool:
         G[k] = 0.5 * (dist_sq + dth * dth)
         v, w = cars[k, 3], cars[k, 4]
         c = cp[k, CRUISE]
-        if c > 0:  # c^2 (sqrt(1 + d^2 / c^2) - 1) + (v^2 + w^2) / 2
-            V[k] = (c * c) * (np.sqrt(1.0 + dist_sq / (c * c)) - 1.0) + 0.5 * (v * v + w * w)
+        if c > 0:  # c^2 (sqrt(1 + d^2 / c^2) - 1) + (v^2 + w^2) / 2; G saturated alike
+            huber = (c * c) * (np.sqrt(1.0 + dist_sq / (c * c)) - 1.0)
+            V[k] = huber + 0.5 * (v * v + w * w)
+            G[k] = huber + 0.5 * dth * dth
         else:
             V[k] = 0.5 * ((dist_sq + v * v) + w * w)
     return ok
@@ -614,7 +618,7 @@ def _car_gradients(cp, cars, wf, wi, M_raw, n, m, f, g, paper_f) -> None:
     with_paper = paper_f.shape[0] > 0
     car_range = wf[wi[W_SP] + CAR_RANGE]
     for k in range(m):
-        pull = 1.0  # dV/dp = pull (p - target): 1, or 1 / sqrt(1 + d^2 / c^2) with `cruise`
+        pull = 1.0  # dV/dp = dG/dp = pull (p - target): 1, or 1 / sqrt(1 + d^2 / c^2)
         if cp[k, CRUISE] > 0:
             d_sq = dp3[3 * k] * dp3[3 * k] + dp3[3 * k + 1] * dp3[3 * k + 1]
             pull = 1.0 / np.sqrt(1.0 + d_sq / (cp[k, CRUISE] * cp[k, CRUISE]))
@@ -624,7 +628,7 @@ def _car_gradients(cp, cars, wf, wi, M_raw, n, m, f, g, paper_f) -> None:
                 low = cp[k, TAU + c] / (WV[4 * k + c] * WV[4 * k + c])
             if cp[k, TAU + c + 2] > 0:
                 high = cp[k, TAU + c + 2] / (WV[4 * k + c + 2] * WV[4 * k + c + 2])
-            base = dp3[3 * k + c] * (pull + K[k]) + G[k] * (high - low)
+            base = dp3[3 * k + c] * (pull * (1.0 + K[k])) + G[k] * (high - low)
             exact_pairs = 0.0
             paper_pairs = 0.0
             for l in range(m):
@@ -653,7 +657,8 @@ def _car_gradients(cp, cars, wf, wi, M_raw, n, m, f, g, paper_f) -> None:
 def _car_laws(cp, cars, f, g, sigma, circulation) -> None:
     """sigma1 = -(delta1 v + f1 cos th + f2 sin th)/g1,
     sigma2 = -(delta2 w + (L/2)(f2 cos th - f1 sin th) + f3)/g2 (docs/math.md, control laws);
-    with a circulation c > 0 plus c (-w / g1, v / g2), which leaves dL/dt unchanged."""
+    with a circulation c > 0 plus c (-w / g1, v / g2), which leaves dL/dt unchanged; with
+    `speed_guard` limited on the side of the motion, which adds a term <= 0 to dL/dt."""
     for k in range(cars.shape[0]):
         th, v, w = cars[k, 2], cars[k, 3], cars[k, 4]
         cos, sin = np.cos(th), np.sin(th)
@@ -664,6 +669,14 @@ def _car_laws(cp, cars, f, g, sigma, circulation) -> None:
         if circulation > 0:
             sigma[k, 0] -= circulation * w / g[k, 0]
             sigma[k, 1] += circulation * v / g[k, 1]
+        rate = cp[k, GUARD_RATE]
+        if rate > 0:  # `speed_guard`: limited on the side of the motion (options.guard_sigma)
+            for u in range(2):
+                speed, cap = cars[k, 3 + u], cp[k, GUARD + u]
+                if speed >= 0:
+                    sigma[k, u] = min(sigma[k, u], (cap - speed) * rate)
+                else:
+                    sigma[k, u] = max(sigma[k, u], (-cap - speed) * rate)
 
 
 @njit(**HELPER)

@@ -14,7 +14,9 @@ simulator).
 
 `continuous_law` is the LbCS controller when the policy is a state-feedback law that the ideal
 backend may integrate exactly (re-evaluated at every integrator stage, the paper's closed loop); for
-every other policy it is None and the ideal backend holds sigma over each control period.
+every other policy it is None and the ideal backend holds sigma over each control period. A policy
+that `switches_modes` (lbcs with `escape`) changes that controller at sample instants only, so
+`act` runs at every one of them.
 """
 
 from __future__ import annotations
@@ -49,6 +51,11 @@ class Policy(ABC):
     @property
     def continuous_law(self) -> Controller | None:
         return None
+
+    @property
+    def switches_modes(self) -> bool:
+        """Whether `continuous_law` can change from one sample instant to the next."""
+        return False
 
     def describe(self) -> dict[str, Any]:
         """What the report says about this controller: kind, parameters, counters."""

@@ -2,27 +2,36 @@
 equilibria").
 
     escape = Escape(controller, dt, 3.0, scenario.cars.target_tolerance, (width, height))
-    law = escape.update(car_state, boid_pos)    # the controller whose law drives the cars now
+    law = escape.update(t, car_state, boid_pos, scenario_L)  # the law of the cars' modes now
+    escape.describe()        # per car: its switches and sub-goals; the log of every switch
 
 Each car is in one of two modes: aiming at its target (mode 0, the scenario's L) or at a
 sub-goal (mode 1, the same L with that car's target replaced). A car in mode 0 that has been
-held (|v| < 5 % of v_max, |w| < 5 % of w_max) for `dwell` seconds outside twice its target
-tolerance switches to a sub-goal: AHEAD_RADII car radii ahead and SIDE_RADII to the side,
-away from the nearby boids' centroid; it switches back once it is within its tolerance of the
-sub-goal or has been held there for `dwell` seconds (then its next sub-goal is on the other
-side). Within a mode the law is the exact gradient law of that mode's L, so that L does not
-rise; every switch needs `dwell` seconds of holding first, so a run of length T switches at
-most T / dwell times per car (no chattering). Across a switch the scenario's L may rise: the
-guarantee is per mode.
+held (|v| < 5 % of v_max, |w| < 5 % of w_max) for `dwell` seconds (counted in whole control
+periods, ceil(dwell / dt)) outside twice its target tolerance switches to a sub-goal:
+AHEAD_RADII car radii ahead and SIDE_RADII to the side, away from the nearby boids' centroid;
+it switches back once it is within its tolerance of the sub-goal or has been held there for
+`dwell` seconds (then its next sub-goal is on the other side). Each car has its own hold
+timer, reset by its own switches only. A car leaves for a sub-goal at most SUB_GOALS_PER_CAR
+times (the switch budget): after its last return it stays in mode 0, so every car switches
+at most 2 SUB_GOALS_PER_CAR times, and at most 2 floor(t / dwell) times by time t (each
+departure needs `dwell` seconds of holding since the car's last switch; a return can come
+sooner, on reaching the sub-goal). Within a mode the law is the exact gradient law of that
+mode's L; across a switch the scenario's L may rise: the guarantee is per mode, and the log
+gives the scenario's L at each switch.
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
 HOLD_FRACTION = 0.05  # held: |v| and |w| below this fraction of v_max, w_max
 AHEAD_RADII, SIDE_RADII = 4.0, 4.0  # the sub-goal's offset in car radii: forward, sideways
 NEAR_RADII = 8.0  # boids within this many car radii choose the side
+SUB_GOALS_PER_CAR = 4  # the switch budget: departures to a sub-goal per car and run
 
 
 class Escape:
@@ -31,47 +40,82 @@ class Escape:
     def __init__(self, controller, dt: float, dwell: float, tolerance: np.ndarray,
                  workspace: tuple[float, float]) -> None:
         self.controller, self.dt, self.dwell = controller, dt, dwell
+        self.dwell_periods = max(1, int(np.ceil(dwell / dt - 1e-9)))
         self.tolerance = np.asarray(tolerance, dtype=float)
         self.hold = HOLD_FRACTION * np.stack([controller.v_max, controller.w_max], axis=1)
         self.rv = controller.rv
+        self.names = list(controller.car_names)
         self.low = self.rv[:, None] * 1.5 + np.zeros((1, 2))
         self.high = np.array(workspace)[None, :] - self.low
         self.reset()
 
     def reset(self) -> None:
+        m = len(self.controller.target)
         self.goal = np.array(self.controller.target, dtype=float)
-        self.escaping = np.zeros(len(self.goal), dtype=bool)
-        self.held_for = np.zeros(len(self.goal))
-        self.side = np.zeros(len(self.goal))  # 0: not chosen yet, else +1 / -1
-        self.failed = np.zeros(len(self.goal), dtype=bool)  # the last sub-goal was not reached
-        self.switches = 0
+        self.escaping = np.zeros(m, dtype=bool)
+        self.held_periods = np.zeros(m, dtype=int)  # whole control periods held, per car
+        self.side = np.zeros(m)  # 0: not chosen yet, else +1 / -1
+        self.failed = np.zeros(m, dtype=bool)  # the last sub-goal was not reached
+        self.departures = np.zeros(m, dtype=int)  # switches 0 -> 1, per car
+        self.switches = np.zeros(m, dtype=int)  # switches either way, per car
+        self.log: list[dict[str, Any]] = []
         self._law = self.controller
 
-    def update(self, car_state: np.ndarray, boid_pos: np.ndarray):
-        """Apply the switching rule at this state; the controller of the current modes."""
+    @property
+    def law(self):
+        """The controller of the cars' current modes (the scenario's while none escapes)."""
+        return self._law
+
+    def update(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray,
+               scenario_L: Callable[[], float]):
+        """Apply the switching rule at this sample instant; the controller of the modes now.
+        `scenario_L` gives the scenario's L at this state (called only when a car switches,
+        for the log)."""
         target = self.controller.target
         p = car_state[:, :2]
         held = np.all(np.abs(car_state[:, 3:5]) < self.hold, axis=1)
-        self.held_for = np.where(held, self.held_for + self.dt, 0.0)
-        changed = False
+        self.held_periods = np.where(held, self.held_periods + 1, 0)
+        switched: list[tuple[int, int, int, str]] = []  # car, from, to, why
         for k in range(len(p)):
+            timed_out = self.held_periods[k] >= self.dwell_periods
             if not self.escaping[k]:
                 far = np.hypot(*(p[k] - target[k, :2])) > 2.0 * self.tolerance[k]
-                if far and self.held_for[k] >= self.dwell:
+                if far and timed_out and self.departures[k] < SUB_GOALS_PER_CAR:
                     self.goal[k] = self._sub_goal(k, p[k], target[k], boid_pos)
-                    self.escaping[k], changed = True, True
+                    self.escaping[k] = True
+                    self.departures[k] += 1
+                    switched.append((k, 0, 1, "held"))
             elif (reached := np.hypot(*(p[k] - self.goal[k, :2])) <= self.tolerance[k]) \
-                    or self.held_for[k] >= self.dwell:
+                    or timed_out:
                 self.goal[k] = target[k]
-                self.escaping[k], changed = False, True
+                self.escaping[k] = False
                 self.failed[k] = not reached
-            if changed:
-                self.held_for[k] = 0.0
-        if changed:
-            self.switches += 1
+                switched.append((k, 1, 0, "reached the sub-goal" if reached else "held"))
+        if switched:
+            L = float(scenario_L())
+            for k, before, after, why in switched:
+                self.held_periods[k] = 0  # this car's timer only
+                self.switches[k] += 1
+                self.log.append({"t": t, "car": self.names[k], "from": before, "to": after,
+                                 "why": why, "scenario_L": L,
+                                 "sub_goal": self.goal[k].tolist() if after else None})
             self._law = self.controller.retargeted(self.goal.copy()) if self.escaping.any() \
                 else self.controller
         return self._law
+
+    def describe(self) -> dict[str, Any]:
+        """The report's view: the rule's constants, per car its switches and sub-goals and the
+        scenario's L at each exit from mode 0 and each re-entry, and the whole log."""
+        per_car = {}
+        for k, name in enumerate(self.names):
+            own = [entry for entry in self.log if entry["car"] == name]
+            per_car[name] = {
+                "switches": int(self.switches[k]), "sub_goals": int(self.departures[k]),
+                "L_at_exit": [e["scenario_L"] for e in own if e["to"] == 1],
+                "L_at_reentry": [e["scenario_L"] for e in own if e["to"] == 0]}
+        return {"dwell_s": self.dwell, "dwell_periods": self.dwell_periods,
+                "sub_goals_per_car": SUB_GOALS_PER_CAR, "switches": int(self.switches.sum()),
+                "per_car": per_car, "log": self.log}
 
     def _sub_goal(self, k: int, p: np.ndarray, target: np.ndarray,
                   boid_pos: np.ndarray) -> np.ndarray:

@@ -35,6 +35,8 @@ class Kind:
     modules: tuple[str, ...] = ()  # the importable modules that extra provides
     # Named parameter sets (`controller.params: {preset: NAME}`, other keys override them).
     presets: dict[str, dict[str, float]] = field(default_factory=dict)
+    # Controller keys a preset sets when the scenario does not (e.g. steering_limit).
+    preset_controller: dict[str, dict[str, str]] = field(default_factory=dict)
 
 
 # The velocity-level baselines share these (policies/tracking.py): the cars' bounds scaled by
@@ -61,24 +63,28 @@ _LBCS = {
                          "dL/dt unchanged; 0: off"),
     "delay": Param(0.0, 0.0, doc="known actuation delay, s: the law is evaluated at the car "
                    "state predicted over it under the commands in flight; 0: off"),
-    "speed_guard": Param(0.0, 0.0, below=1.0, doc="g < 1: sigma limited so that the speed "
-                         "and yaw rate predicted at the end of the command's period stay "
-                         "within (1 - g) v_max and w_max; 0: off"),
-    "cruise": Param(0.0, 0.0, below=1.0, doc="f: the attraction |p - target|^2 / 2 of V becomes "
-                    "c^2 (sqrt(1 + d^2 / c^2) - 1), c = 2 f v_max, with delta_1 = 2: the car "
-                    "cruises at about f v_max and ends critically damped; 0: off"),
+    "speed_guard": Param(0.0, 0.0, below=1.0, doc="g < 1: sigma limited on the side of the "
+                         "motion so that v + sigma1 dt and w + sigma2 dt stay within (1 - g) "
+                         "v_max and w_max (a term <= 0 in dL/dt); 0: off"),
+    "cruise": Param(0.0, 0.0, below=1.0, doc="f: the distance d^2 / 2 in V and G becomes "
+                    "c^2 (sqrt(1 + d^2 / c^2) - 1), c = 2 f v_max, with delta_1 = "
+                    "2 sqrt(1 + K) at the target: far from it the car cruises at about "
+                    "(1 + K) f v_max and it ends critically damped; 0: off"),
     "escape": Param(0.0, 0.0, doc="dwell T, s: a car held T seconds short of its target "
                     "switches to a sub-goal beside its path, and back (docs/math.md); 0: off"),
     "delta_auto": Param(0.0, 0.0, doc="f: delta_1 set to max(2, |start - target| / (f v_max)), "
                         "so the car cruises below f v_max, off its speed barrier; 0: off"),
 }
-# The combination measured best on the challenge set (docs/variants.md).
+# The combination measured best on the challenge set with the paper's claims kept
+# (docs/variants.md); it also sets `controller.steering_limit: clip` (bound ii).
 ROBUST = {"avoid_range": 1.5, "weight_floor": 0.5, "cruise": 0.8, "escape": 3.0,
           "speed_guard": 0.05}
+ROBUST_CONTROLLER = {"steering_limit": "clip"}
 
 KINDS: dict[str, Kind] = {
     "lbcs": Kind("lbcs", "the Lyapunov-based control scheme of the paper (sigma from L)",
-                 _LBCS, presets={"robust": ROBUST}),
+                 _LBCS, presets={"robust": ROBUST},
+                 preset_controller={"robust": ROBUST_CONTROLLER}),
     "cbf": Kind("cbf", "CBF-QP: the tracking law to the target filtered by one joint QP with "
                 "exponential CBFs (boids, cars, walls) and hard speed rows", {
                     **_TRACKING,

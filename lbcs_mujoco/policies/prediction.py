@@ -1,17 +1,15 @@
-"""Delay compensation for the LbCS law (`controller.params.delay`, `.speed_guard`).
+"""Delay compensation for the LbCS law (`controller.params.delay`).
 
-    predictor = Predictor(controller, dt, delay=0.05, guard=0.1)
+    predictor = Predictor(controller, dt, delay=0.05)
     car_ahead = predictor.predict(car_state)          # where the cars are when a command acts
-    sigma = predictor.guard(car_ahead, law_sigma)     # speed barrier for the held period
     predictor.issued(sigma)                           # the command joins those in flight
 
 docs/math.md, "Delay compensation": a command issued at t acts over [t + D, t + D + dt], held
 (D the actuation delay, dt the control period). The state at t + D follows from the measured
 state under the commands already in flight (those issued over (t - D, t), zero before the
-first, as the delayed actuators give); the law is evaluated there. The guard then limits the
-command so that v + sigma1 dt and w + sigma2 dt, from the predicted state, stay within
-(1 - g) v_max and (1 - g) w_max: the held-sigma barrier guard, moved to the state at which
-the command acts. The boids are held where they are seen over the prediction.
+first, as the delayed actuators give); the law is evaluated there, so `speed_guard` (part of
+the law, options.guard_sigma) limits the command at the state at which it acts. The boids are
+held where they are seen over the prediction.
 """
 
 from __future__ import annotations
@@ -27,11 +25,9 @@ SUBSTEPS = 2  # RK4 steps per piece of constant command in the prediction
 class Predictor:
     """The commands in flight of one policy, and the state they lead to."""
 
-    def __init__(self, controller, dt: float, delay: float, guard: float) -> None:
+    def __init__(self, controller, dt: float, delay: float) -> None:
         self.controller, self.dt, self.delay = controller, dt, delay
         self.periods = int(np.ceil(delay / dt - 1e-9))  # commands that can still be in flight
-        self.cap = np.stack([(1.0 - guard) * controller.v_max,
-                             (1.0 - guard) * controller.w_max], axis=1) if guard > 0 else None
         self.reset()
 
     def reset(self) -> None:
@@ -72,11 +68,3 @@ class Predictor:
                 k4 = motion(state + h * k3, sigma)
                 state = state + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
         return state
-
-    def guard(self, car_ahead: np.ndarray, sigma: np.ndarray) -> np.ndarray:
-        """(m, 2) sigma limited so that (v, w) + sigma dt from `car_ahead` stays within the
-        caps (1 - g) (v_max, w_max); a car predicted past a cap is braked back to it."""
-        if self.cap is None:
-            return sigma
-        now = car_ahead[:, 3:5]
-        return np.clip(sigma, (-self.cap - now) / self.dt, (self.cap - now) / self.dt)

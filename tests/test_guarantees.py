@@ -1,0 +1,258 @@
+"""What each LbCS option keeps (docs/variants.md, "What each option keeps"; docs/math.md),
+checked where it matters: escape's per-car timers and switch counts, Theorem 2 per mode,
+the continuous integration of state-feedback options against the held sigma, speed_guard's
+bound and sign, cruise's speed, the predictor's exactness, the ranges engaged along a run.
+Every check has beside it a case that must fail."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import yaml
+from conftest import REPO, make_scenario
+from test_baselines import run
+
+from lbcs_mujoco.controller import Controller
+from lbcs_mujoco.options import guard_sigma
+from lbcs_mujoco.policies.escape import SUB_GOALS_PER_CAR, Escape
+from lbcs_mujoco.policies.lbcs import LbcsPolicy
+from lbcs_mujoco.scenario import scenario_from_dict
+from lbcs_mujoco.simulation import Simulation
+
+TWO_CARS = dict(workspace={"width": 40, "height": 30},
+                cars=[{"name": "A", "start": [5, 8, 0.0], "target": [35, 8, 0.0]},
+                      {"name": "B", "start": [5, 22, 0.0], "target": [35, 22, 0.0]}])
+DT, DWELL = 0.01, 2.0
+
+
+class CrossCarReset(Escape):
+    """The negative control: a switch of any car zeroes every car's hold timer."""
+
+    def update(self, t, car_state, boid_pos, scenario_L):
+        before = self.switches.sum()
+        law = super().update(t, car_state, boid_pos, scenario_L)
+        if self.switches.sum() > before:
+            self.held_periods[:] = 0
+        return law
+
+
+def held_run(escape_class: type[Escape], b_moves_until: float, seconds: float) -> Escape:
+    """Two cars standing far from their targets, car B moving (|v| = 1) until
+    `b_moves_until`: escape's rule applied at every period (no motion is integrated)."""
+    controller = Controller(make_scenario(**TWO_CARS))
+    escape = escape_class(controller, DT, DWELL, np.array([0.2, 0.2]), (40.0, 30.0))
+    state = np.zeros((2, 5))
+    state[:, :3] = [[5, 8, 0.0], [5, 22, 0.0]]
+    for step in range(1, round(seconds / DT) + 1):
+        t = step * DT
+        state[1, 3] = 1.0 if t < b_moves_until - 1e-9 else 0.0
+        escape.update(t, state, np.zeros((0, 2)), lambda: 0.0)
+    return escape
+
+
+def first_switch(escape: Escape, car: str) -> float:
+    return next(e["t"] for e in escape.log if e["car"] == car)
+
+
+def test_escape_hold_timers_are_per_car() -> None:
+    """A held from the start leaves at 2.0 s; B held from 1.0 s leaves at 3.0 s, A's switch
+    does not reset B's timer; the dwell is whole periods (not T + dt)."""
+    escape = held_run(Escape, 1.0, 3.5)
+    assert first_switch(escape, "A") == pytest.approx(2.0)
+    assert first_switch(escape, "B") == pytest.approx(3.0 - DT)  # held from the 1.0 s sample
+    control = held_run(CrossCarReset, 1.0, 5.0)
+    assert first_switch(control, "B") > 3.5  # reset by A's switch at 2.0 s
+
+
+def test_escape_counts_switches_per_car_within_its_bounds() -> None:
+    """Two cars held together switch at the same instants: both count (a count of periods
+    with a switch, the negative control, is half); per car at most 2 floor(t / T) and
+    2 SUB_GOALS_PER_CAR switches, and after the budget a car stays in mode 0."""
+    seconds = 30.0
+    escape = held_run(Escape, 0.0, seconds)
+    described = escape.describe()
+    per_car = {car: row["switches"] for car, row in described["per_car"].items()}
+    assert per_car == {"A": 2 * SUB_GOALS_PER_CAR, "B": 2 * SUB_GOALS_PER_CAR}
+    assert described["switches"] == len(escape.log) == sum(per_car.values())
+    periods_with_a_switch = len({e["t"] for e in escape.log})
+    assert periods_with_a_switch == len(escape.log) // 2  # what the count must not be
+    assert all(n <= 2 * np.floor(seconds / DWELL) for n in per_car.values())
+    assert not escape.escaping.any() and escape.log[-1]["to"] == 0
+    assert [e["to"] for e in escape.log if e["car"] == "A"] == [1, 0] * SUB_GOALS_PER_CAR
+    for row in described["per_car"].values():
+        assert len(row["L_at_exit"]) == len(row["L_at_reentry"]) == SUB_GOALS_PER_CAR
+
+
+# -- Theorem 2 per mode, and the continuous law against the held one ------------------------
+
+
+def challenge(name: str, params: dict, **controller) -> dict:
+    raw = yaml.safe_load((REPO / "scenarios" / "challenge" / f"{name}.yaml").read_text(
+        encoding="utf-8"))
+    raw.setdefault("controller", {}).update(controller, params=params)
+    return raw
+
+
+class HeldLbcs(LbcsPolicy):
+    """The negative control: the same law, its sigma held over each period (no
+    continuous_law), as the ideal backend integrated every state-keeping option before."""
+
+    @property
+    def continuous_law(self):
+        return None
+
+
+def theorem2(report: dict) -> dict:
+    return next(c for c in report["claims"] if c["id"] == "theorem2")
+
+
+def test_escape_keeps_theorem2_per_mode() -> None:
+    """head_on with the robust preset on the ideal backend: the cars' modes switch, the L of
+    the modes in force never rises between switches (the claim is held, and so are bound ii
+    and collision_free), while the scenario's L (judged across the switches: the negative
+    control) rises in the sub-goal mode."""
+    raw = challenge("head_on", {"preset": "robust"})
+    raw["time"]["duration"] = 40.0
+    report = run(raw)
+    claim = theorem2(report)
+    escape = report["controller"]["escape"]
+    assert escape["switches"] >= 1 and claim["held"], claim["evidence"]["summary"]
+    assert claim["evidence"]["mode_rises"] == 0 and claim["evidence"]["rises"] > 0
+    assert claim["evidence"]["switches_per_car"] == {
+        car: row["switches"] for car, row in escape["per_car"].items()}
+    assert escape["mode_lyapunov"]["mode_changes"] == len({e["t"] for e in escape["log"]})
+    held = {c["id"]: c["held"] for c in report["claims"]}
+    assert held["bound_ii"] and held["collision_free"] and held["bound_i"]
+
+
+@pytest.mark.parametrize("params", [{}, {"speed_guard": 0.05}])
+def test_state_feedback_integrated_continuously_keeps_theorem2_held_sigma_does_not(
+        params: dict) -> None:
+    """A lone car riding its speed barrier (dt = 0.05): the law integrated continuously (the
+    ideal backend's rule for every state-feedback option) never raises L; the same law with
+    its sigma held over each period, the negative control, does."""
+    raw = straight_run(params)
+    raw["time"]["dt"] = 0.05
+    report = run(raw)
+    assert theorem2(report)["held"], theorem2(report)["evidence"]["summary"]
+    held = run(raw, policy_factory=lambda scenario: HeldLbcs(Controller(scenario), scenario))
+    assert theorem2(held)["evidence"]["rises"] > 0
+
+
+# -- speed_guard ------------------------------------------------------------------------------
+
+
+def test_speed_guard_term_is_never_positive_and_two_sided_clip_can_be() -> None:
+    """s g (guarded - sigma) <= 0 for s = v or w, g >= 1 (docs/math.md, "Speed guard"); the
+    two-sided clip, the negative control, raises dL/dt where it brakes a car less."""
+    rng = np.random.default_rng(0)
+    speeds = rng.uniform(-1.2, 1.2, (2000, 2))
+    sigma = rng.uniform(-300, 300, (2000, 2))
+    g = 1 + rng.exponential(10, (2000, 2))
+    caps = np.full((2000, 2), 1.0)
+    guarded = guard_sigma(sigma, speeds, caps, 100.0)
+    assert np.max(speeds * g * (guarded - sigma)) <= 0
+    assert np.any(guarded != sigma)
+    two_sided = np.clip(sigma, (-caps - speeds) * 100.0, (caps - speeds) * 100.0)
+    assert np.max(speeds * g * (two_sided - sigma)) > 0
+
+
+def straight_run(params: dict, duration: float = 40.0) -> dict:
+    """One car, 60 m to go, no boids, low damping: the plain law rides its speed barrier."""
+    return {"name": "straight", "workspace": {"width": 80, "height": 20},
+            "time": {"duration": duration, "dt": 0.01}, "controller": {"params": params},
+            "cars": [{"name": "A", "start": [8, 10, 0.0], "target": [68, 10, 0.0],
+                      "gains": {"delta": [2, 2]}}]}
+
+
+def test_speed_guard_keeps_the_speed_within_its_cap_and_theorem2() -> None:
+    plain = run(straight_run({}))
+    assert plain["cars"][0]["max_speed_ratio"] > 0.95
+    guarded = run(straight_run({"speed_guard": 0.1}))
+    assert guarded["cars"][0]["max_speed_ratio"] <= 0.9 + 1e-9
+    assert theorem2(guarded)["held"], theorem2(guarded)["evidence"]["summary"]
+    assert guarded["cars"][0]["max_speed_ratio"] > 0.89  # the guard is what binds
+
+
+# -- cruise -----------------------------------------------------------------------------------
+
+
+def test_cruise_cruises_near_f_v_max_off_its_speed_barrier() -> None:
+    """cruise f on the straight run: the top speed is about (1 + K) f v_max, K small far
+    from walls; the plain law (the negative control) rides the barrier."""
+    for f in (0.4, 0.6):
+        report = run(straight_run({"cruise": f}))
+        top = report["cars"][0]["max_speed_ratio"]
+        assert f <= top <= 1.1 * f, (f, top)
+        assert theorem2(report)["held"], theorem2(report)["evidence"]["summary"]
+    assert run(straight_run({}))["cars"][0]["max_speed_ratio"] > 0.95
+
+
+def test_cruise_damping_is_critical_at_the_target() -> None:
+    """delta_1 = 2 sqrt(1 + K_k) with K_k at the target at rest; 2 would be underdamped."""
+    scenario = scenario_from_dict(straight_run({"cruise": 0.5}), "t.yaml")
+    controller = Controller(scenario)
+    at_rest = np.zeros((1, 5))
+    at_rest[0, :3] = scenario.cars.target[0]
+    K = controller.car_terms(at_rest).K
+    assert K[0] > 0
+    assert controller.delta[0, 0] == pytest.approx(2 * np.sqrt(1 + K[0]))
+    assert controller.delta[0, 0] > 2
+
+
+# -- the predictor ----------------------------------------------------------------------------
+
+
+def test_predictor_is_exact_on_the_ideal_model() -> None:
+    """delay 0.05 (5 periods) against an actuation delay of 0.05 on the ideal backend: the
+    state predicted at t equals the state reached at t + 0.05 to the integrator's accuracy;
+    the same comparison 4 or 6 periods on (the negative control) is off by far more."""
+    raw = straight_run({"delay": 0.05}, duration=6.0)
+    raw["physics"] = {"faults": {"actuation_delay": 0.05}}
+    raw["integration"] = {"rtol": 1e-10, "atol": 1e-12}
+    scenario = scenario_from_dict(raw, "t.yaml")
+    sim = Simulation(scenario, "ode")
+    predictor = sim.policy.predictor
+    predicted, states = {}, {}
+    real_predict = predictor.predict
+
+    def recording(car_state):
+        ahead = real_predict(car_state)
+        predicted[sim.steps] = ahead.copy()
+        return ahead
+
+    predictor.predict = recording
+    sim.reset()
+    while not sim.done:
+        states[sim.steps] = sim.car_state.copy()
+        sim.step()
+    states[sim.steps] = sim.car_state.copy()
+
+    def worst(lag: int) -> float:
+        return max(np.max(np.abs(predicted[k] - states[k + lag]))
+                   for k in predicted if k + lag in states and k > 10)
+
+    assert worst(5) < 1e-7
+    assert worst(4) > 1e-3 and worst(6) > 1e-3
+
+
+# -- the ranges, engaged ----------------------------------------------------------------------
+
+
+def test_ranges_engaged_along_a_run_keep_L_non_increasing() -> None:
+    """head_on with avoid_range and car_range on the ideal backend: inside the run some
+    car-boid S and car-car M fall below their cut-offs (asserted), and L never rises."""
+    raw = challenge("head_on", {"avoid_range": 1.5, "car_range": 1.5})
+    raw["time"]["duration"] = 40.0
+    scenario = scenario_from_dict(raw, "t.yaml")
+    sim = Simulation(scenario, "ode")
+    ctrl = sim.field if isinstance(sim.field, Controller) else sim.field.reference
+    min_S, min_M = np.inf, np.inf
+    while not sim.done:
+        sim.step()
+        ev = sim.evaluation
+        min_S = min(min_S, float(np.min(ev.S_raw / ctrl.boid_car_cutoff)))
+        min_M = min(min_M, float(np.min(ev.M_raw / ctrl.car_cutoff)))
+    assert min_S < 1 and min_M < 1, (min_S, min_M)
+    lyapunov = sim.monitor.lyapunov.summary()
+    assert lyapunov["rises"] == 0, lyapunov
