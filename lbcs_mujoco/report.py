@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from .failure_kinds import classify, describe
-from .monitor import STEER_TOLERANCE
+from .monitor import STANDSTILL_SPEED, STEER_TOLERANCE
 from .numerics import format_numerics, numerics_section
 from .options import LbcsOptions
 from .outcomes import collision_stop
@@ -155,12 +155,16 @@ def claims(result: RunResult, cars: list[dict], boids: dict, collisions: list | 
                         max_speed_ratio=speed))
     steer = [row["max_steer_ratio"] for row in cars]
     violated = steering["violated_fraction"]
+    standstill, standstill_yaw = _standstill(result.trajectory.cars)
     found.append(_claim(
         "bound_ii", "|w| <= |v| tan(phi_max) / P for every car: the steering angle "
         f"atan(P w / v) within phi_max (+{100 * STEER_TOLERANCE:g} %)",
         all(f == 0 for f in violated),
-        f"beyond phi_max {100 * max(violated):.2f} % of the time, max ratio {max(steer):.3f}",
-        violated_fraction=violated, max_steer_ratio=steer,
+        f"beyond phi_max {100 * max(violated):.2f} % of the time, max ratio {max(steer):.3f}; "
+        f"standstill (|v| < {STANDSTILL_SPEED:g}, left out) {100 * max(standstill):.1f} % of "
+        f"the samples, yaw rate there up to {max(standstill_yaw):.3g} rad/s",
+        violated_fraction=violated, max_steer_ratio=steer, standstill_fraction=standstill,
+        max_standstill_yaw_rate=standstill_yaw,
         max_yaw_rate_ratio=[row["max_yaw_rate_ratio"] for row in cars]))
     clearance = [min(v for k, v in row.items() if k.startswith("min_clearance_") and v is not None)
                  for row in cars]
@@ -194,6 +198,17 @@ def claims(result: RunResult, cars: list[dict], boids: dict, collisions: list | 
     if mujoco:
         found.append(_tracks_ideal(scenario, tracking))
     return found
+
+
+def _standstill(cars: np.ndarray) -> tuple[list[float], list[float]]:
+    """Per car, over the recorded samples (T, m, 5): the fraction at |v| < STANDSTILL_SPEED,
+    which bound ii leaves out (docs/math.md, "The steering angle at standstill"), and the
+    largest |w| there: the yaw rate the car turns at while it cannot steer."""
+    if not len(cars):
+        return [0.0] * cars.shape[1], [0.0] * cars.shape[1]
+    still = np.abs(cars[:, :, 3]) < STANDSTILL_SPEED
+    yaw = np.where(still, np.abs(cars[:, :, 4]), 0.0)
+    return still.mean(axis=0).tolist(), yaw.max(axis=0).tolist()
 
 
 def _sigma_held_by(result: RunResult) -> str | None:

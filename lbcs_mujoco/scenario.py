@@ -406,11 +406,8 @@ class _Validator:
         if controller.get("interaction_radius") is not None:
             interaction_radius = self.number(controller["interaction_radius"],
                                              "controller.interaction_radius", positive=True)
-        preset = (controller.get("params") or {}).get("preset")
-        preset_keys = KINDS[spec.kind].preset_controller.get(preset, {})
-        steering_limit = self.choice(
-            controller.get("steering_limit", preset_keys.get("steering_limit", "none")),
-            "controller.steering_limit", STEERING_LIMITS)
+        steering_limit = self.choice(controller.get("steering_limit", "none"),
+                                     "controller.steering_limit", STEERING_LIMITS)
         mapping = self.choice(top.get("mapping", DEFAULT_MAPPING), "mapping", MAPPINGS)
         physics = self.physics(top.get("physics", {}), dt)
         integration = self.integration(top.get("integration", {}))

@@ -107,11 +107,11 @@ def theorem2(report: dict) -> dict:
 
 
 def test_escape_keeps_theorem2_per_mode() -> None:
-    """head_on with the robust preset on the ideal backend: the cars' modes switch, the L of
-    the modes in force never rises between switches (the claim is held, and so are bound ii
-    and collision_free), while the scenario's L (judged across the switches: the negative
-    control) rises in the sub-goal mode."""
-    raw = challenge("head_on", {"preset": "robust"})
+    """head_on with the robust preset and the steering limit on the ideal backend: the cars'
+    modes switch, the L of the modes in force never rises between switches (the claim is
+    held, and so are bound ii and collision_free), while the scenario's L (judged across the
+    switches: the negative control) rises in the sub-goal mode."""
+    raw = challenge("head_on", {"preset": "robust"}, steering_limit="clip")
     raw["time"]["duration"] = 40.0
     report = run(raw)
     claim = theorem2(report)
@@ -256,3 +256,20 @@ def test_ranges_engaged_along_a_run_keep_L_non_increasing() -> None:
     assert min_S < 1 and min_M < 1, (min_S, min_M)
     lyapunov = sim.monitor.lyapunov.summary()
     assert lyapunov["rises"] == 0, lyapunov
+
+
+# -- bound ii at standstill -------------------------------------------------------------------
+
+
+def test_bound_ii_reports_the_standstill_it_leaves_out() -> None:
+    """single_car parks at its target while the law still turns it: bound ii leaves those
+    samples out, and its evidence gives their share and the yaw rate there; a run that never
+    stands still after its start (the negative control) has a share of one sample."""
+    raw = yaml.safe_load((REPO / "scenarios" / "single_car.yaml").read_text(encoding="utf-8"))
+    evidence = next(c for c in run(raw)["claims"] if c["id"] == "bound_ii")["evidence"]
+    assert evidence["standstill_fraction"][0] > 0.05
+    assert evidence["max_standstill_yaw_rate"][0] > 0
+    assert "standstill" in evidence["summary"]
+    moving = next(c for c in run(straight_run({}, duration=10.0))["claims"]
+                  if c["id"] == "bound_ii")["evidence"]
+    assert moving["standstill_fraction"][0] < 0.01

@@ -35,8 +35,6 @@ class Kind:
     modules: tuple[str, ...] = ()  # the importable modules that extra provides
     # Named parameter sets (`controller.params: {preset: NAME}`, other keys override them).
     presets: dict[str, dict[str, float]] = field(default_factory=dict)
-    # Controller keys a preset sets when the scenario does not (e.g. steering_limit).
-    preset_controller: dict[str, dict[str, str]] = field(default_factory=dict)
 
 
 # The velocity-level baselines share these (policies/tracking.py): the cars' bounds scaled by
@@ -75,16 +73,14 @@ _LBCS = {
     "delta_auto": Param(0.0, 0.0, doc="f: delta_1 set to max(2, |start - target| / (f v_max)), "
                         "so the car cruises below f v_max, off its speed barrier; 0: off"),
 }
-# The combination measured best on the challenge set with the paper's claims kept
-# (docs/variants.md); it also sets `controller.steering_limit: clip` (bound ii).
+# The combination measured best on the challenge set (docs/variants.md, which says what of
+# the paper's claims it keeps).
 ROBUST = {"avoid_range": 1.5, "weight_floor": 0.5, "cruise": 0.8, "escape": 3.0,
           "speed_guard": 0.05}
-ROBUST_CONTROLLER = {"steering_limit": "clip"}
 
 KINDS: dict[str, Kind] = {
     "lbcs": Kind("lbcs", "the Lyapunov-based control scheme of the paper (sigma from L)",
-                 _LBCS, presets={"robust": ROBUST},
-                 preset_controller={"robust": ROBUST_CONTROLLER}),
+                 _LBCS, presets={"robust": ROBUST}),
     "cbf": Kind("cbf", "CBF-QP: the tracking law to the target filtered by one joint QP with "
                 "exponential CBFs (boids, cars, walls) and hard speed rows", {
                     **_TRACKING,
