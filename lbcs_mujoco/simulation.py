@@ -222,7 +222,9 @@ class Simulation:
         # continuously on ode; None: sigma held over the period.
         law = self.policy.continuous_law if sigma is None and not self._sampled else None
         continuous = law is not None
-        law_ev = self._ev if law is self.field or law is None else self._law_ev
+        law_ev = self._ev  # the field's evaluation: MuJoCo's boid law, the ode steppers' k1
+        if continuous and self.backend == "ode" and law is not self.field:
+            law_ev = self._law_ev
         if continuous and self.backend == "ode":
             self._physics.integrate(law)
         command = self._injector.actuate(self._command if sigma is None else sigma)
