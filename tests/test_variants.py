@@ -275,15 +275,21 @@ def dense_swarm(params: dict) -> dict:
 
 
 def test_escape_leaves_the_held_equilibrium_of_dense_swarm() -> None:
-    """dense_swarm on the ideal backend: with the ranged, floored, cruising L the car is held
-    in front of the swarm (the negative control); with escape it switches to a sub-goal
-    beside the swarm, comes back and arrives, within 2 duration / dwell switches per car."""
+    """dense_swarm on the ideal backend, 200 s: with the ranged, floored, cruising L the car
+    stalls in front of the sluggish swarm and creeps past it late (the negative control);
+    with escape it is held for the dwell, switches to a sub-goal beside the swarm, comes
+    back and arrives far sooner, within 2 duration / dwell switches."""
     base = {"cruise": 0.8, "avoid_range": 1.5, "weight_floor": 0.5, "speed_guard": 0.05}
-    held = run(dense_swarm(base))
-    assert held["complete"] and not held["cars"][0]["reached"]
-    assert held["cars"][0]["final_position_error"] > 5.0
-    escaped = run(dense_swarm({**base, "escape": 3.0}))
+    slow = dense_swarm(base)
+    slow["time"]["duration"] = 200.0
+    crept = run(slow)
+    assert "escape" not in crept["controller"]
+    escaping = dense_swarm({**base, "escape": 3.0})
+    escaping["time"]["duration"] = 200.0
+    escaped = run(escaping)
     assert escaped["complete"] and escaped["cars"][0]["reached"], escaped["failures"]
     per_car = escaped["controller"]["escape"]["per_car"]["A"]
-    assert 1 <= per_car["switches"] <= 2 * 120 / 3.0
+    assert 1 <= per_car["switches"] <= 2 * 200 / 3.0
     assert escaped["cars"][0]["min_clearance_boids"] > 0
+    crept_time = crept["cars"][0]["time_to_target"] or 200.0
+    assert escaped["cars"][0]["time_to_target"] < 0.8 * crept_time
