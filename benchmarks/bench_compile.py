@@ -115,7 +115,7 @@ def main() -> None:
         cold = _measure(cache, "all")
         warm = _measure(cache, "all")
     from lbcs_mujoco.kernels.engine import kernel_groups
-    from lbcs_mujoco.scenario import load_scenario
+    from lbcs_mujoco.scenario.spec import load_scenario
 
     paper_groups = ",".join(kernel_groups(load_scenario(REPO / "scenarios" / "paper.yaml")))
     with tempfile.TemporaryDirectory() as cache:

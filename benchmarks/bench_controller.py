@@ -19,7 +19,7 @@ import numpy as np
 from common import machine, median_time, start_state, synthetic_scenario
 from loop_reference import loop_controller
 
-from lbcs_mujoco.controller import Controller
+from lbcs_mujoco.lbcs.field import Controller
 
 RADIUS = 3.0  # interaction_radius used for the cut-off figures
 

@@ -30,15 +30,15 @@ limit_threads()
 import numpy as np  # noqa: E402
 from common import machine, median_time, start_state, synthetic_scenario  # noqa: E402
 
-from lbcs_mujoco.controller import Controller  # noqa: E402
-from lbcs_mujoco.integrate import BoidStepper, IdealStepper  # noqa: E402
+from lbcs_mujoco.integration.rk4 import BoidStepper, IdealStepper  # noqa: E402
 from lbcs_mujoco.kernels import (  # noqa: E402
     CompiledBoidStepper,
     CompiledController,
     CompiledIdealStepper,
 )
-from lbcs_mujoco.ode import initial_state  # noqa: E402
-from lbcs_mujoco.scenario import load_scenario  # noqa: E402
+from lbcs_mujoco.lbcs.field import Controller  # noqa: E402
+from lbcs_mujoco.physics.ode import initial_state  # noqa: E402
+from lbcs_mujoco.scenario.spec import load_scenario  # noqa: E402
 
 RADIUS = 3.0
 # (boids, cars, interaction_radius, issue 11's target in seconds)

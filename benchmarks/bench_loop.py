@@ -40,8 +40,8 @@ from lbcs_mujoco.threads import limit_threads  # noqa: E402 - first: before nump
 limit_threads()
 from common import machine  # noqa: E402
 
-from lbcs_mujoco._mujoco import mujoco  # noqa: E402
-from lbcs_mujoco.scenario import load_scenario  # noqa: E402
+from lbcs_mujoco.physics._mujoco import mujoco  # noqa: E402
+from lbcs_mujoco.scenario.spec import load_scenario  # noqa: E402
 from lbcs_mujoco.simulation import Simulation  # noqa: E402
 
 SCENARIOS = ("paper", "crossing", "large_swarm")

@@ -20,9 +20,9 @@ from pathlib import Path
 import mujoco
 from common import machine, median_time
 
-from lbcs_mujoco.model import build_scene
+from lbcs_mujoco.physics.scene import build_scene
 from lbcs_mujoco.pipeline import simulate
-from lbcs_mujoco.scenario import load_scenario
+from lbcs_mujoco.scenario.spec import load_scenario
 
 REPO = Path(__file__).resolve().parents[1]
 SIM_SECONDS = 10.0

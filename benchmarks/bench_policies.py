@@ -32,12 +32,12 @@ import numpy as np
 import yaml
 from common import machine, write_results
 
-from lbcs_mujoco.controller import Controller
+from lbcs_mujoco.lbcs.field import Controller
 from lbcs_mujoco.pipeline import simulate
 from lbcs_mujoco.policies import make_policy
-from lbcs_mujoco.scenario import Scenario, scenario_from_dict
+from lbcs_mujoco.scenario.seeding import seeded_raw
+from lbcs_mujoco.scenario.spec import Scenario, scenario_from_dict
 from lbcs_mujoco.simulation import Simulation
-from lbcs_mujoco.study.grid import seeded_raw
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent

@@ -41,7 +41,7 @@ from common import machine, write_results
 
 from lbcs_mujoco.pipeline import simulate
 from lbcs_mujoco.policies.cbf import SOLVERS, CbfPolicy
-from lbcs_mujoco.scenario import Scenario, load_scenario
+from lbcs_mujoco.scenario.spec import Scenario, load_scenario
 from lbcs_mujoco.simulation import Simulation
 
 HERE = Path(__file__).resolve().parent

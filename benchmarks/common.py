@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lbcs_mujoco.scenario import Scenario, scenario_from_dict
+from lbcs_mujoco.scenario.spec import Scenario, scenario_from_dict
 
 
 def median_time(call: Callable[[], object], repeats: int, warmup: int = 2) -> float:

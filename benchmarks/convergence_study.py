@@ -21,11 +21,11 @@ from pathlib import Path
 
 from common import machine
 
-from lbcs_mujoco.outcomes import run_outcome
 from lbcs_mujoco.pipeline import simulate
-from lbcs_mujoco.report import build_report
+from lbcs_mujoco.report.outcomes import run_outcome
+from lbcs_mujoco.report.summary import build_report
 from lbcs_mujoco.resources import bundled_scenarios
-from lbcs_mujoco.scenario import load_scenario
+from lbcs_mujoco.scenario.spec import load_scenario
 
 HERE = Path(__file__).resolve().parent
 HEAVY = {"large_swarm", "challenge/crowd_1000", "paper"}  # minutes per run on MuJoCo

@@ -32,10 +32,9 @@ from pathlib import Path
 import numpy as np
 from common import machine, median_time
 
-from lbcs_mujoco.cutoff import default_width
 from lbcs_mujoco.kernels.adaptive import CHECK_L
 from lbcs_mujoco.resources import resolve_scenario
-from lbcs_mujoco.scenario import Scenario, load_scenario, scenario_from_dict
+from lbcs_mujoco.scenario.spec import Scenario, default_width, load_scenario, scenario_from_dict
 from lbcs_mujoco.simulation import Simulation
 
 RESULTS = Path(__file__).resolve().parent / "results" / "cutoff.json"

@@ -22,8 +22,8 @@ from pathlib import Path
 from common import machine
 
 from lbcs_mujoco.pipeline import simulate
-from lbcs_mujoco.report import build_report
-from lbcs_mujoco.scenario import MAPPINGS, Scenario, load_scenario, scenario_from_dict
+from lbcs_mujoco.report.summary import build_report
+from lbcs_mujoco.scenario.spec import MAPPINGS, Scenario, load_scenario, scenario_from_dict
 from lbcs_mujoco.simulation import run_reference
 
 REPO = Path(__file__).resolve().parents[1]

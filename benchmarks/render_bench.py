@@ -29,10 +29,10 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-import lbcs_mujoco._mujoco  # noqa: E402, F401 - configures MUJOCO_GL before mujoco is imported
-from lbcs_mujoco.gl import check_rendering, requested_gl  # noqa: E402
+import lbcs_mujoco.physics._mujoco  # noqa: E402, F401 - configures MUJOCO_GL before mujoco is imported
+from lbcs_mujoco.physics.gl import check_rendering, requested_gl  # noqa: E402
 from lbcs_mujoco.pipeline import simulate  # noqa: E402
-from lbcs_mujoco.render import (  # noqa: E402
+from lbcs_mujoco.report.video import (  # noqa: E402
     DEFAULT_FPS,
     QUALITIES,
     FrameRenderer,
@@ -41,7 +41,7 @@ from lbcs_mujoco.render import (  # noqa: E402
     frame_times,
     render_video,
 )
-from lbcs_mujoco.scenario import load_scenario, scenario_from_dict  # noqa: E402
+from lbcs_mujoco.scenario.spec import load_scenario, scenario_from_dict  # noqa: E402
 
 SIZES = ((1280, 720), (640, 480))
 STAND_IN = {

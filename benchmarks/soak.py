@@ -29,7 +29,7 @@ sys.path.insert(0, str(REPO))
 
 from lbcs_mujoco.outputs import atomic_write_json  # noqa: E402
 from lbcs_mujoco.pipeline import simulate  # noqa: E402
-from lbcs_mujoco.scenario import scenario_from_dict  # noqa: E402
+from lbcs_mujoco.scenario.spec import scenario_from_dict  # noqa: E402
 
 PAPER = REPO / "scenarios" / "paper.yaml"
 WINDOW = 1000  # steps timed at the start and at the end

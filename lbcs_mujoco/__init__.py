@@ -8,7 +8,7 @@
 Importing the package changes nothing in the process: no environment variable is set and
 numpy, numba and mujoco load only when a name below is first used. Two settings are made
 later, where they are needed:
-- `MUJOCO_GL` is chosen (gl.configure_gl, honouring the user's) just before the package
+- `MUJOCO_GL` is chosen (physics.gl.configure_gl, honouring the user's) just before the package
   first imports mujoco, which reads it once, at import.
 - BLAS/OpenMP threads are limited to one only by the command line and in study worker
   processes (threads.py); a program embedding the package keeps its own thread settings.
@@ -19,7 +19,7 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-_EXPORTS = {"RunOutput": ".api", "run": ".api", "Controller": ".controller",
+_EXPORTS = {"RunOutput": ".api", "run": ".api", "Controller": ".lbcs.field",
             "Scenario": ".scenario", "load_scenario": ".scenario", "Simulation": ".simulation"}
 
 __all__ = sorted(_EXPORTS)

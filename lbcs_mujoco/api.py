@@ -16,9 +16,9 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from .pipeline import RunOptions, simulate, write_outputs
-from .report import build_report
-from .scenario import Scenario, load_scenario
-from .trajectory import ARRAY_NAMES
+from .record.trajectory import ARRAY_NAMES
+from .report.summary import build_report
+from .scenario.spec import Scenario, load_scenario
 
 
 class RunOutput(NamedTuple):

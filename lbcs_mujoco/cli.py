@@ -30,10 +30,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from .errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGNAL, ScenarioError
-from .gl import RenderUnavailable
 from .outputs import OutputDir, OutputDirError
+from .physics.gl import RenderUnavailable
 from .policies import check_available
-from .policies.kinds import KINDS
 from .progress import progress_enabled
 from .resources import (
     PackageDataError,
@@ -45,8 +44,9 @@ from .resources import (
     resolve_scenario,
     scenario_files,
 )
-from .scenario import MAPPINGS, MODES, Scenario, load_scenario
-from .scenario_warnings import scenario_warnings
+from .scenario.kinds import KINDS
+from .scenario.spec import MAPPINGS, MODES, Scenario, load_scenario
+from .scenario.warnings import scenario_warnings
 from .signals import SignalFlag
 from .study.compare import add_compare_parser
 from .study.robustness import add_study_parser
@@ -54,7 +54,7 @@ from .study.sweep import add_sweep_parser
 from .viewer import add_view_parser
 
 if TYPE_CHECKING:
-    from .render import VideoOptions
+    from .report.video import VideoOptions
 
 # The benchmark scripts of a source checkout (they do not ship in the package).
 BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
@@ -150,7 +150,7 @@ def cmd_docs(args: argparse.Namespace) -> int:
 
 
 def cmd_model(args: argparse.Namespace) -> int:
-    from .model import build_scene, export_xml
+    from .physics.scene import build_scene, export_xml
 
     scenario = load_scenario(resolve_scenario(args.scenario))
     if args.mapping:
@@ -170,7 +170,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     video = None
     if not args.no_video:
         video = _video_options(args, progress)
-        from .gl import check_rendering
+        from .physics.gl import check_rendering
 
         check_rendering(*video.size)  # before the simulation: fail in seconds, write nothing
     options = RunOptions(backend=args.backend, video=not args.no_video, plots=not args.no_plots,
@@ -189,12 +189,12 @@ def cmd_run(args: argparse.Namespace) -> int:
                          f"{scenario.name!r} ({earlier}); choose another --out or pass "
                          "--overwrite")
     print(f"scenario: {path}", flush=True)
-    from .pages.run_page import RunPage, rerun_command
+    from .report.pages.run_page import RunPage, rerun_command
 
     page = RunPage.for_file(scenario, rerun_command(args.argv))
     with SignalFlag() as stop_flag:
         report = run_scenario(scenario, out, options, should_stop=stop_flag.reason, page=page)
-    from .report import format_summary
+    from .report.summary import format_summary
 
     print(format_summary(report))
     rendered = report["outputs"]["video"]
@@ -220,7 +220,7 @@ def _same_file(a: str, b: str) -> bool:
 
 
 def _video_options(args: argparse.Namespace, progress: bool) -> VideoOptions:
-    from .render import VideoOptions
+    from .report.video import VideoOptions
 
     try:
         width, height = (int(part) for part in args.size.lower().split("x"))

@@ -13,7 +13,7 @@ run is long and a second core exists, else in this process afterwards.
 Files are written atomically; `report.json` goes last, so a folder whose report says
 `complete: true` holds a whole run. A diverged or interrupted run still writes its
 trajectory and a report with `complete: false` and the stop time and reason. The plots
-(`plots.py`) and the MP4 (`render.py`, after the simulation, from the recorded samples) are
+(`plots.py`) and the MP4 (`report/video.py`, after the simulation, from the recorded samples) are
 listed in the report under `outputs`, and so is `report.html` (`pages.run_page`: the run's
 page, written after the plots and the video and before report.json; `RunOptions(html=False)`
 skips it); a signal during rendering abandons the video (no partial MP4) and still writes the
@@ -31,12 +31,12 @@ from dataclasses import dataclass
 from multiprocessing import get_context
 from typing import TYPE_CHECKING
 
-from .numerics import convergence, refined_scenario
 from .outputs import OutputDir, atomic_write_json
 from .progress import progress_bar
-from .report import build_report
-from .run_result import RunResult
-from .scenario import Scenario
+from .record.run_result import RunResult
+from .report.numerics import convergence, refined_scenario
+from .report.summary import build_report
+from .scenario.spec import Scenario
 from .simulation import Simulation, prepare_engine, run_reference
 
 Progress = Callable[[int], None]
@@ -45,8 +45,8 @@ PARALLEL_REFERENCE_STEPS = 20000  # below this a second process costs more than 
 STEPS_PER_CALL = 200  # control periods per Simulation.step call between polls of the flag
 
 if TYPE_CHECKING:
-    from .pages.run_page import RunPage
-    from .render import VideoOptions
+    from .report.pages.run_page import RunPage
+    from .report.video import VideoOptions
 
 
 @dataclass(frozen=True)
@@ -167,7 +167,7 @@ def write_outputs(result: RunResult, out: OutputDir, options: RunOptions,
     report["outputs"] = outputs
     try:
         if options.plots:
-            from .plots import write_plots
+            from .report.plots import write_plots
 
             outputs["plots"] = write_plots(scenario, result.trajectory, result.extra_arrays, out)
         if options.video:
@@ -180,7 +180,7 @@ def write_outputs(result: RunResult, out: OutputDir, options: RunOptions,
 
 
 def _page(result: RunResult, report: dict, out: OutputDir, page: RunPage | None) -> str:
-    from .pages.run_page import RunPage, rerun_command, write_run_page
+    from .report.pages.run_page import RunPage, rerun_command, write_run_page
 
     if page is None:
         command = rerun_command(["run", result.scenario.source, "--backend", result.backend,
@@ -191,7 +191,7 @@ def _page(result: RunResult, report: dict, out: OutputDir, page: RunPage | None)
 
 def _render(scenario: Scenario, result: RunResult, out: OutputDir, options: RunOptions,
             should_stop: StopCheck | None) -> dict:
-    from .render import RenderInterrupted, VideoOptions, render_video
+    from .report.video import RenderInterrupted, VideoOptions, render_video
 
     video = options.video_options or VideoOptions(progress=options.progress)
     path = out.file(f"{scenario.name}.mp4")

@@ -7,7 +7,7 @@
     sim.t, sim.car_state, sim.boid_pos, sim.evaluation, sim.done, sim.stop_reason
     result = sim.result()                            # a RunResult, as `run` reports it
 
-The simulation owns the physics (`ode.OdePhysics` or `mujoco_backend.MujocoPhysics`), the
+The simulation owns the physics (a `physics.base.Physics`: `OdePhysics` or `MujocoPhysics`), the
 controller of the cars (a `policies.Policy`, from `controller.kind`), the LbCS controller that
 gives the boids their law and L (`evaluation`), the running checks (`monitor.Monitor`) and the
 recorder. `run`, `sweep`, `view` and the Gymnasium environment only drive it (dm_control's
@@ -35,16 +35,18 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .controller import Controller, Evaluation
 from .errors import DivergenceError
-from .faults import FaultInjector
-from .monitor import Monitor, steering_angle
-from .ode import OdePhysics
+from .lbcs.field import Controller, Evaluation
+from .lbcs.kinematics import steering_angle
+from .physics.base import Physics
+from .physics.faults import FaultInjector
+from .physics.ode import OdePhysics
+from .physics.steppers import make_steppers
 from .policies import Policy, make_policy
-from .run_result import RunResult
-from .scenario import Scenario
-from .steppers import make_steppers
-from .trajectory import Recorder
+from .record.monitor import Monitor
+from .record.run_result import RunResult
+from .record.trajectory import Recorder
+from .scenario.spec import Scenario
 
 if TYPE_CHECKING:
     import mujoco
@@ -81,10 +83,11 @@ class Simulation:
         self._given_policy = policy is not None  # a caller's policy survives reset(scenario)
         # The lbcs policy's sigma is the field's own: one evaluation per state serves both.
         self._shares_field = self.policy.continuous_law is self.field
+        self._physics: Physics
         if self.backend == "ode":
             self._physics = OdePhysics(scenario, steppers)
         else:
-            from .mujoco_backend import MujocoPhysics
+            from .physics.mujoco_physics import MujocoPhysics
 
             self._physics = MujocoPhysics(scenario, self.field, Recorder(scenario).capacity,
                                           steppers, self.engine)
@@ -130,7 +133,7 @@ class Simulation:
         """MuJoCo's collisions since the last reset, one per contact episode of two bodies
         (`time`, `body1`, `body2`, `depth`, as the report lists them; a live list, appended
         to by `step`); None on ode, which has no contacts."""
-        return self._physics.contacts.events if self.backend == "mujoco" else None
+        return self._physics.collisions
 
     @property
     def model(self) -> mujoco.MjModel:
@@ -193,7 +196,7 @@ class Simulation:
         trajectory = self.recorder.finish()
         interrupted = self.stop_reason is not None and \
             self.stop_reason.startswith("interrupted by")
-        if reference is None and compute_reference and self.backend == "mujoco" \
+        if reference is None and compute_reference and self._physics.tracks_reference \
                 and not interrupted:
             reference = run_reference(self.scenario)
         physics, extra = self._physics.details(trajectory, reference)
@@ -304,7 +307,7 @@ class Simulation:
         return array.copy()
 
     def _mujoco(self):
-        if self.backend != "mujoco":
+        if not hasattr(self._physics, "data"):
             raise AttributeError("model and data exist on the mujoco backend only")
         return self._physics
 

@@ -42,7 +42,7 @@ from collections.abc import Callable
 import numpy as np
 
 from .errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGNAL
-from .scenario import MAPPINGS
+from .scenario.spec import MAPPINGS
 from .simulation import BACKENDS, Simulation
 
 # mujoco, and the modules that import it, load when a window opens, not with the CLI.
@@ -60,7 +60,7 @@ def display_problem() -> str | None:
     """Why no viewer window can be opened here (one line), or None if one can."""
     if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         return "no display (DISPLAY and WAYLAND_DISPLAY are not set)"
-    from ._mujoco import mujoco
+    from .physics._mujoco import mujoco
 
     try:
         import glfw
@@ -93,9 +93,9 @@ class LiveView:
         self.sim, self.speed = sim, float(speed)
         self.paused = False
         self.rate = 0.0  # simulated seconds per wall second, smoothed over frames
-        from . import scene_markers as markers
-        from ._mujoco import mujoco
-        from .model import build_scene
+        from .physics._mujoco import mujoco
+        from .physics.scene import build_scene
+        from .report import scene_markers as markers
 
         scenario = sim.scenario
         self.scene = build_scene(scenario)
@@ -124,7 +124,7 @@ class LiveView:
         """Open the window, looking down on the whole workspace as the video's top camera."""
         import mujoco.viewer
 
-        from .scene_markers import fit_distance
+        from .report.scene_markers import fit_distance
 
         self._pose()
         before = set(threading.enumerate())
@@ -223,7 +223,7 @@ class LiveView:
     # -- drawing ----------------------------------------------------------------------------
 
     def _pose(self) -> None:
-        from .scene_markers import pose_scene
+        from .report.scene_markers import pose_scene
 
         sim = self.sim
         if sim.backend == "mujoco":
@@ -233,7 +233,7 @@ class LiveView:
 
     def _trail(self) -> tuple[np.ndarray, np.ndarray] | None:
         """The trail over the last trail_s: points kept every trail_s / 120 s, and now."""
-        from .scene_markers import trail_points
+        from .report.scene_markers import trail_points
 
         t, xy = self.sim.t, self.sim.car_state[:, :2].copy()
         if not self._trail_t or t - self._trail_t[-1] >= self._trail_every:
@@ -248,8 +248,8 @@ class LiveView:
         return trail_points(np.array(times), np.array(points), len(times) - 1, self._trail_s)
 
     def _draw(self) -> None:
-        from ._mujoco import mujoco
-        from .scene_markers import add_targets, add_trails, overlay_text
+        from .physics._mujoco import mujoco
+        from .report.scene_markers import add_targets, add_trails, overlay_text
 
         handle, sim = self.handle, self.sim
         trail = self._trail()
@@ -303,9 +303,9 @@ def add_view_parser(subparsers: argparse._SubParsersAction) -> None:
 
 def cmd_view(args: argparse.Namespace) -> int:
     from .pipeline import simulate
-    from .report import build_report, format_summary
+    from .report.summary import build_report, format_summary
     from .resources import resolve_scenario
-    from .scenario import load_scenario
+    from .scenario.spec import load_scenario
     from .signals import SignalFlag
 
     scenario = load_scenario(resolve_scenario(args.scenario))

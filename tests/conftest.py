@@ -10,8 +10,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from lbcs_mujoco.gl import configure_gl
-from lbcs_mujoco.scenario import Scenario, scenario_from_dict
+from lbcs_mujoco.physics.gl import configure_gl
+from lbcs_mujoco.scenario.spec import Scenario, scenario_from_dict
 
 configure_gl()  # before a test module imports mujoco itself (MuJoCo reads MUJOCO_GL once)
 

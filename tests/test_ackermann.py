@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 from conftest import CAR, SCENARIOS, make_scenario, run_cli, scenario_params
 
-from lbcs_mujoco.actuation import AckermannMapping, BarrierGuard, make_actuation
 from lbcs_mujoco.errors import ScenarioError
-from lbcs_mujoco.model import ackermann_wheel_angles, build_scene
+from lbcs_mujoco.physics.actuation import AckermannMapping, BarrierGuard, make_actuation
+from lbcs_mujoco.physics.scene import ackermann_wheel_angles, build_scene
 from lbcs_mujoco.pipeline import simulate
-from lbcs_mujoco.report import build_report, format_summary
-from lbcs_mujoco.scenario import load_scenario
+from lbcs_mujoco.report.summary import build_report, format_summary
+from lbcs_mujoco.scenario.spec import load_scenario
 from lbcs_mujoco.simulation import Simulation, run_reference
 
 SLIP_BOUND = 0.01  # m/s, the rear axle's lateral slip (issue 12's target)

@@ -11,8 +11,8 @@ import numpy as np
 from conftest import CAR, make_scenario
 from test_ackermann import TURN
 
-from lbcs_mujoco.actuation import HOLD_SPEED, AckermannMapping
-from lbcs_mujoco.model import build_scene
+from lbcs_mujoco.physics.actuation import HOLD_SPEED, AckermannMapping
+from lbcs_mujoco.physics.scene import build_scene
 from lbcs_mujoco.pipeline import simulate
 
 TOLERANCE = 1e-12

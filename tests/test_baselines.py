@@ -13,14 +13,14 @@ import yaml
 from conftest import REPO, write_yaml
 
 from lbcs_mujoco import cli
-from lbcs_mujoco.controller import car_derivative
 from lbcs_mujoco.errors import ScenarioError
+from lbcs_mujoco.lbcs.field import car_derivative
 from lbcs_mujoco.policies import make_policy
 from lbcs_mujoco.policies.cbf import CbfPolicy, centre_acceleration_terms
-from lbcs_mujoco.policies.kinds import KINDS
 from lbcs_mujoco.policies.tracking import BoidVelocityEstimate, TrackingLaw, centre_velocity
-from lbcs_mujoco.report import build_report
-from lbcs_mujoco.scenario import MAPPINGS, load_scenario, scenario_from_dict
+from lbcs_mujoco.report.summary import build_report
+from lbcs_mujoco.scenario.kinds import KINDS
+from lbcs_mujoco.scenario.spec import MAPPINGS, load_scenario, scenario_from_dict
 from lbcs_mujoco.simulation import Simulation
 
 BASELINES = ("cbf", "orca", "apf")

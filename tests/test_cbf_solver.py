@@ -12,7 +12,7 @@ from conftest import make_scenario
 from test_baselines import ring_scenario
 
 from lbcs_mujoco.policies.cbf import CbfPolicy
-from lbcs_mujoco.scenario import scenario_from_dict
+from lbcs_mujoco.scenario.spec import scenario_from_dict
 from lbcs_mujoco.simulation import Simulation
 
 CROWD = dict(

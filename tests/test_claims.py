@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from conftest import make_scenario, run_cli, scenario_dict
 
-from lbcs_mujoco.controller import Controller, steering_limited_car_derivative
 from lbcs_mujoco.errors import ScenarioError
+from lbcs_mujoco.lbcs.field import Controller, steering_limited_car_derivative
 from lbcs_mujoco.pipeline import simulate
-from lbcs_mujoco.report import CHECKED_CLAIMS, CLAIMS_HEADER, build_report, format_summary
+from lbcs_mujoco.report.summary import CHECKED_CLAIMS, CLAIMS_HEADER, build_report, format_summary
 
 CLAIMS = ["theorem2", "bound_i", "bound_ii", "collision_free", "targets_reached",
           "orientations_reached"]
@@ -164,7 +164,7 @@ HALF = np.array([0.8])
 
 
 def test_limited_motion_is_eq1_inside_the_limit():
-    from lbcs_mujoco.controller import car_derivative
+    from lbcs_mujoco.lbcs.field import car_derivative
 
     state = np.array([[5.0, 5.0, 0.3, 0.8, 0.2]])  # 0.2 < kappa 0.8 = 0.5
     sigma = np.array([[0.3, 0.4]])

@@ -13,9 +13,9 @@ import yaml
 from conftest import REPO, write_yaml
 
 from lbcs_mujoco import cli
-from lbcs_mujoco.outcomes import run_outcome as outcome
+from lbcs_mujoco.report.outcomes import run_outcome as outcome
+from lbcs_mujoco.scenario.seeding import seeded_raw
 from lbcs_mujoco.study.compare import HEADER, report_cells
-from lbcs_mujoco.study.grid import seeded_raw
 
 KINDS = "lbcs,cbf,orca,apf"
 MACHINE_CELLS = ("act_us", "wall_s")  # the only cells that depend on the machine

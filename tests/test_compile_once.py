@@ -89,7 +89,7 @@ def test_kernel_groups_follow_the_scenario() -> None:
 # In a fresh process: build and step a Simulation, then say which steppers' kernels exist.
 GROUPS_SCRIPT = """
 import json, sys
-from lbcs_mujoco.scenario import load_scenario
+from lbcs_mujoco.scenario.spec import load_scenario
 from lbcs_mujoco.simulation import Simulation
 from lbcs_mujoco.kernels import adaptive, cbf, stepping
 sim = Simulation(load_scenario(sys.argv[1]), sys.argv[2])
@@ -187,7 +187,7 @@ if sys.argv[1] == "BROKEN":
     background.CompileHelper.start = broken
 engine.compile_kernels("core", "dopri5")
 misses = sum(sum(d.stats.cache_misses.values()) for d, _ in engine.ENTRY_POINTS)
-from lbcs_mujoco.scenario import load_scenario
+from lbcs_mujoco.scenario.spec import load_scenario
 from lbcs_mujoco.simulation import Simulation
 sim = Simulation(load_scenario(sys.argv[2]), "ode")
 while not sim.done:

@@ -1,4 +1,4 @@
-"""Contact gating (issue 22, lbcs_mujoco/contact_gate.py): boids out of every car's reach
+"""Contact gating (issue 22, lbcs_mujoco/physics/contact_gate.py): boids out of every car's reach
 leave MuJoCo's collision detection, and nothing a car could touch is ever left out. A car
 driven at v_max into a boid that is driven at it, hitting the one point of the chassis box
 that lies on the protective disk (a corner, with zero clearance), is in contact at the same
@@ -13,12 +13,12 @@ import numpy as np
 import pytest
 from conftest import REPO, make_scenario
 
-from lbcs_mujoco.contact_gate import MIN_BOIDS, ContactGate
-from lbcs_mujoco.controller import Controller
-from lbcs_mujoco.mujoco_backend import MujocoPhysics
-from lbcs_mujoco.scenario import load_scenario
+from lbcs_mujoco.lbcs.field import Controller
+from lbcs_mujoco.physics.contact_gate import MIN_BOIDS, ContactGate
+from lbcs_mujoco.physics.mujoco_physics import MujocoPhysics
+from lbcs_mujoco.physics.steppers import make_steppers
+from lbcs_mujoco.scenario.spec import load_scenario
 from lbcs_mujoco.simulation import Simulation
-from lbcs_mujoco.steppers import make_steppers
 
 BOID_VELOCITY = np.array([-0.2, 0.0])  # the driven boid's, straight at the car
 # The car: 1.6 x 1.2 with zero clearance, so rv = 1.0 is the box's half-diagonal and its

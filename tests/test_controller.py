@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from conftest import MULTI, REPO, make_scenario
 
-from lbcs_mujoco.controller import Controller, car_derivative
+from lbcs_mujoco.lbcs.field import Controller, car_derivative
 
 
 def random_valid_state(controller: Controller, scenario, rng: np.random.Generator):

@@ -13,10 +13,10 @@ import pytest
 import yaml
 from conftest import REPO, run_cli, scenario_dict
 
-from lbcs_mujoco.numerics import refined_scenario
 from lbcs_mujoco.pipeline import simulate
-from lbcs_mujoco.report import build_report
-from lbcs_mujoco.scenario import load_scenario, scenario_from_dict
+from lbcs_mujoco.report.numerics import refined_scenario
+from lbcs_mujoco.report.summary import build_report
+from lbcs_mujoco.scenario.spec import load_scenario, scenario_from_dict
 
 
 def test_smooth_scenario_is_converged(tmp_path, tmp_yaml):

@@ -15,11 +15,12 @@ from test_controller import (
 )
 from test_kernels import evaluation_mismatch, random_state
 
-from lbcs_mujoco import controller as controller_module
-from lbcs_mujoco.controller import Controller
-from lbcs_mujoco.cutoff import default_width, smoothstep
 from lbcs_mujoco.kernels import CompiledController
-from lbcs_mujoco.ode import initial_state
+from lbcs_mujoco.lbcs import field as controller_module
+from lbcs_mujoco.lbcs.cutoff import smoothstep
+from lbcs_mujoco.lbcs.field import Controller
+from lbcs_mujoco.physics.ode import initial_state
+from lbcs_mujoco.scenario.spec import default_width
 
 RADIUS, WIDTH, RB = 2.0, 0.5, 0.2
 EDGE = 5e-7  # how far from an end of the switch the tested pair sits (the FD step is 1e-6)

@@ -1,4 +1,5 @@
-"""The error-controlled integrator (issue 18): dopri5.py, adaptive.py and their compiled twins.
+"""The error-controlled integrator: integration/dopri5.py, integration/dopri5_steppers.py and
+their compiled twins.
 
 - the tableau is scipy's RK45 (Dormand-Prince 5(4)), in both implementations;
 - on a smooth scenario it agrees with scipy's solve_ivp(RK45) at the same tolerances, and with
@@ -20,28 +21,29 @@ from scipy.integrate import solve_ivp
 from scipy.integrate._ivp.rk import RK45
 from test_kernels import evaluation_mismatch, random_state, relative, scenario_for
 
-from lbcs_mujoco import dopri5
-from lbcs_mujoco.adaptive import (
+from lbcs_mujoco.errors import DivergenceError
+from lbcs_mujoco.integration import dopri5
+from lbcs_mujoco.integration.dopri5_steppers import (
     AdaptiveBoidStepper,
     AdaptiveHeldSigmaStepper,
     AdaptiveIdealStepper,
     _Flat,
 )
-from lbcs_mujoco.controller import Controller
-from lbcs_mujoco.errors import DivergenceError
-from lbcs_mujoco.integrate import BoidStepper
+from lbcs_mujoco.integration.rk4 import BoidStepper
 from lbcs_mujoco.kernels import (
     CompiledAdaptiveBoidStepper,
     CompiledAdaptiveHeldSigmaStepper,
     CompiledAdaptiveIdealStepper,
     CompiledController,
 )
-from lbcs_mujoco.kernels.adaptive import FLOOR, tableau
-from lbcs_mujoco.ode import initial_state
-from lbcs_mujoco.outcomes import run_outcome
+from lbcs_mujoco.kernels import adaptive as adaptive_kernels
+from lbcs_mujoco.kernels.adaptive import FLOOR
+from lbcs_mujoco.lbcs.field import Controller
+from lbcs_mujoco.physics.ode import initial_state
 from lbcs_mujoco.pipeline import simulate
-from lbcs_mujoco.report import build_report
-from lbcs_mujoco.scenario import Integration
+from lbcs_mujoco.report.outcomes import run_outcome
+from lbcs_mujoco.report.summary import build_report
+from lbcs_mujoco.scenario.spec import Integration
 from lbcs_mujoco.simulation import Simulation
 
 TOLERANCE = 1e-12
@@ -56,13 +58,12 @@ def test_tableau_is_scipy_rk45():
         np.testing.assert_array_equal(row, RK45.A[stage, :stage])
     np.testing.assert_array_equal(dopri5.B, RK45.B)
     np.testing.assert_array_equal(dopri5.E, RK45.E)
-    A, B, E, safety, fac_min, fac_max, stretch = tableau()
-    for stage, row in enumerate(dopri5.A):
-        np.testing.assert_array_equal(A[stage, :stage], row)
-    np.testing.assert_array_equal(B, dopri5.B)
-    np.testing.assert_array_equal(E, dopri5.E)
-    assert (safety, fac_min, fac_max, stretch) == (dopri5.SAFETY, dopri5.FAC_MIN,
-                                                   dopri5.FAC_MAX, dopri5.STRETCH)
+    for stage, row in enumerate(dopri5.A):  # the compiled steppers' form of the same tableau
+        np.testing.assert_array_equal(dopri5.A_MATRIX[stage, :stage], row)
+        assert not dopri5.A_MATRIX[stage, stage:].any()
+    np.testing.assert_array_equal(dopri5.B_ARRAY, dopri5.B)
+    np.testing.assert_array_equal(dopri5.E_ARRAY, dopri5.E)
+    assert adaptive_kernels.A_MATRIX is dopri5.A_MATRIX  # imported, not copied
 
 
 def _closed_loop(controller: Controller, flat: _Flat):

@@ -17,8 +17,8 @@ from gymnasium.utils.env_checker import check_env  # noqa: E402
 from lbcs_mujoco.envs import ENV_ID, CarSwarmEnv  # noqa: E402
 from lbcs_mujoco.envs.car_swarm import COLLISION_PENALTY, EXIT_PENALTY, REACH_BONUS  # noqa: E402
 from lbcs_mujoco.pipeline import simulate  # noqa: E402
-from lbcs_mujoco.scenario import scenario_from_dict  # noqa: E402
-from lbcs_mujoco.study.grid import seeded_raw  # noqa: E402
+from lbcs_mujoco.scenario.seeding import seeded_raw  # noqa: E402
+from lbcs_mujoco.scenario.spec import scenario_from_dict  # noqa: E402
 
 SOURCE = "envs.yaml"
 
@@ -171,7 +171,7 @@ def test_out_of_range_actions_are_clipped_and_bad_arguments_refused():
 
 
 def test_render_shows_the_controlled_car():
-    from lbcs_mujoco.gl import check_rendering
+    from lbcs_mujoco.physics.gl import check_rendering
 
     check_rendering()
     env = CarSwarmEnv(scenario_from_dict(two_cars(), SOURCE), backend="mujoco",

@@ -15,7 +15,7 @@ from test_envs import SOURCE, two_cars  # noqa: E402
 
 from lbcs_mujoco.envs import CarSwarmEnv  # noqa: E402
 from lbcs_mujoco.envs.car_swarm import ACTION_SCALE  # noqa: E402
-from lbcs_mujoco.scenario import scenario_from_dict  # noqa: E402
+from lbcs_mujoco.scenario.spec import scenario_from_dict  # noqa: E402
 
 
 def _env(normalize: bool, **changes: object) -> CarSwarmEnv:

@@ -7,9 +7,9 @@ from __future__ import annotations
 import pytest
 from conftest import make_scenario
 
-from lbcs_mujoco.failure_kinds import HELD_SPEED, HOLD_WINDOW_S, KINDS
 from lbcs_mujoco.pipeline import simulate
-from lbcs_mujoco.report import build_report, format_summary
+from lbcs_mujoco.report.failure_kinds import HELD_SPEED, HOLD_WINDOW_S, KINDS
+from lbcs_mujoco.report.summary import build_report, format_summary
 
 # 24 units to go at v_max 1, and 3 s to do it in: still approaching at the end.
 SLOW = dict(swarms=[], time={"duration": 3, "dt": 0.01})

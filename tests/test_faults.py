@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from conftest import make_scenario, run_cli, scenario_dict
 
-from lbcs_mujoco.model import mapping_terms
+from lbcs_mujoco.physics.scene import mapping_terms
 from lbcs_mujoco.pipeline import simulate
-from lbcs_mujoco.report import build_report, format_summary
+from lbcs_mujoco.report.summary import build_report, format_summary
 from lbcs_mujoco.simulation import Simulation
 
 SHORT = {"time": {"duration": 4, "dt": 0.01}}
@@ -168,7 +168,7 @@ def test_bad_fault_values_exit_2_naming_the_key(tmp_yaml, faults, message):
 
 
 def test_a_study_seed_reseeds_the_fault_noise():
-    from lbcs_mujoco.study.grid import apply_seed
+    from lbcs_mujoco.scenario.seeding import apply_seed
 
     raw = scenario_dict(physics={"faults": {"sensor_noise": {"position": 0.05}}})
     seeds = [apply_seed(raw, s)["physics"]["faults"]["seed"] for s in (0, 1, 0)]

@@ -18,7 +18,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from lbcs_mujoco.errors import ScenarioError
-from lbcs_mujoco.scenario import (
+from lbcs_mujoco.scenario.spec import (
     MAX_BOIDS,
     MAX_STEPS,
     Scenario,

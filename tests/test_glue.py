@@ -17,19 +17,20 @@ import numpy as np
 import pytest
 from conftest import REPO, make_scenario
 
-from lbcs_mujoco.controller import Controller
 from lbcs_mujoco.kernels import CompiledMonitor, CompiledReadout, any_collision, glue
-from lbcs_mujoco.model import ROLE_BOID, ROLE_CHASSIS, ROLE_GROUND, ROLE_WALL, ROLE_WHEEL
-from lbcs_mujoco.monitor import Monitor, largest_moves, steering_angle
-from lbcs_mujoco.mujoco_backend import (
+from lbcs_mujoco.lbcs.field import Controller
+from lbcs_mujoco.lbcs.kinematics import steering_angle
+from lbcs_mujoco.physics.mujoco_physics import (
     CarReadout,
     ContactLog,
     MujocoPhysics,
     _AccelerationTracker,
     _position_law_residual,
 )
-from lbcs_mujoco.report import build_report
-from lbcs_mujoco.scenario import load_scenario
+from lbcs_mujoco.physics.scene import ROLE_BOID, ROLE_CHASSIS, ROLE_GROUND, ROLE_WALL, ROLE_WHEEL
+from lbcs_mujoco.record.monitor import Monitor, largest_moves
+from lbcs_mujoco.report.summary import build_report
+from lbcs_mujoco.scenario.spec import load_scenario
 from lbcs_mujoco.simulation import Simulation
 
 TOLERANCE = 1e-12

@@ -149,7 +149,7 @@ def test_import_lbcs_mujoco_leaves_os_environ_unchanged() -> None:
 def test_environ_probe_sees_a_change() -> None:
     """Negative control: the package's mujoco import does choose MUJOCO_GL (it must, before
     mujoco loads), and the command line's entry limits the threads; the probe sees both."""
-    changes = _environ_changes("lbcs_mujoco._mujoco", _clean_environ())
+    changes = _environ_changes("lbcs_mujoco.physics._mujoco", _clean_environ())
     assert "MUJOCO_GL" in changes  # (mujoco then sets PYOPENGL_PLATFORM itself)
     assert changes["MUJOCO_GL"][0] is None
     environ = _clean_environ()

@@ -17,9 +17,8 @@ import numpy as np
 import pytest
 from conftest import MULTI, REPO, make_scenario
 
-from lbcs_mujoco.controller import Controller, Evaluation
 from lbcs_mujoco.errors import DivergenceError
-from lbcs_mujoco.integrate import BoidStepper, HeldSigmaStepper, IdealStepper
+from lbcs_mujoco.integration.rk4 import BoidStepper, HeldSigmaStepper, IdealStepper
 from lbcs_mujoco.kernels import (
     CompiledBoidStepper,
     CompiledController,
@@ -32,9 +31,10 @@ from lbcs_mujoco.kernels.jit import (
     kernel_digest,
     user_cache_dir,
 )
-from lbcs_mujoco.ode import initial_state
-from lbcs_mujoco.policies.kinds import ENGINES
-from lbcs_mujoco.scenario import load_scenario
+from lbcs_mujoco.lbcs.field import Controller, Evaluation
+from lbcs_mujoco.physics.ode import initial_state
+from lbcs_mujoco.scenario.kinds import ENGINES
+from lbcs_mujoco.scenario.spec import load_scenario
 
 TOLERANCE = 1e-12
 RUN_TOLERANCE = 1e-9
@@ -430,8 +430,8 @@ DIGEST_SCRIPT = textwrap.dedent("""
     import hashlib, sys
     import numpy as np
     from lbcs_mujoco.kernels import CompiledController, CompiledIdealStepper, CompiledBoidStepper
-    from lbcs_mujoco.ode import initial_state
-    from lbcs_mujoco.scenario import load_scenario
+    from lbcs_mujoco.physics.ode import initial_state
+    from lbcs_mujoco.scenario.spec import load_scenario
 
     def digest(repo):
         digest = hashlib.sha256()
@@ -508,6 +508,10 @@ def test_the_cache_folder_follows_every_kernel_file(tmp_path, monkeypatch):
     assert kernel_digest(package) == first  # negative control: nothing changed, same folder
     (package / "evaluation.py").write_text("x = 3\n")
     assert kernel_digest(package) != first
+    (tmp_path / "integration").mkdir()  # a constant the kernels bake in from outside
+    second = kernel_digest(package)
+    (tmp_path / "integration" / "dopri5.py").write_text("SAFETY = 0.9\n")
+    assert kernel_digest(package) != second
     with cache_location(package):
         from numba.core import config
 

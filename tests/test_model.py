@@ -10,8 +10,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from lbcs_mujoco import model as lm
-from lbcs_mujoco.scenario import Scenario, load_scenario, parse_scenario
+from lbcs_mujoco.physics import scene as lm
+from lbcs_mujoco.scenario.spec import Scenario, load_scenario, parse_scenario
 
 REPO = Path(__file__).resolve().parents[1]
 

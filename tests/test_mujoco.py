@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 from conftest import CAR, SCENARIOS, make_scenario, run_cli, scenario_dict, scenario_params
 
-from lbcs_mujoco.actuation import ChassisForceMapping
-from lbcs_mujoco.model import build_scene, car_mass_properties, mapping_terms
-from lbcs_mujoco.mujoco_backend import CarReadout
+from lbcs_mujoco.physics.actuation import ChassisForceMapping
+from lbcs_mujoco.physics.mujoco_physics import CarReadout
+from lbcs_mujoco.physics.scene import build_scene, car_mass_properties, mapping_terms
 from lbcs_mujoco.pipeline import simulate
-from lbcs_mujoco.report import build_report
-from lbcs_mujoco.scenario import load_scenario
+from lbcs_mujoco.report.summary import build_report
+from lbcs_mujoco.scenario.spec import load_scenario
 
 SLIP_BOUND = 0.01  # m/s: the rear axle must carry eq. (1)'s no-side-slip constraint
 

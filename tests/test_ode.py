@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 from conftest import CAR, make_scenario, run_cli, scenario_dict, scenario_params
 
-from lbcs_mujoco import integrate
-from lbcs_mujoco.controller import Controller
 from lbcs_mujoco.errors import DivergenceError
-from lbcs_mujoco.integrate import IdealStepper
+from lbcs_mujoco.integration import rk4 as integrate
+from lbcs_mujoco.integration.rk4 import IdealStepper
+from lbcs_mujoco.lbcs.field import Controller
 from lbcs_mujoco.pipeline import simulate
-from lbcs_mujoco.report import build_report
-from lbcs_mujoco.scenario import load_scenario
+from lbcs_mujoco.report.summary import build_report
+from lbcs_mujoco.scenario.spec import load_scenario
 
 # Two boids, one on the car's path: a lone boid would sit on its own centroid, R_i = 0, and
 # every avoidance term of L (weighted by R_i) would vanish.

@@ -195,7 +195,7 @@ def test_two_processes_write_identical_mujoco_runs(tmp_path: Path):
 
 SWARM_DIGEST = """
 import hashlib, sys
-from lbcs_mujoco.scenario import load_scenario
+from lbcs_mujoco.scenario.spec import load_scenario
 s = load_scenario(sys.argv[1])
 print(hashlib.sha256(s.boids.start.tobytes()).hexdigest(), s.boids.count)
 """

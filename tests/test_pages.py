@@ -18,10 +18,10 @@ from conftest import REPO, write_yaml
 
 from lbcs_mujoco import cli
 from lbcs_mujoco.outputs import OutputDir
-from lbcs_mujoco.pages import render
-from lbcs_mujoco.pages.run_page import RunPage, context
 from lbcs_mujoco.pipeline import RunOptions, run_scenario
-from lbcs_mujoco.scenario import load_scenario
+from lbcs_mujoco.report.pages import render
+from lbcs_mujoco.report.pages.run_page import RunPage, context
+from lbcs_mujoco.scenario.spec import load_scenario
 
 sys.path.insert(0, str(REPO / "tools"))
 from browser import Browser, BrowserUnavailable
@@ -69,8 +69,8 @@ def page(folder: Path, name: str = "report.html") -> tuple[str, Elements]:
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory) -> dict[str, Path]:
     """A passed run with a small video (where OpenGL renders) and a failed run, on ode."""
-    from lbcs_mujoco.gl import RenderUnavailable, check_rendering
-    from lbcs_mujoco.render import VideoOptions
+    from lbcs_mujoco.physics.gl import RenderUnavailable, check_rendering
+    from lbcs_mujoco.report.video import VideoOptions
 
     root = tmp_path_factory.mktemp("runs")
     try:

@@ -11,7 +11,7 @@ from PIL import Image
 
 from lbcs_mujoco.outputs import OutputDir
 from lbcs_mujoco.pipeline import RunOptions, run_scenario, simulate
-from lbcs_mujoco.plots import PLOT_NAMES, TRACKING_NAME, clearances, write_plots
+from lbcs_mujoco.report.plots import PLOT_NAMES, TRACKING_NAME, clearances, write_plots
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 from conftest import CAR, run_cli, scenario_dict
 
-from lbcs_mujoco.gl import configure_ffmpeg
+from lbcs_mujoco.physics.gl import configure_ffmpeg
 from lbcs_mujoco.pipeline import simulate
-from lbcs_mujoco.render import (
+from lbcs_mujoco.record.trajectory import Trajectory
+from lbcs_mujoco.report.video import (
     FrameRenderer,
     RenderInterrupted,
     VideoOptions,
@@ -21,8 +22,7 @@ from lbcs_mujoco.render import (
     nearest_samples,
     render_video,
 )
-from lbcs_mujoco.scenario import load_scenario, scenario_from_dict
-from lbcs_mujoco.trajectory import Trajectory
+from lbcs_mujoco.scenario.spec import load_scenario, scenario_from_dict
 
 SIZE = (320, 240)
 VIDEO_ARGS = ("--size", "320x240", "--quality", "low", "--fps", "10", "--speed", "1", "--quiet")

@@ -7,7 +7,12 @@ import pytest
 from conftest import BASE, SCENARIOS, run_cli, scenario_dict
 
 from lbcs_mujoco.errors import ScenarioError
-from lbcs_mujoco.scenario import generate_swarm, load_scenario, parse_scenario, scenario_from_dict
+from lbcs_mujoco.scenario.spec import (
+    generate_swarm,
+    load_scenario,
+    parse_scenario,
+    scenario_from_dict,
+)
 
 CAR = BASE["cars"][0]
 SWARM = BASE["swarms"][0]

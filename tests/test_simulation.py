@@ -119,7 +119,7 @@ def test_reset_with_another_scenario_of_the_same_shape():
     moved["swarms"][0]["seed"] = 2
     sim = Simulation(make_scenario(**SHORT), "ode")
     before = sim.boid_pos.copy()
-    from lbcs_mujoco.scenario import scenario_from_dict
+    from lbcs_mujoco.scenario.spec import scenario_from_dict
 
     sim.reset(scenario=scenario_from_dict(moved, "moved.yaml"))
     assert not np.array_equal(sim.boid_pos, before)
@@ -179,7 +179,7 @@ def test_reset_with_another_scenario_rebuilds_the_controller_of_its_kind():
 
     moved = scenario_dict(**SHORT)
     moved["cars"][0]["target"] = [30, 12, 0.0]
-    from lbcs_mujoco.scenario import scenario_from_dict
+    from lbcs_mujoco.scenario.spec import scenario_from_dict
 
     sim = Simulation(make_scenario(**SHORT), "ode")
     sim.reset(scenario=scenario_from_dict(moved, "moved.yaml"))

@@ -8,11 +8,12 @@ import numpy as np
 import pytest
 from conftest import make_scenario
 
-from lbcs_mujoco.controller import Controller
 from lbcs_mujoco.kernels import CompiledMonitor
-from lbcs_mujoco.monitor import STANDSTILL_SPEED, STEER_HOLD_SPEED, Monitor, steering_angle
+from lbcs_mujoco.lbcs.field import Controller
+from lbcs_mujoco.lbcs.kinematics import STEER_HOLD_SPEED, steering_angle
 from lbcs_mujoco.pipeline import simulate
-from lbcs_mujoco.plots import bounds_figure
+from lbcs_mujoco.record.monitor import STANDSTILL_SPEED, Monitor
+from lbcs_mujoco.report.plots import bounds_figure
 
 
 def _fold(monitor_class: type, speed: float) -> Monitor:

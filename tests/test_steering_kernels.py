@@ -14,14 +14,8 @@ import pytest
 from conftest import MULTI, make_scenario
 from test_kernels import TOLERANCE, evaluation_mismatch, random_state, relative
 
-from lbcs_mujoco.adaptive import AdaptiveHeldSigmaStepper, AdaptiveIdealStepper
-from lbcs_mujoco.controller import (
-    Controller,
-    car_derivative,
-    project_steering,
-    steering_limited_car_derivative,
-)
-from lbcs_mujoco.integrate import IdealStepper
+from lbcs_mujoco.integration.dopri5_steppers import AdaptiveHeldSigmaStepper, AdaptiveIdealStepper
+from lbcs_mujoco.integration.rk4 import IdealStepper
 from lbcs_mujoco.kernels import (
     CompiledAdaptiveHeldSigmaStepper,
     CompiledAdaptiveIdealStepper,
@@ -29,7 +23,13 @@ from lbcs_mujoco.kernels import (
     CompiledIdealStepper,
 )
 from lbcs_mujoco.kernels import steering as kernels
-from lbcs_mujoco.ode import initial_state
+from lbcs_mujoco.lbcs.field import (
+    Controller,
+    car_derivative,
+    project_steering,
+    steering_limited_car_derivative,
+)
+from lbcs_mujoco.physics.ode import initial_state
 from lbcs_mujoco.simulation import Simulation
 
 CLIP = {"steering_limit": "clip"}

@@ -19,6 +19,7 @@ from conftest import REPO, write_yaml
 
 from lbcs_mujoco.cli import main as cli_main
 from lbcs_mujoco.errors import ScenarioError
+from lbcs_mujoco.scenario import seeding
 from lbcs_mujoco.study import grid, stats
 from lbcs_mujoco.study.engines import make_engine
 from lbcs_mujoco.study.errors import StudyError
@@ -107,15 +108,15 @@ def test_grid_points_are_the_full_product() -> None:
 def test_seed_regenerates_swarms_deterministically() -> None:
     raw = {"cars": [{"start": [8.0, 10.0, 0.0]}, {"start": [20.0, 5.0, 1.0]}],
            "swarms": [{"seed": 7, "count": 3}, {"positions": [[1, 2]]}, {"seed": 7}]}
-    a, b = grid.apply_seed(raw, 3), grid.apply_seed(raw, 3)
+    a, b = seeding.apply_seed(raw, 3), seeding.apply_seed(raw, 3)
     assert a == b and raw["swarms"][0]["seed"] == 7  # pure: the input is not touched
     expected = int(np.random.SeedSequence([3, 0, 7]).generate_state(1)[0])
     assert a["swarms"][0]["seed"] == expected
     assert a["swarms"][1] == raw["swarms"][1]  # explicit positions stay
     assert a["swarms"][2]["seed"] != a["swarms"][0]["seed"]  # the swarm index counts
-    assert grid.apply_seed(raw, 4)["swarms"][0]["seed"] != expected
+    assert seeding.apply_seed(raw, 4)["swarms"][0]["seed"] != expected
     assert a["cars"] == raw["cars"]  # no jitter unless asked
-    moved = [grid.apply_seed(raw, s, jitter=0.5)["cars"] for s in range(50)]
+    moved = [seeding.apply_seed(raw, s, jitter=0.5)["cars"] for s in range(50)]
     offsets = [math.dist(cars[k]["start"][:2], raw["cars"][k]["start"][:2])
                for cars in moved for k in (0, 1)]
     assert max(offsets) <= 0.5 and min(offsets) >= 0 and len(set(offsets)) == 100

@@ -7,8 +7,8 @@ import pytest
 from conftest import CAR, run_cli, scenario_dict, write_yaml
 
 from lbcs_mujoco.resources import bundled_scenarios
-from lbcs_mujoco.scenario import load_scenario
-from lbcs_mujoco.scenario_warnings import scenario_warnings
+from lbcs_mujoco.scenario.spec import load_scenario
+from lbcs_mujoco.scenario.warnings import scenario_warnings
 
 # BASE's car has 24 units to go at v_max 1: delta_1 >= 24 / 0.8 = 30 keeps it below 0.8 v_max.
 CALM = {**CAR, "gains": {"delta": [30, 10]}}

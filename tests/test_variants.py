@@ -18,11 +18,11 @@ from test_controller import (
     relative_error,
 )
 
-from lbcs_mujoco.controller import Controller
 from lbcs_mujoco.errors import ScenarioError
-from lbcs_mujoco.options import ranged_reciprocal
+from lbcs_mujoco.lbcs.field import Controller
+from lbcs_mujoco.lbcs.options import ranged_reciprocal
 from lbcs_mujoco.pipeline import run_backend
-from lbcs_mujoco.policies.kinds import KINDS
+from lbcs_mujoco.scenario.kinds import KINDS
 
 OFF = {name: 0.0 for name in KINDS["lbcs"].params}
 # MULTI's test states have car-boid clearances of 6-20 and car-car ones of 16-23: a range of

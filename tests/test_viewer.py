@@ -25,9 +25,9 @@ import yaml
 from conftest import REPO, run_cli, scenario_dict
 from matplotlib.colors import rgb_to_hsv
 
-from lbcs_mujoco.model import build_scene
-from lbcs_mujoco.scenario import scenario_from_dict
-from lbcs_mujoco.scene_markers import car_colours
+from lbcs_mujoco.physics.scene import build_scene
+from lbcs_mujoco.report.scene_markers import car_colours
+from lbcs_mujoco.scenario.spec import scenario_from_dict
 
 SCREEN = (800, 600)
 WAIT_S = 90.0  # for the window to show the car (software OpenGL on a loaded machine)
@@ -155,7 +155,7 @@ def test_space_pauses_backspace_resets_and_closing_ends(xvfb, short_yaml):
     path, _ = short_yaml
     script = textwrap.dedent(f"""
         import lbcs_mujoco
-        from lbcs_mujoco.scenario import load_scenario
+        from lbcs_mujoco.scenario.spec import load_scenario
         from lbcs_mujoco.simulation import Simulation
         from lbcs_mujoco.viewer import KEY_BACKSPACE, KEY_SPACE, LiveView, display_problem
 

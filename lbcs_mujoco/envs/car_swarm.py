@@ -33,7 +33,7 @@ a wall, from the physics; on ode a clearance <= 0 between its protective disk an
 car or a wall) or left the domain of L. Truncated: the scenario's duration is over.
 
 `reset(seed=s)` regenerates every generated swarm exactly as `sweep --seeds s` does
-(`study.grid.seeded_raw` on the scenario's raw mapping); `reset()` without a seed draws the
+(`scenario.seeding.seeded_raw` on the scenario's raw mapping); `reset()` without a seed draws the
 next such seed from `self.np_random`. Swarms given by `positions` never change.
 
 Things to trip on:
@@ -52,9 +52,9 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from ..scenario import Scenario, load_scenario, scenario_from_dict
+from ..scenario.seeding import seeded_raw
+from ..scenario.spec import Scenario, load_scenario, scenario_from_dict
 from ..simulation import Simulation
-from ..study.grid import seeded_raw
 
 ACTION_SCALE = 2.0  # the action Box: +-ACTION_SCALE (v_max, w_max) per second of the car
 PROGRESS_WEIGHT = 1.0  # reward per metre closer to the target
@@ -150,12 +150,18 @@ class CarSwarmEnv(gymnasium.Env):
         render_mode is "rgb_array"."""
         if self.render_mode is None:
             return None
-        from .._mujoco import mujoco
-        from ..scene_markers import add_targets, arrow_z, car_colours, fit_distance, pose_scene
+        from ..physics._mujoco import mujoco
+        from ..report.scene_markers import (
+            add_targets,
+            arrow_z,
+            car_colours,
+            fit_distance,
+            pose_scene,
+        )
 
         sim = self.sim
         if self._renderer is None:
-            from ..model import build_scene
+            from ..physics.scene import build_scene
 
             scene = build_scene(sim.scenario)
             model = scene.model

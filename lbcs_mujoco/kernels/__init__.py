@@ -41,7 +41,7 @@ with cache_location(Path(__file__).resolve().parent):
     from .monitor import CompiledMonitor
     from .readout import CompiledReadout, any_collision
 
-from ..scenario import Scenario
+from ..scenario.spec import Scenario
 
 __all__ = [
     "CompiledAdaptiveBoidStepper",
@@ -70,8 +70,8 @@ def make_engine(scenario: Scenario, engine: str, mode: str | None = None) -> tup
     if engine == "compiled":
         return CompiledController(scenario, mode), CompiledIdealStepper, CompiledBoidStepper
     if engine == "numpy":
-        from ..controller import Controller
-        from ..integrate import BoidStepper, IdealStepper
+        from ..integration.rk4 import BoidStepper, IdealStepper
+        from ..lbcs.field import Controller
 
         return Controller(scenario, mode), IdealStepper, BoidStepper
     raise ValueError(f"unknown controller engine {engine!r}")

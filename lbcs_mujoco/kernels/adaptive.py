@@ -16,7 +16,7 @@ the counts. `held`: the cars' sigma is `sigma` throughout (else the law's at eve
 `sigma`, `vel`, `L` are the evaluation at the start). Under the packed steering limit (CLIP,
 `controller.steering_limit: clip`) every slope is the steering-limited motion and every
 step's result is projected onto |w| <= kappa_max |v| before it is evaluated, as in
-adaptive.py.
+integration/dopri5_steppers.py.
 """
 
 from __future__ import annotations
@@ -24,6 +24,16 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ..integration.dopri5 import (
+    A_MATRIX,
+    B_ARRAY,
+    E_ARRAY,
+    ERROR_EXPONENT,
+    FAC_MAX,
+    FAC_MIN,
+    SAFETY,
+    STRETCH,
+)
 from .evaluation import (
     BAD_SHAPE,
     CAR_COLUMNS,
@@ -50,24 +60,6 @@ STATS = 8
 # tol entries
 RTOL, ATOL, FLOOR, CHECK_L, ROUNDOFF = range(5)
 
-# dopri5.py's tableau and constants (kept equal there by tests/test_dopri5.py)
-_A = np.array([[0.0, 0.0, 0.0, 0.0, 0.0],
-               [1 / 5, 0.0, 0.0, 0.0, 0.0],
-               [3 / 40, 9 / 40, 0.0, 0.0, 0.0],
-               [44 / 45, -56 / 15, 32 / 9, 0.0, 0.0],
-               [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729, 0.0],
-               [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656]])
-_B = np.array([35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84])
-_E = np.array([-71 / 57600, 0.0, 71 / 16695, -71 / 1920, 17253 / 339200, -22 / 525, 1 / 40])
-_SAFETY, _FAC_MIN, _FAC_MAX, _EXPONENT, _STRETCH = 0.9, 0.2, 10.0, -1 / 5, 1e-3
-
-
-def tableau() -> tuple:
-    """The kernels' (A, B, E, SAFETY, FAC_MIN, FAC_MAX, STRETCH), for the test against
-    dopri5.py's."""
-    return _A, _B, _E, _SAFETY, _FAC_MIN, _FAC_MAX, _STRETCH
-
-
 @njit(**INLINE)
 def _stage(y, k, weights, count, h, out) -> None:
     """out = y + h (w_0 k_0 + w_1 k_1 + ...), over the first `count` slopes, in order."""
@@ -88,9 +80,9 @@ def _error_norm(y, y_new, k, h, rtol, atol, current) -> float:
     flat_k = k.reshape((7, flat_y.shape[0]))
     worst = current
     for c in range(flat_y.shape[0]):
-        acc = _E[0] * flat_k[0, c]
+        acc = E_ARRAY[0] * flat_k[0, c]
         for j in range(1, 7):
-            acc = acc + _E[j] * flat_k[j, c]
+            acc = acc + E_ARRAY[j] * flat_k[j, c]
         scale = atol + rtol * max(abs(flat_y[c]), abs(flat_new[c]))
         ratio = abs(h * acc) / scale
         if not ratio <= worst:  # NaN propagates as "too large"
@@ -102,8 +94,8 @@ def _error_norm(y, y_new, k, h, rtol, atol, current) -> float:
 def _factor(err, facmax) -> float:
     """The step's growth after an accepted step of error `err`."""
     if err == 0.0:
-        return _FAC_MAX
-    return min(facmax, max(_FAC_MIN, _SAFETY * err ** _EXPONENT))
+        return FAC_MAX
+    return min(facmax, max(FAC_MIN, SAFETY * err ** ERROR_EXPONENT))
 
 
 @njit(**INLINE)
@@ -111,7 +103,7 @@ def _rejected(stats, reason, h, err) -> float:
     """Count a step rejected for `reason` (1 domain, 2 error, 3 a rise of L: the stats
     entries REJ_DOMAIN, REJ_ERROR, REJ_LYAPUNOV in that order); the smaller step to try."""
     stats[REJ_DOMAIN + reason - 1] += 1
-    return h * max(_FAC_MIN, _SAFETY * err ** _EXPONENT) if reason == 2 else h / 2
+    return h * max(FAC_MIN, SAFETY * err ** ERROR_EXPONENT) if reason == 2 else h / 2
 
 
 @njit(**INLINE)
@@ -183,28 +175,28 @@ def ideal_period(wf, wi, held, cars, boids, sigma, vel, L, dt, tol, stats, out_c
         ev_rows[r_vel:r_g] = vel
         ev_rows[0, 0] = L
     _slopes(cp, clip, held, sigma, x, ev_rows, r_sigma, r_vel, r_g, kx[0], kb[0])
-    done, facmax = 0.0, _FAC_MAX
+    done, facmax = 0.0, FAC_MAX
     h = min(stats[H_NEXT], dt)
     while True:
         remaining = dt - done
         proposal = h
-        last = h * (1 + _STRETCH) >= remaining
+        last = h * (1 + STRETCH) >= remaining
         if last:
             h = remaining
         reason, err, broke_stage = 0, 0.0, False  # reason 1 domain, 2 error, 3 lyapunov
         for stage in range(1, 6):
-            _stage(x, kx, _A[stage], stage, h, xs)
-            _stage(b, kb, _A[stage], stage, h, bs)
+            _stage(x, kx, A_MATRIX[stage], stage, h, xs)
+            _stage(b, kb, A_MATRIX[stage], stage, h, bs)
             evaluate_into(wf, wi, xs, bs, st_rows, st_f, st_nm)
             if not st_rows[1, 1] > 0:
                 reason, broke_stage = 1, True
                 break
             _slopes(cp, clip, held, sigma, xs, st_rows, r_sigma, r_vel, r_g, kx[stage], kb[stage])
         if reason == 0:
-            _stage(x, kx, _B, 6, h, out_cars)
+            _stage(x, kx, B_ARRAY, 6, h, out_cars)
             if clip:  # every result onto |w| <= kappa_max |v| (adaptive._IdealSystem)
                 project_steering_into(cp[:, KAPPA], out_cars)
-            _stage(b, kb, _B, 6, h, out_boids)
+            _stage(b, kb, B_ARRAY, 6, h, out_boids)
             evaluate_into(wf, wi, out_cars, out_boids, rows, f, nm)
             if not rows[1, 1] > 0:
                 reason = 1
@@ -249,7 +241,7 @@ def ideal_period(wf, wi, held, cars, boids, sigma, vel, L, dt, tol, stats, out_c
         done += h
         if reason == 0:
             h *= factor
-            facmax = _FAC_MAX
+            facmax = FAC_MAX
 
 
 @njit(**JIT)
@@ -269,22 +261,22 @@ def boid_period(wf, wi, cars, boids, vel, has_vel, dt, tol, stats, out) -> int:
     elif boid_velocity_into(wf, wi, cars, b, kb[0]) <= 0:
         out[:] = b
         return FAILED
-    done, facmax = 0.0, _FAC_MAX
+    done, facmax = 0.0, FAC_MAX
     h = min(stats[H_NEXT], dt)
     while True:
         remaining = dt - done
         proposal = h
-        last = h * (1 + _STRETCH) >= remaining
+        last = h * (1 + STRETCH) >= remaining
         if last:
             h = remaining
         reason, err, broke_stage = 0, 0.0, False
         for stage in range(1, 6):
-            _stage(b, kb, _A[stage], stage, h, bs)
+            _stage(b, kb, A_MATRIX[stage], stage, h, bs)
             if boid_velocity_into(wf, wi, cars, bs, kb[stage]) <= 0:
                 reason, broke_stage = 1, True
                 break
         if reason == 0:
-            _stage(b, kb, _B, 6, h, out)
+            _stage(b, kb, B_ARRAY, 6, h, out)
             if boid_velocity_into(wf, wi, cars, out, kb[6]) <= 0:
                 reason = 1
             else:
@@ -312,4 +304,4 @@ def boid_period(wf, wi, cars, boids, vel, has_vel, dt, tol, stats, out) -> int:
         kb[0] = kb[6]
         done += h
         h *= factor
-        facmax = _FAC_MAX
+        facmax = FAC_MAX

@@ -1,11 +1,12 @@
-"""The compiled dopri5 steppers behind `adaptive.py`'s interface.
+"""The compiled dopri5 steppers behind `integration/dopri5_steppers.py`'s interface.
 
     stepper = CompiledAdaptiveIdealStepper(controller, integration, dt)
     car_state, boid_pos, ev = stepper.step(t, car_state, boid_pos, ev, h)
     held = CompiledAdaptiveHeldSigmaStepper(controller, integration, dt)
     boids = CompiledAdaptiveBoidStepper(controller, integration, dt)
 
-Each period is one compiled call (adaptive.py in this package); the counts live in a float
+Each period is one compiled call (integration/dopri5_steppers.py in numpy); the counts live
+in a float
 array the kernels update (`CompiledStepControl`, with `dopri5.StepControl`'s `summary`). The
 error path names the broken term with the numpy reference's `domain_violation`, as the RK4
 steppers do.
@@ -15,11 +16,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..controller import Evaluation
-from ..dopri5 import DOMAIN, ERROR, FLOOR_FRACTION, LYAPUNOV, step_summary
 from ..errors import DivergenceError, IntegratorError
-from ..integrate import L_ROUNDOFF, lyapunov_checked
-from ..scenario import Integration
+from ..integration.dopri5 import DOMAIN, ERROR, FLOOR_FRACTION, LYAPUNOV, step_summary
+from ..integration.rk4 import L_ROUNDOFF, lyapunov_checked
+from ..lbcs.field import Evaluation
+from ..scenario.spec import Integration
 from . import adaptive
 from .engine import CompiledController, compile_kernels
 from .evaluation import BAD_SHAPE

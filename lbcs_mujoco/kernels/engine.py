@@ -21,10 +21,10 @@ from collections.abc import Callable
 import numpy as np
 from numba import types
 
-from ..controller import Controller, Evaluation
 from ..errors import DivergenceError
-from ..integrate import L_ROUNDOFF, MAX_SPLIT_DEPTH, lyapunov_checked
-from ..scenario import Scenario
+from ..integration.rk4 import L_ROUNDOFF, MAX_SPLIT_DEPTH, lyapunov_checked
+from ..lbcs.field import Controller, Evaluation
+from ..scenario.spec import Scenario
 from . import ackermann, adaptive, apf, cbf, gate, glue, stepping
 from . import evaluation as kernels
 from .background import CompileHelper

@@ -11,7 +11,7 @@ boid-boid clearance sampled at the record times.
     clearance = nearest_clearance(boid_pos, radius, k, dist, clear)
 
 Each is the numpy reference's arithmetic written out per car and per boid, in its order of
-operations (monitor.Monitor.update with its trackers and `steering_angle`;
+operations (record.monitor.Monitor.update with its trackers and lbcs.kinematics' `steering_angle`;
 mujoco_backend.CarReadout.read, `_position_law_residual` and `_AccelerationTracker.update`;
 the first test of ContactLog.update; Monitor.sample's k nearest neighbours, found on a grid
 instead of a KD-tree). Minima and maxima follow np.minimum / np.maximum, a NaN

@@ -8,7 +8,8 @@ editable install, or a regular one into a user-owned environment. When it is not
 or read-only install), the kernels cache into the user cache dir instead,
 `$XDG_CACHE_HOME/lbcs_mujoco/numba` (default `~/.cache/lbcs_mujoco/numba`). A
 `NUMBA_CACHE_DIR` the user set always wins. Inside that place the kernels go into a folder
-named after a digest of every kernel source file and numba's version (`kernel_digest`):
+named after a digest of every kernel source file, the constants they bake in from outside
+kernels/ (`BAKED_IN`) and numba's version (`kernel_digest`):
 numba checks only the timestamp of a function's own file, so a kernel that inlines code
 from a changed file would otherwise load its stale machine code; with the digest any
 change of any kernel file compiles afresh (an older folder can be deleted). The choice is
@@ -68,13 +69,19 @@ def choose_cache_dir(package_dir: Path, environ: Mapping[str, str]) -> str | Non
     return str(user_cache_dir(environ))
 
 
+# Files outside kernels/ whose constants the compiled code bakes in (the Dormand-Prince tableau
+# and step-size rule), relative to the package: a change there must compile afresh too.
+BAKED_IN = ("integration/dopri5.py",)
+
+
 def kernel_digest(package_dir: Path) -> str:
-    """12 hex digits of sha256 over numba's version and every `*.py` of `package_dir`
-    (names and contents, in name order)."""
+    """12 hex digits of sha256 over numba's version, every `*.py` of `package_dir` and the
+    `BAKED_IN` files beside it (names and contents, in name order; a missing one is skipped)."""
     import numba
 
     digest = hashlib.sha256(numba.__version__.encode())
-    for path in sorted(package_dir.glob("*.py")):
+    baked = [package_dir.parent / name for name in BAKED_IN]
+    for path in sorted(package_dir.glob("*.py")) + [p for p in baked if p.exists()]:
         digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
     return digest.hexdigest()[:12]
 

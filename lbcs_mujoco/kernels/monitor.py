@@ -20,9 +20,10 @@ import math
 
 import numpy as np
 
-from .. import monitor as reference
-from ..controller import Evaluation
-from ..scenario import Scenario
+from ..lbcs.field import Evaluation
+from ..lbcs.kinematics import STEER_HOLD_SPEED
+from ..record import monitor as reference
+from ..scenario.spec import Scenario
 from .engine import compile_kernels
 from .glue import (
     COMMAND_FINITE,
@@ -66,7 +67,7 @@ class CompiledMonitor(reference.Monitor):
             [cars.radius, cars.v_max, cars.w_max, self.steering.phi_max, cars.wheelbase,
              cars.target[:, 0], cars.target[:, 1], cars.target_tolerance]), dtype=np.float64)
         assert self._params.shape == (PARAM_ROWS, m)
-        self._sp = np.array([scenario.width, scenario.height, reference.STEER_HOLD_SPEED,
+        self._sp = np.array([scenario.width, scenario.height, STEER_HOLD_SPEED,
                              reference.STEER_TOLERANCE, reference.DISCOMFORT_CLEARANCE,
                              reference.STALL_SPEED, reference.STANDSTILL_SPEED],
                             dtype=np.float64)
@@ -93,7 +94,7 @@ class CompiledMonitor(reference.Monitor):
 
     def observe(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, ev: Evaluation,
                 command: np.ndarray) -> tuple[np.ndarray, bool]:
-        """update() with the steering angle computed in the same call (monitor.steering_angle);
+        """update() with the steering angle computed in the same call (`steering_angle`);
         returns (steer (m,), a new array; whether every entry of `command` is finite)."""
         steer = np.empty(len(self._steer))
         code = self._step(t, car_state, boid_pos, steer, True, steer, ev, command)

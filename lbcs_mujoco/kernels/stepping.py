@@ -5,7 +5,7 @@ compiled twins of `integrate.IdealStepper` and `integrate.BoidStepper`.
                                 max_depth, roundoff, work, out_cars, out_boids, rows, f, nm)
     status, splits = boid_step(wf, wi, cars, boids, vel, has_vel, h, max_depth, work, out)
 
-The rules are integrate.py's: a step whose stages or result leave the domain (or, with
+The rules are integration/rk4.py's: a step whose stages or result leave the domain (or, with
 `check_lyapunov`, whose result raises L by more than `roundoff` relative) is split into two
 halves, recursively to `max_depth`; there a candidate inside the domain is accepted, one
 outside it is returned with status FAILED so that the caller can name the broken term. The

@@ -15,12 +15,12 @@ import importlib
 from typing import TYPE_CHECKING
 
 from ..errors import ScenarioError
+from ..scenario.kinds import KINDS
 from .base import Policy
-from .kinds import KINDS
 
 if TYPE_CHECKING:
-    from ..controller import Controller
-    from ..scenario import Scenario
+    from ..lbcs.field import Controller
+    from ..scenario.spec import Scenario
 
 __all__ = ["Policy", "check_available", "make_policy"]
 

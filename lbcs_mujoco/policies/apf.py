@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from ..scenario import Scenario
+from ..scenario.spec import Scenario
 from .base import Policy
 from .clock import ActClock
 from .tracking import TrackingLaw

@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 if TYPE_CHECKING:
-    from ..controller import Controller, Evaluation
+    from ..lbcs.field import Controller, Evaluation
 
 
 class Policy(ABC):

@@ -52,7 +52,7 @@ import daqp
 import numpy as np
 import qpsolvers
 
-from ..scenario import Scenario
+from ..scenario.spec import Scenario
 from .base import Policy
 from .clock import ActClock
 from .tracking import BoidVelocityEstimate, TrackingLaw

@@ -18,14 +18,14 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..controller import Controller, Evaluation
+from ..lbcs.field import Controller, Evaluation
 from .base import Policy
 from .clock import ActClock
 from .escape import Escape
 from .prediction import Predictor
 
 if TYPE_CHECKING:
-    from ..scenario import Scenario
+    from ..scenario.spec import Scenario
 
 
 class LbcsPolicy(Policy):

@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 import pyrvo
 
-from ..scenario import Scenario
+from ..scenario.spec import Scenario
 from .base import Policy
 from .clock import ActClock
 from .tracking import BoidVelocityEstimate, TrackingLaw, centre_velocity

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..scenario import Scenario
+from ..scenario.spec import Scenario
 
 
 class TrackingLaw:

@@ -16,7 +16,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from ..progress import progress_bar
-from ..scenario import ScenarioError, scenario_from_dict
+from ..scenario.spec import ScenarioError, scenario_from_dict
 from .engines import TaskFunction, make_engine
 from .store import RowStore
 

@@ -51,12 +51,13 @@ from typing import Any
 import yaml
 
 from ..errors import EXIT_OK
-from ..outcomes import CLEARANCES, OUTCOMES, run_outcome
 from ..outputs import OutputDir, atomic_write_file, atomic_write_json
 from ..policies import check_available
-from ..policies.kinds import KINDS, VARIANTS
+from ..report.outcomes import CLEARANCES, OUTCOMES, run_outcome
 from ..resources import default_output_root, resolve_scenario
-from ..scenario import MAPPINGS, parse_scenario, read_scenario_text, scenario_from_dict
+from ..scenario.kinds import KINDS, VARIANTS
+from ..scenario.seeding import seeded_raw
+from ..scenario.spec import MAPPINGS, parse_scenario, read_scenario_text, scenario_from_dict
 from ..signals import SignalFlag
 from .batch import Batch, run_batch
 from .command import (
@@ -71,7 +72,7 @@ from .command import (
     with_convergence,
 )
 from .errors import StudyError
-from .grid import parse_controllers, parse_seeds, seeded_raw, with_controller
+from .grid import parse_controllers, parse_seeds, with_controller
 from .index_page import INDEX_NAME, StudyPage, pct, run_links, with_interval, write_index
 from .plots import plot_rates
 from .runs import NUMERICS_COLUMNS, RUNS_FOLDER, cell, keep_spec, numerics_cells, run_report

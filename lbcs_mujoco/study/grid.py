@@ -2,17 +2,14 @@
 
     varies = [parse_vary("cars[0].gains.delta=3,10")]
     for values, raw in grid_points(raw, varies, "f.yaml", "tiny"):   # the full product
-        seeded, redraws = seeded_raw(raw, seed=4, jitter=0.5, source="f.yaml")
+        seeded, redraws = seeded_raw(raw, seed=4, jitter=0.5, source="f.yaml")  # seeding.py
 
 - `--vary KEY=V1,V2,...` edits a key path of the raw YAML dict (`cars[0].gains.delta`,
   `swarms[0].count`, `time.duration`); missing mappings on the way are created, so a key the
   file leaves at its default can be varied. The values are read as one YAML flow sequence
   (`start=[8,10,0],[9,10,0]` gives two lists).
-- Seed `s` regenerates every generated swarm `i` (count/center/spread/seed) with the seed
-  `SeedSequence([s, i, own_seed]).generate_state(1)[0]`, and a jitter R moves each car's
-  start x, y uniformly within a disk of radius R. If that start is invalid (a boid on a car,
-  a car in a wall margin), the draw is repeated with `[s, i, own_seed, attempt]` (and the
-  jitter stream's attempt), so every seed yields a valid start, deterministically.
+- Seeds and jitter are the scenario's (scenario/seeding.py): every run of a study under seed
+  `s` meets the swarms and start `seeded_raw` draws for it.
 - `parse_controllers("lbcs,cbf")` and `with_controller(raw, kind, mapping)`: the controller
   axis of compare and robustness (the kind's default parameters unless the file names it).
 """
@@ -22,23 +19,17 @@ from __future__ import annotations
 import copy
 import itertools
 import json
-import math
 import re
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
 import yaml
 
 from ..errors import ScenarioError
-from ..policies.kinds import KINDS, VARIANTS
-from ..scenario import scenario_from_dict
+from ..scenario.kinds import KINDS, VARIANTS
 from .errors import StudyError
 
-MAX_REDRAWS = 50
-JITTER_STREAM = 0x6A177E5  # separates the jitter RNG stream from the swarm seeds
-FAULT_STREAM = 0xFA017  # separates the fault-noise seed (physics.faults.seed) likewise
 KeyPath = tuple[str | int, ...]
 
 _TOKEN = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)|\[(\d+)\]")
@@ -173,57 +164,6 @@ def parse_seeds(text: str) -> range:
     if start < 0 or stop <= start:
         raise StudyError(f"--seeds {text!r}: need 0 <= A < B")
     return range(start, stop)
-
-
-# ---------------------------------------------------------------------------------------------
-# Seeding
-
-
-def swarm_seed(seed: int, index: int, own_seed: int, attempt: int = 0) -> int:
-    """The seed of generated swarm `index` (its file seed `own_seed`) under the run's seed."""
-    words = [seed, index, own_seed] + ([attempt] if attempt else [])
-    return int(np.random.SeedSequence(words).generate_state(1)[0])
-
-
-def apply_seed(raw: dict, seed: int, jitter: float = 0.0, attempt: int = 0) -> dict:
-    """A copy of `raw` with every generated swarm reseeded, car starts jittered and, when
-    the scenario has `physics.faults`, their noise reseeded (`faults.seed`)."""
-    raw = copy.deepcopy(raw)
-    faults = (raw.get("physics") or {}).get("faults") if isinstance(raw.get("physics"),
-                                                                      dict) else None
-    if isinstance(faults, dict):
-        own = faults.get("seed", 0)
-        own = own if isinstance(own, int) and not isinstance(own, bool) else 0
-        faults["seed"] = swarm_seed(seed, FAULT_STREAM, own)
-    for index, swarm in enumerate(raw.get("swarms") or []):
-        if isinstance(swarm, dict) and "positions" not in swarm and isinstance(
-                swarm.get("seed"), int) and not isinstance(swarm.get("seed"), bool):
-            swarm["seed"] = swarm_seed(seed, index, swarm["seed"], attempt)
-    if jitter > 0:
-        rng = np.random.default_rng(np.random.SeedSequence([seed, JITTER_STREAM, attempt]))
-        for car in raw.get("cars") or []:
-            radius = jitter * math.sqrt(rng.random())
-            angle = 2 * math.pi * rng.random()
-            start = car["start"]
-            car["start"] = [float(start[0]) + radius * math.cos(angle),
-                            float(start[1]) + radius * math.sin(angle), *start[2:]]
-    return raw
-
-
-def seeded_raw(raw: dict, seed: int, jitter: float, source: str) -> tuple[dict, int]:
-    """`raw` under `seed` with a valid start, and how many draws were redrawn to get it."""
-    last: ScenarioError | None = None
-    for attempt in range(MAX_REDRAWS):
-        seeded = apply_seed(raw, seed, jitter, attempt)
-        try:
-            scenario_from_dict(seeded, source, raw.get("name", "scenario"))
-        except ScenarioError as err:
-            last = err
-            continue
-        return seeded, attempt
-    assert last is not None
-    raise ScenarioError(source, last.key_path, f"seed {seed}: no valid start in {MAX_REDRAWS} "
-                        f"draws; last: {last.message}")
 
 
 def _kind(value: Any) -> str:

@@ -20,8 +20,8 @@ from typing import Any
 import yaml
 
 from ..outputs import OutputDir
-from ..pages import write_page
-from ..pages.run_page import PAGE_NAME
+from ..report.pages import write_page
+from ..report.pages.run_page import PAGE_NAME
 from ..resources import package_version
 from .runs import SCENARIO_NAME, run_folder
 from .stats import failure_kind

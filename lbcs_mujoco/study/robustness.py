@@ -9,7 +9,7 @@ every seed, the scenario runs with `physics.faults.NAME` at that level and every
 as the file has them. A fault's neutral level (0, or 1 for `boid_speed_factor`) is the
 fault-free run, the same for every fault: it runs once per controller and seed, filed under
 the fault `(none)`. Each seed regenerates the generated swarms and the fault noise
-(`study.grid.apply_seed`), so two controllers at one level and seed meet the same swarm and
+(`scenario.seeding.apply_seed`), so two controllers at one level and seed meet the same swarm and
 the same noise. NAME is a key of `physics.faults` (`actuation_delay`, `mass_error`,
 `sensor_noise.position`, ...).
 
@@ -36,10 +36,10 @@ from typing import Any
 import yaml
 
 from ..errors import EXIT_BAD_INPUT, EXIT_OK
-from ..faults import SENSOR_CHANNELS
 from ..outputs import OutputDir, atomic_write_file, atomic_write_json
 from ..resources import default_output_root, resolve_scenario
-from ..scenario import MAPPINGS, parse_scenario, read_scenario_text, scenario_from_dict
+from ..scenario.faults import SENSOR_CHANNELS
+from ..scenario.spec import MAPPINGS, parse_scenario, read_scenario_text, scenario_from_dict
 from ..signals import SignalFlag
 from .batch import Batch, run_batch
 from .command import (

@@ -25,11 +25,11 @@ from typing import TYPE_CHECKING, Any
 
 import yaml
 
-from ..scenario import Scenario, scenario_from_dict
+from ..scenario.spec import Scenario, scenario_from_dict
 
 if TYPE_CHECKING:
     from ..outputs import OutputDir
-    from ..run_result import RunResult
+    from ..record.run_result import RunResult
 
 RUNS_FOLDER, SCENARIO_NAME = "runs", "scenario.yaml"
 KEEP_CHOICES = ("failed", "all", "none")
@@ -55,10 +55,10 @@ def run_report(scenario: Scenario, backend: str, convergence: bool = False,
     (`keep_spec`): write the run's folder when it asks for this run (`keep_run`; the
     seconds that took are `timing.kept_s` of the returned dict, after the folder's
     report.json was written)."""
-    from ..numerics import convergence as check
-    from ..numerics import refined_scenario
     from ..pipeline import simulate
-    from ..report import build_report
+    from ..report.numerics import convergence as check
+    from ..report.numerics import refined_scenario
+    from ..report.summary import build_report
 
     result = simulate(scenario, backend, with_reference=with_reference)
     report = build_report(result)
@@ -142,8 +142,8 @@ def keep_run(result: RunResult, report: dict[str, Any], keep: dict[str, str] | N
     """Write the run's folder if `keep` asks for this run (every run, or a failed one);
     `refined`: the same run with finer numerics, for the report's numerics.convergence."""
     from ..outputs import OutputDir, atomic_write_file
-    from ..pages.run_page import RunPage, rerun_command
     from ..pipeline import RunOptions, write_outputs
+    from ..report.pages.run_page import RunPage, rerun_command
 
     if not keep or keep["which"] == "none" or (keep["which"] == "failed" and report["passed"]):
         return False

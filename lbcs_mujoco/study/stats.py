@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from scipy.stats import binomtest
 
-from ..outcomes import CAR_COLLISION
+from ..report.outcomes import CAR_COLLISION
 
 QUANTILES = (0.05, 0.5, 0.95)
 Row = dict[str, str]

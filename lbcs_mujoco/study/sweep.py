@@ -38,7 +38,7 @@ from ..errors import EXIT_OK
 from ..outputs import OutputDir, atomic_write_json
 from ..policies import check_available
 from ..resources import default_output_root, resolve_scenario
-from ..scenario import parse_scenario, read_scenario_text, scenario_from_dict
+from ..scenario.spec import parse_scenario, read_scenario_text, scenario_from_dict
 from ..signals import SignalFlag
 from .batch import Batch, run_batch
 from .command import (

@@ -1,0 +1,187 @@
+"""The Dormand-Prince 5(4) pair with its own step-size control, over one control period.
+
+    control = StepControl(rtol=1e-6, atol=1e-8, floor=dt * 2.0 ** -20)
+    y, k, payload = advance(system, y, k, payload, dt, control, t)   # y (N,), k = y'(y)
+
+The reference implementation of `integration.method: dopri5` (docs/numerics.md), written for
+one `system` whose state is a flat vector: the cars and boids (`adaptive.IdealSystem`), or the
+boids alone (`adaptive.BoidSystem`). `system.rate(y)` gives the slope there and a payload (the
+LbCS evaluation), or a None slope when y is outside the domain of L.
+
+Inside the period the pair takes as many steps as its error estimate needs. A step is
+rejected and retried smaller when (in this order of checks) a stage or the result leaves the
+domain of L (the step is halved: an event is approached, never jumped over), the error norm
+exceeds 1, or `system.accept` refuses the result (the exact mode's "L must not rise").
+Error norm: the largest over components of |h sum_i E_i k_i| / (atol + rtol max(|y|, |y_new|))
+(a max norm, not scipy's RMS, so one boid cannot hide its error among a thousand). Step-size
+update after Hairer, Norsett and Wanner, Solving ODEs I, II.4: h_new = h min(FAC_MAX,
+max(FAC_MIN, SAFETY err^(-1/5))), FAC_MAX = 1 right after a rejection. The proposal carries
+over to the next period (`control.h`). FSAL: the slope at an accepted result is the next
+step's first stage, and its payload is what the period returns.
+
+Below `control.floor` a rejected step ends the integration: a domain exit there is a real
+event (`DivergenceError` naming the broken term, from `system.violation`), an error that will
+not shrink is `IntegratorError` ("step size underflow"), and a rise of L is accepted (the
+state is valid; the report's L check sees the rise). With `control.fixed` the pair takes
+exactly that many equal steps per period and never rejects on the error (for order tests).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from ..errors import DivergenceError, IntegratorError
+
+# Butcher tableau of Dormand and Prince (1980), as scipy.integrate's RK45 prints it.
+C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0])
+A = (
+    (),
+    (1 / 5,),
+    (3 / 40, 9 / 40),
+    (44 / 45, -56 / 15, 32 / 9),
+    (19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729),
+    (9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656),
+)
+B = (35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84)
+# Error weights: the 5th-order minus the embedded 4th-order solution, over the 7 stages
+# (the 7th is the slope at the result, FSAL).
+E = (-71 / 57600, 0.0, 71 / 16695, -71 / 1920, 17253 / 339200, -22 / 525, 1 / 40)
+# The same tableau as arrays, in the shape the compiled steppers index (kernels/adaptive.py):
+# row i of A_MATRIX holds stage i's weights, zero-padded to five.
+A_MATRIX = np.array([row + (0.0,) * (5 - len(row)) for row in A])
+B_ARRAY, E_ARRAY = np.array(B), np.array(E)
+SAFETY, FAC_MIN, FAC_MAX = 0.9, 0.2, 10.0
+ERROR_EXPONENT = -1 / 5  # the embedded solution's local error is O(h^5)
+STRETCH = 1e-3  # a last step within this fraction of the remainder is stretched to end it
+FLOOR_FRACTION = 2.0 ** -20  # the smallest step, as a fraction of the control period
+DOMAIN, ERROR, LYAPUNOV = "domain", "error", "lyapunov"
+
+
+class System(Protocol):
+    """What `advance` integrates (module docstring)."""
+
+    def rate(self, y: np.ndarray) -> tuple[np.ndarray | None, Any]: ...
+
+    def accept(self, old: Any, new: Any) -> bool: ...
+
+    def project(self, y: np.ndarray) -> np.ndarray: ...
+
+    def violation(self, y: np.ndarray) -> str: ...
+
+
+@dataclass
+class StepControl:
+    """The tolerances, the floor, the carried step proposal and the counts of one run."""
+
+    rtol: float
+    atol: float
+    floor: float
+    fixed: int = 0  # > 0: that many equal steps per period, no error control
+    h: float = float("inf")  # the next step's proposal (inf: start with the whole period)
+    accepted: int = 0
+    rejected: dict[str, int] = field(default_factory=lambda: {DOMAIN: 0, ERROR: 0,
+                                                              LYAPUNOV: 0})
+    accepted_at_floor: int = 0  # steps at the floor accepted though L rose
+    min_step: float = float("inf")
+
+    def reset(self) -> None:
+        """Back to the start of a run: no proposal, no counts."""
+        self.h, self.accepted, self.accepted_at_floor = float("inf"), 0, 0
+        self.rejected = {DOMAIN: 0, ERROR: 0, LYAPUNOV: 0}
+        self.min_step = float("inf")
+
+    def summary(self) -> dict:
+        """The counts for the report's numerics section."""
+        return step_summary(self.accepted, self.rejected, self.accepted_at_floor,
+                            self.min_step)
+
+
+def step_summary(accepted: int, rejected: dict[str, int], accepted_at_floor: int,
+                 min_step: float) -> dict:
+    """One stepper's counts as the report's numerics section gives them (both engines)."""
+    return {"accepted_steps": accepted, "rejected_steps": sum(rejected.values()),
+            "rejected_by": dict(rejected), "accepted_at_floor": accepted_at_floor,
+            "min_step": None if accepted == 0 else min_step}
+
+
+def advance(system: System, y: np.ndarray, k: np.ndarray, payload: Any, dt: float,
+            control: StepControl, t: float) -> tuple[np.ndarray, np.ndarray, Any]:
+    """Integrate `system` from y (slope k, payload) over one control period dt starting at
+    time t; returns (y, k, payload) at t + dt (module docstring)."""
+    done, facmax = 0.0, FAC_MAX
+    h = dt / control.fixed if control.fixed else min(control.h, dt)
+    while True:
+        remaining = dt - done
+        proposal = h
+        last = h * (1 + STRETCH) >= remaining
+        if last:
+            h = remaining
+        y_new, k_new, new, err, reason = _try_step(system, y, k, payload, h, control)
+        if reason is None:
+            control.accepted += 1
+            control.min_step = min(control.min_step, h)
+            factor = FAC_MAX if err == 0 else min(facmax, max(FAC_MIN,
+                                                                SAFETY * err ** ERROR_EXPONENT))
+            y, k, payload = y_new, k_new, new
+            if last:
+                if not control.fixed:
+                    control.h = max(h * factor, proposal)
+                return y, k, payload
+            done += h
+            if not control.fixed:
+                h *= factor
+            facmax = FAC_MAX
+            continue
+        control.rejected[reason] += 1
+        shrunk = h * max(FAC_MIN, SAFETY * err ** ERROR_EXPONENT) if reason == ERROR else h / 2
+        if shrunk < control.floor:
+            if reason == LYAPUNOV:  # valid state, L rose: accept it and let the check see it
+                control.accepted += 1
+                control.accepted_at_floor += 1
+                control.min_step = min(control.min_step, h)
+                y, k, payload = y_new, k_new, new
+                if last:
+                    return y, k, payload
+                done += h
+                continue
+            if reason == DOMAIN:
+                raise DivergenceError(t + done, system.violation(y_new))
+            raise IntegratorError(t + done, h)
+        h, facmax = shrunk, 1.0
+
+
+def _try_step(system: System, y: np.ndarray, k1: np.ndarray, payload: Any, h: float,
+              control: StepControl) -> tuple[np.ndarray, np.ndarray | None, Any, float,
+                                             str | None]:
+    """One Dormand-Prince step of size h: (y_new, its slope, its payload, error norm, None),
+    or with the reason it is rejected (y_new then the state that broke, for naming it)."""
+    ks = [k1]
+    for stage in range(1, 6):
+        y_stage = y + h * _combine(A[stage], ks)
+        slope, _ = system.rate(y_stage)
+        if slope is None:
+            return y_stage, None, None, 0.0, DOMAIN
+        ks.append(slope)
+    y_new = system.project(y + h * _combine(B, ks))
+    k_new, new = system.rate(y_new)
+    if k_new is None:
+        return y_new, None, None, 0.0, DOMAIN
+    ks.append(k_new)
+    scale = control.atol + control.rtol * np.maximum(np.abs(y), np.abs(y_new))
+    err = float(np.max(np.abs(h * _combine(E, ks)) / scale)) if len(y) else 0.0
+    if not control.fixed and not err <= 1.0:  # NaN counts as too large
+        return y_new, k_new, new, err if err == err else np.inf, ERROR
+    if not system.accept(payload, new):
+        return y_new, k_new, new, err, LYAPUNOV
+    return y_new, k_new, new, err, None
+
+
+def _combine(weights: tuple, slopes: list[np.ndarray]) -> np.ndarray:
+    """sum_i weights[i] slopes[i], in index order (the compiled kernel's order too)."""
+    total = weights[0] * slopes[0]
+    for weight, slope in zip(weights[1:], slopes[1:len(weights)], strict=False):
+        total = total + weight * slope
+    return total

@@ -1,0 +1,173 @@
+"""The three ODEs of a run under `integration.method: dopri5`, with the RK4 steppers' interface.
+
+    stepper = AdaptiveIdealStepper(controller, integration, dt)    # cars and boids, eq. (1)+(3)
+    car_state, boid_pos, ev = stepper.step(t, car_state, boid_pos, ev, h)
+    boids = AdaptiveBoidStepper(controller, integration, dt)       # boids only, cars held
+    boid_pos = boids.step(t, car_state, boid_pos, h, velocity)
+    held = AdaptiveHeldSigmaStepper(controller, integration, dt)   # sigma held over the step
+    car_state, boid_pos, ev = held.step(t, car_state, boid_pos, sigma, h)
+
+Each `step` integrates one interval h (a control period, or part of one under an actuation
+delay) with `dopri5.advance`; the state is the flat vector (cars (m, 5) then boids (n, 2)).
+What each system is (docs/numerics.md):
+- ideal: the LbCS law re-evaluated at every stage (the paper's closed loop); in exact mode
+  with a smooth L a result that raises L by more than round-off is rejected, as under RK4.
+  With `controller.steering_limit: clip` the slope is the steering-limited motion and every
+  result is projected onto |w| <= kappa_max |v| (L may then rise: no L check).
+- held: the cars under a sigma held over the step, the boids under their law at every stage;
+  a stage or result outside the domain of L is rejected (no L check: L may rise).
+- boids: the boids alone, the cars held at their measured state (the MuJoCo backend between
+  physics steps); only the boids' own barriers (WB, Q, S) bound the step.
+The floor of the step is the control period times 2^-20 (dopri5.FLOOR_FRACTION).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import DivergenceError
+from ..lbcs.field import Controller, Evaluation
+from ..scenario.spec import Integration
+from .dopri5 import FLOOR_FRACTION, StepControl, advance
+from .rk4 import L_ROUNDOFF, lyapunov_checked
+
+
+class _Flat:
+    """Packing of (cars (m, 5), boids (n, 2)) into one flat state vector and back."""
+
+    def __init__(self, m: int, n: int) -> None:
+        self.m, self.n, self.cut = m, n, 5 * m
+
+    def pack(self, cars: np.ndarray, boids: np.ndarray) -> np.ndarray:
+        return np.concatenate([np.asarray(cars, dtype=float).ravel(),
+                               np.asarray(boids, dtype=float).ravel()])
+
+    def split(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return y[:self.cut].reshape(self.m, 5), y[self.cut:].reshape(self.n, 2)
+
+
+class _Stepper:
+    """What the three steppers share: the controller, the step control, the counts."""
+
+    def __init__(self, controller: Controller, integration: Integration, dt: float) -> None:
+        self.controller = controller
+        self.control = StepControl(rtol=integration.rtol, atol=integration.atol,
+                                   floor=dt * FLOOR_FRACTION)
+        self.flat = _Flat(controller.m, controller.n)
+
+    @property
+    def splits(self) -> int:
+        """Rejected steps (the RK4 steppers' halvings, for the same report field)."""
+        return sum(self.control.rejected.values())
+
+    def reset(self) -> None:
+        self.control.reset()
+
+
+class _IdealSystem:
+    """Eq. (1)+(3) under the LbCS law at every stage (or a held sigma, `sigma`)."""
+
+    def __init__(self, stepper: _Stepper, sigma: np.ndarray | None, check_lyapunov: bool
+                 ) -> None:
+        self.ctrl, self.flat, self.sigma = stepper.controller, stepper.flat, sigma
+        self.check_lyapunov = check_lyapunov
+
+    def rate(self, y: np.ndarray) -> tuple[np.ndarray | None, Evaluation]:
+        x, b = self.flat.split(y)
+        ev = self.ctrl.evaluate(x, b)
+        if not ev.in_domain:
+            return None, ev
+        return self.slope(x, ev), ev
+
+    def slope(self, x: np.ndarray, ev: Evaluation) -> np.ndarray:
+        sigma = ev.sigma if self.sigma is None else self.sigma
+        return self.flat.pack(self.ctrl.car_motion(x, sigma), ev.boid_vel)
+
+    def accept(self, old: Evaluation, new: Evaluation) -> bool:
+        return not self.check_lyapunov or old.L + L_ROUNDOFF * max(1.0, abs(old.L)) >= new.L
+
+    def project(self, y: np.ndarray) -> np.ndarray:
+        x, b = self.flat.split(y)
+        projected = self.ctrl.project_steering(x)
+        return y if projected is x else self.flat.pack(projected, b)
+
+    def violation(self, y: np.ndarray) -> str:
+        return self.ctrl.domain_violation(*self.flat.split(y)) or \
+            "the state left the domain of L"
+
+
+class _BoidSystem:
+    """Eq. (3) alone, the cars held at `cars`."""
+
+    def __init__(self, controller: Controller, cars: np.ndarray) -> None:
+        self.ctrl, self.cars, self.n = controller, cars, controller.n
+
+    def rate(self, y: np.ndarray) -> tuple[np.ndarray | None, None]:
+        vel, ok = self.ctrl.boid_velocity(self.cars, y.reshape(self.n, 2))
+        return (vel.ravel() if ok else None), None
+
+    @staticmethod
+    def accept(_old: None, _new: None) -> bool:
+        return True
+
+    @staticmethod
+    def project(y: np.ndarray) -> np.ndarray:
+        return y
+
+    def violation(self, y: np.ndarray) -> str:
+        return self.ctrl.domain_violation(self.cars, y.reshape(self.n, 2), boids_only=True) \
+            or "boid integration left the domain of L"
+
+
+class AdaptiveIdealStepper(_Stepper):
+    """Dormand-Prince 5(4) on the ideal closed loop (module docstring)."""
+
+    def __init__(self, controller: Controller, integration: Integration, dt: float) -> None:
+        super().__init__(controller, integration, dt)
+        self.check_lyapunov = lyapunov_checked(controller)
+
+    def step(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, ev: Evaluation,
+             h: float) -> tuple[np.ndarray, np.ndarray, Evaluation]:
+        """One interval h from the state whose evaluation is `ev` (the first stage)."""
+        system = _IdealSystem(self, None, self.check_lyapunov)
+        y, _, ev = advance(system, self.flat.pack(car_state, boid_pos),
+                           system.slope(car_state, ev), ev, h, self.control, t)
+        cars, boids = self.flat.split(y)
+        return cars, boids, ev
+
+
+class AdaptiveHeldSigmaStepper(_Stepper):
+    """Dormand-Prince 5(4) on eq. (1) under a held sigma and eq. (3) (module docstring)."""
+
+    def step(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, sigma: np.ndarray,
+             h: float) -> tuple[np.ndarray, np.ndarray, Evaluation]:
+        """Advance by h under the held sigma (m, 2); returns the state and its evaluation."""
+        system = _IdealSystem(self, np.asarray(sigma, dtype=float), False)
+        y0 = self.flat.pack(car_state, boid_pos)
+        k0, ev = system.rate(y0)
+        if k0 is None:
+            raise DivergenceError(t, system.violation(y0))
+        y, _, ev = advance(system, y0, k0, ev, h, self.control, t)
+        cars, boids = self.flat.split(y)
+        return cars, boids, ev
+
+
+class AdaptiveBoidStepper(_Stepper):
+    """Dormand-Prince 5(4) on the boids alone, the cars held (module docstring)."""
+
+    def step(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, h: float,
+             velocity: np.ndarray | None = None) -> np.ndarray:
+        """Advance the boids by h; `velocity` is the boid law at (car_state, boid_pos) if
+        already known (the first stage)."""
+        if self.controller.n == 0:
+            return boid_pos
+        system = _BoidSystem(self.controller, car_state)
+        y0 = np.asarray(boid_pos, dtype=float).ravel().copy()
+        if velocity is None:
+            k0, _ = system.rate(y0)
+            if k0 is None:
+                raise DivergenceError(t, system.violation(y0))
+        else:
+            k0 = np.asarray(velocity, dtype=float).ravel()
+        y, _, _ = advance(system, y0, k0, None, h, self.control, t)
+        return y.reshape(self.controller.n, 2)

@@ -1,0 +1,319 @@
+"""The MP4 of a run, rendered offscreen from its recorded samples after the simulation.
+
+    options = VideoOptions(fps=30, size=(1280, 720), camera="top", quality="low")
+    info = render_video(scenario, trajectory, extra, "renders/paper/paper.mp4", options)
+    info["frames"], info["per_frame_s"]
+
+Nothing is rendered inside the physics loop: a frame is made only at each video frame time
+`i * speed / fps`, from the recorded sample nearest to it. A MuJoCo run's frames set `qpos` from
+its `qpos` extra array (the real poses, wheels and all); an ode run (no `qpos`) places each car's
+free joint kinematically from (x, y, theta) at its resting height, wheels at qpos0. Boids are the
+mocap spheres at `trajectory.boids`. On top of the model's own geoms go user geoms (each car's
+target disc and heading arrow, a fading trail of its path) and a text line (time, L): the
+markers of `scene_markers.py`, which the live viewer draws too.
+
+Things to trip on:
+- `lbcs_mujoco.physics.gl.configure_gl()` must have run before mujoco was imported (the package's
+  `__init__` does it); call `gl.check_rendering()` first to fail early with a clear message.
+- The video is streamed to ffmpeg frame by frame (`mediapy.VideoWriter`), so memory stays flat
+  however long the run; the file appears under its final name only when complete.
+- `--speed` is simulated seconds per video second; the default makes a video of about
+  `TARGET_VIDEO_S` seconds (never slow motion).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from PIL import Image, ImageDraw, ImageFont
+
+from ..outputs import atomic_write_file
+from ..physics._mujoco import mujoco
+from ..physics.gl import configure_ffmpeg
+from ..physics.scene import SceneModel, build_scene
+from ..progress import progress_bar
+from ..record.trajectory import Trajectory
+from ..scenario.spec import Scenario
+from .scene_markers import (
+    add_targets,
+    add_trails,
+    arrow_z,
+    car_colours,
+    fit_distance,
+    max_marker_geoms,
+    nearest_samples,
+    overlay_text,
+    pose_scene,
+    rest_heights,
+    trail_points,
+    trail_seconds,
+)
+
+CAMERAS = ("top", "chase", "free")
+DEFAULT_SIZE = (1280, 720)
+DEFAULT_FPS = 30.0
+DEFAULT_QUALITY = "low"
+TARGET_VIDEO_S = 15.0
+MAX_SIDE = 4096
+
+
+@dataclass(frozen=True)
+class Quality:
+    """Render settings: MSAA samples of the offscreen buffer, shadows, floor reflections."""
+
+    offsamples: int
+    shadow: bool
+    reflection: bool
+
+
+QUALITIES = {
+    "low": Quality(offsamples=0, shadow=False, reflection=False),
+    "medium": Quality(offsamples=4, shadow=False, reflection=False),
+    "high": Quality(offsamples=4, shadow=True, reflection=True),
+}
+
+
+class RenderInterrupted(RuntimeError):  # noqa: N818 - pairs with gl.RenderUnavailable
+    """Rendering stopped by a signal (`should_stop` gave a reason); no video was written."""
+
+
+@dataclass(frozen=True)
+class VideoOptions:
+    fps: float = DEFAULT_FPS
+    speed: float | None = None  # simulated s per video s; None: default_speed(duration)
+    size: tuple[int, int] = DEFAULT_SIZE  # width, height
+    camera: str = "top"
+    quality: str = DEFAULT_QUALITY
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.fps) and 1 <= self.fps <= 240):
+            raise ValueError(f"fps must be in [1, 240], got {self.fps!r}")
+        if self.speed is not None and not (math.isfinite(self.speed) and self.speed > 0):
+            raise ValueError(f"speed must be a finite number > 0, got {self.speed!r}")
+        width, height = self.size
+        if not (16 <= width <= MAX_SIDE and 16 <= height <= MAX_SIDE):
+            raise ValueError(f"size must be within 16..{MAX_SIDE} on each side, got "
+                             f"{width}x{height}")
+        if width % 2 or height % 2:
+            raise ValueError(f"size must have even width and height (H.264), got "
+                             f"{width}x{height}")
+        if self.camera not in CAMERAS:
+            raise ValueError(f"camera must be one of {', '.join(CAMERAS)}, got {self.camera!r}")
+        if self.quality not in QUALITIES:
+            raise ValueError(f"quality must be one of {', '.join(QUALITIES)}, "
+                             f"got {self.quality!r}")
+
+
+def default_speed(duration: float) -> float:
+    """Simulated seconds per video second so the video lasts about TARGET_VIDEO_S (>= 1)."""
+    return max(1.0, float(duration) / TARGET_VIDEO_S)
+
+
+def frame_times(t_end: float, fps: float, speed: float) -> np.ndarray:
+    """(F,) simulated times of the video frames, `i * speed / fps` for every one <= t_end."""
+    step = speed / fps
+    count = math.floor(t_end / step + 1e-9) + 1
+    return np.arange(count) * step
+
+
+def render_video(scenario: Scenario, trajectory: Trajectory, extra: dict[str, np.ndarray],
+                 path: str | Path, options: VideoOptions,
+                 should_stop: Callable[[], str | None] | None = None) -> dict:
+    """Render `trajectory` to the MP4 `path` (atomically); returns what was rendered.
+
+    Raises RenderInterrupted (nothing written) when `should_stop()` returns a reason.
+    """
+    import mediapy
+
+    configure_ffmpeg()
+    speed = options.speed if options.speed is not None else default_speed(scenario.duration)
+    times = frame_times(float(trajectory.t[-1]), options.fps, speed)
+    samples = nearest_samples(trajectory.t, times)
+    width, height = options.size
+    start = time.perf_counter()
+    render_s = 0.0
+
+    def write(tmp: Path) -> None:
+        nonlocal render_s
+        with (FrameRenderer(scenario, trajectory, extra, options) as frames,
+              mediapy.VideoWriter(tmp, shape=(height, width), fps=options.fps) as writer,
+              progress_bar(len(times), f"render {scenario.name}", enabled=options.progress,
+                           unit="frame", every=1) as advance):
+            for frame_index, (t_frame, sample) in enumerate(zip(times, samples, strict=True)):
+                if should_stop is not None and (reason := should_stop()):
+                    raise RenderInterrupted(f"rendering stopped at frame {frame_index}: {reason}")
+                tick = time.perf_counter()
+                image = frames.frame(int(sample), float(t_frame), frame_index)
+                render_s += time.perf_counter() - tick
+                writer.add_image(image)
+                advance(frame_index + 1)
+
+    atomic_write_file(path, write)
+    wall = time.perf_counter() - start
+    return {
+        "file": Path(path).name,
+        "frames": len(times),
+        "fps": options.fps,
+        "speed": speed,
+        "video_s": len(times) / options.fps,
+        "size": [width, height],
+        "camera": options.camera,
+        "quality": options.quality,
+        "wall_s": wall,
+        "per_frame_s": wall / len(times),
+        "render_per_frame_s": render_s / len(times),
+    }
+
+
+class FrameRenderer:
+    """Poses the scene at one recorded sample and renders it with overlays, (H, W, 3) uint8.
+
+        with FrameRenderer(scenario, trajectory, extra, options) as frames:
+            image = frames.frame(sample, t_frame)
+            pixels = frames.project(points)     # (N, 2) column, row of world points
+    """
+
+    def __init__(self, scenario: Scenario, trajectory: Trajectory,
+                 extra: dict[str, np.ndarray], options: VideoOptions,
+                 scene: SceneModel | None = None) -> None:
+        self.scenario, self.trajectory, self.options = scenario, trajectory, options
+        self.scene = scene if scene is not None else build_scene(scenario)
+        model = self.scene.model
+        quality = QUALITIES[options.quality]
+        width, height = options.size
+        model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), width)
+        model.vis.global_.offheight = max(int(model.vis.global_.offheight), height)
+        model.vis.quality.offsamples = quality.offsamples
+        if quality.shadow:
+            model.light_castshadow[:] = 1
+        self.quality = quality
+        self.data = mujoco.MjData(model)
+        qpos = extra.get("qpos")
+        self.qpos = qpos if qpos is not None and qpos.shape[1:] == (model.nq,) else None
+        self.car_rgba = car_colours(self.scene)  # (m, 4)
+        self.rest_z = rest_heights(self.scene)  # (m,)
+        self._arrow_z = arrow_z(self.scene)
+        self.trail_s = trail_seconds(scenario)
+        self._user_geoms = max_marker_geoms(scenario)
+        self.renderer = mujoco.Renderer(model, height, width,
+                                        max_geom=model.ngeom + self._user_geoms + 100)
+        self.camera = mujoco.MjvCamera()
+        self.camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+        self._chase_azimuth: float | None = None
+        self._image = np.empty((height, width, 3), dtype=np.uint8)
+        self._font = _font(height)
+
+    def __enter__(self) -> FrameRenderer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        self.renderer.close()
+
+    # -- one frame ---------------------------------------------------------------------------
+
+    def pose(self, sample: int) -> None:
+        """Set qpos and the boids' mocap_pos to recorded sample `sample`; update kinematics."""
+        if self.qpos is not None:
+            pose_scene(self.scene, self.data, self.trajectory.boids[sample],
+                       qpos=self.qpos[sample])
+        else:
+            pose_scene(self.scene, self.data, self.trajectory.boids[sample],
+                       car_state=self.trajectory.cars[sample], rest_z=self.rest_z)
+
+    def frame(self, sample: int, t_frame: float | None = None, frame_index: int = 0) -> np.ndarray:
+        """The frame of recorded sample `sample` (time shown: the sample's time)."""
+        self.pose(sample)
+        self._aim(sample, frame_index)
+        renderer = self.renderer
+        renderer.update_scene(self.data, self.camera)
+        flags = renderer.scene.flags
+        flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self.quality.shadow
+        flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = self.quality.reflection
+        add_targets(renderer.scene, self.scenario, self.car_rgba, self._arrow_z)
+        self._add_trails(sample)
+        renderer.render(out=self._image)
+        self._draw_text(sample)
+        return self._image
+
+    def project(self, points: np.ndarray) -> np.ndarray:
+        """(N, 2) image column, row of world points (N, 3) under the last frame's camera."""
+        cams = self.renderer.scene.camera
+        pos = (np.asarray(cams[0].pos) + np.asarray(cams[1].pos)) / 2
+        forward, up = np.asarray(cams[0].forward), np.asarray(cams[0].up)
+        right = np.cross(forward, up)
+        near, top, bottom = cams[0].frustum_near, cams[0].frustum_top, cams[0].frustum_bottom
+        width, height = self.options.size
+        rel = np.atleast_2d(points) - pos
+        depth = rel @ forward
+        x = rel @ right * near / depth
+        y = rel @ up * near / depth
+        half_h = (top - bottom) / 2
+        half_w = half_h * width / height
+        col = width / 2 + x / half_w * width / 2
+        row = height / 2 - (y - (top + bottom) / 2) / half_h * height / 2
+        return np.stack([col, row], axis=1)
+
+    # -- camera ------------------------------------------------------------------------------
+
+    def _aim(self, sample: int, frame_index: int) -> None:
+        sc, cam = self.scenario, self.camera
+        width, height = self.options.size
+        fit = fit_distance(sc, float(self.scene.model.vis.global_.fovy), width, height)
+        if self.options.camera == "top":
+            cam.lookat[:] = [sc.width / 2, sc.height / 2, 0.0]
+            cam.distance, cam.azimuth, cam.elevation = fit, 90.0, -90.0
+        elif self.options.camera == "free":
+            cam.lookat[:] = [sc.width / 2, sc.height / 2, 0.0]
+            cam.distance, cam.azimuth, cam.elevation = 1.15 * fit, 60.0, -50.0
+        else:  # chase the first car from behind, heading smoothed over ~1 s of video
+            x, y, theta = self.trajectory.cars[sample, 0, :3]
+            target = math.degrees(theta)
+            if self._chase_azimuth is None or frame_index == 0:
+                self._chase_azimuth = target
+            else:
+                gain = 1.0 - math.exp(-1.0 / self.options.fps)
+                delta = (target - self._chase_azimuth + 180.0) % 360.0 - 180.0
+                self._chase_azimuth += gain * delta
+            size = float(self.scenario.cars.length[0])
+            cam.lookat[:] = [x, y, 0.3]
+            cam.distance = max(6.0, 8.0 * size)
+            cam.azimuth, cam.elevation = self._chase_azimuth, -25.0
+
+    # -- overlays ----------------------------------------------------------------------------
+
+    def _add_trails(self, sample: int) -> None:
+        """Each car's path over the last `trail_s`, fading with age (`scene_markers`)."""
+        traj = self.trajectory
+        trail = trail_points(traj.t, traj.cars[:, :, :2], sample, self.trail_s)
+        if trail is not None:
+            line_px = max(3.0, self.options.size[1] / 120)
+            add_trails(self.renderer.scene, *trail, self.car_rgba, line_px)
+
+    def _draw_text(self, sample: int) -> None:
+        """`t = ... s   L = ...` in the top-left corner, white on a dark box (PIL)."""
+        traj = self.trajectory
+        text = overlay_text(self.scenario.name, float(traj.t[sample]), float(traj.L[sample]))
+        font = self._font
+        _, _, right, bottom = font.getbbox(text)
+        pad = max(4, self.options.size[1] // 90)
+        box_w = min(self.options.size[0], right + 2 * pad)
+        box_h = min(self.options.size[1], bottom + 2 * pad)
+        region = self._image[:box_h, :box_w]
+        strip = Image.fromarray(region)
+        dark = Image.new("RGB", strip.size, (0, 0, 0))
+        strip = Image.blend(strip, dark, 0.55)
+        ImageDraw.Draw(strip).text((pad, pad), text, fill=(255, 255, 255), font=font)
+        region[:] = np.asarray(strip)
+
+
+def _font(height: int) -> ImageFont.FreeTypeFont | ImageFont.ImageFont:
+    return ImageFont.load_default(size=max(10, height // 28))
