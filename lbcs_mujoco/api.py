@@ -26,8 +26,9 @@ class RunOutput(NamedTuple):
     arrays: dict[str, np.ndarray]  # what trajectory.npz holds
 
 
-def run(scenario: Scenario | str | Path, backend: str = "mujoco", out: str | Path | None = None,
-        video: bool = False, plots: bool = True, force: bool = False) -> RunOutput:
+def run(scenario: Scenario | str | Path, backend: str = "mujoco", *,
+        out: str | Path | None = None, video: bool = False, plots: bool = True,
+        force: bool = False) -> RunOutput:
     """Run `scenario` (a Scenario, a YAML path or a bundled scenario's name) to its end on
     `backend`; returns the report and the recorded arrays, and writes files only into `out`."""
     if not isinstance(scenario, Scenario):

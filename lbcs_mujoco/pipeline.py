@@ -67,14 +67,14 @@ _EVALS_PER_STEP = {"ode": 4.0, "mujoco": 8.5}  # mujoco: controller + boid RK4 +
 
 
 def estimate_wall_seconds(scenario: Scenario, backend: str) -> float:
-    """A rough estimate of a run's wall time, to warn before absurd runs (issue 7)."""
+    """A rough estimate of a run's wall time, to warn before absurd runs."""
     n = scenario.boids.count
     pairs = n * n if scenario.interaction_radius is None else 30 * n
     per_eval = _EVAL_OVERHEAD_S + _EVAL_PAIR_S * pairs
     return scenario.steps * _EVALS_PER_STEP.get(backend, 4.0) * per_eval
 
 
-def simulate(scenario: Scenario, backend: str, on_step: Progress | None = None,
+def simulate(scenario: Scenario, backend: str, *, on_step: Progress | None = None,
              should_stop: StopCheck | None = None, reference: RunResult | None = None,
              with_reference: bool = True) -> RunResult:
     """Drive a Simulation of `scenario` on `backend` to its end; never raises on divergence
@@ -100,7 +100,7 @@ def simulate(scenario: Scenario, backend: str, on_step: Progress | None = None,
     return sim.result(reference=reference, compute_reference=with_reference and pending is None)
 
 
-def run_backend(scenario: Scenario, backend: str, progress: bool = False,
+def run_backend(scenario: Scenario, backend: str, *, progress: bool = False,
                 should_stop: StopCheck | None = None) -> RunResult:
     """`simulate` with a progress bar when `progress` is set (opened after the kernels are
     compiled: the notice gets its own line and the bar's rate counts only the steps)."""
@@ -135,12 +135,13 @@ def run_scenario(scenario: Scenario, out: OutputDir, options: RunOptions,
     """Run and write every output; returns the report dict (`page`: see write_outputs). With
     `options.convergence` the run is repeated with finer numerics and the report's
     numerics.convergence says whether its verdicts moved."""
-    result = run_backend(scenario, options.backend, options.progress, should_stop)
+    result = run_backend(scenario, options.backend, progress=options.progress,
+                         should_stop=should_stop)
     refined = None
     interrupted = result.stop is not None and result.stop["reason"].startswith("interrupted by")
     if options.convergence and not interrupted:
         refined = run_backend(refined_scenario(scenario, options.backend), options.backend,
-                              options.progress, should_stop)
+                              progress=options.progress, should_stop=should_stop)
     return write_outputs(result, out, options, should_stop, refined, page)
 
 

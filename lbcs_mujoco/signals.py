@@ -1,4 +1,4 @@
-"""SIGINT/SIGTERM as a flag the long loops poll (issue 7: stop within a step, save, 130/143).
+"""SIGINT/SIGTERM as a flag the long loops poll: stop within a step, save, exit 130/143.
 
     with SignalFlag() as stop:
         run(..., should_stop=stop.reason)     # reason() is None, "SIGINT" or "SIGTERM"

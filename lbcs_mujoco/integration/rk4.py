@@ -8,7 +8,7 @@
     car_state, boid_pos, ev = held.step(t, car_state, boid_pos, sigma, dt)
 
 Near a bound of L (v close to v_max, two disks close) a plain RK4 step can jump out of the
-domain of L (issue 2: v went from 0.995 to -64 in one dt = 0.01 step). So a step whose stages
+domain of L (v can go from 0.995 to -64 in one dt = 0.01 step). So a step whose stages
 or result leave the domain, or (exact mode, ideal stepper, L smooth: `lyapunov_checked`)
 whose result raises L by more than round-off, is split into two halves, recursively down to
 `MAX_SPLIT_DEPTH` (dt / 2^12). A step that still leaves the domain at that depth raises
@@ -58,7 +58,7 @@ def _split_step(advance: Callable[[Any, float], Any],
 
 def lyapunov_checked(controller: Controller) -> bool:
     """Whether the ideal stepper rejects a result that raises L: in exact mode along the
-    plain law, all pairs or the smooth cut-off. With the old shifted truncation
+    plain law, all pairs or the smooth cut-off. With the shifted truncation
     (`interaction_width: 0`) the forces jump where a pair crosses the radius, so a step
     raises L there however small it is; along the steering-limited motion L may rise (the
     limit is not part of the laws)."""

@@ -1,4 +1,4 @@
-"""The compiled engine (issue 11): numba kernels with the numpy reference's interface.
+"""The compiled engine: numba kernels with the numpy reference's interface.
 
     controller, ideal_stepper_cls, boid_stepper_cls = make_engine(scenario, "compiled")
     stepper = ideal_stepper_cls(controller)       # .step(t, cars, boids, ev, dt), .splits

@@ -30,7 +30,7 @@ Outside the domain of L (a WV, WB, U, M, Q or S <= 0) `ev.in_domain` is False an
 are not meaningful; `domain_violation` names the broken term. Nothing here raises on that.
 A term whose gain is zero is switched off: it adds nothing and is not part of the domain.
 
-Performance (issue 5): the boid-boid pairs, the only O(n^2) part, are visited once per
+Performance: the boid-boid pairs, the only O(n^2) part, are visited once per
 evaluation in row blocks of bounded size, and every pair sum the gradient needs is one matrix
 product: sum_j c_ij (b_i - b_j) = b_i sum_j c_ij - (c @ b)_i, with c_ij = 1/Q_ij^2. Positions
 are taken relative to the boids' mean first, so that product loses no precision.
@@ -149,7 +149,7 @@ class Controller:
         if options.car_range > 0:
             self.car_cutoff = range_cutoff(self.rv[:, None] + self.rv[None, :],
                                            options.car_range)
-        # A zero gain switches its term off (issue 2): such a term is not part of the domain.
+        # A zero gain switches its term off: such a term is not part of the domain.
         self.active_WV = np.all(self.tau > 0)
         self.active_U = np.all(self.xi > 0)
         self.M_mask = None if np.all(self.varphi > 0) else \
@@ -172,7 +172,7 @@ class Controller:
                           np.arange(start, min(self.n, start + rows))))
                         for start in range(0, self.n, rows)]  # row blocks and their diagonals
         self._boid_rsum_sq = (2 * self.rb[0]) ** 2 if self._uniform_rb else None
-        # Work arrays for the pair blocks, allocated once (issue 5): (rows, n) each.
+        # Work arrays for the pair blocks, allocated once: (rows, n) each.
         self._block_x = np.empty((rows, self.n))
         self._block_y = np.empty((rows, self.n))
         self._swarm_matrix = self._build_swarm_matrix()
@@ -423,7 +423,7 @@ class Controller:
     def _near_boid_pairs(self, boid_pos: np.ndarray,
                          R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
         """`_boid_pairs` with the `interaction_radius` cut-off r_c (docs/math.md, "The
-        cut-off"): only pairs closer than the radius, found with a KD-tree (issue 5). This
+        cut-off"): only pairs closer than the radius, found with a KD-tree. This
         changes the model: each pair term beta/Q_ij becomes phi_ij = beta (1/Q_ij - 1/Q_c,ij)
         S(t_ij), Q_c,ij = (r_c^2 - (rb_i + rb_j)^2)/2, S the smoothstep of `cutoff.py` over
         [r_c - w, r_c], so L is twice continuously differentiable (w = 0: S = 1 inside r_c,

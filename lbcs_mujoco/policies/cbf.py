@@ -39,8 +39,8 @@ feasible; a solver failure (`failed`) falls back to braking (v_d = w_d = 0).
 
 Boid velocities are estimated from consecutive positions (`tracking.BoidVelocityEstimate`) and
 their acceleration is taken as zero: the boids' law makes their velocity spike near boid-boid
-barriers (to ~26 units/s), and a finite-difference acceleration of that was ~2300 in the
-prototype, which would make the rows meaningless. Only boids and cars whose disk clearance is
+barriers (to ~26 units/s), and a finite-difference acceleration of that reaches ~2300, which
+would make the rows meaningless. Only boids and cars whose disk clearance is
 below `sensing_range` get rows (built with numpy over those pairs, no Python loop).
 """
 

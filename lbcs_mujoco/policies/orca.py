@@ -22,8 +22,7 @@ chose (positions reset). A pass from velocity v takes half of the change still n
 so after K passes the car has taken 1 - 2^-K of it against a boid; between two cars, which
 both move each pass, the first pass already takes the full change and the later ones keep it.
 The fixed point of the passes is a velocity outside the boid's velocity obstacle, i.e. full
-responsibility. `margin` inflates the car's radius on top (the prototype's fix alone was an
-inflation of 0.1).
+responsibility. `margin` inflates the car's radius on top.
 
 What RVO2 cannot know: the car is not holonomic. Its centre moves sideways at most (L/2) w_cap
 and the tracking law needs time to reach a velocity (gain_v, gain_w), so the velocity the car

@@ -1,4 +1,4 @@
-"""Studies: many runs of scenarios as parts that every study shares (issue 10, item 7).
+"""Studies: many runs of scenarios as parts that every study shares.
 
     grid     key-path edits (`--vary`), seeds, seeded swarm regeneration and start jitter
     runs     one run of a raw scenario dict -> its metric cells; the folders of kept runs

@@ -1,4 +1,4 @@
-"""The `compare` study: the controllers of the cars on the same scenarios and seeds (issue 13).
+"""The `compare` study: the controllers of the cars on the same scenarios and seeds.
 
     python -m lbcs_mujoco compare challenge/head_on challenge/crossing4 \\
         --controllers lbcs,cbf,orca,apf --seeds 0:20 --backend mujoco --workers 4 --out DIR

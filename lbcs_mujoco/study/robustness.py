@@ -1,4 +1,4 @@
-"""The robustness study: how much of each fault a controller survives, over seeds (issue 14).
+"""The robustness study: how much of each fault a controller survives, over seeds.
 
     python -m lbcs_mujoco study robustness paper --seeds 0:20 --backend mujoco \\
         --faults sensor_noise.position=0,0.02,0.05,0.1 --faults actuation_delay=0,0.02,0.05 \\

@@ -1,4 +1,4 @@
-"""The `sweep` study: one scenario, a grid of key-path edits, many seeds (issue 6).
+"""The `sweep` study: one scenario, a grid of key-path edits, many seeds.
 
     python -m lbcs_mujoco sweep scenarios/single_car.yaml --seeds 0:100 \\
         --vary cars[0].gains.delta=3,10 --backend ode --workers 2
