@@ -39,6 +39,7 @@ from ..errors import EXIT_BAD_INPUT, EXIT_OK
 from ..outputs import OutputDir, atomic_write_file, atomic_write_json
 from ..resources import default_output_root, resolve_scenario
 from ..scenario.faults import SENSOR_CHANNELS
+from ..scenario.seeding import seeded_raw
 from ..scenario.spec import MAPPINGS, parse_scenario, read_scenario_text, scenario_from_dict
 from ..signals import SignalFlag
 from .batch import Batch, run_batch
@@ -58,7 +59,6 @@ from .grid import (
     parse_controllers,
     parse_key_path,
     parse_seeds,
-    seeded_raw,
     set_key_path,
     value_text,
     with_controller,

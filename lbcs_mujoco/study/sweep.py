@@ -38,6 +38,7 @@ from ..errors import EXIT_OK
 from ..outputs import OutputDir, atomic_write_json
 from ..policies import check_available
 from ..resources import default_output_root, resolve_scenario
+from ..scenario.seeding import seeded_raw
 from ..scenario.spec import parse_scenario, read_scenario_text, scenario_from_dict
 from ..signals import SignalFlag
 from .batch import Batch, run_batch
@@ -53,7 +54,7 @@ from .command import (
     with_convergence,
 )
 from .errors import StudyError
-from .grid import Vary, grid_points, parse_seeds, parse_vary, seeded_raw, value_text
+from .grid import Vary, grid_points, parse_seeds, parse_vary, value_text
 from .index_page import INDEX_NAME, StudyPage, run_links, with_interval, write_index
 from .plots import plot_histogram, plot_rates
 from .runs import RUNS_FOLDER, keep_spec, run_cells, run_columns
