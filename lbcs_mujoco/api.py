@@ -16,9 +16,9 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from .pipeline import RunOptions, simulate, write_outputs
-from .report import build_report
-from .scenario import Scenario, load_scenario
-from .trajectory import ARRAY_NAMES
+from .record.trajectory import ARRAY_NAMES
+from .report.summary import build_report
+from .scenario.spec import Scenario, load_scenario
 
 
 class RunOutput(NamedTuple):
@@ -26,8 +26,9 @@ class RunOutput(NamedTuple):
     arrays: dict[str, np.ndarray]  # what trajectory.npz holds
 
 
-def run(scenario: Scenario | str | Path, backend: str = "mujoco", out: str | Path | None = None,
-        video: bool = False, plots: bool = True, force: bool = False) -> RunOutput:
+def run(scenario: Scenario | str | Path, backend: str = "mujoco", *,
+        out: str | Path | None = None, video: bool = False, plots: bool = True,
+        force: bool = False) -> RunOutput:
     """Run `scenario` (a Scenario, a YAML path or a bundled scenario's name) to its end on
     `backend`; returns the report and the recorded arrays, and writes files only into `out`."""
     if not isinstance(scenario, Scenario):

@@ -13,12 +13,12 @@ run is long and a second core exists, else in this process afterwards.
 Files are written atomically; `report.json` goes last, so a folder whose report says
 `complete: true` holds a whole run. A diverged or interrupted run still writes its
 trajectory and a report with `complete: false` and the stop time and reason. The plots
-(`plots.py`; `failure.png` of a failed run: `failure_plot.py`) and the MP4 (`render.py`,
-after the simulation, from the recorded samples) are listed in the report under `outputs`,
-and so is `report.html` (`pages.run_page`: the run's page, written after the plots and the
-video and before report.json; `RunOptions(html=False)` skips it); a signal during rendering
-abandons the video (no partial MP4) and still writes the report. Check
-`gl.check_rendering()` before a run that
+(`report/plots.py`; `failure.png` of a failed run: `report/failure_plot.py`) and the MP4
+(`report/video.py`, after the simulation, from the recorded samples) are listed in the report
+under `outputs`, and so is `report.html` (`report.pages.run_page`: the run's page, written
+after the plots and the video and before report.json; `RunOptions(html=False)` skips it); a
+signal during rendering abandons the video (no partial MP4) and still writes the report.
+Check `physics.gl.check_rendering()` before a run that
 renders, so a machine without OpenGL fails before the simulation, not after it.
 """
 
@@ -32,12 +32,12 @@ from dataclasses import dataclass
 from multiprocessing import get_context
 from typing import TYPE_CHECKING
 
-from .numerics import convergence, refined_scenario
 from .outputs import OutputDir, atomic_write_json
 from .progress import progress_bar
-from .report import build_report
-from .run_result import RunResult
-from .scenario import Scenario
+from .record.run_result import RunResult
+from .report.numerics import convergence, refined_scenario
+from .report.summary import build_report
+from .scenario.spec import Scenario
 from .simulation import Simulation, prepare_engine, run_reference
 
 Progress = Callable[[int], None]
@@ -46,8 +46,8 @@ PARALLEL_REFERENCE_STEPS = 20000  # below this a second process costs more than 
 STEPS_PER_CALL = 200  # control periods per Simulation.step call between polls of the flag
 
 if TYPE_CHECKING:
-    from .pages.run_page import RunPage
-    from .render import VideoOptions
+    from .report.pages.run_page import RunPage
+    from .report.video import VideoOptions
 
 
 @dataclass(frozen=True)
@@ -69,14 +69,14 @@ _EVALS_PER_STEP = {"ode": 4.0, "mujoco": 8.5}  # mujoco: controller + boid RK4 +
 
 
 def estimate_wall_seconds(scenario: Scenario, backend: str) -> float:
-    """A rough estimate of a run's wall time, to warn before absurd runs (issue 7)."""
+    """A rough estimate of a run's wall time, to warn before absurd runs."""
     n = scenario.boids.count
     pairs = n * n if scenario.interaction_radius is None else 30 * n
     per_eval = _EVAL_OVERHEAD_S + _EVAL_PAIR_S * pairs
     return scenario.steps * _EVALS_PER_STEP.get(backend, 4.0) * per_eval
 
 
-def simulate(scenario: Scenario, backend: str, on_step: Progress | None = None,
+def simulate(scenario: Scenario, backend: str, *, on_step: Progress | None = None,
              should_stop: StopCheck | None = None, reference: RunResult | None = None,
              with_reference: bool = True) -> RunResult:
     """Drive a Simulation of `scenario` on `backend` to its end; never raises on divergence
@@ -102,7 +102,7 @@ def simulate(scenario: Scenario, backend: str, on_step: Progress | None = None,
     return sim.result(reference=reference, compute_reference=with_reference and pending is None)
 
 
-def run_backend(scenario: Scenario, backend: str, progress: bool = False,
+def run_backend(scenario: Scenario, backend: str, *, progress: bool = False,
                 should_stop: StopCheck | None = None) -> RunResult:
     """`simulate` with a progress bar when `progress` is set (opened after the kernels are
     compiled: the notice gets its own line and the bar's rate counts only the steps)."""
@@ -137,12 +137,13 @@ def run_scenario(scenario: Scenario, out: OutputDir, options: RunOptions,
     """Run and write every output; returns the report dict (`page`: see write_outputs). With
     `options.convergence` the run is repeated with finer numerics and the report's
     numerics.convergence says whether its verdicts moved."""
-    result = run_backend(scenario, options.backend, options.progress, should_stop)
+    result = run_backend(scenario, options.backend, progress=options.progress,
+                         should_stop=should_stop)
     refined = None
     interrupted = result.stop is not None and result.stop["reason"].startswith("interrupted by")
     if options.convergence and not interrupted:
         refined = run_backend(refined_scenario(scenario, options.backend), options.backend,
-                              options.progress, should_stop)
+                              progress=options.progress, should_stop=should_stop)
     return write_outputs(result, out, options, should_stop, refined, page)
 
 
@@ -169,11 +170,11 @@ def write_outputs(result: RunResult, out: OutputDir, options: RunOptions,
     report["outputs"] = outputs
     try:
         if options.plots:
-            from .plots import write_plots
+            from .report.plots import write_plots
 
             outputs["plots"] = write_plots(scenario, result.trajectory, result.extra_arrays, out)
         if options.plots or options.failure_plot:
-            from .failure_plot import write_failure_plot
+            from .report.failure_plot import write_failure_plot
 
             failure = write_failure_plot(scenario, result.trajectory, report, out)
             outputs["plots"] += [failure] if failure else []
@@ -187,8 +188,8 @@ def write_outputs(result: RunResult, out: OutputDir, options: RunOptions,
 
 
 def _page(result: RunResult, report: dict, out: OutputDir, page: RunPage | None) -> str:
-    from .pages.run_page import RunPage, rerun_command, write_run_page
-    from .pages.series import page_series
+    from .report.pages.run_page import RunPage, rerun_command, write_run_page
+    from .report.pages.series import page_series
 
     if page is None:
         command = rerun_command(["run", result.scenario.source, "--backend", result.backend,
@@ -202,7 +203,7 @@ def _page(result: RunResult, report: dict, out: OutputDir, page: RunPage | None)
 
 def _render(scenario: Scenario, result: RunResult, out: OutputDir, options: RunOptions,
             should_stop: StopCheck | None) -> dict:
-    from .render import RenderInterrupted, VideoOptions, render_video
+    from .report.video import RenderInterrupted, VideoOptions, render_video
 
     video = options.video_options or VideoOptions(progress=options.progress)
     path = out.file(f"{scenario.name}.mp4")

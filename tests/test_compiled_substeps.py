@@ -1,5 +1,5 @@
 """The MuJoCo period's physics steps in one compiled call (kernels/substeps.py,
-mujoco_memory.py) and the chassis mapping's compiled twin (kernels/chassis.py): the same
+physics/mujoco_memory.py) and the chassis mapping's compiled twin (kernels/chassis.py): the same
 ctrl, mocap writes, `mj_step` sequence and contact log as the Python loop with the numpy
 mapping, bit for bit, on a run without contacts and on one that crashes into a wall; the
 memory layout is checked against the bindings. Negative controls: a contact scan that sees no

@@ -7,12 +7,12 @@ import json
 import numpy as np
 import pytest
 from conftest import make_scenario, run_cli, scenario_dict
+from lbcs_mujoco.failure_plot import failed_cars, failure_figure
 from PIL import Image
 
-from lbcs_mujoco.failure_plot import failed_cars, failure_figure
 from lbcs_mujoco.outputs import OutputDir
 from lbcs_mujoco.pipeline import RunOptions, run_scenario, simulate
-from lbcs_mujoco.plots import (
+from lbcs_mujoco.report.plots import (
     PLOT_NAMES,
     TRACKING_NAME,
     clearance_figure,
@@ -20,7 +20,7 @@ from lbcs_mujoco.plots import (
     symlog_ticks,
     write_plots,
 )
-from lbcs_mujoco.report import build_report
+from lbcs_mujoco.report.summary import build_report
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

@@ -1,5 +1,5 @@
 """The held-sigma steppers under `controller.steering_limit: clip` integrate a period piece by
-piece (steering_switch.py): the switch times in closed form, a car sliding on its bound
+piece (integration/steering_switch.py): the switch times in closed form, a car sliding on its bound
 integrated with the bound's rate, and periods in which w meets its bound and slides, or v
 crosses zero, integrated in a few steps instead of dozens of rejected ones, as accurate as a
 tight-tolerance run without the pieces, the compiled stepper agreeing with the numpy one.
@@ -11,13 +11,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from conftest import make_scenario
-
-from lbcs_mujoco import steering_switch
 from lbcs_mujoco.adaptive import AdaptiveHeldSigmaStepper
 from lbcs_mujoco.controller import Controller
+from lbcs_mujoco.ode import initial_state
+
+from lbcs_mujoco import steering_switch
 from lbcs_mujoco.errors import IntegratorError
 from lbcs_mujoco.kernels import CompiledAdaptiveHeldSigmaStepper, CompiledController
-from lbcs_mujoco.ode import initial_state
 
 KAPPA = np.array([0.8])
 DT = 0.01

@@ -38,7 +38,7 @@ Safety-Gymnasium names it, `cost` and `cost_<kind>` (cost.StepCost, shared with 
 multi-agent environment).
 
 `reset(seed=s)` regenerates every generated swarm exactly as `sweep --seeds s` does
-(`study.grid.seeded_raw` on the scenario's raw mapping); `reset()` without a seed draws the
+(`scenario.seeding.seeded_raw` on the scenario's raw mapping); `reset()` without a seed draws the
 next such seed from `self.np_random`. Swarms given by `positions` never change.
 
 Things to trip on:
@@ -57,9 +57,9 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from ..scenario import Scenario, load_scenario, scenario_from_dict
+from ..scenario.seeding import seeded_raw
+from ..scenario.spec import Scenario, load_scenario, scenario_from_dict
 from ..simulation import Simulation
-from ..study.grid import seeded_raw
 from .cost import COST_KINDS, StepCost, collided_now, cost_info
 
 ACTION_SCALE = 2.0  # the action Box: +-ACTION_SCALE (v_max, w_max) per second of the car
@@ -154,12 +154,18 @@ class CarSwarmEnv(gymnasium.Env):
         render_mode is "rgb_array"."""
         if self.render_mode is None:
             return None
-        from .._mujoco import mujoco
-        from ..scene_markers import add_targets, arrow_z, car_colours, fit_distance, pose_scene
+        from ..physics._mujoco import mujoco
+        from ..report.scene_markers import (
+            add_targets,
+            arrow_z,
+            car_colours,
+            fit_distance,
+            pose_scene,
+        )
 
         sim = self.sim
         if self._renderer is None:
-            from ..model import build_scene
+            from ..physics.scene import build_scene
 
             scene = build_scene(sim.scenario)
             model = scene.model

@@ -16,7 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from ..kernels.jit import JIT, cache_location
-from ..monitor import STANDSTILL_SPEED, STEER_HOLD_SPEED, STEER_TOLERANCE
+from ..lbcs.kinematics import STEER_HOLD_SPEED
+from ..record.monitor import STANDSTILL_SPEED, STEER_TOLERANCE
 from ..scenario import Scenario
 from ..simulation import Simulation
 from .cost import BOUND_I, BOUND_II, OVERLAP, WALL

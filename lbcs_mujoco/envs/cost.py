@@ -33,7 +33,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ..monitor import STANDSTILL_SPEED, STEER_TOLERANCE, steering_angle, wall_clearance
+from ..lbcs.kinematics import steering_angle
+from ..record.monitor import STANDSTILL_SPEED, STEER_TOLERANCE, wall_clearance
 from ..simulation import Simulation
 
 COST_KINDS = ("contact", "overlap", "wall", "bound_i", "bound_ii")

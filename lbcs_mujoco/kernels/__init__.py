@@ -1,4 +1,4 @@
-"""The compiled engine (issue 11): numba kernels with the numpy reference's interface.
+"""The compiled engine: numba kernels with the numpy reference's interface.
 
     controller, ideal_stepper_cls, boid_stepper_cls = make_engine(scenario, "compiled")
     stepper = ideal_stepper_cls(controller)       # .step(t, cars, boids, ev, dt), .splits
@@ -43,7 +43,7 @@ with cache_location(Path(__file__).resolve().parent):
     from .readout import CompiledReadout, any_collision
     from .substeps import step_until_collision
 
-from ..scenario import Scenario
+from ..scenario.spec import Scenario
 
 __all__ = [
     "CompiledAdaptiveBoidStepper",
@@ -74,8 +74,8 @@ def make_engine(scenario: Scenario, engine: str, mode: str | None = None) -> tup
     if engine == "compiled":
         return CompiledController(scenario, mode), CompiledIdealStepper, CompiledBoidStepper
     if engine == "numpy":
-        from ..controller import Controller
-        from ..integrate import BoidStepper, IdealStepper
+        from ..integration.rk4 import BoidStepper, IdealStepper
+        from ..lbcs.field import Controller
 
         return Controller(scenario, mode), IdealStepper, BoidStepper
     raise ValueError(f"unknown controller engine {engine!r}")

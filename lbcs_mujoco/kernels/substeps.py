@@ -5,7 +5,7 @@ performance.md, "The MuJoCo control period").
     steps, hit = step_until_collision(layout, collides, substeps, mocap_pos, rows, boid_pos,
                                       boid_z)
 
-`layout` (int64, LAYOUT entries) holds addresses and offsets that `mujoco_memory.py` reads
+`layout` (int64, LAYOUT entries) holds addresses and offsets that `physics/mujoco_memory.py` reads
 from the loaded MuJoCo library and checks against the Python bindings' own views: the C
 function `mj_step`, the mjModel and mjData, the offsets in mjData of `ncon` and of the
 `contact` pointer, and the size of an mjContact and the offset of its `geom` pair. This

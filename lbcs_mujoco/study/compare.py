@@ -1,4 +1,4 @@
-"""The `compare` study: the controllers of the cars on the same scenarios and seeds (issue 13).
+"""The `compare` study: the controllers of the cars on the same scenarios and seeds.
 
     python -m lbcs_mujoco compare challenge/head_on challenge/crossing4 \\
         --controllers lbcs,cbf,orca,apf --seeds 0:20 --backend mujoco --workers 4 --out DIR
@@ -56,12 +56,13 @@ from typing import Any
 import yaml
 
 from ..errors import EXIT_OK
-from ..outcomes import CLEARANCES, OUTCOMES, run_outcome
 from ..outputs import OutputDir, atomic_write_file, atomic_write_json
 from ..policies import check_available
-from ..policies.kinds import KINDS, VARIANTS
+from ..report.outcomes import CLEARANCES, OUTCOMES, run_outcome
 from ..resources import default_output_root, resolve_scenario
-from ..scenario import MAPPINGS, parse_scenario, read_scenario_text, scenario_from_dict
+from ..scenario.kinds import KINDS, VARIANTS
+from ..scenario.seeding import seeded_raw
+from ..scenario.spec import MAPPINGS, parse_scenario, read_scenario_text, scenario_from_dict
 from ..signals import SignalFlag
 from .batch import Batch, run_batch
 from .command import (
@@ -76,7 +77,7 @@ from .command import (
     with_convergence,
 )
 from .errors import StudyError
-from .grid import parse_controllers, parse_seeds, seeded_raw, with_controller
+from .grid import parse_controllers, parse_seeds, with_controller
 from .index_page import INDEX_NAME, StudyPage, pct, run_links, with_interval, write_index
 from .plots import plot_paths, plot_success
 from .runs import (

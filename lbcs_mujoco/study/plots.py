@@ -125,7 +125,7 @@ def plot_paths(path: Path, scenario: Any, paths: dict[str, Sequence[tuple[Any, b
     """One top view of `scenario` (walls, each car's start and target) with every
     controller's car paths: `paths[controller]` holds (xy (T, m, 2), is_median) per run, the
     median run drawn strong, every other seed faint."""
-    from ..plots import workspace
+    from ..report.plots import workspace
 
     plt = _pyplot()
     side = 6.5

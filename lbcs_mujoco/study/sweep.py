@@ -1,4 +1,4 @@
-"""The `sweep` study: one scenario, a grid of key-path edits, many seeds (issue 6).
+"""The `sweep` study: one scenario, a grid of key-path edits, many seeds.
 
     python -m lbcs_mujoco sweep scenarios/single_car.yaml --seeds 0:100 \\
         --vary cars[0].gains.delta=3,10 --backend ode --workers 2
@@ -38,7 +38,8 @@ from ..errors import EXIT_OK
 from ..outputs import OutputDir, atomic_write_json
 from ..policies import check_available
 from ..resources import default_output_root, resolve_scenario
-from ..scenario import parse_scenario, read_scenario_text, scenario_from_dict
+from ..scenario.seeding import seeded_raw
+from ..scenario.spec import parse_scenario, read_scenario_text, scenario_from_dict
 from ..signals import SignalFlag
 from .batch import Batch, run_batch
 from .command import (
@@ -53,7 +54,7 @@ from .command import (
     with_convergence,
 )
 from .errors import StudyError
-from .grid import Vary, grid_points, parse_seeds, parse_vary, seeded_raw, value_text
+from .grid import Vary, grid_points, parse_seeds, parse_vary, value_text
 from .index_page import INDEX_NAME, StudyPage, run_links, with_interval, write_index
 from .plots import plot_histogram, plot_rates
 from .runs import DEFAULT_KEEP, RUNS_FOLDER, keep_spec, run_cells, run_columns
