@@ -22,12 +22,11 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from lbcs_mujoco.pages.run_page import RunPage  # noqa: E402
-
 from benchmarks.common import write_results  # noqa: E402
 from lbcs_mujoco.outputs import OutputDir  # noqa: E402
 from lbcs_mujoco.pipeline import RunOptions, simulate, write_outputs  # noqa: E402
-from lbcs_mujoco.report import build_report  # noqa: E402
+from lbcs_mujoco.report.pages.run_page import RunPage  # noqa: E402
+from lbcs_mujoco.report.summary import build_report  # noqa: E402
 from lbcs_mujoco.scenario import load_scenario, scenario_from_dict  # noqa: E402
 
 WAYS = {"kept_now": RunOptions(backend="ode", video=False, plots=False, failure_plot=True,

@@ -49,5 +49,6 @@ def test_the_probe_sees_the_heavy_modules_a_study_and_a_run_import() -> None:
     """The negative control: the study summary's intervals, the plots, the pages and the
     compiled kernels each bring one of them in, and the probe reports all four."""
     first = ("from lbcs_mujoco.study.stats import wilson_interval; wilson_interval(3, 10)\n"
-             "import lbcs_mujoco.plots, lbcs_mujoco.pages, lbcs_mujoco.kernels.engine")
+             "import lbcs_mujoco.report.plots, lbcs_mujoco.report.pages\n"
+             "import lbcs_mujoco.kernels.engine")
     assert heavy_modules_after(["list"], first) == sorted(HEAVY)

@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 from conftest import REPO, make_scenario
 
-from lbcs_mujoco import mujoco_backend, mujoco_memory
 from lbcs_mujoco.kernels.substeps import DATA, NCON_AT
+from lbcs_mujoco.physics import mujoco_memory, mujoco_physics
 from lbcs_mujoco.scenario import load_scenario
 from lbcs_mujoco.simulation import Simulation
 
@@ -73,7 +73,7 @@ def test_negative_control_a_scan_blind_to_colliding_geoms_loses_the_crash(monkey
     with monkeypatch.context() as patch:
         python_loop(patch)
         _, reference = run(WALL_CRASH, 1200)
-    monkeypatch.setattr(mujoco_backend.ContactLog, "collides",
+    monkeypatch.setattr(mujoco_physics.ContactLog, "collides",
                         property(lambda log: np.zeros_like(log._collides)))
     _, compiled = run(WALL_CRASH, 1200)
     assert reference["collisions"] and not compiled["collisions"]

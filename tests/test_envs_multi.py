@@ -29,8 +29,8 @@ from lbcs_mujoco.envs.multi import (
 )
 from lbcs_mujoco.envs.observation import CarObservations
 from lbcs_mujoco.scenario import scenario_from_dict
+from lbcs_mujoco.scenario.seeding import seeded_raw
 from lbcs_mujoco.simulation import Simulation
-from lbcs_mujoco.study.grid import seeded_raw
 
 HEAVY = {"large_swarm", "crowd_1000"}  # 1000 boids: their API runs are slow
 MULTI_CAR = [path for path in sorted([*REPO.glob("scenarios/*.yaml"),

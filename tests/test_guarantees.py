@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 import yaml
 from conftest import REPO, make_scenario
-from lbcs_mujoco.controller import Controller
-from lbcs_mujoco.options import guard_sigma
 from test_baselines import run
 
+from lbcs_mujoco.lbcs.field import Controller
+from lbcs_mujoco.lbcs.options import guard_sigma
 from lbcs_mujoco.policies.escape import SUB_GOALS_PER_CAR, Escape
 from lbcs_mujoco.policies.lbcs import LbcsPolicy
 from lbcs_mujoco.scenario import scenario_from_dict

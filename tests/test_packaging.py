@@ -240,7 +240,7 @@ def test_every_page_template_and_script_ships():
     """The wheel holds every file the pages read (templates, style, the pages' scripts)."""
     from fnmatch import fnmatch
 
-    patterns = PYPROJECT["tool"]["setuptools"]["package-data"]["lbcs_mujoco.pages"]
+    patterns = PYPROJECT["tool"]["setuptools"]["package-data"]["lbcs_mujoco.report.pages"]
     folder = REPO / "lbcs_mujoco" / "pages"
     shipped = [path.relative_to(folder).as_posix() for path in (folder / "templates").iterdir()]
     assert {"templates/explore.js", "templates/table.js", "templates/run.html"} <= set(shipped)

@@ -7,11 +7,11 @@ import json
 import numpy as np
 import pytest
 from conftest import make_scenario, run_cli, scenario_dict
-from lbcs_mujoco.failure_plot import failed_cars, failure_figure
 from PIL import Image
 
 from lbcs_mujoco.outputs import OutputDir
 from lbcs_mujoco.pipeline import RunOptions, run_scenario, simulate
+from lbcs_mujoco.report.failure_plot import failed_cars, failure_figure
 from lbcs_mujoco.report.plots import (
     PLOT_NAMES,
     TRACKING_NAME,

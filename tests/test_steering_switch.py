@@ -11,13 +11,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from conftest import make_scenario
-from lbcs_mujoco.adaptive import AdaptiveHeldSigmaStepper
-from lbcs_mujoco.controller import Controller
-from lbcs_mujoco.ode import initial_state
 
-from lbcs_mujoco import steering_switch
 from lbcs_mujoco.errors import IntegratorError
+from lbcs_mujoco.integration import steering_switch
+from lbcs_mujoco.integration.dopri5_steppers import AdaptiveHeldSigmaStepper
 from lbcs_mujoco.kernels import CompiledAdaptiveHeldSigmaStepper, CompiledController
+from lbcs_mujoco.lbcs.field import Controller
+from lbcs_mujoco.physics.base import initial_state
 
 KAPPA = np.array([0.8])
 DT = 0.01

@@ -89,7 +89,7 @@ class ChassisForceMapping(Actuation):
         # call (kernels.chassis) of the same arithmetic; `forces` is the readable reference.
         self._kernel = None
         if engine == "compiled" and not self.steered:
-            from .kernels import chassis_apply, compile_kernels
+            from ..kernels import chassis_apply, compile_kernels
 
             compile_kernels("core")
             self._kernel = chassis_apply

@@ -1,7 +1,7 @@
 """Offscreen OpenGL for MuJoCo: choose the backend before `import mujoco`, then check it works.
 
     import lbcs_mujoco                 # its __init__ calls gl.configure_gl() first
-    from lbcs_mujoco import gl
+    from lbcs_mujoco.physics import gl
     gl.check_rendering()               # raises RenderUnavailable (one line) if nothing renders
 
 `configure_gl` only sets `MUJOCO_GL`; it never creates a GL context, so physics and `--no-video`

@@ -56,7 +56,8 @@ def caption(name: str) -> str:
 @cache
 def table_script() -> str:
     """The runs table's sorting and filtering (templates/table.js), inlined."""
-    return (files("lbcs_mujoco.pages") / "templates" / "table.js").read_text(encoding="utf-8")
+    script = files("lbcs_mujoco.report.pages") / "templates" / "table.js"
+    return script.read_text(encoding="utf-8")
 
 
 @dataclass

@@ -78,7 +78,8 @@ def rerun_command(argv: list[str]) -> str:
 @cache
 def explore_script() -> str:
     """The page's own script (templates/explore.js), inlined."""
-    return (files("lbcs_mujoco.pages") / "templates" / "explore.js").read_text(encoding="utf-8")
+    script = files("lbcs_mujoco.report.pages") / "templates" / "explore.js"
+    return script.read_text(encoding="utf-8")
 
 
 def car_rows(report: dict[str, Any]) -> list[tuple[str, list[Any]]]:
