@@ -241,7 +241,7 @@ def test_every_page_template_and_script_ships():
     from fnmatch import fnmatch
 
     patterns = PYPROJECT["tool"]["setuptools"]["package-data"]["lbcs_mujoco.report.pages"]
-    folder = REPO / "lbcs_mujoco" / "pages"
+    folder = REPO / "lbcs_mujoco" / "report" / "pages"
     shipped = [path.relative_to(folder).as_posix() for path in (folder / "templates").iterdir()]
     assert {"templates/explore.js", "templates/table.js", "templates/run.html"} <= set(shipped)
     assert all(any(fnmatch(name, p) for p in patterns) for name in shipped), shipped
