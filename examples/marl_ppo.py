@@ -1,7 +1,7 @@
 """Shared-parameter PPO on crossing's two cars, against LbCS and the baselines on the same seeds.
 
     pip install -e ".[marl]" torch stable-baselines3      # torch and SB3: not in any extra
-    python examples/marl_ppo.py --timesteps 100000 --seeds 20 --out marl_ppo.json
+    python examples/marl_ppo.py --timesteps 200000 --seeds 20 --out OUT/marl_ppo.json
 
 One policy drives every car (parameter sharing: supersuit turns the PettingZoo env into a
 vector env with one slot per car, stable-baselines3's PPO trains on all of them). The policy
@@ -144,7 +144,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default="crossing")
     parser.add_argument("--backend", default="ode", choices=("ode", "mujoco"))
-    parser.add_argument("--timesteps", type=int, default=100_000,
+    parser.add_argument("--timesteps", type=int, default=200_000,
                         help="PPO's budget in agent decisions (each REPEAT control periods)")
     parser.add_argument("--seeds", type=int, default=20, help="evaluation seeds 0..N-1")
     parser.add_argument("--train-seed", type=int, default=1000,
@@ -170,6 +170,7 @@ def main() -> None:
     model.learn(total_timesteps=args.timesteps)
     train_s = time.perf_counter() - started
     print(f"trained {model.num_timesteps} agent decisions in {train_s:.0f} s", file=sys.stderr)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
     model.save(args.out.with_suffix(".zip"))  # the policy, beside the results
 
     seeds = list(range(args.seeds))
