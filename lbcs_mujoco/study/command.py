@@ -1,12 +1,19 @@
-"""What every study command (sweep, compare, study robustness) does around its batch.
+"""What every study (sweep, compare, study robustness) does around its batch: the one skeleton
+each study fills in with its plan, its row columns and its summary.
 
     return guarded(_cmd_sweep, args)                  # one-line errors with the exit codes
     check_options(args)                               # --workers, --ray-address, --engine
     out = prepare_out(args, default_dir, CSV_NAME, SPEC_NAME, plan.fingerprint)
     with SignalFlag() as flag:
-        outcome = run_x(plan, out, ..., progress=progress_choice(args), should_stop=flag.reason)
-    if (status := unfinished(outcome, len(plan.tasks), "sweep")) is not None:
-        return status
+        batch = run_x(plan, out, ..., progress=progress_choice(args), should_stop=flag.reason)
+    return finish_command(args, batch, len(plan.tasks), "sweep", out, format_summary)
+
+    # inside run_x:
+    store = open_store(out, files, plan.fingerprint, header, key, spec, "a different sweep ...")
+    tasks = with_keep(out, keep, plan.tasks, lambda task: (task["point"], task["seed"]))
+    batch = run_batch(run_task, tasks, store, ...)
+    if batch.complete:
+        batch.summary = summary            # the study's own, with `timing(batch, ...)`
 
 Exit codes: 2 bad input (a scenario key, an output folder, a study option), 1 an engine broke
 or the batch did not complete, 130/143 interrupted (rerunning resumes).
@@ -16,16 +23,69 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_SIGNAL, ScenarioError
-from ..outputs import OutputDir, OutputDirError
+from ..errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGNAL, ScenarioError
+from ..outputs import OutputDir, OutputDirError, atomic_write_json
 from .engines import EngineError, check_engine
 from .errors import StudyError
-from .runs import DEFAULT_KEEP, KEEP_CHOICES
-from .store import fingerprint, holds_other_study
+from .index_page import INDEX_NAME
+from .runs import DEFAULT_KEEP, KEEP_CHOICES, RUNS_FOLDER, keep_spec
+from .store import RowStore, fingerprint, holds_other_study
+
+
+@dataclass(frozen=True)
+class StudyFiles:
+    """The two files a study keeps its runs in: the row store (CSV) and its spec (JSON)."""
+
+    csv: str
+    spec: str
+
+
+def open_store(out: OutputDir, files: StudyFiles, study_fingerprint: str, header: list[str],
+               key: Sequence[str], spec: dict[str, Any], different: str) -> RowStore:
+    """The study's row store in `out`, loaded (a rerun resumes it), with the spec written
+    beside it (its `fingerprint` and `columns` added) and the store and runs folder claimed.
+    A folder that holds another study is a StudyError: `different`, then what to do."""
+    if holds_other_study(out.path, files.csv, files.spec, study_fingerprint):
+        raise StudyError(f"{out.path}: holds {different}; choose another --out, or pass "
+                         "--force to start over")
+    store = RowStore(out.path / files.csv, header, key)
+    store.load()
+    atomic_write_json(out.file(files.spec),
+                      {"fingerprint": study_fingerprint, **spec, "columns": header})
+    out.claim(files.csv, RUNS_FOLDER)
+    return store
+
+
+def with_keep(out: OutputDir, keep: str, tasks: Sequence[dict],
+              name_parts: Callable[[dict], tuple]) -> list[dict]:
+    """The tasks, each carrying where its run keeps its folder (`runs.keep_spec`)."""
+    return [{**task, "keep": keep_spec(out, keep, *name_parts(task))} for task in tasks]
+
+
+def timing(batch: Any, engine: str, workers: int | None, **extra: Any) -> dict[str, Any]:
+    """A summary's `timing`: the engine, the runs run now and kept, the batch's wall time."""
+    return {"engine": engine, "workers": workers, "ran": batch.ran, "kept": batch.kept,
+            "wall_s": batch.wall_s, **extra}
+
+
+def finish_command(args: argparse.Namespace, batch: Any, total: int, what: str,
+                   out: OutputDir, console: Callable[[dict], str]) -> int:
+    """A study command's end: the exit status of an unfinished batch, else the console summary
+    (unless --quiet), the loud line of unconverged runs, and where the outputs and page are."""
+    if (status := unfinished(batch, total, what)) is not None:
+        return status
+    summary = batch.summary or {}
+    if not args.quiet:
+        print(console(summary))
+    warn_unconverged(summary)
+    print(f"outputs: {out.path}")
+    print(f"page: {out.path / INDEX_NAME}")
+    return EXIT_OK
 
 
 def guarded(body: Callable[[argparse.Namespace], int], args: argparse.Namespace) -> int:

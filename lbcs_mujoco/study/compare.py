@@ -55,7 +55,6 @@ from typing import Any
 
 import yaml
 
-from ..errors import EXIT_OK
 from ..outputs import OutputDir, atomic_write_file, atomic_write_json
 from ..policies import check_available
 from ..report.outcomes import CLEARANCES, OUTCOMES, run_outcome
@@ -66,26 +65,27 @@ from ..scenario.spec import MAPPINGS, parse_scenario, read_scenario_text, scenar
 from ..signals import SignalFlag
 from .batch import Batch, run_batch
 from .command import (
+    StudyFiles,
     add_convergence_option,
     add_keep_option,
     check_options,
+    finish_command,
     guarded,
+    open_store,
     prepare_out,
     progress_choice,
-    unfinished,
-    warn_unconverged,
+    timing,
     with_convergence,
+    with_keep,
 )
 from .errors import StudyError
 from .grid import parse_controllers, parse_seeds, with_controller
-from .index_page import INDEX_NAME, StudyPage, pct, run_links, with_interval, write_index
+from .index_page import StudyPage, pct, run_links, with_interval, write_index
 from .plots import plot_paths, plot_success
 from .runs import (
     DEFAULT_KEEP,
     NUMERICS_COLUMNS,
-    RUNS_FOLDER,
     cell,
-    keep_spec,
     numerics_cells,
     run_folder,
     run_report,
@@ -99,9 +99,10 @@ from .stats import (
     quantiles,
     wilson_interval,
 )
-from .store import RowStore, fingerprint, holds_other_study
+from .store import RowStore, fingerprint
 
 CSV_NAME, SPEC_NAME = "compare.csv", "compare.json"
+FILES = StudyFiles(CSV_NAME, SPEC_NAME)
 SUMMARY_NAME, MARKDOWN_NAME = "summary.json", "summary.md"
 SPEC_VERSION = 1
 KEY = (("scenario", str), ("controller", str), ("seed", int))
@@ -485,29 +486,21 @@ def run_compare(plan: Plan, out: OutputDir, engine: str = "local", workers: int 
                 keep: str = DEFAULT_KEEP) -> Batch:
     """Run the missing runs of `plan` into `out`; then the summary, tables, plots and
     index.html. `keep`: which runs keep their folder (runs.KEEP_CHOICES)."""
-    if holds_other_study(out.path, CSV_NAME, SPEC_NAME, plan.fingerprint):
-        raise StudyError(f"{out.path}: holds a different comparison (scenarios, controllers, "
-                         "backend or mapping changed); choose another --out, or pass --force "
-                         "to start over")
-    store = RowStore(out.path / CSV_NAME, HEADER, KEY)
-    store.load()
-    atomic_write_json(out.file(SPEC_NAME), {
-        "fingerprint": plan.fingerprint, "scenarios": [e.name for e in plan.scenarios],
+    store = open_store(out, FILES, plan.fingerprint, HEADER, KEY, {
+        "scenarios": [e.name for e in plan.scenarios],
         "sources": [e.source for e in plan.scenarios], "controllers": plan.controllers,
         "backend": plan.backend, "mapping": plan.mapping,
-        "seeds": f"{plan.seeds.start}:{plan.seeds.stop}", "columns": HEADER})
-    out.claim(CSV_NAME, RUNS_FOLDER)
-    tasks = [{**task, "keep": keep_spec(out, keep, task["scenario"], task["controller"],
-                                        f"seed{task['seed']}")} for task in plan.tasks]
+        "seeds": f"{plan.seeds.start}:{plan.seeds.stop}"},
+        "a different comparison (scenarios, controllers, backend or mapping changed)")
+    tasks = with_keep(out, keep, plan.tasks, lambda task: (task["scenario"], task["controller"],
+                                                           f"seed{task['seed']}"))
     batch = run_batch(run_task, tasks, store, label=f"compare [{plan.backend}]",
                       engine=engine, workers=workers, ray_address=ray_address,
                       progress=progress, should_stop=should_stop)
     if batch.complete:
         summary = summarize(plan, store.rows)
         run_wall = sum(floats([store.rows[store.key_of(t)] for t in tasks], "wall_s"))
-        summary["timing"] = {"engine": engine, "workers": workers, "ran": batch.ran,
-                             "kept": batch.kept, "wall_s": batch.wall_s,
-                             "runs_wall_s": run_wall}
+        summary["timing"] = timing(batch, engine, workers, runs_wall_s=run_wall)
         atomic_write_json(out.file(SUMMARY_NAME), summary)
         atomic_write_file(out.file(MARKDOWN_NAME),
                           lambda tmp: tmp.write_text(format_markdown(summary), encoding="utf-8"))
@@ -539,14 +532,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         result = run_compare(plan, out, engine=args.engine, workers=args.workers,
                              ray_address=args.ray_address, progress=progress_choice(args),
                              should_stop=flag.reason, keep=args.keep_runs)
-    if (status := unfinished(result, len(plan.tasks), "comparison")) is not None:
-        return status
-    if not args.quiet:
-        print(format_console(result.summary or {}))
-    warn_unconverged(result.summary)
-    print(f"outputs: {out.path}")
-    print(f"page: {out.path / INDEX_NAME}")
-    return EXIT_OK
+    return finish_command(args, result, len(plan.tasks), "comparison", out, format_console)
 
 
 def add_compare_parser(subparsers: Any) -> argparse.ArgumentParser:

@@ -35,7 +35,7 @@ from typing import Any
 
 import yaml
 
-from ..errors import EXIT_BAD_INPUT, EXIT_OK
+from ..errors import EXIT_BAD_INPUT
 from ..outputs import OutputDir, atomic_write_file, atomic_write_json
 from ..resources import default_output_root, resolve_scenario
 from ..scenario.faults import SENSOR_CHANNELS
@@ -44,15 +44,18 @@ from ..scenario.spec import MAPPINGS, parse_scenario, read_scenario_text, scenar
 from ..signals import SignalFlag
 from .batch import Batch, run_batch
 from .command import (
+    StudyFiles,
     add_convergence_option,
     add_keep_option,
     check_options,
+    finish_command,
     guarded,
+    open_store,
     prepare_out,
     progress_choice,
-    unfinished,
-    warn_unconverged,
+    timing,
     with_convergence,
+    with_keep,
 )
 from .errors import StudyError
 from .grid import (
@@ -63,14 +66,15 @@ from .grid import (
     value_text,
     with_controller,
 )
-from .index_page import INDEX_NAME, StudyPage, pct, run_links, with_interval, write_index
+from .index_page import StudyPage, pct, run_links, with_interval, write_index
 from .plots import plot_rate_curves
-from .runs import DEFAULT_KEEP, RUNS_FOLDER, keep_spec, run_cells, run_columns
+from .runs import DEFAULT_KEEP, run_cells, run_columns
 from .stats import missed_kinds, outcome, outcome_rates
-from .store import RowStore, fingerprint, holds_other_study
+from .store import RowStore, fingerprint
 
 CSV_NAME, SPEC_NAME, SUMMARY_NAME, REPORT_NAME = ("robustness.csv", "robustness.json",
                                                   "summary.json", "summary.md")
+FILES = StudyFiles(CSV_NAME, SPEC_NAME)
 SPEC_VERSION = 1
 KEY = (("fault", str), ("level", float), ("controller", str), ("seed", int))
 BREAK_SUCCESS = 0.9  # the break point: the first level whose success rate is below this
@@ -305,28 +309,21 @@ def run_robustness(plan: Plan, out: OutputDir, engine: str = "local",
                    keep: str = DEFAULT_KEEP) -> Batch:
     """Run the plan's missing runs into `out`; then the summaries, plots and index.html.
     `keep`: which runs keep their folder (runs.KEEP_CHOICES)."""
-    store = RowStore(out.path / CSV_NAME, plan.header, KEY)
-    if holds_other_study(out.path, CSV_NAME, SPEC_NAME, plan.fingerprint):
-        raise StudyError(f"{out.path}: holds a different robustness study; choose another "
-                         "--out, or pass --force to start over")
-    store.load()
-    atomic_write_json(out.file(SPEC_NAME), {
-        "fingerprint": plan.fingerprint, "scenario": plan.name, "source": plan.source,
-        "backend": plan.backend, "mapping": plan.mapping, "controllers": plan.controllers,
+    store = open_store(out, FILES, plan.fingerprint, plan.header, KEY, {
+        "scenario": plan.name, "source": plan.source, "backend": plan.backend,
+        "mapping": plan.mapping, "controllers": plan.controllers,
         "faults": {f.name: list(f.levels) for f in plan.faults},
-        "seeds": f"{plan.seeds.start}:{plan.seeds.stop}", "columns": plan.header})
-    out.claim(CSV_NAME, RUNS_FOLDER)
-    tasks = [{**task, "keep": keep_spec(out, keep, task["fault"], task["level"],
-                                        task["controller"], f"seed{task['seed']}")}
-             for task in plan.tasks]
+        "seeds": f"{plan.seeds.start}:{plan.seeds.stop}"}, "a different robustness study")
+    tasks = with_keep(out, keep, plan.tasks, lambda task: (task["fault"], task["level"],
+                                                           task["controller"],
+                                                           f"seed{task['seed']}"))
     batch = run_batch(run_task, tasks, store,
                       label=f"robustness {plan.name} [{plan.backend}]", engine=engine,
                       workers=workers, ray_address=ray_address, progress=progress,
                       should_stop=should_stop)
     if batch.complete:
         summary = summarize(plan, store.rows)
-        summary["timing"] = {"engine": engine, "workers": workers, "ran": batch.ran,
-                             "kept": batch.kept, "wall_s": batch.wall_s}
+        summary["timing"] = timing(batch, engine, workers)
         summary["plots"] = write_plots(plan, summary, out)
         atomic_write_json(out.file(SUMMARY_NAME), summary)
         text = format_markdown(summary)
@@ -361,14 +358,7 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
         batch = run_robustness(plan, out, engine=args.engine, workers=args.workers,
                                ray_address=args.ray_address, progress=progress_choice(args),
                                should_stop=flag.reason, keep=args.keep_runs)
-    if (status := unfinished(batch, len(plan.tasks), "study")) is not None:
-        return status
-    if not args.quiet:
-        print(format_markdown(batch.summary))
-        print(f"outputs: {out.path}")
-        print(f"page: {out.path / INDEX_NAME}")
-    warn_unconverged(batch.summary)
-    return EXIT_OK
+    return finish_command(args, batch, len(plan.tasks), "study", out, format_markdown)
 
 
 def add_study_parser(subparsers: Any) -> argparse.ArgumentParser:

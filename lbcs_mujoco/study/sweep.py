@@ -34,7 +34,6 @@ from typing import Any
 
 import yaml
 
-from ..errors import EXIT_OK
 from ..outputs import OutputDir, atomic_write_json
 from ..policies import check_available
 from ..resources import default_output_root, resolve_scenario
@@ -43,25 +42,29 @@ from ..scenario.spec import parse_scenario, read_scenario_text, scenario_from_di
 from ..signals import SignalFlag
 from .batch import Batch, run_batch
 from .command import (
+    StudyFiles,
     add_convergence_option,
     add_keep_option,
     check_options,
+    finish_command,
     guarded,
+    open_store,
     prepare_out,
     progress_choice,
-    unfinished,
-    warn_unconverged,
+    timing,
     with_convergence,
+    with_keep,
 )
 from .errors import StudyError
 from .grid import Vary, grid_points, parse_seeds, parse_vary, value_text
-from .index_page import INDEX_NAME, StudyPage, run_links, with_interval, write_index
+from .index_page import StudyPage, run_links, with_interval, write_index
 from .plots import plot_histogram, plot_rates
-from .runs import DEFAULT_KEEP, RUNS_FOLDER, keep_spec, run_cells, run_columns
+from .runs import DEFAULT_KEEP, run_cells, run_columns
 from .stats import QUANTILES, floats, outcome, outcome_rates, summarize_group
-from .store import RowStore, fingerprint, holds_other_study
+from .store import RowStore, fingerprint
 
 CSV_NAME, SPEC_NAME, SUMMARY_NAME = "sweep.csv", "sweep.json", "summary.json"
+FILES = StudyFiles(CSV_NAME, SPEC_NAME)
 HIST_NAME = "min_clearance_hist.png"
 SPEC_VERSION = 1
 KEY = (("point", int), ("seed", int))
@@ -228,28 +231,21 @@ def run_sweep(plan: Plan, out: OutputDir, engine: str = "local", workers: int | 
               keep: str = DEFAULT_KEEP) -> Batch:
     """Run the missing runs of `plan` into `out`; writes CSV rows, then summary, plots and
     index.html. `keep`: which runs keep their folder (runs.KEEP_CHOICES)."""
-    store = RowStore(out.path / CSV_NAME, plan.header, KEY)
-    if holds_other_study(out.path, CSV_NAME, SPEC_NAME, plan.fingerprint):
-        raise StudyError(f"{out.path}: holds a different sweep (scenario, backend, --vary or "
-                         "--jitter changed); choose another --out, or pass --force to start over")
-    store.load()
-    atomic_write_json(out.file(SPEC_NAME), {
-        "fingerprint": plan.fingerprint, "scenario": plan.name, "source": plan.source,
-        "backend": plan.backend, "jitter": plan.jitter,
-        "vary": {v.key: [value_text(x) for x in v.values] for v in plan.varies},
-        "seeds": f"{plan.seeds.start}:{plan.seeds.stop}", "columns": plan.header})
-    out.claim(CSV_NAME, RUNS_FOLDER)
-    tasks = [{**task, "keep": keep_spec(out, keep, f"point{task['point']}", f"seed{task['seed']}")}
-             for task in plan.tasks]
+    store = open_store(out, FILES, plan.fingerprint, plan.header, KEY, {
+        "scenario": plan.name, "source": plan.source, "backend": plan.backend,
+        "jitter": plan.jitter, "vary": {v.key: [value_text(x) for x in v.values]
+                                        for v in plan.varies},
+        "seeds": f"{plan.seeds.start}:{plan.seeds.stop}"},
+        "a different sweep (scenario, backend, --vary or --jitter changed)")
+    tasks = with_keep(out, keep, plan.tasks,
+                      lambda task: (f"point{task['point']}", f"seed{task['seed']}"))
     batch = run_batch(run_task, tasks, store, label=f"sweep {plan.name} [{plan.backend}]",
                       engine=engine, workers=workers, ray_address=ray_address,
                       progress=progress, should_stop=should_stop)
     if batch.complete:
         summary = summarize(plan, store.rows)
-        summary["timing"] = {"engine": engine, "workers": workers, "ran": batch.ran,
-                             "kept": batch.kept, "wall_s": batch.wall_s,
-                             "runs_per_s": batch.ran / batch.wall_s
-                             if batch.ran and batch.wall_s else None}
+        summary["timing"] = timing(batch, engine, workers, runs_per_s=batch.ran / batch.wall_s
+                                   if batch.ran and batch.wall_s else None)
         atomic_write_json(out.file(SUMMARY_NAME), summary)
         write_plots(plan, store.rows, out)
         write_page(plan, summary, store.rows, tasks, out, store)
@@ -281,15 +277,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         batch = run_sweep(plan, out, engine=args.engine, workers=args.workers,
                             ray_address=args.ray_address, progress=progress_choice(args),
                             should_stop=flag.reason, keep=args.keep_runs)
-    if (status := unfinished(batch, len(plan.tasks), "sweep")) is not None:
-        return status
-    summary = batch.summary or {}
-    if not args.quiet:
-        print(format_summary(summary))
-    warn_unconverged(summary)
-    print(f"outputs: {out.path}")
-    print(f"page: {out.path / INDEX_NAME}")
-    return EXIT_OK
+    return finish_command(args, batch, len(plan.tasks), "sweep", out, format_summary)
 
 
 def format_summary(summary: dict) -> str:
