@@ -273,3 +273,64 @@ def test_bound_ii_reports_the_standstill_it_leaves_out() -> None:
     moving = next(c for c in run(straight_run({}, duration=10.0))["claims"]
                   if c["id"] == "bound_ii")["evidence"]
     assert moving["standstill_fraction"][0] < 0.01
+
+
+# -- the steering limit's extra term, and a flipped range term ---------------------------------
+
+
+def test_steering_limit_term_is_never_positive_and_a_wrong_side_can_be() -> None:
+    """Along the steering-limited motion dL/dt gains w g2 (w' - sigma2) <= 0 (docs/math.md,
+    "The steering limit"), states on, inside and at the limit; the negative control follows
+    the limit on the wrong side (w' = max(sigma2, ...) on the upper limit) and turns it
+    positive."""
+    from lbcs_mujoco.controller import steering_limited_car_derivative
+
+    rng = np.random.default_rng(1)
+    n, kappa, half = 4000, np.full(4000, 0.4), np.full(4000, 0.8)
+    cars = np.zeros((n, 5))
+    cars[:, 2] = rng.uniform(-3, 3, n)
+    cars[:, 3] = rng.uniform(-1, 1, n)
+    bound = kappa * np.abs(cars[:, 3])
+    cars[:, 4] = bound * rng.choice([-1.0, 1.0, 0.5, -0.5], n)  # on either limit, or inside
+    sigma = rng.uniform(-2, 2, (n, 2))
+    g2 = 1 + rng.exponential(5, n)
+    w_dot = steering_limited_car_derivative(cars, sigma, half, kappa)[:, 4]
+    assert np.max(cars[:, 4] * g2 * (w_dot - sigma[:, 1])) <= 0
+    assert np.any(w_dot != sigma[:, 1])
+    limit_rate = kappa * np.where(cars[:, 3] >= 0, sigma[:, 0], -sigma[:, 0])
+    wrong = np.where(cars[:, 4] >= bound, np.maximum(sigma[:, 1], limit_rate), sigma[:, 1])
+    assert np.max(cars[:, 4] * g2 * (wrong - sigma[:, 1])) > 0
+
+
+def test_a_flipped_range_term_fails_the_gradient_check(monkeypatch) -> None:
+    """The negative control of the ranged barrier's gradient: with the sign of -psi'(S)
+    flipped in the law, the analytic gradient no longer matches finite differences of L."""
+    from test_controller import (
+        analytic_car_gradient,
+        numeric_gradient,
+        random_valid_state,
+        relative_error,
+    )
+    from test_variants import multi
+
+    import lbcs_mujoco.controller as controller_module
+    from lbcs_mujoco.options import ranged_reciprocal
+
+    scenario = multi({"avoid_range": 12.0})
+    cars, boids = random_valid_state(Controller(scenario), scenario, np.random.default_rng(0))
+
+    def check() -> float:
+        controller = Controller(scenario)
+        ev = controller.evaluate(cars, boids)
+        fd_cars, fd_boids = numeric_gradient(controller, cars, boids)
+        return max(relative_error(analytic_car_gradient(ev, cars), fd_cars),
+                   relative_error(ev.boid_grad, fd_boids))
+
+    assert check() <= 1e-6
+
+    def flipped(S, cutoff):
+        psi, slope = ranged_reciprocal(S, cutoff)
+        return psi, -slope
+
+    monkeypatch.setattr(controller_module, "ranged_reciprocal", flipped)
+    assert check() > 1e-3
