@@ -23,7 +23,7 @@ The options beyond the paper that change L or the laws (`controller.params` of t
 options.py, docs/math.md "Options beyond the paper"), all off by default: `avoid_range` and
 `car_range` (each 1/S, 1/M a C2 ranged barrier psi), `weight_floor` (W_i = R_i + r0 weights
 boid i's avoidance terms), `circulation` (sigma += c (-w / g1, v / g2)), `cruise` (a
-pseudo-Huber attraction in V), `delta_auto`, `speed_guard` (sigma limited on the side of the
+pseudo-Huber distance in V and G), `delta_auto`, `speed_guard` (sigma limited on the side of the
 motion, which adds a term <= 0 to dL/dt); `retargeted` gives the L of other targets (the
 `escape` sub-goals). With every option off each expression is the paper's, in its order.
 
@@ -134,7 +134,7 @@ class Controller:
         self.tau, self.varphi, self.xi = cars.tau, cars.varphi, cars.xi
         # The options beyond the paper (options.py, docs/math.md), all off by default.
         self.options = options = LbcsOptions.of(scenario)
-        # `cruise`: the scale c of the pseudo-Huber attraction (None: the paper's d^2 / 2)
+        # `cruise`: the scale c of the pseudo-Huber distance in V and G (None: the paper's d^2 / 2)
         self.cruise_scale = 2.0 * options.cruise * cars.v_max if options.cruise > 0 else None
         self.weight_floor, self.circulation = options.weight_floor, options.circulation
         # `speed_guard` g: the caps (1 - g) (v_max, w_max) and the rate 1/dt of the guard

@@ -69,7 +69,8 @@ _LBCS = {
                     "2 sqrt(1 + K) at the target: far from it the car cruises at about "
                     "(1 + K) f v_max and it ends critically damped; 0: off"),
     "escape": Param(0.0, 0.0, doc="dwell T, s: a car held T seconds short of its target "
-                    "switches to a sub-goal beside its path, and back (docs/math.md); 0: off"),
+                    "switches to a sub-goal beside its path, and back, at most 4 times per car "
+                    "(docs/math.md); 0: off"),
     "delta_auto": Param(0.0, 0.0, doc="f: delta_1 set to max(2, |start - target| / (f v_max)), "
                         "so the car cruises below f v_max, off its speed barrier; 0: off"),
 }
