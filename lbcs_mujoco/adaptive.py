@@ -15,9 +15,7 @@ What each system is (docs/numerics.md):
   With `controller.steering_limit: clip` the slope is the steering-limited motion and every
   result is projected onto |w| <= kappa_max |v| (L may then rise: no L check).
 - held: the cars under a sigma held over the step, the boids under their law at every stage;
-  a stage or result outside the domain of L is rejected (no L check: L may rise). Under the
-  steering limit the step is split where the steering-limited slope switches
-  (steering_switch.py).
+  a stage or result outside the domain of L is rejected (no L check: L may rise).
 - boids: the boids alone, the cars held at their measured state (the MuJoCo backend between
   physics steps); only the boids' own barriers (WB, Q, S) bound the step.
 The floor of the step is the control period times 2^-20 (dopri5.FLOOR_FRACTION).
@@ -32,7 +30,6 @@ from .dopri5 import FLOOR_FRACTION, StepControl, advance
 from .errors import DivergenceError
 from .integrate import L_ROUNDOFF, lyapunov_checked
 from .scenario import Integration
-from .steering_switch import held_pieces
 
 
 class _Flat:
@@ -144,16 +141,8 @@ class AdaptiveHeldSigmaStepper(_Stepper):
 
     def step(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, sigma: np.ndarray,
              h: float) -> tuple[np.ndarray, np.ndarray, Evaluation]:
-        """Advance by h under the held sigma (m, 2); returns the state and its evaluation.
-        Under the steering limit the interval is split where the slope switches
-        (steering_switch.py)."""
-        return held_pieces(self._piece, t, car_state, boid_pos, np.asarray(sigma, dtype=float),
-                           h, self.controller.max_curvature, self.control.floor,
-                           self.control.rtol, self.control.atol)
-
-    def _piece(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, sigma: np.ndarray,
-               h: float) -> tuple[np.ndarray, np.ndarray, Evaluation]:
-        system = _IdealSystem(self, sigma, False)
+        """Advance by h under the held sigma (m, 2); returns the state and its evaluation."""
+        system = _IdealSystem(self, np.asarray(sigma, dtype=float), False)
         y0 = self.flat.pack(car_state, boid_pos)
         k0, ev = system.rate(y0)
         if k0 is None:

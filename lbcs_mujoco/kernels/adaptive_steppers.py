@@ -20,7 +20,6 @@ from ..dopri5 import DOMAIN, ERROR, FLOOR_FRACTION, LYAPUNOV, step_summary
 from ..errors import DivergenceError, IntegratorError
 from ..integrate import L_ROUNDOFF, lyapunov_checked
 from ..scenario import Integration
-from ..steering_switch import held_pieces
 from . import adaptive
 from .engine import CompiledController, compile_kernels
 from .evaluation import BAD_SHAPE
@@ -96,14 +95,9 @@ class CompiledAdaptiveHeldSigmaStepper(_CompiledAdaptive):
 
     def step(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, sigma: np.ndarray,
              h: float) -> tuple[np.ndarray, np.ndarray, Evaluation]:
-        return held_pieces(self._piece, t, car_state, boid_pos, np.asarray(sigma, dtype=float),
-                           h, self.controller.max_curvature, self.control.floor,
-                           *self.control.tol[:2])
-
-    def _piece(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, sigma: np.ndarray,
-               h: float) -> tuple[np.ndarray, np.ndarray, Evaluation]:
-        return _ideal(self, True, t, car_state, boid_pos, sigma, np.empty((self.controller.n, 2)),
-                      0.0, h)
+        ctrl = self.controller
+        return _ideal(self, True, t, car_state, boid_pos, np.asarray(sigma, dtype=float),
+                      np.empty((ctrl.n, 2)), 0.0, h)
 
 
 def _ideal(stepper: _CompiledAdaptive, held: bool, t: float, car_state: np.ndarray,
