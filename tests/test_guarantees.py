@@ -283,7 +283,7 @@ def test_steering_limit_term_is_never_positive_and_a_wrong_side_can_be() -> None
     "The steering limit"), states on, inside and at the limit; the negative control follows
     the limit on the wrong side (w' = max(sigma2, ...) on the upper limit) and turns it
     positive."""
-    from lbcs_mujoco.controller import steering_limited_car_derivative
+    from lbcs_mujoco.lbcs.field import steering_limited_car_derivative
 
     rng = np.random.default_rng(1)
     n, kappa, half = 4000, np.full(4000, 0.4), np.full(4000, 0.8)
@@ -313,8 +313,8 @@ def test_a_flipped_range_term_fails_the_gradient_check(monkeypatch) -> None:
     )
     from test_variants import multi
 
-    import lbcs_mujoco.controller as controller_module
-    from lbcs_mujoco.options import ranged_reciprocal
+    import lbcs_mujoco.lbcs.field as controller_module
+    from lbcs_mujoco.lbcs.options import ranged_reciprocal
 
     scenario = multi({"avoid_range": 12.0})
     cars, boids = random_valid_state(Controller(scenario), scenario, np.random.default_rng(0))
