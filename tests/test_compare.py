@@ -188,3 +188,18 @@ def test_sweep_controller_runs_what_compare_runs(tmp_path) -> None:
     compared = rows(tmp_path / "cmp")[0]
     assert apf["failure"] == compared["failure"]  # "car A missed its target (error ...)"
     assert apf["max_dLdt"] != lbcs["max_dLdt"] and apf["failure"] != lbcs["failure"]
+
+
+def test_l_rises_column_counts_the_l_theorem2_is_judged_on() -> None:
+    """Under escape the column counts rises of the L of the modes in force (the claim's
+    `mode_rises`), not the scenario's L, which the sub-goal modes raise by design; without
+    escape it is the scenario's. The negative control: the two differ, and each report gets
+    its own."""
+    from lbcs_mujoco.study.runs import numerics_cells
+
+    def report(**evidence):
+        return {"numerics": {"max_boid_speed": 1.0}, "lyapunov": {"rises": 17},
+                "claims": [{"id": "theorem2", "evidence": {"rises": 17, **evidence}}]}
+
+    assert numerics_cells(report(mode_rises=0))["L_rises"] == "0"
+    assert numerics_cells(report())["L_rises"] == "17"

@@ -411,7 +411,8 @@ def write_page(plan: Plan, summary: dict, rows: dict[tuple, dict[str, str]],
         files=[CSV_NAME, SUMMARY_NAME, MARKDOWN_NAME, SPEC_NAME],
         notes=["Rates over the runs (n: the seeds); metrics: median [5 %, 95 %] over the runs "
                "that have them (time to target: runs where every car arrived). L rises: "
-               "control steps at which the Lyapunov function L rose (Theorem 2 says none)."])
+               "control steps at which the Lyapunov function L rose (Theorem 2 says none; "
+               "under escape, the L of the mode in force)."])
     ordered = [(key, rows[key]) for e in plan.scenarios for kind in plan.controllers
                for seed in plan.seeds if (key := (e.name, kind, seed)) in rows]
     write_index(out, page, ordered, [name for name, _ in KEY], outcome_label,

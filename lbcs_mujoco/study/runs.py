@@ -77,12 +77,14 @@ def run_report(scenario: Scenario, backend: str, convergence: bool = False,
 
 
 def numerics_cells(report: dict) -> dict[str, str]:
-    """The NUMERICS_COLUMNS of a report: the fastest boid, how often L rose, and (after the
-    convergence check) whether the verdicts stayed."""
+    """The NUMERICS_COLUMNS of a report: the fastest boid, how often the L that theorem2 is
+    judged on rose (under escape the L of the modes in force, else the scenario's), and (after
+    the convergence check) whether the verdicts stayed."""
     numerics = report["numerics"]
     check = numerics.get("convergence")
+    theorem2 = next(c for c in report["claims"] if c["id"] == "theorem2")["evidence"]
     return {"max_boid_speed": cell(numerics["max_boid_speed"]),
-            "L_rises": cell(report["lyapunov"]["rises"]),
+            "L_rises": cell(theorem2.get("mode_rises", report["lyapunov"]["rises"])),
             "converged": cell(None if check is None else check["converged"])}
 
 
