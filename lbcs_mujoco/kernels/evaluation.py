@@ -41,16 +41,42 @@ from numba import njit
 from .jit import HELPER, INLINE, JIT
 from .steering import limited_rates
 
-# cp columns (per car)
-# KAPPA: kappa_max = tan(phi_max) / P, read under the steering limit only (steering.py);
-# CRUISE: the scale c of the `cruise` attraction (0: the paper's |p - target|^2 / 2);
-# GUARD, GUARD + 1: the `speed_guard` caps of v and w, GUARD_RATE its 1/dt (0: off)
-RV, V_MAX_SQ, W_MAX_SQ, TAU, VARPHI, XI, DELTA, TARGET, HALF_LENGTH, KAPPA, CRUISE, GUARD, \
-    GUARD_RATE = 0, 1, 2, 3, 7, 8, 10, 12, 15, 16, 17, 18, 20
-CAR_COLUMNS = 21
-# bp columns (per boid); SWARM_WEIGHT is 1/n_S of the boid's own swarm
-RB, GAMMA, ETA, BETA, SIGMA, ALPHA, SWARM_WEIGHT = 0, 1, 2, 6, 7, 8, 10
-BOID_COLUMNS = 11
+
+def column_starts(*widths: int) -> tuple[int, ...]:
+    """The first column of each block of `widths`, in order, then the total width: a packed
+    parameter row's layout read from one ordered table of widths."""
+    starts = [0]
+    for width in widths:
+        starts.append(starts[-1] + width)
+    return tuple(starts)
+
+
+# cp columns (per car), in this order and of these widths
+(RV, V_MAX_SQ, W_MAX_SQ, TAU, VARPHI, XI, DELTA, TARGET, HALF_LENGTH, KAPPA, CRUISE, GUARD,
+ GUARD_RATE, CAR_COLUMNS) = column_starts(
+    1,  # RV: the protective disk's radius rv
+    1, 1,  # V_MAX_SQ, W_MAX_SQ: v_max^2, w_max^2
+    4,  # TAU: the wall gains, left, bottom, right, top
+    1,  # VARPHI: the car-car gain
+    2,  # XI: the speed and yaw-rate bound gains
+    2,  # DELTA: the damping of v and w
+    3,  # TARGET: p_k1, p_k2, p_k3
+    1,  # HALF_LENGTH: L / 2
+    1,  # KAPPA: kappa_max = tan(phi_max) / P, read under the steering limit only (steering.py)
+    1,  # CRUISE: the scale c of the `cruise` attraction (0: the paper's |p - target|^2 / 2)
+    2,  # GUARD: the `speed_guard` caps of v and w
+    1,  # GUARD_RATE: the speed guard's 1/dt (0: off)
+)
+# bp columns (per boid)
+RB, GAMMA, ETA, BETA, SIGMA, ALPHA, SWARM_WEIGHT, BOID_COLUMNS = column_starts(
+    1,  # RB: the radius rb
+    1,  # GAMMA: the attraction to the swarm's centroid
+    4,  # ETA: the wall gains, left, bottom, right, top
+    1,  # BETA: the boid-boid gain
+    1,  # SIGMA: the boid-car gain
+    2,  # ALPHA: the mobility of x and y
+    1,  # SWARM_WEIGHT: 1/n_S of the boid's own swarm
+)
 # sp entries: workspace, cut-off radius (0: all pairs), mode (1: exact), the switch's scale
 # 1/(r_c^2 - (r_c - w)^2) (`cutoff.band_scale`; 0: no switch, the shifted truncation),
 # steering limit (1: clip), then the options beyond the paper (0: off; options.py):
