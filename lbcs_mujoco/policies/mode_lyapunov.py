@@ -7,13 +7,15 @@ in force, compared from one sample instant to the next while the modes stay the 
     modes.summary()                   # rises, largest rise, switches seen
 
 A rise is a period whose L at its end exceeds its L at its start by more than
-rtol max(1, |L_start|), the tolerance `monitor.LyapunovTracker` uses on the scenario's L.
+rtol max(1, |L_start|), the rule (`monitor.RiseCount`) the scenario's L is judged by.
 At a switch the two L differ (another target); the comparison restarts from the new mode's L.
 """
 
 from __future__ import annotations
 
 from typing import Any
+
+from ..record.monitor import RiseCount
 
 
 class ModeLyapunov:
@@ -24,10 +26,7 @@ class ModeLyapunov:
         self.reset()
 
     def reset(self) -> None:
-        self.rises = 0
-        self.max_increase = 0.0
-        self.max_increase_time: float | None = None
-        self.first_rise_time: float | None = None
+        self.count = RiseCount(self.tolerance)
         self.periods = 0
         self.mode_changes = 0
         self._start: float | None = None
@@ -37,19 +36,11 @@ class ModeLyapunov:
         `L_start`: where the modes switch at t, the new modes' L at the same state."""
         if self._start is not None:
             self.periods += 1
-            rise = L_end - self._start
-            if rise > self.max_increase:
-                self.max_increase, self.max_increase_time = rise, t
-            if rise > self.tolerance * max(1.0, abs(self._start)):
-                self.rises += 1
-                if self.first_rise_time is None:
-                    self.first_rise_time = t
+            self.count.fold(t, self._start, L_end)
         if L_start is not None:
             self.mode_changes += 1
         self._start = L_end if L_start is None else L_start
 
     def summary(self) -> dict[str, Any]:
-        return {"rises": self.rises, "rise_tolerance": self.tolerance,
-                "max_increase": self.max_increase, "max_increase_time": self.max_increase_time,
-                "first_rise_time": self.first_rise_time, "periods": self.periods,
+        return {**self.count.summary(), "periods": self.periods,
                 "mode_changes": self.mode_changes}

@@ -18,6 +18,7 @@ with the world.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -173,19 +174,43 @@ class Monitor:
                 "overlaps": len(self.boid_overlaps)}
 
 
-class LyapunovTracker:
-    """L and dL/dt over a run (docs/numerics.md, "Theorem 2 on L"): a rise is a control step
-    whose L exceeds the previous step's by more than `tolerance` max(1, |L_previous|) (the
-    run's integration.rtol, so an error-controlled integration cannot trip it); the sampled
-    dL/dt is kept as evidence."""
+class RiseCount:
+    """Rises of a Lyapunov function from one sample to the next (docs/numerics.md, "Theorem 2,
+    judged on L"): a rise is an increase beyond `tolerance` max(1, |L_before|); with the largest
+    increase and its time, and the first rise's time."""
 
     def __init__(self, tolerance: float) -> None:
         self.tolerance = tolerance
-        self.max_dLdt = -math.inf
+        self.rises = 0
         self.max_increase = 0.0
         self.max_increase_time: float | None = None
-        self.rises = 0
         self.first_rise_time: float | None = None
+
+    def fold(self, t: float, before: float, after: float) -> None:
+        """One sample's step from `before` to `after`, ending at t."""
+        rise = after - before
+        if rise > self.max_increase:
+            self.max_increase, self.max_increase_time = rise, t
+        if rise > self.tolerance * max(1.0, abs(before)):
+            self.rises += 1
+            if self.first_rise_time is None:
+                self.first_rise_time = t
+
+    def summary(self) -> dict[str, Any]:
+        return {"max_increase": self.max_increase, "max_increase_time": self.max_increase_time,
+                "rise_tolerance": self.tolerance, "rises": self.rises,
+                "first_rise_time": self.first_rise_time}
+
+
+class LyapunovTracker:
+    """L and dL/dt over a run (docs/numerics.md, "Theorem 2 on L"): a rise (`RiseCount`) is a
+    control step whose L exceeds the previous step's by more than `tolerance`
+    max(1, |L_previous|) (the run's integration.rtol, so an error-controlled integration cannot
+    trip it); the sampled dL/dt is kept as evidence."""
+
+    def __init__(self, tolerance: float) -> None:
+        self.count = RiseCount(tolerance)
+        self.max_dLdt = -math.inf
         self.positive_steps = 0
         self.steps = 0
         self.first_positive_time: float | None = None
@@ -194,13 +219,7 @@ class LyapunovTracker:
 
     def update(self, t: float, L: float, dLdt: float) -> None:
         if self.L_last is not None:
-            rise = L - self.L_last
-            if rise > self.max_increase:
-                self.max_increase, self.max_increase_time = rise, t
-            if rise > self.tolerance * max(1.0, abs(self.L_last)):
-                self.rises += 1
-                if self.first_rise_time is None:
-                    self.first_rise_time = t
+            self.count.fold(t, self.L_last, L)
         else:
             self.L_first = L
         self.L_last = L
@@ -216,11 +235,7 @@ class LyapunovTracker:
             "L_initial": self.L_first,
             "L_final": self.L_last,
             "max_dLdt": _finite_or_none(self.max_dLdt),
-            "max_increase": self.max_increase,
-            "max_increase_time": self.max_increase_time,
-            "rise_tolerance": self.tolerance,
-            "rises": self.rises,
-            "first_rise_time": self.first_rise_time,
+            **self.count.summary(),
             "positive_dLdt_fraction": self.positive_steps / self.steps if self.steps else None,
             "first_positive_dLdt_time": self.first_positive_time,
         }
