@@ -17,15 +17,16 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
-from ...physics.scene import CAR_PALETTE, SWARM_PALETTE
+from ...physics.scene import SWARM_PALETTE
 from ...record.monitor import STANDSTILL_SPEED
 from ...record.trajectory import Trajectory
 from ...scenario import Scenario
-from ..plots import clearances, symlog_linthresh
+from ..plots import car_color, clearances, symlog_linthresh
 
 MAX_POINTS = 1500
 PATH_POINTS = 600  # points per car path in the top view
@@ -56,7 +57,7 @@ def page_series(scenario: Scenario, trajectory: Trajectory,
     finite_L = L[np.isfinite(L)]
     log_L = bool(len(finite_L) and finite_L.min() > 0 and finite_L.max() / finite_L.min() > 100)
     names = list(cars.names)
-    colors = [_hex(CAR_PALETTE[k % len(CAR_PALETTE)]) for k in range(cars.count)]
+    colors = [_hex(car_color(k)) for k in range(cars.count)]
 
     def per_car(values: np.ndarray) -> list[dict[str, Any]]:
         return [{"name": name, "color": colors[k], "y": _rounded(values[:, k])}
@@ -124,6 +125,6 @@ def _rounded(values: np.ndarray) -> list[float | None]:
             for v in np.asarray(values, dtype=float).ravel()]
 
 
-def _hex(rgb: np.ndarray) -> str:
+def _hex(rgb: Sequence[float]) -> str:
     return "#" + "".join(f"{round(255 * float(c)):02x}" for c in rgb[:3])
 
