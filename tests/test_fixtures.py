@@ -29,8 +29,6 @@ from make_fixtures import (
 )
 from perturb import frozen, law_changed
 
-FIXTURES = HERE
-
 # Set in the emulated machine's process: its fingerprint differs, so the tolerance must be used.
 EXPECT_TOLERANCE = "LBCS_FIXTURES_EXPECT_TOLERANCE"
 
@@ -67,8 +65,8 @@ def test_exact_check_can_fail() -> None:
     start[0, 0] = np.nextafter(start[0, 0], np.inf)
     moved = replace(scenario, cars=replace(scenario.cars, start=frozen(start)))
     got = fixture_arrays(moved, "ode")
-    stored = fixture_arrays(scenario, "ode")
-    compare_arrays(stored, stored, fingerprint(), "ode")  # the same run passes exactly
+    stored = _stored("crossing", "ode")[0]
+    compare_arrays(stored, stored, fingerprint(), "ode")  # the same arrays pass exactly
     with pytest.raises(AssertionError):
         compare_arrays(got, stored, fingerprint(), "ode")
     assert compare_arrays(got, stored, None, "ode") == "tolerance"  # round-off is tolerated
@@ -78,9 +76,8 @@ def test_exact_check_can_fail() -> None:
 def test_toleranced_check_can_fail(backend: str, relative: float) -> None:
     """Negative control of the toleranced comparison: one constant of the law changed by the
     smallest relative amount docs/numerics.md says the backend's tolerance still detects."""
-    scenario = fixture_scenario("crossing")
-    stored = fixture_arrays(scenario, backend)
-    got = fixture_arrays(law_changed(scenario, relative), backend)
+    stored = _stored("crossing", backend)[0]
+    got = fixture_arrays(law_changed(fixture_scenario("crossing"), relative), backend)
     with pytest.raises(AssertionError, match="tolerance"):
         compare_arrays(got, stored, None, backend)
     assert TOLERANCE[backend] > 0
@@ -99,7 +96,7 @@ def _emulated_environment(cache: Path) -> dict[str, str]:
 def test_on_another_machine(tmp_path: Path) -> None:
     env = _emulated_environment(tmp_path / "numba")
     probe = subprocess.run(
-        [sys.executable, "-c", f"import sys; sys.path.insert(0, {str(FIXTURES)!r}); "
+        [sys.executable, "-c", f"import sys; sys.path.insert(0, {str(HERE)!r}); "
          "import json, machine; print(json.dumps(machine.fingerprint()))"],
         env=env, capture_output=True, text=True, check=True)
     assert probe.stdout.strip() != "" and '"numba_cpu": "generic"' in probe.stdout
