@@ -1,19 +1,17 @@
 """What every study (sweep, compare, study robustness) does around its batch: the one skeleton
 each study fills in with its plan, its row columns and its summary.
 
+    add_batch_options(parser, "renders/<name>/sweep/", "a different sweep")  # shared flags
     return guarded(_cmd_sweep, args)                  # one-line errors with the exit codes
     check_options(args)                               # --workers, --ray-address, --engine
     out = prepare_out(args, default_dir, CSV_NAME, SPEC_NAME, plan.fingerprint)
-    with SignalFlag() as flag:
-        batch = run_x(plan, out, ..., progress=progress_choice(args), should_stop=flag.reason)
-    return finish_command(args, batch, len(plan.tasks), "sweep", out, format_summary)
+    return run_command(args, run_sweep, plan, out, "sweep", format_summary)
 
-    # inside run_x:
+    # inside run_sweep(plan, out, **batch_options):
     store = open_store(out, files, plan.fingerprint, header, key, spec, "a different sweep ...")
     tasks = with_keep(out, keep, plan.tasks, lambda task: (task["point"], task["seed"]))
-    batch = run_batch(run_task, tasks, store, ...)
-    if batch.complete:
-        batch.summary = summary            # the study's own, with `timing(batch, ...)`
+    return run_study(run_task, tasks, store, label, finish, **batch_options)
+    # finish(batch) writes the study's summary (with `timing(batch, ...)`) once all rows exist
 
 Exit codes: 2 bad input (a scenario key, an output folder, a study option), 1 an engine broke
 or the batch did not complete, 130/143 interrupted (rerunning resumes).
@@ -30,6 +28,8 @@ from typing import Any
 
 from ..errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGNAL, ScenarioError
 from ..outputs import OutputDir, OutputDirError, atomic_write_json
+from ..signals import SignalFlag
+from .batch import Batch, run_batch
 from .engines import EngineError, check_engine
 from .errors import StudyError
 from .index_page import INDEX_NAME
@@ -65,6 +65,31 @@ def with_keep(out: OutputDir, keep: str, tasks: Sequence[dict],
               name_parts: Callable[[dict], tuple]) -> list[dict]:
     """The tasks, each carrying where its run keeps its folder (`runs.keep_spec`)."""
     return [{**task, "keep": keep_spec(out, keep, *name_parts(task))} for task in tasks]
+
+
+def run_study(run_task: Callable[[dict], dict], tasks: list[dict], store: RowStore,
+              label: str, finish: Callable[[Batch], dict], engine: str = "local",
+              workers: int | None = None, ray_address: str | None = None,
+              progress: bool | None = None,
+              should_stop: Callable[[], str | None] | None = None) -> Batch:
+    """Run the tasks whose rows `store` lacks (`batch.run_batch`); once every row exists,
+    `finish(batch)` writes the study's outputs and its summary becomes `batch.summary`."""
+    batch = run_batch(run_task, tasks, store, label=label, engine=engine, workers=workers,
+                      ray_address=ray_address, progress=progress, should_stop=should_stop)
+    if batch.complete:
+        batch.summary = finish(batch)
+    return batch
+
+
+def run_command(args: argparse.Namespace, run: Callable[..., Batch], plan: Any,
+                out: OutputDir, what: str, console: Callable[[dict], str]) -> int:
+    """A study command's batch under the signal flag (a stop resumes), with the engine options
+    of `args`, then `finish_command`."""
+    with SignalFlag() as flag:
+        batch = run(plan, out, engine=args.engine, workers=args.workers,
+                    ray_address=args.ray_address, progress=progress_choice(args),
+                    should_stop=flag.reason, keep=args.keep_runs)
+    return finish_command(args, batch, len(plan.tasks), what, out, console)
 
 
 def timing(batch: Any, engine: str, workers: int | None, **extra: Any) -> dict[str, Any]:
@@ -126,14 +151,6 @@ def prepare_out(args: argparse.Namespace, default_dir: Path, csv_name: str, spec
     return out
 
 
-def add_convergence_option(parser: argparse.ArgumentParser) -> None:
-    """--convergence: every run once more with finer numerics (numerics.refined_scenario)."""
-    parser.add_argument("--convergence", action="store_true",
-                        help="run every case again with finer numerics (rtol/100, or dt/2 "
-                        "under rk4; on mujoco also physics.timestep/2); the `converged` column "
-                        "says whether its outcome and claims stayed")
-
-
 def with_convergence(plan: Any, on: bool) -> Any:
     """Mark every task of `plan` for the convergence check; its fingerprint changes with it
     (a study with and one without it are different studies)."""
@@ -181,8 +198,18 @@ def unfinished(outcome: Any, total: int, what: str) -> int | None:
     return None
 
 
-def add_keep_option(parser: argparse.ArgumentParser) -> None:
-    """`--keep-runs [failed|all|none]`: which runs keep their folder (runs.keep_run)."""
+def add_batch_options(parser: argparse.ArgumentParser, default_out: str, other: str) -> None:
+    """The options every study takes after its own: the engine (--engine, --workers,
+    --ray-address), the folder (--out, default `default_out`; --keep-runs; --force over
+    `other`, e.g. "a different sweep"), the console (--quiet or --progress) and
+    --convergence (every run again with finer numerics, numerics.refined_scenario)."""
+    parser.add_argument("--engine", choices=("local", "ray"), default="local",
+                        help="local process pool (default) or Ray")
+    parser.add_argument("--workers", type=int, metavar="N",
+                        help="parallel runs (default: all cores; with a local Ray, its CPUs)")
+    parser.add_argument("--ray-address", metavar="ADDR",
+                        help="Ray cluster address (default $RAY_ADDRESS, else a local Ray)")
+    parser.add_argument("--out", metavar="DIR", help=f"output folder (default {default_out})")
     parser.add_argument("--keep-runs", nargs="?", const="all", default=DEFAULT_KEEP,
                         choices=KEEP_CHOICES, metavar="WHICH",
                         help="which runs keep their folder under DIR/runs/ (trajectory, "
@@ -190,3 +217,15 @@ def add_keep_option(parser: argparse.ArgumentParser) -> None:
                         "of a failed run; no video), each linked from DIR/index.html: all "
                         "(the default; also --keep-runs alone), failed, or none. Applies to "
                         "the runs that run now")
+    parser.add_argument("--force", action="store_true",
+                        help="write into --out even if it holds files this tool did not "
+                        f"write, or {other} (whose rows are then discarded); the same study "
+                        "always resumes")
+    bars = parser.add_mutually_exclusive_group()
+    bars.add_argument("--quiet", action="store_true", help="no progress bar or summary table")
+    bars.add_argument("--progress", action="store_true",
+                      help="draw the progress bar even when stderr is not a terminal")
+    parser.add_argument("--convergence", action="store_true",
+                        help="run every case again with finer numerics (rtol/100, or dt/2 "
+                        "under rk4; on mujoco also physics.timestep/2); the `converged` column "
+                        "says whether its outcome and claims stayed")

@@ -62,22 +62,8 @@ from ..resources import default_output_root, resolve_scenario
 from ..scenario.kinds import KINDS, VARIANTS
 from ..scenario.seeding import seeded_raw
 from ..scenario.spec import MAPPINGS, parse_scenario, read_scenario_text, scenario_from_dict
-from ..signals import SignalFlag
-from .batch import Batch, run_batch
-from .command import (
-    StudyFiles,
-    add_convergence_option,
-    add_keep_option,
-    check_options,
-    finish_command,
-    guarded,
-    open_store,
-    prepare_out,
-    progress_choice,
-    timing,
-    with_convergence,
-    with_keep,
-)
+from . import command
+from .batch import Batch
 from .errors import StudyError
 from .grid import parse_controllers, parse_seeds, with_controller
 from .index_page import StudyPage, pct, run_links, with_interval, write_index
@@ -102,7 +88,7 @@ from .stats import (
 from .store import RowStore, fingerprint
 
 CSV_NAME, SPEC_NAME = "compare.csv", "compare.json"
-FILES = StudyFiles(CSV_NAME, SPEC_NAME)
+FILES = command.StudyFiles(CSV_NAME, SPEC_NAME)
 SUMMARY_NAME, MARKDOWN_NAME = "summary.json", "summary.md"
 SPEC_VERSION = 1
 KEY = (("scenario", str), ("controller", str), ("seed", int))
@@ -487,28 +473,29 @@ def run_compare(plan: Plan, out: OutputDir, engine: str = "local", workers: int 
                 keep: str = DEFAULT_KEEP) -> Batch:
     """Run the missing runs of `plan` into `out`; then the summary, tables, plots and
     index.html. `keep`: which runs keep their folder (runs.KEEP_CHOICES)."""
-    store = open_store(out, FILES, plan.fingerprint, HEADER, KEY, {
+    store = command.open_store(out, FILES, plan.fingerprint, HEADER, KEY, {
         "scenarios": [e.name for e in plan.scenarios],
         "sources": [e.source for e in plan.scenarios], "controllers": plan.controllers,
         "backend": plan.backend, "mapping": plan.mapping,
         "seeds": f"{plan.seeds.start}:{plan.seeds.stop}"},
         "a different comparison (scenarios, controllers, backend or mapping changed)")
-    tasks = with_keep(out, keep, plan.tasks, lambda task: (task["scenario"], task["controller"],
-                                                           f"seed{task['seed']}"))
-    batch = run_batch(run_task, tasks, store, label=f"compare [{plan.backend}]",
-                      engine=engine, workers=workers, ray_address=ray_address,
-                      progress=progress, should_stop=should_stop)
-    if batch.complete:
+    tasks = command.with_keep(out, keep, plan.tasks, lambda task: (
+        task["scenario"], task["controller"], f"seed{task['seed']}"))
+
+    def finish(batch: Batch) -> dict:
         summary = summarize(plan, store.rows)
         run_wall = sum(floats([store.rows[store.key_of(t)] for t in tasks], "wall_s"))
-        summary["timing"] = timing(batch, engine, workers, runs_wall_s=run_wall)
+        summary["timing"] = command.timing(batch, engine, workers, runs_wall_s=run_wall)
         atomic_write_json(out.file(SUMMARY_NAME), summary)
         atomic_write_file(out.file(MARKDOWN_NAME),
                           lambda tmp: tmp.write_text(format_markdown(summary), encoding="utf-8"))
         plots = write_plots(plan, summary, store.rows, out, tasks)
         write_page(plan, summary, store.rows, tasks, out, store, plots)
-        batch.summary = summary
-    return batch
+        return summary
+
+    return command.run_study(run_task, tasks, store, f"compare [{plan.backend}]", finish,
+                             engine=engine, workers=workers, ray_address=ray_address,
+                             progress=progress, should_stop=should_stop)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -517,23 +504,19 @@ def run_compare(plan: Plan, out: OutputDir, engine: str = "local", workers: int 
 
 def cmd_compare(args: argparse.Namespace) -> int:
     """The `compare` command: exit 0 completed, 1 an engine broke, 2 bad input, 130/143."""
-    return guarded(_cmd_compare, args)
+    return command.guarded(_cmd_compare, args)
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
     seeds = parse_seeds(args.seeds)
     controllers = parse_controllers(args.controllers)
-    check_options(args)
-    plan = with_convergence(build_plan([resolve_scenario(name) for name in args.scenarios],
-                                       controllers, seeds, args.backend, args.mapping),
-                            args.convergence)
-    out = prepare_out(args, default_output_root() / "compare", CSV_NAME, SPEC_NAME,
-                      plan.fingerprint, claim_parent=False)
-    with SignalFlag() as flag:
-        result = run_compare(plan, out, engine=args.engine, workers=args.workers,
-                             ray_address=args.ray_address, progress=progress_choice(args),
-                             should_stop=flag.reason, keep=args.keep_runs)
-    return finish_command(args, result, len(plan.tasks), "comparison", out, format_console)
+    command.check_options(args)
+    plan = command.with_convergence(
+        build_plan([resolve_scenario(name) for name in args.scenarios], controllers, seeds,
+                   args.backend, args.mapping), args.convergence)
+    out = command.prepare_out(args, default_output_root() / "compare", CSV_NAME, SPEC_NAME,
+                              plan.fingerprint, claim_parent=False)
+    return command.run_command(args, run_compare, plan, out, "comparison", format_console)
 
 
 def add_compare_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -560,22 +543,6 @@ def add_compare_parser(subparsers: Any) -> argparse.ArgumentParser:
                          help="physics (mujoco, default) or the ideal ODE model (ode)")
     compare.add_argument("--mapping", choices=MAPPINGS,
                          help="sigma-to-actuator mapping on mujoco (overrides the scenarios)")
-    compare.add_argument("--engine", choices=("local", "ray"), default="local",
-                         help="local process pool (default) or Ray")
-    compare.add_argument("--workers", type=int, metavar="K",
-                         help="parallel runs (default: all cores; with a local Ray, its CPUs)")
-    compare.add_argument("--ray-address", metavar="ADDR",
-                         help="Ray cluster address (default $RAY_ADDRESS, else a local Ray)")
-    compare.add_argument("--out", metavar="DIR",
-                         help="output folder (default renders/compare/)")
-    add_keep_option(compare)
-    compare.add_argument("--force", action="store_true",
-                         help="write into --out even if it holds files this tool did not "
-                         "write, or a different comparison (whose rows are then discarded)")
-    bars = compare.add_mutually_exclusive_group()
-    bars.add_argument("--quiet", action="store_true", help="no progress bar or summary table")
-    bars.add_argument("--progress", action="store_true",
-                      help="draw the progress bar even when stderr is not a terminal")
-    add_convergence_option(compare)
+    command.add_batch_options(compare, "renders/compare/", "a different comparison")
     compare.set_defaults(handler=cmd_compare)
     return compare

@@ -41,22 +41,8 @@ from ..resources import default_output_root, resolve_scenario
 from ..scenario.faults import SENSOR_CHANNELS
 from ..scenario.seeding import seeded_raw
 from ..scenario.spec import MAPPINGS, parse_scenario, read_scenario_text, scenario_from_dict
-from ..signals import SignalFlag
-from .batch import Batch, run_batch
-from .command import (
-    StudyFiles,
-    add_convergence_option,
-    add_keep_option,
-    check_options,
-    finish_command,
-    guarded,
-    open_store,
-    prepare_out,
-    progress_choice,
-    timing,
-    with_convergence,
-    with_keep,
-)
+from . import command
+from .batch import Batch
 from .errors import StudyError
 from .grid import (
     parse_controllers,
@@ -74,7 +60,7 @@ from .store import RowStore, fingerprint
 
 CSV_NAME, SPEC_NAME, SUMMARY_NAME, REPORT_NAME = ("robustness.csv", "robustness.json",
                                                   "summary.json", "summary.md")
-FILES = StudyFiles(CSV_NAME, SPEC_NAME)
+FILES = command.StudyFiles(CSV_NAME, SPEC_NAME)
 SPEC_VERSION = 1
 KEY = (("fault", str), ("level", float), ("controller", str), ("seed", int))
 BREAK_SUCCESS = 0.9  # the break point: the first level whose success rate is below this
@@ -309,29 +295,29 @@ def run_robustness(plan: Plan, out: OutputDir, engine: str = "local",
                    keep: str = DEFAULT_KEEP) -> Batch:
     """Run the plan's missing runs into `out`; then the summaries, plots and index.html.
     `keep`: which runs keep their folder (runs.KEEP_CHOICES)."""
-    store = open_store(out, FILES, plan.fingerprint, plan.header, KEY, {
+    store = command.open_store(out, FILES, plan.fingerprint, plan.header, KEY, {
         "scenario": plan.name, "source": plan.source, "backend": plan.backend,
         "mapping": plan.mapping, "controllers": plan.controllers,
         "faults": {f.name: list(f.levels) for f in plan.faults},
         "seeds": f"{plan.seeds.start}:{plan.seeds.stop}"}, "a different robustness study")
-    tasks = with_keep(out, keep, plan.tasks, lambda task: (task["fault"], task["level"],
-                                                           task["controller"],
-                                                           f"seed{task['seed']}"))
-    batch = run_batch(run_task, tasks, store,
-                      label=f"robustness {plan.name} [{plan.backend}]", engine=engine,
-                      workers=workers, ray_address=ray_address, progress=progress,
-                      should_stop=should_stop)
-    if batch.complete:
+    tasks = command.with_keep(out, keep, plan.tasks, lambda task: (
+        task["fault"], task["level"], task["controller"], f"seed{task['seed']}"))
+
+    def finish(batch: Batch) -> dict:
         summary = summarize(plan, store.rows)
-        summary["timing"] = timing(batch, engine, workers)
+        summary["timing"] = command.timing(batch, engine, workers)
         summary["plots"] = write_plots(plan, summary, out)
         atomic_write_json(out.file(SUMMARY_NAME), summary)
         text = format_markdown(summary)
         atomic_write_file(out.file(REPORT_NAME),
                           lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
         write_page(plan, summary, store.rows, tasks, out, store)
-        batch.summary = summary
-    return batch
+        return summary
+
+    return command.run_study(run_task, tasks, store,
+                             f"robustness {plan.name} [{plan.backend}]", finish,
+                             engine=engine, workers=workers, ray_address=ray_address,
+                             progress=progress, should_stop=should_stop)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -340,25 +326,21 @@ def run_robustness(plan: Plan, out: OutputDir, engine: str = "local",
 
 def cmd_robustness(args: argparse.Namespace) -> int:
     """`study robustness`: exit 0 completed, 1 an engine broke, 2 bad input, 130/143 stopped."""
-    return guarded(_cmd_robustness, args)
+    return command.guarded(_cmd_robustness, args)
 
 
 def _cmd_robustness(args: argparse.Namespace) -> int:
     if not args.faults:
         raise StudyError("--faults NAME=L1,L2,...: give at least one fault (e.g. "
                          "--faults sensor_noise.position=0,0.02,0.05)")
-    check_options(args)
-    plan = with_convergence(build_plan(resolve_scenario(args.scenario), parse_seeds(args.seeds),
-                                       [parse_faults(t) for t in args.faults],
-                                       parse_controllers(args.controllers), args.backend,
-                                       args.mapping), args.convergence)
-    out = prepare_out(args, default_output_root() / plan.name / "robustness", CSV_NAME,
-                      SPEC_NAME, plan.fingerprint)
-    with SignalFlag() as flag:
-        batch = run_robustness(plan, out, engine=args.engine, workers=args.workers,
-                               ray_address=args.ray_address, progress=progress_choice(args),
-                               should_stop=flag.reason, keep=args.keep_runs)
-    return finish_command(args, batch, len(plan.tasks), "study", out, format_markdown)
+    command.check_options(args)
+    plan = command.with_convergence(
+        build_plan(resolve_scenario(args.scenario), parse_seeds(args.seeds),
+                   [parse_faults(t) for t in args.faults], parse_controllers(args.controllers),
+                   args.backend, args.mapping), args.convergence)
+    out = command.prepare_out(args, default_output_root() / plan.name / "robustness", CSV_NAME,
+                              SPEC_NAME, plan.fingerprint)
+    return command.run_command(args, run_robustness, plan, out, "study", format_markdown)
 
 
 def add_study_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -386,18 +368,7 @@ def add_study_parser(subparsers: Any) -> argparse.ArgumentParser:
                         "delay, actuation and boid faults only)")
     robust.add_argument("--mapping", choices=MAPPINGS, help="sigma-to-MuJoCo mapping "
                         "(overrides the scenario)")
-    robust.add_argument("--engine", choices=("local", "ray"), default="local")
-    robust.add_argument("--workers", type=int, metavar="N", help="parallel runs")
-    robust.add_argument("--ray-address", metavar="ADDR", help="Ray cluster address")
-    robust.add_argument("--out", metavar="DIR",
-                        help="output folder (default renders/<name>/robustness/)")
-    add_keep_option(robust)
-    robust.add_argument("--force", action="store_true",
-                        help="write into --out even if it holds other files or study")
-    robust.add_argument("--quiet", action="store_true", help="no progress bar or summary")
-    robust.add_argument("--progress", action="store_true",
-                        help="draw the progress bar even when stderr is not a terminal")
-    add_convergence_option(robust)
+    command.add_batch_options(robust, "renders/<name>/robustness/", "a different study")
     robust.set_defaults(handler=cmd_robustness)
     study.set_defaults(handler=lambda _args: (study.print_help(), EXIT_BAD_INPUT)[1])
     return study

@@ -39,22 +39,8 @@ from ..policies import check_available
 from ..resources import default_output_root, resolve_scenario
 from ..scenario.seeding import seeded_raw
 from ..scenario.spec import parse_scenario, read_scenario_text, scenario_from_dict
-from ..signals import SignalFlag
-from .batch import Batch, run_batch
-from .command import (
-    StudyFiles,
-    add_convergence_option,
-    add_keep_option,
-    check_options,
-    finish_command,
-    guarded,
-    open_store,
-    prepare_out,
-    progress_choice,
-    timing,
-    with_convergence,
-    with_keep,
-)
+from . import command
+from .batch import Batch
 from .errors import StudyError
 from .grid import Vary, grid_points, parse_seeds, parse_vary, value_text
 from .index_page import StudyPage, run_links, with_interval, write_index
@@ -64,7 +50,7 @@ from .stats import QUANTILES, floats, outcome, outcome_rates, summarize_group
 from .store import RowStore, fingerprint
 
 CSV_NAME, SPEC_NAME, SUMMARY_NAME = "sweep.csv", "sweep.json", "summary.json"
-FILES = StudyFiles(CSV_NAME, SPEC_NAME)
+FILES = command.StudyFiles(CSV_NAME, SPEC_NAME)
 HIST_NAME = "min_clearance_hist.png"
 SPEC_VERSION = 1
 KEY = (("point", int), ("seed", int))
@@ -231,26 +217,27 @@ def run_sweep(plan: Plan, out: OutputDir, engine: str = "local", workers: int | 
               keep: str = DEFAULT_KEEP) -> Batch:
     """Run the missing runs of `plan` into `out`; writes CSV rows, then summary, plots and
     index.html. `keep`: which runs keep their folder (runs.KEEP_CHOICES)."""
-    store = open_store(out, FILES, plan.fingerprint, plan.header, KEY, {
+    store = command.open_store(out, FILES, plan.fingerprint, plan.header, KEY, {
         "scenario": plan.name, "source": plan.source, "backend": plan.backend,
         "jitter": plan.jitter, "vary": {v.key: [value_text(x) for x in v.values]
                                         for v in plan.varies},
         "seeds": f"{plan.seeds.start}:{plan.seeds.stop}"},
         "a different sweep (scenario, backend, --vary or --jitter changed)")
-    tasks = with_keep(out, keep, plan.tasks,
-                      lambda task: (f"point{task['point']}", f"seed{task['seed']}"))
-    batch = run_batch(run_task, tasks, store, label=f"sweep {plan.name} [{plan.backend}]",
-                      engine=engine, workers=workers, ray_address=ray_address,
-                      progress=progress, should_stop=should_stop)
-    if batch.complete:
+    tasks = command.with_keep(out, keep, plan.tasks, lambda task: (
+        f"point{task['point']}", f"seed{task['seed']}"))
+
+    def finish(batch: Batch) -> dict:
         summary = summarize(plan, store.rows)
-        summary["timing"] = timing(batch, engine, workers, runs_per_s=batch.ran / batch.wall_s
-                                   if batch.ran and batch.wall_s else None)
+        rate = batch.ran / batch.wall_s if batch.ran and batch.wall_s else None
+        summary["timing"] = command.timing(batch, engine, workers, runs_per_s=rate)
         atomic_write_json(out.file(SUMMARY_NAME), summary)
         write_plots(plan, store.rows, out)
         write_page(plan, summary, store.rows, tasks, out, store)
-        batch.summary = summary
-    return batch
+        return summary
+
+    return command.run_study(run_task, tasks, store, f"sweep {plan.name} [{plan.backend}]",
+                             finish, engine=engine, workers=workers, ray_address=ray_address,
+                             progress=progress, should_stop=should_stop)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -259,7 +246,7 @@ def run_sweep(plan: Plan, out: OutputDir, engine: str = "local", workers: int | 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     """The `sweep` command: exit 0 completed, 1 an engine broke, 2 bad input, 130/143 stopped."""
-    return guarded(_cmd_sweep, args)
+    return command.guarded(_cmd_sweep, args)
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
@@ -267,17 +254,13 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     varies = [parse_vary(text) for text in args.vary]
     if args.jitter < 0 or not math.isfinite(args.jitter):
         raise StudyError(f"--jitter {args.jitter:g}: must be a finite radius >= 0")
-    check_options(args)  # e.g. ray not installed: before anything is written
-    plan = with_convergence(build_plan(resolve_scenario(args.scenario), seeds, varies,
-                                       args.backend, args.jitter, controller=args.controller),
-                            args.convergence)
-    out = prepare_out(args, default_output_root() / plan.name / "sweep", CSV_NAME, SPEC_NAME,
-                      plan.fingerprint)
-    with SignalFlag() as flag:
-        batch = run_sweep(plan, out, engine=args.engine, workers=args.workers,
-                            ray_address=args.ray_address, progress=progress_choice(args),
-                            should_stop=flag.reason, keep=args.keep_runs)
-    return finish_command(args, batch, len(plan.tasks), "sweep", out, format_summary)
+    command.check_options(args)  # e.g. ray not installed: before anything is written
+    plan = command.with_convergence(
+        build_plan(resolve_scenario(args.scenario), seeds, varies, args.backend, args.jitter,
+                   controller=args.controller), args.convergence)
+    out = command.prepare_out(args, default_output_root() / plan.name / "sweep", CSV_NAME,
+                              SPEC_NAME, plan.fingerprint)
+    return command.run_command(args, run_sweep, plan, out, "sweep", format_summary)
 
 
 def format_summary(summary: dict) -> str:
@@ -322,22 +305,6 @@ def add_sweep_parser(subparsers: Any) -> argparse.ArgumentParser:
                        "parameters (overrides the scenario's controller.kind)")
     sweep.add_argument("--backend", choices=("mujoco", "ode"), default="mujoco",
                        help="physics (mujoco, default) or the ideal ODE reference (ode)")
-    sweep.add_argument("--engine", choices=("local", "ray"), default="local",
-                       help="local process pool (default) or Ray")
-    sweep.add_argument("--workers", type=int, metavar="N",
-                       help="parallel runs (default: all cores; with a local Ray, its CPUs)")
-    sweep.add_argument("--ray-address", metavar="ADDR",
-                       help="Ray cluster address (default $RAY_ADDRESS, else a local Ray)")
-    sweep.add_argument("--out", metavar="DIR", help="output folder (default "
-                       "renders/<name>/sweep/)")
-    add_keep_option(sweep)
-    sweep.add_argument("--force", action="store_true",
-                       help="write into --out even if it holds files this tool did not write, "
-                       "or a different sweep (whose rows are then discarded); the same sweep "
-                       "always resumes")
-    sweep.add_argument("--quiet", action="store_true", help="no progress bar or summary table")
-    sweep.add_argument("--progress", action="store_true",
-                       help="draw the progress bar even when stderr is not a terminal")
-    add_convergence_option(sweep)
+    command.add_batch_options(sweep, "renders/<name>/sweep/", "a different sweep")
     sweep.set_defaults(handler=cmd_sweep)
     return sweep
