@@ -668,15 +668,7 @@ def _first_not_positive(values: np.ndarray) -> tuple[int, ...] | None:
 def car_derivative(car_state: np.ndarray, sigma: np.ndarray, half_length: np.ndarray) -> np.ndarray:
     """Eq. (1): x' = v cos th - (L/2) w sin th, y' = v sin th + (L/2) w cos th, th' = w,
     v' = sigma1, w' = sigma2. Shapes (m, 5) in and out."""
-    th, v, w = car_state[:, 2], car_state[:, 3], car_state[:, 4]
-    cos, sin = np.cos(th), np.sin(th)
-    lever = half_length * w
-    xdot = np.empty_like(car_state)
-    xdot[:, 0] = v * cos - lever * sin
-    xdot[:, 1] = v * sin + lever * cos
-    xdot[:, 2] = w
-    xdot[:, 3:5] = sigma
-    return xdot
+    return _car_rates(car_state, car_state[:, 4], sigma[:, 0], sigma[:, 1], half_length)
 
 
 def steering_limited_car_derivative(car_state: np.ndarray, sigma: np.ndarray,
@@ -689,20 +681,27 @@ def steering_limited_car_derivative(car_state: np.ndarray, sigma: np.ndarray,
     max(sigma2, -kappa_max d|v|/dt) at the lower limit, d|v|/dt = sign(v) sigma1 (|sigma1|
     at v = 0, where both limits hold and w' = clip(sigma2, +-kappa_max |sigma1|)).
     Shapes (m, 5) in and out."""
-    th, v, w = car_state[:, 2], car_state[:, 3], car_state[:, 4]
+    v, w = car_state[:, 3], car_state[:, 4]
     bound = max_curvature * np.abs(v)
     w_eff = np.clip(w, -bound, bound)
     speed_rate = np.where(v > 0, sigma[:, 0], np.where(v < 0, -sigma[:, 0], np.abs(sigma[:, 0])))
     limit_rate = max_curvature * speed_rate
     w_dot = np.where(w >= bound, np.minimum(sigma[:, 1], limit_rate), sigma[:, 1])
     w_dot = np.where(w <= -bound, np.maximum(w_dot, -limit_rate), w_dot)
+    return _car_rates(car_state, w_eff, sigma[:, 0], w_dot, half_length)
+
+
+def _car_rates(car_state: np.ndarray, w: np.ndarray, v_dot: np.ndarray, w_dot: np.ndarray,
+               half_length: np.ndarray) -> np.ndarray:
+    """Eq. (1) with the yaw rate `w` that moves the car and the accelerations (v', w')."""
+    th, v = car_state[:, 2], car_state[:, 3]
     cos, sin = np.cos(th), np.sin(th)
-    lever = half_length * w_eff
+    lever = half_length * w
     xdot = np.empty_like(car_state)
     xdot[:, 0] = v * cos - lever * sin
     xdot[:, 1] = v * sin + lever * cos
-    xdot[:, 2] = w_eff
-    xdot[:, 3] = sigma[:, 0]
+    xdot[:, 2] = w
+    xdot[:, 3] = v_dot
     xdot[:, 4] = w_dot
     return xdot
 
