@@ -33,7 +33,7 @@ from .errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGNAL, ScenarioE
 from .outputs import OutputDir, OutputDirError
 from .physics.gl import RenderUnavailable
 from .policies import check_available
-from .progress import progress_enabled
+from .progress import add_progress_options, progress_choice, progress_enabled
 from .resources import (
     PackageDataError,
     bundled_scenario_folder,
@@ -166,7 +166,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     path = resolve_scenario(args.scenario)
     scenario = _scenario_with_overrides(path, args)
     out_dir = Path(args.out) if args.out else default_output_root() / scenario.name
-    progress = progress_enabled(args.progress if args.progress or args.quiet else None)
+    progress = progress_enabled(progress_choice(args))
     video = None
     if not args.no_video:
         video = _video_options(args, progress)
@@ -314,11 +314,7 @@ def _parser() -> argparse.ArgumentParser:
                      help="replace the outputs of another scenario file with the same name "
                      "(without it such a folder is refused); a rerun of the same file always "
                      "replaces its earlier outputs, leaving none of them behind")
-    bars = run.add_mutually_exclusive_group()
-    bars.add_argument("--quiet", action="store_true", help="no progress bar")
-    bars.add_argument("--progress", action="store_true",
-                      help="progress bars even when stderr is no terminal (default: only on "
-                      "a terminal)")
+    add_progress_options(run, "no progress bar")
     run.set_defaults(handler=cmd_run)
 
     validate = commands.add_parser("validate", help="check scenario files without running",

@@ -5,10 +5,13 @@
 
 `enabled=None` (the default) draws only when stderr is a terminal, so a pipe or a log file gets
 no carriage-return updates; True forces a bar (`run --progress`), False drops it (`--quiet`).
+Every command that draws bars takes that pair of options (`add_progress_options`), read by
+`progress_choice(args)`.
 """
 
 from __future__ import annotations
 
+import argparse
 import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -21,6 +24,21 @@ def progress_enabled(enabled: bool | None = None) -> bool:
     if enabled is not None:
         return enabled
     return sys.stderr is not None and sys.stderr.isatty()
+
+
+def add_progress_options(parser: argparse.ArgumentParser, quiet_help: str) -> None:
+    """--quiet (`quiet_help`) or --progress (a bar even off a terminal), not both."""
+    bars = parser.add_mutually_exclusive_group()
+    bars.add_argument("--quiet", action="store_true", help=quiet_help)
+    bars.add_argument("--progress", action="store_true",
+                      help="draw the progress bar even when stderr is not a terminal "
+                      "(default: only on a terminal)")
+
+
+def progress_choice(args: argparse.Namespace) -> bool | None:
+    """--quiet: no bar; --progress: a bar even off a terminal; else None (only on a
+    terminal)."""
+    return False if args.quiet else (True if args.progress else None)
 
 
 @contextmanager

@@ -156,6 +156,17 @@ def test_sigkill_never_leaves_a_truncated_file(tmp_path: Path):
         proc.send_signal(signal.SIGKILL)
         proc.communicate(timeout=60)
         seen.update(_check_every_file_loads(out))
+    # One kill timed by the outputs themselves, not the clock (a loaded machine can take
+    # longer than every delay above to reach its first write): right after the first file
+    # under a final name appears.
+    out = tmp_path / "while_writing"
+    proc = start_run(scenario, out, extra=())
+    wait_until_running(proc, out)
+    while proc.poll() is None and not any(not p.name.startswith(".") for p in out.iterdir()):
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGKILL)
+    proc.communicate(timeout=60)
+    seen.update(_check_every_file_loads(out))
     # A run into a folder that already holds a whole earlier run, killed: the earlier
     # files are still whole.
     out = tmp_path / "rerun"

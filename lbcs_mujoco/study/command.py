@@ -28,6 +28,7 @@ from typing import Any
 
 from ..errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGNAL, ScenarioError
 from ..outputs import OutputDir, OutputDirError, atomic_write_json
+from ..progress import add_progress_options, progress_choice
 from ..signals import SignalFlag
 from .batch import Batch, run_batch
 from .engines import EngineError, check_engine
@@ -179,11 +180,6 @@ def _sum_key(value: Any, key: str) -> int:
     return 0
 
 
-def progress_choice(args: argparse.Namespace) -> bool | None:
-    """--quiet: no bar; --progress: a bar even off a terminal; else only on a terminal."""
-    return False if args.quiet else (True if args.progress else None)
-
-
 def unfinished(outcome: Any, total: int, what: str) -> int | None:
     """The exit status of a batch that did not finish (interrupted or incomplete), with its
     one line; None when every run has its row."""
@@ -221,10 +217,7 @@ def add_batch_options(parser: argparse.ArgumentParser, default_out: str, other: 
                         help="write into --out even if it holds files this tool did not "
                         f"write, or {other} (whose rows are then discarded); the same study "
                         "always resumes")
-    bars = parser.add_mutually_exclusive_group()
-    bars.add_argument("--quiet", action="store_true", help="no progress bar or summary table")
-    bars.add_argument("--progress", action="store_true",
-                      help="draw the progress bar even when stderr is not a terminal")
+    add_progress_options(parser, "no progress bar or summary table")
     parser.add_argument("--convergence", action="store_true",
                         help="run every case again with finer numerics (rtol/100, or dt/2 "
                         "under rk4; on mujoco also physics.timestep/2); the `converged` column "
