@@ -1,11 +1,12 @@
 """The multi-agent environment's per-step work as one numba kernel, under the compiled engine:
-the observation rows (observation.CarObservations) and the state's cost kinds
-(cost.state_kinds) in one call, equal to those numpy references (tests/test_envs_multi.py
-checks). The numpy engine never imports this module.
+the observation rows (observation.CarObservations) and the cost table of the state's kinds
+(cost.cost_table of cost.state_kinds) in one call, equal to those numpy references
+(tests/test_envs_multi.py checks). The numpy engine never imports this module.
 
     judge = CompiledJudge(scenario, CarObservations(scenario, boids_observed))
-    rows, kinds, distance = judge(sim, active)
-    # (m, size) float32, (m, 5) bool (no contact kind), (m,) to the targets
+    rows, table, distance = judge(sim, active)
+    # (m, size) float32, new each call; (m, 6) float in cost.COST_KEYS order (contact 0) and
+    # (m,) to the targets, both overwritten by the next call
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from ..lbcs.kinematics import STEER_HOLD_SPEED
 from ..record.monitor import STANDSTILL_SPEED, STEER_TOLERANCE
 from ..scenario import Scenario
 from ..simulation import Simulation
-from .cost import BOUND_I, BOUND_II, OVERLAP, WALL
+from .cost import BOUND_I, BOUND_II, CONTACT, COST_KEYS, OVERLAP, WALL
 from .observation import CLOCK, OWN, PER_BOID, PER_CAR, CarObservations
 
 with cache_location(Path(__file__).resolve().parent):
@@ -28,9 +29,10 @@ with cache_location(Path(__file__).resolve().parent):
 
     @njit(**JIT)
     def _judge(state, boid_pos, boid_vel, S_raw, M_raw, cars, clock, active, k, bounds,
-               rows, kinds, distance, chosen):
-        """Fill rows (m, size) float32, kinds (m, 5) (all but the contact kind) and each
-        car's distance to its target position (m,). `cars`
+               rows, table, distance, chosen):
+        """Fill rows (m, size) float32, the cost table (m, 6) of the state's kinds (cost,
+        contact = 0, overlap, wall, bound_i, bound_ii: 1.0 or 0.0) and each car's distance to
+        its target position (m,). `cars`
         (m, 9): target x y theta, v_max, w_max, L / 2, rv, P, phi_max; `clock`: width,
         height, t, duration; `bounds` (2, size): low, high."""
         target, v_max, w_max, half = cars[:, 0:3], cars[:, 3], cars[:, 4], cars[:, 5]
@@ -91,13 +93,18 @@ with cache_location(Path(__file__).resolve().parent):
                 if M_raw[c, l] <= 0:
                     overlap = True
             r = radius[c]
-            kinds[c, OVERLAP] = overlap
-            kinds[c, WALL] = min(min(x - r, y - r), min(width - x - r, height - y - r)) <= 0
-            kinds[c, BOUND_I] = abs(v) >= v_max[c]
+            wall = min(min(x - r, y - r), min(width - x - r, height - y - r)) <= 0
+            bound_i = abs(v) >= v_max[c]
             ratio = abs(math.atan(wheelbase[c] * w / v)) / phi_max[c] \
                 if abs(v) >= STEER_HOLD_SPEED else 0.0
-            kinds[c, BOUND_II] = (abs(v) >= STANDSTILL_SPEED and ratio > 1 + STEER_TOLERANCE) \
+            bound_ii = (abs(v) >= STANDSTILL_SPEED and ratio > 1 + STEER_TOLERANCE) \
                 or abs(w) >= w_max[c]
+            table[c, 1 + CONTACT] = 0.0
+            table[c, 1 + OVERLAP] = 1.0 if overlap else 0.0
+            table[c, 1 + WALL] = 1.0 if wall else 0.0
+            table[c, 1 + BOUND_I] = 1.0 if bound_i else 0.0
+            table[c, 1 + BOUND_II] = 1.0 if bound_ii else 0.0
+            table[c, 0] = 1.0 if overlap or wall or bound_i or bound_ii else 0.0
 
 
 class CompiledJudge:
@@ -110,17 +117,19 @@ class CompiledJudge:
         self._cars = np.column_stack([cars.target, cars.v_max, cars.w_max, cars.length / 2,
                                       cars.radius, cars.wheelbase, cars.phi_max])
         self._clock = np.array([scenario.width, scenario.height, 0.0, scenario.duration])
-        self._m = cars.count
+        self._shape = (cars.count, self.size)
         self._chosen = np.zeros(scenario.boids.count, dtype=bool)
+        self._table = np.zeros((cars.count, len(COST_KEYS)))
+        self._distance = np.zeros(cars.count)
+        self._no_boids = np.zeros((0, 2))
 
     def __call__(self, sim: Simulation,
                  active: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         ev = sim.evaluation
-        boid_vel = ev.boid_vel if len(ev.boid_vel) else np.zeros((0, 2))
+        boid_vel = ev.boid_vel if len(ev.boid_vel) else self._no_boids
         self._clock[2] = sim.t
-        rows = np.empty((self._m, self.size), dtype=np.float32)
-        kinds = np.zeros((self._m, 5), dtype=bool)
-        distance = np.empty(self._m)
+        rows = np.empty(self._shape, dtype=np.float32)
         _judge(sim.car_state, sim.boid_pos, boid_vel, ev.S_raw, ev.M_raw, self._cars,
-               self._clock, active, self.k, self._bounds, rows, kinds, distance, self._chosen)
-        return rows, kinds, distance
+               self._clock, active, self.k, self._bounds, rows, self._table, self._distance,
+               self._chosen)
+        return rows, self._table, self._distance

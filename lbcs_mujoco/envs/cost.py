@@ -6,6 +6,8 @@
     kinds = cost.step()              # (m, 5) bool: the kinds below, per car, for this step
     kinds.any(axis=1)                # the cost: 1 for a step with any of them
     info.update(cost_info(kinds[k]))  # "cost" and "cost_<kind>" of car k
+    table = cost_table(state_kinds(sim))   # (m, 6) float: the same entries, COST_KEYS order
+    cost.fold_into(table)            # with this step's contacts and stop, in place
 
 The kinds (COST_KINDS), each judged on the state the step ended in, as the report's checks
 judge every control step (monitor.Monitor, report.claims):
@@ -39,6 +41,7 @@ from ..simulation import Simulation
 
 COST_KINDS = ("contact", "overlap", "wall", "bound_i", "bound_ii")
 CONTACT, OVERLAP, WALL, BOUND_I, BOUND_II = range(len(COST_KINDS))
+COST_KEYS = ("cost", *(f"cost_{kind}" for kind in COST_KINDS))  # an info's cost entries
 WALL_NAMES = ("left", "bottom", "right", "top")  # controller.domain_violation's order
 SENSOR_STOP = "sensor noise"  # the stop reason of a measured state outside the domain
 
@@ -58,21 +61,34 @@ class StepCost:
 
     def step(self, from_state: np.ndarray | None = None) -> np.ndarray:
         """(m, 5) bool: the kinds of each car for the step just taken. `from_state`: the
-        state's kinds if already computed (the compiled kernel's), else `state_kinds`."""
+        state's kinds if already computed, else `state_kinds`."""
+        kinds = state_kinds(self.sim) if from_state is None else from_state
+        for k, kind in self._step_events():
+            kinds[k, kind] = True
+        return kinds
+
+    def fold_into(self, table: np.ndarray) -> None:
+        """Add the step's contact and stop kinds to `table` (m, 6), a `cost_table` of the
+        state's kinds: the kind's column and the cost column become 1.0."""
+        for k, kind in self._step_events():
+            table[k, 1 + kind] = table[k, 0] = 1.0
+
+    def _step_events(self) -> list[tuple[int, int]]:
+        """The (car, kind) pairs the step just taken adds to the state's kinds: MuJoCo's new
+        contacts, and the term of a stop on the domain of L (module docstring)."""
         sim = self.sim
-        kinds = state_kinds(sim) if from_state is None else from_state
+        found: list[tuple[int, int]] = []
         collisions = sim.collisions
         if collisions is not None and len(collisions) > self._events_seen:
             for event in collisions[self._events_seen:]:
                 for k, prefix in enumerate(self._prefixes):
                     if event["body1"].startswith(prefix) or event["body2"].startswith(prefix):
-                        kinds[k, CONTACT] = True
+                        found.append((k, CONTACT))
             self._events_seen = len(collisions)
         reason = sim.stop_reason
         if reason is not None and not reason.startswith(SENSOR_STOP):
-            for k, kind in self._stop_kinds(reason.rpartition(": ")[2]):
-                kinds[k, kind] = True
-        return kinds
+            found += self._stop_kinds(reason.rpartition(": ")[2])
+        return found
 
     def _stop_kinds(self, term: str) -> list[tuple[int, int]]:
         """The (car, kind) pairs a domain term costs (module docstring)."""
@@ -104,6 +120,15 @@ def state_kinds(sim: Simulation) -> np.ndarray:
     kinds[:, BOUND_II] = ((np.abs(v) >= STANDSTILL_SPEED) & (steer > 1 + STEER_TOLERANCE)) \
         | (np.abs(w) >= cars.w_max)
     return kinds
+
+
+def cost_table(kinds: np.ndarray) -> np.ndarray:
+    """(m, 6) float: each car's info entries COST_KEYS for its kinds (m, 5): `cost` (1.0 where
+    any kind is set) and each kind's 1.0 or 0.0, as `cost_info` gives them."""
+    table = np.zeros((len(kinds), len(COST_KEYS)))
+    table[:, 1:] = kinds
+    table[:, 0] = kinds.any(axis=1)
+    return table
 
 
 def _stop_terms(names: tuple[str, ...]) -> dict[str, list[tuple[int, int]]]:

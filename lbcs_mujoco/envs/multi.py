@@ -60,7 +60,7 @@ from .car_swarm import (
     SEED_RANGE,
     seeded_scenario,
 )
-from .cost import COST_KINDS, StepCost, collided_now, cost_info, state_kinds
+from .cost import CONTACT, COST_KEYS, OVERLAP, WALL, StepCost, cost_table, state_kinds
 from .observation import CarObservations
 
 Reward = Callable[[dict[str, Any]], float]
@@ -110,7 +110,6 @@ class CarSwarmParallelEnv(ParallelEnv):
         # sigma = action * sigma_scale[k], per car: CarSwarmEnv's normalised Box
         self.sigma_scale = ACTION_SCALE * np.column_stack([cars.v_max, cars.w_max])
         self.sigma_scale.setflags(write=False)
-        self._scale = self.sigma_scale.tolist()
         observe = CarObservations(scenario, boids_observed)
         self._judge = _make_judge(scenario, observe)
         self._action_spaces = {agent: spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
@@ -123,6 +122,11 @@ class CarSwarmParallelEnv(ParallelEnv):
         self._cost = StepCost(self.sim)
         self._active = np.zeros(cars.count, dtype=bool)
         self._tolerance = cars.target_tolerance.tolist()
+        self._in_play = np.arange(cars.count)
+        # the cost table's columns of a collision (cost.collided_now): a MuJoCo contact, on
+        # ode an overlap or a wall crossing of the disk
+        self._collision_columns = (1 + CONTACT, 1 + CONTACT) if backend == "mujoco" \
+            else (1 + OVERLAP, 1 + WALL)
 
     # -- the PettingZoo API -----------------------------------------------------------------
 
@@ -145,46 +149,41 @@ class CarSwarmParallelEnv(ParallelEnv):
         self._cost = StepCost(self.sim)
         self._active[:] = True
         self.agents = self.possible_agents[:]
+        self._in_play = np.arange(len(self.agents))
         rows, _, distance = self._judge(self.sim, self._active)
         self._distance = distance.tolist()
         infos = {agent: self._reset_info(k) for k, agent in enumerate(self.agents)}
         return {agent: rows[k] for k, agent in enumerate(self.agents)}, infos
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
-        if not self.agents:
+        agents = self.agents
+        if not agents:
             raise RuntimeError("no agent is left in play: call reset()")
-        sim, index, scale = self.sim, self._index, self._scale
-        sigmas = sim.command.tolist()  # (m, 2): the controller for every car
-        if not isinstance(actions, dict) or len(actions) != len(self.agents):
-            self._refuse(actions)
-        for agent in self.agents:
-            action = actions[agent] if agent in actions else self._refuse(actions)
-            a1, a2 = action.tolist() if type(action) is np.ndarray and action.shape == (2,) \
-                else self._checked_action(agent, action)
-            if not math.isfinite(a1 + a2):
-                self._checked_action(agent, action)  # raises, naming the entry
-            k = index[agent]
-            sigmas[k] = [_unit(a1) * scale[k][0], _unit(a2) * scale[k][1]]
-        sim.step(sigma=np.array(sigmas))
-        rows, from_state, distance = self._judge(sim, self._active)
-        kinds = self._cost.step(from_state).tolist()
-        distances = distance.tolist()
-        progress = [before - now for before, now in zip(self._distance, distances, strict=True)]
-        self._distance = distances
-        tolerance, backend = self._tolerance, sim.backend
+        sim = self.sim
+        sigma = self._sigma(actions)
+        sim.step(sigma=sigma)
+        rows, table, distance = self._judge(sim, self._active)
+        self._cost.fold_into(table)
+        costs, distances, sigmas = table.tolist(), distance.tolist(), sigma.tolist()
+        before, self._distance = self._distance, distances
+        index, tolerance, reward = self._index, self._tolerance, self._reward
+        collision = self._collision_columns
         t, reason, out_of_time = sim.t, sim.stop_reason, sim.done
         stopped = reason is not None
         rewards, terminations, truncations, infos = {}, {}, {}, {}
         finished = []
-        for agent in self.agents:
+        for agent in agents:
             k = index[agent]
+            c = costs[k]
             reached = distances[k] <= tolerance[k]
-            collided = collided_now(kinds[k], backend)
-            info = {"t": t, "distance": distances[k], "progress": progress[k],
+            collided = c[collision[0]] > 0.0 or c[collision[1]] > 0.0
+            info = {"t": t, "distance": distances[k], "progress": before[k] - distances[k],
                     "reached": reached, "collided": collided, "stop_reason": reason,
-                    "sigma": sigmas[k], **cost_info(kinds[k])}
+                    "sigma": sigmas[k], "cost": c[0], "cost_contact": c[1],
+                    "cost_overlap": c[2], "cost_wall": c[3], "cost_bound_i": c[4],
+                    "cost_bound_ii": c[5]}
             terminated = reached or collided or stopped
-            rewards[agent] = float(self._reward(info))
+            rewards[agent] = float(reward(info))
             terminations[agent] = terminated
             truncations[agent] = out_of_time and not terminated
             infos[agent] = info
@@ -194,9 +193,9 @@ class CarSwarmParallelEnv(ParallelEnv):
             for agent in finished:
                 self._active[index[agent]] = False
             rows = self._judge(sim, self._active)[0]
-        observations = {agent: rows[index[agent]] for agent in self.agents}
-        if finished:
-            self.agents = [agent for agent in self.agents if agent not in finished]
+            self.agents = [agent for agent in agents if agent not in finished]
+            self._in_play = np.array([index[agent] for agent in self.agents], dtype=int)
+        observations = {agent: rows[index[agent]] for agent in agents}
         return observations, rewards, terminations, truncations, infos
 
     def close(self) -> None:
@@ -212,6 +211,33 @@ class CarSwarmParallelEnv(ParallelEnv):
         return np.clip(self.sim.command[k] / self.sigma_scale[k], -1.0, 1.0).astype(np.float32)
 
     # -- internals --------------------------------------------------------------------------
+
+    def _sigma(self, actions: Any) -> np.ndarray:
+        """(m, 2): the sigma of every car for this step, the agents' actions (clipped to the
+        Box, scaled by sigma_scale) and the controller's command for the cars out of play.
+        ValueError names what is wrong with `actions` (`_refuse`, `_checked_action`)."""
+        agents = self.agents
+        if type(actions) is not dict or len(actions) != len(agents):
+            self._refuse(actions)
+        try:
+            chosen = [actions[agent] for agent in agents]
+        except (KeyError, TypeError):  # an agent without an action, an unhashable key
+            self._refuse(actions)
+        try:
+            stacked = np.array(chosen, dtype=float)
+        except (ValueError, TypeError, OverflowError):  # ragged, not numbers: say which
+            stacked = np.array([self._checked_action(agent, action)
+                                for agent, action in zip(agents, chosen, strict=True)])
+        if stacked.shape != (len(agents), 2) or not np.isfinite(stacked).all():
+            stacked = np.array([self._checked_action(agent, action)
+                                for agent, action in zip(agents, chosen, strict=True)])
+        clipped = np.minimum(np.maximum(stacked, -1.0), 1.0)
+        if len(agents) == len(self.possible_agents):
+            return clipped * self.sigma_scale
+        sigma = np.array(self.sim.command, dtype=float)
+        in_play = self._in_play
+        sigma[in_play] = clipped * self.sigma_scale[in_play]
+        return sigma
 
     def _refuse(self, actions: Any) -> NoReturn:
         """Raise ValueError saying what is wrong with an `actions` that is not one action
@@ -242,19 +268,14 @@ class CarSwarmParallelEnv(ParallelEnv):
     def _reset_info(self, k: int) -> dict[str, Any]:
         return {"t": self.sim.t, "distance": self._distance[k], "progress": 0.0,
                 "reached": False, "collided": False, "stop_reason": None,
-                **cost_info([False] * len(COST_KINDS))}
-
-
-def _unit(a: float) -> float:
-    """`a` clipped to [-1, 1]."""
-    return a if -1.0 <= a <= 1.0 else (1.0 if a > 0 else -1.0)
+                **dict.fromkeys(COST_KEYS, 0.0)}
 
 
 def _make_judge(scenario: Scenario, observe: CarObservations
                 ) -> Callable[[Simulation, np.ndarray], tuple[np.ndarray, ...]]:
-    """(sim, active) -> (observation rows, the state's cost kinds, the distances to the
-    targets): the compiled kernel under the compiled engine, else the numpy references
-    (`observe`, cost.state_kinds)."""
+    """(sim, active) -> (observation rows, the cost table of the state's kinds, the distances
+    to the targets): the compiled kernel under the compiled engine, else the numpy references
+    (`observe`, cost.cost_table of cost.state_kinds)."""
     if scenario.controller.engine == "compiled":
         from .compiled import CompiledJudge
 
@@ -262,7 +283,7 @@ def _make_judge(scenario: Scenario, observe: CarObservations
     def judge(sim: Simulation, active: np.ndarray) -> tuple[np.ndarray, ...]:
         state, target = sim.car_state, sim.scenario.cars.target
         distance = np.hypot(state[:, 0] - target[:, 0], state[:, 1] - target[:, 1])
-        return observe(sim, active), state_kinds(sim), distance
+        return observe(sim, active), cost_table(state_kinds(sim)), distance
 
     return judge
 
