@@ -10,7 +10,11 @@ does. The multi-agent measurement replays one recorded sequence of actions (LbCS
 normalised and clipped, as float32: what expert_action gives) through the env and, as the
 sigma the env applies, through a bare Simulation of the same scene: both follow the same
 states bit for bit, in alternating blocks of MULTI_BLOCK steps so that the machine's load
-changes hit both alike; the overhead is env time / bare time - 1.
+changes hit both alike; the overhead is env time / bare time - 1. A third Simulation, in the
+same alternation, runs the floor of any PettingZoo wrapper of Simulation.step (`_floor_step`:
+each agent's action looked up, one array of sigma, the step, and the five per-agent dicts a
+ParallelEnv returns, the infos with the env's keys): its overhead, floor time / bare time - 1,
+is what the PettingZoo API costs here before the env computes anything.
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ import numpy as np  # noqa: E402
 from common import machine, write_results  # noqa: E402
 
 from lbcs_mujoco.envs import CarSwarmEnv  # noqa: E402
+from lbcs_mujoco.envs.cost import COST_KEYS  # noqa: E402
 from lbcs_mujoco.envs.multi import CarSwarmParallelEnv  # noqa: E402
 from lbcs_mujoco.simulation import Simulation  # noqa: E402
 
@@ -40,6 +45,8 @@ SCENARIO = "single_car"
 STEPS = 2000
 MULTI_SCENARIOS = ("crossing", "challenge/crossing4")
 MULTI_STEPS, MULTI_BLOCK, MULTI_REPEATS = 2000, 250, 3
+INFO_KEYS = ("t", "distance", "progress", "reached", "collided", "stop_reason", "sigma",
+             *COST_KEYS)
 
 
 def _raw(backend: str) -> float:
@@ -69,11 +76,29 @@ def _vector(backend: str, count: int) -> float:
     return (STEPS // count) * count / (time.perf_counter() - started)
 
 
+def _floor_step(sim: Simulation, agents: list[str], actions: dict, scale: np.ndarray,
+                rows: np.ndarray) -> tuple[dict, ...]:
+    """The least a ParallelEnv over `sim` does per step (module docstring): the agents'
+    actions into one sigma, the step, and a dict per agent of observations (views of `rows`),
+    rewards, terminations, truncations and infos (the env's keys, the same values)."""
+    sigma = np.array([actions[agent] for agent in agents], dtype=float) * scale
+    sim.step(sigma=sigma)
+    t, reason, done = sim.t, sim.stop_reason, sim.done
+    infos = {agent: dict.fromkeys(INFO_KEYS, t) for agent in agents}
+    rewards = {agent: infos[agent]["progress"] for agent in agents}
+    return ({agent: rows[k] for k, agent in enumerate(agents)}, rewards,
+            dict.fromkeys(agents, reason is not None), dict.fromkeys(agents, done), infos)
+
+
 def _multi(scenario: str, backend: str) -> dict:
-    """The PettingZoo env's steps per second and the bare Simulation's (module docstring)."""
+    """The PettingZoo env's steps per second, the bare Simulation's and the floor's (module
+    docstring)."""
     env = CarSwarmParallelEnv(scenario, backend)
     env.reset(seed=0)
     bare = Simulation(env.sim.scenario, backend)
+    floor = Simulation(env.sim.scenario, backend)
+    rows = np.zeros((len(env.possible_agents), env.observation_space("car_0").shape[0]),
+                    dtype=np.float32)
     scale = env.sigma_scale
     actions, sigmas = [], []
     for _ in range(MULTI_STEPS):  # the recorded sequence, through the bare simulation
@@ -81,24 +106,36 @@ def _multi(scenario: str, backend: str) -> dict:
         actions.append({agent: action[k] for k, agent in enumerate(env.possible_agents)})
         sigmas.append(action.astype(float) * scale)
         bare.step(sigma=sigmas[-1])
-    env_s = bare_s = 0.0
+    env_s = bare_s = floor_s = 0.0
+    agents = env.possible_agents
+    load = os.getloadavg()[0]
     for _ in range(MULTI_REPEATS):
         env.reset(seed=0)
         bare.reset()
+        floor.reset()
         for start in range(0, MULTI_STEPS, MULTI_BLOCK):
             began = time.perf_counter()
             for sigma in sigmas[start:start + MULTI_BLOCK]:
                 bare.step(sigma=sigma)
-            between = time.perf_counter()
+            bare_end = time.perf_counter()
             for action in actions[start:start + MULTI_BLOCK]:
                 env.step(action)
-            env_s += time.perf_counter() - between
-            bare_s += between - began
+            env_end = time.perf_counter()
+            for action in actions[start:start + MULTI_BLOCK]:
+                _floor_step(floor, agents, action, scale, rows)
+            floor_s += time.perf_counter() - env_end
+            env_s += env_end - bare_end
+            bare_s += bare_end - began
         assert np.array_equal(env.sim.car_state, bare.car_state)  # the same states
+        assert np.array_equal(floor.car_state, bare.car_state)
     steps = MULTI_STEPS * MULTI_REPEATS
     return {"scenario": scenario, "backend": backend, "cars": len(env.possible_agents),
             "env_steps_per_s": steps / env_s, "bare_steps_per_s": steps / bare_s,
-            "overhead": env_s / bare_s - 1, "load_1min_before": os.getloadavg()[0]}
+            "floor_steps_per_s": steps / floor_s, "overhead": env_s / bare_s - 1,
+            "floor_overhead": floor_s / bare_s - 1,
+            "env_us_over_bare": 1e6 * (env_s - bare_s) / steps,
+            "floor_us_over_bare": 1e6 * (floor_s - bare_s) / steps,
+            "load_1min_before": load}
 
 
 def main() -> None:
@@ -121,7 +158,9 @@ def _measure() -> dict:
             row = multi[-1]
             print(f"{scenario} {backend}: PettingZoo env {row['env_steps_per_s']:.0f} steps/s, "
                   f"bare Simulation.step {row['bare_steps_per_s']:.0f} steps/s, overhead "
-                  f"{100 * row['overhead']:.0f} % (load {row['load_1min_before']:.1f})")
+                  f"{100 * row['overhead']:.0f} % ({row['env_us_over_bare']:.1f} us; the "
+                  f"API's floor {100 * row['floor_overhead']:.0f} %, "
+                  f"{row['floor_us_over_bare']:.1f} us) (load {row['load_1min_before']:.1f})")
     return {"scenario": SCENARIO, "steps": STEPS, "rows": rows, "multi_steps": MULTI_STEPS,
             "multi_repeats": MULTI_REPEATS, "multi": multi, "machine": machine()}
 

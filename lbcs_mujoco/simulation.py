@@ -411,5 +411,5 @@ def _at_times(times: np.ndarray, values: np.ndarray, wanted: np.ndarray) -> np.n
 
 def _readonly_view(array: np.ndarray) -> np.ndarray:
     view = array.view()
-    view.flags.writeable = False
+    view.setflags(write=False)
     return view

@@ -28,16 +28,16 @@ with cache_location(Path(__file__).resolve().parent):
     from numba import njit
 
     @njit(**JIT)
-    def _judge(state, boid_pos, boid_vel, S_raw, M_raw, cars, clock, active, k, bounds,
+    def _judge(state, boid_pos, boid_vel, S_raw, M_raw, cars, clock, t, active, k, bounds,
                rows, table, distance, chosen):
         """Fill rows (m, size) float32, the cost table (m, 6) of the state's kinds (cost,
         contact = 0, overlap, wall, bound_i, bound_ii: 1.0 or 0.0) and each car's distance to
         its target position (m,). `cars`
         (m, 9): target x y theta, v_max, w_max, L / 2, rv, P, phi_max; `clock`: width,
-        height, t, duration; `bounds` (2, size): low, high."""
+        height, duration; `t`: the time; `bounds` (2, size): low, high."""
         target, v_max, w_max, half = cars[:, 0:3], cars[:, 3], cars[:, 4], cars[:, 5]
         radius, wheelbase, phi_max = cars[:, 6], cars[:, 7], cars[:, 8]
-        width, height, t, duration = clock[0], clock[1], clock[2], clock[3]
+        width, height, duration = clock[0], clock[1], clock[2]
         low, high = bounds[0], bounds[1]
         m, n = state.shape[0], boid_pos.shape[0]
         D = math.hypot(width, height)
@@ -116,7 +116,7 @@ class CompiledJudge:
         self._bounds = np.vstack([observe.low, observe.high]).astype(float)
         self._cars = np.column_stack([cars.target, cars.v_max, cars.w_max, cars.length / 2,
                                       cars.radius, cars.wheelbase, cars.phi_max])
-        self._clock = np.array([scenario.width, scenario.height, 0.0, scenario.duration])
+        self._clock = np.array([scenario.width, scenario.height, scenario.duration])
         self._shape = (cars.count, self.size)
         self._chosen = np.zeros(scenario.boids.count, dtype=bool)
         self._table = np.zeros((cars.count, len(COST_KEYS)))
@@ -127,9 +127,8 @@ class CompiledJudge:
                  active: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         ev = sim.evaluation
         boid_vel = ev.boid_vel if len(ev.boid_vel) else self._no_boids
-        self._clock[2] = sim.t
         rows = np.empty(self._shape, dtype=np.float32)
         _judge(sim.car_state, sim.boid_pos, boid_vel, ev.S_raw, ev.M_raw, self._cars,
-               self._clock, active, self.k, self._bounds, rows, self._table, self._distance,
+               self._clock, sim.t, active, self.k, self._bounds, rows, self._table, self._distance,
                self._chosen)
         return rows, self._table, self._distance

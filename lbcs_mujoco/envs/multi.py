@@ -106,7 +106,7 @@ class CarSwarmParallelEnv(ParallelEnv):
         self.agents: list[str] = []
         self.car_names = dict(zip(self.possible_agents, cars.names, strict=True))
         self._index = {agent: k for k, agent in enumerate(self.possible_agents)}
-        self._reward = reward or default_reward
+        self._custom_reward = reward  # None: default_reward
         # sigma = action * sigma_scale[k], per car: CarSwarmEnv's normalised Box
         self.sigma_scale = ACTION_SCALE * np.column_stack([cars.v_max, cars.w_max])
         self.sigma_scale.setflags(write=False)
@@ -122,7 +122,7 @@ class CarSwarmParallelEnv(ParallelEnv):
         self._cost = StepCost(self.sim)
         self._active = np.zeros(cars.count, dtype=bool)
         self._tolerance = cars.target_tolerance.tolist()
-        self._in_play = np.arange(cars.count)
+        self._scale = self.sigma_scale.tolist()
         # the cost table's columns of a collision (cost.collided_now): a MuJoCo contact, on
         # ode an overlap or a wall crossing of the disk
         self._collision_columns = (1 + CONTACT, 1 + CONTACT) if backend == "mujoco" \
@@ -149,7 +149,6 @@ class CarSwarmParallelEnv(ParallelEnv):
         self._cost = StepCost(self.sim)
         self._active[:] = True
         self.agents = self.possible_agents[:]
-        self._in_play = np.arange(len(self.agents))
         rows, _, distance = self._judge(self.sim, self._active)
         self._distance = distance.tolist()
         infos = {agent: self._reset_info(k) for k, agent in enumerate(self.agents)}
@@ -160,13 +159,13 @@ class CarSwarmParallelEnv(ParallelEnv):
         if not agents:
             raise RuntimeError("no agent is left in play: call reset()")
         sim = self.sim
-        sigma = self._sigma(actions)
-        sim.step(sigma=sigma)
+        sigmas = self._sigmas(actions)
+        sim.step(sigma=np.array(sigmas))
         rows, table, distance = self._judge(sim, self._active)
         self._cost.fold_into(table)
-        costs, distances, sigmas = table.tolist(), distance.tolist(), sigma.tolist()
+        costs, distances = table.tolist(), distance.tolist()
         before, self._distance = self._distance, distances
-        index, tolerance, reward = self._index, self._tolerance, self._reward
+        index, tolerance, custom = self._index, self._tolerance, self._custom_reward
         collision = self._collision_columns
         t, reason, out_of_time = sim.t, sim.stop_reason, sim.done
         stopped = reason is not None
@@ -175,15 +174,18 @@ class CarSwarmParallelEnv(ParallelEnv):
         for agent in agents:
             k = index[agent]
             c = costs[k]
+            progress = before[k] - distances[k]
             reached = distances[k] <= tolerance[k]
             collided = c[collision[0]] > 0.0 or c[collision[1]] > 0.0
-            info = {"t": t, "distance": distances[k], "progress": before[k] - distances[k],
+            info = {"t": t, "distance": distances[k], "progress": progress,
                     "reached": reached, "collided": collided, "stop_reason": reason,
                     "sigma": sigmas[k], "cost": c[0], "cost_contact": c[1],
                     "cost_overlap": c[2], "cost_wall": c[3], "cost_bound_i": c[4],
                     "cost_bound_ii": c[5]}
             terminated = reached or collided or stopped
-            rewards[agent] = float(reward(info))
+            # default_reward, inline
+            rewards[agent] = PROGRESS_WEIGHT * progress + REACH_BONUS * reached \
+                if custom is None else float(custom(info))
             terminations[agent] = terminated
             truncations[agent] = out_of_time and not terminated
             infos[agent] = info
@@ -194,7 +196,6 @@ class CarSwarmParallelEnv(ParallelEnv):
                 self._active[index[agent]] = False
             rows = self._judge(sim, self._active)[0]
             self.agents = [agent for agent in agents if agent not in finished]
-            self._in_play = np.array([index[agent] for agent in self.agents], dtype=int)
         observations = {agent: rows[index[agent]] for agent in agents}
         return observations, rewards, terminations, truncations, infos
 
@@ -212,32 +213,29 @@ class CarSwarmParallelEnv(ParallelEnv):
 
     # -- internals --------------------------------------------------------------------------
 
-    def _sigma(self, actions: Any) -> np.ndarray:
-        """(m, 2): the sigma of every car for this step, the agents' actions (clipped to the
-        Box, scaled by sigma_scale) and the controller's command for the cars out of play.
+    def _sigmas(self, actions: Any) -> list[list[float]]:
+        """(m, 2) as lists: the sigma of every car for this step, each agent's action clipped
+        to the Box and scaled by sigma_scale, the controller's command for a car out of play.
         ValueError names what is wrong with `actions` (`_refuse`, `_checked_action`)."""
-        agents = self.agents
+        agents, index, scale = self.agents, self._index, self._scale
         if type(actions) is not dict or len(actions) != len(agents):
             self._refuse(actions)
-        try:
-            chosen = [actions[agent] for agent in agents]
-        except (KeyError, TypeError):  # an agent without an action, an unhashable key
-            self._refuse(actions)
-        try:
-            stacked = np.array(chosen, dtype=float)
-        except (ValueError, TypeError, OverflowError):  # ragged, not numbers: say which
-            stacked = np.array([self._checked_action(agent, action)
-                                for agent, action in zip(agents, chosen, strict=True)])
-        if stacked.shape != (len(agents), 2) or not np.isfinite(stacked).all():
-            stacked = np.array([self._checked_action(agent, action)
-                                for agent, action in zip(agents, chosen, strict=True)])
-        clipped = np.minimum(np.maximum(stacked, -1.0), 1.0)
-        if len(agents) == len(self.possible_agents):
-            return clipped * self.sigma_scale
-        sigma = np.array(self.sim.command, dtype=float)
-        in_play = self._in_play
-        sigma[in_play] = clipped * self.sigma_scale[in_play]
-        return sigma
+        sigmas = self.sim.command.tolist() if len(agents) < len(index) else [[]] * len(index)
+        for agent in agents:
+            action = actions[agent] if agent in actions else self._refuse(actions)
+            a1, a2 = action.tolist() if type(action) is np.ndarray and action.shape == (2,) \
+                else self._checked_action(agent, action)
+            if not (-1.0 <= a1 <= 1.0 and -1.0 <= a2 <= 1.0):  # NaN fails it too
+                a1, a2 = self._clipped(agent, action, a1, a2)
+            k = index[agent]
+            sigmas[k] = [a1 * scale[k][0], a2 * scale[k][1]]
+        return sigmas
+
+    def _clipped(self, agent: str, action: Any, a1: float, a2: float) -> tuple[float, float]:
+        """The entries clipped to [-1, 1]; ValueError naming a non-finite one."""
+        if not (math.isfinite(a1) and math.isfinite(a2)):
+            self._checked_action(agent, action)  # raises
+        return min(max(a1, -1.0), 1.0), min(max(a2, -1.0), 1.0)
 
     def _refuse(self, actions: Any) -> NoReturn:
         """Raise ValueError saying what is wrong with an `actions` that is not one action
