@@ -10,6 +10,11 @@ environment's default (progress to the target, +10 on arriving) minus COLLISION_
 the step a car collides or stops the run (a step outside the domain of L, e.g. past its speed
 bound, ends the simulation for every car). The safety cost is measured, not trained on.
 
+Reproducible: one command gives the same policy (the sha256 of its parameters, `policy_sha256`
+in the output) and the same evaluation rows, run after run on one machine (docs/python-and-rl.md,
+"Reproducible"): torch on one thread with its deterministic algorithms, python's, numpy's and
+torch's generators seeded from --seed, the training swarms drawn from --train-seed on.
+
 Evaluation: the trained policy (deterministic), each controller kind's expert_action (lbcs,
 cbf, orca, apf: what that controller commands, clipped to the action Box, every control
 period) and the zero action, on the same seeds, each car its own episode. Per controller:
@@ -22,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import hashlib
 import json
 import sys
 import time
@@ -140,6 +146,17 @@ def policy_actor(model):
     return act
 
 
+def parameters_sha256(model) -> str:
+    """The sha256 of the policy's parameters: each state_dict entry's name, dtype, shape and
+    bytes, in the state_dict's order."""
+    digest = hashlib.sha256()
+    for name, tensor in model.policy.state_dict().items():
+        array = tensor.detach().cpu().contiguous().numpy()
+        digest.update(f"{name} {array.dtype} {array.shape}".encode())
+        digest.update(array.tobytes())
+    return digest.hexdigest()
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default="crossing")
@@ -149,6 +166,8 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=20, help="evaluation seeds 0..N-1")
     parser.add_argument("--train-seed", type=int, default=1000,
                         help="training episodes draw their swarms from this seed on")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="seeds python's, numpy's and torch's generators (PPO's sampling)")
     parser.add_argument("--out", type=Path, default=Path("marl_ppo.json"))
     args = parser.parse_args()
 
@@ -157,25 +176,36 @@ def main() -> None:
     from stable_baselines3 import PPO
     from stable_baselines3.common.utils import set_random_seed
 
+    torch.set_num_threads(1)  # one thread: the same reduction order every run
+    torch.use_deterministic_algorithms(True)
     scenario = load_scenario(resolve_scenario(args.scenario))
     train = HeldEveryAgent(CarSwarmParallelEnv(scenario, args.backend, reward=trained_reward))
     vector = supersuit.concat_vec_envs_v1(supersuit.pettingzoo_env_to_vec_env_v1(train), 1,
                                           num_cpus=0, base_class="stable_baselines3")
-    train.reset(seed=args.train_seed)  # later resets draw their seeds from this one
+    # concat_vec_envs trains on a copy of `train` (cloudpickle), so the seed goes through the
+    # vector env (SB3's wrapper has no seed to pass on): later resets draw their swarm seeds
+    # from this one's generator.
+    vector.venv.reset(seed=args.train_seed)
     started = time.perf_counter()
-    torch.set_num_threads(1)  # a small MLP: one thread is faster than two on a busy machine
-    set_random_seed(0)  # PPO(seed=...) would call the vector env's seed(), which it lacks
+    # python's, numpy's and torch's generators (torch.manual_seed): what PPO samples from.
+    # PPO(seed=...) would also call the vector env's seed(), which supersuit's lacks; the
+    # env's own seeds are the reset above.
+    set_random_seed(args.seed)
     model = PPO("MlpPolicy", vector, n_steps=1024, batch_size=256, learning_rate=3e-4,
                 gamma=0.995, device="cpu", verbose=0)
     model.learn(total_timesteps=args.timesteps)
     train_s = time.perf_counter() - started
-    print(f"trained {model.num_timesteps} agent decisions in {train_s:.0f} s", file=sys.stderr)
+    policy_sha256 = parameters_sha256(model)
+    print(f"trained {model.num_timesteps} agent decisions in {train_s:.0f} s; parameters "
+          f"sha256 {policy_sha256}", file=sys.stderr)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     model.save(args.out.with_suffix(".zip"))  # the policy, beside the results
 
     seeds = list(range(args.seeds))
     results = {"scenario": args.scenario, "backend": args.backend, "seeds": seeds,
                "timesteps": model.num_timesteps, "repeat": REPEAT, "train_s": train_s,
+               "seed": args.seed, "train_seed": args.train_seed,
+               "policy_sha256": policy_sha256,
                "command": " ".join(sys.argv), "controllers": {}}
     evaluations = {"ppo": (CarSwarmParallelEnv(scenario, args.backend), policy_actor(model)),
                    "zero": (CarSwarmParallelEnv(scenario, args.backend),
