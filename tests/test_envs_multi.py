@@ -20,7 +20,15 @@ from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test
 
 from lbcs_mujoco.envs import CarSwarmEnv
 from lbcs_mujoco.envs.car_swarm import ACTION_SCALE, REACH_BONUS
-from lbcs_mujoco.envs.cost import COST_KINDS, state_kinds
+from lbcs_mujoco.envs.cost import (
+    COST_KEYS,
+    COST_KINDS,
+    StepCost,
+    collided_now,
+    cost_info,
+    cost_table,
+    state_kinds,
+)
 from lbcs_mujoco.envs.multi import (
     CarSwarmParallelEnv,
     default_reward,
@@ -342,9 +350,10 @@ def test_reward_is_progress_and_bonus_or_the_callable():
 
 @pytest.mark.parametrize("observed", [0, 3, 12, 14])
 def test_the_compiled_kernel_equals_the_numpy_reference(observed):
-    """Observation rows, the state's cost kinds and the target distances, the compiled kernel
-    against CarObservations and cost.state_kinds along a run with random actions (3 cars, 12
-    boids: k = 14 pads two rows). Negative control: the reference one step behind differs."""
+    """Observation rows, the cost table of the state's kinds and the target distances, the
+    compiled kernel against CarObservations and cost.cost_table(cost.state_kinds) along a run
+    with random actions (3 cars, 12 boids: k = 14 pads two rows). Negative control: the
+    reference one step behind differs."""
     from lbcs_mujoco.envs.compiled import CompiledJudge
 
     scenario = scenario_from_dict(scenario_dict(**MULTI, time={"duration": 3, "dt": 0.01}),
@@ -357,10 +366,10 @@ def test_the_compiled_kernel_equals_the_numpy_reference(observed):
     target = scenario.cars.target
     behind = None
     for _ in range(120):
-        rows, kinds, distance = compiled(sim, active)
+        rows, table, distance = compiled(sim, active)
         reference = observe(sim, active)
         np.testing.assert_allclose(rows, reference, rtol=0, atol=2e-7)
-        np.testing.assert_array_equal(kinds, state_kinds(sim))
+        np.testing.assert_array_equal(table, cost_table(state_kinds(sim)))
         np.testing.assert_allclose(distance, np.hypot(*(sim.car_state[:, :2]
                                                         - target[:, :2]).T), rtol=1e-15)
         assert np.all(rows >= observe.low) and np.all(rows <= observe.high)
@@ -383,3 +392,110 @@ def test_bad_arguments_are_refused():
     par = CarSwarmParallelEnv(scenario, "ode")
     with pytest.raises(ValueError, match="agent: expected one of car_0, car_1"):
         par.expert_action("car_7")
+
+
+def test_the_cost_table_is_cost_info_of_the_kinds():
+    """cost_table and StepCost.fold_into give, row by row, cost_info of StepCost.step's kinds
+    (the stop's term included: ode, full acceleration ends on car A's speed bound). Negative
+    control: without fold_into the stop's bound_i is missing."""
+    away = two_cars(cars=[{"name": "A", "start": [34, 10, 0.0], "target": [8, 10, 0.0]}])
+    sim = Simulation(scenario_from_dict(away, SOURCE), "ode")
+    folded, stepped = StepCost(sim), StepCost(sim)
+    rng = np.random.default_rng(2)
+    kinds = np.zeros((1, len(COST_KINDS)), dtype=bool)
+    while not sim.done:
+        sim.step(sigma=np.array([[3.0, rng.uniform(-0.1, 0.1)]]))
+        table = cost_table(state_kinds(sim))
+        unfolded = table.copy()
+        folded.fold_into(table)
+        kinds = stepped.step()
+        assert table.tolist() == [list(cost_info(row).values()) for row in kinds]
+        assert list(cost_info(kinds[0])) == list(COST_KEYS)
+    assert "car A speed bound" in sim.stop_reason and kinds[0, COST_KINDS.index("bound_i")]
+    assert unfolded[0, 1 + COST_KINDS.index("bound_i")] == 0.0 != table[0, 0]
+
+
+def reference_episode(scenario, seed: int, clip: bool = True) -> list:
+    """The documented step, car by car, on a Simulation of its own: each agent's action
+    clipped to the Box and scaled (`clip`), the controller's command for a car out of play,
+    then the observation rows (the compiled kernel's: it equals CarObservations, tested
+    above), StepCost's kinds (cost.state_kinds, numpy) with cost_info, collided_now and
+    default_reward per agent; car A under LbCS's normalised sigma, car B under random actions
+    beyond the Box."""
+    from lbcs_mujoco.envs.compiled import CompiledJudge
+
+    par = parallel_env(scenario, "ode")  # only for its seeded scenario and its scale
+    par.reset(seed=seed)
+    sim = Simulation(par.sim.scenario, "ode")
+    judge, cost = CompiledJudge(sim.scenario, CarObservations(sim.scenario, 8)), StepCost(sim)
+    names, scale = par.possible_agents, par.sigma_scale
+    target, tolerance = sim.scenario.cars.target, sim.scenario.cars.target_tolerance
+    active = np.ones(len(names), dtype=bool)
+    agents, rng, out = names[:], np.random.default_rng(seed), []
+
+    def distance(k):
+        return float(np.hypot(*(sim.car_state[k, :2] - target[k, :2])))
+
+    before = [distance(k) for k in range(len(names))]
+    out.append({agent: judge(sim, active)[0][k] for k, agent in enumerate(names)})
+    while agents:
+        actions = {agent: (np.clip(sim.command[0] / scale[0], -1, 1).astype(np.float32)
+                           if agent == "car_0" else rng.uniform(-1.5, 1.5, 2).astype(np.float32))
+                   for agent in agents}
+        sigma = sim.command.tolist()
+        for agent in agents:
+            k = names.index(agent)
+            action = np.asarray(actions[agent], dtype=float)
+            sigma[k] = ((np.clip(action, -1, 1) if clip else action) * scale[k]).tolist()
+        sim.step(sigma=np.array(sigma))
+        kinds = cost.step()
+        rewards, terminations, truncations, infos = {}, {}, {}, {}
+        for agent in agents:
+            k = names.index(agent)
+            now = distance(k)
+            info = {"t": sim.t, "distance": now, "progress": before[k] - now,
+                    "reached": now <= float(tolerance[k]),
+                    "collided": collided_now(kinds[k], "ode"), "stop_reason": sim.stop_reason,
+                    "sigma": sigma[k], **cost_info(kinds[k])}
+            before[k] = now
+            terminations[agent] = info["reached"] or info["collided"] or sim.stop_reason is not None
+            truncations[agent] = sim.done and not terminations[agent]
+            rewards[agent], infos[agent] = default_reward(info), info
+        gone = [agent for agent in agents if terminations[agent] or truncations[agent]]
+        for agent in gone:
+            active[names.index(agent)] = False
+        rows = judge(sim, active)[0]
+        out.append(({agent: rows[names.index(agent)] for agent in agents}, rewards,
+                    terminations, truncations, infos, actions))
+        agents = [agent for agent in agents if agent not in gone]
+    return out
+
+
+def test_a_step_equals_the_per_agent_reference():
+    """Every return of every step equals reference_episode's, car by car, bit for bit,
+    through car A's arrival (it leaves, the controller drives it) to the end (car B's wall).
+    Negative control: the reference without the clip departs from it."""
+    scenario = scenario_from_dict(two_cars(), SOURCE)
+    reference = reference_episode(scenario, seed=4)
+    par = parallel_env(scenario, "ode")
+    observations, _ = par.reset(seed=4)
+    got = [observations]
+    for *_, actions in reference[1:]:
+        got.append((*par.step(actions), actions))
+    assert not par.agents and len(got) == len(reference) > 300
+
+    def same(a, b):
+        if isinstance(a, np.ndarray):
+            return a.dtype == b.dtype and np.array_equal(a, b)
+        if isinstance(a, dict):
+            return list(a) == list(b) and all(same(a[key], b[key]) for key in a)
+        if isinstance(a, (list, tuple)):
+            return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b, strict=True))
+        return type(a) is type(b) and a == b
+
+    assert all(same(a, b) for a, b in zip(got, reference, strict=True))
+    left = [k for k, step in enumerate(reference[1:]) if "car_0" in step[2]
+            and step[2]["car_0"]]
+    assert left and "car_0" not in reference[left[0] + 2][0]  # car A arrived and left
+    assert max(np.abs(step[5]["car_1"]).max() for step in got[1:] if "car_1" in step[5]) > 1
+    assert not same(got, reference_episode(scenario, seed=4, clip=False))
