@@ -14,7 +14,9 @@ changes hit both alike; the overhead is env time / bare time - 1. A third Simula
 same alternation, runs the floor of any PettingZoo wrapper of Simulation.step (`_floor_step`:
 each agent's action looked up, one array of sigma, the step, and the five per-agent dicts a
 ParallelEnv returns, the infos with the env's keys): its overhead, floor time / bare time - 1,
-is what the PettingZoo API costs here before the env computes anything.
+is what the PettingZoo API costs here before the env computes anything. The floor's five
+dicts are also timed alone, in a warm loop of their own (`floor_dicts_alone_us`): what they
+cost away from the physics.
 """
 
 from __future__ import annotations
@@ -90,6 +92,25 @@ def _floor_step(sim: Simulation, agents: list[str], actions: dict, scale: np.nda
             dict.fromkeys(agents, reason is not None), dict.fromkeys(agents, done), infos)
 
 
+def _floor_dicts(agents: list[str], rows: np.ndarray, t: float) -> tuple[dict, ...]:
+    """`_floor_step`'s five dicts alone."""
+    infos = {agent: dict.fromkeys(INFO_KEYS, t) for agent in agents}
+    rewards = {agent: infos[agent]["progress"] for agent in agents}
+    return ({agent: rows[k] for k, agent in enumerate(agents)}, rewards,
+            dict.fromkeys(agents, False), dict.fromkeys(agents, False), infos)
+
+
+def _dicts_alone_us(agents: list[str], rows: np.ndarray, calls: int = 20000) -> float:
+    """Microseconds per `_floor_dicts` call in a warm loop, the best of five."""
+    best = float("inf")
+    for _ in range(5):
+        began = time.perf_counter()
+        for _ in range(calls):
+            _floor_dicts(agents, rows, 0.5)
+        best = min(best, time.perf_counter() - began)
+    return 1e6 * best / calls
+
+
 def _multi(scenario: str, backend: str) -> dict:
     """The PettingZoo env's steps per second, the bare Simulation's and the floor's (module
     docstring)."""
@@ -135,7 +156,7 @@ def _multi(scenario: str, backend: str) -> dict:
             "floor_overhead": floor_s / bare_s - 1,
             "env_us_over_bare": 1e6 * (env_s - bare_s) / steps,
             "floor_us_over_bare": 1e6 * (floor_s - bare_s) / steps,
-            "load_1min_before": load}
+            "floor_dicts_alone_us": _dicts_alone_us(agents, rows), "load_1min_before": load}
 
 
 def main() -> None:
@@ -160,7 +181,8 @@ def _measure() -> dict:
                   f"bare Simulation.step {row['bare_steps_per_s']:.0f} steps/s, overhead "
                   f"{100 * row['overhead']:.0f} % ({row['env_us_over_bare']:.1f} us; the "
                   f"API's floor {100 * row['floor_overhead']:.0f} %, "
-                  f"{row['floor_us_over_bare']:.1f} us) (load {row['load_1min_before']:.1f})")
+                  f"{row['floor_us_over_bare']:.1f} us, its dicts alone "
+                  f"{row['floor_dicts_alone_us']:.1f} us) (load {row['load_1min_before']:.1f})")
     return {"scenario": SCENARIO, "steps": STEPS, "rows": rows, "multi_steps": MULTI_STEPS,
             "multi_repeats": MULTI_REPEATS, "multi": multi, "machine": machine()}
 
