@@ -60,7 +60,7 @@ from .car_swarm import (
     SEED_RANGE,
     seeded_scenario,
 )
-from .cost import COST_KINDS, StepCost, collided_now, cost_info, state_kinds
+from .cost import CONTACT, COST_KEYS, OVERLAP, WALL, StepCost, cost_table, state_kinds
 from .observation import CarObservations
 
 Reward = Callable[[dict[str, Any]], float]
@@ -106,11 +106,10 @@ class CarSwarmParallelEnv(ParallelEnv):
         self.agents: list[str] = []
         self.car_names = dict(zip(self.possible_agents, cars.names, strict=True))
         self._index = {agent: k for k, agent in enumerate(self.possible_agents)}
-        self._reward = reward or default_reward
+        self._custom_reward = reward  # None: default_reward
         # sigma = action * sigma_scale[k], per car: CarSwarmEnv's normalised Box
         self.sigma_scale = ACTION_SCALE * np.column_stack([cars.v_max, cars.w_max])
         self.sigma_scale.setflags(write=False)
-        self._scale = self.sigma_scale.tolist()
         observe = CarObservations(scenario, boids_observed)
         self._judge = _make_judge(scenario, observe)
         self._action_spaces = {agent: spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
@@ -123,6 +122,11 @@ class CarSwarmParallelEnv(ParallelEnv):
         self._cost = StepCost(self.sim)
         self._active = np.zeros(cars.count, dtype=bool)
         self._tolerance = cars.target_tolerance.tolist()
+        self._scale = self.sigma_scale.tolist()
+        # the cost table's columns of a collision (cost.collided_now): a MuJoCo contact, on
+        # ode an overlap or a wall crossing of the disk
+        self._collision_columns = (1 + CONTACT, 1 + CONTACT) if backend == "mujoco" \
+            else (1 + OVERLAP, 1 + WALL)
 
     # -- the PettingZoo API -----------------------------------------------------------------
 
@@ -151,40 +155,37 @@ class CarSwarmParallelEnv(ParallelEnv):
         return {agent: rows[k] for k, agent in enumerate(self.agents)}, infos
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
-        if not self.agents:
+        agents = self.agents
+        if not agents:
             raise RuntimeError("no agent is left in play: call reset()")
-        sim, index, scale = self.sim, self._index, self._scale
-        sigmas = sim.command.tolist()  # (m, 2): the controller for every car
-        if not isinstance(actions, dict) or len(actions) != len(self.agents):
-            self._refuse(actions)
-        for agent in self.agents:
-            action = actions[agent] if agent in actions else self._refuse(actions)
-            a1, a2 = action.tolist() if type(action) is np.ndarray and action.shape == (2,) \
-                else self._checked_action(agent, action)
-            if not math.isfinite(a1 + a2):
-                self._checked_action(agent, action)  # raises, naming the entry
-            k = index[agent]
-            sigmas[k] = [_unit(a1) * scale[k][0], _unit(a2) * scale[k][1]]
+        sim = self.sim
+        sigmas = self._sigmas(actions)
         sim.step(sigma=np.array(sigmas))
-        rows, from_state, distance = self._judge(sim, self._active)
-        kinds = self._cost.step(from_state).tolist()
-        distances = distance.tolist()
-        progress = [before - now for before, now in zip(self._distance, distances, strict=True)]
-        self._distance = distances
-        tolerance, backend = self._tolerance, sim.backend
+        rows, table, distance = self._judge(sim, self._active)
+        self._cost.fold_into(table)
+        costs, distances = table.tolist(), distance.tolist()
+        before, self._distance = self._distance, distances
+        index, tolerance, custom = self._index, self._tolerance, self._custom_reward
+        collision = self._collision_columns
         t, reason, out_of_time = sim.t, sim.stop_reason, sim.done
         stopped = reason is not None
         rewards, terminations, truncations, infos = {}, {}, {}, {}
         finished = []
-        for agent in self.agents:
+        for agent in agents:
             k = index[agent]
+            c = costs[k]
+            progress = before[k] - distances[k]
             reached = distances[k] <= tolerance[k]
-            collided = collided_now(kinds[k], backend)
-            info = {"t": t, "distance": distances[k], "progress": progress[k],
+            collided = c[collision[0]] > 0.0 or c[collision[1]] > 0.0
+            info = {"t": t, "distance": distances[k], "progress": progress,
                     "reached": reached, "collided": collided, "stop_reason": reason,
-                    "sigma": sigmas[k], **cost_info(kinds[k])}
+                    "sigma": sigmas[k], "cost": c[0], "cost_contact": c[1],
+                    "cost_overlap": c[2], "cost_wall": c[3], "cost_bound_i": c[4],
+                    "cost_bound_ii": c[5]}
             terminated = reached or collided or stopped
-            rewards[agent] = float(self._reward(info))
+            # default_reward, inline
+            rewards[agent] = PROGRESS_WEIGHT * progress + REACH_BONUS * reached \
+                if custom is None else float(custom(info))
             terminations[agent] = terminated
             truncations[agent] = out_of_time and not terminated
             infos[agent] = info
@@ -194,9 +195,8 @@ class CarSwarmParallelEnv(ParallelEnv):
             for agent in finished:
                 self._active[index[agent]] = False
             rows = self._judge(sim, self._active)[0]
-        observations = {agent: rows[index[agent]] for agent in self.agents}
-        if finished:
-            self.agents = [agent for agent in self.agents if agent not in finished]
+            self.agents = [agent for agent in agents if agent not in finished]
+        observations = {agent: rows[index[agent]] for agent in agents}
         return observations, rewards, terminations, truncations, infos
 
     def close(self) -> None:
@@ -212,6 +212,30 @@ class CarSwarmParallelEnv(ParallelEnv):
         return np.clip(self.sim.command[k] / self.sigma_scale[k], -1.0, 1.0).astype(np.float32)
 
     # -- internals --------------------------------------------------------------------------
+
+    def _sigmas(self, actions: Any) -> list[list[float]]:
+        """(m, 2) as lists: the sigma of every car for this step, each agent's action clipped
+        to the Box and scaled by sigma_scale, the controller's command for a car out of play.
+        ValueError names what is wrong with `actions` (`_refuse`, `_checked_action`)."""
+        agents, index, scale = self.agents, self._index, self._scale
+        if type(actions) is not dict or len(actions) != len(agents):
+            self._refuse(actions)
+        sigmas = self.sim.command.tolist() if len(agents) < len(index) else [[]] * len(index)
+        for agent in agents:
+            action = actions[agent] if agent in actions else self._refuse(actions)
+            a1, a2 = action.tolist() if type(action) is np.ndarray and action.shape == (2,) \
+                else self._checked_action(agent, action)
+            if not (-1.0 <= a1 <= 1.0 and -1.0 <= a2 <= 1.0):  # NaN fails it too
+                a1, a2 = self._clipped(agent, action, a1, a2)
+            k = index[agent]
+            sigmas[k] = [a1 * scale[k][0], a2 * scale[k][1]]
+        return sigmas
+
+    def _clipped(self, agent: str, action: Any, a1: float, a2: float) -> tuple[float, float]:
+        """The entries clipped to [-1, 1]; ValueError naming a non-finite one."""
+        if not (math.isfinite(a1) and math.isfinite(a2)):
+            self._checked_action(agent, action)  # raises
+        return min(max(a1, -1.0), 1.0), min(max(a2, -1.0), 1.0)
 
     def _refuse(self, actions: Any) -> NoReturn:
         """Raise ValueError saying what is wrong with an `actions` that is not one action
@@ -242,19 +266,14 @@ class CarSwarmParallelEnv(ParallelEnv):
     def _reset_info(self, k: int) -> dict[str, Any]:
         return {"t": self.sim.t, "distance": self._distance[k], "progress": 0.0,
                 "reached": False, "collided": False, "stop_reason": None,
-                **cost_info([False] * len(COST_KINDS))}
-
-
-def _unit(a: float) -> float:
-    """`a` clipped to [-1, 1]."""
-    return a if -1.0 <= a <= 1.0 else (1.0 if a > 0 else -1.0)
+                **dict.fromkeys(COST_KEYS, 0.0)}
 
 
 def _make_judge(scenario: Scenario, observe: CarObservations
                 ) -> Callable[[Simulation, np.ndarray], tuple[np.ndarray, ...]]:
-    """(sim, active) -> (observation rows, the state's cost kinds, the distances to the
-    targets): the compiled kernel under the compiled engine, else the numpy references
-    (`observe`, cost.state_kinds)."""
+    """(sim, active) -> (observation rows, the cost table of the state's kinds, the distances
+    to the targets): the compiled kernel under the compiled engine, else the numpy references
+    (`observe`, cost.cost_table of cost.state_kinds)."""
     if scenario.controller.engine == "compiled":
         from .compiled import CompiledJudge
 
@@ -262,7 +281,7 @@ def _make_judge(scenario: Scenario, observe: CarObservations
     def judge(sim: Simulation, active: np.ndarray) -> tuple[np.ndarray, ...]:
         state, target = sim.car_state, sim.scenario.cars.target
         distance = np.hypot(state[:, 0] - target[:, 0], state[:, 1] - target[:, 1])
-        return observe(sim, active), state_kinds(sim), distance
+        return observe(sim, active), cost_table(state_kinds(sim)), distance
 
     return judge
 
