@@ -1,15 +1,25 @@
-"""cbf's QP rows, compiled: the twin of `policies.cbf.CbfPolicy.rows` (its module docstring
-gives the rows).
+"""cbf's QP, compiled: the twins of `policies.cbf.CbfPolicy.rows` and of the problem
+`CbfPolicy._filtered` hands daqp (the policy's module docstring gives both).
 
     count = cbf_rows(params, reach, car_state, boid_pos, boid_vel, avoid_boids, G, h)
+    count = cbf_problem(params, reach, car_state, boid_pos, boid_vel, avoid_boids,
+                        G, q, upper, lower)
 
-`params` (m, PARAMS): L/2, the wall bounds low (x, y >= low) and high_x, high_y (x, y <= high)
-per car; `reach` (4, m, max(n, m)): the squared sensing reach and the squared kept distance D^2
-of the car-boid pairs (planes 0, 1) and of the car-car pairs (planes 2, 3). G (4m + mn +
-m(m-1)/2, 2m + 1) and h receive the rows in the reference's order, each row written whole:
-4 wall rows per car, the boid rows of car k = 0.. and boid i = 0.. within sensing range,
-the car-car rows of the pairs (k, l > k) within sensing range. Returns the row count. The
-operations are the reference's, in its order, so the rows agree to round-off.
+`params` (m, PARAMS): L/2, the wall bounds low (x, y >= low) and high_x, high_y (x, y <= high),
+the decay lam, and for the problem the tracking law's target (x, y), attraction gain, v_cap,
+w_cap, gain_v, gain_w and the speed rows' decay, per car; `reach` (4, m, max(n, m)): the
+squared sensing reach and the squared kept distance D^2 of the car-boid pairs (planes 0, 1)
+and of the car-car pairs (planes 2, 3). G (4m + mn + m(m-1)/2, 2m + 1) and h receive the rows
+in the reference's order, each row written whole: 4 wall rows per car, the boid rows of car
+k = 0.. and boid i = 0.. within sensing range, the car-car rows of the pairs (k, l > k) within
+sensing range. Returns the row count. The operations are the reference's, in its order, so
+the rows agree to round-off.
+
+`cbf_problem` adds what `_filtered` builds around the rows, with `tracking.TrackingLaw`'s
+operations in its order: the nominal sigma (attraction to the target capped at v_cap, mapped to
+(v_d, w_d), clipped, times the gains), the cost's linear term q (2m + 1,), and daqp's bounds
+`upper`, `lower` (2m + 1 + rows,): the box of the speed rows and the slack, then the rows' h
+above NO_LOWER. daqp takes the first `2m + 1 + count` entries and the first `count` rows of G.
 """
 
 from __future__ import annotations
@@ -21,8 +31,11 @@ from numba import njit, types
 
 from .jit import INLINE, JIT
 
-HALF, LOW, HIGH_X, HIGH_Y, LAM = range(5)
-PARAMS = 5
+HALF, LOW, HIGH_X, HIGH_Y, LAM, TARGET_X, TARGET_Y, ATTRACTION, V_CAP, W_CAP, GAIN_V, GAIN_W, \
+    SPEED_DECAY = range(13)
+PARAMS = 13
+SLACK_LINEAR = 1e3  # the slack's linear cost (policies.cbf.SLACK_LINEAR)
+NO_LOWER = -1e30  # daqp's "no lower bound" (policies.cbf.NO_LOWER)
 BOID_REACH, BOID_KEEP, CAR_REACH, CAR_KEEP = range(4)
 
 
@@ -90,6 +103,39 @@ def cbf_rows(params, reach, car_state, boid_pos, boid_vel, avoid_boids, G, h) ->
     return count
 
 
+@njit(**JIT)
+def cbf_problem(params, reach, car_state, boid_pos, boid_vel, avoid_boids, G, q, upper,
+                lower) -> int:
+    """The QP of one state as daqp takes it (module docstring); returns the row count."""
+    m = car_state.shape[0]
+    size = 2 * m + 1
+    for k in range(m):
+        half, theta = params[k, HALF], car_state[k, 2]
+        gain = params[k, ATTRACTION]
+        ux = gain * (params[k, TARGET_X] - car_state[k, 0])
+        uy = gain * (params[k, TARGET_Y] - car_state[k, 1])
+        v_cap, w_cap = params[k, V_CAP], params[k, W_CAP]
+        scale = min(1.0, v_cap / max(math.hypot(ux, uy), 1e-300))
+        ux, uy = ux * scale, uy * scale
+        c, s = np.cos(theta), np.sin(theta)
+        v_d = min(max(c * ux + s * uy, -v_cap), v_cap)
+        w_d = min(max((c * uy - s * ux) / half, -w_cap), w_cap)
+        v, w = car_state[k, 3], car_state[k, 4]
+        nominal_1 = params[k, GAIN_V] * (v_d - v)
+        nominal_2 = params[k, GAIN_W] * (w_d - w)
+        q[2 * k] = -2.0 * nominal_1  # weight 1
+        q[2 * k + 1] = (-2.0 * (half * half)) * nominal_2  # weight (L/2)^2
+        decay = params[k, SPEED_DECAY]
+        lower[2 * k], lower[2 * k + 1] = -decay * (v_cap + v), -decay * (w_cap + w)
+        upper[2 * k], upper[2 * k + 1] = decay * (v_cap - v), decay * (w_cap - w)
+    q[size - 1] = SLACK_LINEAR
+    lower[size - 1], upper[size - 1] = 0.0, np.inf
+    count = cbf_rows(params, reach, car_state, boid_pos, boid_vel, avoid_boids, G,
+                     upper[size:])
+    lower[size:size + count] = NO_LOWER
+    return count
+
+
 @njit(**INLINE)
 def _bound(lam, dx, dy, rx, ry, dist_sq, keep_sq, dots0, dist) -> float:
     """(2 |dp'|^2 + 2 lam h' + lam^2 h + 2 d . d0) / (2 |d|), h' = 2 d . dp'."""
@@ -103,4 +149,7 @@ _IN2 = types.Array(types.float64, 2, "A", readonly=True)
 ENTRY_POINTS = (
     (cbf_rows, (types.float64[:, ::1], types.float64[:, :, ::1], _IN2, _IN2, _IN2,
                 types.boolean, types.float64[:, ::1], types.float64[::1])),
+    (cbf_problem, (types.float64[:, ::1], types.float64[:, :, ::1], _IN2, _IN2, _IN2,
+                   types.boolean, types.float64[:, ::1], types.float64[::1],
+                   types.float64[::1], types.float64[::1])),
 )

@@ -100,7 +100,7 @@ KERNEL_GROUPS = {
         (adaptive.boid_period, (_F1, _I1, _IN, _IN, _IN, _B, _F8, _F1, _F1, _F2)),
     ),
     "ackermann": ackermann.ENTRY_POINTS,  # the ackermann mapping's period
-    "cbf": cbf.ENTRY_POINTS,  # the cbf baseline's QP rows
+    "cbf": cbf.ENTRY_POINTS,  # the cbf baseline's QP (rows, nominal, bounds)
     "apf": apf.ENTRY_POINTS,  # the apf baseline's sigma
 }
 ENTRY_POINTS = tuple(entry for group in KERNEL_GROUPS.values() for entry in group)

@@ -106,28 +106,41 @@ class CbfPolicy(Policy):
         self._wall_cols = 2 * np.repeat(np.arange(m), 4)  # car k's sigma1 column
         self.boid_velocity = BoidVelocityEstimate()
         self.clock = ActClock()
-        self._kernel = None
+        self._kernel = self._problem = None
         if (engine or scenario.controller.engine) == "compiled":
             self._compile(scenario.boids.count)
         self.reset()
 
     def _compile(self, n: int) -> None:
-        """The compiled rows' parameters (kernels.cbf's layout)."""
-        from ..kernels import cbf_rows, compile_kernels
-        from ..kernels.cbf import BOID_KEEP, BOID_REACH, CAR_KEEP, CAR_REACH, PARAMS
+        """The compiled problem's parameters and buffers (kernels.cbf's layout)."""
+        from ..kernels import cbf as layout
+        from ..kernels import cbf_problem, cbf_rows, compile_kernels
 
         compile_kernels("cbf")
-        m = self.m
-        self._kernel = cbf_rows
-        self._params = np.empty((m, PARAMS))
-        self._params[:, :4] = np.column_stack([self.half, self.wall_low, self.wall_high])
-        self._params[:, 4] = self.lam
+        m, law = self.m, self.law
+        self._kernel, self._problem = cbf_rows, cbf_problem
+        self._params = np.empty((m, layout.PARAMS))
+        columns = {layout.HALF: self.half, layout.LOW: self.wall_low,
+                   layout.HIGH_X: self.wall_high[:, 0], layout.HIGH_Y: self.wall_high[:, 1],
+                   layout.LAM: self.lam, layout.TARGET_X: law.target[:, 0],
+                   layout.TARGET_Y: law.target[:, 1], layout.ATTRACTION: law.attraction_gain,
+                   layout.V_CAP: law.v_cap, layout.W_CAP: law.w_cap,
+                   layout.GAIN_V: law.gain[0], layout.GAIN_W: law.gain[1],
+                   layout.SPEED_DECAY: self.speed_decay}
+        for column, value in columns.items():
+            self._params[:, column] = value
         self._reach = np.zeros((4, m, max(n, m)))
-        self._reach[BOID_REACH, :, :n], self._reach[BOID_KEEP, :, :n] = \
+        self._reach[layout.BOID_REACH, :, :n], self._reach[layout.BOID_KEEP, :, :n] = \
             self.boid_reach_sq, self.boid_keep_sq
-        self._reach[CAR_REACH, :, :m], self._reach[CAR_KEEP, :, :m] = \
+        self._reach[layout.CAR_REACH, :, :m], self._reach[layout.CAR_KEEP, :, :m] = \
             self.car_reach_sq, self.car_keep_sq
         self._most_rows = 4 * m + m * n + m * (m - 1) // 2
+        size = 2 * m + 1
+        self._G = np.empty((self._most_rows, size))
+        self._q = np.empty(size)
+        self._upper, self._lower = np.empty(size + self._most_rows), \
+            np.empty(size + self._most_rows)
+        self._sense = np.zeros(size + self._most_rows, dtype=np.intc)
 
     def reset(self) -> None:
         self.boid_velocity.reset()
@@ -140,8 +153,18 @@ class CbfPolicy(Policy):
             return self._filtered(t, car_state, boid_pos)
 
     def _filtered(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray) -> np.ndarray:
-        """The nominal sigma through the QP (module docstring)."""
+        """The nominal sigma through the QP (module docstring); under the compiled engine the
+        problem is built by one kernels.cbf call and handed to daqp as it is."""
         boid_vel = self.boid_velocity.update(t, boid_pos)
+        if self._problem is not None and self.solver == "daqp":
+            count = self._problem(self._params, self._reach, car_state, boid_pos, boid_vel,
+                                  self.avoid_boids, self._G, self._q, self._upper,
+                                  self._lower)
+            end = len(self._q) + count
+            x, _, exitflag, _ = daqp.solve(self.P, self._q, self._G[:count],
+                                           self._upper[:end], self._lower[:end],
+                                           self._sense[:end])
+            return self._solved(x if exitflag > 0 else None, count, car_state)
         law = self.law
         nominal = law.sigma(car_state, law.attraction(car_state))  # (m, 2)
         G, h = self.rows(car_state, boid_pos, boid_vel)
@@ -162,11 +185,15 @@ class CbfPolicy(Policy):
             x = x if exitflag > 0 else None
         else:
             x = qpsolvers.daqp_solve_qp(self.P, q, G, h, lb=lower[:size], ub=upper[:size])
+        return self._solved(x, len(h), car_state)
+
+    def _solved(self, x: np.ndarray | None, rows: int, car_state: np.ndarray) -> np.ndarray:
+        """sigma from the QP's solution x (None: the solver failed), counted."""
         self.solves += 1
-        self.max_rows = max(self.max_rows, len(h))
+        self.max_rows = max(self.max_rows, rows)
         if x is None or not np.all(np.isfinite(x)):
             self.failed += 1
-            return law.gain * (0.0 - car_state[:, 3:5])
+            return self.law.gain * (0.0 - car_state[:, 3:5])
         slack = float(x[-1])
         self.max_slack = max(self.max_slack, slack)
         self.slack_active += slack > SLACK_ACTIVE

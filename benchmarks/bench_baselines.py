@@ -1,0 +1,84 @@
+"""Whole-run wall time of the cbf and orca baselines against an lbcs run of the same scene, on
+both backends.
+
+    python benchmarks/bench_baselines.py [out.json] [--quick]   # default results/baselines.json
+
+Each scene (crossing, challenge/head_on, single_car, challenge/swarm_crossing, cut to the first
+`duration` seconds) runs under lbcs, cbf and orca with `pipeline.simulate` on ode and on
+mujoco (without the ode reference, which is a run of its own), interleaved: every repeat runs
+every kind once, in turn, so a change of load hits all kinds alike. The kernels are compiled
+(or loaded from the cache) first, outside the timing. A row reports the median wall time of
+each kind over the repeats and the ratio of medians kind / lbcs. Target: cbf and orca at most
+1.5x lbcs on every scene and backend.
+"""
+
+from __future__ import annotations
+
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import yaml
+from common import machine, write_results
+
+from lbcs_mujoco.pipeline import simulate
+from lbcs_mujoco.scenario.spec import Scenario, scenario_from_dict
+from lbcs_mujoco.simulation import prepare_engine
+
+HERE = Path(__file__).resolve().parent
+SCENARIOS = HERE.parent / "scenarios"
+SCENES = ("crossing", "challenge/head_on", "single_car", "challenge/swarm_crossing")
+KINDS = ("lbcs", "cbf", "orca")
+BACKENDS = ("ode", "mujoco")
+TARGET = 1.5
+
+
+def scene(name: str, kind: str, duration: float) -> Scenario:
+    """The bundled scenario `name` under controller `kind`, cut to `duration` seconds."""
+    raw = yaml.safe_load((SCENARIOS / f"{name}.yaml").read_text(encoding="utf-8"))
+    raw["time"]["duration"] = duration
+    raw["controller"] = {**raw.get("controller", {}), "kind": kind}
+    return scenario_from_dict(raw, name)
+
+
+def run_seconds(scenario: Scenario, backend: str) -> float:
+    started = time.perf_counter()
+    simulate(scenario, backend, with_reference=False)
+    return time.perf_counter() - started
+
+
+def scene_rows(name: str, backend: str, duration: float, repeats: int) -> dict:
+    """The interleaved runs of one scene on one backend: medians and ratios to lbcs."""
+    scenarios = {kind: scene(name, kind, duration) for kind in KINDS}
+    for scenario in scenarios.values():
+        prepare_engine(scenario)
+        run_seconds(scenario, backend)  # warm: imports, the kind's kernels, caches
+    samples: dict[str, list[float]] = {kind: [] for kind in KINDS}
+    for _ in range(repeats):
+        for kind in KINDS:
+            samples[kind].append(run_seconds(scenarios[kind], backend))
+    median = {kind: statistics.median(values) for kind, values in samples.items()}
+    ratio = {kind: median[kind] / median["lbcs"] for kind in KINDS if kind != "lbcs"}
+    row = {"scene": name, "backend": backend, "duration_s": duration,
+           "steps": scenarios["lbcs"].steps, "repeats": repeats, "median_s": median,
+           "samples_s": samples, "ratio_to_lbcs": ratio, "target": TARGET,
+           "met": all(value <= TARGET for value in ratio.values())}
+    print(f"{name} [{backend}]: " + ", ".join(f"{kind} {value:.2f}x"
+                                              for kind, value in ratio.items()),
+          file=sys.stderr)
+    return row
+
+
+def run(quick: bool = False) -> dict:
+    duration, repeats = (10.0, 3) if quick else (20.0, 5)
+    rows = [scene_rows(name, backend, duration, repeats)
+            for backend in BACKENDS for name in SCENES]
+    return {"machine": machine(), "quick": quick, "rows": rows,
+            "met": all(row["met"] for row in rows)}
+
+
+if __name__ == "__main__":
+    args = [a for a in sys.argv[1:] if a != "--quick"]
+    out = Path(args[0] if args else HERE / "results" / "baselines.json")
+    write_results(out, lambda: run("--quick" in sys.argv))
