@@ -115,11 +115,11 @@ def cbf_problem(params, reach, car_state, boid_pos, boid_vel, avoid_boids, G, q,
         ux = gain * (params[k, TARGET_X] - car_state[k, 0])
         uy = gain * (params[k, TARGET_Y] - car_state[k, 1])
         v_cap, w_cap = params[k, V_CAP], params[k, W_CAP]
-        scale = min(1.0, v_cap / max(math.hypot(ux, uy), 1e-300))
+        scale = np.minimum(1.0, v_cap / np.maximum(math.hypot(ux, uy), 1e-300))
         ux, uy = ux * scale, uy * scale
         c, s = np.cos(theta), np.sin(theta)
-        v_d = min(max(c * ux + s * uy, -v_cap), v_cap)
-        w_d = min(max((c * uy - s * ux) / half, -w_cap), w_cap)
+        v_d = np.minimum(np.maximum(c * ux + s * uy, -v_cap), v_cap)
+        w_d = np.minimum(np.maximum((c * uy - s * ux) / half, -w_cap), w_cap)
         v, w = car_state[k, 3], car_state[k, 4]
         nominal_1 = params[k, GAIN_V] * (v_d - v)
         nominal_2 = params[k, GAIN_W] * (w_d - w)

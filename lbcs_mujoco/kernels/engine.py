@@ -25,7 +25,7 @@ from ..errors import DivergenceError
 from ..integration.rk4 import L_ROUNDOFF, MAX_SPLIT_DEPTH, lyapunov_checked
 from ..lbcs.field import Controller, Evaluation
 from ..scenario.spec import Scenario
-from . import ackermann, adaptive, apf, cbf, chassis, gate, glue, stepping, substeps
+from . import ackermann, adaptive, apf, cbf, chassis, gate, glue, orca, stepping, substeps
 from . import evaluation as kernels
 from .background import CompileHelper
 from .evaluation import (
@@ -102,6 +102,7 @@ KERNEL_GROUPS = {
     "ackermann": ackermann.ENTRY_POINTS,  # the ackermann mapping's period
     "cbf": cbf.ENTRY_POINTS,  # the cbf baseline's QP (rows, nominal, bounds)
     "apf": apf.ENTRY_POINTS,  # the apf baseline's sigma
+    "orca": orca.ENTRY_POINTS,  # the orca baseline's work around RVO2
 }
 ENTRY_POINTS = tuple(entry for group in KERNEL_GROUPS.values() for entry in group)
 # On a cold cache the ideal stepper of the integration method (its group's first entry,
@@ -124,12 +125,12 @@ _new = object.__new__
 
 def kernel_groups(scenario: Scenario) -> tuple[str, ...]:
     """The KERNEL_GROUPS a run of `scenario` calls: the core, its integration method's
-    steppers, the ackermann mapping's, and a baseline's own kernel (cbf, apf) when it uses
+    steppers, the ackermann mapping's, and a baseline's own kernels (cbf, apf, orca) when it uses
     them."""
     groups = ["core", scenario.integration.method]
     if scenario.mapping == "ackermann":
         groups.append("ackermann")
-    if scenario.controller.kind in ("cbf", "apf"):
+    if scenario.controller.kind in ("cbf", "apf", "orca"):
         groups.append(scenario.controller.kind)
     return tuple(groups)
 

@@ -51,7 +51,11 @@ PARKED = -1e6  # where unused boid agents wait, far from every car
 class OrcaPolicy(Policy):
     kind = "orca"
 
-    def __init__(self, scenario: Scenario, params: dict[str, float]) -> None:
+    def __init__(self, scenario: Scenario, params: dict[str, float],
+                 engine: str | None = None) -> None:
+        """`engine` (default the scenario's `controller.engine`): "compiled" computes RVO2's
+        inputs and the tracking law in compiled calls (kernels.orca), "numpy" with
+        `tracking` and `_near_boids`; the same numbers either way."""
         self.params = dict(params)
         self.law = TrackingLaw(scenario, params)
         self.horizon, self.neighbor_dist = params["time_horizon"], params["neighbor_dist"]
@@ -64,7 +68,30 @@ class OrcaPolicy(Policy):
         self.m = scenario.cars.count
         self.boid_velocity = BoidVelocityEstimate()
         self.clock = ActClock()
+        self._inputs, self._sigma = self._numpy_inputs, self.law.sigma
+        if (engine or scenario.controller.engine) == "compiled":
+            self._compile(scenario.boids.count)
         self.reset()
+
+    def _compile(self, n: int) -> None:
+        """The compiled calls' parameters and buffers (kernels.orca's layout)."""
+        from ..kernels import compile_kernels, orca_inputs, tracking_sigma
+        from ..kernels import orca as layout
+
+        compile_kernels("orca")
+        law, m = self.law, self.m
+        self._cars_p = np.empty((m, layout.CAR_PARAMS))
+        columns = {layout.HALF: self.half, layout.V_CAP: law.v_cap, layout.W_CAP: law.w_cap,
+                   layout.TARGET_X: law.target[:, 0], layout.TARGET_Y: law.target[:, 1],
+                   layout.ATTRACTION: law.attraction_gain, layout.GAIN_V: law.gain[0],
+                   layout.GAIN_W: law.gain[1]}
+        for column, value in columns.items():
+            self._cars_p[:, column] = value
+        self._near_sq = float(self.neighbor_dist ** 2)
+        self._velocity, self._preferred = np.empty((m, 2)), np.empty((m, 2))
+        self._near = np.empty(n, dtype=np.int64)
+        self._orca_inputs, self._tracking_sigma = orca_inputs, tracking_sigma
+        self._inputs, self._sigma = self._compiled_inputs, self._compiled_sigma
 
     def reset(self) -> None:
         """A fresh RVO2 simulator: the walls, the cars; boid agents are added as needed."""
@@ -92,35 +119,47 @@ class OrcaPolicy(Policy):
 
     def _velocity_step(self, t: float, car_state: np.ndarray,
                        boid_pos: np.ndarray) -> np.ndarray:
-        """RVO2's velocity for every car, PASSES times, through the tracking law."""
-        sim, m = self.sim, self.m
+        """RVO2's velocity for every car, PASSES times, through the tracking law. Each pass
+        puts the agents back at their positions; the cars' velocities are set once: after a
+        pass each car's velocity is the one RVO2 chose, where the next pass starts."""
+        sim = self.sim
         boid_vel = self.boid_velocity.update(t, boid_pos)
-        p = car_state[:, :2]
-        velocity = centre_velocity(car_state, self.half)
-        preferred = self.law.attraction(car_state)
-        near = self._near_boids(p, boid_pos)
+        velocity, preferred, near = self._inputs(car_state, boid_pos)
         self._assign(near, boid_vel)
-        near_pos = boid_pos[near].tolist()
-        for k in range(m):
-            sim.set_agent_pref_velocity(k, tuple(preferred[k]))
+        cars_at, near_at = car_state[:, :2].tolist(), boid_pos[near].tolist()
+        for k, (start, wanted) in enumerate(zip(velocity.tolist(), preferred.tolist(),
+                                                strict=True)):
+            sim.set_agent_velocity(k, start)
+            sim.set_agent_pref_velocity(k, wanted)
+        slots = self.slots[:len(near_at)]
         for _ in range(PASSES):
-            for k in range(m):
-                sim.set_agent_position(k, tuple(p[k]))
-                sim.set_agent_velocity(k, tuple(velocity[k]))
-            for slot, xy in zip(self.slots, near_pos, strict=False):
-                sim.set_agent_position(slot, tuple(xy))
+            for k, xy in enumerate(cars_at):
+                sim.set_agent_position(k, xy)
+            for slot, xy in zip(slots, near_at, strict=True):
+                sim.set_agent_position(slot, xy)
             sim.do_step()
-            chosen = [sim.get_agent_velocity(k) for k in range(m)]
-            velocity = np.array([[v.x, v.y] for v in chosen])
-        return self.law.sigma(car_state, velocity)
+        chosen = [sim.get_agent_velocity(k) for k in range(self.m)]
+        return self._sigma(car_state, np.array([[v.x, v.y] for v in chosen]))
 
-    def _near_boids(self, p: np.ndarray, boid_pos: np.ndarray) -> np.ndarray:
-        """Indices of the boids whose centre is within neighbor_dist of some car's."""
-        if not len(boid_pos):
-            return np.zeros(0, dtype=int)
-        diff = boid_pos[:, None, :] - p[None, :, :]
-        dist_sq = np.einsum("ikc,ikc->ik", diff, diff).min(axis=1)
-        return np.flatnonzero(dist_sq < self.neighbor_dist ** 2)
+    def _numpy_inputs(self, car_state: np.ndarray, boid_pos: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(p' of eq. (1), the preferred velocity (the tracking law's attraction), the
+        indices of the boids near some car) at one state."""
+        return (centre_velocity(car_state, self.half), self.law.attraction(car_state),
+                self._near_boids(car_state[:, :2], boid_pos))
+
+    def _compiled_inputs(self, car_state: np.ndarray, boid_pos: np.ndarray
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`_numpy_inputs` in one kernels.orca call."""
+        count = self._orca_inputs(self._cars_p, self._near_sq, car_state, boid_pos,
+                                  self._velocity, self._preferred, self._near)
+        return self._velocity, self._preferred, self._near[:count]
+
+    def _compiled_sigma(self, car_state: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """`TrackingLaw.sigma` in one kernels.orca call."""
+        out = np.empty((self.m, 2))
+        self._tracking_sigma(self._cars_p, car_state, u, out)
+        return out
 
     def _assign(self, near: np.ndarray, boid_vel: np.ndarray) -> None:
         """Give the near boids the first slots (radius, velocity, preferred velocity); park
@@ -138,8 +177,8 @@ class OrcaPolicy(Policy):
             sim.set_agent_radius(self.slots[j], float(radius[j]))
         self.slot_radius[:len(near)] = radius
         for slot, vel in zip(self.slots, boid_vel[near].tolist(), strict=False):
-            sim.set_agent_velocity(slot, tuple(vel))
-            sim.set_agent_pref_velocity(slot, tuple(vel))
+            sim.set_agent_velocity(slot, vel)
+            sim.set_agent_pref_velocity(slot, vel)
         for j in range(len(near), self.in_use):
             slot = self.slots[j]
             sim.set_agent_position(slot, (PARKED - 10.0 * j, PARKED))
