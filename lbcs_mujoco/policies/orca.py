@@ -111,6 +111,7 @@ class OrcaPolicy(Policy):
         self.slots: list[int] = []  # RVO2 agent ids of the boid agents
         self.slot_radius = np.zeros(0)  # the radius each slot has in RVO2
         self.in_use = 0  # slots holding a boid since the last step
+        self.holding = np.zeros(0, dtype=np.int64)  # the boids in those slots, in order
         self.max_near = 0
 
     def act(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray) -> np.ndarray:
@@ -163,8 +164,13 @@ class OrcaPolicy(Policy):
 
     def _assign(self, near: np.ndarray, boid_vel: np.ndarray) -> None:
         """Give the near boids the first slots (radius, velocity, preferred velocity); park
-        the slots that held a boid last step and hold none now."""
+        the slots that held a boid last step and hold none now. The radii are compared only
+        when the near boids are not last step's (the slots then have their radii)."""
         sim = self.sim
+        if np.array_equal(near, self.holding):
+            self._move(near, boid_vel)
+            return
+        self.holding = near.copy()
         while len(self.slots) < len(near):
             slot = sim.add_agent((PARKED, PARKED))
             sim.set_agent_max_neighbors(slot, 0)
@@ -176,9 +182,7 @@ class OrcaPolicy(Policy):
         for j in np.flatnonzero(radius != self.slot_radius[:len(near)]).tolist():
             sim.set_agent_radius(self.slots[j], float(radius[j]))
         self.slot_radius[:len(near)] = radius
-        for slot, vel in zip(self.slots, boid_vel[near].tolist(), strict=False):
-            sim.set_agent_velocity(slot, vel)
-            sim.set_agent_pref_velocity(slot, vel)
+        self._move(near, boid_vel)
         for j in range(len(near), self.in_use):
             slot = self.slots[j]
             sim.set_agent_position(slot, (PARKED - 10.0 * j, PARKED))
@@ -186,6 +190,13 @@ class OrcaPolicy(Policy):
             sim.set_agent_pref_velocity(slot, (0.0, 0.0))
         self.in_use = len(near)
         self.max_near = max(self.max_near, len(near))
+
+    def _move(self, near: np.ndarray, boid_vel: np.ndarray) -> None:
+        """The near boids' slots get their velocity as velocity and preferred velocity."""
+        sim = self.sim
+        for slot, vel in zip(self.slots, boid_vel[near].tolist(), strict=False):
+            sim.set_agent_velocity(slot, vel)
+            sim.set_agent_pref_velocity(slot, vel)
 
     def describe(self) -> dict[str, Any]:
         return {"kind": self.kind, "params": self.params,
