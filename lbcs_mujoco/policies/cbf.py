@@ -46,6 +46,7 @@ below `sensing_range` get rows (built with numpy over those pairs, no Python loo
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import daqp
@@ -191,10 +192,11 @@ class CbfPolicy(Policy):
         """sigma from the QP's solution x (None: the solver failed), counted."""
         self.solves += 1
         self.max_rows = max(self.max_rows, rows)
-        if x is None or not np.all(np.isfinite(x)):
+        values = [] if x is None else x.tolist()
+        if not values or not all(map(math.isfinite, values)):
             self.failed += 1
             return self.law.gain * (0.0 - car_state[:, 3:5])
-        slack = float(x[-1])
+        slack = values[-1]
         self.max_slack = max(self.max_slack, slack)
         self.slack_active += slack > SLACK_ACTIVE
         return x[:-1].reshape(self.m, 2)
