@@ -110,3 +110,70 @@ def test_negative_control_other_gains_fail_the_row_comparison():
     other = CbfPolicy(scenario, {**params, "decay": params["decay"] * (1 + 1e-6)},
                       engine="numpy")
     assert row_mismatch(compiled, other, states)[0] > 1e-9
+
+
+def problem_mismatch(a: CbfPolicy, b: CbfPolicy, states: list[tuple]) -> tuple[float, int]:
+    """max |difference| of daqp's problem (q, G, upper, lower) built by `a` and by `b` over
+    the states (q and the bounds relative to max(1, |b's|)), and the most rows; inf where
+    the shapes differ."""
+    worst, most = 0.0, 0
+    for t, cars, boids in states:
+        vel = a.boid_velocity.update(t, boids)
+        mine = [np.array(part) for part in a.problem(cars, boids, vel)]
+        theirs = b.problem(cars, boids, vel)
+        for got, want in zip(mine, theirs, strict=True):
+            if got.shape != want.shape:
+                return np.inf, most
+            finite = np.isfinite(want)
+            assert np.array_equal(finite, np.isfinite(got)) and np.array_equal(
+                got[~finite], want[~finite])  # the slack's +inf bound
+            scale = max(1.0, float(np.max(np.abs(want[finite]))))
+            worst = max(worst, float(np.max(np.abs(got[finite] - want[finite]))) / scale)
+        most = max(most, len(mine[1]))
+    return worst, most
+
+
+@pytest.mark.parametrize("case", ["crowd", "ring"])
+def test_compiled_problem_matches_numpy(case):
+    """The whole problem in one kernels.cbf call (the nominal sigma in q, the speed box, the
+    rows) against the numpy assembly, on a run through a swarm and on the ring."""
+    scenario = case_scenario(case)
+    states = recorded(scenario)
+    params = dict(scenario.controller.params)
+    compiled = CbfPolicy(scenario, params, engine="compiled")
+    reference = CbfPolicy(scenario, params, engine="numpy")
+    assert compiled._problem is not None and reference._problem is None
+    worst, most = problem_mismatch(compiled, reference, states)
+    assert worst <= 1e-12 and most > 4 * scenario.cars.count + 1
+
+
+@pytest.mark.parametrize("changed", ["gain_v", "gain_w", "speed_decay"])
+def test_negative_control_other_nominal_or_speed_gains_fail_the_problem_comparison(changed):
+    """The comparison sees the nominal sigma (gain_v, gain_w) and the speed rows: one of
+    their gains changed by a relative 1e-6 is caught."""
+    scenario = make_scenario(**CROWD)
+    states = recorded(scenario)[::10]
+    params = dict(scenario.controller.params)
+    compiled = CbfPolicy(scenario, params, engine="compiled")
+    other = CbfPolicy(scenario, {**params, changed: params[changed] * (1 + 1e-6)},
+                      engine="numpy")
+    assert problem_mismatch(compiled, other, states)[0] > 1e-9
+
+
+def test_a_compiled_run_is_the_numpy_run_bit_for_bit():
+    """A cbf run through the swarm under the compiled problem and under numpy's: the same
+    trajectory, bit for bit, and the same QP counters."""
+    scenario = make_scenario(**CROWD)
+    params = dict(scenario.controller.params)
+    results = []
+    for engine in ("compiled", "numpy"):
+        sim = Simulation(scenario, "ode", policy=CbfPolicy(scenario, params, engine=engine))
+        while not sim.done:
+            sim.step(n=500)
+        results.append(sim.result(compute_reference=False))
+    compiled, reference = results
+    assert np.array_equal(compiled.trajectory.cars, reference.trajectory.cars)
+    assert np.array_equal(compiled.trajectory.boids, reference.trajectory.boids)
+    counters = ("solves", "failed", "slack_active", "max_rows")
+    assert all(compiled.controller["qp"][k] == reference.controller["qp"][k] for k in counters)
+    assert compiled.controller["qp"]["max_rows"] > 4 * scenario.cars.count  # boid rows in

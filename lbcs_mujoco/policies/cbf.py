@@ -41,7 +41,9 @@ Boid velocities are estimated from consecutive positions (`tracking.BoidVelocity
 their acceleration is taken as zero: the boids' law makes their velocity spike near boid-boid
 barriers (to ~26 units/s), and a finite-difference acceleration of that reaches ~2300, which
 would make the rows meaningless. Only boids and cars whose disk clearance is
-below `sensing_range` get rows (built with numpy over those pairs, no Python loop).
+below `sensing_range` get rows (built with numpy over those pairs, no Python loop). Under the
+compiled engine (the default) the whole problem, the nominal sigma included, is one
+kernels.cbf call into buffers made once, and daqp gets those arrays as they are.
 """
 
 from __future__ import annotations
@@ -73,8 +75,9 @@ class CbfPolicy(Policy):
                  engine: str | None = None) -> None:
         """`avoid_boids=False` drops the boid rows (the negative control of the tests);
         `solver` is "daqp" (called directly) or "qpsolvers" (module docstring); `engine`
-        (default the scenario's `controller.engine`) "compiled" builds the rows in one
-        compiled call (kernels.cbf), "numpy" with `rows` below."""
+        (default the scenario's `controller.engine`) "compiled" builds the whole problem (the
+        nominal sigma, the rows, q and the bounds) in one compiled call (kernels.cbf),
+        "numpy" with `problem` and `rows` below; the same arrays either way."""
         if solver not in SOLVERS:
             raise ValueError(f"solver: expected one of {', '.join(SOLVERS)}, got {solver!r}")
         self.solver = solver
@@ -141,7 +144,6 @@ class CbfPolicy(Policy):
         self._q = np.empty(size)
         self._upper, self._lower = np.empty(size + self._most_rows), \
             np.empty(size + self._most_rows)
-        self._sense = np.zeros(size + self._most_rows, dtype=np.intc)
 
     def reset(self) -> None:
         self.boid_velocity.reset()
@@ -154,18 +156,32 @@ class CbfPolicy(Policy):
             return self._filtered(t, car_state, boid_pos)
 
     def _filtered(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray) -> np.ndarray:
-        """The nominal sigma through the QP (module docstring); under the compiled engine the
-        problem is built by one kernels.cbf call and handed to daqp as it is."""
-        boid_vel = self.boid_velocity.update(t, boid_pos)
-        if self._problem is not None and self.solver == "daqp":
+        """The nominal sigma through the QP (module docstring)."""
+        q, G, upper, lower = self.problem(car_state, boid_pos,
+                                          self.boid_velocity.update(t, boid_pos))
+        if self.solver == "daqp":
+            x, _, exitflag, _ = daqp.solve(self.P, q, G, upper, lower,
+                                           np.zeros(len(upper), dtype=np.intc))
+            x = x if exitflag > 0 else None
+        else:
+            size = len(q)
+            x = qpsolvers.daqp_solve_qp(self.P, q, G, upper[size:], lb=lower[:size],
+                                        ub=upper[:size])
+        return self._solved(x, len(G), car_state)
+
+    def problem(self, car_state: np.ndarray, boid_pos: np.ndarray, boid_vel: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(q, G, upper, lower): the QP as daqp takes it, x = (sigma_1, ..., sigma_m, delta)
+        with the cost's linear term q (2m + 1,) (the nominal sigma's), G (rows, 2m + 1) and
+        the bounds (2m + 1 + rows,): the box (the speed rows, delta >= 0 unbounded above),
+        then G x <= h above NO_LOWER. Under the compiled engine one kernels.cbf call builds
+        the same arrays (views into buffers the next call overwrites)."""
+        if self._problem is not None:
             count = self._problem(self._params, self._reach, car_state, boid_pos, boid_vel,
                                   self.avoid_boids, self._G, self._q, self._upper,
                                   self._lower)
             end = len(self._q) + count
-            x, _, exitflag, _ = daqp.solve(self.P, self._q, self._G[:count],
-                                           self._upper[:end], self._lower[:end],
-                                           self._sense[:end])
-            return self._solved(x if exitflag > 0 else None, count, car_state)
+            return self._q, self._G[:count], self._upper[:end], self._lower[:end]
         law = self.law
         nominal = law.sigma(car_state, law.attraction(car_state))  # (m, 2)
         G, h = self.rows(car_state, boid_pos, boid_vel)
@@ -173,20 +189,13 @@ class CbfPolicy(Policy):
         size = 2 * self.m + 1
         q = np.full(size, SLACK_LINEAR)
         q[:-1] = -2 * self.weights * nominal.ravel()
-        # The bounds as daqp takes them: x (box, delta >= 0 unbounded above), then G x <= h.
         upper, lower = np.empty(size + len(h)), np.full(size + len(h), NO_LOWER)
         lower[:size - 1] = -k * (self._caps + speed)
         lower[size - 1] = 0.0
         upper[:size - 1] = k * (self._caps - speed)
         upper[size - 1] = np.inf
         upper[size:] = h
-        if self.solver == "daqp":
-            x, _, exitflag, _ = daqp.solve(self.P, q, G, upper, lower,
-                                           np.zeros(len(upper), dtype=np.intc))
-            x = x if exitflag > 0 else None
-        else:
-            x = qpsolvers.daqp_solve_qp(self.P, q, G, h, lb=lower[:size], ub=upper[:size])
-        return self._solved(x, len(h), car_state)
+        return q, G, upper, lower
 
     def _solved(self, x: np.ndarray | None, rows: int, car_state: np.ndarray) -> np.ndarray:
         """sigma from the QP's solution x (None: the solver failed), counted."""

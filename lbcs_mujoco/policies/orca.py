@@ -149,6 +149,14 @@ class OrcaPolicy(Policy):
         return (centre_velocity(car_state, self.half), self.law.attraction(car_state),
                 self._near_boids(car_state[:, :2], boid_pos))
 
+    def _near_boids(self, p: np.ndarray, boid_pos: np.ndarray) -> np.ndarray:
+        """Indices of the boids whose centre is within neighbor_dist of some car's."""
+        if not len(boid_pos):
+            return np.zeros(0, dtype=int)
+        diff = boid_pos[:, None, :] - p[None, :, :]
+        dist_sq = np.einsum("ikc,ikc->ik", diff, diff).min(axis=1)
+        return np.flatnonzero(dist_sq < self.neighbor_dist ** 2)
+
     def _compiled_inputs(self, car_state: np.ndarray, boid_pos: np.ndarray
                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """`_numpy_inputs` in one kernels.orca call."""
