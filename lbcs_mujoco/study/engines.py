@@ -37,7 +37,9 @@ ENGINES = ("local", "ray")
 WORKER_ENV = dict.fromkeys(THREAD_VARIABLES, "1")
 RAY_MISSING = "the ray engine needs `pip install lbcs_mujoco[ray]`"
 POLL_S = 0.2
-WORKER_IMPORTS = ("lbcs_mujoco.pipeline", "mujoco")  # what every run imports
+# What every run imports, and what keeping its folder (the studies' default) imports.
+WORKER_IMPORTS = ("lbcs_mujoco.pipeline", "mujoco", "lbcs_mujoco.report.failure_plot",
+                  "lbcs_mujoco.report.pages.run_page")
 StopCheck = Callable[[], str | None]
 TaskFunction = Callable[[dict], dict]
 
