@@ -84,6 +84,8 @@ def test_kernel_groups_follow_the_scenario() -> None:
     assert "ackermann" in kernel_groups(make_scenario(mapping="ackermann"))
     assert "cbf" in kernel_groups(make_scenario(controller={"kind": "cbf"}))
     assert "cbf" not in kernel_groups(make_scenario(controller={"kind": "apf"}))
+    assert "orca" in kernel_groups(make_scenario(controller={"kind": "orca"}))
+    assert "orca" not in kernel_groups(make_scenario(controller={"kind": "cbf"}))
 
 
 # In a fresh process: build and step a Simulation, then say which steppers' kernels exist.
