@@ -426,31 +426,6 @@ def test_local_engine_maps_any_task_function() -> None:
     assert sorted(rows, key=lambda r: int(r["k"])) == [_square(t) for t in tasks]
 
 
-def _saw_marker(task: dict) -> dict:
-    return {"k": str(task["k"]), "saw": str(Path(task["marker"]).exists())}
-
-
-def test_prepare_runs_before_the_first_task_with_the_workers_started(tmp_path) -> None:
-    """`prepare` (a study compiles its kernels there) ends before any task starts; the local
-    worker is already up meanwhile. Negative control: without it no task sees its mark."""
-    marker = tmp_path / "prepared"
-    tasks = [{"k": k, "marker": str(marker)} for k in range(3)]
-    runner = make_engine("local", workers=1, tasks=len(tasks))
-    assert {row["saw"] for row in runner.run(_saw_marker, tasks)} == {"False"}
-    started: list[int] = []
-
-    def prepare() -> None:
-        import multiprocessing
-
-        started.append(len(multiprocessing.active_children()))
-        marker.write_text("ok", encoding="utf-8")
-
-    rows = list(make_engine("local", workers=1, tasks=len(tasks)).run(_saw_marker, tasks,
-                                                                       prepare=prepare))
-    assert {row["saw"] for row in rows} == {"True"} and len(rows) == len(tasks)
-    assert started == [1]  # the worker process existed while prepare ran
-
-
 def test_missed_counts_group_cars_by_failure_kind() -> None:
     assert stats.missed_counts(["held;slow", "", "held", "overshoot"]) == {
         "held": 2, "slow": 1, "overshoot": 1}

@@ -52,10 +52,10 @@ def run_batch(function: TaskFunction, tasks: list[dict], store: RowStore, *, lab
         with progress_bar(len(tasks), label, enabled=progress, unit="run", every=1,
                           initial=kept) as advance:
             if todo:
+                _prepare_kernels(todo, engine)
                 runner = make_engine(engine, workers=workers, ray_address=ray_address,
                                      tasks=len(todo))
-                for row in runner.run(function, todo, should_stop=should_stop,
-                                      prepare=lambda: _prepare_kernels(todo, engine)):
+                for row in runner.run(function, todo, should_stop=should_stop):
                     store.append(row)
                     ran += 1
                     advance(kept + ran)
@@ -71,10 +71,10 @@ def run_batch(function: TaskFunction, tasks: list[dict], store: RowStore, *, lab
 
 
 def _prepare_kernels(tasks: list[dict], engine: str) -> None:
-    """Before local workers get a task (while they start): compile here once the kernels
-    that the tasks' scenarios (`raw`) call under the compiled engine (kernels.kernel_groups),
-    so the workers load them from the cache instead of each compiling the same code at the
-    same time on a cold cache. Ray workers may be elsewhere."""
+    """Before local workers start: compile here once the kernels that the tasks' scenarios
+    (`raw`) call under the compiled engine (kernels.kernel_groups), so the workers load them
+    from the cache instead of each compiling the same code at the same time on a cold cache.
+    Ray workers may be elsewhere."""
     if engine != "local":
         return
     groups: dict[str, None] = {}

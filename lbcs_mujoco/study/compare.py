@@ -44,11 +44,9 @@ where it does not act once per step (lbcs on ode integrates its law at every int
 from __future__ import annotations
 
 import argparse
-import contextlib
 import hashlib
 import math
 import re
-import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -83,7 +81,7 @@ from .command import (
 from .errors import StudyError
 from .grid import parse_controllers, parse_seeds, with_controller
 from .index_page import StudyPage, pct, run_links, with_interval, write_index
-from .plots import plot_paths, plot_success, pyplot
+from .plots import plot_paths, plot_success
 from .runs import (
     DEFAULT_KEEP,
     NUMERICS_COLUMNS,
@@ -497,13 +495,9 @@ def run_compare(plan: Plan, out: OutputDir, engine: str = "local", workers: int 
         "a different comparison (scenarios, controllers, backend or mapping changed)")
     tasks = with_keep(out, keep, plan.tasks, lambda task: (task["scenario"], task["controller"],
                                                            f"seed{task['seed']}"))
-    end_imports = threading.Thread(target=load_end_imports, name="compare-end-imports",
-                                   daemon=True)
-    end_imports.start()
     batch = run_batch(run_task, tasks, store, label=f"compare [{plan.backend}]",
                       engine=engine, workers=workers, ray_address=ray_address,
                       progress=progress, should_stop=should_stop)
-    end_imports.join()
     if batch.complete:
         summary = summarize(plan, store.rows)
         run_wall = sum(floats([store.rows[store.key_of(t)] for t in tasks], "wall_s"))
@@ -515,20 +509,6 @@ def run_compare(plan: Plan, out: OutputDir, engine: str = "local", workers: int 
         write_page(plan, summary, store.rows, tasks, out, store, plots)
         batch.summary = summary
     return batch
-
-
-def load_end_imports() -> None:
-    """Import what the study's end uses (scipy.stats for the Wilson intervals, matplotlib for
-    the plots, Jinja2 and its environment for the page): `run_compare` runs this in a thread
-    beside the runs, so the 2-3 s it takes overlap them instead of following the last one.
-    An ImportError is left to the end, whose own imports report it."""
-    with contextlib.suppress(ImportError):
-        from scipy.stats import binomtest  # noqa: F401
-
-        from ..report.pages import environment
-
-        pyplot()
-        environment()
 
 
 # ---------------------------------------------------------------------------------------------

@@ -1,24 +1,21 @@
 """Where a study's tasks run: a local process pool or a Ray cluster (task dict -> row dict).
 
     engine = make_engine("local", workers=2, ray_address=None, tasks=len(todo))
-    for row in engine.run(run_task, todo, should_stop=flag.reason, prepare=compile_here):
-        store.append(row)                                 # rows in completion order
+    for row in engine.run(run_task, todo, should_stop=flag.reason):  # in completion order
+        store.append(row)
 
 Both engines send the same task dicts to the same function (a module-level function, so
 that it pickles by name), so a row depends only on its task, never on the engine or the
-worker count. `prepare` (e.g. compiling the kernels once before any worker runs a task) runs
-in this process before the first task is sent; local workers are started first and import
-what every run imports (`WORKER_IMPORTS`) meanwhile. Workers run with one BLAS/OpenMP thread
-each (`WORKER_ENV`): parallelism comes from the runs, and a reduction's order never depends
-on a thread count. At most a few tasks per worker are in flight, so a stop (SIGINT/SIGTERM)
-cancels the rest at once; local workers are terminated on a stop and exit by themselves when
-the study process dies (SIGKILL included).
+worker count. Workers run with one BLAS/OpenMP thread each (`WORKER_ENV`): parallelism comes
+from the runs, and a reduction's order never depends on a thread count. At most a few tasks
+per worker are in flight, so a stop (SIGINT/SIGTERM) cancels the rest at once; local workers
+are terminated on a stop and exit by themselves when the study process dies (SIGKILL
+included).
 """
 
 from __future__ import annotations
 
 import contextlib
-import importlib
 import logging
 import multiprocessing
 import os
@@ -37,9 +34,6 @@ ENGINES = ("local", "ray")
 WORKER_ENV = dict.fromkeys(THREAD_VARIABLES, "1")
 RAY_MISSING = "the ray engine needs `pip install lbcs_mujoco[ray]`"
 POLL_S = 0.2
-# What every run imports, and what keeping its folder (the studies' default) imports.
-WORKER_IMPORTS = ("lbcs_mujoco.pipeline", "mujoco", "lbcs_mujoco.report.failure_plot",
-                  "lbcs_mujoco.report.pages.run_page")
 StopCheck = Callable[[], str | None]
 TaskFunction = Callable[[dict], dict]
 
@@ -92,14 +86,6 @@ def _worker_init(parent_pid: int) -> None:
     threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
-def _start_worker() -> None:
-    """A worker's first job: import what every run imports (an ImportError is left to the
-    run, which reports it in its row)."""
-    for name in WORKER_IMPORTS:
-        with contextlib.suppress(ImportError):
-            importlib.import_module(name)
-
-
 @contextlib.contextmanager
 def _worker_environment() -> Iterator[None]:
     """Spawned workers copy os.environ when they start: one BLAS thread each."""
@@ -123,21 +109,15 @@ class LocalEngine:
         self.workers = workers
 
     def run(self, function: TaskFunction, tasks: list[dict],
-            should_stop: StopCheck | None = None,
-            prepare: Callable[[], None] | None = None) -> Iterator[dict]:
+            should_stop: StopCheck | None = None) -> Iterator[dict]:
         """`function(task)` for every task in the pool; rows as they complete, until
-        `should_stop()` names a reason (then the workers are terminated). The workers start
-        (and import) while `prepare()` runs here."""
+        `should_stop()` names a reason (then the workers are terminated)."""
         context = multiprocessing.get_context("spawn")
         stopped = False
         with _worker_environment():
             pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=context,
                                        initializer=_worker_init, initargs=(os.getpid(),))
             try:
-                for _ in range(self.workers):
-                    pool.submit(_start_worker)
-                if prepare is not None:
-                    prepare()
                 queue = iter(tasks)
                 pending: set[Future] = set()
                 window = 2 * self.workers
@@ -185,13 +165,9 @@ class RayEngine:
         self.workers = workers
 
     def run(self, function: TaskFunction, tasks: list[dict],
-            should_stop: StopCheck | None = None,
-            prepare: Callable[[], None] | None = None) -> Iterator[dict]:
+            should_stop: StopCheck | None = None) -> Iterator[dict]:
         """`function(task)` for every task as a Ray task; rows as they complete, until
-        `should_stop()` names a reason (then the tasks in flight are cancelled). `prepare()`
-        runs here first."""
-        if prepare is not None:
-            prepare()
+        `should_stop()` names a reason (then the tasks in flight are cancelled)."""
         ray = _import_ray()
         started = False
         if not ray.is_initialized():

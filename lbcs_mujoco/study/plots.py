@@ -25,8 +25,7 @@ from typing import Any
 from ..outputs import atomic_write_file
 
 
-def pyplot() -> Any:
-    """matplotlib.pyplot on the Agg backend (imported on first use: 1-2 s)."""
+def _pyplot() -> Any:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -45,7 +44,7 @@ def plot_rate_curves(path: Path, series: dict[str, tuple[Sequence[Any], Sequence
                      xlabel: str, title: str, labels: Sequence[str] | None = None) -> None:
     """One success-rate curve per series name (its Wilson intervals as error bars) against
     its levels; `labels` name non-numeric levels (shared by every series)."""
-    plt = pyplot()
+    plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6, 4), dpi=100)
     for name, (levels, blocks) in series.items():
         rates, lows, highs = [], [], []
@@ -75,7 +74,7 @@ def plot_rate_curves(path: Path, series: dict[str, tuple[Sequence[Any], Sequence
 
 def plot_histogram(path: Path, values: Sequence[float], *, xlabel: str, title: str) -> None:
     """A histogram of runs' `values` (5 to 30 bins), a red line at 0 (a clearance's limit)."""
-    plt = pyplot()
+    plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6, 4), dpi=100)
     if values:
         ax.hist(values, bins=min(30, max(5, len(values) // 3)))
@@ -92,7 +91,7 @@ def plot_success(path: Path, categories: Sequence[str], blocks: Sequence[dict[st
                  runs: dict[str, Sequence[bool]], *, title: str) -> None:
     """Per category: its runs as points (success at 1, failure at 0, spread sideways) and its
     success rate with the 95 % Wilson interval as error bars beside them; no lines."""
-    plt = pyplot()
+    plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6, 4), dpi=100)
     for x, (name, block) in enumerate(zip(categories, blocks, strict=True)):
         color = f"C{x}"
@@ -128,7 +127,7 @@ def plot_paths(path: Path, scenario: Any, paths: dict[str, Sequence[tuple[Any, b
     median run drawn strong, every other seed faint."""
     from ..report.plots import workspace
 
-    plt = pyplot()
+    plt = _pyplot()
     side = 6.5
     fig, ax = plt.subplots(figsize=(side, side * scenario.height / scenario.width + 0.6),
                            dpi=100)
