@@ -12,6 +12,8 @@ same) are overwritten, their maxNeighbors is 0 and their obstacle horizon ~0 (th
 nothing, not even against the walls) and their max speed is unbounded, so RVO2 moves them
 exactly as they were moving. The walls are four static RVO2
 obstacles. The velocity RVO2 gives each car is its desired centre velocity u_k.
+Under the compiled engine (the default) RVO2's inputs (the cars' centre and preferred
+velocities, the near boids) and the tracking law are kernels.orca calls, the numbers numpy's.
 
 Half the avoidance. RVO2 builds every agent-agent ORCA half-plane for reciprocity: it
 assumes the other agent takes half of the velocity change u that avoids the collision
