@@ -41,11 +41,14 @@ Boid velocities are estimated from consecutive positions (`tracking.BoidVelocity
 their acceleration is taken as zero: the boids' law makes their velocity spike near boid-boid
 barriers (to ~26 units/s), and a finite-difference acceleration of that reaches ~2300, which
 would make the rows meaningless. Only boids and cars whose disk clearance is
-below `sensing_range` get rows (built with numpy over those pairs, no Python loop).
+below `sensing_range` get rows (built with numpy over those pairs, no Python loop). Under the
+compiled engine (the default) the whole problem, the nominal sigma included, is one
+kernels.cbf call into buffers made once, and daqp gets those arrays as they are.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import daqp
@@ -72,8 +75,9 @@ class CbfPolicy(Policy):
                  engine: str | None = None) -> None:
         """`avoid_boids=False` drops the boid rows (the negative control of the tests);
         `solver` is "daqp" (called directly) or "qpsolvers" (module docstring); `engine`
-        (default the scenario's `controller.engine`) "compiled" builds the rows in one
-        compiled call (kernels.cbf), "numpy" with `rows` below."""
+        (default the scenario's `controller.engine`) "compiled" builds the whole problem (the
+        nominal sigma, the rows, q and the bounds) in one compiled call (kernels.cbf),
+        "numpy" with `problem` and `rows` below; the same arrays either way."""
         if solver not in SOLVERS:
             raise ValueError(f"solver: expected one of {', '.join(SOLVERS)}, got {solver!r}")
         self.solver = solver
@@ -106,28 +110,40 @@ class CbfPolicy(Policy):
         self._wall_cols = 2 * np.repeat(np.arange(m), 4)  # car k's sigma1 column
         self.boid_velocity = BoidVelocityEstimate()
         self.clock = ActClock()
-        self._kernel = None
+        self._kernel = self._problem = None
         if (engine or scenario.controller.engine) == "compiled":
             self._compile(scenario.boids.count)
         self.reset()
 
     def _compile(self, n: int) -> None:
-        """The compiled rows' parameters (kernels.cbf's layout)."""
-        from ..kernels import cbf_rows, compile_kernels
-        from ..kernels.cbf import BOID_KEEP, BOID_REACH, CAR_KEEP, CAR_REACH, PARAMS
+        """The compiled problem's parameters and buffers (kernels.cbf's layout)."""
+        from ..kernels import cbf as layout
+        from ..kernels import cbf_problem, cbf_rows, compile_kernels
 
         compile_kernels("cbf")
-        m = self.m
-        self._kernel = cbf_rows
-        self._params = np.empty((m, PARAMS))
-        self._params[:, :4] = np.column_stack([self.half, self.wall_low, self.wall_high])
-        self._params[:, 4] = self.lam
+        m, law = self.m, self.law
+        self._kernel, self._problem = cbf_rows, cbf_problem
+        self._params = np.empty((m, layout.PARAMS))
+        columns = {layout.HALF: self.half, layout.LOW: self.wall_low,
+                   layout.HIGH_X: self.wall_high[:, 0], layout.HIGH_Y: self.wall_high[:, 1],
+                   layout.LAM: self.lam, layout.TARGET_X: law.target[:, 0],
+                   layout.TARGET_Y: law.target[:, 1], layout.ATTRACTION: law.attraction_gain,
+                   layout.V_CAP: law.v_cap, layout.W_CAP: law.w_cap,
+                   layout.GAIN_V: law.gain[0], layout.GAIN_W: law.gain[1],
+                   layout.SPEED_DECAY: self.speed_decay}
+        for column, value in columns.items():
+            self._params[:, column] = value
         self._reach = np.zeros((4, m, max(n, m)))
-        self._reach[BOID_REACH, :, :n], self._reach[BOID_KEEP, :, :n] = \
+        self._reach[layout.BOID_REACH, :, :n], self._reach[layout.BOID_KEEP, :, :n] = \
             self.boid_reach_sq, self.boid_keep_sq
-        self._reach[CAR_REACH, :, :m], self._reach[CAR_KEEP, :, :m] = \
+        self._reach[layout.CAR_REACH, :, :m], self._reach[layout.CAR_KEEP, :, :m] = \
             self.car_reach_sq, self.car_keep_sq
         self._most_rows = 4 * m + m * n + m * (m - 1) // 2
+        size = 2 * m + 1
+        self._G = np.empty((self._most_rows, size))
+        self._q = np.empty(size)
+        self._upper, self._lower = np.empty(size + self._most_rows), \
+            np.empty(size + self._most_rows)
 
     def reset(self) -> None:
         self.boid_velocity.reset()
@@ -141,7 +157,31 @@ class CbfPolicy(Policy):
 
     def _filtered(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray) -> np.ndarray:
         """The nominal sigma through the QP (module docstring)."""
-        boid_vel = self.boid_velocity.update(t, boid_pos)
+        q, G, upper, lower = self.problem(car_state, boid_pos,
+                                          self.boid_velocity.update(t, boid_pos))
+        if self.solver == "daqp":
+            x, _, exitflag, _ = daqp.solve(self.P, q, G, upper, lower,
+                                           np.zeros(len(upper), dtype=np.intc))
+            x = x if exitflag > 0 else None
+        else:
+            size = len(q)
+            x = qpsolvers.daqp_solve_qp(self.P, q, G, upper[size:], lb=lower[:size],
+                                        ub=upper[:size])
+        return self._solved(x, len(G), car_state)
+
+    def problem(self, car_state: np.ndarray, boid_pos: np.ndarray, boid_vel: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(q, G, upper, lower): the QP as daqp takes it, x = (sigma_1, ..., sigma_m, delta)
+        with the cost's linear term q (2m + 1,) (the nominal sigma's), G (rows, 2m + 1) and
+        the bounds (2m + 1 + rows,): the box (the speed rows, delta >= 0 unbounded above),
+        then G x <= h above NO_LOWER. Under the compiled engine one kernels.cbf call builds
+        the same arrays (views into buffers the next call overwrites)."""
+        if self._problem is not None:
+            count = self._problem(self._params, self._reach, car_state, boid_pos, boid_vel,
+                                  self.avoid_boids, self._G, self._q, self._upper,
+                                  self._lower)
+            end = len(self._q) + count
+            return self._q, self._G[:count], self._upper[:end], self._lower[:end]
         law = self.law
         nominal = law.sigma(car_state, law.attraction(car_state))  # (m, 2)
         G, h = self.rows(car_state, boid_pos, boid_vel)
@@ -149,25 +189,23 @@ class CbfPolicy(Policy):
         size = 2 * self.m + 1
         q = np.full(size, SLACK_LINEAR)
         q[:-1] = -2 * self.weights * nominal.ravel()
-        # The bounds as daqp takes them: x (box, delta >= 0 unbounded above), then G x <= h.
         upper, lower = np.empty(size + len(h)), np.full(size + len(h), NO_LOWER)
         lower[:size - 1] = -k * (self._caps + speed)
         lower[size - 1] = 0.0
         upper[:size - 1] = k * (self._caps - speed)
         upper[size - 1] = np.inf
         upper[size:] = h
-        if self.solver == "daqp":
-            x, _, exitflag, _ = daqp.solve(self.P, q, G, upper, lower,
-                                           np.zeros(len(upper), dtype=np.intc))
-            x = x if exitflag > 0 else None
-        else:
-            x = qpsolvers.daqp_solve_qp(self.P, q, G, h, lb=lower[:size], ub=upper[:size])
+        return q, G, upper, lower
+
+    def _solved(self, x: np.ndarray | None, rows: int, car_state: np.ndarray) -> np.ndarray:
+        """sigma from the QP's solution x (None: the solver failed), counted."""
         self.solves += 1
-        self.max_rows = max(self.max_rows, len(h))
-        if x is None or not np.all(np.isfinite(x)):
+        self.max_rows = max(self.max_rows, rows)
+        values = [] if x is None else x.tolist()
+        if not values or not all(map(math.isfinite, values)):
             self.failed += 1
-            return law.gain * (0.0 - car_state[:, 3:5])
-        slack = float(x[-1])
+            return self.law.gain * (0.0 - car_state[:, 3:5])
+        slack = values[-1]
         self.max_slack = max(self.max_slack, slack)
         self.slack_active += slack > SLACK_ACTIVE
         return x[:-1].reshape(self.m, 2)
