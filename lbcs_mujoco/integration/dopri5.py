@@ -58,6 +58,8 @@ ERROR_EXPONENT = -1 / 5  # the embedded solution's local error is O(h^5)
 STRETCH = 1e-3  # a last step within this fraction of the remainder is stretched to end it
 FLOOR_FRACTION = 2.0 ** -20  # the smallest step, as a fraction of the control period
 DOMAIN, ERROR, LYAPUNOV = "domain", "error", "lyapunov"
+EVENT = "event"  # a step that ran past a switch of a switched system, retried to end there
+EVENT_WINDOW = 0.02  # a switch within this last fraction of a step ends the step there
 
 
 class System(Protocol):
@@ -70,6 +72,17 @@ class System(Protocol):
     def project(self, y: np.ndarray) -> np.ndarray: ...
 
     def violation(self, y: np.ndarray) -> str: ...
+
+
+class Switching(Protocol):
+    """A system whose field changes with a mode (`advance`'s `switching`): `reach` is the
+    fraction of a step before its first switch (1.0: none), `switch` re-decides the modes at
+    a state (the end of every accepted step) and gives the slope there under the new modes,
+    the slope `k` given itself when no mode changed."""
+
+    def reach(self, y: np.ndarray, payload: Any, y_new: np.ndarray, new: Any) -> float: ...
+
+    def switch(self, y: np.ndarray, payload: Any, k: np.ndarray) -> np.ndarray: ...
 
 
 @dataclass
@@ -86,17 +99,29 @@ class StepControl:
                                                               LYAPUNOV: 0})
     accepted_at_floor: int = 0  # steps at the floor accepted though L rose
     min_step: float = float("inf")
+    switched: bool = False  # a switched system: event retries and mode switches counted
+    switches: int = 0  # cars' mode changes at the ends of steps (switched systems)
+
+    def __post_init__(self) -> None:
+        if self.switched:
+            self.rejected[EVENT] = 0
 
     def reset(self) -> None:
         """Back to the start of a run: no proposal, no counts."""
         self.h, self.accepted, self.accepted_at_floor = float("inf"), 0, 0
         self.rejected = {DOMAIN: 0, ERROR: 0, LYAPUNOV: 0}
         self.min_step = float("inf")
+        self.switches = 0
+        self.__post_init__()
 
     def summary(self) -> dict:
-        """The counts for the report's numerics section."""
-        return step_summary(self.accepted, self.rejected, self.accepted_at_floor,
-                            self.min_step)
+        """The counts for the report's numerics section (with `mode_switches` for a switched
+        system)."""
+        summary = step_summary(self.accepted, self.rejected, self.accepted_at_floor,
+                               self.min_step)
+        if self.switched:
+            summary["mode_switches"] = self.switches
+        return summary
 
 
 def step_summary(accepted: int, rejected: dict[str, int], accepted_at_floor: int,
@@ -108,11 +133,17 @@ def step_summary(accepted: int, rejected: dict[str, int], accepted_at_floor: int
 
 
 def advance(system: System, y: np.ndarray, k: np.ndarray, payload: Any, dt: float,
-            control: StepControl, t: float) -> tuple[np.ndarray, np.ndarray, Any]:
+            control: StepControl, t: float, switching: Switching | None = None
+            ) -> tuple[np.ndarray, np.ndarray, Any]:
     """Integrate `system` from y (slope k, payload) over one control period dt starting at
-    time t; returns (y, k, payload) at t + dt (module docstring)."""
+    time t; returns (y, k, payload) at t + dt (module docstring). With `switching` (a
+    switched system, docs/numerics.md) a step that would carry a mode past its switch is
+    retried shorter, to end within the last EVENT_WINDOW of it; the modes are re-decided at
+    the end of every accepted step and the slope recomputed where one changed, so no step
+    straddles a switch. A mode found at its switch at a step's start is re-decided there."""
     done, facmax = 0.0, FAC_MAX
     h = dt / control.fixed if control.fixed else min(control.h, dt)
+    redecided = False  # the modes at this step's start re-decided once already
     while True:
         remaining = dt - done
         proposal = h
@@ -120,6 +151,19 @@ def advance(system: System, y: np.ndarray, k: np.ndarray, payload: Any, dt: floa
         if last:
             h = remaining
         y_new, k_new, new, err, reason = _try_step(system, y, k, payload, h, control)
+        if reason is None and switching is not None:
+            reach = switching.reach(y, payload, y_new, new)
+            if reach == 0.0 and not redecided:  # a mode at its switch: re-decided, retried
+                redecided, started = True, switching.switch(y, payload, k)
+                if started is not k:
+                    control.rejected[EVENT] += 1
+                    k = started
+                    continue
+            elif 0.0 < reach < 1.0 - EVENT_WINDOW and h > control.floor:
+                control.rejected[EVENT] += 1
+                h, facmax = max(control.floor, h * reach * (1 + EVENT_WINDOW / 4)), 1.0
+                continue
+            k_new, redecided = switching.switch(y_new, new, k_new), False
         if reason is None:
             control.accepted += 1
             control.min_step = min(control.min_step, h)

@@ -12,10 +12,16 @@ delay) with `dopri5.advance`; the state is the flat vector (cars (m, 5) then boi
 What each system is (docs/numerics.md):
 - ideal: the LbCS law re-evaluated at every stage (the paper's closed loop); in exact mode
   with a smooth L a result that raises L by more than round-off is rejected, as under RK4.
-  With `controller.steering_limit: clip` the slope is the steering-limited motion and every
-  result is projected onto |w| <= kappa_max |v| (L may then rise: no L check).
 - held: the cars under a sigma held over the step, the boids under their law at every stage;
   a stage or result outside the domain of L is rejected (no L check: L may rise).
+- under `controller.steering_limit: clip` (both of the above) the cars are the switched system
+  of `switched.py`: each car's mode (free, or sliding on a limit) is decided at the period's
+  start and wherever a switching function crosses zero, each step integrates the smooth field
+  of the modes in force and ends at the first switch (`dopri5.advance`'s `switching`), and
+  every result is projected onto |w| <= kappa_max |v| (no L check). With `switched=False`
+  the slope is the kinked motion `Controller.car_motion` instead (the error control then
+  finds each kink by rejecting steps: the comparison the tests and benchmarks/bench_clip.py
+  make).
 - boids: the boids alone, the cars held at their measured state (the MuJoCo backend between
   physics steps); only the boids' own barriers (WB, Q, S) bound the step.
 The floor of the step is the control period times 2^-20 (dopri5.FLOOR_FRACTION).
@@ -30,6 +36,7 @@ from ..lbcs.field import Controller, Evaluation
 from ..scenario.spec import Integration
 from .dopri5 import FLOOR_FRACTION, StepControl, advance
 from .rk4 import L_ROUNDOFF, lyapunov_checked
+from .switched import SteeringModes, crossing
 
 
 class _Flat:
@@ -49,11 +56,22 @@ class _Flat:
 class _Stepper:
     """What the three steppers share: the controller, the step control, the counts."""
 
-    def __init__(self, controller: Controller, integration: Integration, dt: float) -> None:
+    def __init__(self, controller: Controller, integration: Integration, dt: float,
+                 switched: bool = True) -> None:
         self.controller = controller
+        # The steering limit as a switched system (module docstring), or its kinked motion.
+        self.modes = SteeringModes(controller.max_curvature) \
+            if switched and controller.max_curvature is not None else None
         self.control = StepControl(rtol=integration.rtol, atol=integration.atol,
-                                   floor=dt * FLOOR_FRACTION)
+                                   floor=dt * FLOOR_FRACTION, switched=self.modes is not None)
         self.flat = _Flat(controller.m, controller.n)
+
+    def system(self, sigma: np.ndarray | None, check_lyapunov: bool) -> _IdealSystem:
+        """The cars and boids under the law (sigma None) or a held sigma: switched under the
+        steering limit (module docstring)."""
+        if self.modes is None:
+            return _IdealSystem(self, sigma, check_lyapunov)
+        return _SwitchedSystem(self, sigma, check_lyapunov)
 
     @property
     def splits(self) -> int:
@@ -96,6 +114,45 @@ class _IdealSystem:
             "the state left the domain of L"
 
 
+class _SwitchedSystem(_IdealSystem):
+    """`_IdealSystem` with the cars' steering modes (switched.py): the slope is the smooth
+    field of the modes in force, and the system is its own `dopri5.Switching`."""
+
+    def __init__(self, stepper: _Stepper, sigma: np.ndarray | None, check_lyapunov: bool
+                 ) -> None:
+        super().__init__(stepper, sigma, check_lyapunov)
+        self.modes, self.control = stepper.modes, stepper.control
+
+    def law(self, ev: Evaluation) -> np.ndarray:
+        return ev.sigma if self.sigma is None else self.sigma
+
+    def start(self, x: np.ndarray, ev: Evaluation) -> None:
+        """The modes at a period's start (a control sample)."""
+        self.control.switches += self.modes.decide(x, self.law(ev), self.control.atol,
+                                                   self.control.rtol)
+
+    def slope(self, x: np.ndarray, ev: Evaluation) -> np.ndarray:
+        motion = self.modes.motion(x, self.law(ev), self.ctrl.half_length)
+        return self.flat.pack(motion, ev.boid_vel)
+
+    def _margins(self, y: np.ndarray, ev: Evaluation) -> tuple[np.ndarray, np.ndarray]:
+        x, _ = self.flat.split(y)
+        return self.modes.margins(x, self.law(ev), self.control.atol, self.control.rtol)
+
+    def reach(self, y: np.ndarray, payload: Evaluation, y_new: np.ndarray,
+              new: Evaluation) -> float:
+        return crossing(self._margins(y, payload), self._margins(y_new, new))
+
+    def switch(self, y: np.ndarray, payload: Evaluation, k: np.ndarray) -> np.ndarray:
+        x, _ = self.flat.split(y)
+        changed = self.modes.decide(x, self.law(payload), self.control.atol,
+                                   self.control.rtol)
+        if not changed:
+            return k
+        self.control.switches += changed
+        return self.slope(x, payload)
+
+
 class _BoidSystem:
     """Eq. (3) alone, the cars held at `cars`."""
 
@@ -122,16 +179,21 @@ class _BoidSystem:
 class AdaptiveIdealStepper(_Stepper):
     """Dormand-Prince 5(4) on the ideal closed loop (module docstring)."""
 
-    def __init__(self, controller: Controller, integration: Integration, dt: float) -> None:
-        super().__init__(controller, integration, dt)
+    def __init__(self, controller: Controller, integration: Integration, dt: float,
+                 switched: bool = True) -> None:
+        super().__init__(controller, integration, dt, switched)
         self.check_lyapunov = lyapunov_checked(controller)
 
     def step(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, ev: Evaluation,
              h: float) -> tuple[np.ndarray, np.ndarray, Evaluation]:
         """One interval h from the state whose evaluation is `ev` (the first stage)."""
-        system = _IdealSystem(self, None, self.check_lyapunov)
+        system = self.system(None, self.check_lyapunov)
+        switching = None
+        if isinstance(system, _SwitchedSystem):
+            system.start(car_state, ev)
+            switching = system
         y, _, ev = advance(system, self.flat.pack(car_state, boid_pos),
-                           system.slope(car_state, ev), ev, h, self.control, t)
+                           system.slope(car_state, ev), ev, h, self.control, t, switching)
         cars, boids = self.flat.split(y)
         return cars, boids, ev
 
@@ -142,18 +204,25 @@ class AdaptiveHeldSigmaStepper(_Stepper):
     def step(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, sigma: np.ndarray,
              h: float) -> tuple[np.ndarray, np.ndarray, Evaluation]:
         """Advance by h under the held sigma (m, 2); returns the state and its evaluation."""
-        system = _IdealSystem(self, np.asarray(sigma, dtype=float), False)
+        system = self.system(np.asarray(sigma, dtype=float), False)
         y0 = self.flat.pack(car_state, boid_pos)
+        switching = None
+        if isinstance(system, _SwitchedSystem):
+            system.start(car_state, None)
+            switching = system
         k0, ev = system.rate(y0)
         if k0 is None:
             raise DivergenceError(t, system.violation(y0))
-        y, _, ev = advance(system, y0, k0, ev, h, self.control, t)
+        y, _, ev = advance(system, y0, k0, ev, h, self.control, t, switching)
         cars, boids = self.flat.split(y)
         return cars, boids, ev
 
 
 class AdaptiveBoidStepper(_Stepper):
     """Dormand-Prince 5(4) on the boids alone, the cars held (module docstring)."""
+
+    def __init__(self, controller: Controller, integration: Integration, dt: float) -> None:
+        super().__init__(controller, integration, dt, switched=False)
 
     def step(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, h: float,
              velocity: np.ndarray | None = None) -> np.ndarray:

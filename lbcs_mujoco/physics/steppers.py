@@ -8,8 +8,10 @@
 
 `rk4` is the fixed-step scheme with halving (integration/rk4.py), `dopri5` the
 error-controlled pair (integration/dopri5_steppers.py); under `controller.engine: compiled`
-each has its compiled twin where one exists (kernels/), and the numpy one otherwise (RK4's
-held-sigma stepper).
+each has its compiled twin where one exists (kernels/), and the numpy one otherwise: RK4's
+held-sigma stepper, and dopri5's ideal and held steppers under `controller.steering_limit:
+clip`, whose switched integration (integration/switched.py) is numpy stepping around the
+compiled field's evaluations.
 """
 
 from __future__ import annotations
@@ -51,13 +53,18 @@ class Steppers:
                     "max_split_depth": MAX_SPLIT_DEPTH}
         summaries = [part.control.summary() for part in parts]
         steps = [s["min_step"] for s in summaries if s["min_step"] is not None]
-        rejected_by = {reason: sum(s["rejected_by"][reason] for s in summaries)
-                       for reason in summaries[0]["rejected_by"]}
-        return {"accepted_steps": sum(s["accepted_steps"] for s in summaries),
-                "rejected_steps": sum(rejected_by.values()), "rejected_by": rejected_by,
-                "accepted_at_floor": sum(s["accepted_at_floor"] for s in summaries),
-                "min_step": min(steps) if steps else None,
-                "step_floor": parts[0].control.floor}
+        reasons = dict.fromkeys(reason for s in summaries for reason in s["rejected_by"])
+        rejected_by = {reason: sum(s["rejected_by"].get(reason, 0) for s in summaries)
+                       for reason in reasons}
+        summary = {"accepted_steps": sum(s["accepted_steps"] for s in summaries),
+                   "rejected_steps": sum(rejected_by.values()), "rejected_by": rejected_by,
+                   "accepted_at_floor": sum(s["accepted_at_floor"] for s in summaries),
+                   "min_step": min(steps) if steps else None,
+                   "step_floor": parts[0].control.floor}
+        switches = [s["mode_switches"] for s in summaries if "mode_switches" in s]
+        if switches:
+            summary["mode_switches"] = sum(switches)
+        return summary
 
 
 def make_steppers(controller: Any, scenario: Scenario, engine: str) -> Steppers:
@@ -78,6 +85,10 @@ def make_steppers(controller: Any, scenario: Scenario, engine: str) -> Steppers:
             CompiledAdaptiveIdealStepper,
         )
 
+        if controller.max_curvature is not None:  # the switched steering limit (docstring)
+            return Steppers("dopri5", AdaptiveIdealStepper(controller, integration, dt),
+                            AdaptiveHeldSigmaStepper(controller, integration, dt),
+                            CompiledAdaptiveBoidStepper(controller, integration, dt))
         return Steppers("dopri5", CompiledAdaptiveIdealStepper(controller, integration, dt),
                         CompiledAdaptiveHeldSigmaStepper(controller, integration, dt),
                         CompiledAdaptiveBoidStepper(controller, integration, dt))

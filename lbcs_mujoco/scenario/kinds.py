@@ -3,6 +3,7 @@
     KINDS["lbcs"].params      # LbCS takes its gains from the cars and swarms; its params are
                               # the options beyond the paper, all off by default (docs/math.md)
     KINDS["lbcs"].presets["robust"]   # a named set of params: `controller.params: {preset: robust}`
+    KINDS["lbcs"].preset_steering["robust"]   # its `controller.steering_limit` (clip)
     check_params("cbf", {...}) # validated in scenario/spec.py, so a bad key exits 2 naming its path
 
 Pure data: importing this module imports no solver, so a scenario validates without the
@@ -35,6 +36,8 @@ class Kind:
     modules: tuple[str, ...] = ()  # the importable modules that extra provides
     # Named parameter sets (`controller.params: {preset: NAME}`, other keys override them).
     presets: dict[str, dict[str, float]] = field(default_factory=dict)
+    # The `controller.steering_limit` a preset sets where the file names none.
+    preset_steering: dict[str, str] = field(default_factory=dict)
 
 
 # The velocity-level baselines share these (policies/tracking.py): the cars' bounds scaled by
@@ -75,13 +78,14 @@ _LBCS = {
                         "so the car cruises below f v_max, off its speed barrier; 0: off"),
 }
 # The combination measured best on the challenge set (docs/variants.md, which says what of
-# the paper's claims it keeps).
+# the paper's claims it keeps), with the steering limit that keeps bound ii.
 ROBUST = {"avoid_range": 1.5, "weight_floor": 0.5, "cruise": 0.8, "escape": 3.0,
           "speed_guard": 0.05}
+ROBUST_STEERING = "clip"
 
 KINDS: dict[str, Kind] = {
     "lbcs": Kind("lbcs", "the Lyapunov-based control scheme of the paper (sigma from L)",
-                 _LBCS, presets={"robust": ROBUST}),
+                 _LBCS, presets={"robust": ROBUST}, preset_steering={"robust": ROBUST_STEERING}),
     "cbf": Kind("cbf", "CBF-QP: the tracking law to the target filtered by one joint QP with "
                 "exponential CBFs (boids, cars, walls) and hard speed rows", {
                     **_TRACKING,

@@ -414,8 +414,10 @@ class _Validator:
         if controller.get("interaction_radius") is not None:
             interaction_radius = self.number(controller["interaction_radius"],
                                              "controller.interaction_radius", positive=True)
-        steering_limit = self.choice(controller.get("steering_limit", "none"),
-                                     "controller.steering_limit", STEERING_LIMITS)
+        preset = (controller.get("params") or {}).get("preset")
+        steering_limit = self.choice(
+            controller.get("steering_limit", KINDS[spec.kind].preset_steering.get(preset, "none")),
+            "controller.steering_limit", STEERING_LIMITS)
         mapping = self.choice(top.get("mapping", DEFAULT_MAPPING), "mapping", MAPPINGS)
         physics = self.physics(top.get("physics", {}), dt)
         integration = self.integration(top.get("integration", {}))
