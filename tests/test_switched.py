@@ -148,3 +148,13 @@ def test_crossing_locates_the_first_switch() -> None:
     assert crossing((np.array([[1.0, 2.0]]), tol), (np.array([[-1.0, 1.0]]), tol)) == 0.5
     assert crossing((np.array([[1.0, 2.0]]), tol), (np.array([[-1e-9, 1.0]]), tol)) == 1.0
     assert crossing((np.array([[1e-9, 2.0]]), tol), (np.array([[-1.0, 1.0]]), tol)) == 0.0
+
+
+def test_robust_preset_sets_the_steering_limit_a_file_may_override() -> None:
+    """`controller.params: {preset: robust}` sets `steering_limit: clip` (bound ii by
+    construction); a file's own `steering_limit: none` wins, and without the preset (the
+    negative control) the paper's `none` stays."""
+    robust = {"params": {"preset": "robust"}}
+    assert make_scenario(controller=robust).steering_limit == "clip"
+    assert make_scenario(controller={**robust, "steering_limit": "none"}).steering_limit == "none"
+    assert make_scenario(controller={"params": {"cruise": 0.8}}).steering_limit == "none"
