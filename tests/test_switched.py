@@ -48,8 +48,9 @@ def sharp(engine: str = "numpy", seconds: float = 8.0):
                                                       "engine": engine}), duration=seconds)
 
 
-def samples(scenario, monkeypatch=None, switched: bool = True) -> dict:
-    """Run `scenario` on ode; the states, L at every control period and the counts."""
+def samples(scenario, monkeypatch=None, switched: bool = True, held: bool = False) -> dict:
+    """Run `scenario` on ode; the states, L at every control period and the counts. `held`:
+    the law's sigma held over each period (the held-sigma stepper)."""
     if not switched:
         init = dopri5_steppers._Stepper.__init__
         monkeypatch.setattr(dopri5_steppers._Stepper, "__init__",
@@ -57,7 +58,7 @@ def samples(scenario, monkeypatch=None, switched: bool = True) -> dict:
     sim = Simulation(scenario, "ode")
     cars, L = [sim.car_state.copy()], [sim.evaluation.L]
     while not sim.done:
-        sim.step()
+        sim.step(sigma=sim.evaluation.sigma if held else None)
         cars.append(sim.car_state.copy())
         L.append(sim.evaluation.L)
     return {"cars": np.array(cars), "L": np.array(L), "kappa": sim.field.max_curvature,
@@ -87,18 +88,24 @@ def test_switched_run_keeps_the_bound_and_L_where_the_limit_engages(monkeypatch)
     assert rises(wrong["L"]) > 0
 
 
-def test_switched_steps_are_bounded_by_the_periods_the_kinked_are_not(monkeypatch) -> None:
+@pytest.mark.parametrize("held", [False, True], ids=["law", "held_sigma"])
+def test_switched_steps_are_bounded_by_the_periods_the_kinked_are_not(monkeypatch,
+                                                                      held: bool) -> None:
     """No step straddles a kink: accepted + rejected steps stay within the control periods
     plus a few retries per mode switch (each located switch costs at most EVENT retries that
     converge from the linear estimate), and the smallest step within two orders of the
-    period. The kinked motion (the negative control) finds its kinks by rejecting steps."""
+    period; the law at every stage, or held over each period. The kinked motion (the negative
+    control) finds its kinks by rejecting steps."""
     periods = round(8.0 / 0.01)
-    run = samples(sharp())["numerics"]
-    bound = periods + 4 * (run["mode_switches"] + 1)
-    assert run["accepted_steps"] + run["rejected_steps"] <= bound, run
-    assert run["min_step"] >= 0.01 / 100
+    run = samples(sharp(), held=held)
+    numerics = run["numerics"]
+    bound = periods + 4 * (numerics["mode_switches"] + 1)
+    assert numerics["accepted_steps"] + numerics["rejected_steps"] <= bound, numerics
+    assert numerics["min_step"] >= 0.01 / 100 and numerics["mode_switches"] >= 2
+    v, w = run["cars"][:, 0, 3], run["cars"][:, 0, 4]
+    assert np.all(np.abs(w) <= run["kappa"][0] * np.abs(v))
 
-    kinked = samples(sharp(), monkeypatch, switched=False)["numerics"]
+    kinked = samples(sharp(), monkeypatch, switched=False, held=held)["numerics"]
     assert "mode_switches" not in kinked
     assert kinked["accepted_steps"] + kinked["rejected_steps"] > bound, kinked
 
