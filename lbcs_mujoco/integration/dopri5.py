@@ -19,6 +19,10 @@ max(FAC_MIN, SAFETY err^(-1/5))), FAC_MAX = 1 right after a rejection. The propo
 over to the next period (`control.h`). FSAL: the slope at an accepted result is the next
 step's first stage, and its payload is what the period returns.
 
+A switched system (the steering-limited cars, `switched.py`) passes itself as `switching`:
+a step that ran past the first switch of a mode is retried shorter to end there (counted as
+rejected by EVENT), and the modes are re-decided at the end of every accepted step.
+
 Below `control.floor` a rejected step ends the integration: a domain exit there is a real
 event (`DivergenceError` naming the broken term, from `system.violation`), an error that will
 not shrink is `IntegratorError` ("step size underflow"), and a rise of L is accepted (the
