@@ -414,7 +414,12 @@ class _Validator:
         if controller.get("interaction_radius") is not None:
             interaction_radius = self.number(controller["interaction_radius"],
                                              "controller.interaction_radius", positive=True)
-        steering_limit = self.choice(controller.get("steering_limit", "none"),
+        params = controller.get("params")
+        preset = params.get("preset") if isinstance(params, dict) else None
+        preset_steering = KINDS[spec.kind].preset_steering
+        default_limit = preset_steering.get(preset, "none") if isinstance(preset, str) \
+            else "none"  # a malformed preset is named by the params' own check
+        steering_limit = self.choice(controller.get("steering_limit", default_limit),
                                      "controller.steering_limit", STEERING_LIMITS)
         mapping = self.choice(top.get("mapping", DEFAULT_MAPPING), "mapping", MAPPINGS)
         physics = self.physics(top.get("physics", {}), dt)
