@@ -30,6 +30,7 @@ from lbcs_mujoco.integration.dopri5_steppers import (
     _Flat,
 )
 from lbcs_mujoco.integration.rk4 import BoidStepper
+from lbcs_mujoco.integration.runge_kutta import Dopri5
 from lbcs_mujoco.kernels import (
     CompiledAdaptiveBoidStepper,
     CompiledAdaptiveHeldSigmaStepper,
@@ -53,16 +54,18 @@ SMOOTH = dict(time={"duration": 3, "dt": 0.5}, controller={"engine": "numpy"},
 
 
 def test_tableau_is_scipy_rk45():
-    np.testing.assert_array_equal(dopri5.C, RK45.C)
-    for stage, row in enumerate(dopri5.A):
+    np.testing.assert_array_equal(Dopri5.C, RK45.C)
+    for stage, row in enumerate(Dopri5.A):
         np.testing.assert_array_equal(row, RK45.A[stage, :stage])
-    np.testing.assert_array_equal(dopri5.B, RK45.B)
-    np.testing.assert_array_equal(dopri5.E, RK45.E)
-    for stage, row in enumerate(dopri5.A):  # the compiled steppers' form of the same tableau
+    np.testing.assert_array_equal(Dopri5.B, RK45.B)
+    np.testing.assert_array_equal(Dopri5.E, RK45.E)
+    assert (Dopri5.order, Dopri5.error_estimator_order, Dopri5.n_stages) == \
+        (RK45.order, RK45.error_estimator_order, RK45.n_stages)
+    for stage, row in enumerate(Dopri5.A):  # the compiled steppers' form of the same tableau
         np.testing.assert_array_equal(dopri5.A_MATRIX[stage, :stage], row)
         assert not dopri5.A_MATRIX[stage, stage:].any()
-    np.testing.assert_array_equal(dopri5.B_ARRAY, dopri5.B)
-    np.testing.assert_array_equal(dopri5.E_ARRAY, dopri5.E)
+    np.testing.assert_array_equal(dopri5.B_ARRAY, Dopri5.B)
+    np.testing.assert_array_equal(dopri5.E_ARRAY, Dopri5.E)
     assert adaptive_kernels.A_MATRIX is dopri5.A_MATRIX  # imported, not copied
 
 

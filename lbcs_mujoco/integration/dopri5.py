@@ -34,30 +34,38 @@ from typing import Any, Protocol
 import numpy as np
 
 from ..errors import DivergenceError, IntegratorError
+from .runge_kutta import Dopri5
 
-# Butcher tableau of Dormand and Prince (1980), as scipy.integrate's RK45 prints it.
-C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0])
-A = (
-    (),
-    (1 / 5,),
-    (3 / 40, 9 / 40),
-    (44 / 45, -56 / 15, 32 / 9),
-    (19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729),
-    (9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656),
-)
-B = (35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84)
-# Error weights: the 5th-order minus the embedded 4th-order solution, over the 7 stages
-# (the 7th is the slope at the result, FSAL).
-E = (-71 / 57600, 0.0, 71 / 16695, -71 / 1920, 17253 / 339200, -22 / 525, 1 / 40)
-# The same tableau as arrays, in the shape the compiled steppers index (kernels/adaptive.py):
-# row i of A_MATRIX holds stage i's weights, zero-padded to five.
-A_MATRIX = np.array([row + (0.0,) * (5 - len(row)) for row in A])
-B_ARRAY, E_ARRAY = np.array(B), np.array(E)
+# The tableau (runge_kutta.Dopri5) as arrays, in the shape the compiled steppers index
+# (kernels/adaptive.py): row i of A_MATRIX holds stage i's weights, zero-padded to five.
+A_MATRIX = np.array([row + (0.0,) * (5 - len(row)) for row in Dopri5.A])
+B_ARRAY, E_ARRAY = np.array(Dopri5.B), np.array(Dopri5.E)
 SAFETY, FAC_MIN, FAC_MAX = 0.9, 0.2, 10.0
 ERROR_EXPONENT = -1 / 5  # the embedded solution's local error is O(h^5)
 STRETCH = 1e-3  # a last step within this fraction of the remainder is stretched to end it
 FLOOR_FRACTION = 2.0 ** -20  # the smallest step, as a fraction of the control period
 DOMAIN, ERROR, LYAPUNOV = "domain", "error", "lyapunov"
+
+
+def end_clamped(h: float, remaining: float) -> tuple[float, bool]:
+    """The step to try with `remaining` of the period left, and whether it is the last: a
+    step within STRETCH of the remainder is stretched to end the period."""
+    last = h * (1 + STRETCH) >= remaining
+    return (remaining if last else h), last
+
+
+def growth(err: float, facmax: float) -> float:
+    """The next step over this one after an accepted step of error norm `err`:
+    min(facmax, max(FAC_MIN, SAFETY err^(-1/5))), FAC_MAX for a zero error."""
+    if err == 0.0:
+        return FAC_MAX
+    return min(facmax, max(FAC_MIN, SAFETY * err ** ERROR_EXPONENT))
+
+
+def shrunk(h: float, err: float, by_error: bool) -> float:
+    """The step to retry after a rejection: h max(FAC_MIN, SAFETY err^(-1/5)) when the error
+    norm rejected it, h / 2 when the domain or a rise of L did."""
+    return h * max(FAC_MIN, SAFETY * err ** ERROR_EXPONENT) if by_error else h / 2
 
 
 class System(Protocol):
@@ -114,17 +122,13 @@ def advance(system: System, y: np.ndarray, k: np.ndarray, payload: Any, dt: floa
     done, facmax = 0.0, FAC_MAX
     h = dt / control.fixed if control.fixed else min(control.h, dt)
     while True:
-        remaining = dt - done
         proposal = h
-        last = h * (1 + STRETCH) >= remaining
-        if last:
-            h = remaining
+        h, last = end_clamped(h, dt - done)
         y_new, k_new, new, err, reason = _try_step(system, y, k, payload, h, control)
         if reason is None:
             control.accepted += 1
             control.min_step = min(control.min_step, h)
-            factor = FAC_MAX if err == 0 else min(facmax, max(FAC_MIN,
-                                                                SAFETY * err ** ERROR_EXPONENT))
+            factor = growth(err, facmax)
             y, k, payload = y_new, k_new, new
             if last:
                 if not control.fixed:
@@ -136,8 +140,8 @@ def advance(system: System, y: np.ndarray, k: np.ndarray, payload: Any, dt: floa
             facmax = FAC_MAX
             continue
         control.rejected[reason] += 1
-        shrunk = h * max(FAC_MIN, SAFETY * err ** ERROR_EXPONENT) if reason == ERROR else h / 2
-        if shrunk < control.floor:
+        retry = shrunk(h, err, reason == ERROR)
+        if retry < control.floor:
             if reason == LYAPUNOV:  # valid state, L rose: accept it and let the check see it
                 control.accepted += 1
                 control.accepted_at_floor += 1
@@ -150,7 +154,7 @@ def advance(system: System, y: np.ndarray, k: np.ndarray, payload: Any, dt: floa
             if reason == DOMAIN:
                 raise DivergenceError(t + done, system.violation(y_new))
             raise IntegratorError(t + done, h)
-        h, facmax = shrunk, 1.0
+        h, facmax = retry, 1.0
 
 
 def _try_step(system: System, y: np.ndarray, k1: np.ndarray, payload: Any, h: float,
@@ -159,29 +163,22 @@ def _try_step(system: System, y: np.ndarray, k1: np.ndarray, payload: Any, h: fl
     """One Dormand-Prince step of size h: (y_new, its slope, its payload, error norm, None),
     or with the reason it is rejected (y_new then the state that broke, for naming it)."""
     ks = [k1]
-    for stage in range(1, 6):
-        y_stage = y + h * _combine(A[stage], ks)
+    for stage in range(1, Dopri5.n_stages):
+        y_stage = Dopri5.stage(y, h, ks, stage)
         slope, _ = system.rate(y_stage)
         if slope is None:
             return y_stage, None, None, 0.0, DOMAIN
         ks.append(slope)
-    y_new = system.project(y + h * _combine(B, ks))
+    y_new = system.project(Dopri5.result(y, h, ks))
     k_new, new = system.rate(y_new)
     if k_new is None:
         return y_new, None, None, 0.0, DOMAIN
     ks.append(k_new)
     scale = control.atol + control.rtol * np.maximum(np.abs(y), np.abs(y_new))
-    err = float(np.max(np.abs(h * _combine(E, ks)) / scale)) if len(y) else 0.0
+    err = float(np.max(np.abs(Dopri5.error(h, ks)) / scale)) if len(y) else 0.0
     if not control.fixed and not err <= 1.0:  # NaN counts as too large
         return y_new, k_new, new, err if err == err else np.inf, ERROR
     if not system.accept(payload, new):
         return y_new, k_new, new, err, LYAPUNOV
     return y_new, k_new, new, err, None
 
-
-def _combine(weights: tuple, slopes: list[np.ndarray]) -> np.ndarray:
-    """sum_i weights[i] slopes[i], in index order (the compiled kernel's order too)."""
-    total = weights[0] * slopes[0]
-    for weight, slope in zip(weights[1:], slopes[1:len(weights)], strict=False):
-        total = total + weight * slope
-    return total

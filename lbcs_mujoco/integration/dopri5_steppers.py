@@ -23,6 +23,8 @@ The floor of the step is the control period times 2^-20 (dopri5.FLOOR_FRACTION).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from ..errors import DivergenceError
@@ -30,6 +32,8 @@ from ..lbcs.field import Controller, Evaluation
 from ..scenario.spec import Integration
 from .dopri5 import FLOOR_FRACTION, StepControl, advance
 from .rk4 import L_ROUNDOFF, lyapunov_checked
+from .runge_kutta import Dopri5
+from .stepper import BoidSystemStepper, HeldSigmaSystemStepper, IdealSystemStepper, Stepper
 
 
 class _Flat:
@@ -46,14 +50,14 @@ class _Flat:
         return y[:self.cut].reshape(self.m, 5), y[self.cut:].reshape(self.n, 2)
 
 
-class _Stepper:
-    """What the three steppers share: the controller, the step control, the counts."""
+class ErrorControlled(Stepper):
+    """dopri5's step control, shared by the numpy and the compiled dopri5 steppers: the
+    embedded error estimate with its rejections, counted in `control` (a dopri5.StepControl
+    or its compiled twin, with `rejected`, `floor`, `reset` and `summary`)."""
 
-    def __init__(self, controller: Controller, integration: Integration, dt: float) -> None:
-        self.controller = controller
-        self.control = StepControl(rtol=integration.rtol, atol=integration.atol,
-                                   floor=dt * FLOOR_FRACTION)
-        self.flat = _Flat(controller.m, controller.n)
+    method = Dopri5
+    name = "dopri5"
+    control: StepControl
 
     @property
     def splits(self) -> int:
@@ -63,11 +67,37 @@ class _Stepper:
     def reset(self) -> None:
         self.control.reset()
 
+    def counts(self) -> dict:
+        return {**self.control.summary(), "step_floor": self.control.floor}
+
+    @classmethod
+    def combine(cls, counts: Sequence[dict]) -> dict:
+        """Accepted, rejected (by reason) and floor-accepted steps summed, the smallest step
+        over all."""
+        steps = [part["min_step"] for part in counts if part["min_step"] is not None]
+        rejected_by = {reason: sum(part["rejected_by"][reason] for part in counts)
+                       for reason in counts[0]["rejected_by"]}
+        return {"accepted_steps": sum(part["accepted_steps"] for part in counts),
+                "rejected_steps": sum(rejected_by.values()), "rejected_by": rejected_by,
+                "accepted_at_floor": sum(part["accepted_at_floor"] for part in counts),
+                "min_step": min(steps) if steps else None,
+                "step_floor": counts[0]["step_floor"]}
+
+
+class _FlatDopri5(ErrorControlled):
+    """What the three numpy steppers share: the controller, the step control, the packing."""
+
+    def __init__(self, controller: Controller, integration: Integration, dt: float) -> None:
+        self.controller = controller
+        self.control = StepControl(rtol=integration.rtol, atol=integration.atol,
+                                   floor=dt * FLOOR_FRACTION)
+        self.flat = _Flat(controller.m, controller.n)
+
 
 class _IdealSystem:
     """Eq. (1)+(3) under the LbCS law at every stage (or a held sigma, `sigma`)."""
 
-    def __init__(self, stepper: _Stepper, sigma: np.ndarray | None, check_lyapunov: bool
+    def __init__(self, stepper: _FlatDopri5, sigma: np.ndarray | None, check_lyapunov: bool
                  ) -> None:
         self.ctrl, self.flat, self.sigma = stepper.controller, stepper.flat, sigma
         self.check_lyapunov = check_lyapunov
@@ -119,7 +149,7 @@ class _BoidSystem:
             or "boid integration left the domain of L"
 
 
-class AdaptiveIdealStepper(_Stepper):
+class AdaptiveIdealStepper(_FlatDopri5, IdealSystemStepper):
     """Dormand-Prince 5(4) on the ideal closed loop (module docstring)."""
 
     def __init__(self, controller: Controller, integration: Integration, dt: float) -> None:
@@ -136,7 +166,7 @@ class AdaptiveIdealStepper(_Stepper):
         return cars, boids, ev
 
 
-class AdaptiveHeldSigmaStepper(_Stepper):
+class AdaptiveHeldSigmaStepper(_FlatDopri5, HeldSigmaSystemStepper):
     """Dormand-Prince 5(4) on eq. (1) under a held sigma and eq. (3) (module docstring)."""
 
     def step(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, sigma: np.ndarray,
@@ -152,7 +182,7 @@ class AdaptiveHeldSigmaStepper(_Stepper):
         return cars, boids, ev
 
 
-class AdaptiveBoidStepper(_Stepper):
+class AdaptiveBoidStepper(_FlatDopri5, BoidSystemStepper):
     """Dormand-Prince 5(4) on the boids alone, the cars held (module docstring)."""
 
     def step(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, h: float,

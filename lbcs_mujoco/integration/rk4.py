@@ -29,13 +29,15 @@ splits on domain exits only: under a held sigma L may rise.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 
 from ..errors import DivergenceError
 from ..lbcs.field import Controller, Evaluation
+from .runge_kutta import RK4
+from .stepper import BoidSystemStepper, HeldSigmaSystemStepper, IdealSystemStepper, Stepper
 
 MAX_SPLIT_DEPTH = 12
 L_ROUNDOFF = 1e-12  # relative rise of L tolerated before an exact-mode step is split
@@ -66,17 +68,39 @@ def lyapunov_checked(controller: Controller) -> bool:
     return controller.mode == "exact" and smooth and controller.max_curvature is None
 
 
-class IdealStepper:
-    """RK4 on the ideal ODE of eq. (1) for the cars and eq. (3) for the boids."""
+class Halving(Stepper):
+    """RK4's step control, shared by the numpy and the compiled RK4 steppers: halving on a
+    domain exit or a rise of L (module docstring), counted in `splits`."""
+
+    method = RK4
+    name = "rk4"
 
     def __init__(self, controller: Controller) -> None:
         self.controller = controller
         self._splits = [0]
-        self.check_lyapunov = lyapunov_checked(controller)
 
     @property
     def splits(self) -> int:
         return self._splits[0]
+
+    def reset(self) -> None:
+        self._splits[0] = 0
+
+    def counts(self) -> dict:
+        return {"splits": self.splits, "max_split_depth": MAX_SPLIT_DEPTH}
+
+    @classmethod
+    def combine(cls, counts: Sequence[dict]) -> dict:
+        return {"splits": sum(part["splits"] for part in counts),
+                "max_split_depth": MAX_SPLIT_DEPTH}
+
+
+class IdealStepper(Halving, IdealSystemStepper):
+    """RK4 on the ideal ODE of eq. (1) for the cars and eq. (3) for the boids."""
+
+    def __init__(self, controller: Controller) -> None:
+        super().__init__(controller)
+        self.check_lyapunov = lyapunov_checked(controller)
 
     def step(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, ev: Evaluation,
              h: float) -> tuple[np.ndarray, np.ndarray, Evaluation]:
@@ -97,17 +121,16 @@ class IdealStepper:
         x, b, ev = state
         ctrl = self.controller
         kx, kb, x_stage = [], [], x
-        for weight in (0.5, 0.5, 1.0):
+        for stage in range(1, RK4.n_stages):
             kx.append(ctrl.car_motion(x_stage, ev.sigma))
             kb.append(ev.boid_vel)
-            x_stage, b_stage = x + weight * h * kx[-1], b + weight * h * kb[-1]
+            x_stage, b_stage = RK4.stage(x, h, kx, stage), RK4.stage(b, h, kb, stage)
             ev = ctrl.evaluate(x_stage, b_stage)
             if not ev.in_domain:
                 return x_stage, b_stage, ev
         kx.append(ctrl.car_motion(x_stage, ev.sigma))
         kb.append(ev.boid_vel)
-        x_new = ctrl.project_steering(x + (h / 6.0) * (kx[0] + 2 * kx[1] + 2 * kx[2] + kx[3]))
-        b_new = b + (h / 6.0) * (kb[0] + 2 * kb[1] + 2 * kb[2] + kb[3])
+        x_new, b_new = ctrl.project_steering(RK4.result(x, h, kx)), RK4.result(b, h, kb)
         return x_new, b_new, ctrl.evaluate(x_new, b_new)
 
     def _accept(self, state: tuple, candidate: tuple) -> bool:
@@ -119,18 +142,10 @@ class IdealStepper:
         return True
 
 
-class BoidStepper:
+class BoidStepper(Halving, BoidSystemStepper):
     """RK4 for the boids alone over one control period, the cars held at their measured state
     (docs/model.md, the boids). Halving looks only at the boids' own barriers (WB, Q, S), never
     at the cars' terms: those are the physics' business."""
-
-    def __init__(self, controller: Controller) -> None:
-        self.controller = controller
-        self._splits = [0]
-
-    @property
-    def splits(self) -> int:
-        return self._splits[0]
 
     def step(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, h: float,
              velocity: np.ndarray | None = None) -> np.ndarray:
@@ -149,13 +164,13 @@ class BoidStepper:
                 if not ok:
                     return b, False, None
             ks = [k]
-            for weight in (0.5, 0.5, 1.0):
-                stage = b + weight * dt * ks[-1]
-                k, ok = ctrl.boid_velocity(car_state, stage)
+            for stage in range(1, RK4.n_stages):
+                b_stage = RK4.stage(b, dt, ks, stage)
+                k, ok = ctrl.boid_velocity(car_state, b_stage)
                 if not ok:
-                    return stage, False, None
+                    return b_stage, False, None
                 ks.append(k)
-            b_new = b + (dt / 6.0) * (ks[0] + 2 * ks[1] + 2 * ks[2] + ks[3])
+            b_new = RK4.result(b, dt, ks)
             return b_new, ctrl.boid_barriers_hold(car_state, b_new), None
 
         def fail(candidate: tuple) -> None:
@@ -167,16 +182,8 @@ class BoidStepper:
         return state[0]
 
 
-class HeldSigmaStepper:
+class HeldSigmaStepper(Halving, HeldSigmaSystemStepper):
     """RK4 on eq. (1) with sigma held over the step and eq. (3) for the boids at every stage."""
-
-    def __init__(self, controller: Controller) -> None:
-        self.controller = controller
-        self._splits = [0]
-
-    @property
-    def splits(self) -> int:
-        return self._splits[0]
 
     def step(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, sigma: np.ndarray,
              h: float) -> tuple[np.ndarray, np.ndarray, Evaluation]:
@@ -188,17 +195,15 @@ class HeldSigmaStepper:
             """RK4 stages; (cars, boids, evaluation at the result or None if a stage broke)."""
             x, b, _ = state
             kx, kb, x_stage, b_stage = [], [], x, b
-            for weight in (0.0, 0.5, 0.5, 1.0):
-                if weight:
-                    x_stage, b_stage = x + weight * dt * kx[-1], b + weight * dt * kb[-1]
+            for stage in range(RK4.n_stages):
+                if stage:
+                    x_stage, b_stage = RK4.stage(x, dt, kx, stage), RK4.stage(b, dt, kb, stage)
                 vel, ok = ctrl.boid_velocity(x_stage, b_stage)
                 if not ok:
                     return x_stage, b_stage, None
                 kx.append(ctrl.car_motion(x_stage, sigma))
                 kb.append(vel)
-            x_new = ctrl.project_steering(x + (dt / 6.0) * (kx[0] + 2 * kx[1] + 2 * kx[2]
-                                                            + kx[3]))
-            b_new = b + (dt / 6.0) * (kb[0] + 2 * kb[1] + 2 * kb[2] + kb[3])
+            x_new, b_new = ctrl.project_steering(RK4.result(x, dt, kx)), RK4.result(b, dt, kb)
             return x_new, b_new, ctrl.evaluate(x_new, b_new)
 
         def fail(candidate: tuple) -> None:

@@ -24,16 +24,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..integration.dopri5 import (
-    A_MATRIX,
-    B_ARRAY,
-    E_ARRAY,
-    ERROR_EXPONENT,
-    FAC_MAX,
-    FAC_MIN,
-    SAFETY,
-    STRETCH,
-)
+from ..integration.dopri5 import A_MATRIX, B_ARRAY, E_ARRAY, FAC_MAX, end_clamped, growth, shrunk
 from .evaluation import (
     BAD_SHAPE,
     CAR_COLUMNS,
@@ -90,12 +81,8 @@ def _error_norm(y, y_new, k, h, rtol, atol, current) -> float:
     return worst
 
 
-@njit(**INLINE)
-def _factor(err, facmax) -> float:
-    """The step's growth after an accepted step of error `err`."""
-    if err == 0.0:
-        return FAC_MAX
-    return min(facmax, max(FAC_MIN, SAFETY * err ** ERROR_EXPONENT))
+# The step-size rule is dopri5.py's own functions, compiled as they are.
+_end_clamped, _growth, _shrunk = (njit(**INLINE)(rule) for rule in (end_clamped, growth, shrunk))
 
 
 @njit(**INLINE)
@@ -103,7 +90,7 @@ def _rejected(stats, reason, h, err) -> float:
     """Count a step rejected for `reason` (1 domain, 2 error, 3 a rise of L: the stats
     entries REJ_DOMAIN, REJ_ERROR, REJ_LYAPUNOV in that order); the smaller step to try."""
     stats[REJ_DOMAIN + reason - 1] += 1
-    return h * max(FAC_MIN, SAFETY * err ** ERROR_EXPONENT) if reason == 2 else h / 2
+    return _shrunk(h, err, reason == 2)
 
 
 @njit(**INLINE)
@@ -178,11 +165,8 @@ def ideal_period(wf, wi, held, cars, boids, sigma, vel, L, dt, tol, stats, out_c
     done, facmax = 0.0, FAC_MAX
     h = min(stats[H_NEXT], dt)
     while True:
-        remaining = dt - done
         proposal = h
-        last = h * (1 + STRETCH) >= remaining
-        if last:
-            h = remaining
+        h, last = _end_clamped(h, dt - done)
         reason, err, broke_stage = 0, 0.0, False  # reason 1 domain, 2 error, 3 lyapunov
         for stage in range(1, 6):
             _stage(x, kx, A_MATRIX[stage], stage, h, xs)
@@ -228,7 +212,7 @@ def ideal_period(wf, wi, held, cars, boids, sigma, vel, L, dt, tol, stats, out_c
                 return UNDERFLOW
             stats[AT_FLOOR] += 1  # reason 3 at the floor: accept the valid state
         _accepted(stats, h)
-        factor = _factor(err, facmax) if reason == 0 else 1.0
+        factor = _growth(err, facmax) if reason == 0 else 1.0
         if last:
             if reason == 0:
                 stats[H_NEXT] = max(h * factor, proposal)
@@ -264,11 +248,8 @@ def boid_period(wf, wi, cars, boids, vel, has_vel, dt, tol, stats, out) -> int:
     done, facmax = 0.0, FAC_MAX
     h = min(stats[H_NEXT], dt)
     while True:
-        remaining = dt - done
         proposal = h
-        last = h * (1 + STRETCH) >= remaining
-        if last:
-            h = remaining
+        h, last = _end_clamped(h, dt - done)
         reason, err, broke_stage = 0, 0.0, False
         for stage in range(1, 6):
             _stage(b, kb, A_MATRIX[stage], stage, h, bs)
@@ -296,7 +277,7 @@ def boid_period(wf, wi, cars, boids, vel, has_vel, dt, tol, stats, out) -> int:
             out[:] = b
             return UNDERFLOW
         _accepted(stats, h)
-        factor = _factor(err, facmax)
+        factor = _growth(err, facmax)
         if last:
             stats[H_NEXT] = max(h * factor, proposal)
             return OK

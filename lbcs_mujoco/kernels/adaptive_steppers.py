@@ -18,7 +18,9 @@ import numpy as np
 
 from ..errors import DivergenceError, IntegratorError
 from ..integration.dopri5 import DOMAIN, ERROR, FLOOR_FRACTION, LYAPUNOV, step_summary
+from ..integration.dopri5_steppers import ErrorControlled
 from ..integration.rk4 import L_ROUNDOFF, lyapunov_checked
+from ..integration.stepper import BoidSystemStepper, HeldSigmaSystemStepper, IdealSystemStepper
 from ..lbcs.field import Evaluation
 from ..scenario.spec import Integration
 from . import adaptive
@@ -54,19 +56,16 @@ class CompiledStepControl:
                             float(self.stats[adaptive.MIN_STEP]))
 
 
-class _CompiledAdaptive:
+class _CompiledAdaptive(ErrorControlled):
+    """What the three compiled steppers share: the controller, the kernels' step control."""
+
+    control: CompiledStepControl
+
     def __init__(self, controller: CompiledController, integration: Integration, dt: float,
                  check_lyapunov: bool = False) -> None:
         compile_kernels("dopri5")
         self.controller = controller
         self.control = CompiledStepControl(integration, dt, check_lyapunov)
-
-    @property
-    def splits(self) -> int:
-        return sum(self.control.rejected.values())
-
-    def reset(self) -> None:
-        self.control.reset()
 
     def _fail(self, status: int, t: float, cars: np.ndarray, boids: np.ndarray,
               boids_only: bool = False) -> None:
@@ -78,8 +77,8 @@ class _CompiledAdaptive:
                                            if boids_only else "the state left the domain of L"))
 
 
-class CompiledAdaptiveIdealStepper(_CompiledAdaptive):
-    """`adaptive.AdaptiveIdealStepper` with each period one compiled call."""
+class CompiledAdaptiveIdealStepper(_CompiledAdaptive, IdealSystemStepper):
+    """`dopri5_steppers.AdaptiveIdealStepper` with each period one compiled call."""
 
     def __init__(self, controller: CompiledController, integration: Integration,
                  dt: float) -> None:
@@ -91,8 +90,8 @@ class CompiledAdaptiveIdealStepper(_CompiledAdaptive):
                       h)
 
 
-class CompiledAdaptiveHeldSigmaStepper(_CompiledAdaptive):
-    """`adaptive.AdaptiveHeldSigmaStepper` with each period one compiled call."""
+class CompiledAdaptiveHeldSigmaStepper(_CompiledAdaptive, HeldSigmaSystemStepper):
+    """`dopri5_steppers.AdaptiveHeldSigmaStepper` with each period one compiled call."""
 
     def step(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, sigma: np.ndarray,
              h: float) -> tuple[np.ndarray, np.ndarray, Evaluation]:
@@ -117,8 +116,8 @@ def _ideal(stepper: _CompiledAdaptive, held: bool, t: float, car_state: np.ndarr
     return cars, boids, ctrl.wrap(rows, f, nm)
 
 
-class CompiledAdaptiveBoidStepper(_CompiledAdaptive):
-    """`adaptive.AdaptiveBoidStepper` with each period one compiled call."""
+class CompiledAdaptiveBoidStepper(_CompiledAdaptive, BoidSystemStepper):
+    """`dopri5_steppers.AdaptiveBoidStepper` with each period one compiled call."""
 
     def step(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, h: float,
              velocity: np.ndarray | None = None) -> np.ndarray:

@@ -2,8 +2,8 @@
 
     controller = CompiledController(scenario)              # like controller.Controller
     ev = controller.evaluate(car_state, boid_pos)          # a controller.Evaluation
-    stepper = CompiledIdealStepper(controller)             # like integrate.IdealStepper
-    boids = CompiledBoidStepper(controller)                # like integrate.BoidStepper
+    stepper = CompiledIdealStepper(controller)             # like rk4.IdealStepper
+    boids = CompiledBoidStepper(controller)                # like rk4.BoidStepper
 
 Each call is one compiled call (evaluation.py, stepping.py) plus the wrapping of its result
 arrays into the reference's types, whose arrays are views of them. Float64 arrays go to the
@@ -22,7 +22,8 @@ import numpy as np
 from numba import types
 
 from ..errors import DivergenceError
-from ..integration.rk4 import L_ROUNDOFF, MAX_SPLIT_DEPTH, lyapunov_checked
+from ..integration.rk4 import L_ROUNDOFF, MAX_SPLIT_DEPTH, Halving, lyapunov_checked
+from ..integration.stepper import BoidSystemStepper, IdealSystemStepper
 from ..lbcs.field import Controller, Evaluation
 from ..scenario.spec import Scenario
 from . import ackermann, adaptive, apf, cbf, chassis, gate, glue, stepping, substeps
@@ -319,20 +320,14 @@ class CompiledController:
                 f"{np.shape(car_state)} and {np.shape(boid_pos)}")
 
 
-class CompiledIdealStepper:
-    """`integrate.IdealStepper` with each control period one compiled call."""
+class CompiledIdealStepper(Halving, IdealSystemStepper):
+    """`rk4.IdealStepper` with each control period one compiled call."""
 
     def __init__(self, controller: CompiledController) -> None:
         compile_kernels("rk4")
-        self.controller = controller
-        self.half_length = controller.half_length
-        self._splits = [0]
+        super().__init__(controller)
         self.check_lyapunov = lyapunov_checked(controller)
         self._work = np.zeros(stepping.ideal_work_size(controller.n, controller.m))
-
-    @property
-    def splits(self) -> int:
-        return self._splits[0]
 
     def step(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, ev: Evaluation,
              h: float) -> tuple[np.ndarray, np.ndarray, Evaluation]:
@@ -353,18 +348,13 @@ class CompiledIdealStepper:
         return cars, boids, ctrl.wrap(rows, f, nm)
 
 
-class CompiledBoidStepper:
-    """`integrate.BoidStepper` with each control period one compiled call."""
+class CompiledBoidStepper(Halving, BoidSystemStepper):
+    """`rk4.BoidStepper` with each control period one compiled call."""
 
     def __init__(self, controller: CompiledController) -> None:
         compile_kernels("rk4")
-        self.controller = controller
-        self._splits = [0]
+        super().__init__(controller)
         self._work = np.zeros(stepping.boid_work_size(controller.n))
-
-    @property
-    def splits(self) -> int:
-        return self._splits[0]
 
     def step(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, h: float,
              velocity: np.ndarray | None = None) -> np.ndarray:

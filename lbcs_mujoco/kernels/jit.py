@@ -71,7 +71,7 @@ def choose_cache_dir(package_dir: Path, environ: Mapping[str, str]) -> str | Non
 
 # Files outside kernels/ whose constants the compiled code bakes in (the Dormand-Prince tableau
 # and step-size rule), relative to the package: a change there must compile afresh too.
-BAKED_IN = ("integration/dopri5.py",)
+BAKED_IN = ("integration/dopri5.py", "integration/runge_kutta.py")
 
 
 def kernel_digest(package_dir: Path) -> str:

@@ -4,7 +4,7 @@
     steppers.ideal.step(t, cars, boids, ev, h)         # the LbCS closed loop (ode backend)
     steppers.held.step(t, cars, boids, sigma, h)       # a held sigma (ode backend)
     steppers.boids.step(t, cars, boids, h, velocity)   # the boids alone (MuJoCo backend)
-    steppers.summary()                                 # the report's integrator counts
+    steppers.summary(("ideal", "held"))                # the report's integrator counts
 
 `rk4` is the fixed-step scheme with halving (integration/rk4.py), `dopri5` the
 error-controlled pair (integration/dopri5_steppers.py); under `controller.engine: compiled`
@@ -22,42 +22,35 @@ from ..integration.dopri5_steppers import (
     AdaptiveHeldSigmaStepper,
     AdaptiveIdealStepper,
 )
-from ..integration.rk4 import MAX_SPLIT_DEPTH, BoidStepper, HeldSigmaStepper, IdealStepper
+from ..integration.rk4 import BoidStepper, HeldSigmaStepper, IdealStepper
+from ..integration.stepper import BoidSystemStepper, HeldSigmaSystemStepper, IdealSystemStepper
 from ..scenario.spec import Scenario
 
 
 @dataclass
 class Steppers:
-    """The three steppers of one run (module docstring)."""
+    """The three steppers of one run, of one method (module docstring)."""
 
-    method: str
-    ideal: Any
-    held: Any
-    boids: Any
+    ideal: IdealSystemStepper
+    held: HeldSigmaSystemStepper
+    boids: BoidSystemStepper
+
+    @property
+    def method(self) -> str:
+        """`integration.method` of the three: "rk4" or "dopri5"."""
+        return self.ideal.name
 
     def reset(self) -> None:
         """Back to the start of a run: no carried step proposal, no counts."""
         for stepper in (self.ideal, self.held, self.boids):
-            reset = getattr(stepper, "reset", None)
-            if reset is not None:
-                reset()
+            stepper.reset()
 
     def summary(self, used: tuple[str, ...]) -> dict:
-        """Counts of the steppers in `used` ("ideal", "held", "boids"): for rk4 the halvings,
-        for dopri5 accepted and rejected steps and the smallest step."""
+        """The counts of the steppers in `used` ("ideal", "held", "boids") as one, by their
+        method's rule (`Stepper.combine`): for rk4 the halvings, for dopri5 accepted and
+        rejected steps and the smallest step."""
         parts = [getattr(self, name) for name in used]
-        if self.method == "rk4":
-            return {"splits": sum(part.splits for part in parts),
-                    "max_split_depth": MAX_SPLIT_DEPTH}
-        summaries = [part.control.summary() for part in parts]
-        steps = [s["min_step"] for s in summaries if s["min_step"] is not None]
-        rejected_by = {reason: sum(s["rejected_by"][reason] for s in summaries)
-                       for reason in summaries[0]["rejected_by"]}
-        return {"accepted_steps": sum(s["accepted_steps"] for s in summaries),
-                "rejected_steps": sum(rejected_by.values()), "rejected_by": rejected_by,
-                "accepted_at_floor": sum(s["accepted_at_floor"] for s in summaries),
-                "min_step": min(steps) if steps else None,
-                "step_floor": parts[0].control.floor}
+        return type(parts[0]).combine([part.counts() for part in parts])
 
 
 def make_steppers(controller: Any, scenario: Scenario, engine: str) -> Steppers:
@@ -67,9 +60,9 @@ def make_steppers(controller: Any, scenario: Scenario, engine: str) -> Steppers:
         if engine == "compiled":
             from ..kernels import CompiledBoidStepper, CompiledIdealStepper
 
-            return Steppers("rk4", CompiledIdealStepper(controller),
-                            HeldSigmaStepper(controller), CompiledBoidStepper(controller))
-        return Steppers("rk4", IdealStepper(controller), HeldSigmaStepper(controller),
+            return Steppers(CompiledIdealStepper(controller), HeldSigmaStepper(controller),
+                            CompiledBoidStepper(controller))
+        return Steppers(IdealStepper(controller), HeldSigmaStepper(controller),
                         BoidStepper(controller))
     if engine == "compiled":
         from ..kernels import (
@@ -78,9 +71,9 @@ def make_steppers(controller: Any, scenario: Scenario, engine: str) -> Steppers:
             CompiledAdaptiveIdealStepper,
         )
 
-        return Steppers("dopri5", CompiledAdaptiveIdealStepper(controller, integration, dt),
+        return Steppers(CompiledAdaptiveIdealStepper(controller, integration, dt),
                         CompiledAdaptiveHeldSigmaStepper(controller, integration, dt),
                         CompiledAdaptiveBoidStepper(controller, integration, dt))
-    return Steppers("dopri5", AdaptiveIdealStepper(controller, integration, dt),
+    return Steppers(AdaptiveIdealStepper(controller, integration, dt),
                     AdaptiveHeldSigmaStepper(controller, integration, dt),
                     AdaptiveBoidStepper(controller, integration, dt))
