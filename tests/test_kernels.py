@@ -512,6 +512,10 @@ def test_the_cache_folder_follows_every_kernel_file(tmp_path, monkeypatch):
     second = kernel_digest(package)
     (tmp_path / "integration" / "dopri5.py").write_text("SAFETY = 0.9\n")
     assert kernel_digest(package) != second
+    third = kernel_digest(package)
+    (tmp_path / "integration" / "runge_kutta.py").write_text("B = (1.0, 2.0, 2.0, 1.0)\n")
+    assert kernel_digest(package) != third  # the tableaux the kernels read
+    assert kernel_digest(package) == kernel_digest(package)
     with cache_location(package):
         from numba.core import config
 

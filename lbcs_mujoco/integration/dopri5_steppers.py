@@ -1,4 +1,4 @@
-"""The three ODEs of a run under `integration.method: dopri5`, with the RK4 steppers' interface.
+"""The three ODEs of a run under `integration.method: dopri5` (integration/stepper.py's interface).
 
     stepper = AdaptiveIdealStepper(controller, integration, dt)    # cars and boids, eq. (1)+(3)
     car_state, boid_pos, ev = stepper.step(t, car_state, boid_pos, ev, h)
@@ -19,6 +19,9 @@ What each system is (docs/numerics.md):
 - boids: the boids alone, the cars held at their measured state (the MuJoCo backend between
   physics steps); only the boids' own barriers (WB, Q, S) bound the step.
 The floor of the step is the control period times 2^-20 (dopri5.FLOOR_FRACTION).
+`ErrorControlled` is the method's step control as the interface (integration/stepper.py)
+sees it: the counts of `control`, shared with the compiled dopri5 steppers
+(kernels/adaptive_steppers.py).
 """
 
 from __future__ import annotations
@@ -185,12 +188,9 @@ class AdaptiveHeldSigmaStepper(_FlatDopri5, HeldSigmaSystemStepper):
 class AdaptiveBoidStepper(_FlatDopri5, BoidSystemStepper):
     """Dormand-Prince 5(4) on the boids alone, the cars held (module docstring)."""
 
-    def step(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, h: float,
-             velocity: np.ndarray | None = None) -> np.ndarray:
-        """Advance the boids by h; `velocity` is the boid law at (car_state, boid_pos) if
-        already known (the first stage)."""
-        if self.controller.n == 0:
-            return boid_pos
+    def _step_impl(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, h: float,
+                   velocity: np.ndarray | None) -> np.ndarray:
+        """Advance the boids by h; `velocity`, when known, is the first stage."""
         system = _BoidSystem(self.controller, car_state)
         y0 = np.asarray(boid_pos, dtype=float).ravel().copy()
         if velocity is None:

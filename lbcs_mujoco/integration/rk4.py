@@ -21,6 +21,10 @@ With `controller.steering_limit: clip` every stage uses the steering-limited mot
 (`Controller.project_steering`); L may then rise (the limit is not part of the laws), so the
 ideal stepper splits on domain exits only, like the held-sigma one.
 
+The method is the tableau `runge_kutta.RK4`; `Halving` is its step control (the halvings'
+count, `reset`, the report's counts), shared with the compiled RK4 steppers (kernels/engine.py).
+Each stepper implements the interface of its system (integration/stepper.py).
+
 `HeldSigmaStepper` is the ideal model under a sampled controller: the cars' sigma is held over
 the control period (sample and hold, what any controller other than the LbCS law gets, and
 what `Simulation.step(sigma=...)` asks for); the boids keep their law at every stage. It
@@ -147,13 +151,10 @@ class BoidStepper(Halving, BoidSystemStepper):
     (docs/model.md, the boids). Halving looks only at the boids' own barriers (WB, Q, S), never
     at the cars' terms: those are the physics' business."""
 
-    def step(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, h: float,
-             velocity: np.ndarray | None = None) -> np.ndarray:
-        """Advance the boids by `h`. `velocity` is the boid law at (car_state, boid_pos) if
-        already known (the controller's evaluation): RK4's first stage, reused."""
+    def _step_impl(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, h: float,
+                   velocity: np.ndarray | None) -> np.ndarray:
+        """Advance the boids by `h`; `velocity`, when known, is RK4's first stage, reused."""
         ctrl = self.controller
-        if ctrl.n == 0:
-            return boid_pos
 
         def advance(state: tuple, dt: float) -> tuple:
             """RK4 on the boids: (positions, ok, velocity there or None); when not ok, the

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -72,10 +72,21 @@ class HeldSigmaSystemStepper(Stepper):
 
 
 class BoidSystemStepper(Stepper):
-    """Eq. (3) alone, the cars held at their measured state (the MuJoCo backend)."""
+    """Eq. (3) alone, the cars held at their measured state (the MuJoCo backend). As in
+    scipy's OdeSolver, `step` is the base's and the method's part is `_step_impl`: without
+    boids there is nothing to integrate."""
 
-    @abstractmethod
+    controller: Any  # the run's LbCS field, numpy or compiled: its `n` boids
+
     def step(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, h: float,
              velocity: np.ndarray | None = None) -> np.ndarray:
         """The boids after one interval h; `velocity` is the boid law at (car_state,
         boid_pos) when already known (the first stage)."""
+        if self.controller.n == 0:
+            return boid_pos
+        return self._step_impl(t, car_state, boid_pos, h, velocity)
+
+    @abstractmethod
+    def _step_impl(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, h: float,
+                   velocity: np.ndarray | None) -> np.ndarray:
+        """`step` for a swarm of at least one boid."""

@@ -25,23 +25,9 @@ import numpy as np
 from numba import njit
 
 from ..integration.dopri5 import A_MATRIX, B_ARRAY, E_ARRAY, FAC_MAX, end_clamped, growth, shrunk
-from .evaluation import (
-    BAD_SHAPE,
-    CAR_COLUMNS,
-    CLIP,
-    HALF_LENGTH,
-    KAPPA,
-    M_AT,
-    N_AT,
-    W_CP,
-    W_SP,
-    boid_velocity_into,
-    car_derivative,
-    evaluate_into,
-    row_offsets,
-)
+from . import evaluation
+from .evaluation import BAD_SHAPE, M_AT, N_AT, car_motion, car_params, project_steering
 from .jit import INLINE, JIT
-from .steering import project_steering_into, steering_limited_car_derivative
 
 OK, FAILED, UNDERFLOW = 0, 1, 2
 # stats entries
@@ -86,11 +72,15 @@ _end_clamped, _growth, _shrunk = (njit(**INLINE)(rule) for rule in (end_clamped,
 
 
 @njit(**INLINE)
-def _rejected(stats, reason, h, err) -> float:
+def _retry(stats, reason, h, facmax, err, floor) -> tuple:
     """Count a step rejected for `reason` (1 domain, 2 error, 3 a rise of L: the stats
-    entries REJ_DOMAIN, REJ_ERROR, REJ_LYAPUNOV in that order); the smaller step to try."""
+    entries REJ_DOMAIN, REJ_ERROR, REJ_LYAPUNOV in that order). (h, facmax, True) to retry
+    with: the smaller step and no growth; below the floor (h, facmax, False) as they were."""
     stats[REJ_DOMAIN + reason - 1] += 1
-    return _shrunk(h, err, reason == 2)
+    retry = _shrunk(h, err, reason == 2)
+    if retry >= floor:
+        return retry, 1.0, True
+    return h, facmax, False
 
 
 @njit(**INLINE)
@@ -108,42 +98,29 @@ def _copy_evaluation(rows, f, nm, rows_to, f_to, nm_to) -> None:
 
 
 @njit(**INLINE)
-def _car_motion(cp, clip, x, sigma, kx) -> None:
-    """`Controller.car_motion`: eq. (1), or the steering-limited motion under `clip`."""
-    if clip:
-        steering_limited_car_derivative(cp[:, KAPPA], cp[:, HALF_LENGTH], x, sigma, kx)
-    else:
-        car_derivative(cp, x, sigma, kx)
-
-
-@njit(**INLINE)
 def _slopes(cp, clip, held, sigma, x, rows, r_sigma, r_vel, r_g, kx, kb) -> None:
     """The slope at x whose evaluation is `rows`: eq. (1) (steering-limited under `clip`)
     under the law's or the held sigma, the boid law (eq. 3)."""
-    if held:
-        _car_motion(cp, clip, x, sigma, kx)
-    else:
-        _car_motion(cp, clip, x, rows[r_sigma:r_vel], kx)
+    car_motion(cp, clip, x, sigma if held else rows[r_sigma:r_vel], kx)
     kb[:] = rows[r_vel:r_g]
 
 
 @njit(**JIT)
 def ideal_period(wf, wi, held, cars, boids, sigma, vel, L, dt, tol, stats, out_cars,
                  out_boids, rows, f, nm) -> int:
-    """One period dt of `adaptive.AdaptiveIdealStepper` (`held` False) or
+    """One period dt of `dopri5_steppers.AdaptiveIdealStepper` (`held` False) or
     `AdaptiveHeldSigmaStepper` (`held` True) from (cars, boids); the end state to out_cars,
     out_boids and its evaluation to (rows, f, nm) (OK), or the candidate that broke the
     domain at the floor (FAILED), or the last valid state at an underflow (UNDERFLOW; the time
     of failure, from the period's start, in stats[FAIL_AT]). BAD_SHAPE for mismatched arrays."""
     m, n = cars.shape[0], boids.shape[0]
-    r_sigma, r_vel, r_g, _, r_end = row_offsets(n, m)
+    r_sigma, r_vel, r_g, _, r_end = evaluation.row_offsets(n, m)
     if not (m == wi[M_AT] and n == wi[N_AT] and cars.shape[1] == 5 and boids.shape[1] == 2
             and sigma.shape[0] == m and sigma.shape[1] == 2 and vel.shape[0] == n
             and vel.shape[1] == 2 and out_cars.shape[0] == m and out_boids.shape[0] == n
             and rows.shape[0] == r_end):
         return BAD_SHAPE
-    cp = wf[wi[W_CP]:wi[W_CP + 1]].reshape((m, CAR_COLUMNS))
-    clip = wf[wi[W_SP] + CLIP] > 0  # controller.steering_limit: clip
+    cp, clip = car_params(wf, wi, m)
     rtol, atol, floor = tol[RTOL], tol[ATOL], tol[FLOOR]
     check_lyapunov, roundoff = tol[CHECK_L] > 0 and not held, tol[ROUNDOFF]
     x, b = cars.copy(), boids.copy()
@@ -152,7 +129,7 @@ def ideal_period(wf, wi, held, cars, boids, sigma, vel, L, dt, tol, stats, out_c
     ev_rows, ev_f, ev_nm = np.empty((r_end, 2)), np.empty((m, 3)), np.empty((n + m, m))
     st_rows, st_f, st_nm = np.empty((r_end, 2)), np.empty((m, 3)), np.empty((n + m, m))
     if held:  # the start's evaluation gives the boid law there
-        evaluate_into(wf, wi, x, b, ev_rows, ev_f, ev_nm)
+        evaluation.evaluate_into(wf, wi, x, b, ev_rows, ev_f, ev_nm)
         if not ev_rows[1, 1] > 0:
             out_cars[:] = x
             out_boids[:] = b
@@ -171,17 +148,16 @@ def ideal_period(wf, wi, held, cars, boids, sigma, vel, L, dt, tol, stats, out_c
         for stage in range(1, 6):
             _stage(x, kx, A_MATRIX[stage], stage, h, xs)
             _stage(b, kb, A_MATRIX[stage], stage, h, bs)
-            evaluate_into(wf, wi, xs, bs, st_rows, st_f, st_nm)
+            evaluation.evaluate_into(wf, wi, xs, bs, st_rows, st_f, st_nm)
             if not st_rows[1, 1] > 0:
                 reason, broke_stage = 1, True
                 break
             _slopes(cp, clip, held, sigma, xs, st_rows, r_sigma, r_vel, r_g, kx[stage], kb[stage])
         if reason == 0:
             _stage(x, kx, B_ARRAY, 6, h, out_cars)
-            if clip:  # every result onto |w| <= kappa_max |v| (adaptive._IdealSystem)
-                project_steering_into(cp[:, KAPPA], out_cars)
+            project_steering(cp, clip, out_cars)  # as dopri5_steppers._IdealSystem.project
             _stage(b, kb, B_ARRAY, 6, h, out_boids)
-            evaluate_into(wf, wi, out_cars, out_boids, rows, f, nm)
+            evaluation.evaluate_into(wf, wi, out_cars, out_boids, rows, f, nm)
             if not rows[1, 1] > 0:
                 reason = 1
             else:
@@ -194,9 +170,8 @@ def ideal_period(wf, wi, held, cars, boids, sigma, vel, L, dt, tol, stats, out_c
                                              * max(1.0, abs(ev_rows[0, 0])) >= rows[0, 0]):
                     reason = 3
         if reason != 0:
-            shrunk = _rejected(stats, reason, h, err)
-            if shrunk >= floor:
-                h, facmax = shrunk, 1.0
+            h, facmax, retrying = _retry(stats, reason, h, facmax, err, floor)
+            if retrying:
                 continue
             if reason == 1:
                 if broke_stage:  # the candidate to name is the stage
@@ -230,7 +205,7 @@ def ideal_period(wf, wi, held, cars, boids, sigma, vel, L, dt, tol, stats, out_c
 
 @njit(**JIT)
 def boid_period(wf, wi, cars, boids, vel, has_vel, dt, tol, stats, out) -> int:
-    """One period dt of `adaptive.AdaptiveBoidStepper`: the boids alone, the cars held at
+    """One period dt of `dopri5_steppers.AdaptiveBoidStepper`: the boids alone, the cars held at
     `cars`, bounded by the boids' own barriers (WB, Q, S). `vel` is the boid law at `boids`
     when `has_vel`. `out` (n, 2) receives the end (OK), the candidate that broke a barrier at
     the floor (FAILED) or the last valid boids (UNDERFLOW). BAD_SHAPE for mismatched arrays."""
@@ -242,7 +217,7 @@ def boid_period(wf, wi, cars, boids, vel, has_vel, dt, tol, stats, out) -> int:
     b, bs, kb = boids.copy(), np.empty((n, 2)), np.empty((7, n, 2))
     if has_vel:
         kb[0] = vel
-    elif boid_velocity_into(wf, wi, cars, b, kb[0]) <= 0:
+    elif evaluation.boid_velocity_into(wf, wi, cars, b, kb[0]) <= 0:
         out[:] = b
         return FAILED
     done, facmax = 0.0, FAC_MAX
@@ -253,21 +228,20 @@ def boid_period(wf, wi, cars, boids, vel, has_vel, dt, tol, stats, out) -> int:
         reason, err, broke_stage = 0, 0.0, False
         for stage in range(1, 6):
             _stage(b, kb, A_MATRIX[stage], stage, h, bs)
-            if boid_velocity_into(wf, wi, cars, bs, kb[stage]) <= 0:
+            if evaluation.boid_velocity_into(wf, wi, cars, bs, kb[stage]) <= 0:
                 reason, broke_stage = 1, True
                 break
         if reason == 0:
             _stage(b, kb, B_ARRAY, 6, h, out)
-            if boid_velocity_into(wf, wi, cars, out, kb[6]) <= 0:
+            if evaluation.boid_velocity_into(wf, wi, cars, out, kb[6]) <= 0:
                 reason = 1
             else:
                 err = _error_norm(b, out, kb, h, rtol, atol, 0.0)
                 if not err <= 1.0:
                     reason = 2
         if reason != 0:
-            shrunk = _rejected(stats, reason, h, err)
-            if shrunk >= floor:
-                h, facmax = shrunk, 1.0
+            h, facmax, retrying = _retry(stats, reason, h, facmax, err, floor)
+            if retrying:
                 continue
             stats[FAIL_AT] = done
             if reason == 1:

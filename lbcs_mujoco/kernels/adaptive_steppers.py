@@ -119,11 +119,9 @@ def _ideal(stepper: _CompiledAdaptive, held: bool, t: float, car_state: np.ndarr
 class CompiledAdaptiveBoidStepper(_CompiledAdaptive, BoidSystemStepper):
     """`dopri5_steppers.AdaptiveBoidStepper` with each period one compiled call."""
 
-    def step(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, h: float,
-             velocity: np.ndarray | None = None) -> np.ndarray:
+    def _step_impl(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, h: float,
+                   velocity: np.ndarray | None) -> np.ndarray:
         ctrl = self.controller
-        if ctrl.n == 0:
-            return boid_pos
         out = np.empty((ctrl.n, 2))
         known = velocity is not None
         status = adaptive.boid_period(*ctrl.packed, *_inputs(car_state, boid_pos,

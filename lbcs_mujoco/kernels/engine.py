@@ -356,13 +356,10 @@ class CompiledBoidStepper(Halving, BoidSystemStepper):
         super().__init__(controller)
         self._work = np.zeros(stepping.boid_work_size(controller.n))
 
-    def step(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, h: float,
-             velocity: np.ndarray | None = None) -> np.ndarray:
-        """Advance the boids by `h`. `velocity` is the boid law at (car_state, boid_pos) if
-        already known (the controller's evaluation): RK4's first stage, reused."""
+    def _step_impl(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, h: float,
+                   velocity: np.ndarray | None) -> np.ndarray:
+        """The boids' step as one call of `stepping.boid_step`."""
         ctrl = self.controller
-        if ctrl.n == 0:
-            return boid_pos
         out = np.empty((ctrl.n, 2))
         known = velocity is not None
         status, splits = _call(stepping.boid_step, ctrl.packed,

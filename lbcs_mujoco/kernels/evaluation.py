@@ -39,7 +39,7 @@ import numpy as np
 from numba import njit
 
 from .jit import HELPER, INLINE, JIT
-from .steering import limited_rates
+from .steering import limited_rates, project_steering_into, steering_limited_car_derivative
 
 
 def column_starts(*widths: int) -> tuple[int, ...]:
@@ -718,6 +718,30 @@ def car_derivative(cp, cars, sigma, out) -> None:
         out[k, 2] = w
         out[k, 3] = sigma[k, 0]
         out[k, 4] = sigma[k, 1]
+
+
+@njit(**INLINE)
+def car_params(wf, wi, m) -> tuple:
+    """The packed cars' columns (m, CAR_COLUMNS), and whether the steering limit clips
+    (`controller.steering_limit: clip`)."""
+    return wf[wi[W_CP]:wi[W_CP + 1]].reshape((m, CAR_COLUMNS)), wf[wi[W_SP] + CLIP] > 0
+
+
+@njit(**INLINE)
+def car_motion(cp, clip, cars, sigma, out) -> None:
+    """`Controller.car_motion` into out (m, 5): eq. (1), or under `clip` the steering-limited
+    motion (steering.py)."""
+    if clip:
+        steering_limited_car_derivative(cp[:, KAPPA], cp[:, HALF_LENGTH], cars, sigma, out)
+    else:
+        car_derivative(cp, cars, sigma, out)
+
+
+@njit(**INLINE)
+def project_steering(cp, clip, cars) -> None:
+    """`Controller.project_steering` in place: under `clip` w onto |w| <= kappa_max |v|."""
+    if clip:
+        project_steering_into(cp[:, KAPPA], cars)
 
 
 @njit(**INLINE)

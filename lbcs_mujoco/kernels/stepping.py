@@ -1,5 +1,5 @@
 """One control period of RK4 with its recursive halving, each as a single compiled call: the
-compiled twins of `integrate.IdealStepper` and `integrate.BoidStepper`.
+compiled twins of `rk4.IdealStepper` and `rk4.BoidStepper`.
 
     status, splits = ideal_step(wf, wi, cars, boids, sigma, vel, L, h, check_lyapunov,
                                 max_depth, roundoff, work, out_cars, out_boids, rows, f, nm)
@@ -18,26 +18,17 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .evaluation import (
-    BAD_SHAPE,
-    CAR_COLUMNS,
-    CLIP,
-    HALF_LENGTH,
-    KAPPA,
-    M_AT,
-    N_AT,
-    W_CP,
-    W_SP,
-    barriers_hold,
-    boid_velocity_into,
-    car_derivative,
-    evaluate_into,
-    row_offsets,
-)
+from ..integration.runge_kutta import RK4
+from . import evaluation
+from .evaluation import BAD_SHAPE, M_AT, N_AT, car_motion, car_params, project_steering
 from .jit import INLINE, JIT
-from .steering import project_steering_into, steering_limited_car_derivative
 
 OK, FAILED = 0, 1
+# RK4's tableau (integration/runge_kutta.py) in the shape the kernels index: stage i + 1 takes
+# its slope at y + STAGE_STEP[i] h k_i; the result is y + (h / DENOMINATOR) sum_i WEIGHTS[i] k_i.
+STAGE_STEP = np.array([RK4.A[i + 1][i] for i in range(RK4.n_stages - 1)])
+WEIGHTS, DENOMINATOR, LAST_STAGE = tuple(RK4.B), RK4.B_DENOMINATOR, RK4.n_stages - 1
+assert all(not any(row[:-1]) for row in RK4.A[1:])  # each stage uses the slope before it only
 
 
 def ideal_work_size(n: int, m: int) -> int:
@@ -54,7 +45,7 @@ def boid_work_size(n: int) -> int:
 @njit(**INLINE)
 def _evaluation(work, o, m, n) -> tuple:
     """One evaluation's (rows, f, nm) carved from work[o:], and the offset after it."""
-    r_end = row_offsets(n, m)[-1]
+    r_end = evaluation.row_offsets(n, m)[-1]
     rows = work[o:o + 2 * r_end].reshape((r_end, 2))
     o += 2 * r_end
     f = work[o:o + 3 * m].reshape((m, 3))
@@ -74,50 +65,72 @@ def _copy_evaluation(source, target) -> None:
 @njit(**INLINE)
 def _evaluate(wf, wi, x, b, ev) -> bool:
     """evaluate_into(x, b) into ev = (rows, f, nm); whether the state is in the domain."""
-    evaluate_into(wf, wi, x, b, ev[0], ev[1], ev[2])
+    evaluation.evaluate_into(wf, wi, x, b, ev[0], ev[1], ev[2])
     return ev[0][1, 1] > 0
+
+
+@njit(**INLINE)
+def _intervals(h, max_depth) -> tuple:
+    """The stack of pending (h, depth) intervals of a period (the halving's recursion, in its
+    order), holding the whole period h at depth 0."""
+    pending_h = np.empty(max_depth + 2)
+    pending_depth = np.empty(max_depth + 2, dtype=np.int64)
+    pending_h[0], pending_depth[0] = h, 0
+    return pending_h, pending_depth
+
+
+@njit(**INLINE)
+def _pop(pending_h, pending_depth, top) -> tuple:
+    """The stack's top interval: (the new top, its h, its depth)."""
+    top -= 1
+    return top, pending_h[top], pending_depth[top]
+
+
+@njit(**INLINE)
+def _push_halves(pending_h, pending_depth, top, dt, depth) -> int:
+    """Push the two halves of the interval (dt, depth); the new top."""
+    for _ in range(2):
+        pending_h[top], pending_depth[top] = dt / 2, depth + 1
+        top += 1
+    return top
+
+
+@njit(**INLINE)
+def _rk4_update(y, k, stage, h, out) -> None:
+    """out = y + STAGE_STEP[stage] h k[stage] (stage 0 .. 2: where the next stage's slope is
+    taken), or RK4's result y + (h / 6) (((k0 + 2 k1) + 2 k2) + k3) (stage 3), per entry."""
+    final = stage == LAST_STAGE
+    scale = h / DENOMINATOR if final else STAGE_STEP[stage] * h
+    b0, b1, b2, b3 = WEIGHTS
+    for i in range(y.shape[0]):
+        for c in range(y.shape[1]):
+            if final:
+                out[i, c] = y[i, c] + scale * (((b0 * k[0, i, c] + b1 * k[1, i, c])
+                                                + b2 * k[2, i, c]) + b3 * k[3, i, c])
+            else:
+                out[i, c] = y[i, c] + scale * k[stage, i, c]
 
 
 @njit(**INLINE)
 def _rk4_ideal(wf, wi, x, b, ev, h, xs, bs, kx, kb, x_new, b_new, ev_stage, ev_new) -> bool:
     """Classic RK4 on eq. (1)+(3) from (x, b), whose evaluation `ev` gives k1; under the
     packed steering limit (CLIP) each stage's car motion is the steering-limited one and the
-    result's w is projected onto |w| <= kappa_max |v| (`integrate.IdealStepper`). True: the
+    result's w is projected onto |w| <= kappa_max |v| (`rk4.IdealStepper`). True: the
     result is in (x_new, b_new, ev_new); False: a stage left the domain, and the candidate
     is that stage, in (xs, bs, ev_stage)."""
     m, n = x.shape[0], b.shape[0]
-    cp = wf[wi[W_CP]:wi[W_CP + 1]].reshape((m, CAR_COLUMNS))
-    clip = wf[wi[W_SP] + CLIP] > 0  # controller.steering_limit: clip
-    r_sigma, r_vel, r_g = row_offsets(n, m)[:3]
-    sixth = h / 6.0
+    cp, clip = car_params(wf, wi, m)
+    r_sigma, r_vel, r_g = evaluation.row_offsets(n, m)[:3]
     for stage in range(4):
         rows = ev[0] if stage == 0 else ev_stage[0]
-        if clip:
-            steering_limited_car_derivative(cp[:, KAPPA], cp[:, HALF_LENGTH],
-                                            x if stage == 0 else xs, rows[r_sigma:r_vel],
-                                            kx[stage])
-        else:
-            car_derivative(cp, x if stage == 0 else xs, rows[r_sigma:r_vel], kx[stage])
+        car_motion(cp, clip, x if stage == 0 else xs, rows[r_sigma:r_vel], kx[stage])
         kb[stage] = rows[r_vel:r_g]
         final = stage == 3
-        step = (1.0 if stage == 2 else 0.5) * h
         target_x, target_b = (x_new, b_new) if final else (xs, bs)
-        for k in range(m):
-            for c in range(5):
-                if final:
-                    target_x[k, c] = x[k, c] + sixth * (((kx[0, k, c] + 2 * kx[1, k, c])
-                                                         + 2 * kx[2, k, c]) + kx[3, k, c])
-                else:
-                    target_x[k, c] = x[k, c] + step * kx[stage, k, c]
-        for i in range(n):
-            for c in range(2):
-                if final:
-                    target_b[i, c] = b[i, c] + sixth * (((kb[0, i, c] + 2 * kb[1, i, c])
-                                                         + 2 * kb[2, i, c]) + kb[3, i, c])
-                else:
-                    target_b[i, c] = b[i, c] + step * kb[stage, i, c]
-        if final and clip:
-            project_steering_into(cp[:, KAPPA], target_x)
+        _rk4_update(x, kx, stage, h, target_x)
+        _rk4_update(b, kb, stage, h, target_b)
+        if final:
+            project_steering(cp, clip, target_x)
         inside = _evaluate(wf, wi, target_x, target_b, ev_new if final else ev_stage)
         if not (final or inside):
             return False
@@ -127,13 +140,13 @@ def _rk4_ideal(wf, wi, x, b, ev, h, xs, bs, kx, kb, x_new, b_new, ev_stage, ev_n
 @njit(**JIT)
 def ideal_step(wf, wi, cars, boids, sigma, vel, L, h, check_lyapunov, max_depth, roundoff,
                work, out_cars, out_boids, rows, f, nm) -> tuple:
-    """One control period of `integrate.IdealStepper` (eq. (1)+(3), RK4 with halving) from
+    """One control period of `rk4.IdealStepper` (eq. (1)+(3), RK4 with halving) from
     (cars, boids), whose evaluation's sigma, boid velocity and L are given. The end state goes
     to out_cars, out_boids and its evaluation to (rows, f, nm) (status OK), or the rejected
     candidate's state to out_cars, out_boids (FAILED). Returns (status, halvings); status
     BAD_SHAPE for mismatched arrays."""
     m, n = cars.shape[0], boids.shape[0]
-    r_sigma, r_vel, r_g = row_offsets(n, m)[:3]
+    r_sigma, r_vel, r_g = evaluation.row_offsets(n, m)[:3]
     if not (m == wi[M_AT] and n == wi[N_AT] and cars.shape[1] == 5 and boids.shape[1] == 2
             and sigma.shape[0] == m and sigma.shape[1] == 2 and vel.shape[0] == n
             and vel.shape[1] == 2 and out_cars.shape[0] == m and out_boids.shape[0] == n):
@@ -157,13 +170,10 @@ def ideal_step(wf, wi, cars, boids, sigma, vel, L, h, check_lyapunov, max_depth,
     ev_rows[r_sigma:r_vel] = sigma
     ev_rows[r_vel:r_g] = vel
     ev_rows[0, 0] = L
-    pending_h = np.empty(max_depth + 2)
-    pending_depth = np.empty(max_depth + 2, dtype=np.int64)
-    pending_h[0], pending_depth[0], top = h, 0, 1
-    splits = 0
+    pending_h, pending_depth = _intervals(h, max_depth)
+    top, splits = 1, 0
     while top:
-        top -= 1
-        dt, depth = pending_h[top], pending_depth[top]
+        top, dt, depth = _pop(pending_h, pending_depth, top)
         finished = _rk4_ideal(wf, wi, x, b, ev, dt, xs, bs, kx, kb, x_new, b_new, ev_stage,
                               ev_new)
         cand_x, cand_b, cand = (x_new, b_new, ev_new) if finished else (xs, bs, ev_stage)
@@ -181,9 +191,7 @@ def ideal_step(wf, wi, cars, boids, sigma, vel, L, h, check_lyapunov, max_depth,
             out_boids[:] = cand_b
             return FAILED, splits
         splits += 1
-        for _ in range(2):
-            pending_h[top], pending_depth[top] = dt / 2, depth + 1
-            top += 1
+        top = _push_halves(pending_h, pending_depth, top, dt, depth)
     out_cars[:] = x
     out_boids[:] = b
     _copy_evaluation(ev, (rows, f, nm))
@@ -192,7 +200,7 @@ def ideal_step(wf, wi, cars, boids, sigma, vel, L, h, check_lyapunov, max_depth,
 
 @njit(**JIT)
 def boid_step(wf, wi, cars, boids, vel, has_vel, h, max_depth, work, out) -> tuple:
-    """One control period of `integrate.BoidStepper`: RK4 on eq. (3) alone, the cars held at
+    """One control period of `rk4.BoidStepper`: RK4 on eq. (3) alone, the cars held at
     `cars`, halving when a stage breaks the boids' own barriers (WB, Q, S) or the result does
     (checked by sign only). `vel` is the boid law at `boids` when `has_vel`. `out` (n, 2)
     receives the boids at the end (status OK) or the candidate that broke a barrier (FAILED).
@@ -207,34 +215,24 @@ def boid_step(wf, wi, cars, boids, vel, has_vel, h, max_depth, work, out) -> tup
     known = has_vel
     if known:
         k_known[:] = vel
-    pending_h = np.empty(max_depth + 2)
-    pending_depth = np.empty(max_depth + 2, dtype=np.int64)
-    pending_h[0], pending_depth[0], top = h, 0, 1
-    splits = 0
+    pending_h, pending_depth = _intervals(h, max_depth)
+    top, splits = 1, 0
     while top:
-        top -= 1
-        dt, depth = pending_h[top], pending_depth[top]
-        ok = known or boid_velocity_into(wf, wi, cars, b, k_known) > 0
+        top, dt, depth = _pop(pending_h, pending_depth, top)
+        ok = known or evaluation.boid_velocity_into(wf, wi, cars, b, k_known) > 0
         known = ok
         broken = 0  # which candidate broke a barrier: 0 the start, 1 a stage, 2 the result
         if ok:
             kb[0] = k_known
             for stage in range(3):
-                step = (1.0 if stage == 2 else 0.5) * dt
-                for i in range(n):
-                    for c in range(2):
-                        bs[i, c] = b[i, c] + step * kb[stage, i, c]
-                ok = boid_velocity_into(wf, wi, cars, bs, kb[stage + 1]) > 0
+                _rk4_update(b, kb, stage, dt, bs)
+                ok = evaluation.boid_velocity_into(wf, wi, cars, bs, kb[stage + 1]) > 0
                 if not ok:
                     broken = 1
                     break
         if ok:
-            sixth = dt / 6.0
-            for i in range(n):
-                for c in range(2):
-                    b_new[i, c] = b[i, c] + sixth * (((kb[0, i, c] + 2 * kb[1, i, c])
-                                                      + 2 * kb[2, i, c]) + kb[3, i, c])
-            ok = barriers_hold(wf, wi, cars, b_new) > 0
+            _rk4_update(b, kb, 3, dt, b_new)
+            ok = evaluation.barriers_hold(wf, wi, cars, b_new) > 0
             broken = 2
         if ok:
             b[:] = b_new
@@ -244,8 +242,6 @@ def boid_step(wf, wi, cars, boids, vel, has_vel, h, max_depth, work, out) -> tup
             out[:] = b if broken == 0 else (bs if broken == 1 else b_new)
             return FAILED, splits
         splits += 1
-        for _ in range(2):
-            pending_h[top], pending_depth[top] = dt / 2, depth + 1
-            top += 1
+        top = _push_halves(pending_h, pending_depth, top, dt, depth)
     out[:] = b
     return OK, splits
