@@ -176,6 +176,18 @@ def _ranged(S, radius_sum, avoid_range) -> tuple:
 
 
 @njit(**INLINE)
+def _barrier_sum(weights, barriers, ok) -> tuple:
+    """(sum_s w_s / B_s over the positive weights, in order; `ok` and every such B_s > 0):
+    a car's walls (tau, WV) or speed bounds (xi, U)."""
+    total = 0.0
+    for s in range(weights.shape[0]):
+        if weights[s] > 0:
+            ok = ok and barriers[s] > 0
+            total += weights[s] / barriers[s]
+    return total, ok
+
+
+@njit(**INLINE)
 def _car_terms(cp, sp, cars, wf, wi, M_raw) -> bool:
     """WV, U, M (raw, inf on the diagonal), K, G, V and (p - target, theta - p3) into the work
     array; whether every switched-on WV, U, M is > 0 (docs/math.md, "The Lyapunov function")."""
@@ -206,12 +218,7 @@ def _car_terms(cp, sp, cars, wf, wi, M_raw) -> bool:
                 rs = rv + cp[l, RV]
                 M_raw[k, l] = 0.5 * ((dx * dx + dy * dy) - rs * rs)
     for k in range(m):
-        wall = 0.0
-        for s in range(4):
-            tau = cp[k, TAU + s]
-            if tau > 0:
-                ok = ok and WV[4 * k + s] > 0
-                wall += tau / WV[4 * k + s]
+        wall, ok = _barrier_sum(cp[k, TAU:TAU + 4], WV[4 * k:4 * k + 4], ok)
         pair = 0.0
         for l in range(m):
             if l != k and cp[k, VARPHI] + cp[l, VARPHI] > 0:
@@ -220,12 +227,7 @@ def _car_terms(cp, sp, cars, wf, wi, M_raw) -> bool:
                     pair += _ranged(M_raw[k, l], rv + cp[l, RV], sp[CAR_RANGE])[0]
                 else:
                     pair += 1.0 / M_raw[k, l]
-        bound = 0.0
-        for u in range(2):
-            xi = cp[k, XI + u]
-            if xi > 0:
-                ok = ok and U[2 * k + u] > 0
-                bound += xi / U[2 * k + u]
+        bound, ok = _barrier_sum(cp[k, XI:XI + 2], U[2 * k:2 * k + 2], ok)
         K[k] = (wall + cp[k, VARPHI] * pair) + bound
         dx, dy = cars[k, 0] - cp[k, TARGET], cars[k, 1] - cp[k, TARGET + 1]
         dth = cars[k, 2] - cp[k, TARGET + 2]
@@ -244,6 +246,44 @@ def _car_terms(cp, sp, cars, wf, wi, M_raw) -> bool:
 
 
 @njit(**INLINE)
+def _load_tile(tile, i0, rows, x, y, rb, on) -> None:
+    """Boids i0 .. i0 + rows - 1 into the tile's columns 7 .. 10 (x, y, rb, on), zeros in the
+    rows past the swarm's end."""
+    T = TILE
+    for t in range(T):
+        inside = t < rows
+        tile[7 * T + t] = x[i0 + t] if inside else 0.0
+        tile[8 * T + t] = y[i0 + t] if inside else 0.0
+        tile[9 * T + t] = rb[i0 + t] if inside else 0.0
+        tile[10 * T + t] = on[i0 + t] if inside else 0.0
+
+
+@njit(**INLINE)
+def _pair_q(tile, t, xj, yj, rbj) -> tuple:
+    """(dx, dy, Q) of the tile's row t and boid j: Q = ((dx^2 + dy^2) - (rb_i + rb_j)^2) / 2."""
+    T = TILE
+    dx = tile[7 * T + t] - xj
+    dy = tile[8 * T + t] - yj
+    rs = tile[9 * T + t] + rbj
+    return dx, dy, 0.5 * ((dx * dx + dy * dy) - rs * rs)
+
+
+@njit(**INLINE)
+def _add_pair(tile, t, dx, dy, q, Rbj, active) -> None:
+    """Pair (t, j)'s terms into the tile's sums (columns 0 .. 4) and minimum (5), if `active`:
+    1/Q, c dx, c dy, c R_j dx, c R_j dy with c = 1/Q^2."""
+    T = TILE
+    inv = 1.0 / q
+    c = inv * inv
+    tile[t] += inv if active else 0.0
+    tile[T + t] += c * dx if active else 0.0
+    tile[2 * T + t] += c * dy if active else 0.0
+    tile[3 * T + t] += (c * Rbj) * dx if active else 0.0
+    tile[4 * T + t] += (c * Rbj) * dy if active else 0.0
+    tile[5 * T + t] = q if active and q < tile[5 * T + t] else tile[5 * T + t]
+
+
+@njit(**INLINE)
 def _all_pairs(n, x, y, rb, Rb, on, all_on, tile, inv_sum, plain, weighted) -> tuple:
     """Q_ij over all pairs (docs/math.md): per boid sum_j 1/Q_ij, sum_j c_ij (b_i - b_j) and
     sum_j c_ij R_j beta_j (b_i - b_j), c = 1/Q^2, over the switched-on pairs (beta_i or
@@ -256,44 +296,18 @@ def _all_pairs(n, x, y, rb, Rb, on, all_on, tile, inv_sum, plain, weighted) -> t
         for t in range(T):
             for a in range(7):
                 tile[a * T + t] = _INF if a >= 5 else 0.0
-            inside = t < rows
-            tile[7 * T + t] = x[i0 + t] if inside else 0.0
-            tile[8 * T + t] = y[i0 + t] if inside else 0.0
-            tile[9 * T + t] = rb[i0 + t] if inside else 0.0
-            tile[10 * T + t] = on[i0 + t] if inside else 0.0
+        _load_tile(tile, i0, rows, x, y, rb, on)
         for j in range(n):
             xj, yj, rbj, Rbj, onj = x[j], y[j], rb[j], Rb[j], on[j]
             if all_on:  # every pair on (the usual case): one select less, no second minimum
                 for t in range(T):
-                    dx = tile[7 * T + t] - xj
-                    dy = tile[8 * T + t] - yj
-                    rs = tile[9 * T + t] + rbj
-                    q = 0.5 * ((dx * dx + dy * dy) - rs * rs)
-                    inv = 1.0 / q
-                    c = inv * inv
-                    other = i0 + t != j
-                    tile[t] += inv if other else 0.0
-                    tile[T + t] += c * dx if other else 0.0
-                    tile[2 * T + t] += c * dy if other else 0.0
-                    tile[3 * T + t] += (c * Rbj) * dx if other else 0.0
-                    tile[4 * T + t] += (c * Rbj) * dy if other else 0.0
-                    tile[5 * T + t] = q if other and q < tile[5 * T + t] else tile[5 * T + t]
+                    dx, dy, q = _pair_q(tile, t, xj, yj, rbj)
+                    _add_pair(tile, t, dx, dy, q, Rbj, i0 + t != j)
                 continue
             for t in range(T):
-                dx = tile[7 * T + t] - xj
-                dy = tile[8 * T + t] - yj
-                rs = tile[9 * T + t] + rbj
-                q = 0.5 * ((dx * dx + dy * dy) - rs * rs)
-                inv = 1.0 / q
-                c = inv * inv
+                dx, dy, q = _pair_q(tile, t, xj, yj, rbj)
                 other = i0 + t != j
-                active = other and tile[10 * T + t] + onj > 0.0
-                tile[t] += inv if active else 0.0
-                tile[T + t] += c * dx if active else 0.0
-                tile[2 * T + t] += c * dy if active else 0.0
-                tile[3 * T + t] += (c * Rbj) * dx if active else 0.0
-                tile[4 * T + t] += (c * Rbj) * dy if active else 0.0
-                tile[5 * T + t] = q if active and q < tile[5 * T + t] else tile[5 * T + t]
+                _add_pair(tile, t, dx, dy, q, Rbj, other and tile[10 * T + t] + onj > 0.0)
                 tile[6 * T + t] = q if other and q < tile[6 * T + t] else tile[6 * T + t]
         for t in range(rows):
             i = i0 + t
@@ -313,20 +327,12 @@ def _all_pairs_min(n, x, y, rb, on, all_on, tile) -> float:
     min_q = _INF
     for i0 in range(0, n, T):
         rows = min(T, n - i0)
-        for t in range(T):
-            inside = t < rows
-            tile[t] = _INF
-            tile[7 * T + t] = x[i0 + t] if inside else 0.0
-            tile[8 * T + t] = y[i0 + t] if inside else 0.0
-            tile[9 * T + t] = rb[i0 + t] if inside else 0.0
-            tile[10 * T + t] = on[i0 + t] if inside else 0.0
+        tile[:T] = _INF
+        _load_tile(tile, i0, rows, x, y, rb, on)
         for j in range(n):
             xj, yj, rbj, onj = x[j], y[j], rb[j], on[j]
             for t in range(T):
-                dx = tile[7 * T + t] - xj
-                dy = tile[8 * T + t] - yj
-                rs = tile[9 * T + t] + rbj
-                q = 0.5 * ((dx * dx + dy * dy) - rs * rs)
+                _, _, q = _pair_q(tile, t, xj, yj, rbj)
                 active = i0 + t != j and (all_on or tile[10 * T + t] + onj > 0.0)
                 tile[t] = q if active and q < tile[t] else tile[t]
         for t in range(rows):
