@@ -4,9 +4,12 @@
     y, k, payload = advance(system, y, k, payload, dt, control, t)   # y (N,), k = y'(y)
 
 The reference implementation of `integration.method: dopri5` (docs/numerics.md), written for
-one `system` whose state is a flat vector: the cars and boids (`adaptive.IdealSystem`), or the
-boids alone (`adaptive.BoidSystem`). `system.rate(y)` gives the slope there and a payload (the
-LbCS evaluation), or a None slope when y is outside the domain of L.
+one `system` whose state is a flat vector: the cars and boids (`dopri5_steppers._IdealSystem`),
+or the boids alone (`dopri5_steppers._BoidSystem`). The tableau is `runge_kutta.Dopri5`; the
+step-size rule is `end_clamped`, `growth` and `shrunk`, which the compiled steppers compile as
+they are (kernels/adaptive.py), with the tableau as the arrays A_MATRIX, B_ARRAY, E_ARRAY.
+`system.rate(y)` gives the slope there and a payload (the LbCS evaluation), or a None slope
+when y is outside the domain of L.
 
 Inside the period the pair takes as many steps as its error estimate needs. A step is
 rejected and retried smaller when (in this order of checks) a stage or the result leaves the

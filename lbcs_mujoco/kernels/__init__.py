@@ -4,8 +4,8 @@
     stepper = ideal_stepper_cls(controller)       # .step(t, cars, boids, ev, dt), .splits
     boids = boid_stepper_cls(controller)          # .step(t, cars, boids, dt, velocity)
 
-`make_engine(scenario, "numpy")` gives the reference (controller.Controller,
-integrate.IdealStepper, integrate.BoidStepper) behind the same three names. The first
+`make_engine(scenario, "numpy")` gives the reference (lbcs.field.Controller,
+rk4.IdealStepper, rk4.BoidStepper) behind the same three names. The first
 compiled engine of a process compiles the kernels, or loads them from numba's cache (see
 jit.py for where it lives); a compiling run prints one line with the time it took.
 

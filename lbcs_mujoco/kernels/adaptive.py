@@ -1,5 +1,6 @@
 """One control period of the Dormand-Prince 5(4) pair as a single compiled call: the compiled
-twins of `adaptive.AdaptiveIdealStepper`, `AdaptiveHeldSigmaStepper` and `AdaptiveBoidStepper`.
+twins of `dopri5_steppers.AdaptiveIdealStepper`, `AdaptiveHeldSigmaStepper` and
+`AdaptiveBoidStepper`.
 
     status = ideal_period(wf, wi, held, cars, boids, sigma, vel, L, dt, tol, stats,
                           out_cars, out_boids, rows, f, nm)
