@@ -8,8 +8,10 @@ checkout's own kernels and numba cache; warm the caches first: a process that co
 timed like any other). A process times the compiled evaluation at 100 x 10 and 1000 x 10
 (boids x cars, all pairs) and 5000 x 10 (cut-off 3), and one control period of the paper
 scenario by the compiled RK4 ideal and boid steppers and the dopri5 ones. The result holds
-each figure's median and minimum over the rounds per tree and B's over A's (the minimum is
-the steadier figure on a loaded machine). Default: 15 rounds, benchmarks/results/ab_kernels.json.
+per figure and tree the median over the rounds of each process's median call and the
+minimum over the rounds of each process's fastest call, and B's over A's: on a loaded
+machine a call of milliseconds is often preempted, and the fastest call is the steadier
+figure. Default: 15 rounds, benchmarks/results/ab_kernels.json.
 """
 
 from __future__ import annotations
@@ -19,10 +21,24 @@ import os
 import statistics
 import subprocess
 import sys
+import time
+from collections.abc import Callable
 from functools import partial
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
+
+
+def call_times(call: Callable[[], object], repeats: int, warmup: int = 2) -> dict:
+    """The median and the fastest of `repeats` timed calls (seconds), after `warmup`."""
+    for _ in range(warmup):
+        call()
+    samples = []
+    for _ in range(repeats):
+        started = time.perf_counter()
+        call()
+        samples.append(time.perf_counter() - started)
+    return {"median": statistics.median(samples), "min": min(samples)}
 
 
 def one_round(tree: Path) -> dict:
@@ -31,7 +47,7 @@ def one_round(tree: Path) -> dict:
     from lbcs_mujoco.threads import limit_threads
 
     limit_threads()
-    from common import median_time, start_state, synthetic_scenario
+    from common import start_state, synthetic_scenario
 
     import lbcs_mujoco
     from lbcs_mujoco.kernels import (
@@ -47,20 +63,20 @@ def one_round(tree: Path) -> dict:
     if not Path(lbcs_mujoco.__file__).resolve().is_relative_to(tree.resolve()):
         raise SystemExit(f"imported {lbcs_mujoco.__file__}, not {tree}'s")
     out = {}
-    for n, m, radius, repeats in ((100, 10, None, 400), (1000, 10, None, 20),
-                                  (5000, 10, 3.0, 10)):
+    for n, m, radius, repeats in ((100, 10, None, 400), (1000, 10, None, 60),
+                                  (5000, 10, 3.0, 30)):
         scenario = synthetic_scenario(n, m, interaction_radius=radius)
         cars, boids = start_state(scenario)
         controller = CompiledController(scenario)
-        out[f"evaluate_{n}x{m}"] = median_time(partial(controller.evaluate, cars, boids),
+        out[f"evaluate_{n}x{m}"] = call_times(partial(controller.evaluate, cars, boids),
                                                 repeats)
     scenario = load_scenario(tree / "scenarios" / "paper.yaml")
     cars, boids = initial_state(scenario)
     controller = CompiledController(scenario)
     ev, dt = controller.evaluate(cars, boids), scenario.dt
     ideal, boid = CompiledIdealStepper(controller), CompiledBoidStepper(controller)
-    out["rk4_ideal_step"] = median_time(partial(ideal.step, 0.0, cars, boids, ev, dt), 200)
-    out["rk4_boid_step"] = median_time(partial(boid.step, 0.0, cars, boids, dt, ev.boid_vel),
+    out["rk4_ideal_step"] = call_times(partial(ideal.step, 0.0, cars, boids, ev, dt), 200)
+    out["rk4_boid_step"] = call_times(partial(boid.step, 0.0, cars, boids, dt, ev.boid_vel),
                                        200)
     for name, cls, args in (("dopri5_ideal_step", CompiledAdaptiveIdealStepper, (ev, dt)),
                             ("dopri5_boid_step", CompiledAdaptiveBoidStepper,
@@ -71,7 +87,7 @@ def one_round(tree: Path) -> dict:
             stepper.control.reset()  # each period from the same start: no carried proposal
             stepper.step(0.0, cars, boids, *args)
 
-        out[name] = median_time(period, 200)
+        out[name] = call_times(period, 200)
     return out
 
 
@@ -87,8 +103,8 @@ def compare(tree_a: Path, tree_b: Path, rounds: int) -> dict:
     for key in runs["A"][0]:
         row = {}
         for label in ("A", "B"):
-            row[f"{label}_median_s"] = statistics.median(r[key] for r in runs[label])
-            row[f"{label}_min_s"] = min(r[key] for r in runs[label])
+            row[f"{label}_median_s"] = statistics.median(r[key]["median"] for r in runs[label])
+            row[f"{label}_min_s"] = min(r[key]["min"] for r in runs[label])
         row["B_over_A_median"] = row["B_median_s"] / row["A_median_s"]
         row["B_over_A_min"] = row["B_min_s"] / row["A_min_s"]
         figures[key] = row
