@@ -69,8 +69,9 @@ def choose_cache_dir(package_dir: Path, environ: Mapping[str, str]) -> str | Non
     return str(user_cache_dir(environ))
 
 
-# Files outside kernels/ whose constants the compiled code bakes in (the Dormand-Prince tableau
-# and step-size rule), relative to the package: a change there must compile afresh too.
+# Files outside kernels/ whose constants and functions the compiled code bakes in (the RK4 and
+# Dormand-Prince tableaux, dopri5's step-size rule), relative to the package: a change there
+# must compile afresh too.
 BAKED_IN = ("integration/dopri5.py", "integration/runge_kutta.py")
 
 

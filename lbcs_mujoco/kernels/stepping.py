@@ -99,16 +99,18 @@ def _push_halves(pending_h, pending_depth, top, dt, depth) -> int:
 def _rk4_update(y, k, stage, h, out) -> None:
     """out = y + STAGE_STEP[stage] h k[stage] (stage 0 .. 2: where the next stage's slope is
     taken), or RK4's result y + (h / 6) (((k0 + 2 k1) + 2 k2) + k3) (stage 3), per entry."""
-    final = stage == LAST_STAGE
-    scale = h / DENOMINATOR if final else STAGE_STEP[stage] * h
-    b0, b1, b2, b3 = WEIGHTS
-    for i in range(y.shape[0]):
-        for c in range(y.shape[1]):
-            if final:
+    if stage == LAST_STAGE:
+        scale = h / DENOMINATOR
+        b0, b1, b2, b3 = WEIGHTS
+        for i in range(y.shape[0]):
+            for c in range(y.shape[1]):
                 out[i, c] = y[i, c] + scale * (((b0 * k[0, i, c] + b1 * k[1, i, c])
                                                 + b2 * k[2, i, c]) + b3 * k[3, i, c])
-            else:
-                out[i, c] = y[i, c] + scale * k[stage, i, c]
+        return
+    scale = STAGE_STEP[stage] * h
+    for i in range(y.shape[0]):
+        for c in range(y.shape[1]):
+            out[i, c] = y[i, c] + scale * k[stage, i, c]
 
 
 @njit(**INLINE)
