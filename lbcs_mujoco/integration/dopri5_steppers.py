@@ -1,4 +1,4 @@
-"""The three ODEs of a run under `integration.method: dopri5`, with the RK4 steppers' interface.
+"""The three ODEs of a run under `integration.method: dopri5` (integration/stepper.py's interface).
 
     stepper = AdaptiveIdealStepper(controller, integration, dt)    # cars and boids, eq. (1)+(3)
     car_state, boid_pos, ev = stepper.step(t, car_state, boid_pos, ev, h)
@@ -25,9 +25,14 @@ What each system is (docs/numerics.md):
 - boids: the boids alone, the cars held at their measured state (the MuJoCo backend between
   physics steps); only the boids' own barriers (WB, Q, S) bound the step.
 The floor of the step is the control period times 2^-20 (dopri5.FLOOR_FRACTION).
+`ErrorControlled` is the method's step control as the interface (integration/stepper.py)
+sees it: the counts of `control`, shared with the compiled dopri5 steppers
+(kernels/adaptive_steppers.py).
 """
 
 from __future__ import annotations
+
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -36,6 +41,8 @@ from ..lbcs.field import Controller, Evaluation
 from ..scenario.spec import Integration
 from .dopri5 import FLOOR_FRACTION, StepControl, advance
 from .rk4 import L_ROUNDOFF, lyapunov_checked
+from .runge_kutta import Dopri5
+from .stepper import BoidSystemStepper, HeldSigmaSystemStepper, IdealSystemStepper, Stepper
 from .switched import SteeringModes, crossing
 
 
@@ -53,8 +60,49 @@ class _Flat:
         return y[:self.cut].reshape(self.m, 5), y[self.cut:].reshape(self.n, 2)
 
 
-class _Stepper:
-    """What the three steppers share: the controller, the step control, the counts."""
+class ErrorControlled(Stepper):
+    """dopri5's step control, shared by the numpy and the compiled dopri5 steppers: the
+    embedded error estimate with its rejections, counted in `control` (a dopri5.StepControl
+    or its compiled twin, with `rejected`, `floor`, `reset` and `summary`)."""
+
+    method = Dopri5
+    name = "dopri5"
+    control: StepControl
+
+    @property
+    def splits(self) -> int:
+        """Rejected steps (the RK4 steppers' halvings, for the same report field)."""
+        return sum(self.control.rejected.values())
+
+    def reset(self) -> None:
+        self.control.reset()
+
+    def counts(self) -> dict:
+        return {**self.control.summary(), "step_floor": self.control.floor}
+
+    @classmethod
+    def combine(cls, counts: Sequence[dict]) -> dict:
+        """Accepted, rejected (by reason) and floor-accepted steps summed, the smallest step
+        over all."""
+        steps = [part["min_step"] for part in counts if part["min_step"] is not None]
+        # every reason any part counts: a switched stepper also counts event retries
+        reasons = dict.fromkeys(reason for part in counts for reason in part["rejected_by"])
+        rejected_by = {reason: sum(part["rejected_by"].get(reason, 0) for part in counts)
+                       for reason in reasons}
+        combined = {"accepted_steps": sum(part["accepted_steps"] for part in counts),
+                    "rejected_steps": sum(rejected_by.values()), "rejected_by": rejected_by,
+                    "accepted_at_floor": sum(part["accepted_at_floor"] for part in counts),
+                    "min_step": min(steps) if steps else None,
+                    "step_floor": counts[0]["step_floor"]}
+        switches = [part["mode_switches"] for part in counts if "mode_switches" in part]
+        if switches:  # the steering limit's mode changes (switched.py)
+            combined["mode_switches"] = sum(switches)
+        return combined
+
+
+class _FlatDopri5(ErrorControlled):
+    """What the three numpy steppers share: the controller, the step control, the packing,
+    and under the steering limit the cars' modes."""
 
     def __init__(self, controller: Controller, integration: Integration, dt: float,
                  switched: bool = True) -> None:
@@ -73,19 +121,11 @@ class _Stepper:
             return _IdealSystem(self, sigma, check_lyapunov)
         return _SwitchedSystem(self, sigma, check_lyapunov)
 
-    @property
-    def splits(self) -> int:
-        """Rejected steps (the RK4 steppers' halvings, for the same report field)."""
-        return sum(self.control.rejected.values())
-
-    def reset(self) -> None:
-        self.control.reset()
-
 
 class _IdealSystem:
     """Eq. (1)+(3) under the LbCS law at every stage (or a held sigma, `sigma`)."""
 
-    def __init__(self, stepper: _Stepper, sigma: np.ndarray | None, check_lyapunov: bool
+    def __init__(self, stepper: _FlatDopri5, sigma: np.ndarray | None, check_lyapunov: bool
                  ) -> None:
         self.ctrl, self.flat, self.sigma = stepper.controller, stepper.flat, sigma
         self.check_lyapunov = check_lyapunov
@@ -118,7 +158,7 @@ class _SwitchedSystem(_IdealSystem):
     """`_IdealSystem` with the cars' steering modes (switched.py): the slope is the smooth
     field of the modes in force, and the system is its own `dopri5.Switching`."""
 
-    def __init__(self, stepper: _Stepper, sigma: np.ndarray | None, check_lyapunov: bool
+    def __init__(self, stepper: _FlatDopri5, sigma: np.ndarray | None, check_lyapunov: bool
                  ) -> None:
         super().__init__(stepper, sigma, check_lyapunov)
         self.modes, self.control = stepper.modes, stepper.control
@@ -176,7 +216,7 @@ class _BoidSystem:
             or "boid integration left the domain of L"
 
 
-class AdaptiveIdealStepper(_Stepper):
+class AdaptiveIdealStepper(_FlatDopri5, IdealSystemStepper):
     """Dormand-Prince 5(4) on the ideal closed loop (module docstring)."""
 
     def __init__(self, controller: Controller, integration: Integration, dt: float,
@@ -198,7 +238,7 @@ class AdaptiveIdealStepper(_Stepper):
         return cars, boids, ev
 
 
-class AdaptiveHeldSigmaStepper(_Stepper):
+class AdaptiveHeldSigmaStepper(_FlatDopri5, HeldSigmaSystemStepper):
     """Dormand-Prince 5(4) on eq. (1) under a held sigma and eq. (3) (module docstring)."""
 
     def step(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, sigma: np.ndarray,
@@ -218,18 +258,15 @@ class AdaptiveHeldSigmaStepper(_Stepper):
         return cars, boids, ev
 
 
-class AdaptiveBoidStepper(_Stepper):
+class AdaptiveBoidStepper(_FlatDopri5, BoidSystemStepper):
     """Dormand-Prince 5(4) on the boids alone, the cars held (module docstring)."""
 
     def __init__(self, controller: Controller, integration: Integration, dt: float) -> None:
         super().__init__(controller, integration, dt, switched=False)
 
-    def step(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, h: float,
-             velocity: np.ndarray | None = None) -> np.ndarray:
-        """Advance the boids by h; `velocity` is the boid law at (car_state, boid_pos) if
-        already known (the first stage)."""
-        if self.controller.n == 0:
-            return boid_pos
+    def _step_impl(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, h: float,
+                   velocity: np.ndarray | None) -> np.ndarray:
+        """Advance the boids by h; `velocity`, when known, is the first stage."""
         system = _BoidSystem(self.controller, car_state)
         y0 = np.asarray(boid_pos, dtype=float).ravel().copy()
         if velocity is None:
