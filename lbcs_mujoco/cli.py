@@ -34,6 +34,7 @@ from .outputs import OutputDir, OutputDirError
 from .physics.gl import RenderUnavailable
 from .policies import check_available
 from .progress import add_progress_options, progress_choice, progress_enabled
+from .report.numerics import add_convergence_option
 from .resources import (
     PackageDataError,
     bundled_scenario_folder,
@@ -303,10 +304,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--strict", action="store_true",
                      help="exit 1 when one of the paper's claims (report.json `claims`) is "
                      "violated, even if every check passed")
-    run.add_argument("--convergence", action="store_true",
-                     help="run again with finer numerics (rtol/100, or dt/2 under rk4; on "
-                     "mujoco also physics.timestep/2) and say whether the outcome and the "
-                     "claims moved (report.json numerics.convergence)")
+    add_convergence_option(run, " and say whether the outcome and the claims moved "
+                           "(report.json numerics.convergence)")
     run.add_argument("--force", action="store_true",
                      help="write into --out even if it holds files this tool did not write "
                      "(files with the output names, e.g. report.json, are overwritten)")

@@ -39,6 +39,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..lbcs.field import car_rates
+
 FREE, UPPER, LOWER = 0, 1, -1
 
 
@@ -69,17 +71,9 @@ class SteeringModes:
 
     def motion(self, cars: np.ndarray, sigma: np.ndarray, half_length: np.ndarray) -> np.ndarray:
         """(m, 5) the state derivative under each car's mode (module docstring)."""
-        th, v, w = cars[:, 2], cars[:, 3], cars[:, 4]
-        cos, sin = np.cos(th), np.sin(th)
-        lever = half_length * w
-        xdot = np.empty_like(cars)
-        xdot[:, 0] = v * cos - lever * sin
-        xdot[:, 1] = v * sin + lever * cos
-        xdot[:, 2] = w
-        xdot[:, 3] = sigma[:, 0]
         limit_rate = self.kappa * self.sign * sigma[:, 0]
-        xdot[:, 4] = np.where(self.mode == FREE, sigma[:, 1], self.mode * limit_rate)
-        return xdot
+        w_dot = np.where(self.mode == FREE, sigma[:, 1], self.mode * limit_rate)
+        return car_rates(cars, cars[:, 4], sigma[:, 0], w_dot, half_length)
 
     def margins(self, cars: np.ndarray, sigma: np.ndarray, atol: float,
                 rtol: float) -> tuple[np.ndarray, np.ndarray]:

@@ -668,7 +668,7 @@ def _first_not_positive(values: np.ndarray) -> tuple[int, ...] | None:
 def car_derivative(car_state: np.ndarray, sigma: np.ndarray, half_length: np.ndarray) -> np.ndarray:
     """Eq. (1): x' = v cos th - (L/2) w sin th, y' = v sin th + (L/2) w cos th, th' = w,
     v' = sigma1, w' = sigma2. Shapes (m, 5) in and out."""
-    return _car_rates(car_state, car_state[:, 4], sigma[:, 0], sigma[:, 1], half_length)
+    return car_rates(car_state, car_state[:, 4], sigma[:, 0], sigma[:, 1], half_length)
 
 
 def steering_limited_car_derivative(car_state: np.ndarray, sigma: np.ndarray,
@@ -688,12 +688,14 @@ def steering_limited_car_derivative(car_state: np.ndarray, sigma: np.ndarray,
     limit_rate = max_curvature * speed_rate
     w_dot = np.where(w >= bound, np.minimum(sigma[:, 1], limit_rate), sigma[:, 1])
     w_dot = np.where(w <= -bound, np.maximum(w_dot, -limit_rate), w_dot)
-    return _car_rates(car_state, w_eff, sigma[:, 0], w_dot, half_length)
+    return car_rates(car_state, w_eff, sigma[:, 0], w_dot, half_length)
 
 
-def _car_rates(car_state: np.ndarray, w: np.ndarray, v_dot: np.ndarray, w_dot: np.ndarray,
+def car_rates(car_state: np.ndarray, w: np.ndarray, v_dot: np.ndarray, w_dot: np.ndarray,
                half_length: np.ndarray) -> np.ndarray:
-    """Eq. (1) with the yaw rate `w` that moves the car and the accelerations (v', w')."""
+    """Eq. (1) with the yaw rate `w` that moves the car and the accelerations (v', w'):
+    x' = v cos th - (L/2) w sin th, y' = v sin th + (L/2) w cos th, th' = w. Shapes (m, 5)
+    in and out, (m,) for w, v', w'."""
     th, v = car_state[:, 2], car_state[:, 3]
     cos, sin = np.cos(th), np.sin(th)
     lever = half_length * w

@@ -2,6 +2,7 @@
 
     section = numerics_section(result)                 # method, tolerances, steps, speeds
     finer = refined_scenario(scenario, backend)        # what `--convergence` runs again
+    add_convergence_option(parser, "; report.json numerics.convergence says ...")  # the flag
     section["convergence"] = convergence(report, finer_report, result, finer_result)
     print(format_numerics(section))
 
@@ -15,6 +16,7 @@ sample times are reported beside it.
 
 from __future__ import annotations
 
+import argparse
 from dataclasses import replace
 from typing import Any
 
@@ -33,6 +35,14 @@ def numerics_section(result: RunResult) -> dict[str, Any]:
     counts = {key: value for key, value in result.integration.items() if key != "method"}
     return {"method": integration.method, "rtol": integration.rtol, "atol": integration.atol,
             **counts, **result.monitor.speeds.summary(), "convergence": None}
+
+
+def add_convergence_option(parser: argparse.ArgumentParser, verdict: str) -> None:
+    """--convergence: every run once more with `refined_scenario`'s numerics; `verdict` says
+    where the command reports whether the outcome and claims moved."""
+    parser.add_argument("--convergence", action="store_true",
+                        help="run again with finer numerics (rtol/100, or dt/2 under rk4; on "
+                        f"mujoco also physics.timestep/2){verdict}")
 
 
 def refined_scenario(scenario: Scenario, backend: str) -> Scenario:

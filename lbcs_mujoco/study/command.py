@@ -29,6 +29,7 @@ from typing import Any
 from ..errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGNAL, ScenarioError
 from ..outputs import OutputDir, OutputDirError, atomic_write_json
 from ..progress import add_progress_options, progress_choice
+from ..report.numerics import add_convergence_option
 from ..signals import SignalFlag
 from .batch import Batch, run_batch
 from .engines import EngineError, check_engine
@@ -194,6 +195,14 @@ def unfinished(outcome: Any, total: int, what: str) -> int | None:
     return None
 
 
+def add_seeds_option(parser: argparse.ArgumentParser, default: str, per: str = "") -> None:
+    """--seeds A:B, the seeds of every case (`per`, e.g. " per level"), `default` if absent;
+    read by grid.parse_seeds."""
+    parser.add_argument("--seeds", default=default, metavar="A:B",
+                        help=f"seeds A..B-1{per} (default {default}); each seed regenerates "
+                        "every generated swarm")
+
+
 def add_batch_options(parser: argparse.ArgumentParser, default_out: str, other: str) -> None:
     """The options every study takes after its own: the engine (--engine, --workers,
     --ray-address), the folder (--out, default `default_out`; --keep-runs; --force over
@@ -218,7 +227,5 @@ def add_batch_options(parser: argparse.ArgumentParser, default_out: str, other: 
                         f"write, or {other} (whose rows are then discarded); the same study "
                         "always resumes")
     add_progress_options(parser, "no progress bar or summary table")
-    parser.add_argument("--convergence", action="store_true",
-                        help="run every case again with finer numerics (rtol/100, or dt/2 "
-                        "under rk4; on mujoco also physics.timestep/2); the `converged` column "
-                        "says whether its outcome and claims stayed")
+    add_convergence_option(parser, " for every case; the `converged` column says whether "
+                           "its outcome and claims stayed")

@@ -536,9 +536,7 @@ def add_compare_parser(subparsers: Any) -> argparse.ArgumentParser:
                          help=f"controller kinds (default {','.join(KINDS)}) or named variants "
                          f"({', '.join(VARIANTS)}: lbcs with params {{preset: robust}}); cbf "
                          "and orca need pip install 'lbcs_mujoco[baselines]'")
-    compare.add_argument("--seeds", default="0:10", metavar="A:B",
-                         help="seeds A..B-1 (default 0:10); each regenerates every generated "
-                         "swarm")
+    command.add_seeds_option(compare, "0:10")
     compare.add_argument("--backend", choices=("mujoco", "ode"), default="mujoco",
                          help="physics (mujoco, default) or the ideal ODE model (ode)")
     compare.add_argument("--mapping", choices=MAPPINGS,

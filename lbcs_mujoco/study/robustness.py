@@ -356,8 +356,7 @@ def add_study_parser(subparsers: Any) -> argparse.ArgumentParser:
         "where success first drops below 90 %), a plot per fault, DIR/index.html and DIR/runs/ "
         "(the failed runs' folders; every run's with --keep-runs). Rerunning resumes.")
     robust.add_argument("scenario", help="scenario YAML file, or the name of a bundled one")
-    robust.add_argument("--seeds", default="0:20", metavar="A:B",
-                        help="seeds A..B-1 per level (default 0:20)")
+    command.add_seeds_option(robust, "0:20", " per level")
     robust.add_argument("--faults", action="append", default=[], metavar="NAME=L1,L2,...",
                         help=f"a fault and its levels (repeatable); NAME one of "
                         f"{', '.join(FAULT_NAMES)}")

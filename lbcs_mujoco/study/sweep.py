@@ -292,9 +292,7 @@ def add_sweep_parser(subparsers: Any) -> argparse.ArgumentParser:
         "the same command resumes. Exit 0 completed (whatever the runs found), 2 bad input, "
         "130/143 interrupted.")
     sweep.add_argument("scenario", help="scenario YAML file, or the name of a bundled one")
-    sweep.add_argument("--seeds", default="0:10", metavar="A:B",
-                       help="seeds A..B-1 (default 0:10); each seed regenerates every "
-                       "generated swarm")
+    command.add_seeds_option(sweep, "0:10")
     sweep.add_argument("--vary", action="append", default=[], metavar="KEY=V1,V2,...",
                        help="a key path into the scenario and its values, e.g. "
                        "cars[0].gains.delta=10,25,50 (repeatable; the sweep is the full grid)")
