@@ -52,8 +52,8 @@ def samples(scenario, monkeypatch=None, switched: bool = True, held: bool = Fals
     """Run `scenario` on ode; the states, L at every control period and the counts. `held`:
     the law's sigma held over each period (the held-sigma stepper)."""
     if not switched:
-        init = dopri5_steppers._Stepper.__init__
-        monkeypatch.setattr(dopri5_steppers._Stepper, "__init__",
+        init = dopri5_steppers._FlatDopri5.__init__
+        monkeypatch.setattr(dopri5_steppers._FlatDopri5, "__init__",
                             lambda self, c, i, dt, switched=True: init(self, c, i, dt, False))
     sim = Simulation(scenario, "ode")
     cars, L = [sim.car_state.copy()], [sim.evaluation.L]
