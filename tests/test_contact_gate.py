@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from conftest import REPO, make_scenario
 
+from lbcs_mujoco.integration.dopri5_steppers import AdaptiveBoidStepper
 from lbcs_mujoco.lbcs.field import Controller
 from lbcs_mujoco.physics.contact_gate import MIN_BOIDS, ContactGate
 from lbcs_mujoco.physics.mujoco_physics import MujocoPhysics
@@ -34,16 +35,12 @@ CORNER = dict(
 )
 
 
-class DrivenBoids:
-    """Boids moved at BOID_VELOCITY (the first) and held (the rest), not by their law."""
+class DrivenBoids(AdaptiveBoidStepper):
+    """Boids moved at BOID_VELOCITY (the first) and held (the rest), not by their law: the
+    run's boid stepper (its counts, its reset) with another motion."""
 
-    splits = 0
-
-    def __init__(self, controller: Controller) -> None:
-        self.controller = controller
-
-    def step(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, h: float,
-             velocity: np.ndarray | None = None) -> np.ndarray:
+    def _step_impl(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, h: float,
+                   velocity: np.ndarray | None) -> np.ndarray:
         moved = boid_pos.copy()
         moved[0] += h * BOID_VELOCITY
         return moved
@@ -53,7 +50,7 @@ def physics_of(scenario, capacity: int, engine: str = "numpy") -> MujocoPhysics:
     """MujocoPhysics of `scenario` whose boids are DrivenBoids."""
     controller = Controller(scenario)
     steppers = make_steppers(controller, scenario, "numpy")
-    steppers.boids = DrivenBoids(controller)
+    steppers.boids = DrivenBoids(controller, scenario.integration, scenario.dt)
     return MujocoPhysics(scenario, controller, capacity, steppers, engine)
 
 
