@@ -2,9 +2,9 @@
 twins of `dopri5_steppers.AdaptiveIdealStepper`, `AdaptiveHeldSigmaStepper` and
 `AdaptiveBoidStepper`.
 
-    status = ideal_period(wf, wi, held, cars, boids, sigma, vel, L, dt, tol, stats,
+    status = ideal_period(floats, ints, held, cars, boids, sigma, vel, L, dt, tol, stats,
                           out_cars, out_boids, rows, f, nm)
-    status = boid_period(wf, wi, cars, boids, vel, has_vel, dt, tol, stats, out)
+    status = boid_period(floats, ints, cars, boids, vel, has_vel, dt, tol, stats, out)
 
 The rules, constants and the order of every sum are `dopri5.py`'s (docs/numerics.md), so the
 two agree to round-off: stages in tableau order, a domain exit halves the step, an error norm
@@ -99,15 +99,15 @@ def _copy_evaluation(rows, f, nm, rows_to, f_to, nm_to) -> None:
 
 
 @njit(**INLINE)
-def _slopes(cp, clip, held, sigma, x, rows, r_sigma, r_vel, r_g, kx, kb) -> None:
+def _slopes(car_p, clip, held, sigma, x, rows, r_sigma, r_vel, r_g, kx, kb) -> None:
     """The slope at x whose evaluation is `rows`: eq. (1) (steering-limited under `clip`)
     under the law's or the held sigma, the boid law (eq. 3)."""
-    car_motion(cp, clip, x, sigma if held else rows[r_sigma:r_vel], kx)
+    car_motion(car_p, clip, x, sigma if held else rows[r_sigma:r_vel], kx)
     kb[:] = rows[r_vel:r_g]
 
 
 @njit(**JIT)
-def ideal_period(wf, wi, held, cars, boids, sigma, vel, L, dt, tol, stats, out_cars,
+def ideal_period(floats, ints, held, cars, boids, sigma, vel, L, dt, tol, stats, out_cars,
                  out_boids, rows, f, nm) -> int:
     """One period dt of `dopri5_steppers.AdaptiveIdealStepper` (`held` False) or
     `AdaptiveHeldSigmaStepper` (`held` True) from (cars, boids); the end state to out_cars,
@@ -116,12 +116,12 @@ def ideal_period(wf, wi, held, cars, boids, sigma, vel, L, dt, tol, stats, out_c
     of failure, from the period's start, in stats[FAIL_AT]). BAD_SHAPE for mismatched arrays."""
     m, n = cars.shape[0], boids.shape[0]
     r_sigma, r_vel, r_g, _, r_end = evaluation.row_offsets(n, m)
-    if not (m == wi[M_AT] and n == wi[N_AT] and cars.shape[1] == 5 and boids.shape[1] == 2
+    if not (m == ints[M_AT] and n == ints[N_AT] and cars.shape[1] == 5 and boids.shape[1] == 2
             and sigma.shape[0] == m and sigma.shape[1] == 2 and vel.shape[0] == n
             and vel.shape[1] == 2 and out_cars.shape[0] == m and out_boids.shape[0] == n
             and rows.shape[0] == r_end):
         return BAD_SHAPE
-    cp, clip = car_params(wf, wi, m)
+    car_p, clip = car_params(floats, ints, m)
     rtol, atol, floor = tol[RTOL], tol[ATOL], tol[FLOOR]
     check_lyapunov, roundoff = tol[CHECK_L] > 0 and not held, tol[ROUNDOFF]
     x, b = cars.copy(), boids.copy()
@@ -130,7 +130,7 @@ def ideal_period(wf, wi, held, cars, boids, sigma, vel, L, dt, tol, stats, out_c
     ev_rows, ev_f, ev_nm = np.empty((r_end, 2)), np.empty((m, 3)), np.empty((n + m, m))
     st_rows, st_f, st_nm = np.empty((r_end, 2)), np.empty((m, 3)), np.empty((n + m, m))
     if held:  # the start's evaluation gives the boid law there
-        evaluation.evaluate_into(wf, wi, x, b, ev_rows, ev_f, ev_nm)
+        evaluation.evaluate_into(floats, ints, x, b, ev_rows, ev_f, ev_nm)
         if not ev_rows[1, 1] > 0:
             out_cars[:] = x
             out_boids[:] = b
@@ -139,7 +139,7 @@ def ideal_period(wf, wi, held, cars, boids, sigma, vel, L, dt, tol, stats, out_c
         ev_rows[r_sigma:r_vel] = sigma
         ev_rows[r_vel:r_g] = vel
         ev_rows[0, 0] = L
-    _slopes(cp, clip, held, sigma, x, ev_rows, r_sigma, r_vel, r_g, kx[0], kb[0])
+    _slopes(car_p, clip, held, sigma, x, ev_rows, r_sigma, r_vel, r_g, kx[0], kb[0])
     done, facmax = 0.0, FAC_MAX
     h = min(stats[H_NEXT], dt)
     while True:
@@ -149,20 +149,21 @@ def ideal_period(wf, wi, held, cars, boids, sigma, vel, L, dt, tol, stats, out_c
         for stage in range(1, 6):
             _stage(x, kx, A_MATRIX[stage], stage, h, xs)
             _stage(b, kb, A_MATRIX[stage], stage, h, bs)
-            evaluation.evaluate_into(wf, wi, xs, bs, st_rows, st_f, st_nm)
+            evaluation.evaluate_into(floats, ints, xs, bs, st_rows, st_f, st_nm)
             if not st_rows[1, 1] > 0:
                 reason, broke_stage = 1, True
                 break
-            _slopes(cp, clip, held, sigma, xs, st_rows, r_sigma, r_vel, r_g, kx[stage], kb[stage])
+            _slopes(car_p, clip, held, sigma, xs, st_rows, r_sigma, r_vel, r_g, kx[stage],
+                    kb[stage])
         if reason == 0:
             _stage(x, kx, B_ARRAY, 6, h, out_cars)
-            project_steering(cp, clip, out_cars)  # as dopri5_steppers._IdealSystem.project
+            project_steering(car_p, clip, out_cars)  # as dopri5_steppers._IdealSystem.project
             _stage(b, kb, B_ARRAY, 6, h, out_boids)
-            evaluation.evaluate_into(wf, wi, out_cars, out_boids, rows, f, nm)
+            evaluation.evaluate_into(floats, ints, out_cars, out_boids, rows, f, nm)
             if not rows[1, 1] > 0:
                 reason = 1
             else:
-                _slopes(cp, clip, held, sigma, out_cars, rows, r_sigma, r_vel, r_g, kx[6], kb[6])
+                _slopes(car_p, clip, held, sigma, out_cars, rows, r_sigma, r_vel, r_g, kx[6], kb[6])
                 err = _error_norm(x, out_cars, kx, h, rtol, atol, 0.0)
                 err = _error_norm(b, out_boids, kb, h, rtol, atol, err)
                 if not err <= 1.0:
@@ -205,20 +206,20 @@ def ideal_period(wf, wi, held, cars, boids, sigma, vel, L, dt, tol, stats, out_c
 
 
 @njit(**JIT)
-def boid_period(wf, wi, cars, boids, vel, has_vel, dt, tol, stats, out) -> int:
+def boid_period(floats, ints, cars, boids, vel, has_vel, dt, tol, stats, out) -> int:
     """One period dt of `dopri5_steppers.AdaptiveBoidStepper`: the boids alone, the cars held at
     `cars`, bounded by the boids' own barriers (WB, Q, S). `vel` is the boid law at `boids`
     when `has_vel`. `out` (n, 2) receives the end (OK), the candidate that broke a barrier at
     the floor (FAILED) or the last valid boids (UNDERFLOW). BAD_SHAPE for mismatched arrays."""
     n = boids.shape[0]
-    if not (n == wi[N_AT] and boids.shape[1] == 2 and vel.shape[0] == n and vel.shape[1] == 2
-            and out.shape[0] == n and cars.shape[0] == wi[M_AT] and cars.shape[1] == 5):
+    if not (n == ints[N_AT] and boids.shape[1] == 2 and vel.shape[0] == n and vel.shape[1] == 2
+            and out.shape[0] == n and cars.shape[0] == ints[M_AT] and cars.shape[1] == 5):
         return BAD_SHAPE
     rtol, atol, floor = tol[RTOL], tol[ATOL], tol[FLOOR]
     b, bs, kb = boids.copy(), np.empty((n, 2)), np.empty((7, n, 2))
     if has_vel:
         kb[0] = vel
-    elif evaluation.boid_velocity_into(wf, wi, cars, b, kb[0]) <= 0:
+    elif evaluation.boid_velocity_into(floats, ints, cars, b, kb[0]) <= 0:
         out[:] = b
         return FAILED
     done, facmax = 0.0, FAC_MAX
@@ -229,12 +230,12 @@ def boid_period(wf, wi, cars, boids, vel, has_vel, dt, tol, stats, out) -> int:
         reason, err, broke_stage = 0, 0.0, False
         for stage in range(1, 6):
             _stage(b, kb, A_MATRIX[stage], stage, h, bs)
-            if evaluation.boid_velocity_into(wf, wi, cars, bs, kb[stage]) <= 0:
+            if evaluation.boid_velocity_into(floats, ints, cars, bs, kb[stage]) <= 0:
                 reason, broke_stage = 1, True
                 break
         if reason == 0:
             _stage(b, kb, B_ARRAY, 6, h, out)
-            if evaluation.boid_velocity_into(wf, wi, cars, out, kb[6]) <= 0:
+            if evaluation.boid_velocity_into(floats, ints, cars, out, kb[6]) <= 0:
                 reason = 1
             else:
                 err = _error_norm(b, out, kb, h, rtol, atol, 0.0)

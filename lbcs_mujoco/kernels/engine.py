@@ -189,31 +189,33 @@ class CompiledController:
         self.steering_limit, self.max_curvature = ref.steering_limit, ref.max_curvature
         self.options, self.v_max, self.w_max = ref.options, ref.v_max, ref.w_max
         self.rv = ref.rv
-        cp = np.zeros((self.m, CAR_COLUMNS))
-        cp[:, RV], cp[:, V_MAX_SQ], cp[:, W_MAX_SQ] = ref.rv, ref.v_max_sq, ref.w_max_sq
-        cp[:, TAU:TAU + 4], cp[:, VARPHI], cp[:, XI:XI + 2] = ref.tau, ref.varphi, ref.xi
-        cp[:, DELTA:DELTA + 2], cp[:, TARGET:TARGET + 3] = ref.delta, ref.target
-        cp[:, HALF_LENGTH] = ref.half_length
+        car_p = np.zeros((self.m, CAR_COLUMNS))
+        car_p[:, RV], car_p[:, V_MAX_SQ], car_p[:, W_MAX_SQ] = ref.rv, ref.v_max_sq, ref.w_max_sq
+        car_p[:, TAU:TAU + 4], car_p[:, VARPHI], car_p[:, XI:XI + 2] = ref.tau, ref.varphi, ref.xi
+        car_p[:, DELTA:DELTA + 2], car_p[:, TARGET:TARGET + 3] = ref.delta, ref.target
+        car_p[:, HALF_LENGTH] = ref.half_length
         if ref.max_curvature is not None:  # controller.steering_limit: clip
-            cp[:, KAPPA] = ref.max_curvature
+            car_p[:, KAPPA] = ref.max_curvature
         if ref.cruise_scale is not None:
-            cp[:, CRUISE] = ref.cruise_scale
+            car_p[:, CRUISE] = ref.cruise_scale
         if ref.guard_caps is not None:
-            cp[:, GUARD:GUARD + 2], cp[:, GUARD_RATE] = ref.guard_caps, ref.guard_rate
-        bp = np.zeros((self.n, BOID_COLUMNS))
-        bp[:, RB], bp[:, GAMMA], bp[:, ETA:ETA + 4] = ref.rb, ref.gamma, ref.eta
-        bp[:, BETA], bp[:, SIGMA], bp[:, ALPHA:ALPHA + 2] = ref.beta, ref.sigma_gain, ref.alpha
-        bp[:, SWARM_WEIGHT] = 1.0 / ref.swarm_count[ref.swarm_index]
-        sp = np.zeros(SCALARS)
-        sp[WIDTH], sp[HEIGHT] = scenario.width, scenario.height
-        sp[RADIUS] = self.interaction_radius or 0.0
-        sp[EXACT] = 1.0 if self.mode == "exact" else 0.0
-        sp[BAND] = ref.band_scale
-        sp[CLIP] = 1.0 if ref.max_curvature is not None else 0.0
+            car_p[:, GUARD:GUARD + 2], car_p[:, GUARD_RATE] = ref.guard_caps, ref.guard_rate
+        boid_p = np.zeros((self.n, BOID_COLUMNS))
+        boid_p[:, RB], boid_p[:, GAMMA], boid_p[:, ETA:ETA + 4] = ref.rb, ref.gamma, ref.eta
+        boid_p[:, BETA], boid_p[:, SIGMA] = ref.beta, ref.sigma_gain
+        boid_p[:, ALPHA:ALPHA + 2] = ref.alpha
+        boid_p[:, SWARM_WEIGHT] = 1.0 / ref.swarm_count[ref.swarm_index]
+        scalars = np.zeros(SCALARS)
+        scalars[WIDTH], scalars[HEIGHT] = scenario.width, scenario.height
+        scalars[RADIUS] = self.interaction_radius or 0.0
+        scalars[EXACT] = 1.0 if self.mode == "exact" else 0.0
+        scalars[BAND] = ref.band_scale
+        scalars[CLIP] = 1.0 if ref.max_curvature is not None else 0.0
         options = ref.options
-        sp[AVOID_RANGE], sp[WEIGHT_FLOOR] = options.avoid_range, options.weight_floor
-        sp[CIRCULATION], sp[CAR_RANGE] = options.circulation, options.car_range
-        self.packed = pack(cp, bp, sp, ref.swarm_index, len(scenario.boids.swarm_names))
+        scalars[AVOID_RANGE], scalars[WEIGHT_FLOOR] = options.avoid_range, options.weight_floor
+        scalars[CIRCULATION], scalars[CAR_RANGE] = options.circulation, options.car_range
+        self.packed = pack(car_p, boid_p, scalars, ref.swarm_index,
+                           len(scenario.boids.swarm_names))
         m, n = self.m, self.n
         self._rows = row_offsets(n, m)
         self._shapes = ((self._rows[-1], 2), (m, 3), (n + m, m))
@@ -224,12 +226,12 @@ class CompiledController:
         """L, gradient, controls and dL/dt at one state (docs/math.md, every section)."""
         rows_shape, f_shape, nm_shape = self._shapes  # the hot path: _call and
         rows, f, nm = np.empty(rows_shape), np.empty(f_shape), np.empty(nm_shape)  # inlined
-        wf, wi = self.packed
+        floats, ints = self.packed
         try:
-            ok = kernels.evaluate_into(wf, wi, car_state, boid_pos, rows, f, nm)
+            ok = kernels.evaluate_into(floats, ints, car_state, boid_pos, rows, f, nm)
         except TypeError:
-            ok = kernels.evaluate_into(wf, wi, _as_input(car_state), _as_input(boid_pos), rows,
-                                       f, nm)
+            ok = kernels.evaluate_into(floats, ints, _as_input(car_state), _as_input(boid_pos),
+                                       rows, f, nm)
         if not ok:
             raise ValueError(self._shape_error(car_state, boid_pos))
         return self.wrap(rows, f, nm)
@@ -244,10 +246,10 @@ class CompiledController:
         parameters and work, the reference retargeted alike."""
         twin = copy.copy(self)
         twin.reference = self.reference.retargeted(target)
-        wf, wi = self.packed[0].copy(), self.packed[1].copy()
-        cp = wf[wi[W_CP]:wi[W_CP + 1]].reshape((self.m, CAR_COLUMNS))
-        cp[:, TARGET:TARGET + 3] = twin.reference.target
-        twin.packed = (wf, wi)
+        floats, ints = self.packed[0].copy(), self.packed[1].copy()
+        car_p = floats[ints[W_CP]:ints[W_CP + 1]].reshape((self.m, CAR_COLUMNS))
+        car_p[:, TARGET:TARGET + 3] = twin.reference.target
+        twin.packed = (floats, ints)
         return twin
 
     def lyapunov(self, car_state: np.ndarray, boid_pos: np.ndarray) -> float:

@@ -1,9 +1,9 @@
 """One LbCS evaluation as numba kernels: the compiled twin of `controller.Controller`.
 
-    wf, wi = pack(controller)                        # parameters and work, once per controller
-    ok = evaluate_into(wf, wi, car_state, boid_pos, rows, f, nm)
-    code = boid_velocity_into(wf, wi, car_state, boid_pos, velocity)
-    code = barriers_hold(wf, wi, car_state, boid_pos)
+    floats, ints = pack(controller)              # parameters and work, once per controller
+    ok = evaluate_into(floats, ints, car_state, boid_pos, rows, f, nm)
+    code = boid_velocity_into(floats, ints, car_state, boid_pos, velocity)
+    code = barriers_hold(floats, ints, car_state, boid_pos)
 
 Each kernel implements docs/math.md term by term, with its names (WV, U, M, Q, S, K,
 H, f, g, Lx), and the same model choices as the numpy reference: a zero gain switches its term
@@ -19,13 +19,13 @@ docs/math.md): `avoid_range` and `car_range` (`_ranged`: psi(S) = u^3 / S in pla
 (in `_car_laws`), `cruise` (the column CRUISE: the attraction factor 1/sqrt(1 + d^2/c^2)) and
 `speed_guard` (the columns GUARD, GUARD_RATE, in `_car_laws`).
 
-Few arguments (a compiled call costs ~1 us to enter, ~50 ns more per array): `wf` holds the
-parameters (per car `cp` (m, CAR_COLUMNS), per boid `bp` (n, BOID_COLUMNS), scalars `sp`)
-and then the float work parts, `wi` the sizes, the parts' offsets, each boid's swarm and the
+Few arguments (a compiled call costs ~1 us to enter, ~50 ns more per array): `floats` holds the
+parameters (per car `car_p` (m, CAR_COLUMNS), per boid `boid_p` (n, BOID_COLUMNS), `scalars`)
+and then the float work parts, `ints` the sizes, the parts' offsets, each boid's swarm and the
 grid's work. Both are allocated once per controller, so an evaluation allocates nothing. An
 evaluation's outputs are three arrays whose row slices are the Evaluation's fields (`rows`:
 `row_offsets`; `f` (m, 3); `nm` (n + m, m): S_raw above M_raw). A kernel checks the shapes it
-is given against `wi` (the arrays are not bounds-checked) and reports a mismatch.
+is given against `ints` (the arrays are not bounds-checked) and reports a mismatch.
 
 Boid pairs: all pairs in tiles of TILE rows, each row summing its columns in order j = 0..n-1
 (the inner loop runs over the tile's rows, so it vectorises without fastmath); with a cut-off,
@@ -51,7 +51,7 @@ def column_starts(*widths: int) -> tuple[int, ...]:
     return tuple(starts)
 
 
-# cp columns (per car), in this order and of these widths
+# car_p columns (per car), in this order and of these widths
 (RV, V_MAX_SQ, W_MAX_SQ, TAU, VARPHI, XI, DELTA, TARGET, HALF_LENGTH, KAPPA, CRUISE, GUARD,
  GUARD_RATE, CAR_COLUMNS) = column_starts(
     1,  # RV: the protective disk's radius rv
@@ -67,7 +67,7 @@ def column_starts(*widths: int) -> tuple[int, ...]:
     2,  # GUARD: the `speed_guard` caps of v and w
     1,  # GUARD_RATE: the speed guard's 1/dt (0: off)
 )
-# bp columns (per boid)
+# boid_p columns (per boid)
 RB, GAMMA, ETA, BETA, SIGMA, ALPHA, SWARM_WEIGHT, BOID_COLUMNS = column_starts(
     1,  # RB: the radius rb
     1,  # GAMMA: the attraction to the swarm's centroid
@@ -77,7 +77,7 @@ RB, GAMMA, ETA, BETA, SIGMA, ALPHA, SWARM_WEIGHT, BOID_COLUMNS = column_starts(
     2,  # ALPHA: the mobility of x and y
     1,  # SWARM_WEIGHT: 1/n_S of the boid's own swarm
 )
-# sp entries: workspace, cut-off radius (0: all pairs), mode (1: exact), the switch's scale
+# scalars entries: workspace, cut-off radius (0: all pairs), mode (1: exact), the switch's scale
 # 1/(r_c^2 - (r_c - w)^2) (`cutoff.band_scale`; 0: no switch, the shifted truncation),
 # steering limit (1: clip), then the options beyond the paper (0: off; options.py):
 # avoid_range, weight_floor r0, circulation c, car_range
@@ -96,8 +96,8 @@ _INF = np.inf
 
 # -- parameters and work arrays ---------------------------------------------------------------
 
-# The int array wi: m, n, then the float array's parts' offsets (part W is
-# wf[wi[W]:wi[W + 1]]; sizes: `pack`), each boid's swarm and the grid's work.
+# The int array ints: m, n, then the float array's parts' offsets (part W is
+# floats[ints[W]:ints[W + 1]]; sizes: `pack`), each boid's swarm and the grid's work.
 M_AT, N_AT = 0, 1
 (W_CP, W_BP, W_SP, W_WV, W_U, W_K, W_G, W_V, W_DP3, W_X, W_Y, W_RB, W_RB_BETA, W_ON, W_R, W_E,
  W_H, W_WALL_SUM, W_WALL_GRAD, W_INV_S, W_DBC, W_CAR_COEF, W_SUM_INV_S, W_INV_SUM, W_PLAIN,
@@ -119,11 +119,11 @@ def _cell_capacity(n: int) -> int:
     return 2 * n + 16
 
 
-def pack(cp: np.ndarray, bp: np.ndarray, sp: np.ndarray, swarm_index: np.ndarray,
+def pack(car_p: np.ndarray, boid_p: np.ndarray, scalars: np.ndarray, swarm_index: np.ndarray,
          swarms: int) -> tuple[np.ndarray, np.ndarray]:
-    """(wf, wi) for the kernels: the parameters cp (m, CAR_COLUMNS), bp (n, BOID_COLUMNS),
-    sp (SCALARS,), each boid's swarm, followed by zeroed work."""
-    m, n = cp.shape[0], bp.shape[0]
+    """(floats, ints) for the kernels: the parameters car_p (m, CAR_COLUMNS), boid_p (n,
+    BOID_COLUMNS), scalars (SCALARS,), each boid's swarm, followed by zeroed work."""
+    m, n = car_p.shape[0], boid_p.shape[0]
     sizes = (m * CAR_COLUMNS, n * BOID_COLUMNS, SCALARS,
              4 * m, 2 * m, m, m, m, 3 * m,  # WV, U, K, G, V, (p - target, theta - p3)
              n, n, n, n, n, n, 2 * n,  # x, y, rb, R beta, pair switch, R, e = b - c_S
@@ -134,31 +134,31 @@ def pack(cp: np.ndarray, bp: np.ndarray, sp: np.ndarray, swarm_index: np.ndarray
              _TILE_SLOTS * TILE, 10 * n,  # all-pairs tile; the grid's sorted copies and sums
              3 * m, n * m,  # the paper law's f, S when no evaluation asks for it
              2 * m)  # the boid term of f_k1, f_k2
-    wi = np.zeros(SWARM_AT + n + 3 * n + _cell_capacity(n) + 1, dtype=np.int64)
-    wi[M_AT], wi[N_AT] = m, n
-    wi[W_CP:SWARM_AT] = np.concatenate([[0], np.cumsum(sizes)])
-    wi[SWARM_AT:SWARM_AT + n] = swarm_index
-    wf = np.zeros(int(wi[SWARM_AT - 1]))
-    wf[wi[W_CP]:wi[W_CP + 1]] = cp.ravel()
-    wf[wi[W_BP]:wi[W_BP + 1]] = bp.ravel()
-    wf[wi[W_SP]:wi[W_SP + 1]] = sp
-    return wf, wi
+    ints = np.zeros(SWARM_AT + n + 3 * n + _cell_capacity(n) + 1, dtype=np.int64)
+    ints[M_AT], ints[N_AT] = m, n
+    ints[W_CP:SWARM_AT] = np.concatenate([[0], np.cumsum(sizes)])
+    ints[SWARM_AT:SWARM_AT + n] = swarm_index
+    floats = np.zeros(int(ints[SWARM_AT - 1]))
+    floats[ints[W_CP]:ints[W_CP + 1]] = car_p.ravel()
+    floats[ints[W_BP]:ints[W_BP + 1]] = boid_p.ravel()
+    floats[ints[W_SP]:ints[W_SP + 1]] = scalars
+    return floats, ints
 
 
 @njit(**HELPER)
-def _params(wf, wi) -> tuple:
-    """(m, n, cp, bp, si, sp) as views of the packed arrays."""
-    m, n = wi[M_AT], wi[N_AT]
-    cp = wf[wi[W_CP]:wi[W_CP + 1]].reshape((m, CAR_COLUMNS))
-    bp = wf[wi[W_BP]:wi[W_BP + 1]].reshape((n, BOID_COLUMNS))
-    return m, n, cp, bp, wi[SWARM_AT:SWARM_AT + n], wf[wi[W_SP]:wi[W_SP + 1]]
+def _params(floats, ints) -> tuple:
+    """(m, n, car_p, boid_p, swarm_of, scalars) as views of the packed arrays."""
+    m, n = ints[M_AT], ints[N_AT]
+    car_p = floats[ints[W_CP]:ints[W_CP + 1]].reshape((m, CAR_COLUMNS))
+    boid_p = floats[ints[W_BP]:ints[W_BP + 1]].reshape((n, BOID_COLUMNS))
+    return m, n, car_p, boid_p, ints[SWARM_AT:SWARM_AT + n], floats[ints[W_SP]:ints[W_SP + 1]]
 
 
 @njit(**HELPER)
-def _grid_arrays(wi: np.ndarray, n: int) -> tuple:
+def _grid_arrays(ints: np.ndarray, n: int) -> tuple:
     """The int array's (order, cell, close, start) views for the cut-off grid."""
     o = SWARM_AT + n
-    return wi[o:o + n], wi[o + n:o + 2 * n], wi[o + 2 * n:o + 3 * n], wi[o + 3 * n:]
+    return ints[o:o + n], ints[o + n:o + 2 * n], ints[o + 2 * n:o + 3 * n], ints[o + 3 * n:]
 
 
 # -- potentials -------------------------------------------------------------------------------
@@ -188,54 +188,54 @@ def _barrier_sum(weights, barriers, ok) -> tuple:
 
 
 @njit(**INLINE)
-def _car_terms(cp, sp, cars, wf, wi, M_raw) -> bool:
+def _car_terms(car_p, scalars, cars, floats, ints, M_raw) -> bool:
     """WV, U, M (raw, inf on the diagonal), K, G, V and (p - target, theta - p3) into the work
     array; whether every switched-on WV, U, M is > 0 (docs/math.md, "The Lyapunov function")."""
     m = cars.shape[0]
-    WV = wf[wi[W_WV]:wi[W_WV + 1]]
-    U = wf[wi[W_U]:wi[W_U + 1]]
-    K = wf[wi[W_K]:wi[W_K + 1]]
-    G = wf[wi[W_G]:wi[W_G + 1]]
-    V = wf[wi[W_V]:wi[W_V + 1]]
-    dp3 = wf[wi[W_DP3]:wi[W_DP3 + 1]]
-    b1, b2 = sp[WIDTH], sp[HEIGHT]
+    WV = floats[ints[W_WV]:ints[W_WV + 1]]
+    U = floats[ints[W_U]:ints[W_U + 1]]
+    K = floats[ints[W_K]:ints[W_K + 1]]
+    G = floats[ints[W_G]:ints[W_G + 1]]
+    V = floats[ints[W_V]:ints[W_V + 1]]
+    dp3 = floats[ints[W_DP3]:ints[W_DP3 + 1]]
+    b1, b2 = scalars[WIDTH], scalars[HEIGHT]
     ok = True
     for k in range(m):
-        rv = cp[k, RV]
+        rv = car_p[k, RV]
         px, py = cars[k, 0], cars[k, 1]
         WV[4 * k] = px - rv
         WV[4 * k + 1] = py - rv
         WV[4 * k + 2] = (b1 - px) - rv
         WV[4 * k + 3] = (b2 - py) - rv
         v, w = cars[k, 3], cars[k, 4]
-        U[2 * k] = 0.5 * (cp[k, V_MAX_SQ] - v * v)
-        U[2 * k + 1] = 0.5 * (cp[k, W_MAX_SQ] - w * w)
+        U[2 * k] = 0.5 * (car_p[k, V_MAX_SQ] - v * v)
+        U[2 * k + 1] = 0.5 * (car_p[k, W_MAX_SQ] - w * w)
         for l in range(m):
             if l == k:
                 M_raw[k, l] = _INF
             else:
                 dx, dy = px - cars[l, 0], py - cars[l, 1]
-                rs = rv + cp[l, RV]
+                rs = rv + car_p[l, RV]
                 M_raw[k, l] = 0.5 * ((dx * dx + dy * dy) - rs * rs)
     for k in range(m):
-        wall, ok = _barrier_sum(cp[k, TAU:TAU + 4], WV[4 * k:4 * k + 4], ok)
+        wall, ok = _barrier_sum(car_p[k, TAU:TAU + 4], WV[4 * k:4 * k + 4], ok)
         pair = 0.0
         for l in range(m):
-            if l != k and cp[k, VARPHI] + cp[l, VARPHI] > 0:
+            if l != k and car_p[k, VARPHI] + car_p[l, VARPHI] > 0:
                 ok = ok and M_raw[k, l] > 0
-                if sp[CAR_RANGE] > 0:
-                    pair += _ranged(M_raw[k, l], rv + cp[l, RV], sp[CAR_RANGE])[0]
+                if scalars[CAR_RANGE] > 0:
+                    pair += _ranged(M_raw[k, l], rv + car_p[l, RV], scalars[CAR_RANGE])[0]
                 else:
                     pair += 1.0 / M_raw[k, l]
-        bound, ok = _barrier_sum(cp[k, XI:XI + 2], U[2 * k:2 * k + 2], ok)
-        K[k] = (wall + cp[k, VARPHI] * pair) + bound
-        dx, dy = cars[k, 0] - cp[k, TARGET], cars[k, 1] - cp[k, TARGET + 1]
-        dth = cars[k, 2] - cp[k, TARGET + 2]
+        bound, ok = _barrier_sum(car_p[k, XI:XI + 2], U[2 * k:2 * k + 2], ok)
+        K[k] = (wall + car_p[k, VARPHI] * pair) + bound
+        dx, dy = cars[k, 0] - car_p[k, TARGET], cars[k, 1] - car_p[k, TARGET + 1]
+        dth = cars[k, 2] - car_p[k, TARGET + 2]
         dp3[3 * k], dp3[3 * k + 1], dp3[3 * k + 2] = dx, dy, dth
         dist_sq = dx * dx + dy * dy
         G[k] = 0.5 * (dist_sq + dth * dth)
         v, w = cars[k, 3], cars[k, 4]
-        c = cp[k, CRUISE]
+        c = car_p[k, CRUISE]
         if c > 0:  # c^2 (sqrt(1 + d^2 / c^2) - 1) + (v^2 + w^2) / 2; G saturated alike
             huber = (c * c) * (np.sqrt(1.0 + dist_sq / (c * c)) - 1.0)
             V[k] = huber + 0.5 * (v * v + w * w)
@@ -467,56 +467,57 @@ def _near_pairs(n, x, y, rb, Rb, on, r, band, order, cell_of, start, close, sort
 
 
 @njit(**HELPER)
-def _boid_terms(cp, bp, si, sp, cars, boids, wf, wi, S_raw) -> tuple:
+def _boid_terms(car_p, boid_p, swarm_of, scalars, cars, boids, floats, ints, S_raw) -> tuple:
     """WB, S (raw into S_raw), R, H, e = b - c_S and the boid-pair sums, the cars at `cars`
     (docs/math.md, the Lyapunov function); returns (whether every switched-on WB, Q, S is > 0, min Q
     over all pairs). Non-finite positions: not ok, the pair sums and min Q NaN."""
     n, m = boids.shape[0], cars.shape[0]
-    x = wf[wi[W_X]:wi[W_X + 1]]
-    y = wf[wi[W_Y]:wi[W_Y + 1]]
-    rb = wf[wi[W_RB]:wi[W_RB + 1]]
-    Rb = wf[wi[W_RB_BETA]:wi[W_RB_BETA + 1]]
-    on = wf[wi[W_ON]:wi[W_ON + 1]]
-    R = wf[wi[W_R]:wi[W_R + 1]]
-    e = wf[wi[W_E]:wi[W_E + 1]]
-    H = wf[wi[W_H]:wi[W_H + 1]]
-    wall_sum = wf[wi[W_WALL_SUM]:wi[W_WALL_SUM + 1]]
-    wall_grad = wf[wi[W_WALL_GRAD]:wi[W_WALL_GRAD + 1]]
-    inv_S = wf[wi[W_INV_S]:wi[W_INV_S + 1]]
-    dbc = wf[wi[W_DBC]:wi[W_DBC + 1]]
-    car_coef = wf[wi[W_CAR_COEF]:wi[W_CAR_COEF + 1]]
-    sum_inv_S = wf[wi[W_SUM_INV_S]:wi[W_SUM_INV_S + 1]]
-    inv_sum = wf[wi[W_INV_SUM]:wi[W_INV_SUM + 1]]
-    plain = wf[wi[W_PLAIN]:wi[W_PLAIN + 1]]
-    weighted = wf[wi[W_WEIGHTED]:wi[W_WEIGHTED + 1]]
-    centroid = wf[wi[W_CENTROID]:wi[W_CENTROID + 1]]
-    b1, b2 = sp[WIDTH], sp[HEIGHT]
+    x = floats[ints[W_X]:ints[W_X + 1]]
+    y = floats[ints[W_Y]:ints[W_Y + 1]]
+    rb = floats[ints[W_RB]:ints[W_RB + 1]]
+    Rb = floats[ints[W_RB_BETA]:ints[W_RB_BETA + 1]]
+    on = floats[ints[W_ON]:ints[W_ON + 1]]
+    R = floats[ints[W_R]:ints[W_R + 1]]
+    e = floats[ints[W_E]:ints[W_E + 1]]
+    H = floats[ints[W_H]:ints[W_H + 1]]
+    wall_sum = floats[ints[W_WALL_SUM]:ints[W_WALL_SUM + 1]]
+    wall_grad = floats[ints[W_WALL_GRAD]:ints[W_WALL_GRAD + 1]]
+    inv_S = floats[ints[W_INV_S]:ints[W_INV_S + 1]]
+    dbc = floats[ints[W_DBC]:ints[W_DBC + 1]]
+    car_coef = floats[ints[W_CAR_COEF]:ints[W_CAR_COEF + 1]]
+    sum_inv_S = floats[ints[W_SUM_INV_S]:ints[W_SUM_INV_S + 1]]
+    inv_sum = floats[ints[W_INV_SUM]:ints[W_INV_SUM + 1]]
+    plain = floats[ints[W_PLAIN]:ints[W_PLAIN + 1]]
+    weighted = floats[ints[W_WEIGHTED]:ints[W_WEIGHTED + 1]]
+    centroid = floats[ints[W_CENTROID]:ints[W_CENTROID + 1]]
+    b1, b2 = scalars[WIDTH], scalars[HEIGHT]
     finite = True
     all_on = True
     for i in range(n):
         x[i], y[i] = boids[i, 0], boids[i, 1]
-        rb[i] = bp[i, RB]
-        on[i] = 1.0 if bp[i, BETA] > 0 else 0.0
+        rb[i] = boid_p[i, RB]
+        on[i] = 1.0 if boid_p[i, BETA] > 0 else 0.0
         finite = finite and np.isfinite(x[i]) and np.isfinite(y[i])
         all_on = all_on and on[i] > 0
     centroid[:] = 0.0  # 2 per swarm
     for i in range(n):
-        s = si[i]
-        centroid[2 * s] += bp[i, SWARM_WEIGHT] * x[i]
-        centroid[2 * s + 1] += bp[i, SWARM_WEIGHT] * y[i]
+        s = swarm_of[i]
+        centroid[2 * s] += boid_p[i, SWARM_WEIGHT] * x[i]
+        centroid[2 * s + 1] += boid_p[i, SWARM_WEIGHT] * y[i]
     ok = finite
     for i in range(n):
-        s = si[i]
+        s = swarm_of[i]
         ex, ey = x[i] - centroid[2 * s], y[i] - centroid[2 * s + 1]
         e[2 * i], e[2 * i + 1] = ex, ey
         R[i] = 0.5 * (ex * ex + ey * ey)
-        W = R[i] + sp[WEIGHT_FLOOR] if sp[WEIGHT_FLOOR] > 0 else R[i]  # the avoidance weight
-        Rb[i] = W * bp[i, BETA]
+        # the avoidance weight
+        W = R[i] + scalars[WEIGHT_FLOOR] if scalars[WEIGHT_FLOOR] > 0 else R[i]
+        Rb[i] = W * boid_p[i, BETA]
         total = 0.0
         grad_x = 0.0
         grad_y = 0.0
         for s_ in range(4):
-            eta = bp[i, ETA + s_]
+            eta = boid_p[i, ETA + s_]
             if eta > 0:
                 if s_ == 0:
                     wall = x[i] - rb[i]
@@ -539,24 +540,24 @@ def _boid_terms(cp, bp, si, sp, cars, boids, wf, wi, S_raw) -> tuple:
                     grad_y = ratio + grad_y
         wall_sum[i] = total
         wall_grad[2 * i], wall_grad[2 * i + 1] = grad_x, grad_y
-        sigma = bp[i, SIGMA]
+        sigma = boid_p[i, SIGMA]
         total = 0.0
         for k in range(m):
             dx, dy = x[i] - cars[k, 0], y[i] - cars[k, 1]
             dbc[2 * (i * m + k)], dbc[2 * (i * m + k) + 1] = dx, dy
-            rs = rb[i] + cp[k, RV]
+            rs = rb[i] + car_p[k, RV]
             S = 0.5 * ((dx * dx + dy * dy) - rs * rs)
             S_raw[i, k] = S
             inv = 0.0
             slope = 0.0
             if sigma > 0:
                 ok = ok and S > 0
-                if sp[AVOID_RANGE] > 0:
-                    inv, slope = _ranged(S, rs, sp[AVOID_RANGE])
+                if scalars[AVOID_RANGE] > 0:
+                    inv, slope = _ranged(S, rs, scalars[AVOID_RANGE])
                 else:
                     inv = 1.0 / S
             inv_S[i * m + k] = inv
-            if sp[AVOID_RANGE] > 0:
+            if scalars[AVOID_RANGE] > 0:
                 car_coef[i * m + k] = (W * sigma) * slope
             else:
                 car_coef[i * m + k] = ((W * sigma) * inv) * inv
@@ -566,17 +567,19 @@ def _boid_terms(cp, bp, si, sp, cars, boids, wf, wi, S_raw) -> tuple:
     if not finite:
         inv_sum[:], plain[:], weighted[:] = np.nan, np.nan, np.nan
         min_raw = np.nan
-    elif n and sp[RADIUS] > 0:
-        order, cell_of, close, start = _grid_arrays(wi, n)
-        min_q, min_raw = _near_pairs(n, x, y, rb, Rb, on, sp[RADIUS], sp[BAND], order, cell_of,
-                                     start, close, wf[wi[W_SORTED]:wi[W_SORTED + 1]], inv_sum,
-                                     plain, weighted)
+    elif n and scalars[RADIUS] > 0:
+        order, cell_of, close, start = _grid_arrays(ints, n)
+        min_q, min_raw = _near_pairs(n, x, y, rb, Rb, on, scalars[RADIUS], scalars[BAND], order,
+                                     cell_of, start, close,
+                                     floats[ints[W_SORTED]:ints[W_SORTED + 1]], inv_sum, plain,
+                                     weighted)
     elif n:
-        min_q, min_raw = _all_pairs(n, x, y, rb, Rb, on, all_on, wf[wi[W_TILE]:wi[W_TILE + 1]],
-                                    inv_sum, plain, weighted)
+        min_q, min_raw = _all_pairs(n, x, y, rb, Rb, on, all_on,
+                                    floats[ints[W_TILE]:ints[W_TILE + 1]], inv_sum, plain,
+                                    weighted)
     ok = ok and min_q > 0
     for i in range(n):
-        H[i] = (wall_sum[i] + bp[i, BETA] * inv_sum[i]) + bp[i, SIGMA] * sum_inv_S[i]
+        H[i] = (wall_sum[i] + boid_p[i, BETA] * inv_sum[i]) + boid_p[i, SIGMA] * sum_inv_S[i]
     return ok, min_raw
 
 
@@ -586,30 +589,30 @@ def _boid_terms(cp, bp, si, sp, cars, boids, wf, wi, S_raw) -> tuple:
 
 
 @njit(**HELPER)
-def _boid_gradients(bp, si, wf, wi, n, m, exact, paper) -> None:
+def _boid_gradients(boid_p, swarm_of, floats, ints, n, m, exact, paper) -> None:
     """Lx_i, Ly_i (n, 2) into `exact` (dL/db_i with the centroid coupling: docs/math.md,
     "Exact gradient", boid i) and into `paper` (the printed law: first factor
     gamma + sum beta/Q, factor 2 R beta/Q^2, no coupling term), each unless empty."""
-    R = wf[wi[W_R]:wi[W_R + 1]]
-    Rb = wf[wi[W_RB_BETA]:wi[W_RB_BETA + 1]]
-    e = wf[wi[W_E]:wi[W_E + 1]]
-    H = wf[wi[W_H]:wi[W_H + 1]]
-    wall_grad = wf[wi[W_WALL_GRAD]:wi[W_WALL_GRAD + 1]]
-    dbc = wf[wi[W_DBC]:wi[W_DBC + 1]]
-    car_coef = wf[wi[W_CAR_COEF]:wi[W_CAR_COEF + 1]]
-    inv_sum = wf[wi[W_INV_SUM]:wi[W_INV_SUM + 1]]
-    plain = wf[wi[W_PLAIN]:wi[W_PLAIN + 1]]
-    weighted = wf[wi[W_WEIGHTED]:wi[W_WEIGHTED + 1]]
-    mean = wf[wi[W_MEAN]:wi[W_MEAN + 1]]
-    floor = wf[wi[W_SP] + WEIGHT_FLOOR]
+    R = floats[ints[W_R]:ints[W_R + 1]]
+    Rb = floats[ints[W_RB_BETA]:ints[W_RB_BETA + 1]]
+    e = floats[ints[W_E]:ints[W_E + 1]]
+    H = floats[ints[W_H]:ints[W_H + 1]]
+    wall_grad = floats[ints[W_WALL_GRAD]:ints[W_WALL_GRAD + 1]]
+    dbc = floats[ints[W_DBC]:ints[W_DBC + 1]]
+    car_coef = floats[ints[W_CAR_COEF]:ints[W_CAR_COEF + 1]]
+    inv_sum = floats[ints[W_INV_SUM]:ints[W_INV_SUM + 1]]
+    plain = floats[ints[W_PLAIN]:ints[W_PLAIN + 1]]
+    weighted = floats[ints[W_WEIGHTED]:ints[W_WEIGHTED + 1]]
+    mean = floats[ints[W_MEAN]:ints[W_MEAN + 1]]
+    floor = floats[ints[W_SP] + WEIGHT_FLOOR]
     with_exact, with_paper = exact.shape[0] > 0, paper.shape[0] > 0
     if with_exact:
         mean[:] = 0.0
         for i in range(n):
-            s = si[i]
-            factor = bp[i, GAMMA] + H[i]
-            mean[2 * s] += bp[i, SWARM_WEIGHT] * (factor * e[2 * i])
-            mean[2 * s + 1] += bp[i, SWARM_WEIGHT] * (factor * e[2 * i + 1])
+            s = swarm_of[i]
+            factor = boid_p[i, GAMMA] + H[i]
+            mean[2 * s] += boid_p[i, SWARM_WEIGHT] * (factor * e[2 * i])
+            mean[2 * s + 1] += boid_p[i, SWARM_WEIGHT] * (factor * e[2 * i + 1])
     for i in range(n):
         W = R[i] + floor if floor > 0 else R[i]  # the avoidance weight R_i (+ r0)
         for c in range(2):
@@ -618,62 +621,64 @@ def _boid_gradients(bp, si, wf, wi, n, m, exact, paper) -> None:
             for k in range(m):
                 cars += car_coef[i * m + k] * dbc[2 * (i * m + k) + c]
             if with_exact:
-                value = (bp[i, GAMMA] + H[i]) * e[a] - mean[2 * si[i] + c]
+                value = (boid_p[i, GAMMA] + H[i]) * e[a] - mean[2 * swarm_of[i] + c]
                 value += W * wall_grad[a]
                 value -= Rb[i] * plain[a] + weighted[a]
                 exact[i, c] = value - cars
             if with_paper:
-                first = bp[i, GAMMA] + bp[i, BETA] * inv_sum[i]
+                first = boid_p[i, GAMMA] + boid_p[i, BETA] * inv_sum[i]
                 value = first * e[a] + W * wall_grad[a]
                 value -= (2.0 * Rb[i]) * plain[a]
                 paper[i, c] = value - cars
 
 
 @njit(**INLINE)
-def _car_gradients(cp, cars, wf, wi, M_raw, n, m, f, g, paper_f) -> None:
+def _car_gradients(car_p, cars, floats, ints, M_raw, n, m, f, g, paper_f) -> None:
     """f (m, 3) = the exact f_k1, f_k2, f_k3 = dL/d(x, y, theta) and g (m, 2) = g_k1, g_k2
     (docs/math.md, "The exact gradient", car k); unless empty, `paper_f` = the printed f_k1, f_k2
     (no boid terms, coefficient (G_k + G_l) varphi_k / M_kl^2) and f_k3 = 0."""
-    WV = wf[wi[W_WV]:wi[W_WV + 1]]
-    U = wf[wi[W_U]:wi[W_U + 1]]
-    K = wf[wi[W_K]:wi[W_K + 1]]
-    G = wf[wi[W_G]:wi[W_G + 1]]
-    dp3 = wf[wi[W_DP3]:wi[W_DP3 + 1]]
-    dbc = wf[wi[W_DBC]:wi[W_DBC + 1]]
-    car_coef = wf[wi[W_CAR_COEF]:wi[W_CAR_COEF + 1]]
-    boid_sums = wf[wi[W_CAR_BOIDS]:wi[W_CAR_BOIDS + 1]]  # sum_i R_i sigma_i / S_ik^2 (b_i - p_k)
+    WV = floats[ints[W_WV]:ints[W_WV + 1]]
+    U = floats[ints[W_U]:ints[W_U + 1]]
+    K = floats[ints[W_K]:ints[W_K + 1]]
+    G = floats[ints[W_G]:ints[W_G + 1]]
+    dp3 = floats[ints[W_DP3]:ints[W_DP3 + 1]]
+    dbc = floats[ints[W_DBC]:ints[W_DBC + 1]]
+    car_coef = floats[ints[W_CAR_COEF]:ints[W_CAR_COEF + 1]]
+    # sum_i R_i sigma_i / S_ik^2 (b_i - p_k)
+    boid_sums = floats[ints[W_CAR_BOIDS]:ints[W_CAR_BOIDS + 1]]
     boid_sums[:] = 0.0
     for i in range(n):  # one pass in memory order; each sum still runs over i = 0..n-1
         for k in range(m):
             boid_sums[2 * k] += car_coef[i * m + k] * dbc[2 * (i * m + k)]
             boid_sums[2 * k + 1] += car_coef[i * m + k] * dbc[2 * (i * m + k) + 1]
     with_paper = paper_f.shape[0] > 0
-    car_range = wf[wi[W_SP] + CAR_RANGE]
+    car_range = floats[ints[W_SP] + CAR_RANGE]
     for k in range(m):
         pull = 1.0  # dV/dp = dG/dp = pull (p - target): 1, or 1 / sqrt(1 + d^2 / c^2)
-        if cp[k, CRUISE] > 0:
+        if car_p[k, CRUISE] > 0:
             d_sq = dp3[3 * k] * dp3[3 * k] + dp3[3 * k + 1] * dp3[3 * k + 1]
-            pull = 1.0 / np.sqrt(1.0 + d_sq / (cp[k, CRUISE] * cp[k, CRUISE]))
+            pull = 1.0 / np.sqrt(1.0 + d_sq / (car_p[k, CRUISE] * car_p[k, CRUISE]))
         for c in range(2):
             low = high = 0.0  # tau_k(c+1) / WV^2 and tau_k(c+3) / WV^2, 0 when switched off
-            if cp[k, TAU + c] > 0:
-                low = cp[k, TAU + c] / (WV[4 * k + c] * WV[4 * k + c])
-            if cp[k, TAU + c + 2] > 0:
-                high = cp[k, TAU + c + 2] / (WV[4 * k + c + 2] * WV[4 * k + c + 2])
+            if car_p[k, TAU + c] > 0:
+                low = car_p[k, TAU + c] / (WV[4 * k + c] * WV[4 * k + c])
+            if car_p[k, TAU + c + 2] > 0:
+                high = car_p[k, TAU + c + 2] / (WV[4 * k + c + 2] * WV[4 * k + c + 2])
             base = dp3[3 * k + c] * (pull * (1.0 + K[k])) + G[k] * (high - low)
             exact_pairs = 0.0
             paper_pairs = 0.0
             for l in range(m):
-                if l != k and cp[k, VARPHI] + cp[l, VARPHI] > 0:
+                if l != k and car_p[k, VARPHI] + car_p[l, VARPHI] > 0:
                     M = M_raw[k, l]
                     d = cars[k, c] - cars[l, c]
+                    weight = G[k] * car_p[k, VARPHI] + G[l] * car_p[l, VARPHI]
                     if car_range > 0:  # -psi'(M) in place of 1/M^2
-                        slope = _ranged(M, cp[k, RV] + cp[l, RV], car_range)[1]
-                        exact_pairs += ((G[k] * cp[k, VARPHI] + G[l] * cp[l, VARPHI]) * slope) * d
-                        paper_pairs += (((G[k] + G[l]) * cp[k, VARPHI]) * slope) * d
+                        slope = _ranged(M, car_p[k, RV] + car_p[l, RV], car_range)[1]
+                        exact_pairs += (weight * slope) * d
+                        paper_pairs += (((G[k] + G[l]) * car_p[k, VARPHI]) * slope) * d
                         continue
-                    exact_pairs += ((G[k] * cp[k, VARPHI] + G[l] * cp[l, VARPHI]) / (M * M)) * d
-                    paper_pairs += (((G[k] + G[l]) * cp[k, VARPHI]) / (M * M)) * d
+                    exact_pairs += (weight / (M * M)) * d
+                    paper_pairs += (((G[k] + G[l]) * car_p[k, VARPHI]) / (M * M)) * d
             f[k, c] = (base - exact_pairs) + boid_sums[2 * k + c]
             if with_paper:
                 paper_f[k, c] = base - paper_pairs
@@ -681,12 +686,12 @@ def _car_gradients(cp, cars, wf, wi, M_raw, n, m, f, g, paper_f) -> None:
         if with_paper:
             paper_f[k, 2] = 0.0
         for u in range(2):
-            xi = cp[k, XI + u]
+            xi = car_p[k, XI + u]
             g[k, u] = 1.0 + (G[k] * xi) / (U[2 * k + u] * U[2 * k + u]) if xi > 0 else 1.0
 
 
 @njit(**INLINE)
-def _car_laws(cp, cars, f, g, sigma, circulation) -> None:
+def _car_laws(car_p, cars, f, g, sigma, circulation) -> None:
     """sigma1 = -(delta1 v + f1 cos th + f2 sin th)/g1,
     sigma2 = -(delta2 w + (L/2)(f2 cos th - f1 sin th) + f3)/g2 (docs/math.md, control laws);
     with a circulation c > 0 plus c (-w / g1, v / g2), which leaves dL/dt unchanged; with
@@ -694,17 +699,17 @@ def _car_laws(cp, cars, f, g, sigma, circulation) -> None:
     for k in range(cars.shape[0]):
         th, v, w = cars[k, 2], cars[k, 3], cars[k, 4]
         cos, sin = np.cos(th), np.sin(th)
-        sigma[k, 0] = -((cp[k, DELTA] * v + f[k, 0] * cos) + f[k, 1] * sin) / g[k, 0]
-        sigma[k, 1] = -((cp[k, DELTA + 1] * w + cp[k, HALF_LENGTH] * (f[k, 1] * cos
+        sigma[k, 0] = -((car_p[k, DELTA] * v + f[k, 0] * cos) + f[k, 1] * sin) / g[k, 0]
+        sigma[k, 1] = -((car_p[k, DELTA + 1] * w + car_p[k, HALF_LENGTH] * (f[k, 1] * cos
                                                                      - f[k, 0] * sin))
                         + f[k, 2]) / g[k, 1]
         if circulation > 0:
             sigma[k, 0] -= circulation * w / g[k, 0]
             sigma[k, 1] += circulation * v / g[k, 1]
-        rate = cp[k, GUARD_RATE]
+        rate = car_p[k, GUARD_RATE]
         if rate > 0:  # `speed_guard`: limited on the side of the motion (options.guard_sigma)
             for u in range(2):
-                speed, cap = cars[k, 3 + u], cp[k, GUARD + u]
+                speed, cap = cars[k, 3 + u], car_p[k, GUARD + u]
                 if speed >= 0:
                     sigma[k, u] = min(sigma[k, u], (cap - speed) * rate)
                 else:
@@ -712,13 +717,13 @@ def _car_laws(cp, cars, f, g, sigma, circulation) -> None:
 
 
 @njit(**HELPER)
-def car_derivative(cp, cars, sigma, out) -> None:
+def car_derivative(car_p, cars, sigma, out) -> None:
     """Eq. (1): x' = v cos th - (L/2) w sin th, y' = v sin th + (L/2) w cos th, th' = w,
     v' = sigma1, w' = sigma2; cars, out (m, 5), sigma (m, 2)."""
     for k in range(cars.shape[0]):
         th, v, w = cars[k, 2], cars[k, 3], cars[k, 4]
         cos, sin = np.cos(th), np.sin(th)
-        lever = cp[k, HALF_LENGTH] * w
+        lever = car_p[k, HALF_LENGTH] * w
         out[k, 0] = v * cos - lever * sin
         out[k, 1] = v * sin + lever * cos
         out[k, 2] = w
@@ -727,31 +732,32 @@ def car_derivative(cp, cars, sigma, out) -> None:
 
 
 @njit(**INLINE)
-def car_params(wf, wi, m) -> tuple:
+def car_params(floats, ints, m) -> tuple:
     """The packed cars' columns (m, CAR_COLUMNS), and whether the steering limit clips
     (`controller.steering_limit: clip`)."""
-    return wf[wi[W_CP]:wi[W_CP + 1]].reshape((m, CAR_COLUMNS)), wf[wi[W_SP] + CLIP] > 0
+    return (floats[ints[W_CP]:ints[W_CP + 1]].reshape((m, CAR_COLUMNS)),
+            floats[ints[W_SP] + CLIP] > 0)
 
 
 @njit(**INLINE)
-def car_motion(cp, clip, cars, sigma, out) -> None:
+def car_motion(car_p, clip, cars, sigma, out) -> None:
     """`Controller.car_motion` into out (m, 5): eq. (1), or under `clip` the steering-limited
     motion (steering.py)."""
     if clip:
-        steering_limited_car_derivative(cp[:, KAPPA], cp[:, HALF_LENGTH], cars, sigma, out)
+        steering_limited_car_derivative(car_p[:, KAPPA], car_p[:, HALF_LENGTH], cars, sigma, out)
     else:
-        car_derivative(cp, cars, sigma, out)
+        car_derivative(car_p, cars, sigma, out)
 
 
 @njit(**INLINE)
-def project_steering(cp, clip, cars) -> None:
+def project_steering(car_p, clip, cars) -> None:
     """`Controller.project_steering` in place: under `clip` w onto |w| <= kappa_max |v|."""
     if clip:
-        project_steering_into(cp[:, KAPPA], cars)
+        project_steering_into(car_p[:, KAPPA], cars)
 
 
 @njit(**INLINE)
-def _chain_rule(cp, clip, cars, f, g, sigma, grad, vel) -> float:
+def _chain_rule(car_p, clip, cars, f, g, sigma, grad, vel) -> float:
     """dL/dt = grad L . x': x' from eq. (1) under `sigma` (the steering-limited motion under
     `clip`), the boids' from eq. (3) under `vel`; (sum over the cars' pose and speed terms)
     + sum over the boids' terms."""
@@ -761,9 +767,9 @@ def _chain_rule(cp, clip, cars, f, g, sigma, grad, vel) -> float:
         th, v, w = cars[k, 2], cars[k, 3], cars[k, 4]
         w_eff, w_dot = w, sigma[k, 1]  # eq. (1); the steering-limited motion under clip
         if clip:
-            w_eff, w_dot = limited_rates(cp[k, KAPPA], v, w, sigma[k, 0], sigma[k, 1])
+            w_eff, w_dot = limited_rates(car_p[k, KAPPA], v, w, sigma[k, 0], sigma[k, 1])
         cos, sin = np.cos(th), np.sin(th)
-        lever = cp[k, HALF_LENGTH] * w_eff
+        lever = car_p[k, HALF_LENGTH] * w_eff
         chain += f[k, 0] * (v * cos - lever * sin)
         chain += f[k, 1] * (v * sin + lever * cos)
         chain += f[k, 2] * w_eff
@@ -776,128 +782,130 @@ def _chain_rule(cp, clip, cars, f, g, sigma, grad, vel) -> float:
 
 
 @njit(**HELPER)
-def _shapes_ok(wi, cars, boids) -> bool:
+def _shapes_ok(ints, cars, boids) -> bool:
     """Whether cars is (m, 5) and boids (n, 2) for the packed controller."""
-    return (cars.shape[0] == wi[M_AT] and cars.shape[1] == 5 and boids.shape[0] == wi[N_AT]
+    return (cars.shape[0] == ints[M_AT] and cars.shape[1] == 5 and boids.shape[0] == ints[N_AT]
             and boids.shape[1] == 2)
 
 
 @njit(**JIT)
-def evaluate_into(wf, wi, cars, boids, rows, f, nm) -> bool:
+def evaluate_into(floats, ints, cars, boids, rows, f, nm) -> bool:
     """One evaluation (docs/math.md, every section): into `rows` L, dL/dt (the exact gradient
     dotted with the state derivative the mode's laws give, along the steering-limited motion
-    under sp[CLIP]), min Q over all pairs, in_domain,
+    under scalars[CLIP]), min Q over all pairs, in_domain,
     sigma, boid_vel, g, boid_grad (the exact gradient; `row_offsets`), into `f` the exact
     f, into `nm` S_raw over M_raw. False, and nothing computed, when a shape is wrong."""
-    m, n, cp, bp, si, sp = _params(wf, wi)
+    m, n, car_p, boid_p, swarm_of, scalars = _params(floats, ints)
     r_sigma, r_vel, r_g, r_grad, r_end = row_offsets(n, m)
-    if not (_shapes_ok(wi, cars, boids) and rows.shape[0] == r_end and f.shape[0] == m
+    if not (_shapes_ok(ints, cars, boids) and rows.shape[0] == r_end and f.shape[0] == m
             and nm.shape[0] == n + m and nm.shape[1] == m):
         return False
     sigma, vel, g, grad = rows[r_sigma:r_vel], rows[r_vel:r_g], rows[r_g:r_grad], \
         rows[r_grad:r_end]
     M_raw = nm[n:]
-    car_ok = _car_terms(cp, sp, cars, wf, wi, M_raw)
-    boid_ok, min_raw = _boid_terms(cp, bp, si, sp, cars, boids, wf, wi, nm[:n])
-    exact = sp[EXACT] > 0
+    car_ok = _car_terms(car_p, scalars, cars, floats, ints, M_raw)
+    boid_ok, min_raw = _boid_terms(car_p, boid_p, swarm_of, scalars, cars, boids, floats, ints,
+                                   nm[:n])
+    exact = scalars[EXACT] > 0
     law_f, law_grad = f, grad
     if not exact:
-        law_f = wf[wi[W_PAPER_F]:wi[W_PAPER_F + 1]].reshape((m, 3))
-        law_grad = wf[wi[W_LAW]:wi[W_LAW + 1]].reshape((n, 2))
-    _car_gradients(cp, cars, wf, wi, M_raw, n, m, f, g, f[:0] if exact else law_f)
-    _boid_gradients(bp, si, wf, wi, n, m, grad, grad[:0] if exact else law_grad)
-    _car_laws(cp, cars, law_f, g, sigma, sp[CIRCULATION])
+        law_f = floats[ints[W_PAPER_F]:ints[W_PAPER_F + 1]].reshape((m, 3))
+        law_grad = floats[ints[W_LAW]:ints[W_LAW + 1]].reshape((n, 2))
+    _car_gradients(car_p, cars, floats, ints, M_raw, n, m, f, g, f[:0] if exact else law_f)
+    _boid_gradients(boid_p, swarm_of, floats, ints, n, m, grad, grad[:0] if exact else law_grad)
+    _car_laws(car_p, cars, law_f, g, sigma, scalars[CIRCULATION])
     for i in range(n):
-        vel[i, 0] = -bp[i, ALPHA] * law_grad[i, 0]
-        vel[i, 1] = -bp[i, ALPHA + 1] * law_grad[i, 1]
-    K = wf[wi[W_K]:wi[W_K + 1]]
-    G = wf[wi[W_G]:wi[W_G + 1]]
-    V = wf[wi[W_V]:wi[W_V + 1]]
-    R = wf[wi[W_R]:wi[W_R + 1]]
-    H = wf[wi[W_H]:wi[W_H + 1]]
+        vel[i, 0] = -boid_p[i, ALPHA] * law_grad[i, 0]
+        vel[i, 1] = -boid_p[i, ALPHA + 1] * law_grad[i, 1]
+    K = floats[ints[W_K]:ints[W_K + 1]]
+    G = floats[ints[W_G]:ints[W_G + 1]]
+    V = floats[ints[W_V]:ints[W_V + 1]]
+    R = floats[ints[W_R]:ints[W_R + 1]]
+    H = floats[ints[W_H]:ints[W_H + 1]]
     car_L = 0.0
     for k in range(m):
         car_L += V[k] + G[k] * K[k]
     boid_L = 0.0
     for i in range(n):
-        boid_L += R[i] * (bp[i, GAMMA] + H[i])
-        if sp[WEIGHT_FLOOR] > 0:  # L's avoidance part weighted by R_i + r0
-            boid_L += sp[WEIGHT_FLOOR] * H[i]
+        boid_L += R[i] * (boid_p[i, GAMMA] + H[i])
+        if scalars[WEIGHT_FLOOR] > 0:  # L's avoidance part weighted by R_i + r0
+            boid_L += scalars[WEIGHT_FLOOR] * H[i]
     rows[0, 0] = boid_L + car_L
-    rows[0, 1] = _chain_rule(cp, sp[CLIP] > 0, cars, f, g, sigma, grad, vel)
+    rows[0, 1] = _chain_rule(car_p, scalars[CLIP] > 0, cars, f, g, sigma, grad, vel)
     rows[1, 0], rows[1, 1] = min_raw, 1.0 if car_ok and boid_ok else 0.0
     return True
 
 
 @njit(**JIT)
-def boid_velocity_into(wf, wi, cars, boids, vel) -> int:
+def boid_velocity_into(floats, ints, cars, boids, vel) -> int:
     """The boid law vb = -alpha Lx of the mode (eq. 3), the cars held at `cars`, into vel
     (n, 2). Returns 1 when the boids' own barriers WB, Q, S hold (the cars' terms are
     ignored), 0 when not, BAD_SHAPE for mismatched arrays."""
-    m, n, cp, bp, si, sp = _params(wf, wi)
-    if not (_shapes_ok(wi, cars, boids) and vel.shape[0] == n):
+    m, n, car_p, boid_p, swarm_of, scalars = _params(floats, ints)
+    if not (_shapes_ok(ints, cars, boids) and vel.shape[0] == n):
         return BAD_SHAPE
-    ok, _ = _boid_terms(cp, bp, si, sp, cars, boids, wf, wi,
-                        wf[wi[W_S]:wi[W_S + 1]].reshape((n, m)))
-    exact = sp[EXACT] > 0
-    _boid_gradients(bp, si, wf, wi, n, m, vel if exact else vel[:0], vel[:0] if exact else vel)
+    ok, _ = _boid_terms(car_p, boid_p, swarm_of, scalars, cars, boids, floats, ints,
+                        floats[ints[W_S]:ints[W_S + 1]].reshape((n, m)))
+    exact = scalars[EXACT] > 0
+    _boid_gradients(boid_p, swarm_of, floats, ints, n, m, vel if exact else vel[:0],
+                    vel[:0] if exact else vel)
     for i in range(n):
-        vel[i, 0] = -bp[i, ALPHA] * vel[i, 0]
-        vel[i, 1] = -bp[i, ALPHA + 1] * vel[i, 1]
+        vel[i, 0] = -boid_p[i, ALPHA] * vel[i, 0]
+        vel[i, 1] = -boid_p[i, ALPHA + 1] * vel[i, 1]
     return 1 if ok else 0
 
 
 @njit(**JIT)
-def barriers_hold(wf, wi, cars, boids) -> int:
+def barriers_hold(floats, ints, cars, boids) -> int:
     """1 when every switched-on WB, Q and S is > 0 (NaN counts as broken), else 0 (BAD_SHAPE
     for mismatched arrays): signs only, no reciprocals and no gradient, the cheap check after
     a boid step."""
-    m, n, cp, bp, _, sp = _params(wf, wi)
-    if not _shapes_ok(wi, cars, boids):
+    m, n, car_p, boid_p, _, scalars = _params(floats, ints)
+    if not _shapes_ok(ints, cars, boids):
         return BAD_SHAPE
-    b1, b2 = sp[WIDTH], sp[HEIGHT]
-    x = wf[wi[W_X]:wi[W_X + 1]]
-    y = wf[wi[W_Y]:wi[W_Y + 1]]
-    rb = wf[wi[W_RB]:wi[W_RB + 1]]
-    on = wf[wi[W_ON]:wi[W_ON + 1]]
+    b1, b2 = scalars[WIDTH], scalars[HEIGHT]
+    x = floats[ints[W_X]:ints[W_X + 1]]
+    y = floats[ints[W_Y]:ints[W_Y + 1]]
+    rb = floats[ints[W_RB]:ints[W_RB + 1]]
+    on = floats[ints[W_ON]:ints[W_ON + 1]]
     all_on = True
     for i in range(n):
-        x[i], y[i], rb[i] = boids[i, 0], boids[i, 1], bp[i, RB]
-        on[i] = 1.0 if bp[i, BETA] > 0 else 0.0
+        x[i], y[i], rb[i] = boids[i, 0], boids[i, 1], boid_p[i, RB]
+        on[i] = 1.0 if boid_p[i, BETA] > 0 else 0.0
         all_on = all_on and on[i] > 0
         if not (np.isfinite(x[i]) and np.isfinite(y[i])):
             return 0
         walls = (x[i] - rb[i], y[i] - rb[i], (b1 - x[i]) - rb[i], (b2 - y[i]) - rb[i])
         for s in range(4):
-            if bp[i, ETA + s] > 0 and not walls[s] > 0:
+            if boid_p[i, ETA + s] > 0 and not walls[s] > 0:
                 return 0
-        if bp[i, SIGMA] > 0:
+        if boid_p[i, SIGMA] > 0:
             for k in range(m):
                 dx, dy = x[i] - cars[k, 0], y[i] - cars[k, 1]
-                rs = rb[i] + cp[k, RV]
+                rs = rb[i] + car_p[k, RV]
                 if not 0.5 * ((dx * dx + dy * dy) - rs * rs) > 0:
                     return 0
     if n < 2:
         return 1
-    if sp[RADIUS] > 0:
-        order, cell_of, close, start = _grid_arrays(wi, n)
-        none = wf[:0]
-        min_q, _ = _near_pairs(n, x, y, rb, wf[wi[W_RB_BETA]:wi[W_RB_BETA + 1]], on, sp[RADIUS],
-                               sp[BAND], order, cell_of, start, close,
-                               wf[wi[W_SORTED]:wi[W_SORTED + 1]], none, none, none)
+    if scalars[RADIUS] > 0:
+        order, cell_of, close, start = _grid_arrays(ints, n)
+        none = floats[:0]
+        min_q, _ = _near_pairs(n, x, y, rb, floats[ints[W_RB_BETA]:ints[W_RB_BETA + 1]], on,
+                               scalars[RADIUS], scalars[BAND], order, cell_of, start, close,
+                               floats[ints[W_SORTED]:ints[W_SORTED + 1]], none, none, none)
     else:
-        min_q = _all_pairs_min(n, x, y, rb, on, all_on, wf[wi[W_TILE]:wi[W_TILE + 1]])
+        min_q = _all_pairs_min(n, x, y, rb, on, all_on, floats[ints[W_TILE]:ints[W_TILE + 1]])
     return 1 if min_q > 0 else 0
 
 
 @njit(**JIT)
-def chain_rule_dLdt(wf, wi, cars, f, g, grad, sigma, vel) -> float:
+def chain_rule_dLdt(floats, ints, cars, f, g, grad, sigma, vel) -> float:
     """dL/dt under another sigma (m, 2) than the law's (`Controller.dLdt_under`): the chain
     rule of evaluate_into on an evaluation's exact f (m, 3), g (m, 2) and boid gradient
     (n, 2), the boids under `vel` (n, 2). NaN for mismatched arrays."""
-    m, n, cp, _, _, sp = _params(wf, wi)
+    m, n, car_p, _, _, scalars = _params(floats, ints)
     if not (cars.shape[0] == m and cars.shape[1] == 5 and f.shape[0] == m and g.shape[0] == m
             and sigma.shape[0] == m and sigma.shape[1] == 2 and grad.shape[0] == n
             and vel.shape[0] == n):
         return np.nan
-    return _chain_rule(cp, sp[CLIP] > 0, cars, f, g, sigma, grad, vel)
+    return _chain_rule(car_p, scalars[CLIP] > 0, cars, f, g, sigma, grad, vel)

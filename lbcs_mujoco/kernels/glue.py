@@ -2,7 +2,7 @@
 state readout, each one call per control step, the contact scan's common case, and the
 boid-boid clearance sampled at the record times.
 
-    code, boid_walls = monitor_step(params, sp, boid_radius, acc, counts, last, car_state,
+    code, boid_walls = monitor_step(params, scalars, boid_radius, acc, counts, last, car_state,
                                     boid_pos, S_raw, M_raw, min_Q, t, last_t, boid_walls,
                                     steer_in, compute_steer, steer, command)
     finite = read_cars(qpos, qvel, adr, geometry, theta, state, slip, max_slip, max_residual,
@@ -16,7 +16,7 @@ mujoco_backend.CarReadout.read, `_position_law_residual` and `_AccelerationTrack
 the first test of ContactLog.update; Monitor.sample's k nearest neighbours, found on a grid
 instead of a KD-tree). Minima and maxima follow np.minimum / np.maximum, a NaN
 on either side giving NaN. The wrappers (monitor.CompiledMonitor, readout.CompiledReadout)
-own the arrays; the tolerances and speeds of monitor.py come in `sp` at run time, so a cached
+own the arrays; the tolerances and speeds of monitor.py come in `scalars` at run time, so a cached
 kernel never keeps an old constant.
 """
 
@@ -40,7 +40,7 @@ COUNT_ROWS = 3
 P_RADIUS, P_V_MAX, P_W_MAX, P_PHI_MAX, P_WHEELBASE, P_TARGET_X, P_TARGET_Y, P_TOLERANCE = \
     range(8)
 PARAM_ROWS = 8
-# Entries of `sp`: workspace, then monitor.py's constants.
+# Entries of `scalars`: workspace, then monitor.py's constants.
 S_WIDTH, S_HEIGHT, S_HOLD_SPEED, S_STEER_TOLERANCE, S_DISCOMFORT, S_STALL_SPEED, \
     S_STANDSTILL = range(7)
 SCALARS = 7
@@ -76,7 +76,7 @@ def _wall(x: float, y: float, r: float, width: float, height: float) -> float:
 
 
 @njit(**JIT)
-def monitor_step(params, sp, boid_radius, acc, counts, last, car_state, boid_pos, S_raw, M_raw,
+def monitor_step(params, scalars, boid_radius, acc, counts, last, car_state, boid_pos, S_raw, M_raw,
                  min_Q, t, last_t, boid_walls, steer_in, compute_steer, steer, command):
     """One control step of the monitor, in place (monitor.Monitor.update). Per car k:
 
@@ -97,8 +97,8 @@ def monitor_step(params, sp, boid_radius, acc, counts, last, car_state, boid_pos
     (code, boid_walls): code has TOUCHING when a WB_is <= 0 or not min_Q > 0, COMMAND_FINITE
     when every command entry is finite."""
     m, n = car_state.shape[0], boid_pos.shape[0]
-    width, height = sp[S_WIDTH], sp[S_HEIGHT]
-    hold, tolerance = sp[S_HOLD_SPEED], sp[S_STEER_TOLERANCE]
+    width, height = scalars[S_WIDTH], scalars[S_HEIGHT]
+    hold, tolerance = scalars[S_HOLD_SPEED], scalars[S_STEER_TOLERANCE]
     above, below = 1.0 + tolerance, 1.0 - tolerance
     code = COMMAND_FINITE
     for k in range(command.shape[0]):
@@ -130,7 +130,7 @@ def monitor_step(params, sp, boid_radius, acc, counts, last, car_state, boid_pos
         else:
             s = steer_in[k]
         steer[k] = s
-        ratio = abs(s) / params[P_PHI_MAX, k] if abs(v) >= sp[S_STANDSTILL] else 0.0
+        ratio = abs(s) / params[P_PHI_MAX, k] if abs(v) >= scalars[S_STANDSTILL] else 0.0
         acc[MAX_STEER, k] = _max(acc[MAX_STEER, k], ratio)
         counts[VIOLATED, k] += 1 if ratio > above else 0
         counts[AT_LIMIT, k] += 1 if ratio >= below else 0
@@ -144,8 +144,8 @@ def monitor_step(params, sp, boid_radius, acc, counts, last, car_state, boid_pos
             acc[PATH, k] += math.hypot(px - last[k, 0], py - last[k, 1])
             rate_v, rate_w = (v - last[k, 3]) / dt, (w - last[k, 4]) / dt
             acc[EFFORT, k] += (rate_v * rate_v + rate_w * rate_w) * dt
-            acc[STALL, k] += dt * (1.0 if (abs(v) < sp[S_STALL_SPEED] and outside) else 0.0)
-        counts[CLOSE, k] += 1 if nearest < sp[S_DISCOMFORT] else 0
+            acc[STALL, k] += dt * (1.0 if (abs(v) < scalars[S_STALL_SPEED] and outside) else 0.0)
+        counts[CLOSE, k] += 1 if nearest < scalars[S_DISCOMFORT] else 0
         for c in range(5):
             last[k, c] = car_state[k, c]
     if n > 0:

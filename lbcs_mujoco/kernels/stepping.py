@@ -1,15 +1,15 @@
 """One control period of RK4 with its recursive halving, each as a single compiled call: the
 compiled twins of `rk4.IdealStepper` and `rk4.BoidStepper`.
 
-    status, splits = ideal_step(wf, wi, cars, boids, sigma, vel, L, h, check_lyapunov,
+    status, splits = ideal_step(floats, ints, cars, boids, sigma, vel, L, h, check_lyapunov,
                                 max_depth, roundoff, work, out_cars, out_boids, rows, f, nm)
-    status, splits = boid_step(wf, wi, cars, boids, vel, has_vel, h, max_depth, work, out)
+    status, splits = boid_step(floats, ints, cars, boids, vel, has_vel, h, max_depth, work, out)
 
 The rules are integration/rk4.py's: a step whose stages or result leave the domain (or, with
 `check_lyapunov`, whose result raises L by more than `roundoff` relative) is split into two
 halves, recursively to `max_depth`; there a candidate inside the domain is accepted, one
 outside it is returned with status FAILED so that the caller can name the broken term. The
-recursion runs as a stack of pending (h, depth) intervals, in the same order. `wf`, `wi` are
+recursion runs as a stack of pending (h, depth) intervals, in the same order. `floats`, `ints` are
 the controller's packed arrays (evaluation.py), `work` a float array of `*_work_size`.
 """
 
@@ -63,9 +63,9 @@ def _copy_evaluation(source, target) -> None:
 
 
 @njit(**INLINE)
-def _evaluate(wf, wi, x, b, ev) -> bool:
+def _evaluate(floats, ints, x, b, ev) -> bool:
     """evaluate_into(x, b) into ev = (rows, f, nm); whether the state is in the domain."""
-    evaluation.evaluate_into(wf, wi, x, b, ev[0], ev[1], ev[2])
+    evaluation.evaluate_into(floats, ints, x, b, ev[0], ev[1], ev[2])
     return ev[0][1, 1] > 0
 
 
@@ -114,33 +114,33 @@ def _rk4_update(y, k, stage, h, out) -> None:
 
 
 @njit(**INLINE)
-def _rk4_ideal(wf, wi, x, b, ev, h, xs, bs, kx, kb, x_new, b_new, ev_stage, ev_new) -> bool:
+def _rk4_ideal(floats, ints, x, b, ev, h, xs, bs, kx, kb, x_new, b_new, ev_stage, ev_new) -> bool:
     """Classic RK4 on eq. (1)+(3) from (x, b), whose evaluation `ev` gives k1; under the
     packed steering limit (CLIP) each stage's car motion is the steering-limited one and the
     result's w is projected onto |w| <= kappa_max |v| (`rk4.IdealStepper`). True: the
     result is in (x_new, b_new, ev_new); False: a stage left the domain, and the candidate
     is that stage, in (xs, bs, ev_stage)."""
     m, n = x.shape[0], b.shape[0]
-    cp, clip = car_params(wf, wi, m)
+    car_p, clip = car_params(floats, ints, m)
     r_sigma, r_vel, r_g = evaluation.row_offsets(n, m)[:3]
     for stage in range(4):
         rows = ev[0] if stage == 0 else ev_stage[0]
-        car_motion(cp, clip, x if stage == 0 else xs, rows[r_sigma:r_vel], kx[stage])
+        car_motion(car_p, clip, x if stage == 0 else xs, rows[r_sigma:r_vel], kx[stage])
         kb[stage] = rows[r_vel:r_g]
         final = stage == 3
         target_x, target_b = (x_new, b_new) if final else (xs, bs)
         _rk4_update(x, kx, stage, h, target_x)
         _rk4_update(b, kb, stage, h, target_b)
         if final:
-            project_steering(cp, clip, target_x)
-        inside = _evaluate(wf, wi, target_x, target_b, ev_new if final else ev_stage)
+            project_steering(car_p, clip, target_x)
+        inside = _evaluate(floats, ints, target_x, target_b, ev_new if final else ev_stage)
         if not (final or inside):
             return False
     return True
 
 
 @njit(**JIT)
-def ideal_step(wf, wi, cars, boids, sigma, vel, L, h, check_lyapunov, max_depth, roundoff,
+def ideal_step(floats, ints, cars, boids, sigma, vel, L, h, check_lyapunov, max_depth, roundoff,
                work, out_cars, out_boids, rows, f, nm) -> tuple:
     """One control period of `rk4.IdealStepper` (eq. (1)+(3), RK4 with halving) from
     (cars, boids), whose evaluation's sigma, boid velocity and L are given. The end state goes
@@ -149,7 +149,7 @@ def ideal_step(wf, wi, cars, boids, sigma, vel, L, h, check_lyapunov, max_depth,
     BAD_SHAPE for mismatched arrays."""
     m, n = cars.shape[0], boids.shape[0]
     r_sigma, r_vel, r_g = evaluation.row_offsets(n, m)[:3]
-    if not (m == wi[M_AT] and n == wi[N_AT] and cars.shape[1] == 5 and boids.shape[1] == 2
+    if not (m == ints[M_AT] and n == ints[N_AT] and cars.shape[1] == 5 and boids.shape[1] == 2
             and sigma.shape[0] == m and sigma.shape[1] == 2 and vel.shape[0] == n
             and vel.shape[1] == 2 and out_cars.shape[0] == m and out_boids.shape[0] == n):
         return BAD_SHAPE, 0
@@ -176,7 +176,7 @@ def ideal_step(wf, wi, cars, boids, sigma, vel, L, h, check_lyapunov, max_depth,
     top, splits = 1, 0
     while top:
         top, dt, depth = _pop(pending_h, pending_depth, top)
-        finished = _rk4_ideal(wf, wi, x, b, ev, dt, xs, bs, kx, kb, x_new, b_new, ev_stage,
+        finished = _rk4_ideal(floats, ints, x, b, ev, dt, xs, bs, kx, kb, x_new, b_new, ev_stage,
                               ev_new)
         cand_x, cand_b, cand = (x_new, b_new, ev_new) if finished else (xs, bs, ev_stage)
         inside = cand[0][1, 1] > 0
@@ -201,15 +201,15 @@ def ideal_step(wf, wi, cars, boids, sigma, vel, L, h, check_lyapunov, max_depth,
 
 
 @njit(**JIT)
-def boid_step(wf, wi, cars, boids, vel, has_vel, h, max_depth, work, out) -> tuple:
+def boid_step(floats, ints, cars, boids, vel, has_vel, h, max_depth, work, out) -> tuple:
     """One control period of `rk4.BoidStepper`: RK4 on eq. (3) alone, the cars held at
     `cars`, halving when a stage breaks the boids' own barriers (WB, Q, S) or the result does
     (checked by sign only). `vel` is the boid law at `boids` when `has_vel`. `out` (n, 2)
     receives the boids at the end (status OK) or the candidate that broke a barrier (FAILED).
     Returns (status, halvings); status BAD_SHAPE for mismatched arrays."""
     n = boids.shape[0]
-    if not (n == wi[N_AT] and boids.shape[1] == 2 and vel.shape[0] == n and vel.shape[1] == 2
-            and out.shape[0] == n and cars.shape[0] == wi[M_AT] and cars.shape[1] == 5):
+    if not (n == ints[N_AT] and boids.shape[1] == 2 and vel.shape[0] == n and vel.shape[1] == 2
+            and out.shape[0] == n and cars.shape[0] == ints[M_AT] and cars.shape[1] == 5):
         return BAD_SHAPE, 0
     states = work[:16 * n].reshape((8, n, 2))
     b, bs, b_new, k_known, kb = states[0], states[1], states[2], states[3], states[4:8]
@@ -221,20 +221,20 @@ def boid_step(wf, wi, cars, boids, vel, has_vel, h, max_depth, work, out) -> tup
     top, splits = 1, 0
     while top:
         top, dt, depth = _pop(pending_h, pending_depth, top)
-        ok = known or evaluation.boid_velocity_into(wf, wi, cars, b, k_known) > 0
+        ok = known or evaluation.boid_velocity_into(floats, ints, cars, b, k_known) > 0
         known = ok
         broken = 0  # which candidate broke a barrier: 0 the start, 1 a stage, 2 the result
         if ok:
             kb[0] = k_known
             for stage in range(3):
                 _rk4_update(b, kb, stage, dt, bs)
-                ok = evaluation.boid_velocity_into(wf, wi, cars, bs, kb[stage + 1]) > 0
+                ok = evaluation.boid_velocity_into(floats, ints, cars, bs, kb[stage + 1]) > 0
                 if not ok:
                     broken = 1
                     break
         if ok:
             _rk4_update(b, kb, 3, dt, b_new)
-            ok = evaluation.barriers_hold(wf, wi, cars, b_new) > 0
+            ok = evaluation.barriers_hold(floats, ints, cars, b_new) > 0
             broken = 2
         if ok:
             b[:] = b_new
