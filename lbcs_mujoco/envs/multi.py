@@ -106,7 +106,7 @@ class CarSwarmParallelEnv(ParallelEnv):
         self.agents: list[str] = []
         self.car_names = dict(zip(self.possible_agents, cars.names, strict=True))
         self._index = {agent: k for k, agent in enumerate(self.possible_agents)}
-        self._custom_reward = reward  # None: default_reward
+        self._reward = reward or default_reward
         # sigma = action * sigma_scale[k], per car: CarSwarmEnv's normalised Box
         self.sigma_scale = ACTION_SCALE * np.column_stack([cars.v_max, cars.w_max])
         self.sigma_scale.setflags(write=False)
@@ -165,7 +165,7 @@ class CarSwarmParallelEnv(ParallelEnv):
         self._cost.fold_into(table)
         costs, distances = table.tolist(), distance.tolist()
         before, self._distance = self._distance, distances
-        index, tolerance, custom = self._index, self._tolerance, self._custom_reward
+        index, tolerance, reward = self._index, self._tolerance, self._reward
         collision = self._collision_columns
         t, reason, out_of_time = sim.t, sim.stop_reason, sim.done
         stopped = reason is not None
@@ -183,9 +183,7 @@ class CarSwarmParallelEnv(ParallelEnv):
                     "cost_overlap": c[2], "cost_wall": c[3], "cost_bound_i": c[4],
                     "cost_bound_ii": c[5]}
             terminated = reached or collided or stopped
-            # default_reward, inline
-            rewards[agent] = PROGRESS_WEIGHT * progress + REACH_BONUS * reached \
-                if custom is None else float(custom(info))
+            rewards[agent] = float(reward(info))
             terminations[agent] = terminated
             truncations[agent] = out_of_time and not terminated
             infos[agent] = info

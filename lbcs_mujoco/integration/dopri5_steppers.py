@@ -114,12 +114,16 @@ class _FlatDopri5(ErrorControlled):
                                    floor=dt * FLOOR_FRACTION, switched=self.modes is not None)
         self.flat = _Flat(controller.m, controller.n)
 
-    def system(self, sigma: np.ndarray | None, check_lyapunov: bool) -> _IdealSystem:
-        """The cars and boids under the law (sigma None) or a held sigma: switched under the
-        steering limit (module docstring)."""
+    def system(self, sigma: np.ndarray | None, check_lyapunov: bool, cars: np.ndarray,
+               ev: Evaluation | None) -> tuple[_IdealSystem, _SwitchedSystem | None]:
+        """The cars and boids under the law (sigma None) or a held sigma, and what switches
+        it: under the steering limit the switched system itself, its modes decided at the
+        period's start (`cars`, whose evaluation is `ev`; module docstring), else None."""
         if self.modes is None:
-            return _IdealSystem(self, sigma, check_lyapunov)
-        return _SwitchedSystem(self, sigma, check_lyapunov)
+            return _IdealSystem(self, sigma, check_lyapunov), None
+        system = _SwitchedSystem(self, sigma, check_lyapunov)
+        system.start(cars, ev)
+        return system, system
 
 
 class _IdealSystem:
@@ -227,11 +231,7 @@ class AdaptiveIdealStepper(_FlatDopri5, IdealSystemStepper):
     def step(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, ev: Evaluation,
              h: float) -> tuple[np.ndarray, np.ndarray, Evaluation]:
         """One interval h from the state whose evaluation is `ev` (the first stage)."""
-        system = self.system(None, self.check_lyapunov)
-        switching = None
-        if isinstance(system, _SwitchedSystem):
-            system.start(car_state, ev)
-            switching = system
+        system, switching = self.system(None, self.check_lyapunov, car_state, ev)
         y, _, ev = advance(system, self.flat.pack(car_state, boid_pos),
                            system.slope(car_state, ev), ev, h, self.control, t, switching)
         cars, boids = self.flat.split(y)
@@ -244,12 +244,8 @@ class AdaptiveHeldSigmaStepper(_FlatDopri5, HeldSigmaSystemStepper):
     def step(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, sigma: np.ndarray,
              h: float) -> tuple[np.ndarray, np.ndarray, Evaluation]:
         """Advance by h under the held sigma (m, 2); returns the state and its evaluation."""
-        system = self.system(np.asarray(sigma, dtype=float), False)
+        system, switching = self.system(np.asarray(sigma, dtype=float), False, car_state, None)
         y0 = self.flat.pack(car_state, boid_pos)
-        switching = None
-        if isinstance(system, _SwitchedSystem):
-            system.start(car_state, None)
-            switching = system
         k0, ev = system.rate(y0)
         if k0 is None:
             raise DivergenceError(t, system.violation(y0))
