@@ -31,6 +31,7 @@ Semantics a caller can trip on:
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import replace
 from typing import TYPE_CHECKING
@@ -74,6 +75,8 @@ class Simulation:
         self.faults = scenario.physics.faults
         # Fixed for the run, read every step (each property walks the dataclass's fields).
         self._sampled, self._sensor_noise = self.faults.sampled, self.faults.sensor_noise.active
+        self._dt, self._steps_total = scenario.dt, scenario.steps
+        self._sigma_shape = (scenario.cars.count, 2)
         self.engine = scenario.controller.engine
         self.field = _make_controller(boids_at_their_speed(scenario), self.engine)
         steppers = make_steppers(self.field, scenario, self.engine)
@@ -101,7 +104,7 @@ class Simulation:
 
     @property
     def t(self) -> float:
-        return self._step * self.scenario.dt
+        return self._step * self._dt
 
     @property
     def steps(self) -> int:
@@ -120,6 +123,13 @@ class Simulation:
     def evaluation(self) -> Evaluation:
         return self._ev
 
+    def current(self) -> tuple[float, np.ndarray, np.ndarray, Evaluation]:
+        """(t, car state (m, 5), boid positions (n, 2), the evaluation there): the arrays
+        are the simulation's own, not the read-only views `car_state` and `boid_pos` give,
+        for a reader that only reads them before the next step (the environments' per-step
+        judges); writing into them would change the run."""
+        return self._step * self._dt, self._car, self._boid, self._ev
+
     @property
     def command(self) -> np.ndarray:
         """(m, 2): the sigma the controller asks for at the current state."""
@@ -127,7 +137,7 @@ class Simulation:
 
     @property
     def done(self) -> bool:
-        return self._stop is not None or self._step >= self.scenario.steps
+        return self._stop is not None or self._step >= self._steps_total
 
     @property
     def stop_reason(self) -> str | None:
@@ -320,16 +330,18 @@ class Simulation:
             self._record(steering_angle(self._car, self.scenario.cars.wheelbase))
 
     def _checked_sigma(self, sigma: np.ndarray) -> np.ndarray:
-        m = self.scenario.cars.count
-        array = np.asarray(sigma, dtype=float)
-        if array.shape != (m, 2):
-            raise ValueError(f"sigma: expected shape ({m}, 2) (sigma1, sigma2 per car), "
-                             f"got {array.shape}")
-        bad = np.argwhere(~np.isfinite(array))
-        if len(bad):
-            k, c = (int(i) for i in bad[0])
-            raise ValueError(f"sigma[{k}, {c}] is not finite ({array[k, c]!r})")
-        return array.copy()
+        """A float copy of `sigma`; ValueError for a shape other than (m, 2) or an entry
+        that is not finite (the sum is finite when every entry is, unless it overflows)."""
+        array = np.array(sigma, dtype=float)
+        if array.shape != self._sigma_shape:
+            raise ValueError(f"sigma: expected shape {self._sigma_shape} (sigma1, sigma2 per "
+                             f"car), got {array.shape}")
+        if not math.isfinite(array.sum()):
+            bad = np.argwhere(~np.isfinite(array))
+            if len(bad):
+                k, c = (int(i) for i in bad[0])
+                raise ValueError(f"sigma[{k}, {c}] is not finite ({array[k, c]!r})")
+        return array
 
     def _mujoco(self):
         if not hasattr(self._physics, "data"):

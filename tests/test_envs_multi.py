@@ -23,6 +23,7 @@ from lbcs_mujoco.envs.car_swarm import ACTION_SCALE, REACH_BONUS
 from lbcs_mujoco.envs.cost import (
     COST_KEYS,
     COST_KINDS,
+    DISTANCE,
     StepCost,
     collided_now,
     cost_info,
@@ -366,11 +367,11 @@ def test_the_compiled_kernel_equals_the_numpy_reference(observed):
     target = scenario.cars.target
     behind = None
     for _ in range(120):
-        rows, table, distance = compiled(sim, active)
+        rows, table = compiled(sim, active)
         reference = observe(sim, active)
         np.testing.assert_allclose(rows, reference, rtol=0, atol=2e-7)
-        np.testing.assert_array_equal(table, cost_table(state_kinds(sim)))
-        np.testing.assert_allclose(distance, np.hypot(*(sim.car_state[:, :2]
+        np.testing.assert_array_equal(table[:, :DISTANCE], cost_table(state_kinds(sim)))
+        np.testing.assert_allclose(table[:, DISTANCE], np.hypot(*(sim.car_state[:, :2]
                                                         - target[:, :2]).T), rtol=1e-15)
         assert np.all(rows >= observe.low) and np.all(rows <= observe.high)
         if behind is not None:

@@ -77,6 +77,18 @@ def test_bad_sigma_is_refused_naming_the_shape_or_entry(sigma, message):
     assert sim.steps == 0  # nothing happened
 
 
+def test_finite_sigma_whose_sum_overflows_is_taken():
+    """The finiteness check's fast path sums the entries; a sum that overflows on finite
+    entries falls back to the entry-wise check and takes the sigma (the same one given)."""
+    sim = Simulation(make_scenario(**SHORT), "ode")
+    huge = np.array([[1e308, 1e308]])
+    assert not np.isfinite(huge.sum())
+    assert np.array_equal(sim._checked_sigma(huge), huge)
+    assert sim._checked_sigma(huge) is not huge  # a copy: the caller's array stays its own
+    with pytest.raises(ValueError, match=r"sigma\[0, 1\] is not finite"):
+        sim._checked_sigma(np.array([[1e308, np.inf]]))
+
+
 def test_unknown_backend_is_refused():
     with pytest.raises(ValueError, match="backend: expected one of mujoco, ode"):
         Simulation(make_scenario(**SHORT), "bullet")

@@ -4,9 +4,9 @@ the observation rows (observation.CarObservations) and the cost table of the sta
 (tests/test_envs_multi.py checks). The numpy engine never imports this module.
 
     judge = CompiledJudge(scenario, CarObservations(scenario, boids_observed))
-    rows, table, distance = judge(sim, active)
-    # (m, size) float32, new each call; (m, 6) float in cost.COST_KEYS order (contact 0) and
-    # (m,) to the targets, both overwritten by the next call
+    rows, table = judge(sim, active)
+    # (m, size) float32, new each call; (m, 7) float: cost.COST_KEYS in order (contact 0),
+    # then the distance to the target (DISTANCE), overwritten by the next call
 """
 
 from __future__ import annotations
@@ -21,34 +21,35 @@ from ..lbcs.kinematics import STEER_HOLD_SPEED
 from ..record.monitor import STANDSTILL_SPEED, STEER_TOLERANCE
 from ..scenario import Scenario
 from ..simulation import Simulation
-from .cost import BOUND_I, BOUND_II, CONTACT, COST_KEYS, OVERLAP, WALL
+from .cost import BOUND_I, BOUND_II, CONTACT, DISTANCE, OVERLAP, WALL
 from .observation import CLOCK, OWN, PER_BOID, PER_CAR, CarObservations
 
 with cache_location(Path(__file__).resolve().parent):
     from numba import njit
 
     @njit(**JIT)
-    def _judge(state, boid_pos, boid_vel, S_raw, M_raw, cars, clock, t, active, k, bounds,
-               rows, table, distance, chosen):
-        """Fill rows (m, size) float32, the cost table (m, 6) of the state's kinds (cost,
-        contact = 0, overlap, wall, bound_i, bound_ii: 1.0 or 0.0) and each car's distance to
-        its target position (m,). `cars`
-        (m, 9): target x y theta, v_max, w_max, L / 2, rv, P, phi_max; `clock`: width,
-        height, duration; `t`: the time; `bounds` (2, size): low, high."""
+    def _judge(state, boid_pos, boid_vel, S_raw, M_raw, t, active, cars, bounds, rows, table):
+        """Fill rows (m, size) float32 and the table (m, 7): the cost of the state's kinds
+        (cost, contact = 0, overlap, wall, bound_i, bound_ii: 1.0 or 0.0) and each car's
+        distance to its target position. `cars` (m, 12): target x y theta, v_max, w_max,
+        L / 2, rv, P, phi_max, and the workspace's width, height and the duration; `t`: the
+        time; `bounds` (2, size): low, high. The boids observed, k, follow from the size."""
         target, v_max, w_max, half = cars[:, 0:3], cars[:, 3], cars[:, 4], cars[:, 5]
         radius, wheelbase, phi_max = cars[:, 6], cars[:, 7], cars[:, 8]
-        width, height, duration = clock[0], clock[1], clock[2]
+        width, height, duration = cars[0, 9], cars[0, 10], cars[0, 11]
         low, high = bounds[0], bounds[1]
         m, n = state.shape[0], boid_pos.shape[0]
+        size = rows.shape[1]
+        k = (size - OWN - PER_CAR * (m - 1) - CLOCK) // PER_BOID
         D = math.hypot(width, height)
         seen = min(k, n)
-        size = rows.shape[1]
+        chosen = np.zeros(n, dtype=np.bool_)
         row = np.empty(size)
         for c in range(m):
             x, y, th, v, w = state[c, 0], state[c, 1], state[c, 2], state[c, 3], state[c, 4]
             co, si = math.cos(th), math.sin(th)
             dx, dy = target[c, 0] - x, target[c, 1] - y
-            distance[c] = math.hypot(dx, dy)
+            table[c, DISTANCE] = math.hypot(dx, dy)
             row[0], row[1] = (co * dx + si * dy) / D, (co * dy - si * dx) / D
             he = target[c, 2] - th
             row[2], row[3] = math.sin(he), math.cos(he)
@@ -112,23 +113,18 @@ class CompiledJudge:
 
     def __init__(self, scenario: Scenario, observe: CarObservations) -> None:
         cars = scenario.cars
-        self.k, self.size = observe.k, observe.size
         self._bounds = np.vstack([observe.low, observe.high]).astype(float)
+        clock = np.tile([scenario.width, scenario.height, scenario.duration], (cars.count, 1))
         self._cars = np.column_stack([cars.target, cars.v_max, cars.w_max, cars.length / 2,
-                                      cars.radius, cars.wheelbase, cars.phi_max])
-        self._clock = np.array([scenario.width, scenario.height, scenario.duration])
-        self._shape = (cars.count, self.size)
-        self._chosen = np.zeros(scenario.boids.count, dtype=bool)
-        self._table = np.zeros((cars.count, len(COST_KEYS)))
-        self._distance = np.zeros(cars.count)
+                                      cars.radius, cars.wheelbase, cars.phi_max, clock])
+        self._shape = (cars.count, observe.size)
+        self._table = np.zeros((cars.count, DISTANCE + 1))
         self._no_boids = np.zeros((0, 2))
 
-    def __call__(self, sim: Simulation,
-                 active: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        ev = sim.evaluation
-        boid_vel = ev.boid_vel if len(ev.boid_vel) else self._no_boids
+    def __call__(self, sim: Simulation, active: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        t, car, boid, ev = sim.current()
+        boid_vel = ev.boid_vel if boid.shape[0] else self._no_boids
         rows = np.empty(self._shape, dtype=np.float32)
-        _judge(sim.car_state, sim.boid_pos, boid_vel, ev.S_raw, ev.M_raw, self._cars,
-               self._clock, sim.t, active, self.k, self._bounds, rows, self._table, self._distance,
-               self._chosen)
-        return rows, self._table, self._distance
+        _judge(car, boid, boid_vel, ev.S_raw, ev.M_raw, t, active, self._cars, self._bounds,
+               rows, self._table)
+        return rows, self._table

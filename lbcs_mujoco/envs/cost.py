@@ -42,6 +42,7 @@ from ..simulation import Simulation
 COST_KINDS = ("contact", "overlap", "wall", "bound_i", "bound_ii")
 CONTACT, OVERLAP, WALL, BOUND_I, BOUND_II = range(len(COST_KINDS))
 COST_KEYS = ("cost", *(f"cost_{kind}" for kind in COST_KINDS))  # an info's cost entries
+DISTANCE = len(COST_KEYS)  # the environments' judge tables: COST_KEYS, then the distance
 WALL_NAMES = ("left", "bottom", "right", "top")  # controller.domain_violation's order
 SENSOR_STOP = "sensor noise"  # the stop reason of a measured state outside the domain
 
@@ -68,8 +69,9 @@ class StepCost:
         return kinds
 
     def fold_into(self, table: np.ndarray) -> None:
-        """Add the step's contact and stop kinds to `table` (m, 6), a `cost_table` of the
-        state's kinds: the kind's column and the cost column become 1.0."""
+        """Add the step's contact and stop kinds to `table` (m, 6 or more), a `cost_table`
+        of the state's kinds in its first columns: the kind's column and the cost column
+        become 1.0."""
         for k, kind in self._step_events():
             table[k, 1 + kind] = table[k, 0] = 1.0
 

@@ -60,7 +60,16 @@ from .car_swarm import (
     SEED_RANGE,
     seeded_scenario,
 )
-from .cost import CONTACT, COST_KEYS, OVERLAP, WALL, StepCost, cost_table, state_kinds
+from .cost import (
+    CONTACT,
+    COST_KEYS,
+    DISTANCE,
+    OVERLAP,
+    WALL,
+    StepCost,
+    cost_table,
+    state_kinds,
+)
 from .observation import CarObservations
 
 Reward = Callable[[dict[str, Any]], float]
@@ -127,6 +136,9 @@ class CarSwarmParallelEnv(ParallelEnv):
         # ode an overlap or a wall crossing of the disk
         self._collision_columns = (1 + CONTACT, 1 + CONTACT) if backend == "mujoco" \
             else (1 + OVERLAP, 1 + WALL)
+        self._contacts = backend == "mujoco"  # a step's contacts fold into its cost table
+        self._sigma = np.zeros((cars.count, 2))  # the step's sigma (`_sigmas`)
+        self._playing: list[tuple[str, int]] = []  # (agent, car index) of the agents in play
 
     # -- the PettingZoo API -----------------------------------------------------------------
 
@@ -148,9 +160,9 @@ class CarSwarmParallelEnv(ParallelEnv):
             self._swarm_seed = swarm_seed
         self._cost = StepCost(self.sim)
         self._active[:] = True
-        self.agents = self.possible_agents[:]
-        rows, _, distance = self._judge(self.sim, self._active)
-        self._distance = distance.tolist()
+        self._play(self.possible_agents[:])
+        rows, table = self._judge(self.sim, self._active)
+        self._distance = table[:, DISTANCE].tolist()
         infos = {agent: self._reset_info(k) for k, agent in enumerate(self.agents)}
         return {agent: rows[k] for k, agent in enumerate(self.agents)}, infos
 
@@ -159,25 +171,26 @@ class CarSwarmParallelEnv(ParallelEnv):
         if not agents:
             raise RuntimeError("no agent is left in play: call reset()")
         sim = self.sim
-        sigmas = self._sigmas(actions)
-        sim.step(sigma=np.array(sigmas))
-        rows, table, distance = self._judge(sim, self._active)
-        self._cost.fold_into(table)
-        costs, distances = table.tolist(), distance.tolist()
-        before, self._distance = self._distance, distances
-        index, tolerance, reward = self._index, self._tolerance, self._reward
-        collision = self._collision_columns
+        sigma, sigmas = self._sigmas(actions)
+        sim.step(sigma=sigma)
+        rows, table = self._judge(sim, self._active)
         t, reason, out_of_time = sim.t, sim.stop_reason, sim.done
+        if reason is not None or self._contacts:
+            self._cost.fold_into(table)
+        costs = table.tolist()
+        distances = [c[DISTANCE] for c in costs]
+        before, self._distance = self._distance, distances
+        tolerance, reward = self._tolerance, self._reward
+        first, second = self._collision_columns
         stopped = reason is not None
         rewards, terminations, truncations, infos = {}, {}, {}, {}
         finished = []
-        for agent in agents:
-            k = index[agent]
+        playing = self._playing
+        for agent, k in playing:
             c = costs[k]
-            progress = before[k] - distances[k]
             reached = distances[k] <= tolerance[k]
-            collided = c[collision[0]] > 0.0 or c[collision[1]] > 0.0
-            info = {"t": t, "distance": distances[k], "progress": progress,
+            collided = c[first] > 0.0 or c[second] > 0.0
+            info = {"t": t, "distance": distances[k], "progress": before[k] - distances[k],
                     "reached": reached, "collided": collided, "stop_reason": reason,
                     "sigma": sigmas[k], "cost": c[0], "cost_contact": c[1],
                     "cost_overlap": c[2], "cost_wall": c[3], "cost_bound_i": c[4],
@@ -191,10 +204,10 @@ class CarSwarmParallelEnv(ParallelEnv):
                 finished.append(agent)
         if finished:  # their flag in the others' rows
             for agent in finished:
-                self._active[index[agent]] = False
+                self._active[self._index[agent]] = False
             rows = self._judge(sim, self._active)[0]
-            self.agents = [agent for agent in agents if agent not in finished]
-        observations = {agent: rows[index[agent]] for agent in agents}
+            self._play([agent for agent in agents if agent not in finished])
+        observations = {agent: rows[k] for agent, k in playing}
         return observations, rewards, terminations, truncations, infos
 
     def close(self) -> None:
@@ -211,23 +224,32 @@ class CarSwarmParallelEnv(ParallelEnv):
 
     # -- internals --------------------------------------------------------------------------
 
-    def _sigmas(self, actions: Any) -> list[list[float]]:
-        """(m, 2) as lists: the sigma of every car for this step, each agent's action clipped
-        to the Box and scaled by sigma_scale, the controller's command for a car out of play.
+    def _sigmas(self, actions: Any) -> tuple[np.ndarray, list[list[float]]]:
+        """The sigma (m, 2) of every car for this step, each agent's action clipped to the
+        Box and scaled by sigma_scale, the controller's command for a car out of play (in a
+        buffer the next step overwrites), and each car's as a list (the agents' infos).
         ValueError names what is wrong with `actions` (`_refuse`, `_checked_action`)."""
-        agents, index, scale = self.agents, self._index, self._scale
-        if type(actions) is not dict or len(actions) != len(agents):
+        playing, scale, sigma = self._playing, self._scale, self._sigma
+        if type(actions) is not dict or len(actions) != len(playing):
             self._refuse(actions)
-        sigmas = self.sim.command.tolist() if len(agents) < len(index) else [[]] * len(index)
-        for agent in agents:
+        if len(playing) < len(scale):
+            sigma[:] = self.sim.command
+        sigmas = [[]] * len(scale)
+        for agent, k in playing:
             action = actions[agent] if agent in actions else self._refuse(actions)
             a1, a2 = action.tolist() if type(action) is np.ndarray and action.shape == (2,) \
                 else self._checked_action(agent, action)
             if not (-1.0 <= a1 <= 1.0 and -1.0 <= a2 <= 1.0):  # NaN fails it too
                 a1, a2 = self._clipped(agent, action, a1, a2)
-            k = index[agent]
-            sigmas[k] = [a1 * scale[k][0], a2 * scale[k][1]]
-        return sigmas
+            s1, s2 = scale[k]
+            sigma[k, 0], sigma[k, 1] = s1, s2 = a1 * s1, a2 * s2
+            sigmas[k] = [s1, s2]
+        return sigma, sigmas
+
+    def _play(self, agents: list[str]) -> None:
+        """`agents` are those in play from now."""
+        self.agents = agents
+        self._playing = [(agent, self._index[agent]) for agent in agents]
 
     def _clipped(self, agent: str, action: Any, a1: float, a2: float) -> tuple[float, float]:
         """The entries clipped to [-1, 1]; ValueError naming a non-finite one."""
@@ -268,18 +290,19 @@ class CarSwarmParallelEnv(ParallelEnv):
 
 
 def _make_judge(scenario: Scenario, observe: CarObservations
-                ) -> Callable[[Simulation, np.ndarray], tuple[np.ndarray, ...]]:
-    """(sim, active) -> (observation rows, the cost table of the state's kinds, the distances
-    to the targets): the compiled kernel under the compiled engine, else the numpy references
-    (`observe`, cost.cost_table of cost.state_kinds)."""
+                ) -> Callable[[Simulation, np.ndarray], tuple[np.ndarray, np.ndarray]]:
+    """(sim, active) -> (observation rows, the judge table (m, 7): the cost table of the
+    state's kinds, then the distance to the target in column cost.DISTANCE): the compiled
+    kernel under the compiled engine, else the numpy references (`observe`, cost.cost_table
+    of cost.state_kinds)."""
     if scenario.controller.engine == "compiled":
         from .compiled import CompiledJudge
 
         return CompiledJudge(scenario, observe)
-    def judge(sim: Simulation, active: np.ndarray) -> tuple[np.ndarray, ...]:
+    def judge(sim: Simulation, active: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         state, target = sim.car_state, sim.scenario.cars.target
         distance = np.hypot(state[:, 0] - target[:, 0], state[:, 1] - target[:, 1])
-        return observe(sim, active), cost_table(state_kinds(sim)), distance
+        return observe(sim, active), np.column_stack([cost_table(state_kinds(sim)), distance])
 
     return judge
 
