@@ -183,6 +183,11 @@ def cmd_run(args: argparse.Namespace) -> int:
               f"boids are estimated to take ~{estimate / 3600:.1f} h on this kind of machine "
               "(raise time.dt, shorten time.duration or set controller.interaction_radius)",
               file=sys.stderr)
+    # The page's modules load before the output folder appears: from there to the end a
+    # signal is the run's (SignalFlag), not a traceback in an import.
+    from .report.pages.run_page import RunPage, rerun_command
+
+    page = RunPage.for_file(scenario, rerun_command(args.argv))
     out = OutputDir.prepare(out_dir, force=args.force)
     earlier = out.earlier_source()
     if earlier is not None and not args.overwrite and not _same_file(earlier, scenario.source):
@@ -190,9 +195,6 @@ def cmd_run(args: argparse.Namespace) -> int:
                          f"{scenario.name!r} ({earlier}); choose another --out or pass "
                          "--overwrite")
     print(f"scenario: {path}", flush=True)
-    from .report.pages.run_page import RunPage, rerun_command
-
-    page = RunPage.for_file(scenario, rerun_command(args.argv))
     with SignalFlag() as stop_flag:
         report = run_scenario(scenario, out, options, should_stop=stop_flag.reason, page=page)
     from .report.summary import format_summary

@@ -234,3 +234,44 @@ def test_mujoco_past_a_barrier_stops_names_the_term_and_exits_1(tmp_path: Path):
         assert data["t"][-1] == pytest.approx(stop["time"])
         speed_ratio = np.abs(data["cars"][-1, 0, 3]) / 1.0
     assert speed_ratio > 1  # the last sample is the state that broke the bound
+
+
+WINDOW_PROBE = """
+import json, sys
+from lbcs_mujoco import cli
+seen = {}
+prepare, enter = cli.OutputDir.prepare.__func__, cli.SignalFlag.__enter__
+def probed_prepare(cls, *args, **kwargs):
+    seen["prepare"] = set(sys.modules)
+    return prepare(cls, *args, **kwargs)
+def probed_enter(self):
+    seen["enter"] = set(sys.modules)
+    return enter(self)
+cli.OutputDir.prepare = classmethod(probed_prepare)
+cli.SignalFlag.__enter__ = probed_enter
+if sys.argv[1] == "import-in-window":  # the negative control: a module loaded in the window
+    earlier = cli.OutputDir.earlier_source
+    def importing(self):
+        import colorsys  # noqa: F401
+        return earlier(self)
+    cli.OutputDir.earlier_source = importing
+cli.main(["run", sys.argv[2], "--backend", "ode", "--no-video", "--no-plots", "--quiet",
+          "--out", sys.argv[3]])
+print(json.dumps(sorted(name for name in seen["enter"] - seen["prepare"] if "." not in name)))
+"""
+
+
+@pytest.mark.parametrize("variant", ["as-is", "import-in-window"])
+def test_no_module_loads_between_the_folder_and_the_signal_handlers(tmp_path: Path, variant):
+    """From the moment the output folder exists (what a user's Ctrl-C, and the tests above,
+    wait for) to the signal handlers going in, `run` loads no module: a signal in a slow import
+    there would end in a traceback, not in the saved partial run. Negative control: a module
+    imported in that window is seen."""
+    short = yaml.safe_load(SINGLE_CAR.read_text(encoding="utf-8"))
+    short["time"] = {**short.get("time", {}), "duration": 0.2}
+    scenario = write_yaml(tmp_path / "short.yaml", short)
+    done = subprocess.run([sys.executable, "-c", WINDOW_PROBE, variant, str(scenario),
+                           str(tmp_path / "out")], cwd=REPO, capture_output=True, text=True)
+    assert done.returncode in (0, 1), done.stderr[-2000:]
+    loaded = json.loads(done.stdout.strip().splitlines()[-1])
+    assert loaded == ([] if variant == "as-is" else ["colorsys"])
