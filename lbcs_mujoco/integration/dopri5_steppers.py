@@ -114,6 +114,12 @@ class _FlatDopri5(ErrorControlled):
                                    floor=dt * FLOOR_FRACTION, switched=self.modes is not None)
         self.flat = _Flat(controller.m, controller.n)
 
+    def reset(self) -> None:
+        """No carried step proposal, no counts, every car free."""
+        super().reset()
+        if self.modes is not None:
+            self.modes = SteeringModes(self.controller.max_curvature)
+
     def system(self, sigma: np.ndarray | None, check_lyapunov: bool, cars: np.ndarray,
                ev: Evaluation | None) -> tuple[_IdealSystem, _SwitchedSystem | None]:
         """The cars and boids under the law (sigma None) or a held sigma, and what switches

@@ -2,8 +2,8 @@
 twins of `dopri5_steppers.AdaptiveIdealStepper`, `AdaptiveHeldSigmaStepper` and
 `AdaptiveBoidStepper`.
 
-    status = ideal_period(floats, ints, held, cars, boids, sigma, vel, L, dt, tol, stats,
-                          out_cars, out_boids, rows, f, nm)
+    status = ideal_period(floats, ints, held, switched, cars, boids, sigma, vel, L, dt, tol,
+                          stats, modes, out_cars, out_boids, rows, f, nm)
     status = boid_period(floats, ints, cars, boids, vel, has_vel, dt, tol, stats, out)
 
 The rules, constants and the order of every sum are `dopri5.py`'s (docs/numerics.md), so the
@@ -17,7 +17,14 @@ the counts. `held`: the cars' sigma is `sigma` throughout (else the law's at eve
 `sigma`, `vel`, `L` are the evaluation at the start). Under the packed steering limit (CLIP,
 `controller.steering_limit: clip`) every slope is the steering-limited motion and every
 step's result is projected onto |w| <= kappa_max |v| before it is evaluated, as in
-integration/dopri5_steppers.py.
+integration/dopri5_steppers.py. With `switched` as well the cars are the switched system
+(integration/switched.py, compiled in steering.py) with its modes in `modes` (m, 2), kept
+across calls by the caller: the modes are decided at the period's start, every slope is the
+field of the modes in force, a step whose switching functions cross is retried shorter to end
+within the last EVENT_WINDOW of the first switch (an EVENT rejection), a mode found at its
+switch at a step's start is re-decided once and the step retried, and the modes are
+re-decided at the end of every accepted step, the slope there recomputed where one changed:
+`dopri5.advance`'s rule with `switching`, decision for decision.
 """
 
 from __future__ import annotations
@@ -25,16 +32,36 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..integration.dopri5 import A_MATRIX, B_ARRAY, E_ARRAY, FAC_MAX, end_clamped, growth, shrunk
+from ..integration.dopri5 import (
+    A_MATRIX,
+    B_ARRAY,
+    E_ARRAY,
+    EVENT_WINDOW,
+    FAC_MAX,
+    end_clamped,
+    growth,
+    shrunk,
+)
 from . import evaluation
-from .evaluation import BAD_SHAPE, M_AT, N_AT, car_motion, car_params, project_steering
+from .evaluation import (
+    BAD_SHAPE,
+    HALF_LENGTH,
+    KAPPA,
+    M_AT,
+    N_AT,
+    car_motion,
+    car_params,
+    project_steering,
+)
 from .jit import INLINE, JIT
+from .steering import crossing, decide_modes, mode_margins, mode_motion
 
 OK, FAILED, UNDERFLOW = 0, 1, 2
 # stats entries
-H_NEXT, ACCEPTED, REJ_DOMAIN, REJ_ERROR, REJ_LYAPUNOV, AT_FLOOR, MIN_STEP, FAIL_AT = range(8)
+(H_NEXT, ACCEPTED, REJ_DOMAIN, REJ_ERROR, REJ_LYAPUNOV, AT_FLOOR, MIN_STEP, FAIL_AT,
+ REJ_EVENT, SWITCHES) = range(10)
 assert (REJ_ERROR, REJ_LYAPUNOV) == (REJ_DOMAIN + 1, REJ_DOMAIN + 2)  # _rejected's offsets
-STATS = 8
+STATS = 10
 # tol entries
 RTOL, ATOL, FLOOR, CHECK_L, ROUNDOFF = range(5)
 
@@ -99,27 +126,62 @@ def _copy_evaluation(rows, f, nm, rows_to, f_to, nm_to) -> None:
 
 
 @njit(**INLINE)
-def _slopes(car_p, clip, held, sigma, x, rows, r_sigma, r_vel, r_g, kx, kb) -> None:
-    """The slope at x whose evaluation is `rows`: eq. (1) (steering-limited under `clip`)
-    under the law's or the held sigma, the boid law (eq. 3)."""
-    car_motion(car_p, clip, x, sigma if held else rows[r_sigma:r_vel], kx)
+def _slopes(car_p, clip, switched, modes, held, sigma, x, rows, r_sigma, r_vel, r_g, kx, kb
+            ) -> None:
+    """The slope at x whose evaluation is `rows`: eq. (1) (steering-limited under `clip`, the
+    field of the modes in force when `switched`) under the law's or the held sigma, the boid
+    law (eq. 3)."""
+    law = sigma if held else rows[r_sigma:r_vel]
+    if switched:
+        mode_motion(car_p[:, KAPPA], car_p[:, HALF_LENGTH], modes, x, law, kx)
+    else:
+        car_motion(car_p, clip, x, law, kx)
     kb[:] = rows[r_vel:r_g]
 
 
+@njit(**INLINE)
+def _switch(car_p, modes, held, sigma, x, rows, r_sigma, r_vel, atol, rtol, stats, kx) -> bool:
+    """The modes re-decided at x whose evaluation is `rows` (`_SwitchedSystem.switch`): the
+    changes counted, and where a mode changed the cars' slope kx recomputed under the new
+    modes; whether one changed."""
+    law = sigma if held else rows[r_sigma:r_vel]
+    changed = decide_modes(car_p[:, KAPPA], x, law, atol, rtol, modes)
+    if changed == 0:
+        return False
+    stats[SWITCHES] += changed
+    mode_motion(car_p[:, KAPPA], car_p[:, HALF_LENGTH], modes, x, law, kx)
+    return True
+
+
+@njit(**INLINE)
+def _reach(car_p, modes, held, sigma, x, ev_rows, x_new, rows, r_sigma, r_vel, atol, rtol,
+           start, start_tols, end, end_tols) -> float:
+    """The fraction of the step from x (evaluation `ev_rows`) to x_new (`rows`) before the
+    first switch of the modes in force (`_SwitchedSystem.reach`)."""
+    kappa = car_p[:, KAPPA]
+    mode_margins(kappa, modes, x, sigma if held else ev_rows[r_sigma:r_vel], atol, rtol, start,
+                 start_tols)
+    mode_margins(kappa, modes, x_new, sigma if held else rows[r_sigma:r_vel], atol, rtol, end,
+                 end_tols)
+    return crossing(start, start_tols, end, end_tols)
+
+
 @njit(**JIT)
-def ideal_period(floats, ints, held, cars, boids, sigma, vel, L, dt, tol, stats, out_cars,
-                 out_boids, rows, f, nm) -> int:
+def ideal_period(floats, ints, held, switched, cars, boids, sigma, vel, L, dt, tol, stats, modes,
+                 out_cars, out_boids, rows, f, nm) -> int:
     """One period dt of `dopri5_steppers.AdaptiveIdealStepper` (`held` False) or
     `AdaptiveHeldSigmaStepper` (`held` True) from (cars, boids); the end state to out_cars,
     out_boids and its evaluation to (rows, f, nm) (OK), or the candidate that broke the
     domain at the floor (FAILED), or the last valid state at an underflow (UNDERFLOW; the time
-    of failure, from the period's start, in stats[FAIL_AT]). BAD_SHAPE for mismatched arrays."""
+    of failure, from the period's start, in stats[FAIL_AT]). `switched`: the steering limit's
+    switched system, its modes in `modes` (module docstring). BAD_SHAPE for mismatched
+    arrays."""
     m, n = cars.shape[0], boids.shape[0]
     r_sigma, r_vel, r_g, _, r_end = evaluation.row_offsets(n, m)
     if not (m == ints[M_AT] and n == ints[N_AT] and cars.shape[1] == 5 and boids.shape[1] == 2
             and sigma.shape[0] == m and sigma.shape[1] == 2 and vel.shape[0] == n
             and vel.shape[1] == 2 and out_cars.shape[0] == m and out_boids.shape[0] == n
-            and rows.shape[0] == r_end):
+            and rows.shape[0] == r_end and modes.shape[0] == m and modes.shape[1] == 2):
         return BAD_SHAPE
     car_p, clip = car_params(floats, ints, m)
     rtol, atol, floor = tol[RTOL], tol[ATOL], tol[FLOOR]
@@ -139,9 +201,16 @@ def ideal_period(floats, ints, held, cars, boids, sigma, vel, L, dt, tol, stats,
         ev_rows[r_sigma:r_vel] = sigma
         ev_rows[r_vel:r_g] = vel
         ev_rows[0, 0] = L
-    _slopes(car_p, clip, held, sigma, x, ev_rows, r_sigma, r_vel, r_g, kx[0], kb[0])
+    cut = m if switched else 0  # the switching functions at a step's ends, their tolerances
+    start, start_tols, end, end_tols = (np.empty((cut, 2)), np.empty((cut, 2)),
+                                        np.empty((cut, 2)), np.empty((cut, 2)))
+    if switched:  # the modes at the period's start, under the law there or the held sigma
+        stats[SWITCHES] += decide_modes(car_p[:, KAPPA], x, sigma, atol, rtol, modes)
+    _slopes(car_p, clip, switched, modes, held, sigma, x, ev_rows, r_sigma, r_vel, r_g, kx[0],
+            kb[0])
     done, facmax = 0.0, FAC_MAX
     h = min(stats[H_NEXT], dt)
+    redecided = False  # the modes at this step's start re-decided once already
     while True:
         proposal = h
         h, last = _end_clamped(h, dt - done)
@@ -153,8 +222,8 @@ def ideal_period(floats, ints, held, cars, boids, sigma, vel, L, dt, tol, stats,
             if not st_rows[1, 1] > 0:
                 reason, broke_stage = 1, True
                 break
-            _slopes(car_p, clip, held, sigma, xs, st_rows, r_sigma, r_vel, r_g, kx[stage],
-                    kb[stage])
+            _slopes(car_p, clip, switched, modes, held, sigma, xs, st_rows, r_sigma, r_vel, r_g,
+                    kx[stage], kb[stage])
         if reason == 0:
             _stage(x, kx, B_ARRAY, 6, h, out_cars)
             project_steering(car_p, clip, out_cars)  # as dopri5_steppers._IdealSystem.project
@@ -163,7 +232,8 @@ def ideal_period(floats, ints, held, cars, boids, sigma, vel, L, dt, tol, stats,
             if not rows[1, 1] > 0:
                 reason = 1
             else:
-                _slopes(car_p, clip, held, sigma, out_cars, rows, r_sigma, r_vel, r_g, kx[6], kb[6])
+                _slopes(car_p, clip, switched, modes, held, sigma, out_cars, rows, r_sigma, r_vel,
+                        r_g, kx[6], kb[6])
                 err = _error_norm(x, out_cars, kx, h, rtol, atol, 0.0)
                 err = _error_norm(b, out_boids, kb, h, rtol, atol, err)
                 if not err <= 1.0:
@@ -171,6 +241,22 @@ def ideal_period(floats, ints, held, cars, boids, sigma, vel, L, dt, tol, stats,
                 elif check_lyapunov and not (ev_rows[0, 0] + roundoff
                                              * max(1.0, abs(ev_rows[0, 0])) >= rows[0, 0]):
                     reason = 3
+        if reason == 0 and switched:
+            reach = _reach(car_p, modes, held, sigma, x, ev_rows, out_cars, rows, r_sigma,
+                           r_vel, atol, rtol, start, start_tols, end, end_tols)
+            if reach == 0.0 and not redecided:  # a mode at its switch: re-decided, retried
+                redecided = True
+                if _switch(car_p, modes, held, sigma, x, ev_rows, r_sigma, r_vel, atol, rtol,
+                           stats, kx[0]):
+                    stats[REJ_EVENT] += 1
+                    continue
+            elif 0.0 < reach < 1.0 - EVENT_WINDOW and h > floor:
+                stats[REJ_EVENT] += 1
+                h, facmax = max(floor, h * reach * (1 + EVENT_WINDOW / 4)), 1.0
+                continue
+            _switch(car_p, modes, held, sigma, out_cars, rows, r_sigma, r_vel, atol, rtol,
+                    stats, kx[6])
+            redecided = False
         if reason != 0:
             h, facmax, retrying = _retry(stats, reason, h, facmax, err, floor)
             if retrying:

@@ -6,10 +6,13 @@
     boids = CompiledAdaptiveBoidStepper(controller, integration, dt)
 
 Each period is one compiled call (integration/dopri5_steppers.py in numpy); the counts live
-in a float
-array the kernels update (`CompiledStepControl`, with `dopri5.StepControl`'s `summary`). The
-error path names the broken term with the numpy reference's `domain_violation`, as the RK4
-steppers do.
+in a float array the kernels update (`CompiledStepControl`, with `dopri5.StepControl`'s
+`summary`). Under `controller.steering_limit: clip` the ideal and held steppers integrate the
+switched system (integration/switched.py; `switched=False`: the kinked motion, as the numpy
+steppers' option), the cars' modes kept in an array across periods (`modes`, steering.py's
+MODE and SIGN columns) and counted as the numpy steppers count them (`mode_switches`, event
+retries). The error path names the broken term with the numpy reference's
+`domain_violation`, as the RK4 steppers do.
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import DivergenceError, IntegratorError
-from ..integration.dopri5 import DOMAIN, ERROR, FLOOR_FRACTION, LYAPUNOV, step_summary
+from ..integration.dopri5 import DOMAIN, ERROR, EVENT, FLOOR_FRACTION, LYAPUNOV, step_summary
 from ..integration.dopri5_steppers import ErrorControlled
 from ..integration.rk4 import L_ROUNDOFF, lyapunov_checked
 from ..integration.stepper import BoidSystemStepper, HeldSigmaSystemStepper, IdealSystemStepper
@@ -26,13 +29,16 @@ from ..scenario.spec import Integration
 from . import adaptive
 from .engine import CompiledController, compile_kernels
 from .evaluation import BAD_SHAPE
+from .steering import SIGN
 
 
 class CompiledStepControl:
-    """The tolerances and counts of one compiled stepper (`stats` is the kernels' array)."""
+    """The tolerances and counts of one compiled stepper (`stats` is the kernels' array);
+    `switched`: a switched system, whose event retries and mode switches are counted."""
 
-    def __init__(self, integration: Integration, dt: float, check_lyapunov: bool) -> None:
-        self.floor = dt * FLOOR_FRACTION
+    def __init__(self, integration: Integration, dt: float, check_lyapunov: bool,
+                 switched: bool = False) -> None:
+        self.floor, self.switched = dt * FLOOR_FRACTION, switched
         self.tol = np.array([integration.rtol, integration.atol, self.floor,
                              1.0 if check_lyapunov else 0.0, L_ROUNDOFF])
         self.stats = np.zeros(adaptive.STATS)
@@ -46,26 +52,42 @@ class CompiledStepControl:
     @property
     def rejected(self) -> dict[str, int]:
         s = self.stats
-        return {DOMAIN: int(s[adaptive.REJ_DOMAIN]), ERROR: int(s[adaptive.REJ_ERROR]),
-                LYAPUNOV: int(s[adaptive.REJ_LYAPUNOV])}
+        rejected = {DOMAIN: int(s[adaptive.REJ_DOMAIN]), ERROR: int(s[adaptive.REJ_ERROR]),
+                    LYAPUNOV: int(s[adaptive.REJ_LYAPUNOV])}
+        if self.switched:
+            rejected[EVENT] = int(s[adaptive.REJ_EVENT])
+        return rejected
 
     def summary(self) -> dict:
         """As dopri5.StepControl.summary."""
-        return step_summary(int(self.stats[adaptive.ACCEPTED]), self.rejected,
-                            int(self.stats[adaptive.AT_FLOOR]),
-                            float(self.stats[adaptive.MIN_STEP]))
+        summary = step_summary(int(self.stats[adaptive.ACCEPTED]), self.rejected,
+                               int(self.stats[adaptive.AT_FLOOR]),
+                               float(self.stats[adaptive.MIN_STEP]))
+        if self.switched:
+            summary["mode_switches"] = int(self.stats[adaptive.SWITCHES])
+        return summary
 
 
 class _CompiledAdaptive(ErrorControlled):
-    """What the three compiled steppers share: the controller, the kernels' step control."""
+    """What the three compiled steppers share: the controller, the kernels' step control,
+    and under the steering limit (unless `switched` is False) the cars' modes."""
 
     control: CompiledStepControl
 
     def __init__(self, controller: CompiledController, integration: Integration, dt: float,
-                 check_lyapunov: bool = False) -> None:
+                 check_lyapunov: bool = False, switched: bool = True) -> None:
         compile_kernels("dopri5")
         self.controller = controller
-        self.control = CompiledStepControl(integration, dt, check_lyapunov)
+        self.switched = switched and controller.max_curvature is not None
+        self.control = CompiledStepControl(integration, dt, check_lyapunov, self.switched)
+        self.modes = np.zeros((controller.m, 2))  # steering.MODE, SIGN: free, s = 1
+        self.modes[:, SIGN] = 1.0
+
+    def reset(self) -> None:
+        """No carried step proposal, no counts, every car free."""
+        super().reset()
+        self.modes[:] = 0.0
+        self.modes[:, SIGN] = 1.0
 
     def _fail(self, status: int, t: float, cars: np.ndarray, boids: np.ndarray,
               boids_only: bool = False) -> None:
@@ -80,9 +102,9 @@ class _CompiledAdaptive(ErrorControlled):
 class CompiledAdaptiveIdealStepper(_CompiledAdaptive, IdealSystemStepper):
     """`dopri5_steppers.AdaptiveIdealStepper` with each period one compiled call."""
 
-    def __init__(self, controller: CompiledController, integration: Integration,
-                 dt: float) -> None:
-        super().__init__(controller, integration, dt, lyapunov_checked(controller))
+    def __init__(self, controller: CompiledController, integration: Integration, dt: float,
+                 switched: bool = True) -> None:
+        super().__init__(controller, integration, dt, lyapunov_checked(controller), switched)
 
     def step(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, ev: Evaluation,
              h: float) -> tuple[np.ndarray, np.ndarray, Evaluation]:
@@ -92,6 +114,10 @@ class CompiledAdaptiveIdealStepper(_CompiledAdaptive, IdealSystemStepper):
 
 class CompiledAdaptiveHeldSigmaStepper(_CompiledAdaptive, HeldSigmaSystemStepper):
     """`dopri5_steppers.AdaptiveHeldSigmaStepper` with each period one compiled call."""
+
+    def __init__(self, controller: CompiledController, integration: Integration, dt: float,
+                 switched: bool = True) -> None:
+        super().__init__(controller, integration, dt, False, switched)
 
     def step(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, sigma: np.ndarray,
              h: float) -> tuple[np.ndarray, np.ndarray, Evaluation]:
@@ -106,9 +132,10 @@ def _ideal(stepper: _CompiledAdaptive, held: bool, t: float, car_state: np.ndarr
     ctrl, control = stepper.controller, stepper.control
     cars, boids = np.empty((ctrl.m, 5)), np.empty((ctrl.n, 2))
     rows, f, nm = ctrl.new_evaluation()
-    status = adaptive.ideal_period(*ctrl.packed, held, *_inputs(car_state, boid_pos, sigma, vel),
-                                   L, float(h), control.tol, control.stats, cars, boids, rows,
-                                   f, nm)
+    status = adaptive.ideal_period(*ctrl.packed, held, stepper.switched,
+                                   *_inputs(car_state, boid_pos, sigma, vel), L, float(h),
+                                   control.tol, control.stats, stepper.modes, cars, boids,
+                                   rows, f, nm)
     if status == BAD_SHAPE:
         raise ValueError(ctrl._shape_error(car_state, boid_pos) + " (or a wrong sigma)")
     if status != adaptive.OK:
@@ -118,6 +145,10 @@ def _ideal(stepper: _CompiledAdaptive, held: bool, t: float, car_state: np.ndarr
 
 class CompiledAdaptiveBoidStepper(_CompiledAdaptive, BoidSystemStepper):
     """`dopri5_steppers.AdaptiveBoidStepper` with each period one compiled call."""
+
+    def __init__(self, controller: CompiledController, integration: Integration,
+                 dt: float) -> None:
+        super().__init__(controller, integration, dt, switched=False)
 
     def _step_impl(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, h: float,
                    velocity: np.ndarray | None) -> np.ndarray:

@@ -96,8 +96,8 @@ KERNEL_GROUPS = {
         (stepping.boid_step, (_F1, _I1, _IN, _IN, _IN, _B, _F8, _I8, _F1, _F2)),
     ),
     "dopri5": (
-        (adaptive.ideal_period, (_F1, _I1, _B, _IN, _IN, _IN, _IN, _F8, _F8, _F1, _F1, _F2,
-                                 _F2, _F2, _F2, _F2)),
+        (adaptive.ideal_period, (_F1, _I1, _B, _B, _IN, _IN, _IN, _IN, _F8, _F8, _F1, _F1,
+                                 _F2, _F2, _F2, _F2, _F2, _F2)),
         (adaptive.boid_period, (_F1, _I1, _IN, _IN, _IN, _B, _F8, _F1, _F1, _F2)),
     ),
     "ackermann": ackermann.ENTRY_POINTS,  # the ackermann mapping's period

@@ -8,10 +8,10 @@
 
 `rk4` is the fixed-step scheme with halving (integration/rk4.py), `dopri5` the
 error-controlled pair (integration/dopri5_steppers.py); under `controller.engine: compiled`
-each has its compiled twin where one exists (kernels/), and the numpy one otherwise: RK4's
-held-sigma stepper, and dopri5's ideal and held steppers under `controller.steering_limit:
-clip`, whose switched integration (integration/switched.py) is numpy stepping around the
-compiled field's evaluations.
+each has its compiled twin where one exists (kernels/), and the numpy one otherwise (RK4's
+held-sigma stepper). Under `controller.steering_limit: clip` dopri5's ideal and held steppers
+integrate the switched system (integration/switched.py), compiled on the compiled engine
+(kernels/adaptive.py), numpy on the numpy engine.
 """
 
 from __future__ import annotations
@@ -72,11 +72,6 @@ def make_steppers(controller: Any, scenario: Scenario, engine: str) -> Steppers:
             CompiledAdaptiveHeldSigmaStepper,
             CompiledAdaptiveIdealStepper,
         )
-
-        if controller.max_curvature is not None:  # the switched steering limit (docstring)
-            return Steppers(AdaptiveIdealStepper(controller, integration, dt),
-                            AdaptiveHeldSigmaStepper(controller, integration, dt),
-                            CompiledAdaptiveBoidStepper(controller, integration, dt))
         return Steppers(CompiledAdaptiveIdealStepper(controller, integration, dt),
                         CompiledAdaptiveHeldSigmaStepper(controller, integration, dt),
                         CompiledAdaptiveBoidStepper(controller, integration, dt))
