@@ -170,9 +170,9 @@ def test_negative_control_the_unlimited_kernel_step_misses_the_clip_step():
 def test_dopri5_clip_periods_match_numpy_step_by_step(held):
     """The error-controlled steppers (integration.method: dopri5) under the limit's kinked
     motion: each compiled period from the reference's state gives the numpy period's result
-    (both with a fresh step proposal; the numpy stepper with `switched=False`, the motion the
-    compiled kernel integrates), the law's sigma at every stage or a sigma held over the
-    period."""
+    (both with a fresh step proposal and `switched=False`: the kinked motion, not the
+    switched system both integrate by default), the law's sigma at every stage or a sigma
+    held over the period."""
     scenario = make_scenario(**SHARP, controller=CLIP)
     states = clip_run(scenario, 1150)[600::5]  # through the stretch on the limit
     reference, compiled = Controller(scenario), CompiledController(scenario)
@@ -184,7 +184,7 @@ def test_dopri5_clip_periods_match_numpy_step_by_step(held):
     for cars, boids, ev_ref in states:
         ev = compiled.evaluate(cars, boids)
         numpy_stepper = kinds[0](reference, integration, dt, switched=False)
-        compiled_stepper = kinds[1](compiled, integration, dt)
+        compiled_stepper = kinds[1](compiled, integration, dt, switched=False)
         if held:
             x_ref, b_ref, _ = numpy_stepper.step(0.0, cars, boids, ev_ref.sigma, dt)
             x, b, _ = compiled_stepper.step(0.0, cars, boids, ev_ref.sigma, dt)

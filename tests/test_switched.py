@@ -121,12 +121,14 @@ def test_switched_and_kinked_integrate_the_same_solution(monkeypatch) -> None:
     assert np.max(np.abs(switched - unlimited)) > 1e-2
 
 
-def test_compiled_engine_steps_the_switched_system_around_its_evaluations() -> None:
-    """Under the compiled engine the steering-limited run is the numpy switched stepping
-    around the compiled field (physics/steppers.py): the same modes and counts, states to
-    round-off of the evaluations."""
+def test_compiled_engine_steps_the_switched_system_compiled() -> None:
+    """Under the compiled engine the steering-limited run is the compiled switched kernel
+    (physics/steppers.py, kernels/adaptive.py): the same mode switches and counts as the numpy
+    engine's run, states to round-off of the evaluations (tests/test_switched_compiled.py
+    compares the two steppings around the same evaluations)."""
     numpy_run, compiled = samples(sharp()), samples(sharp("compiled"))
-    assert compiled["numerics"]["mode_switches"] == numpy_run["numerics"]["mode_switches"]
+    counts = {**compiled["numerics"], "engine": "numpy"}
+    assert counts == numpy_run["numerics"] and counts["mode_switches"] >= 2
     np.testing.assert_allclose(compiled["cars"], numpy_run["cars"], rtol=0, atol=1e-9)
 
 
