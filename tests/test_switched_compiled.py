@@ -14,11 +14,12 @@ below the error control's own drift (rtol 1e-6), which is what a different decis
 Negative controls that must fail: the numpy path with the event rule off (steps run through
 the switches) departs by more than the bound and counts differently; the run without the
 limit does not keep the same claims; a flipped sign in the modes' field is caught by the
-kernels' check against SteeringModes.
+kernels' check against SteeringModes; modes kept over `Simulation.reset` count differently.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -28,7 +29,7 @@ import yaml
 import lbcs_mujoco.kernels as kernels
 from lbcs_mujoco.integration import dopri5_steppers
 from lbcs_mujoco.integration.switched import SteeringModes, crossing
-from lbcs_mujoco.kernels import steering
+from lbcs_mujoco.kernels import adaptive_steppers, steering
 from lbcs_mujoco.report.summary import build_report
 from lbcs_mujoco.scenario.spec import scenario_from_dict
 from lbcs_mujoco.simulation import Simulation, prepare_engine
@@ -123,6 +124,39 @@ def test_claims_move_without_the_limit(runs, monkeypatch) -> None:
     unlimited = run(robust("none"), monkeypatch, numpy_stepping=False, held=False)
     assert unlimited["claims"] != runs[False, False]["claims"]
     assert not unlimited["claims"]["bound_ii"]
+
+
+def rerun_counts(monkeypatch, numpy_stepping: bool) -> list[dict]:
+    """The counts of head_on's first 10.72 s (it ends with a car on its limit), run, reset
+    and run again in one Simulation."""
+    scenario = robust()
+    with monkeypatch.context() as patch:
+        if numpy_stepping:
+            patch.setattr(kernels, "CompiledAdaptiveIdealStepper",
+                          dopri5_steppers.AdaptiveIdealStepper)
+        sim = Simulation(replace(scenario, duration=10.72), "ode")
+        counts = []
+        for _ in range(2):
+            while not sim.done:
+                sim.step()
+            counts.append(sim.result().integration)
+            sim.reset()
+    return counts
+
+
+@pytest.mark.parametrize("numpy_stepping", [False, True], ids=["compiled", "numpy"])
+def test_a_reset_run_counts_as_a_fresh_one(monkeypatch, numpy_stepping: bool) -> None:
+    """`Simulation.reset` resets the cars' modes with the counts: the run again counts the
+    same mode switches as the first. The negative control keeps the modes over the reset
+    (the step control's reset alone): the first decision of the second run counts a switch
+    back from the mode the first run ended in."""
+    first, again = rerun_counts(monkeypatch, numpy_stepping)
+    assert again == first and first["mode_switches"] >= 1
+    stepper = dopri5_steppers._FlatDopri5 if numpy_stepping else \
+        adaptive_steppers._CompiledAdaptive
+    monkeypatch.setattr(stepper, "reset", dopri5_steppers.ErrorControlled.reset)
+    first, again = rerun_counts(monkeypatch, numpy_stepping)
+    assert again["mode_switches"] > first["mode_switches"]
 
 
 def mode_cases(rng: np.random.Generator, count: int) -> tuple:
