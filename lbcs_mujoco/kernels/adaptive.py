@@ -53,7 +53,7 @@ from .evaluation import (
     car_params,
     project_steering,
 )
-from .jit import INLINE, JIT
+from .jit import HELPER, INLINE, JIT
 from .steering import crossing, decide_modes, mode_margins, mode_motion
 
 OK, FAILED, UNDERFLOW = 0, 1, 2
@@ -64,6 +64,7 @@ assert (REJ_ERROR, REJ_LYAPUNOV) == (REJ_DOMAIN + 1, REJ_DOMAIN + 2)  # _rejecte
 STATS = 10
 # tol entries
 RTOL, ATOL, FLOOR, CHECK_L, ROUNDOFF = range(5)
+ACCEPT, RETRY, SHORTER = range(3)  # what `_event` makes of a step the error control accepted
 
 @njit(**INLINE)
 def _stage(y, k, weights, count, h, out) -> None:
@@ -153,17 +154,33 @@ def _switch(car_p, modes, held, sigma, x, rows, r_sigma, r_vel, atol, rtol, stat
     return True
 
 
-@njit(**INLINE)
-def _reach(car_p, modes, held, sigma, x, ev_rows, x_new, rows, r_sigma, r_vel, atol, rtol,
-           start, start_tols, end, end_tols) -> float:
-    """The fraction of the step from x (evaluation `ev_rows`) to x_new (`rows`) before the
-    first switch of the modes in force (`_SwitchedSystem.reach`)."""
+@njit(**HELPER)
+def _event(car_p, modes, held, sigma, x, ev_rows, x_new, rows, r_sigma, r_vel, atol, rtol,
+           stats, kx, h, floor, redecided, margins) -> tuple:
+    """The switching rule after a step from x (evaluation `ev_rows`, slope kx[0]) to x_new
+    (`rows`, kx[6]) that the error control accepted (`dopri5.advance` with `switching`):
+    (RETRY, h) when a mode at its switch at the step's start was re-decided there and changed
+    (kx[0] recomputed), (SHORTER, the step cut to end within the last EVENT_WINDOW of the
+    first switch) when the step ran past it, both counted as EVENT rejections; else (ACCEPT,
+    h) with the modes re-decided at x_new (kx[6] recomputed where one changed). `margins`
+    (4, m, 2): the switching functions and tolerances at the two ends."""
     kappa = car_p[:, KAPPA]
+    start, start_tols, end, end_tols = margins[0], margins[1], margins[2], margins[3]
     mode_margins(kappa, modes, x, sigma if held else ev_rows[r_sigma:r_vel], atol, rtol, start,
                  start_tols)
     mode_margins(kappa, modes, x_new, sigma if held else rows[r_sigma:r_vel], atol, rtol, end,
                  end_tols)
-    return crossing(start, start_tols, end, end_tols)
+    reach = crossing(start, start_tols, end, end_tols)
+    if reach == 0.0 and not redecided:  # a mode at its switch: re-decided, retried
+        if _switch(car_p, modes, held, sigma, x, ev_rows, r_sigma, r_vel, atol, rtol, stats,
+                   kx[0]):
+            stats[REJ_EVENT] += 1
+            return RETRY, h
+    elif 0.0 < reach < 1.0 - EVENT_WINDOW and h > floor:
+        stats[REJ_EVENT] += 1
+        return SHORTER, max(floor, h * reach * (1 + EVENT_WINDOW / 4))
+    _switch(car_p, modes, held, sigma, x_new, rows, r_sigma, r_vel, atol, rtol, stats, kx[6])
+    return ACCEPT, h
 
 
 @njit(**JIT)
@@ -201,9 +218,7 @@ def ideal_period(floats, ints, held, switched, cars, boids, sigma, vel, L, dt, t
         ev_rows[r_sigma:r_vel] = sigma
         ev_rows[r_vel:r_g] = vel
         ev_rows[0, 0] = L
-    cut = m if switched else 0  # the switching functions at a step's ends, their tolerances
-    start, start_tols, end, end_tols = (np.empty((cut, 2)), np.empty((cut, 2)),
-                                        np.empty((cut, 2)), np.empty((cut, 2)))
+    margins = np.empty((4, m if switched else 0, 2))  # the switching functions (`_event`)
     if switched:  # the modes at the period's start, under the law there or the held sigma
         stats[SWITCHES] += decide_modes(car_p[:, KAPPA], x, sigma, atol, rtol, modes)
     _slopes(car_p, clip, switched, modes, held, sigma, x, ev_rows, r_sigma, r_vel, r_g, kx[0],
@@ -242,20 +257,14 @@ def ideal_period(floats, ints, held, switched, cars, boids, sigma, vel, L, dt, t
                                              * max(1.0, abs(ev_rows[0, 0])) >= rows[0, 0]):
                     reason = 3
         if reason == 0 and switched:
-            reach = _reach(car_p, modes, held, sigma, x, ev_rows, out_cars, rows, r_sigma,
-                           r_vel, atol, rtol, start, start_tols, end, end_tols)
-            if reach == 0.0 and not redecided:  # a mode at its switch: re-decided, retried
+            action, h = _event(car_p, modes, held, sigma, x, ev_rows, out_cars, rows, r_sigma,
+                               r_vel, atol, rtol, stats, kx, h, floor, redecided, margins)
+            if action == RETRY:
                 redecided = True
-                if _switch(car_p, modes, held, sigma, x, ev_rows, r_sigma, r_vel, atol, rtol,
-                           stats, kx[0]):
-                    stats[REJ_EVENT] += 1
-                    continue
-            elif 0.0 < reach < 1.0 - EVENT_WINDOW and h > floor:
-                stats[REJ_EVENT] += 1
-                h, facmax = max(floor, h * reach * (1 + EVENT_WINDOW / 4)), 1.0
                 continue
-            _switch(car_p, modes, held, sigma, out_cars, rows, r_sigma, r_vel, atol, rtol,
-                    stats, kx[6])
+            if action == SHORTER:
+                facmax = 1.0
+                continue
             redecided = False
         if reason != 0:
             h, facmax, retrying = _retry(stats, reason, h, facmax, err, floor)
