@@ -118,10 +118,11 @@ class _Timers:
 
 def wrap_physics_steps(timers: _Timers, physics: object) -> None:
     """Time the physics steps as "mj_step": the calls from Python, and the compiled call that
-    makes a period's steps (with its contact scan) where the run takes it."""
+    makes a period's steps (with its contact scan and the readout after them: a few us) where
+    the run takes it."""
     timers.wrap(mujoco, "mj_step", "mj_step")
-    if getattr(physics, "_step_layout", None) is not None:
-        timers.wrap(physics, "_steps_until_collision", "mj_step")
+    if getattr(physics, "_period", None) is not None:
+        timers.wrap(physics._period, "run", "mj_step")
 
 
 def in_loop_mj_step(sim: Simulation, steps: int) -> tuple[float, float]:

@@ -72,7 +72,9 @@ class Simulation:
         """The parts for `scenario`: the LbCS field, the car controller, the physics."""
         self.scenario = scenario
         self.faults = scenario.physics.faults
-        # Fixed for the run, read every step (each property walks the dataclass's fields).
+        # Fixed for the run, read every step (each property walks the dataclass's fields; the
+        # last control step, whose state is recorded, is computed).
+        self._last_step = scenario.steps
         self._sampled, self._sensor_noise = self.faults.sampled, self.faults.sensor_noise.active
         self.engine = scenario.controller.engine
         self.field = _make_controller(boids_at_their_speed(scenario), self.engine)
@@ -295,7 +297,7 @@ class Simulation:
             self.field.dLdt_under(car, ev, self._command)
         if valid:
             self.monitor.lyapunov.update(t, ev.L, self._dLdt)
-        if self.recorder.due(self._step) or self._step == self.scenario.steps or not valid:
+        if self.recorder.due(self._step) or self._step == self._last_step or not valid:
             self._record(steer)
         if not valid and ev.in_domain and self._seen_violation is not None:
             # the true state is fine: only the noisy view left the domain

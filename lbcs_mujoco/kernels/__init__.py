@@ -43,8 +43,7 @@ with cache_location(Path(__file__).resolve().parent):
     from .gate import gate_update
     from .monitor import CompiledMonitor
     from .orca import orca_inputs, tracking_sigma
-    from .readout import CompiledReadout, any_collision
-    from .substeps import step_until_collision
+    from .readout import CompiledPeriod, CompiledReadout, any_collision
 
 from ..scenario.spec import Scenario
 
@@ -56,6 +55,7 @@ __all__ = [
     "CompiledController",
     "CompiledIdealStepper",
     "CompiledMonitor",
+    "CompiledPeriod",
     "CompiledReadout",
     "ackermann_apply",
     "ackermann_params",
@@ -69,7 +69,6 @@ __all__ = [
     "kernel_groups",
     "make_engine",
     "orca_inputs",
-    "step_until_collision",
     "tracking_sigma",
 ]
 

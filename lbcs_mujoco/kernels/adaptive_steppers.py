@@ -121,13 +121,17 @@ class CompiledAdaptiveBoidStepper(_CompiledAdaptive, BoidSystemStepper):
 
     def _step_impl(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, h: float,
                    velocity: np.ndarray | None) -> np.ndarray:
-        ctrl = self.controller
+        ctrl, control = self.controller, self.control
         out = np.empty((ctrl.n, 2))
         known = velocity is not None
-        status = adaptive.boid_period(*ctrl.packed, *_inputs(car_state, boid_pos,
-                                                             velocity if known else out),
-                                      known, float(h), self.control.tol, self.control.stats,
-                                      out)
+        vel = velocity if known else out
+        floats, ints = ctrl.packed
+        try:  # float64 arrays, the usual case: no conversion
+            status = adaptive.boid_period(floats, ints, car_state, boid_pos, vel, known,
+                                          float(h), control.tol, control.stats, out)
+        except TypeError:
+            status = adaptive.boid_period(floats, ints, *_inputs(car_state, boid_pos, vel),
+                                          known, float(h), control.tol, control.stats, out)
         if status == BAD_SHAPE:
             raise ValueError(ctrl._shape_error(car_state, boid_pos) + " (or a wrong velocity)")
         if status != adaptive.OK:

@@ -284,6 +284,27 @@ def _add_pair(tile, t, dx, dy, q, Rbj, active) -> None:
 
 
 @njit(**INLINE)
+def _tile_pairs(tile, i0, width, n, x, y, rb, Rb, on, all_on) -> None:
+    """The tile's first `width` rows (boids i0 ..) against every boid j in order: their sums
+    and minima (`_add_pair`). Called with width TILE for a full tile (a constant trip count,
+    which LLVM vectorises) and with the rows left for the last one, so that no work goes to
+    rows past the swarm's end; each row's sums run over j in the same order either way."""
+    T = TILE
+    for j in range(n):
+        xj, yj, rbj, Rbj, onj = x[j], y[j], rb[j], Rb[j], on[j]
+        if all_on:  # every pair on (the usual case): one select less, no second minimum
+            for t in range(width):
+                dx, dy, q = _pair_q(tile, t, xj, yj, rbj)
+                _add_pair(tile, t, dx, dy, q, Rbj, i0 + t != j)
+            continue
+        for t in range(width):
+            dx, dy, q = _pair_q(tile, t, xj, yj, rbj)
+            other = i0 + t != j
+            _add_pair(tile, t, dx, dy, q, Rbj, other and tile[10 * T + t] + onj > 0.0)
+            tile[6 * T + t] = q if other and q < tile[6 * T + t] else tile[6 * T + t]
+
+
+@njit(**INLINE)
 def _all_pairs(n, x, y, rb, Rb, on, all_on, tile, inv_sum, plain, weighted) -> tuple:
     """Q_ij over all pairs (docs/math.md): per boid sum_j 1/Q_ij, sum_j c_ij (b_i - b_j) and
     sum_j c_ij R_j beta_j (b_i - b_j), c = 1/Q^2, over the switched-on pairs (beta_i or
@@ -297,18 +318,10 @@ def _all_pairs(n, x, y, rb, Rb, on, all_on, tile, inv_sum, plain, weighted) -> t
             for a in range(7):
                 tile[a * T + t] = _INF if a >= 5 else 0.0
         _load_tile(tile, i0, rows, x, y, rb, on)
-        for j in range(n):
-            xj, yj, rbj, Rbj, onj = x[j], y[j], rb[j], Rb[j], on[j]
-            if all_on:  # every pair on (the usual case): one select less, no second minimum
-                for t in range(T):
-                    dx, dy, q = _pair_q(tile, t, xj, yj, rbj)
-                    _add_pair(tile, t, dx, dy, q, Rbj, i0 + t != j)
-                continue
-            for t in range(T):
-                dx, dy, q = _pair_q(tile, t, xj, yj, rbj)
-                other = i0 + t != j
-                _add_pair(tile, t, dx, dy, q, Rbj, other and tile[10 * T + t] + onj > 0.0)
-                tile[6 * T + t] = q if other and q < tile[6 * T + t] else tile[6 * T + t]
+        if rows == T:
+            _tile_pairs(tile, i0, T, n, x, y, rb, Rb, on, all_on)
+        else:
+            _tile_pairs(tile, i0, rows, n, x, y, rb, Rb, on, all_on)
         for t in range(rows):
             i = i0 + t
             inv_sum[i] = tile[t]
@@ -329,17 +342,27 @@ def _all_pairs_min(n, x, y, rb, on, all_on, tile) -> float:
         rows = min(T, n - i0)
         tile[:T] = _INF
         _load_tile(tile, i0, rows, x, y, rb, on)
-        for j in range(n):
-            xj, yj, rbj, onj = x[j], y[j], rb[j], on[j]
-            for t in range(T):
-                _, _, q = _pair_q(tile, t, xj, yj, rbj)
-                active = i0 + t != j and (all_on or tile[10 * T + t] + onj > 0.0)
-                tile[t] = q if active and q < tile[t] else tile[t]
+        if rows == T:
+            _tile_min(tile, i0, T, n, x, y, rb, on, all_on)
+        else:
+            _tile_min(tile, i0, rows, n, x, y, rb, on, all_on)
         for t in range(rows):
             min_q = min(min_q, tile[t])
         if not min_q > 0:
             break
     return min_q
+
+
+@njit(**INLINE)
+def _tile_min(tile, i0, width, n, x, y, rb, on, all_on) -> None:
+    """`_tile_pairs` for the minimum alone (into the tile's first column)."""
+    T = TILE
+    for j in range(n):
+        xj, yj, rbj, onj = x[j], y[j], rb[j], on[j]
+        for t in range(width):
+            _, _, q = _pair_q(tile, t, xj, yj, rbj)
+            active = i0 + t != j and (all_on or tile[10 * T + t] + onj > 0.0)
+            tile[t] = q if active and q < tile[t] else tile[t]
 
 
 @njit(**INLINE)

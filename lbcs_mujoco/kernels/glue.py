@@ -338,10 +338,12 @@ _F8, _B = types.float64, types.boolean
 _IN1 = types.Array(types.float64, 1, "A", readonly=True)
 _IN2 = types.Array(types.float64, 2, "A", readonly=True)
 _GEOM = types.Array(types.int32, 2, "A", readonly=True)
+READ_CARS_SIGNATURE = (_IN1, _IN1, _I2, _F2, _F1, _F2, _F1, _F1, _F1, _IN2, _IN2, _F8, _B, _F2,
+                       _F2)
 ENTRY_POINTS = (
     (monitor_step, (_F2, _F1, _F1, _F2, _I2, _F2, _IN2, _IN2, _IN2, _IN2, _F8, _F8, _F8, _F8,
                     _IN1, _B, _F1, _IN2)),
-    (read_cars, (_IN1, _IN1, _I2, _F2, _F1, _F2, _F1, _F1, _F1, _IN2, _IN2, _F8, _B, _F2, _F2)),
+    (read_cars, READ_CARS_SIGNATURE),
     (any_collision, (_GEOM, types.Array(types.boolean, 1, "C", readonly=True))),
     (nearest_clearance, (_IN2, _F1, types.int64, _F1, _F1)),
     (largest_moves, (_IN2, _IN2, _IN2, _IN2, _F1)),

@@ -129,8 +129,11 @@ class CompiledMonitor(reference.Monitor):
                      boids_before: np.ndarray, boids_after: np.ndarray) -> None:
         """As monitor.Monitor.track_speeds, the displacements one compiled call."""
         out = self._moves
-        largest_moves(_f8(cars_before), _f8(cars_after), _f8(boids_before), _f8(boids_after),
-                      out)
+        try:  # float64 arrays, the usual case: no conversion
+            largest_moves(cars_before, cars_after, boids_before, boids_after, out)
+        except TypeError:
+            largest_moves(_f8(cars_before), _f8(cars_after), _f8(boids_before),
+                          _f8(boids_after), out)
         self.speeds.update(t, out[0], int(out[1]), out[2])
 
     def sample(self, boid_pos: np.ndarray) -> None:

@@ -4,6 +4,10 @@ performance.md, "The MuJoCo control period").
 
     steps, hit = step_until_collision(layout, collides, substeps, mocap_pos, rows, boid_pos,
                                       boid_z)
+    steps, outcome = steps_then_read(layout, collides, substeps, mocap_pos, rows, boid_pos,
+                                     boid_z, qpos, qvel, adr, geometry, theta, state, slip,
+                                     max_slip, max_residual, previous, sigma, dt, error_sq,
+                                     command_sq)
 
 `layout` (int64, LAYOUT entries) holds addresses and offsets that `physics/mujoco_memory.py` reads
 from the loaded MuJoCo library and checks against the Python bindings' own views: the C
@@ -17,6 +21,10 @@ common case, a period in which no contact joins two colliding geoms (neither is 
 contact log folds that step in and the period goes on in Python; the physics is the same
 sequence of `mj_step` calls either way. Before the first step it writes the boids' positions
 into MuJoCo's `mocap_pos` (rows `rows`, height `boid_z`), as `MujocoPhysics._write_boids`.
+
+`steps_then_read` is that call followed, when the period ran to its end without such a
+contact, by the readout of the cars' state (glue.read_cars, the acceleration tracker's sums
+included) in the same call: a period without a collision is then one call from Python.
 """
 
 from __future__ import annotations
@@ -25,6 +33,7 @@ from llvmlite import ir
 from numba import njit, types
 from numba.extending import intrinsic
 
+from .glue import READ_CARS_SIGNATURE, read_cars
 from .jit import JIT
 
 # Entries of `layout`.
@@ -90,9 +99,33 @@ def step_until_collision(layout, collides, substeps, mocap_pos, rows, boid_pos,
     return substeps, False
 
 
+# Outcomes of steps_then_read.
+COLLIDED, READ, NOT_FINITE = 0, 1, 2
+
+
+@njit(**WITH_GIL)
+def steps_then_read(layout, collides, substeps, mocap_pos, rows, boid_pos, boid_z, qpos, qvel,
+                    adr, geometry, theta, state, slip, max_slip, max_residual, previous, sigma,
+                    dt, error_sq, command_sq) -> tuple[int, int]:
+    """step_until_collision, then, when no step had a collision, read_cars with the
+    acceleration tracker (module docstring). Returns (steps taken, COLLIDED: the caller
+    folds the last step's contacts in and goes on, nothing read; READ: `state`, `slip` hold
+    the measured cars; NOT_FINITE: qpos is not finite, nothing read)."""
+    steps, hit = step_until_collision(layout, collides, substeps, mocap_pos, rows, boid_pos,
+                                      boid_z)
+    if hit:
+        return steps, COLLIDED
+    finite = read_cars(qpos, qvel, adr, geometry, theta, state, slip, max_slip, max_residual,
+                       previous, sigma, dt, True, error_sq, command_sq)
+    return steps, READ if finite else NOT_FINITE
+
+
 _LAYOUT = types.Array(types.int64, 1, "C", readonly=True)
+_STEPS = (_LAYOUT, types.Array(types.boolean, 1, "C", readonly=True), types.int64,
+          types.float64[:, ::1], _LAYOUT, types.Array(types.float64, 2, "A", readonly=True),
+          types.float64)
+_READ = READ_CARS_SIGNATURE[:12] + READ_CARS_SIGNATURE[13:]  # all but `track` (True)
 ENTRY_POINTS = (
-    (step_until_collision, (_LAYOUT, types.Array(types.boolean, 1, "C", readonly=True),
-                            types.int64, types.float64[:, ::1], _LAYOUT,
-                            types.Array(types.float64, 2, "A", readonly=True), types.float64)),
+    (step_until_collision, _STEPS),
+    (steps_then_read, _STEPS + _READ),
 )

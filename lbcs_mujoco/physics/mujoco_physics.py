@@ -176,6 +176,9 @@ class MujocoPhysics:
         _apply_model_errors(self.scene, faults.mass_error, faults.inertia_error)
         self.substeps = max(1, round(scenario.dt / scenario.physics.timestep))
         self.model.opt.timestep = scenario.dt / self.substeps
+        # Fixed for the run, read every period.
+        self._dt, self._h = scenario.dt, scenario.dt / self.substeps
+        self._per_substep = scenario.physics.boid_coupling == "substep"
         self.delay_substeps = delay_slots(faults.actuation_delay, self.model.opt.timestep)
         self.capacity = capacity  # rows of the recorded series (the recorder's capacity)
         # The boids' rows of data.mocap_pos: a slice when consecutive (a cheaper write).
@@ -210,7 +213,7 @@ class MujocoPhysics:
         self.slip_series = np.full((self.capacity, m), np.nan)
         self.qpos_series = np.full((self.capacity, self.model.nq), np.nan)  # for rendering
         if self.engine == "compiled":
-            from ..kernels import CompiledReadout, any_collision, step_until_collision
+            from ..kernels import CompiledPeriod, CompiledReadout, any_collision
 
             self.contacts = ContactLog(self.scene, any_collision)
             # Folds slip and residual as it reads: `observe` has nothing left to do.
@@ -222,11 +225,20 @@ class MujocoPhysics:
             from .mujoco_memory import step_layout
 
             self._step_layout = step_layout(self.model, self.data)
-            self._steps_until_collision = step_until_collision
+            # A period's steps and readout are one call (`advance`) with the layout checked,
+            # no delay line and the boids moved once per period.
+            one_call = self._step_layout is not None and not self._per_substep \
+                and not self.delay_substeps
+            self._period = CompiledPeriod(self._compiled_readout, self._step_layout,
+                                          self.contacts.collides, self.substeps,
+                                          self.data.mocap_pos, self._boid_mocap,
+                                          self.scene.boid_z, self.data.qpos, self.data.qvel) \
+                if one_call else None
         else:
             self.contacts = ContactLog(self.scene)
             self._compiled_readout = None
             self._step_layout = None
+            self._period = None
             self.car_state, self.slip = self.readout.read(self.data)
         self.delay = DelayLine(self.delay_substeps, np.zeros(self.model.nu))
         return self.car_state, boid_pos
@@ -236,30 +248,44 @@ class MujocoPhysics:
                 ) -> tuple[np.ndarray, np.ndarray, None]:
         """Map sigma to the actuators, move the boids over the period with the cars held,
         step the physics; returns the measured state (the evaluation there is the caller's)."""
-        data, dt = self.data, self.scenario.dt
+        data, dt, per_substep = self.data, self._dt, self._per_substep
         self.actuation.apply(data, car_state, sigma)
-        per_substep = self.scenario.physics.boid_coupling == "substep"
-        # The boids' mocap write and the physics steps in one compiled call, each step's
-        # contact test with them, until a step has a collision (the log folds that one in
-        # and the period goes on below); from Python with a delay line or an open episode.
-        compiled_steps = self._step_layout is not None and not per_substep \
-            and not self.delay_substeps and not self.contacts.in_episode
+        # The boids' mocap write, the physics steps, each step's contact test and the readout
+        # in one compiled call, until a step has a collision (the log folds that one in and
+        # the period goes on below); from Python with a delay line or an open episode.
+        compiled_steps = self._period is not None and not self.contacts.in_episode
         if not per_substep:
             boid_pos = self.boid_stepper.step(t, car_state, boid_pos, dt, ev.boid_vel)
             if not compiled_steps:
                 self._write_boids(boid_pos)
             if self.gate is not None:
                 self.gate.update(car_state, boid_pos, sigma, ev.boid_vel)
-        commanded = data.ctrl.copy() if self.delay_substeps else None
-        h = dt / self.substeps
-        stepped = 0
         if compiled_steps:
-            stepped, collided = self._steps_until_collision(
-                self._step_layout, self.contacts.collides, self.substeps, data.mocap_pos,
-                self._boid_mocap, boid_pos, self.scene.boid_z)
-            if collided:
-                self.contacts.update(t + stepped * h, data)
-        for sub in range(stepped, self.substeps):
+            stepped, collided, measured = self._period.run(boid_pos, car_state, sigma, dt)
+            if not collided:
+                return self._measured(t, measured, boid_pos)
+            self.contacts.update(t + stepped * self._h, data)
+        else:
+            stepped = 0
+        boid_pos = self._python_steps(t, stepped, car_state, boid_pos, sigma, ev)
+        if self._compiled_readout is not None:
+            return self._measured(t, self._compiled_readout.read(data, car_state, sigma, dt),
+                                  boid_pos)
+        if not np.all(np.isfinite(data.qpos)):
+            raise DivergenceError(t + dt, "MuJoCo state is not finite")
+        self.car_state, self.slip = self.readout.read(data)
+        self.accel.update(car_state, self.car_state, sigma, dt)
+        return self.car_state, boid_pos, None
+
+    def _python_steps(self, t: float, first: int, car_state: np.ndarray, boid_pos: np.ndarray,
+                      sigma: np.ndarray, ev: Evaluation) -> np.ndarray:
+        """The period's physics steps from step `first` on, from Python (module docstring,
+        steps 4 and 5): the boids over each physics step under `boid_coupling: substep`, the
+        delay line's command, each step's contacts. Returns the boids at the period's end."""
+        data, per_substep = self.data, self._per_substep
+        commanded = data.ctrl.copy() if self.delay_substeps else None
+        h = self._h
+        for sub in range(first, self.substeps):
             if per_substep:  # the boids over this physics step, the cars where MuJoCo has them
                 cars_now = self._cars_now(car_state, sub)
                 boid_pos = self.boid_stepper.step(t + sub * h, cars_now, boid_pos, h,
@@ -271,17 +297,14 @@ class MujocoPhysics:
                 data.ctrl[:] = self.delay.push(commanded)
             mujoco.mj_step(self.model, data)
             self.contacts.update(t + (sub + 1) * h, data)
-        previous = car_state
-        if self._compiled_readout is not None:
-            measured = self._compiled_readout.read(data, previous, sigma, dt)
-            if measured is None:
-                raise DivergenceError(t + dt, "MuJoCo state is not finite")
-            self.car_state, self.slip = measured
-            return self.car_state, boid_pos, None
-        if not np.all(np.isfinite(data.qpos)):
-            raise DivergenceError(t + dt, "MuJoCo state is not finite")
-        self.car_state, self.slip = self.readout.read(data)
-        self.accel.update(previous, self.car_state, sigma, dt)
+        return boid_pos
+
+    def _measured(self, t: float, measured: tuple[np.ndarray, np.ndarray] | None,
+                  boid_pos: np.ndarray) -> tuple[np.ndarray, np.ndarray, None]:
+        """The compiled readout's (car_state, slip) kept, or the divergence when None."""
+        if measured is None:
+            raise DivergenceError(t + self._dt, "MuJoCo state is not finite")
+        self.car_state, self.slip = measured
         return self.car_state, boid_pos, None
 
     def _cars_now(self, car_state: np.ndarray, sub: int) -> np.ndarray:
