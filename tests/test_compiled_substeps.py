@@ -1,10 +1,12 @@
 """The MuJoCo period's physics steps in one compiled call (kernels/substeps.py,
-physics/mujoco_memory.py) and the chassis mapping's compiled twin (kernels/chassis.py): the same
-ctrl, mocap writes, `mj_step` sequence and contact log as the Python loop with the numpy
-mapping, bit for bit, on a run without contacts and on one that crashes into a wall; the
-memory layout is checked against the bindings. Negative controls: a contact scan that sees no
-colliding geom loses the crash, a layout with a wrong offset is refused, and the mapping
-check sees a one-ulp change of sigma."""
+physics/mujoco_memory.py), with the readout after them (readout.CompiledPeriod), and the chassis
+mapping's compiled twin (kernels/chassis.py): the same ctrl, mocap writes, `mj_step` sequence,
+contact log, readout and readout checks (slip, position-law residual, acceleration tracking) as
+the Python loop with the numpy mapping, bit for bit, on a run without contacts and on one that
+crashes into a wall; the memory layout is checked against the bindings. Negative controls: a
+contact scan that sees no colliding geom loses the crash, a fused readout that sees the
+previous state one ulp off changes the acceleration tracking, a layout with a wrong offset is
+refused, and the mapping check sees a one-ulp change of sigma."""
 
 from __future__ import annotations
 
@@ -15,6 +17,7 @@ import numpy as np
 import pytest
 from conftest import REPO, make_scenario
 
+from lbcs_mujoco.kernels import readout
 from lbcs_mujoco.kernels.substeps import DATA, NCON_AT
 from lbcs_mujoco.physics import mujoco_memory, mujoco_physics
 from lbcs_mujoco.scenario import load_scenario
@@ -33,8 +36,13 @@ def run(scenario, steps: int, numpy_mapping: bool = False) -> tuple[Simulation, 
         sim._physics.actuation._kernel = None
     sim.step(n=steps)
     trajectory = sim.recorder.finish()
+    physics = sim._physics
     return sim, {"t": trajectory.t, "cars": trajectory.cars, "boids": trajectory.boids,
                  "L": trajectory.L, "sigma": trajectory.sigma, "qpos": sim.data.qpos.copy(),
+                 "slip": physics.slip_series[:len(trajectory.t)],
+                 "max_slip": physics.max_slip.copy(), "max_residual": physics.max_residual.copy(),
+                 "error_sq": physics.accel.error_sq.copy(),
+                 "command_sq": physics.accel.command_sq.copy(),
                  "collisions": [(c["time"], c["body1"], c["body2"], c["depth"])
                                 for c in sim.collisions]}
 
@@ -46,7 +54,8 @@ def python_loop(monkeypatch: pytest.MonkeyPatch) -> None:
 
 def assert_same(got: dict, expected: dict) -> None:
     assert got["collisions"] == expected["collisions"]
-    for key in ("t", "cars", "boids", "L", "sigma", "qpos"):
+    for key in ("t", "cars", "boids", "L", "sigma", "qpos", "slip", "max_slip", "max_residual",
+                "error_sq", "command_sq"):
         np.testing.assert_array_equal(got[key], expected[key], err_msg=key)
 
 
@@ -58,8 +67,14 @@ def crossing():
 @pytest.mark.parametrize(("scenario", "steps"), [(crossing(), 300), (WALL_CRASH, 1200)],
                          ids=["crossing", "wall_crash"])
 def test_compiled_steps_are_the_python_loop_bit_for_bit(scenario, steps, monkeypatch):
+    periods = []
+    real_run = readout.CompiledPeriod.run
+    monkeypatch.setattr(readout.CompiledPeriod, "run",
+                        lambda self, *args: periods.append(real_run(self, *args)) or periods[-1])
     sim, compiled = run(scenario, steps)
     assert sim._physics._step_layout is not None  # the compiled steps were taken
+    read = sum(not collided for _, collided, _ in periods)
+    assert read > steps // 2  # most periods were one call, the readout in it
     with monkeypatch.context() as patch:
         python_loop(patch)
         reference_sim, reference = run(scenario, steps, numpy_mapping=True)
@@ -67,6 +82,23 @@ def test_compiled_steps_are_the_python_loop_bit_for_bit(scenario, steps, monkeyp
     assert_same(compiled, reference)
     if scenario is WALL_CRASH:  # the crash is in both, found at the same substep
         assert any("wall_right" in c[1:3] for c in compiled["collisions"])
+        assert read < len(periods)  # and the crash's period went on from Python
+
+
+def test_negative_control_a_fused_readout_off_by_one_ulp_is_seen(monkeypatch):
+    _, expected = run(crossing(), 100)
+    real = readout.steps_then_read
+
+    def previous_off(*args):
+        args = list(args)
+        args[16] = np.nextafter(args[16], np.inf)  # the state a period ago, one ulp up
+        return real(*args)
+
+    monkeypatch.setattr(readout, "steps_then_read", previous_off)
+    _, got = run(crossing(), 100)
+    np.testing.assert_array_equal(got["cars"], expected["cars"])  # the physics is the same
+    with pytest.raises(AssertionError, match="error_sq"):
+        assert_same(got, expected)
 
 
 def test_negative_control_a_scan_blind_to_colliding_geoms_loses_the_crash(monkeypatch):

@@ -201,6 +201,55 @@ def test_pair_sums_do_not_depend_on_the_boid_order(radius):
     assert backward.min_Q_raw == forward.min_Q_raw
 
 
+def row_sums_in_order(positions: np.ndarray, rb: float, Rb: np.ndarray,
+                      order: range) -> np.ndarray:
+    """Per boid i, in plain Python floats and j taken in `order` (i itself apart): sum 1/Q,
+    sum c dx, sum c dy, sum c R_j dx, sum c R_j dy with c = 1/Q^2 (evaluation._add_pair)."""
+    sums = np.zeros((len(positions), 5))
+    for i, (xi, yi) in enumerate(positions.tolist()):
+        acc = [0.0] * 5
+        for j in order:
+            if j == i:
+                continue
+            dx, dy = xi - float(positions[j, 0]), yi - float(positions[j, 1])
+            rs = rb + rb
+            q = 0.5 * ((dx * dx + dy * dy) - rs * rs)
+            inv = 1.0 / q
+            c = inv * inv
+            for a, term in enumerate((inv, c * dx, c * dy, (c * float(Rb[j])) * dx,
+                                      (c * float(Rb[j])) * dy)):
+                acc[a] += term
+        sums[i] = acc
+    return sums
+
+
+@pytest.mark.parametrize("n", [5, 16, 17, 20, 37])
+def test_all_pair_sums_run_over_j_in_order_bit_for_bit(n):
+    """Without a cut-off each boid's pair sums are taken over j = 0, 1, ... in order, in full
+    tiles and in the last, partial one alike: bit for bit a plain loop in that order.
+    Negative control: the same loop with j in reverse order differs."""
+    from lbcs_mujoco.kernels import evaluation as kernel
+
+    rng = np.random.default_rng(n)
+    positions = np.array([14.0, 8.0]) + 1.1 * rng.permutation(
+        np.stack(np.meshgrid(np.arange(7.0), np.arange(6.0)), axis=-1).reshape(-1, 2))[:n] \
+        + rng.uniform(-0.2, 0.2, (n, 2))
+    scenario = make_scenario(swarms=[{"name": "bees", "radius": 0.2,
+                                      "positions": positions.tolist(),
+                                      "gains": {"beta": 0.3, "sigma": 2.0}}])
+    controller = CompiledController(scenario)
+    cars, boids = initial_state(scenario)
+    assert controller.evaluate(cars, boids).in_domain
+    floats, ints = controller.packed
+    part = {w: floats[ints[w]:ints[w + 1]] for w in (kernel.W_INV_SUM, kernel.W_PLAIN,
+                                                      kernel.W_WEIGHTED, kernel.W_RB_BETA)}
+    got = np.column_stack([part[kernel.W_INV_SUM], part[kernel.W_PLAIN].reshape(n, 2),
+                           part[kernel.W_WEIGHTED].reshape(n, 2)])
+    Rb = part[kernel.W_RB_BETA]
+    np.testing.assert_array_equal(got, row_sums_in_order(boids, 0.2, Rb, range(n)))
+    assert not np.array_equal(got, row_sums_in_order(boids, 0.2, Rb, range(n - 1, -1, -1)))
+
+
 def test_cut_off_grid_coarsens_for_a_sparse_swarm():
     """Boids spread over a 1000 x 1000 workspace with r_c = 1: a grid of cells of side r_c
     would have ~1e6 cells for 4 boids; the grid doubles its cell side to stay small, and the
