@@ -47,10 +47,6 @@ SCALARS = 7
 # Bits of monitor_step's code.
 TOUCHING = 1  # a boid touches a wall, or min Q <= 0 (or NaN): the overlap scan must run
 COMMAND_FINITE = 2  # every entry of the command is finite
-# nearest_clearance's grid: finer when a boid's cell holds more than CROWDED boids on average,
-# within MAX_CELLS cells per boid.
-CROWDED = 2.0
-MAX_CELLS = 16
 
 
 @njit(**INLINE)
@@ -185,27 +181,6 @@ def _keep_nearest(d: float, c: float, count: int, k: int, dist, clear) -> int:
     return count
 
 
-@njit(**INLINE)
-def _sort_into_cells(boid_pos, x0, y0, side, gx, gy) -> tuple:
-    """(cell of each boid, start, order): a counting sort into the gx x gy cells of `side`
-    from (x0, y0); cell c holds order[start[c]:start[c + 1]]."""
-    n = boid_pos.shape[0]
-    cell = np.empty(n, dtype=np.int64)
-    start = np.zeros(gx * gy + 1, dtype=np.int64)
-    for i in range(n):
-        cx = min(int((boid_pos[i, 0] - x0) / side), gx - 1)
-        cy = min(int((boid_pos[i, 1] - y0) / side), gy - 1)
-        cell[i] = cx + gx * cy
-        start[cell[i] + 1] += 1
-    for c in range(gx * gy):
-        start[c + 1] += start[c]
-    order, filled = np.empty(n, dtype=np.int64), start[:-1].copy()
-    for i in range(n):
-        order[filled[cell[i]]] = i
-        filled[cell[i]] += 1
-    return cell, start, order
-
-
 @njit(**JIT)
 def nearest_clearance(boid_pos, radius, k, dist, clear) -> float:
     """min over boids i, and over the k boids j != i nearest to i by centre distance, of
@@ -213,11 +188,8 @@ def nearest_clearance(boid_pos, radius, k, dist, clear) -> float:
     (KD-tree there). Here a uniform grid over the boids' bounding box, about one boid per cell
     of side h: each i visits the rings of cells around its own (Chebyshev distance r = 0, 1,
     ...) and keeps its k nearest so far (`dist`, `clear`, k floats each); it stops after ring
-    r once it has k within r h, since every boid beyond ring r is farther than r h. Boids in
-    swarms fill a few cells of the box: when a boid's cell holds more than CROWDED boids on
-    average, h shrinks by the square root of that mean (at most to MAX_CELLS n cells), so
-    a ring holds a few boids again. NaN when a position is not finite; inf for fewer than
-    two boids."""
+    r once it has k within r h, since every boid beyond ring r is farther than r h. NaN when a
+    position is not finite; inf for fewer than two boids."""
     n = boid_pos.shape[0]
     for i in range(n):
         if not (math.isfinite(boid_pos[i, 0]) and math.isfinite(boid_pos[i, 1])):
@@ -232,17 +204,19 @@ def nearest_clearance(boid_pos, radius, k, dist, clear) -> float:
     # ~3n + 1 cells however flat the box).
     side = max(math.sqrt((x1 - x0) * (y1 - y0) / n), max(x1 - x0, y1 - y0) / n, 1e-12)
     gx, gy = int((x1 - x0) / side) + 1, int((y1 - y0) / side) + 1
-    cell, start, order = _sort_into_cells(boid_pos, x0, y0, side, gx, gy)
-    crowding = 0.0  # the mean count of boids in a boid's cell
+    cell = np.empty(n, dtype=np.int64)
+    start = np.zeros(gx * gy + 1, dtype=np.int64)
+    for i in range(n):
+        cx = min(int((boid_pos[i, 0] - x0) / side), gx - 1)
+        cy = min(int((boid_pos[i, 1] - y0) / side), gy - 1)
+        cell[i] = cx + gx * cy
+        start[cell[i] + 1] += 1
     for c in range(gx * gy):
-        crowding += (start[c + 1] - start[c]) * (start[c + 1] - start[c])
-    crowding /= n
-    if crowding > CROWDED:
-        finer = side / math.sqrt(crowding)
-        fx, fy = int((x1 - x0) / finer) + 1, int((y1 - y0) / finer) + 1
-        if fx * fy <= MAX_CELLS * n:
-            side, gx, gy = finer, fx, fy
-            cell, start, order = _sort_into_cells(boid_pos, x0, y0, side, gx, gy)
+        start[c + 1] += start[c]
+    order, filled = np.empty(n, dtype=np.int64), start[:-1].copy()
+    for i in range(n):
+        order[filled[cell[i]]] = i
+        filled[cell[i]] += 1
     best = math.inf
     for i in range(n):
         xi, yi, ri = boid_pos[i, 0], boid_pos[i, 1], radius[i]
