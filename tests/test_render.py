@@ -273,3 +273,34 @@ def test_frames_label_each_car_and_draw_its_path():
     assert _window(changed, start_col, start_row, half=3).any(), "no path at the start"
     # Negative control: 8 m beside the car nothing was drawn.
     assert not _window(changed, far_col, far_row, half=6).any()
+
+
+def test_the_coarse_floor_grid_leaves_frames_visibly_the_same(monkeypatch):
+    """The video's floor drawn on FLOOR_GRID_CELLS cells instead of the scene's 0.05 m grid:
+    no pixel moves by more than 2 of 255 (top and free cameras)."""
+    from lbcs_mujoco.report import video
+
+    raw = scenario_dict(time={"duration": 4, "dt": 0.01})
+    scenario = scenario_from_dict(raw, "t.yaml")
+    trajectory = simulate(scenario, "ode").trajectory
+    last = len(trajectory.t) - 1
+
+    def frames_of(camera: str) -> np.ndarray:
+        options = VideoOptions(size=(640, 480), quality="low", camera=camera)
+        with FrameRenderer(scenario, trajectory, {}, options) as frames:
+            plane = frames.scene.model.geom_type == 0
+            spacing = float(frames.scene.model.geom_size[plane, 2].max())
+            return frames.frame(last).astype(int), spacing
+
+    for camera in ("top", "free"):
+        coarse, coarse_spacing = frames_of(camera)
+        with monkeypatch.context() as patch:
+            patch.setattr(video, "coarsen_floor_grid", lambda model: None)
+            fine, fine_spacing = frames_of(camera)
+        assert coarse_spacing > 4 * fine_spacing  # the grid did get coarser
+        assert np.abs(coarse - fine).max() <= 2, camera
+        # Negative control: a floor of 4 cells moves the spot light's shading visibly.
+        with monkeypatch.context() as patch:
+            patch.setattr(video, "FLOOR_GRID_CELLS", 4)
+            crude, _ = frames_of(camera)
+        assert np.abs(crude - fine).max() > 2, camera

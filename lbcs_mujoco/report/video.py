@@ -64,6 +64,7 @@ DEFAULT_FPS = 30.0
 DEFAULT_QUALITY = "low"
 TARGET_VIDEO_S = 15.0
 MAX_SIDE = 4096
+FLOOR_GRID_CELLS = 128  # cells of a plane's render grid along its longer side, at most
 
 
 @dataclass(frozen=True)
@@ -131,6 +132,25 @@ def writer_options(width: int, height: int) -> dict:
     up to 640 x 480, else 28; mediapy drops that default once ffmpeg_args are given)."""
     return {"qp": 20 if width * height <= 640 * 480 else 28,
             "ffmpeg_args": ["-movflags", "+faststart"]}
+
+
+def coarsen_floor_grid(model: mujoco.MjModel) -> None:
+    """Give each finite plane of `model` a render grid of at most FLOOR_GRID_CELLS cells along
+    its longer side (`geom_size[:, 2]`, the spacing; drawing only: a plane collides as an
+    infinite one whatever its size).
+
+    MuJoCo draws a plane as a grid of quads at that spacing, up to mjMAXPLANEGRID lines a side,
+    so that per-vertex lighting follows a spot light across it; the scene's 0.05 gives the full
+    200 x 200 on the paper floor, about half of llvmpipe's time per frame. The sun's light
+    varies slowly across the floor: at 128 cells no pixel of a frame moves by more than 2 of
+    255 (tests/test_render.py). Call it before the `mujoco.Renderer` (its context holds the
+    grid).
+    """
+    planes = (model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE) & (model.geom_size[:, 0] > 0) \
+        & (model.geom_size[:, 1] > 0)
+    half = model.geom_size[planes, :2].max(axis=1)
+    model.geom_size[planes, 2] = np.maximum(model.geom_size[planes, 2],
+                                            2 * half / FLOOR_GRID_CELLS)
 
 
 def render_video(scenario: Scenario, trajectory: Trajectory, extra: dict[str, np.ndarray],
@@ -204,6 +224,7 @@ class FrameRenderer:
         model.vis.quality.offsamples = quality.offsamples
         if quality.shadow:
             model.light_castshadow[:] = 1
+        coarsen_floor_grid(model)
         self.quality = quality
         self.data = mujoco.MjData(model)
         qpos = extra.get("qpos")
