@@ -127,11 +127,18 @@ def frame_times(t_end: float, fps: float, speed: float) -> np.ndarray:
     return np.arange(count) * step
 
 
+ENCODER_PRESET = "veryfast"  # x264's speed preset (its default: medium)
+
+
 def writer_options(width: int, height: int) -> dict:
-    """mediapy.VideoWriter's options: fast-start MP4 at mediapy's own default quality (qp 20
-    up to 640 x 480, else 28; mediapy drops that default once ffmpeg_args are given)."""
-    return {"qp": 20 if width * height <= 640 * 480 else 28,
-            "ffmpeg_args": ["-movflags", "+faststart"]}
+    """mediapy.VideoWriter's options: a fast-start MP4 from x264's `veryfast` preset at a
+    quantiser 2 below mediapy's own default (qp 18 up to 640 x 480, else 26).
+
+    On the paper video (451 frames at 1280 x 720) x264's default `medium` at qp 28 took 7.4
+    CPU-s for 42.7 dB PSNR against the frames; `veryfast` at qp 26 takes 3.8 CPU-s for
+    41.5 dB and a file 5 % larger (`veryfast` at qp 28: 40.8 dB); docs/performance.md."""
+    return {"qp": 18 if width * height <= 640 * 480 else 26,
+            "ffmpeg_args": ["-preset", ENCODER_PRESET, "-movflags", "+faststart"]}
 
 
 def coarsen_floor_grid(model: mujoco.MjModel) -> None:
