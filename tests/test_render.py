@@ -304,3 +304,52 @@ def test_the_coarse_floor_grid_leaves_frames_visibly_the_same(monkeypatch):
             patch.setattr(video, "FLOOR_GRID_CELLS", 4)
             crude, _ = frames_of(camera)
         assert np.abs(crude - fine).max() > 2, camera
+
+
+def test_a_failure_beside_the_render_abandons_the_video(tmp_path, monkeypatch):
+    """The video renders in a thread while the plots are drawn: when the plots fail, the render
+    stops at its next frame, no MP4 (whole or partial) is left, no render thread outlives
+    write_outputs, and report.json is still written."""
+    import threading
+
+    from lbcs_mujoco import pipeline
+    from lbcs_mujoco.outputs import OutputDir
+    from lbcs_mujoco.report import plots
+
+    scenario = scenario_from_dict(scenario_dict(time={"duration": 10, "dt": 0.01}), "t.yaml")
+    result = simulate(scenario, "ode")
+    options = pipeline.RunOptions(backend="ode", html=False, video_options=VideoOptions(
+        size=SIZE, fps=30, speed=0.5, progress=False, quality="low"))
+    started = threading.Event()
+    frame = FrameRenderer.frame
+
+    def first_frame_signals(self, *args, **kwargs):
+        started.set()
+        return frame(self, *args, **kwargs)
+
+    def failing_plots(*args, **kwargs):
+        assert started.wait(60), "the render never started"
+        raise RuntimeError("plots failed")
+
+    monkeypatch.setattr(FrameRenderer, "frame", first_frame_signals)
+    monkeypatch.setattr(plots, "write_plots", failing_plots)
+
+    def outputs_then_render_threads() -> tuple[list[str], list[str]]:
+        out = OutputDir.prepare(tmp_path / f"out{len(list(tmp_path.iterdir()))}")
+        started.clear()
+        with pytest.raises(RuntimeError, match="plots failed"):
+            pipeline.write_outputs(result, out, options)
+        files = sorted(p.name for p in out.path.iterdir())
+        return files, [t.name for t in threading.enumerate() if t.name.startswith("render")]
+
+    files, threads = outputs_then_render_threads()
+    assert threads == []
+    assert not [name for name in files if "mp4" in name], files
+    assert "report.json" in files and "trajectory.npz" in files
+    # Negative control: without abandon() the render outlives write_outputs, still rendering.
+    monkeypatch.setattr(pipeline._VideoJob, "abandon", lambda self: None)
+    _, threads = outputs_then_render_threads()
+    assert threads, "a render thread should still be running"
+    for thread in threading.enumerate():
+        if thread.name.startswith("render"):
+            thread.join()
