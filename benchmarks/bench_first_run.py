@@ -3,6 +3,8 @@ phase, and the video per frame.
 
     python benchmarks/bench_first_run.py            # writes benchmarks/results/first_run.json
     python benchmarks/bench_first_run.py --cold     # with an empty numba cache (compile included)
+    python benchmarks/bench_first_run.py --checkout ../other --out first_run_other.json
+                                                    # another checkout's code, this venv
 
 The run is the CLI's own (`lbcs_mujoco.cli.main`, outputs into a temporary folder) in a fresh
 process; the phases are timed by wrapping the functions that make them: the imports, the
@@ -96,31 +98,36 @@ print(json.dumps({"exit": code, "seconds": dict(totals), "cpu_seconds": dict(cpu
 """
 
 
-def measure(cold: bool) -> dict:
-    """One first run in a fresh process (`cold`: with an empty numba cache of its own)."""
+def measure(cold: bool, checkout: Path = REPO) -> dict:
+    """One first run in a fresh process (`cold`: with an empty numba cache of its own) of the
+    package in `checkout` (first on PYTHONPATH, so its helper processes import it too)."""
     with tempfile.TemporaryDirectory() as work:
-        env = dict(os.environ)
+        env = {**os.environ, "PYTHONPATH": str(checkout)}
         if cold:
             env["NUMBA_CACHE_DIR"] = os.path.join(work, "cache")
         load_before = os.getloadavg()[0]
         started = time.perf_counter()
         done = subprocess.run([sys.executable, "-c", CHILD, os.path.join(work, "out")],
-                              env=env, cwd=REPO, capture_output=True, text=True, check=True)
+                              env=env, cwd=checkout, capture_output=True, text=True, check=True)
         wall = time.perf_counter() - started
     result = json.loads(done.stdout.strip().splitlines()[-1])
-    return {**result, "cold": cold, "wall_s": wall, "load_1min_before": load_before,
-            "load_1min_after": os.getloadavg()[0]}
+    return {**result, "cold": cold, "checkout": str(checkout), "wall_s": wall,
+            "load_1min_before": load_before, "load_1min_after": os.getloadavg()[0]}
 
 
 def main() -> None:
-    cold = "--cold" in sys.argv[1:]
-    result = {**measure(cold), "cpu_count": os.cpu_count(), "python": sys.version.split()[0],
-              "LP_NUM_THREADS": os.environ.get("LP_NUM_THREADS")}
+    args = sys.argv[1:]
+    cold = "--cold" in args
+    checkout = Path(args[args.index("--checkout") + 1]).resolve() if "--checkout" in args \
+        else REPO
+    result = {**measure(cold, checkout), "cpu_count": os.cpu_count(),
+              "python": sys.version.split()[0], "LP_NUM_THREADS": os.environ.get("LP_NUM_THREADS")}
     RESULTS.mkdir(exist_ok=True)
-    name = "first_run_cold.json" if cold else "first_run.json"
+    name = args[args.index("--out") + 1] if "--out" in args else \
+        "first_run_cold.json" if cold else "first_run.json"
     (RESULTS / name).write_text(json.dumps(result, indent=1) + "\n")
     frames = result["calls"].get("frame: render", 0)
-    print(f"wall {result['wall_s']:.1f} s (load {result['load_1min_before']:.1f}), "
+    print(f"{checkout}: wall {result['wall_s']:.1f} s (load {result['load_1min_before']:.1f}), "
           f"{frames} frames")
     print("     wall      cpu  phase (cpu: this process, all its threads)")
     for label, seconds in result["seconds"].items():
