@@ -34,7 +34,6 @@ from multiprocessing import get_context
 from typing import TYPE_CHECKING
 
 from .outputs import OutputDir, atomic_write_json
-from .physics.gl import BACKENDS
 from .progress import progress_bar
 from .record.run_result import RunResult
 from .report.numerics import convergence, refined_scenario
@@ -170,10 +169,8 @@ def write_outputs(result: RunResult, out: OutputDir, options: RunOptions,
                                                         refined)
     outputs: dict = {"plots": [], "video": None, "html": None}
     report["outputs"] = outputs
-    video: _VideoJob | None = None
+    video = _VideoJob(scenario, result, out, options, should_stop) if options.video else None
     try:
-        if options.video:
-            video = _VideoJob(scenario, result, out, options, should_stop)
         if options.plots:
             from .report.plots import write_plots
 
@@ -210,9 +207,7 @@ def _page(result: RunResult, report: dict, out: OutputDir, page: RunPage | None)
 
 class _VideoJob:
     """The MP4 rendered in a thread while this one draws the plots (MuJoCo's GL calls and
-    ffmpeg's pipe release the GIL, matplotlib holds it: they overlap on two cores); rendered
-    here, before the plots, unless MuJoCo's GL is EGL or OSMesa (GLFW's context belongs to the
-    main thread).
+    ffmpeg's pipe release the GIL, matplotlib holds it: they overlap on two cores).
 
     `result()` waits for the render's outputs entry; `abandon()` (idempotent, after `result`
     a no-op) stops an unfinished render at its next frame and waits for it, so no thread
@@ -223,20 +218,16 @@ class _VideoJob:
     def __init__(self, scenario: Scenario, result: RunResult, out: OutputDir,
                  options: RunOptions, should_stop: StopCheck | None) -> None:
         self._abandoned = threading.Event()
-        self._future: Future
-        if os.environ.get("MUJOCO_GL", "").lower() not in BACKENDS:  # GLFW: main thread only
-            self._future = Future()
-            self._future.set_result(_render(scenario, result, out, options, should_stop))
-            return
 
         def stop_reason() -> str | None:
             if self._abandoned.is_set():
                 return self.ABANDONED
             return should_stop() if should_stop else None
 
-        executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="render")
-        self._future = executor.submit(_render, scenario, result, out, options, stop_reason)
-        executor.shutdown(wait=False)
+        self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="render")
+        self._future = self._executor.submit(_render, scenario, result, out, options,
+                                             stop_reason)
+        self._executor.shutdown(wait=False)
 
     def result(self) -> dict:
         return self._future.result()

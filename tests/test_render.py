@@ -353,34 +353,3 @@ def test_a_failure_beside_the_render_abandons_the_video(tmp_path, monkeypatch):
     for thread in threading.enumerate():
         if thread.name.startswith("render"):
             thread.join()
-
-
-def test_the_render_thread_only_where_the_gl_context_may_live_in_one(tmp_path, monkeypatch):
-    """EGL and OSMesa contexts are made current in any thread, so the video renders beside the
-    plots; under another MUJOCO_GL (GLFW: main thread only) it renders in the calling thread."""
-    import threading
-
-    from lbcs_mujoco import pipeline
-    from lbcs_mujoco.outputs import OutputDir
-
-    scenario = scenario_from_dict(scenario_dict(time={"duration": 1, "dt": 0.01}), "t.yaml")
-    result = simulate(scenario, "ode")
-    options = pipeline.RunOptions(backend="ode", plots=False, html=False, video_options=(
-        VideoOptions(size=SIZE, fps=10, progress=False, quality="low")))
-    threads = []
-    frame = FrameRenderer.frame
-
-    def record_thread(self, *args, **kwargs):
-        threads.append(threading.current_thread())
-        return frame(self, *args, **kwargs)
-
-    monkeypatch.setattr(FrameRenderer, "frame", record_thread)
-    for index, gl in enumerate(("glfw", os.environ.get("MUJOCO_GL") or "egl")):
-        monkeypatch.setenv("MUJOCO_GL", gl)
-        threads.clear()
-        report = pipeline.write_outputs(result, OutputDir.prepare(tmp_path / str(index)),
-                                        options)
-        assert report["outputs"]["video"]["frames"] == len(threads) > 0
-        here = {thread is threading.main_thread() for thread in threads}
-        # glfw: every frame in this thread; egl/osmesa (the control): none of them
-        assert here == ({True} if gl == "glfw" else {False}), gl
