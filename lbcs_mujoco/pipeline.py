@@ -14,20 +14,19 @@ Files are written atomically; `report.json` goes last, so a folder whose report 
 `complete: true` holds a whole run. A diverged or interrupted run still writes its
 trajectory and a report with `complete: false` and the stop time and reason. The plots
 (`report/plots.py`; `failure.png` of a failed run: `report/failure_plot.py`) and the MP4
-(`report/video.py`, after the simulation, from the recorded samples, in a thread while the
-plots are drawn) are listed in the report under `outputs`, and so is `report.html`
-(`report.pages.run_page`: the run's page, written after the plots and the video and before
-report.json; `RunOptions(html=False)` skips it); a signal during rendering abandons the video
-(no partial MP4) and still writes the report. Check `physics.gl.check_rendering()` before a run
-that renders, so a machine without OpenGL fails before the simulation, not after it.
+(`report/video.py`, after the simulation, from the recorded samples) are listed in the report
+under `outputs`, and so is `report.html` (`report.pages.run_page`: the run's page, written
+after the plots and the video and before report.json; `RunOptions(html=False)` skips it); a
+signal during rendering abandons the video (no partial MP4) and still writes the report.
+Check `physics.gl.check_rendering()` before a run that
+renders, so a machine without OpenGL fails before the simulation, not after it.
 """
 
 from __future__ import annotations
 
 import os
-import threading
 from collections.abc import Callable
-from concurrent.futures import Future, ProcessPoolExecutor, ThreadPoolExecutor, wait
+from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from multiprocessing import get_context
@@ -169,7 +168,6 @@ def write_outputs(result: RunResult, out: OutputDir, options: RunOptions,
                                                         refined)
     outputs: dict = {"plots": [], "video": None, "html": None}
     report["outputs"] = outputs
-    video = _VideoJob(scenario, result, out, options, should_stop) if options.video else None
     try:
         if options.plots:
             from .report.plots import write_plots
@@ -180,13 +178,11 @@ def write_outputs(result: RunResult, out: OutputDir, options: RunOptions,
 
             failure = write_failure_plot(scenario, result.trajectory, report, out)
             outputs["plots"] += [failure] if failure else []
-        if video is not None:
-            outputs["video"] = video.result()
+        if options.video:
+            outputs["video"] = _render(scenario, result, out, options, should_stop)
         if options.html:
             outputs["html"] = _page(result, report, out, page)
     finally:
-        if video is not None:
-            video.abandon()
         atomic_write_json(out.file("report.json"), report)
     return report
 
@@ -203,38 +199,6 @@ def _page(result: RunResult, report: dict, out: OutputDir, page: RunPage | None)
     series = page_series(result.scenario, result.trajectory,
                          video_speed=video.get("speed") if video.get("file") else None)
     return write_run_page(out, report, page, series)
-
-
-class _VideoJob:
-    """The MP4 rendered in a thread while this one draws the plots (MuJoCo's GL calls and
-    ffmpeg's pipe release the GIL, matplotlib holds it: they overlap on two cores).
-
-    `result()` waits for the render's outputs entry; `abandon()` (idempotent, after `result`
-    a no-op) stops an unfinished render at its next frame and waits for it, so no thread
-    outlives write_outputs and no partial MP4 is left (render_video writes atomically)."""
-
-    ABANDONED = "the run's other outputs failed"
-
-    def __init__(self, scenario: Scenario, result: RunResult, out: OutputDir,
-                 options: RunOptions, should_stop: StopCheck | None) -> None:
-        self._abandoned = threading.Event()
-
-        def stop_reason() -> str | None:
-            if self._abandoned.is_set():
-                return self.ABANDONED
-            return should_stop() if should_stop else None
-
-        self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="render")
-        self._future = self._executor.submit(_render, scenario, result, out, options,
-                                             stop_reason)
-        self._executor.shutdown(wait=False)
-
-    def result(self) -> dict:
-        return self._future.result()
-
-    def abandon(self) -> None:
-        self._abandoned.set()
-        wait([self._future])
 
 
 def _render(scenario: Scenario, result: RunResult, out: OutputDir, options: RunOptions,
