@@ -2,7 +2,6 @@
 preset and the scene's own floor grid, interleaved in one process.
 
     python benchmarks/bench_video.py TRAJECTORY.npz [rounds]   # results/video.json
-    python benchmarks/bench_video.py --outputs [rounds]        # results/video_outputs.json
 
 TRAJECTORY.npz is a MuJoCo run of scenarios/paper.yaml (`run paper` writes one). Each round
 renders the default video (1280 x 720, 30 fps, top camera, quality low) once each way, in
@@ -11,10 +10,6 @@ x264 `veryfast` at qp 26) and `fine_floor_medium` (the floor at the scene's 0.05
 x264's default `medium` at mediapy's qp 28). Per render: the wall time, this process's CPU
 time (its threads: llvmpipe's included) and ffmpeg's (the child's, once reaped), the render
 per frame, and the file's size. The medians of the rounds and their ratio go to the JSON.
-
-`--outputs`: `pipeline.write_outputs` of a paper run on ode (plots and video, no page), the
-video in a thread beside the plots (`threaded`, as a run does under EGL or OSMesa) against
-the video before the plots in this thread (`serial`, as under any other MUJOCO_GL), in turn.
 """
 
 from __future__ import annotations
@@ -66,53 +61,7 @@ def render_once(way: str, scenario, trajectory, extra, folder: str) -> dict:
         video.coarsen_floor_grid, video.writer_options = coarsen, writer
 
 
-def outputs_once(way: str, result, folder: str, index: int) -> dict:
-    from lbcs_mujoco import pipeline
-    from lbcs_mujoco.outputs import OutputDir
-
-    gl = os.environ["MUJOCO_GL"]
-    os.environ["MUJOCO_GL"] = gl if way == "threaded" else "serial"  # not EGL/OSMesa: serial
-    try:
-        out = OutputDir.prepare(Path(folder) / f"{way}{index}")
-        options = pipeline.RunOptions(backend="ode", html=False, progress=False)
-        children = resource.getrusage(resource.RUSAGE_CHILDREN)
-        cpu, started = time.process_time(), time.perf_counter()
-        pipeline.write_outputs(result, out, options)
-        wall, cpu = time.perf_counter() - started, time.process_time() - cpu
-        after = resource.getrusage(resource.RUSAGE_CHILDREN)
-        ffmpeg = (after.ru_utime + after.ru_stime) - (children.ru_utime + children.ru_stime)
-        return {"wall_s": wall, "cpu_s": cpu, "ffmpeg_cpu_s": ffmpeg,
-                "load_1min": os.getloadavg()[0]}
-    finally:
-        os.environ["MUJOCO_GL"] = gl
-
-
-def compare_outputs(rounds: int) -> None:
-    from lbcs_mujoco.pipeline import simulate
-
-    result = simulate(load_scenario(REPO / "scenarios" / "paper.yaml"), "ode")
-    ways = ("threaded", "serial")
-    samples: dict[str, list[dict]] = {way: [] for way in ways}
-    with tempfile.TemporaryDirectory() as folder:
-        for index in range(rounds):
-            for way in ways if index % 2 == 0 else ways[::-1]:
-                samples[way].append(outputs_once(way, result, folder, index))
-                print(way, {k: round(v, 3) for k, v in samples[way][-1].items()}, flush=True)
-    keys = ("wall_s", "cpu_s", "ffmpeg_cpu_s")
-    medians = {way: {k: statistics.median(s[k] for s in samples[way]) for k in keys}
-               for way in ways}
-    ratio = {k: medians["threaded"][k] / medians["serial"][k] for k in keys}
-    result_json = {"rounds": rounds, "samples": samples, "medians": medians,
-                   "threaded_over_serial": ratio, "cpu_count": os.cpu_count()}
-    RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "video_outputs.json").write_text(json.dumps(result_json, indent=1) + "\n")
-    print(json.dumps({"medians": medians, "ratio": ratio}, indent=1))
-
-
 def main() -> None:
-    if sys.argv[1] == "--outputs":
-        compare_outputs(int(sys.argv[2]) if len(sys.argv) > 2 else 3)
-        return
     source = Path(sys.argv[1])
     rounds = int(sys.argv[2]) if len(sys.argv) > 2 else 3
     scenario = load_scenario(REPO / "scenarios" / "paper.yaml")
