@@ -277,7 +277,8 @@ def test_frames_label_each_car_and_draw_its_path():
 
 def test_the_coarse_floor_grid_leaves_frames_visibly_the_same(monkeypatch):
     """The video's floor drawn on FLOOR_GRID_CELLS cells instead of the scene's 0.05 m grid:
-    no pixel moves by more than 2 of 255 (top and free cameras)."""
+    at most 1 pixel in 10,000 moves by more than 2 of 255 (top and free cameras; such a pixel
+    is where a marker just above the floor meets it, whose depth the grid's triangles set)."""
     from lbcs_mujoco.report import video
 
     raw = scenario_dict(time={"duration": 4, "dt": 0.01})
@@ -298,9 +299,10 @@ def test_the_coarse_floor_grid_leaves_frames_visibly_the_same(monkeypatch):
             patch.setattr(video, "coarsen_floor_grid", lambda model: None)
             fine, fine_spacing = frames_of(camera)
         assert coarse_spacing > 4 * fine_spacing  # the grid did get coarser
-        assert np.abs(coarse - fine).max() <= 2, camera
+        moved = (np.abs(coarse - fine).max(axis=2) > 2).mean()
+        assert moved <= 1e-4, (camera, moved)
         # Negative control: a floor of 4 cells moves the spot light's shading visibly.
         with monkeypatch.context() as patch:
             patch.setattr(video, "FLOOR_GRID_CELLS", 4)
             crude, _ = frames_of(camera)
-        assert np.abs(crude - fine).max() > 2, camera
+        assert (np.abs(crude - fine).max(axis=2) > 2).mean() > 1e-4, camera

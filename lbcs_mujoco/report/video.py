@@ -149,9 +149,9 @@ def coarsen_floor_grid(model: mujoco.MjModel) -> None:
     MuJoCo draws a plane as a grid of quads at that spacing, up to mjMAXPLANEGRID lines a side,
     so that per-vertex lighting follows a spot light across it; the scene's 0.05 gives the full
     200 x 200 on the paper floor, about half of llvmpipe's time per frame. The sun's light
-    varies slowly across the floor: at 128 cells no pixel of a frame moves by more than 2 of
-    255 (tests/test_render.py). Call it before the `mujoco.Renderer` (its context holds the
-    grid).
+    varies slowly across the floor: at 128 cells at most 1 pixel in 10,000 moves by more than
+    2 of 255, where a marker just above the floor meets it (tests/test_render.py). Call it
+    before the `mujoco.Renderer` (its context holds the grid).
     """
     planes = (model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE) & (model.geom_size[:, 0] > 0) \
         & (model.geom_size[:, 1] > 0)
