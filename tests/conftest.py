@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -14,6 +15,14 @@ from lbcs_mujoco.physics.gl import configure_gl
 from lbcs_mujoco.scenario.spec import Scenario, scenario_from_dict
 
 configure_gl()  # before a test module imports mujoco itself (MuJoCo reads MUJOCO_GL once)
+
+MAX_WORKERS = 4  # each worker compiles or loads the kernels and many tests start processes
+
+
+def pytest_xdist_auto_num_workers(config: pytest.Config) -> int:
+    """`-n auto` (pyproject's addopts): one worker per core, at most MAX_WORKERS."""
+    return max(1, min(MAX_WORKERS, os.cpu_count() or 1))
+
 
 REPO = Path(__file__).resolve().parents[1]
 SCENARIOS = sorted((REPO / "scenarios").glob("*.yaml"))

@@ -102,7 +102,7 @@ def test_on_another_machine(tmp_path: Path) -> None:
     assert probe.stdout.strip() != "" and '"numba_cpu": "generic"' in probe.stdout
     here = Path(__file__).resolve()
     done = subprocess.run(
-        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", str(here),
+        [sys.executable, "-m", "pytest", "-q", "-n", "0", "-p", "no:cacheprovider", str(here),
          str(here.parent / "test_engine.py"),
          "-k", "matches_fixture or (compiled_whole_runs and crossing)"],
         env=env, capture_output=True, text=True, cwd=here.parents[1])
