@@ -82,9 +82,10 @@ def test_finite_sigma_whose_sum_overflows_is_taken():
     entries falls back to the entry-wise check and takes the sigma (the same one given)."""
     sim = Simulation(make_scenario(**SHORT), "ode")
     huge = np.array([[1e308, 1e308]])
-    assert not np.isfinite(huge.sum())
-    assert np.array_equal(sim._checked_sigma(huge), huge)
-    assert sim._checked_sigma(huge) is not huge  # a copy: the caller's array stays its own
+    with np.errstate(over="ignore"):  # the sum's overflow is the case under test
+        assert not np.isfinite(huge.sum())
+        assert np.array_equal(sim._checked_sigma(huge), huge)
+        assert sim._checked_sigma(huge) is not huge  # a copy: the caller's array stays its own
     with pytest.raises(ValueError, match=r"sigma\[0, 1\] is not finite"):
         sim._checked_sigma(np.array([[1e308, np.inf]]))
 

@@ -32,7 +32,7 @@ import numpy as np
 from numba import njit
 
 from ..integration.switched import FREE, LOWER, UPPER
-from .jit import HELPER
+from .jit import HELPER, INLINE
 
 MODE, SIGN = 0, 1  # the columns of a modes array (m, 2)
 
@@ -55,21 +55,27 @@ def limited_rates(kappa, v, w, sigma1, sigma2) -> tuple:
     return w_eff, w_dot
 
 
+@njit(**INLINE)
+def car_rates_into(th, v, w, sigma1, w_dot, half_length, out) -> None:
+    """One car's eq. (1) with the yaw rate w it turns at and w' given (`lbcs.field.car_rates`):
+    out (5,) = (v cos th - (L/2) w sin th, v sin th + (L/2) w cos th, w, sigma1, w')."""
+    cos, sin = np.cos(th), np.sin(th)
+    lever = half_length * w
+    out[0] = v * cos - lever * sin
+    out[1] = v * sin + lever * cos
+    out[2] = w
+    out[3] = sigma1
+    out[4] = w_dot
+
+
 @njit(**HELPER)
 def steering_limited_car_derivative(kappa, half_length, cars, sigma, out) -> None:
     """Eq. (1) with the yaw rate limited (module docstring): x' = v cos th - (L/2) w_eff sin th,
     y' = v sin th + (L/2) w_eff cos th, th' = w_eff, v' = sigma1, w' = the limited rate;
     cars, out (m, 5), sigma (m, 2)."""
     for k in range(cars.shape[0]):
-        th, v, w = cars[k, 2], cars[k, 3], cars[k, 4]
-        w_eff, w_dot = limited_rates(kappa[k], v, w, sigma[k, 0], sigma[k, 1])
-        cos, sin = np.cos(th), np.sin(th)
-        lever = half_length[k] * w_eff
-        out[k, 0] = v * cos - lever * sin
-        out[k, 1] = v * sin + lever * cos
-        out[k, 2] = w_eff
-        out[k, 3] = sigma[k, 0]
-        out[k, 4] = w_dot
+        w_eff, w_dot = limited_rates(kappa[k], cars[k, 3], cars[k, 4], sigma[k, 0], sigma[k, 1])
+        car_rates_into(cars[k, 2], cars[k, 3], w_eff, sigma[k, 0], w_dot, half_length[k], out[k])
 
 
 @njit(**HELPER)
@@ -112,17 +118,11 @@ def mode_motion(kappa, half_length, modes, cars, sigma, out) -> None:
     free, +-kappa s sigma1 on the upper / lower limit; x' = v cos th - (L/2) w sin th,
     y' = v sin th + (L/2) w cos th, th' = w, v' = sigma1. cars, out (m, 5), sigma (m, 2)."""
     for k in range(cars.shape[0]):
-        th, v, w = cars[k, 2], cars[k, 3], cars[k, 4]
         mode = modes[k, MODE]
         w_dot = sigma[k, 1] if mode == FREE else mode * (kappa[k] * modes[k, SIGN]
                                                          * sigma[k, 0])
-        cos, sin = np.cos(th), np.sin(th)
-        lever = half_length[k] * w
-        out[k, 0] = v * cos - lever * sin
-        out[k, 1] = v * sin + lever * cos
-        out[k, 2] = w
-        out[k, 3] = sigma[k, 0]
-        out[k, 4] = w_dot
+        car_rates_into(cars[k, 2], cars[k, 3], cars[k, 4], sigma[k, 0], w_dot, half_length[k],
+                       out[k])
 
 
 @njit(**HELPER)
