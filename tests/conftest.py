@@ -24,6 +24,18 @@ def pytest_xdist_auto_num_workers(config: pytest.Config) -> int:
     return max(1, min(MAX_WORKERS, os.cpu_count() or 1))
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    """Under pytest-xdist the controller compiles (or loads) every kernel group once, in a
+    process of its own, before the workers start: on a cold cache each worker, and each run
+    it starts, would otherwise compile the same kernels at once. `-n 0` leaves it to the
+    first test that needs them."""
+    if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", None):
+        return
+    subprocess.run([sys.executable, "-c",
+                    "from lbcs_mujoco.kernels import compile_kernels; compile_kernels()"],
+                   check=True)
+
+
 REPO = Path(__file__).resolve().parents[1]
 SCENARIOS = sorted((REPO / "scenarios").glob("*.yaml"))
 LONG_SCENARIOS = {"paper", "large_swarm"}  # minutes each: their full runs are marked slow

@@ -92,6 +92,7 @@ def _emulated_environment(cache: Path) -> dict[str, str]:
             "NPY_DISABLE_CPU_FEATURES": " ".join(__cpu_dispatch__), EXPECT_TOLERANCE: "1"}
 
 
+@pytest.mark.slow  # a cold compile of every kernel for another CPU: minutes on 2 cores
 @pytest.mark.skipif(bool(os.environ.get(EXPECT_TOLERANCE)), reason="already the other machine")
 def test_on_another_machine(tmp_path: Path) -> None:
     env = _emulated_environment(tmp_path / "numba")
