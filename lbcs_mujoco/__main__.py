@@ -6,12 +6,15 @@ numpy loads; `import lbcs_mujoco` alone leaves the environment as it found it.
 
 import sys
 
+from .shutdown import skip_final_collection
 from .threads import limit_threads
 
 
 def entry() -> int:
-    """Limit BLAS threads, then run the command line."""
+    """Limit BLAS threads and skip the collection at exit (shutdown.py), then run the
+    command line."""
     limit_threads()
+    skip_final_collection()
     from .cli import main
 
     return main()

@@ -1,5 +1,5 @@
 """`--help`, `list` and `validate` start without what only other commands use (docs/
-performance.md, "The command line"): no scipy.stats (a study's intervals), matplotlib (plots),
+performance.md, "The command line"): no scipy.stats, matplotlib (plots),
 jinja2 (the pages) and no numba at all (so nothing is compiled or loaded from its cache).
 
 Each command runs in a fresh interpreter that then prints which of those modules it holds;
@@ -46,9 +46,34 @@ def test_the_quick_commands_import_none_of_the_heavy_modules(cli_args: list[str]
 
 
 def test_the_probe_sees_the_heavy_modules_a_study_and_a_run_import() -> None:
-    """The negative control: the study summary's intervals, the plots, the pages and the
-    compiled kernels each bring one of them in, and the probe reports all four."""
-    first = ("from lbcs_mujoco.study.stats import wilson_interval; wilson_interval(3, 10)\n"
+    """The negative control: scipy.stats, the plots, the pages and the compiled kernels each
+    bring one of them in, and the probe reports all four."""
+    first = ("import scipy.stats\n"
              "import lbcs_mujoco.report.plots, lbcs_mujoco.report.pages\n"
              "import lbcs_mujoco.kernels.engine")
     assert heavy_modules_after(["list"], first) == sorted(HEAVY)
+
+
+# argv[1]: Python that sets the process up; an exit handler registered before it runs last
+# and prints how many objects the final collection will skip
+EXIT_PROBE = r"""
+import atexit, gc, sys
+atexit.register(lambda: print("frozen", gc.get_freeze_count(), flush=True))
+exec(sys.argv[1])
+"""
+
+
+@pytest.mark.parametrize("setup", [
+    "from lbcs_mujoco.__main__ import entry\nsys.argv = ['lbcs-mujoco', 'list']\nentry()",
+    "import os\nfrom lbcs_mujoco.study.engines import _worker_init\n_worker_init(os.getppid())",
+], ids=["command-line", "study-worker"])
+def test_the_command_line_and_the_workers_skip_the_final_collection(setup: str) -> None:
+    """shutdown.py: at exit every object is frozen, so the interpreter's last collection
+    visits none; the negative control, a plain import of the package, freezes nothing."""
+    def frozen(code: str) -> int:
+        done = subprocess.run([sys.executable, "-c", EXIT_PROBE, code], cwd=REPO,
+                              capture_output=True, text=True, check=True)
+        return int(done.stdout.split("frozen")[-1])
+
+    assert frozen(setup) > 10_000
+    assert frozen("import lbcs_mujoco.cli") == 0

@@ -237,6 +237,7 @@ def test_the_helper_caches_what_a_serial_compile_builds(tmp_path: Path) -> None:
 def test_a_study_compiles_the_union_of_its_runs_groups_once(monkeypatch) -> None:
     import lbcs_mujoco.kernels as kernels
     from lbcs_mujoco.study.batch import _prepare_kernels
+    from lbcs_mujoco.study.engines import LocalEngine, RayEngine
 
     asked: list[tuple] = []
     monkeypatch.setattr(kernels, "compile_kernels", lambda *groups: asked.append(groups))
@@ -245,12 +246,13 @@ def test_a_study_compiles_the_union_of_its_runs_groups_once(monkeypatch) -> None
                         time={"duration": -1})
     tasks = [{"raw": lbcs, "seed": 0}, {"raw": lbcs, "seed": 1}, {"raw": cbf, "seed": 0},
              {"raw": bad, "seed": 0}]
-    _prepare_kernels(tasks, "local")
+    _prepare_kernels(tasks, LocalEngine(workers=2))
     assert asked == [("core", "dopri5", "cbf")]  # the invalid run adds nothing (no rk4)
-    _prepare_kernels(tasks, "ray")
+    _prepare_kernels(tasks, RayEngine())
+    _prepare_kernels(tasks, LocalEngine(workers=1))  # one worker compiles them itself
     numpy_only = scenario_dict(controller={"engine": "numpy"})
-    _prepare_kernels([{"raw": numpy_only, "seed": 0}], "local")
-    assert asked == [("core", "dopri5", "cbf")]  # nothing for Ray workers or numpy runs
+    _prepare_kernels([{"raw": numpy_only, "seed": 0}], LocalEngine(workers=2))
+    assert asked == [("core", "dopri5", "cbf")]  # nothing for Ray, one worker or numpy runs
 
 
 def test_no_helper_when_only_other_kernels_are_missing(tmp_path: Path) -> None:

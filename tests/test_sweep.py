@@ -139,6 +139,25 @@ def test_wilson_interval_known_values() -> None:
             assert isinstance(low, float) and isinstance(high, float)  # JSON-ready
 
 
+@pytest.mark.parametrize("confidence", [0.8, 0.95, 0.99])
+def test_wilson_interval_is_scipys(confidence: float) -> None:
+    """The closed form against scipy's binomtest over every k of n = 1..60; a continuity-
+    corrected interval (another method, close to it) is the negative control."""
+    from scipy.stats import binomtest
+
+    worst = corrected = 0.0
+    for n in range(1, 61):
+        for k in range(n + 1):
+            ours = stats.wilson_interval(k, n, confidence)
+            test = binomtest(k, n)
+            theirs = test.proportion_ci(confidence_level=confidence, method="wilson")
+            other = test.proportion_ci(confidence_level=confidence, method="wilsoncc")
+            worst = max(worst, abs(ours[0] - theirs.low), abs(ours[1] - theirs.high))
+            corrected = max(corrected, abs(ours[0] - other.low), abs(ours[1] - other.high))
+    assert worst < 1e-14
+    assert corrected > 1e-3
+
+
 # ---------------------------------------------------------------------------------------------
 # Whole sweeps
 

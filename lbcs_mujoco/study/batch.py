@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 from ..progress import progress_bar
 from ..scenario.spec import ScenarioError, scenario_from_dict
-from .engines import TaskFunction, make_engine
+from .engines import LocalEngine, RayEngine, TaskFunction, make_engine
 from .store import RowStore
 
 
@@ -52,9 +52,9 @@ def run_batch(function: TaskFunction, tasks: list[dict], store: RowStore, *, lab
         with progress_bar(len(tasks), label, enabled=progress, unit="run", every=1,
                           initial=kept) as advance:
             if todo:
-                _prepare_kernels(todo, engine)
                 runner = make_engine(engine, workers=workers, ray_address=ray_address,
                                      tasks=len(todo))
+                _prepare_kernels(todo, runner)
                 for row in runner.run(function, todo, should_stop=should_stop):
                     store.append(row)
                     ran += 1
@@ -70,12 +70,13 @@ def run_batch(function: TaskFunction, tasks: list[dict], store: RowStore, *, lab
                  signal_name=None if complete else stopped)
 
 
-def _prepare_kernels(tasks: list[dict], engine: str) -> None:
-    """Before local workers start: compile here once the kernels that the tasks' scenarios
-    (`raw`) call under the compiled engine (kernels.kernel_groups), so the workers load them
-    from the cache instead of each compiling the same code at the same time on a cold cache.
-    Ray workers may be elsewhere."""
-    if engine != "local":
+def _prepare_kernels(tasks: list[dict], runner: LocalEngine | RayEngine) -> None:
+    """Before two or more local workers start: compile here once the kernels that the tasks'
+    scenarios (`raw`) call under the compiled engine (kernels.kernel_groups), so the workers
+    load them from the cache instead of each compiling the same code at the same time on a
+    cold cache. A single worker compiles them once by itself (loading them here as well cost
+    1-2 s); Ray workers may be elsewhere."""
+    if not isinstance(runner, LocalEngine) or runner.workers < 2:
         return
     groups: dict[str, None] = {}
     seen: set[str] = set()

@@ -20,7 +20,9 @@ or the batch did not complete, 130/143 interrupted (rerunning resumes).
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
+import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,6 +39,9 @@ from .errors import StudyError
 from .index_page import INDEX_NAME
 from .runs import DEFAULT_KEEP, KEEP_CHOICES, RUNS_FOLDER, keep_spec
 from .store import RowStore, fingerprint, holds_other_study
+
+# what every study's end imports: its plots (matplotlib) and pages (Jinja2)
+FINISH_MODULES = ("lbcs_mujoco.report.plots", "lbcs_mujoco.report.pages")
 
 
 @dataclass(frozen=True)
@@ -75,12 +80,30 @@ def run_study(run_task: Callable[[dict], dict], tasks: list[dict], store: RowSto
               progress: bool | None = None,
               should_stop: Callable[[], str | None] | None = None) -> Batch:
     """Run the tasks whose rows `store` lacks (`batch.run_batch`); once every row exists,
-    `finish(batch)` writes the study's outputs and its summary becomes `batch.summary`."""
-    batch = run_batch(run_task, tasks, store, label=label, engine=engine, workers=workers,
-                      ray_address=ray_address, progress=progress, should_stop=should_stop)
+    `finish(batch)` writes the study's outputs and its summary becomes `batch.summary`.
+    While the workers run, a thread imports what `finish` draws and writes with
+    (FINISH_MODULES: matplotlib and Jinja2, 2-3 s here) in this otherwise idle process; it
+    has ended before `finish` starts, so no two threads ever import at once."""
+    loader = threading.Thread(target=_import_quietly, args=(FINISH_MODULES,),
+                              name="study-finish-imports", daemon=True)
+    loader.start()
+    try:
+        batch = run_batch(run_task, tasks, store, label=label, engine=engine, workers=workers,
+                          ray_address=ray_address, progress=progress, should_stop=should_stop)
+    finally:
+        loader.join()
     if batch.complete:
         batch.summary = finish(batch)
     return batch
+
+
+def _import_quietly(modules: Sequence[str]) -> None:
+    """Import `modules`; a failure is left for the import where it is used to report."""
+    for name in modules:
+        try:
+            importlib.import_module(name)
+        except Exception:  # `finish` imports it again and reports
+            continue
 
 
 def run_command(args: argparse.Namespace, run: Callable[..., Batch], plan: Any,

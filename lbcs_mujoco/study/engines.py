@@ -27,6 +27,7 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
+from ..shutdown import skip_final_collection
 from ..threads import THREAD_VARIABLES
 from .errors import StudyError
 
@@ -74,8 +75,10 @@ def _import_ray() -> Any:
 
 
 def _worker_init(parent_pid: int) -> None:
-    """In each worker: leave Ctrl-C to the parent, and exit when the parent is gone."""
+    """In each worker: leave Ctrl-C to the parent, exit when the parent is gone, and exit
+    without the final collection (shutdown.py)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    skip_final_collection()
 
     def watch() -> None:
         while True:

@@ -2,7 +2,7 @@
 
     summarize_group(rows, car_names)   # the summary block of one group (a grid point, ...)
     outcome_rates(rows)                # runs, passed, success rate, its interval, outcomes
-    wilson_interval(8, 10)             # (0.4902, 0.9433): scipy's Wilson score interval
+    wilson_interval(8, 10)             # (0.4902, 0.9433): the Wilson score interval
 
 Rows are the CSV rows of `study.runs` (strings; "" for a missing value), whatever columns
 identify them, so a study groups its rows as it likes and summarises each group here.
@@ -10,8 +10,10 @@ identify them, so a study groups its rows as it likes and summarises each group 
 
 from __future__ import annotations
 
+import math
 import re
 from collections.abc import Iterable, Sequence
+from statistics import NormalDist
 from typing import Any
 
 import numpy as np
@@ -24,13 +26,21 @@ Row = dict[str, str]
 
 def wilson_interval(successes: int, n: int,
                     confidence: float = 0.95) -> tuple[float, float] | None:
-    """The Wilson score interval of a binomial proportion; None when n == 0."""
+    """The Wilson score interval of a binomial proportion p = k / n (Newcombe 1998, method
+    3): centre (2 n p + z^2) / (2 (n + z^2)), half-width z sqrt(4 n p q + z^2) / (2 (n + z^2)),
+    q = 1 - p, z the normal quantile at 1/2 + confidence/2; exactly 0 below k = 0 and 1
+    above k = n. None when n == 0. It is scipy's `binomtest(k, n).proportion_ci(method=
+    "wilson")` to round-off (tests/test_sweep.py), without importing scipy.stats."""
     if n == 0:
         return None
-    from scipy.stats import binomtest  # 1-2 s to import: only a study's summary needs it
-
-    ci = binomtest(successes, n).proportion_ci(confidence_level=confidence, method="wilson")
-    return float(ci.low), float(ci.high)
+    p = successes / n
+    z = NormalDist().inv_cdf(0.5 + 0.5 * confidence)
+    denominator = 2 * (n + z * z)
+    centre = (2 * n * p + z * z) / denominator
+    half = z / denominator * math.sqrt(4 * n * p * (1 - p) + z * z)
+    low = 0.0 if successes == 0 else centre - half
+    high = 1.0 if successes == n else centre + half
+    return low, high
 
 
 def floats(rows: Sequence[Row], column: str) -> list[float]:
