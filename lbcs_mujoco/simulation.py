@@ -39,7 +39,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .errors import DivergenceError
-from .lbcs.field import Controller, Evaluation
+from .lbcs.field import Controller, Evaluation, held_steering_command
 from .lbcs.kinematics import steering_angle
 from .physics.base import Physics
 from .physics.faults import FaultInjector
@@ -92,6 +92,10 @@ class Simulation:
         self._shares_field = self.policy.continuous_law is self.field \
             and not self.policy.switches_modes
         self._law_ev: Evaluation | None = None  # the evaluation of the law in force, if not L's
+        # Under `steering_limit: clip` the ode car is the steering-limited model; a MuJoCo car
+        # is not, so there the command keeps each held period within the limit (`_evaluate`).
+        self._held_curvature = self.field.max_curvature if self.backend == "mujoco" else None
+        self._seen_car = np.empty(0)  # the state the controller saw last, under sensor noise
         self._physics: Physics
         if self.backend == "ode":
             self._physics = OdePhysics(scenario, steppers)
@@ -256,6 +260,18 @@ class Simulation:
 
     def _evaluate(self, ev: Evaluation | None,
                   owner: Controller | None = None) -> tuple[Evaluation, np.ndarray]:
+        """(LbCS evaluation, the command) at the current state: the controller's sigma
+        (`_law_command`), which under `steering_limit: clip` on MuJoCo ends its held period
+        within the steering limit (field.held_steering_command, at the state the controller
+        sees): there the car is not the steering-limited model."""
+        ev, sigma = self._law_command(ev, owner)
+        if self._held_curvature is None:
+            return ev, sigma
+        seen = self._seen_car if self._sensor_noise else self._car
+        return ev, held_steering_command(seen, sigma, self._held_curvature, self._dt)
+
+    def _law_command(self, ev: Evaluation | None,
+                     owner: Controller | None = None) -> tuple[Evaluation, np.ndarray]:
         """(LbCS evaluation, the controller's sigma) at the current state; `ev` is the
         evaluation there if the physics already made it (the ode steppers do), of the
         controller `owner` it integrated. With sensor noise the controller sees a noisy state;
@@ -265,6 +281,7 @@ class Simulation:
         if self._sensor_noise:
             ev = ev if ev is not None else self.field.evaluate(self._car, self._boid)
             seen_car, seen_boid = self._injector.observe(self._car, self._boid)
+            self._seen_car = seen_car
             sigma = np.asarray(self.policy.act(self.t, seen_car, seen_boid), dtype=float)
             seen = self.policy.evaluation
             if seen is not None and not seen.in_domain:

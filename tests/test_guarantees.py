@@ -16,6 +16,7 @@ from lbcs_mujoco.lbcs.field import Controller
 from lbcs_mujoco.lbcs.options import guard_sigma
 from lbcs_mujoco.policies.escape import SUB_GOALS_PER_CAR, Escape
 from lbcs_mujoco.policies.lbcs import LbcsPolicy
+from lbcs_mujoco.report.summary import build_report
 from lbcs_mujoco.scenario import scenario_from_dict
 from lbcs_mujoco.simulation import Simulation
 
@@ -334,3 +335,58 @@ def test_a_flipped_range_term_fails_the_gradient_check(monkeypatch) -> None:
 
     monkeypatch.setattr(controller_module, "ranged_reciprocal", flipped)
     assert check() > 1e-3
+
+
+# -- the steering limit under a held sigma (MuJoCo) ----------------------------------------------
+
+
+def test_a_held_period_of_the_steering_command_ends_within_the_limit() -> None:
+    """field.held_steering_command: holding the command over T on the ideal model (v, w
+    linear in time) keeps |w| <= kappa |v| at the end and, where v keeps its sign, at every
+    instant between; a command already inside is unchanged. The negative control, the law's
+    own sigma held, leaves the limit."""
+    from lbcs_mujoco.lbcs.field import held_steering_command
+
+    rng = np.random.default_rng(4)
+    n, T = 5000, 0.01
+    kappa = np.full(n, 0.4)
+    cars = np.zeros((n, 5))
+    cars[:, 3] = rng.uniform(-1, 1, n)
+    cars[:, 4] = kappa * np.abs(cars[:, 3]) * rng.uniform(-1, 1, n)  # inside the limit
+    sigma = rng.uniform(-3, 3, (n, 2)) * [[1.0, 20.0]]
+    held = held_steering_command(cars, sigma, kappa, T)
+    assert np.array_equal(held[:, 0], sigma[:, 0])
+    keeps_sign = np.sign(cars[:, 3]) == np.sign(cars[:, 3] + T * sigma[:, 0])
+    for s in np.linspace(0, T, 11):
+        v, w = cars[:, 3] + s * held[:, 0], cars[:, 4] + s * held[:, 1]
+        excess = np.abs(w) - kappa * np.abs(v)
+        assert np.max(excess[keeps_sign]) <= 1e-12
+    v1 = cars[:, 3] + T * sigma[:, 0]
+    assert np.max(np.abs(cars[:, 4] + T * held[:, 1]) - kappa * np.abs(v1)) <= 1e-12
+    inside = np.abs(cars[:, 4] + T * sigma[:, 1]) <= kappa * np.abs(v1)
+    assert inside.any() and np.array_equal(held[inside], sigma[inside])
+    assert np.max(np.abs(cars[:, 4] + T * sigma[:, 1]) - kappa * np.abs(v1)) > 0.1
+
+
+@pytest.mark.parametrize("guarded", [True, False], ids=["held-limit", "negative-control"])
+def test_the_robust_preset_keeps_bound_ii_on_mujoco(guarded: bool) -> None:
+    """head_on under the robust preset on MuJoCo, 25 s: the command that ends each held
+    period within the steering limit keeps the car's steering ratio within 1 % of phi_max
+    (measured there: 1.006 over the whole run, the physics not exactly the model); without it
+    (the negative control) the car turns as the law asks, at about 2 phi_max."""
+    raw = yaml.safe_load((REPO / "scenarios" / "challenge" / "head_on.yaml")
+                         .read_text(encoding="utf-8"))
+    raw["time"]["duration"] = 25.0
+    raw["controller"] = {**raw.get("controller", {}), "params": {"preset": "robust"}}
+    sim = Simulation(scenario_from_dict(raw, "head_on.yaml"), "mujoco")
+    if not guarded:
+        sim._held_curvature = None
+    while not sim.done:
+        sim.step(100)
+    report = build_report(sim.result(compute_reference=False))
+    ratio = max(next(c for c in report["claims"] if c["id"] == "bound_ii")["evidence"]
+                ["max_steer_ratio"])
+    if guarded:
+        assert ratio <= 1.01
+    else:
+        assert ratio > 1.5

@@ -714,3 +714,18 @@ def project_steering(car_state: np.ndarray, max_curvature: np.ndarray) -> np.nda
     projected = car_state.copy()
     projected[:, 4] = np.clip(car_state[:, 4], -bound, bound)
     return projected
+
+
+def held_steering_command(car_state: np.ndarray, sigma: np.ndarray,
+                          max_curvature: np.ndarray, period: float) -> np.ndarray:
+    """A copy of `sigma` (m, 2) whose sigma2 ends a period of length T = `period` held within
+    the steering limit (docs/math.md, "The steering limit under a held sigma"): with
+    v1 = v + T sigma1 and b1 = kappa_max |v1|, sigma2 within [(-b1 - w) / T, (b1 - w) / T], so
+    that w + T sigma2 is within [-b1, b1]. For a car whose v keeps its sign over the period,
+    v and w are linear in time under the held sigma, so |w| <= kappa_max |v| at both ends
+    holds throughout."""
+    v, w = car_state[:, 3], car_state[:, 4]
+    bound = max_curvature * np.abs(v + period * sigma[:, 0])
+    held = sigma.copy()
+    held[:, 1] = np.clip(sigma[:, 1], (-bound - w) / period, (bound - w) / period)
+    return held
