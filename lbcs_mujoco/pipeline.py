@@ -38,6 +38,7 @@ from .record.run_result import RunResult
 from .report.numerics import convergence, refined_scenario
 from .report.summary import build_report
 from .scenario.spec import Scenario
+from .shutdown import skip_final_collection
 from .simulation import Simulation, prepare_engine, run_reference
 
 Progress = Callable[[int], None]
@@ -112,10 +113,12 @@ def run_backend(scenario: Scenario, backend: str, *, progress: bool = False,
 
 
 def _start_reference(scenario: Scenario) -> Future | None:
-    """Start the ode reference in a second process (None: run it in this one afterwards)."""
+    """Start the ode reference in a second process (None: run it in this one afterwards),
+    which exits without the final collection (shutdown.py)."""
     if scenario.steps < PARALLEL_REFERENCE_STEPS or (os.cpu_count() or 1) < 2:
         return None
-    executor = ProcessPoolExecutor(max_workers=1, mp_context=get_context("spawn"))
+    executor = ProcessPoolExecutor(max_workers=1, mp_context=get_context("spawn"),
+                                   initializer=skip_final_collection)
     future = executor.submit(run_reference, scenario)
     executor.shutdown(wait=False)
     return future
