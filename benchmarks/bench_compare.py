@@ -5,18 +5,22 @@
 
 The study: single_car cut to `duration` seconds under lbcs, cbf, orca and apf, seeds 0:2, on
 MuJoCo (8 runs). Each repeat runs, for every checkout in turn (its code first on PYTHONPATH,
-this venv's packages): the same 8 runs as `pipeline.simulate` calls in one fresh process (the
-plain runs: their own wall time, and the process's whole wall time with its start and imports),
+this venv's packages): the same 8 runs as `pipeline.simulate` calls in one fresh process, each
+with its ode reference as `run` and compare make it (the plain runs: their own wall time, and
+the process's whole wall time with its start and imports),
 then `python -m lbcs_mujoco compare ... --workers 1` (its whole wall time, and the rows' own
 wall_s from its summary). The overhead is compare's wall time over the plain runs' (the
-target: 5 %), and over the plain process's. Medians over the repeats; the load average beside
-them. Every checkout's kernels are compiled before the first timing.
+target: 5 %), and over the plain process's; and the CPU seconds of each process tree (its
+children's included), which a shared machine's load moves much less than wall time. Medians
+over the repeats; the load average beside them. Every checkout's kernels are compiled before
+the first timing.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -46,8 +50,7 @@ for kind in sys.argv[2].split(","):
         edited = {**raw, "controller": {**raw.get("controller", {}), "kind": kind}}
         seeded, _ = seeded_raw(edited, seed, 0.0, "bench")
         tick = time.perf_counter()
-        simulate(scenario_from_dict(seeded, "bench", raw["name"]), "mujoco",
-                 with_reference=False)
+        simulate(scenario_from_dict(seeded, "bench", raw["name"]), "mujoco")
         runs += time.perf_counter() - tick
 print(json.dumps({"runs_s": runs, "process_s": time.perf_counter() - started}))
 """
@@ -57,25 +60,31 @@ def environment(checkout: Path) -> dict[str, str]:
     return {**os.environ, "PYTHONPATH": str(checkout), "MUJOCO_GL": "egl"}
 
 
+def children_cpu() -> float:
+    """CPU seconds (user + system) of the finished child processes, theirs included."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
 def plain(checkout: Path, scenario: Path) -> dict:
-    started = time.perf_counter()
+    started, cpu = time.perf_counter(), children_cpu()
     done = subprocess.run([sys.executable, "-c", PLAIN, str(scenario), ",".join(KINDS),
                            str(SEEDS)], env=environment(checkout), capture_output=True,
                           text=True, check=True)
     return {**json.loads(done.stdout.splitlines()[-1]),
-            "process_s": time.perf_counter() - started}
+            "process_s": time.perf_counter() - started, "cpu_s": children_cpu() - cpu}
 
 
 def compare(checkout: Path, scenario: Path, folder: Path) -> dict:
     out = folder / f"out_{time.monotonic_ns()}"
-    started = time.perf_counter()
+    started, cpu = time.perf_counter(), children_cpu()
     subprocess.run([sys.executable, "-m", "lbcs_mujoco", "compare", str(scenario),
                     "--controllers", ",".join(KINDS), "--seeds", f"0:{SEEDS}",
                     "--backend", "mujoco", "--workers", "1", "--quiet", "--out", str(out)],
                    env=environment(checkout), capture_output=True, check=True, cwd=folder)
-    total = time.perf_counter() - started
+    total, cpu = time.perf_counter() - started, children_cpu() - cpu
     timing = json.loads((out / "summary.json").read_text(encoding="utf-8"))["timing"]
-    return {"total_s": total, "rows_wall_s": timing["runs_wall_s"],
+    return {"total_s": total, "cpu_s": cpu, "rows_wall_s": timing["runs_wall_s"],
             "batch_s": timing["wall_s"]}
 
 
@@ -111,6 +120,10 @@ def run(checkouts: list[Path], repeats: int, duration: float) -> dict:
                      "overhead_over_runs": over_runs,
                      "overhead_over_process": statistics.median(
                          s["compare"]["total_s"] / s["plain"]["process_s"] - 1 for s in runs),
+                     "plain_process_cpu_s": median("plain", "cpu_s"),
+                     "compare_cpu_s": median("compare", "cpu_s"),
+                     "cpu_overhead": statistics.median(
+                         s["compare"]["cpu_s"] / s["plain"]["cpu_s"] - 1 for s in runs),
                      "loads": [s["load"] for s in runs], "samples": runs,
                      "target": TARGET, "met": over_runs <= TARGET})
     return {"machine": machine(), "runs": len(KINDS) * SEEDS, "duration_s": duration,
