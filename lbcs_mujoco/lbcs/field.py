@@ -718,19 +718,14 @@ def project_steering(car_state: np.ndarray, max_curvature: np.ndarray) -> np.nda
 
 def held_steering_command(car_state: np.ndarray, sigma: np.ndarray,
                           max_curvature: np.ndarray, period: float) -> np.ndarray:
-    """A copy of `sigma` (m, 2) whose sigma2 keeps a period of length T = `period` held within
-    the steering limit |w| <= kappa_max |v| (docs/math.md, "The steering limit under a held
-    sigma"). Under the held sigma v and w are linear in time. Where v1 = v + T sigma1 has the
-    sign of v, sigma2 is clipped to [(-b1 - w) / T, (b1 - w) / T], b1 = kappa_max |v1|, so
-    that the limit holds at the period's end, hence throughout. Where v passes through 0
-    within the period (v v1 < 0), the limit must hold at the crossing too: sigma2 = w sigma1 / v
-    keeps the curvature w / v of the start for the whole period."""
+    """A copy of `sigma` (m, 2) whose sigma2 ends a period of length T = `period` held within
+    the steering limit (docs/math.md, "The steering limit under a held sigma"): with
+    v1 = v + T sigma1 and b1 = kappa_max |v1|, sigma2 within [(-b1 - w) / T, (b1 - w) / T], so
+    that w + T sigma2 is within [-b1, b1]. For a car whose v keeps its sign over the period,
+    v and w are linear in time under the held sigma, so |w| <= kappa_max |v| at both ends
+    holds throughout."""
     v, w = car_state[:, 3], car_state[:, 4]
-    v1 = v + period * sigma[:, 0]
-    bound = max_curvature * np.abs(v1)
+    bound = max_curvature * np.abs(v + period * sigma[:, 0])
     held = sigma.copy()
     held[:, 1] = np.clip(sigma[:, 1], (-bound - w) / period, (bound - w) / period)
-    reverses = v * v1 < 0
-    if reverses.any():
-        held[reverses, 1] = w[reverses] * sigma[reverses, 0] / v[reverses]
     return held
