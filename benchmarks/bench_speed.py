@@ -155,7 +155,8 @@ def cbf(quick: bool) -> dict:
     params = dict(base.controller.params)
     policies = {f"{engine} rows, {solver}": CbfPolicy(base, params, solver=solver,
                                                       engine=engine)
-                for engine in ("compiled", "numpy") for solver in SOLVERS}
+                for engine in ("compiled", "numpy") for solver in SOLVERS
+                if solver != "compiled" or engine == "compiled"}
     samples: dict[str, list[float]] = {name: [] for name in policies}
     for _ in range(3):  # interleaved passes; each policy replays from a reset
         for name, policy in policies.items():

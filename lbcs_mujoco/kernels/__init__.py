@@ -12,7 +12,8 @@ jit.py for where it lives); a compiling run prints one line with the time it too
 The per-step glue around them under the compiled engine (glue.py): `CompiledMonitor` (a
 monitor.Monitor), and for the MuJoCo backend `CompiledReadout`, `any_collision`, contact
 gating's `gate_update` and the ackermann mapping's `ackermann_apply`; for the cbf baseline
-its QP rows, `cbf_rows`, and its whole problem, `cbf_problem`; for the apf baseline its sigma,
+its QP rows, `cbf_rows`, its whole problem, `cbf_problem`, and its whole control period (the
+problem solved by `qp.qp_solve`), `cbf_act`; for the apf baseline its sigma,
 `apf_sigma`; for the orca baseline its inputs to RVO2 and its tracking law, `orca_inputs` and
 `tracking_sigma`.
 """
@@ -31,7 +32,7 @@ with cache_location(Path(__file__).resolve().parent):
         CompiledAdaptiveIdealStepper,
     )
     from .apf import apf_sigma
-    from .cbf import cbf_problem, cbf_rows
+    from .cbf import cbf_act, cbf_problem, cbf_rows
     from .chassis import chassis_apply
     from .engine import (
         CompiledBoidStepper,
@@ -61,6 +62,7 @@ __all__ = [
     "ackermann_params",
     "any_collision",
     "apf_sigma",
+    "cbf_act",
     "cbf_problem",
     "cbf_rows",
     "chassis_apply",

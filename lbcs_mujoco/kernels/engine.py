@@ -101,7 +101,7 @@ KERNEL_GROUPS = {
         (adaptive.boid_period, (_F1, _I1, _IN, _IN, _IN, _B, _F8, _F1, _F1, _F2)),
     ),
     "ackermann": ackermann.ENTRY_POINTS,  # the ackermann mapping's period
-    "cbf": cbf.ENTRY_POINTS,  # the cbf baseline's QP (rows, nominal, bounds)
+    "cbf": cbf.ENTRY_POINTS,  # the cbf baseline's QP (rows, nominal, bounds, its solver)
     "apf": apf.ENTRY_POINTS,  # the apf baseline's sigma
     "orca": orca.ENTRY_POINTS,  # the orca baseline's work around RVO2
 }

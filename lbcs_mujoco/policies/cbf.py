@@ -28,22 +28,33 @@ with n = (p_k - q) / |p_k - q| and h' = 2 (p_k - q) . dp'. The speed rows are ha
     -speed_decay (v_cap + v) <= sigma1 <= speed_decay (v_cap - v), the same for sigma2 with w.
 
 Cost: sum_k (sigma1 - nom1)^2 + (L/2)^2 (sigma2 - nom2)^2 (the centre acceleration error) +
-SLACK_QUADRATIC delta^2 + SLACK_LINEAR delta, solved by daqp. `solver="daqp"` (the default)
-calls `daqp.solve` directly with the arrays qpsolvers' `daqp_solve_qp` would build (the box
-bounds first, then G x <= h above -1e30), so both give the same sigma; `solver="qpsolvers"`
-goes through qpsolvers, the documented interface, whose conversions cost ~4 times daqp's
-solve on these small QPs (benchmarks/bench_policies.py measures both). The linear
-slack cost is an exact penalty, so delta > 0 (counted as `slack_active`) essentially only when
-the hard QP has no solution (a ring of boids closing in). With the slack the QP is always
-feasible; a solver failure (`failed`) falls back to braking (v_d = w_d = 0).
+SLACK_QUADRATIC delta^2 + SLACK_LINEAR delta. The linear slack cost is an exact penalty, so
+delta > 0 (counted as `slack_active`) essentially only when the hard QP has no solution (a ring
+of boids closing in). With the slack the QP is always feasible; a solver failure (`failed`:
+no solution, or one that is not finite, or a problem with a NaN in it) falls back to braking
+(v_d = w_d = 0).
+
+Three solvers, `solver=`: "compiled" (the default under the compiled engine) solves the QP
+exactly with the dual active-set method of Goldfarb and Idnani (`kernels/qp.py`); "daqp" (the
+default under the numpy engine) calls `daqp.solve` directly with the arrays qpsolvers'
+`daqp_solve_qp` would build (the box bounds first, then G x <= h above -1e30), so both give the
+same sigma; "qpsolvers" goes through qpsolvers, the documented interface, whose conversions
+cost ~4 times daqp's solve on these small QPs (benchmarks/bench_policies.py measures them).
+The solution is unique, so the solvers agree to their tolerances: the compiled solver's x is
+daqp's within 1e-9 on the QPs of recorded runs and on random ones (tests/test_cbf_solver.py)
+with daqp at a primal tolerance of 1e-12; at daqp's default, 1e-6, daqp may stop with a row
+still violated by up to that, and its x is then up to that far from the exact one. A cbf
+trajectory under the compiled solver is therefore the daqp one to round-off, not bit for bit.
 
 Boid velocities are estimated from consecutive positions (`tracking.BoidVelocityEstimate`) and
 their acceleration is taken as zero: the boids' law makes their velocity spike near boid-boid
 barriers (to ~26 units/s), and a finite-difference acceleration of that reaches ~2300, which
 would make the rows meaningless. Only boids and cars whose disk clearance is
 below `sensing_range` get rows (built with numpy over those pairs, no Python loop). Under the
-compiled engine (the default) the whole problem, the nominal sigma included, is one
-kernels.cbf call into buffers made once, and daqp gets those arrays as they are.
+compiled engine (the default) a control period is one kernels.cbf call into buffers made once
+(`cbf_act`: the velocity estimate, the nominal sigma, the rows, the solve and the counters);
+with solver "daqp" or "qpsolvers" the problem is one kernels.cbf call and the solver gets
+those arrays as they are.
 """
 
 from __future__ import annotations
@@ -63,7 +74,9 @@ from .tracking import BoidVelocityEstimate, TrackingLaw
 SLACK_QUADRATIC, SLACK_LINEAR = 1e4, 1e3
 SLACK_ACTIVE = 1e-6  # delta above this counts the step as slack-active
 NO_LOWER = -1e30  # daqp's "no lower bound" (qpsolvers' choice for G x <= h rows)
-SOLVERS = ("daqp", "qpsolvers")
+SOLVERS = ("compiled", "daqp", "qpsolvers")
+SOLVER_NAMES = {"compiled": "goldfarb-idnani (compiled)", "daqp": "daqp",
+                "qpsolvers": "daqp (qpsolvers)"}  # describe()'s
 _INWARD = np.array([[-1.0], [1.0]])  # -n per wall pair (low, high): n = +axis, -axis
 
 
@@ -71,15 +84,21 @@ class CbfPolicy(Policy):
     kind = "cbf"
 
     def __init__(self, scenario: Scenario, params: dict[str, float],
-                 avoid_boids: bool = True, solver: str = "daqp",
+                 avoid_boids: bool = True, solver: str | None = None,
                  engine: str | None = None) -> None:
         """`avoid_boids=False` drops the boid rows (the negative control of the tests);
-        `solver` is "daqp" (called directly) or "qpsolvers" (module docstring); `engine`
-        (default the scenario's `controller.engine`) "compiled" builds the whole problem (the
-        nominal sigma, the rows, q and the bounds) in one compiled call (kernels.cbf),
-        "numpy" with `problem` and `rows` below; the same arrays either way."""
+        `engine` (default the scenario's `controller.engine`) "compiled" builds the whole
+        problem (the nominal sigma, the rows, q and the bounds) in one compiled call
+        (kernels.cbf), "numpy" with `problem` and `rows` below; the same arrays either way.
+        `solver` is "compiled" (the default under the compiled engine, which it needs),
+        "daqp" (called directly; the numpy engine's default) or "qpsolvers" (module
+        docstring)."""
+        engine = engine or scenario.controller.engine
+        solver = solver or ("compiled" if engine == "compiled" else "daqp")
         if solver not in SOLVERS:
             raise ValueError(f"solver: expected one of {', '.join(SOLVERS)}, got {solver!r}")
+        if solver == "compiled" and engine != "compiled":
+            raise ValueError("solver: 'compiled' needs the compiled engine")
         self.solver = solver
         self.params = dict(params)
         self.law = TrackingLaw(scenario, params)
@@ -110,15 +129,17 @@ class CbfPolicy(Policy):
         self._wall_cols = 2 * np.repeat(np.arange(m), 4)  # car k's sigma1 column
         self.boid_velocity = BoidVelocityEstimate()
         self.clock = ActClock()
-        self._kernel = self._problem = None
-        if (engine or scenario.controller.engine) == "compiled":
+        self._kernel = self._problem = self._act = None
+        # The counters (`describe`): solves, failed, slack_active, max_rows; the largest slack.
+        self._counts, self._memory = np.zeros(4, dtype=np.int64), np.zeros(1)
+        if engine == "compiled":
             self._compile(scenario.boids.count)
         self.reset()
 
     def _compile(self, n: int) -> None:
         """The compiled problem's parameters and buffers (kernels.cbf's layout)."""
         from ..kernels import cbf as layout
-        from ..kernels import cbf_problem, cbf_rows, compile_kernels
+        from ..kernels import cbf_act, cbf_problem, cbf_rows, compile_kernels
 
         compile_kernels("cbf")
         m, law = self.m, self.law
@@ -144,22 +165,62 @@ class CbfPolicy(Policy):
         self._q = np.empty(size)
         self._upper, self._lower = np.empty(size + self._most_rows), \
             np.empty(size + self._most_rows)
+        if self.solver == "compiled":
+            self._act = cbf_act
+            self._cost = np.ascontiguousarray(np.diag(self.P))
+            self._x = np.empty(size)
+            # the largest slack first (layout.MAX_SLACK), then the velocity estimate's state
+            self._memory = np.zeros(layout.memory_size(n))
+            self._bad_shape = layout.BAD_SHAPE
+            self._boid_shape = (n, 2)
 
     def reset(self) -> None:
         self.boid_velocity.reset()
         self.clock.reset()
-        self.solves = self.failed = self.slack_active = self.max_rows = 0
-        self.max_slack = 0.0
+        self._counts[:] = 0
+        self._memory[:] = 0.0
+
+    @property
+    def solves(self) -> int:
+        return int(self._counts[0])
+
+    @property
+    def failed(self) -> int:
+        return int(self._counts[1])
+
+    @property
+    def slack_active(self) -> int:
+        return int(self._counts[2])
+
+    @property
+    def max_rows(self) -> int:
+        return int(self._counts[3])
+
+    @property
+    def max_slack(self) -> float:
+        return float(self._memory[0])
 
     def act(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray) -> np.ndarray:
         with self.clock:
-            return self._filtered(t, car_state, boid_pos)
+            if self._act is None:
+                return self._filtered(t, car_state, boid_pos)
+            sigma = np.empty((self.m, 2))
+            if self._act(self._params, self._reach, self._cost, car_state, boid_pos, float(t),
+                         self.avoid_boids, self._memory, self._counts, self._G, self._q,
+                         self._upper, self._lower, self._x, sigma) == self._bad_shape:
+                raise ValueError(f"expected car_state ({self.m}, 5) and boid_pos "
+                                 f"{self._boid_shape}, got {np.shape(car_state)} and "
+                                 f"{np.shape(boid_pos)}")
+            return sigma
 
     def _filtered(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray) -> np.ndarray:
-        """The nominal sigma through the QP (module docstring)."""
+        """The nominal sigma through the QP by daqp or qpsolvers (module docstring)."""
         q, G, upper, lower = self.problem(car_state, boid_pos,
                                           self.boid_velocity.update(t, boid_pos))
-        if self.solver == "daqp":
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(G))
+                and not np.any(np.isnan(upper)) and not np.any(np.isnan(lower))):
+            x = None  # daqp would skip a NaN row; the compiled solver refuses the problem
+        elif self.solver == "daqp":
             x, _, exitflag, _ = daqp.solve(self.P, q, G, upper, lower,
                                            np.zeros(len(upper), dtype=np.intc))
             x = x if exitflag > 0 else None
@@ -199,15 +260,16 @@ class CbfPolicy(Policy):
 
     def _solved(self, x: np.ndarray | None, rows: int, car_state: np.ndarray) -> np.ndarray:
         """sigma from the QP's solution x (None: the solver failed), counted."""
-        self.solves += 1
-        self.max_rows = max(self.max_rows, rows)
+        counts = self._counts  # solves, failed, slack_active, max_rows
+        counts[0] += 1
+        counts[3] = max(counts[3], rows)
         values = [] if x is None else x.tolist()
         if not values or not all(map(math.isfinite, values)):
-            self.failed += 1
+            counts[1] += 1
             return self.law.gain * (0.0 - car_state[:, 3:5])
         slack = values[-1]
-        self.max_slack = max(self.max_slack, slack)
-        self.slack_active += slack > SLACK_ACTIVE
+        self._memory[0] = max(self._memory[0], slack)
+        counts[2] += slack > SLACK_ACTIVE
         return x[:-1].reshape(self.m, 2)
 
     def rows(self, car_state: np.ndarray, boid_pos: np.ndarray,
@@ -295,7 +357,7 @@ class CbfPolicy(Policy):
 
     def describe(self) -> dict[str, Any]:
         return {"kind": self.kind, "params": self.params,
-                "qp": {"solver": "daqp" if self.solver == "daqp" else "daqp (qpsolvers)",
+                "qp": {"solver": SOLVER_NAMES[self.solver],
                        "solves": self.solves, "failed": self.failed,
                        "slack_active": self.slack_active, "max_slack": self.max_slack,
                        "max_rows": self.max_rows}, "act": self.clock.describe()}
