@@ -167,12 +167,15 @@ class CbfPolicy(Policy):
             np.empty(size + self._most_rows)
         if self.solver == "compiled":
             self._act = cbf_act
-            self._cost = np.ascontiguousarray(np.diag(self.P))
-            self._x = np.empty(size)
+            cost, x = np.ascontiguousarray(np.diag(self.P)), np.empty(size)
             # the largest slack first (layout.MAX_SLACK), then the velocity estimate's state
             self._memory = np.zeros(layout.memory_size(n))
             self._bad_shape = layout.BAD_SHAPE
             self._boid_shape = (n, 2)
+            # cbf_act's arguments before (car_state, boid_pos, t, avoid_boids) and after
+            self._act_head = (self._params, self._reach, cost)
+            self._act_tail = (self._memory, self._counts, self._G, self._q, self._upper,
+                              self._lower, x)
 
     def reset(self) -> None:
         self.boid_velocity.reset()
@@ -205,9 +208,8 @@ class CbfPolicy(Policy):
             if self._act is None:
                 return self._filtered(t, car_state, boid_pos)
             sigma = np.empty((self.m, 2))
-            if self._act(self._params, self._reach, self._cost, car_state, boid_pos, float(t),
-                         self.avoid_boids, self._memory, self._counts, self._G, self._q,
-                         self._upper, self._lower, self._x, sigma) == self._bad_shape:
+            if self._act(*self._act_head, car_state, boid_pos, float(t), self.avoid_boids,
+                         *self._act_tail, sigma) == self._bad_shape:
                 raise ValueError(f"expected car_state ({self.m}, 5) and boid_pos "
                                  f"{self._boid_shape}, got {np.shape(car_state)} and "
                                  f"{np.shape(boid_pos)}")
