@@ -219,9 +219,10 @@ class CbfPolicy(Policy):
         """The nominal sigma through the QP by daqp or qpsolvers (module docstring)."""
         q, G, upper, lower = self.problem(car_state, boid_pos,
                                           self.boid_velocity.update(t, boid_pos))
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(G))
-                and not np.any(np.isnan(upper)) and not np.any(np.isnan(lower))):
-            x = None  # daqp would skip a NaN row; the compiled solver refuses the problem
+        if not math.isfinite(float(G.sum()) + float(upper[len(q):].sum())):
+            # a row that is not finite (daqp would skip a NaN one): refused, as the compiled
+            # solver does; a NaN in q or the box comes with a NaN speed, and a NaN x below
+            x = None
         elif self.solver == "daqp":
             x, _, exitflag, _ = daqp.solve(self.P, q, G, upper, lower,
                                            np.zeros(len(upper), dtype=np.intc))
