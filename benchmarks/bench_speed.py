@@ -18,7 +18,8 @@ large_swarm, the compiled steering limit, cbf's QP through daqp directly.
   on either backend) against the plain lbcs run of the same scenario and backend: paper,
   real-time factors side by side, the ratio lbcs / other. Target: <= 1.5.
 - `cbf`: cbf `act` at 100 boids and 1 car (bench_policies.crossing_scene, recorded states
-  replayed): rows compiled or numpy, daqp called directly or through qpsolvers (numpy rows
+  replayed): rows compiled or numpy, the QP solved by the compiled solver (with compiled rows:
+  the whole period one call), by daqp called directly or through qpsolvers (numpy rows
   through qpsolvers is the path before issue 22); medians. Target <= 100 us.
 
 Everything runs in this one process, side by side, and the load average before and after
@@ -213,8 +214,9 @@ def markdown(results: dict) -> str:
                          f"{row['run']} real-time factor | {plain:.0f}x / {row['best_rtf']:.0f}x"
                          f" = {row['lbcs_over_this']:.2f} | <= {held_runs['target']} |")
     act = results["cbf"]["act"]
-    lines.append("| cbf act, 100 boids, 1 car (median): compiled rows + daqp / numpy rows + "
-                 "daqp / numpy rows + qpsolvers (before) | "
+    lines.append("| cbf act, 100 boids, 1 car (median): compiled period (the compiled solver) / "
+                 "compiled rows + daqp / numpy rows + daqp / numpy rows + qpsolvers (before) | "
+                 f"{act['compiled rows, compiled']['median_us']:.0f} / "
                  f"{act['compiled rows, daqp']['median_us']:.0f} / "
                  f"{act['numpy rows, daqp']['median_us']:.0f} / "
                  f"{act['numpy rows, qpsolvers']['median_us']:.0f} us | <= "
