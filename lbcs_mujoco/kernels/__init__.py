@@ -13,8 +13,8 @@ The per-step glue around them under the compiled engine (glue.py): `CompiledMoni
 monitor.Monitor), and for the MuJoCo backend `CompiledReadout`, `any_collision`, contact
 gating's `gate_update` and the ackermann mapping's `ackermann_apply`; for the cbf baseline
 its QP rows, `cbf_rows`, and its whole problem, `cbf_problem`; for the apf baseline its sigma,
-`apf_sigma`; for the orca baseline its inputs to RVO2 and its tracking law, `orca_inputs` and
-`tracking_sigma`.
+`apf_sigma`; for the orca baseline its whole step, `orca_step` (its inputs to RVO2,
+`orca_inputs`, RVO2's ORCA ported, rvo2.py, and its tracking law, `tracking_sigma`).
 """
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ with cache_location(Path(__file__).resolve().parent):
     )
     from .gate import gate_update
     from .monitor import CompiledMonitor
-    from .orca import orca_inputs, tracking_sigma
+    from .orca import orca_inputs, orca_step, tracking_sigma
     from .readout import CompiledPeriod, CompiledReadout, any_collision
 
 from ..scenario.spec import Scenario
@@ -69,6 +69,7 @@ __all__ = [
     "kernel_groups",
     "make_engine",
     "orca_inputs",
+    "orca_step",
     "tracking_sigma",
 ]
 

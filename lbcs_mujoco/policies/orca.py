@@ -12,8 +12,14 @@ same) are overwritten, their maxNeighbors is 0 and their obstacle horizon ~0 (th
 nothing, not even against the walls) and their max speed is unbounded, so RVO2 moves them
 exactly as they were moving. The walls are four static RVO2
 obstacles. The velocity RVO2 gives each car is its desired centre velocity u_k.
-Under the compiled engine (the default) RVO2's inputs (the cars' centre and preferred
-velocities, the near boids) and the tracking law are kernels.orca calls, the numbers numpy's.
+
+Two RVO2s. The numpy engine drives pyrvo (RVO2's C++) as above, the reference. The compiled
+engine (the default) runs the whole step in one kernels.orca call: the inputs and the tracking
+law (numpy's numbers) around our port of RVO2's ORCA (kernels.rvo2: the same agents and walls,
+the same neighbour selection and order, the same linear programs, in RVO2's float32), no pyrvo.
+The two agree to float32 round-off, not bit for bit: tests/test_orca_kernel.py checks the
+port's sigma against pyrvo's within 1e-4 relative on the states of recorded runs (a crossing
+through a swarm, two cars head on, a car by a wall) and whole runs for the same verdicts.
 
 Half the avoidance. RVO2 builds every agent-agent ORCA half-plane for reciprocity: it
 assumes the other agent takes half of the velocity change u that avoids the collision
@@ -48,6 +54,7 @@ MAX_NEIGHBORS = 32  # nearest agents each car's ORCA considers
 BOID_MAX_SPEED = 1e6  # the boids are moved by their estimated velocity, never clipped
 BOID_OBSTACLE_HORIZON = 1e-9  # s: no wall ever reshapes a boid agent's velocity
 PARKED = -1e6  # where unused boid agents wait, far from every car
+RVO2_PORT = "kernels.rvo2 (RVO2's ORCA ported, float32; pyrvo's to 1e-4 relative)"
 
 
 class OrcaPolicy(Policy):
@@ -55,9 +62,10 @@ class OrcaPolicy(Policy):
 
     def __init__(self, scenario: Scenario, params: dict[str, float],
                  engine: str | None = None) -> None:
-        """`engine` (default the scenario's `controller.engine`): "compiled" computes RVO2's
-        inputs and the tracking law in compiled calls (kernels.orca), "numpy" with
-        `tracking` and `_near_boids`; the same numbers either way."""
+        """`engine` (default the scenario's `controller.engine`): "compiled" runs each step
+        in one kernels.orca call, RVO2 ported (kernels.rvo2); "numpy" drives pyrvo, with
+        `tracking` and `_near_boids` around it. They agree to float32 round-off (module
+        docstring)."""
         self.params = dict(params)
         self.law = TrackingLaw(scenario, params)
         self.horizon, self.neighbor_dist = params["time_horizon"], params["neighbor_dist"]
@@ -70,14 +78,15 @@ class OrcaPolicy(Policy):
         self.m = scenario.cars.count
         self.boid_velocity = BoidVelocityEstimate()
         self.clock = ActClock()
-        self._inputs, self._sigma = self._numpy_inputs, self.law.sigma
-        if (engine or scenario.controller.engine) == "compiled":
+        self.compiled = (engine or scenario.controller.engine) == "compiled"
+        if self.compiled:
             self._compile(scenario.boids.count)
         self.reset()
 
     def _compile(self, n: int) -> None:
-        """The compiled calls' parameters and buffers (kernels.orca's layout)."""
-        from ..kernels import compile_kernels, orca_inputs, tracking_sigma
+        """The compiled step's parameters and buffers (kernels.orca's and kernels.rvo2's
+        layouts): the RVO2 agents' rows as pyrvo gets them in `reset` and `_assign`."""
+        from ..kernels import compile_kernels, orca_step, rvo2
         from ..kernels import orca as layout
 
         compile_kernels("orca")
@@ -90,15 +99,28 @@ class OrcaPolicy(Policy):
         for column, value in columns.items():
             self._cars_p[:, column] = value
         self._near_sq = float(self.neighbor_dist ** 2)
-        self._velocity, self._preferred = np.empty((m, 2)), np.empty((m, 2))
         self._near = np.empty(n, dtype=np.int64)
-        self._orca_inputs, self._tracking_sigma = orca_inputs, tracking_sigma
-        self._inputs, self._sigma = self._compiled_inputs, self._compiled_sigma
+        self._world = rvo2.obstacle_world(_walls(*self.size))
+        agents = np.empty((m + n, rvo2.AGENT_COLUMNS), dtype=np.float32)
+        agents[:, rvo2.NEIGHBOR_DIST] = self.neighbor_dist
+        agents[:, rvo2.TIME_HORIZON] = self.horizon
+        agents[:m, rvo2.RADIUS], agents[:m, rvo2.MAX_SPEED] = self.car_radius, law.v_cap
+        agents[:m, rvo2.MAX_NEIGHBORS] = MAX_NEIGHBORS
+        agents[:m, rvo2.TIME_HORIZON_OBST] = self.horizon
+        agents[m:, rvo2.RADIUS], agents[m:, rvo2.MAX_SPEED] = self.boid_radius, BOID_MAX_SPEED
+        agents[m:, rvo2.MAX_NEIGHBORS] = 0
+        agents[m:, rvo2.TIME_HORIZON_OBST] = BOID_OBSTACLE_HORIZON
+        self._car_agents, self._boid_agents = agents[:m].copy(), agents[m:].copy()
+        self._orca_step = orca_step
 
     def reset(self) -> None:
-        """A fresh RVO2 simulator: the walls, the cars; boid agents are added as needed."""
+        """A fresh RVO2 simulator: the walls, the cars; boid agents are added as needed
+        (pyrvo's, under the numpy engine; the compiled step keeps nothing between steps)."""
         self.boid_velocity.reset()
         self.clock.reset()
+        self.max_near = 0
+        if self.compiled:
+            return
         sim = pyrvo.RVOSimulator(self.dt, self.neighbor_dist, MAX_NEIGHBORS, self.horizon,
                                  self.horizon, float(self.car_radius.max()),
                                  float(self.law.v_cap.max()))
@@ -114,11 +136,24 @@ class OrcaPolicy(Policy):
         self.slot_radius = np.zeros(0)  # the radius each slot has in RVO2
         self.in_use = 0  # slots holding a boid since the last step
         self.holding = np.zeros(0, dtype=np.int64)  # the boids in those slots, in order
-        self.max_near = 0
 
     def act(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray) -> np.ndarray:
         with self.clock:
+            if self.compiled:
+                return self._compiled_step(t, car_state, boid_pos)
             return self._velocity_step(t, car_state, boid_pos)
+
+    def _compiled_step(self, t: float, car_state: np.ndarray,
+                       boid_pos: np.ndarray) -> np.ndarray:
+        """`_velocity_step` in one kernels.orca call, RVO2 ported (module docstring)."""
+        boid_vel = self.boid_velocity.update(t, boid_pos)
+        out = np.empty((self.m, 2))
+        count = self._orca_step(self._cars_p, self._near_sq, car_state, boid_pos, boid_vel,
+                                *self._world, self._car_agents, self._boid_agents, self.dt,
+                                PASSES, self._near, out)
+        if count > self.max_near:
+            self.max_near = count
+        return out
 
     def _velocity_step(self, t: float, car_state: np.ndarray,
                        boid_pos: np.ndarray) -> np.ndarray:
@@ -127,7 +162,7 @@ class OrcaPolicy(Policy):
         pass each car's velocity is the one RVO2 chose, where the next pass starts."""
         sim = self.sim
         boid_vel = self.boid_velocity.update(t, boid_pos)
-        velocity, preferred, near = self._inputs(car_state, boid_pos)
+        velocity, preferred, near = self._numpy_inputs(car_state, boid_pos)
         self._assign(near, boid_vel)
         cars_at, near_at = car_state[:, :2].tolist(), boid_pos[near].tolist()
         for k, (start, wanted) in enumerate(zip(velocity.tolist(), preferred.tolist(),
@@ -142,7 +177,7 @@ class OrcaPolicy(Policy):
                 sim.set_agent_position(slot, xy)
             sim.do_step()
         chosen = [sim.get_agent_velocity(k) for k in range(self.m)]
-        return self._sigma(car_state, np.array([[v.x, v.y] for v in chosen]))
+        return self.law.sigma(car_state, np.array([[v.x, v.y] for v in chosen]))
 
     def _numpy_inputs(self, car_state: np.ndarray, boid_pos: np.ndarray
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -158,19 +193,6 @@ class OrcaPolicy(Policy):
         diff = boid_pos[:, None, :] - p[None, :, :]
         dist_sq = np.einsum("ikc,ikc->ik", diff, diff).min(axis=1)
         return np.flatnonzero(dist_sq < self.neighbor_dist ** 2)
-
-    def _compiled_inputs(self, car_state: np.ndarray, boid_pos: np.ndarray
-                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """`_numpy_inputs` in one kernels.orca call."""
-        count = self._orca_inputs(self._cars_p, self._near_sq, car_state, boid_pos,
-                                  self._velocity, self._preferred, self._near)
-        return self._velocity, self._preferred, self._near[:count]
-
-    def _compiled_sigma(self, car_state: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """`TrackingLaw.sigma` in one kernels.orca call."""
-        out = np.empty((self.m, 2))
-        self._tracking_sigma(self._cars_p, car_state, u, out)
-        return out
 
     def _assign(self, near: np.ndarray, boid_vel: np.ndarray) -> None:
         """Give the near boids the first slots (radius, velocity, preferred velocity); park
@@ -211,7 +233,9 @@ class OrcaPolicy(Policy):
     def describe(self) -> dict[str, Any]:
         return {"kind": self.kind, "params": self.params,
                 "rvo2": {"passes": PASSES, "max_neighbors": MAX_NEIGHBORS,
-                         "max_near_boids": self.max_near}, "act": self.clock.describe()}
+                         "max_near_boids": self.max_near,
+                         "implementation": RVO2_PORT if self.compiled else "pyrvo"},
+                "act": self.clock.describe()}
 
 
 def _walls(width: float, height: float, thickness: float = 1.0) -> list[list[tuple]]:
