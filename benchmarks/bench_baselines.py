@@ -1,7 +1,8 @@
 """Whole-run wall time of the cbf and orca baselines against an lbcs run of the same scene, on
 both backends.
 
-    python benchmarks/bench_baselines.py [out.json] [--quick]   # default results/baselines.json
+    python benchmarks/bench_baselines.py [out.json] [--quick] [--kinds lbcs,orca]
+                                                  # default results/baselines.json, every kind
 
 Each scene (crossing, challenge/head_on, single_car, challenge/swarm_crossing, cut to the first
 `duration` seconds) runs under lbcs, cbf and orca with `pipeline.simulate` on ode and on
@@ -9,7 +10,7 @@ mujoco (without the ode reference, which is a run of its own), interleaved: ever
 every kind once, in turn, so a change of load hits all kinds alike. The kernels are compiled
 (or loaded from the cache) first, outside the timing. A row reports the median wall time of
 each kind over the repeats and the ratio of medians kind / lbcs. Target: cbf and orca at most
-1.5x lbcs on every scene and backend.
+1.5x lbcs on every scene and backend. `--kinds` runs only the kinds it lists (lbcs always).
 """
 
 from __future__ import annotations
@@ -48,18 +49,19 @@ def run_seconds(scenario: Scenario, backend: str) -> float:
     return time.perf_counter() - started
 
 
-def scene_rows(name: str, backend: str, duration: float, repeats: int) -> dict:
+def scene_rows(name: str, backend: str, duration: float, repeats: int,
+               kinds: tuple[str, ...] = KINDS) -> dict:
     """The interleaved runs of one scene on one backend: medians and ratios to lbcs."""
-    scenarios = {kind: scene(name, kind, duration) for kind in KINDS}
+    scenarios = {kind: scene(name, kind, duration) for kind in kinds}
     for scenario in scenarios.values():
         prepare_engine(scenario)
         run_seconds(scenario, backend)  # warm: imports, the kind's kernels, caches
-    samples: dict[str, list[float]] = {kind: [] for kind in KINDS}
+    samples: dict[str, list[float]] = {kind: [] for kind in kinds}
     for _ in range(repeats):
-        for kind in KINDS:
+        for kind in kinds:
             samples[kind].append(run_seconds(scenarios[kind], backend))
     median = {kind: statistics.median(values) for kind, values in samples.items()}
-    ratio = {kind: median[kind] / median["lbcs"] for kind in KINDS if kind != "lbcs"}
+    ratio = {kind: median[kind] / median["lbcs"] for kind in kinds if kind != "lbcs"}
     row = {"scene": name, "backend": backend, "duration_s": duration,
            "steps": scenarios["lbcs"].steps, "repeats": repeats, "median_s": median,
            "samples_s": samples, "ratio_to_lbcs": ratio, "target": TARGET,
@@ -70,15 +72,29 @@ def scene_rows(name: str, backend: str, duration: float, repeats: int) -> dict:
     return row
 
 
-def run(quick: bool = False) -> dict:
+def run(quick: bool = False, kinds: tuple[str, ...] = KINDS) -> dict:
     duration, repeats = (10.0, 3) if quick else (20.0, 5)
-    rows = [scene_rows(name, backend, duration, repeats)
+    rows = [scene_rows(name, backend, duration, repeats, kinds)
             for backend in BACKENDS for name in SCENES]
-    return {"machine": machine(), "quick": quick, "rows": rows,
+    return {"machine": machine(), "quick": quick, "kinds": list(kinds), "rows": rows,
             "met": all(row["met"] for row in rows)}
 
 
+def parse_kinds(text: str) -> tuple[str, ...]:
+    """`lbcs,orca` -> ("lbcs", "orca"): KINDS' order, lbcs always first."""
+    named = {kind.strip() for kind in text.split(",") if kind.strip()}
+    unknown = named - set(KINDS)
+    if unknown:
+        raise SystemExit(f"--kinds: unknown {', '.join(sorted(unknown))} (of {','.join(KINDS)})")
+    return tuple(kind for kind in KINDS if kind in named | {"lbcs"})
+
+
 if __name__ == "__main__":
-    args = [a for a in sys.argv[1:] if a != "--quick"]
+    args, kinds = sys.argv[1:], KINDS
+    if "--kinds" in args:
+        at = args.index("--kinds")
+        kinds = parse_kinds(args[at + 1] if at + 1 < len(args) else "")
+        del args[at:at + 2]
+    args = [a for a in args if a != "--quick"]
     out = Path(args[0] if args else HERE / "results" / "baselines.json")
-    write_results(out, lambda: run("--quick" in sys.argv))
+    write_results(out, lambda: run("--quick" in sys.argv, kinds))

@@ -59,6 +59,7 @@ RVO2_PORT = "kernels.rvo2 (RVO2's ORCA ported, float32; pyrvo's to 1e-4 relative
 
 class OrcaPolicy(Policy):
     kind = "orca"
+    passes = PASSES  # RVO2 solves per control step
 
     def __init__(self, scenario: Scenario, params: dict[str, float],
                  engine: str | None = None) -> None:
@@ -150,7 +151,7 @@ class OrcaPolicy(Policy):
         out = np.empty((self.m, 2))
         count = self._orca_step(self._cars_p, self._near_sq, car_state, boid_pos, boid_vel,
                                 *self._world, self._car_agents, self._boid_agents, self.dt,
-                                PASSES, self._near, out)
+                                self.passes, self._near, out)
         if count > self.max_near:
             self.max_near = count
         return out
@@ -170,7 +171,7 @@ class OrcaPolicy(Policy):
             sim.set_agent_velocity(k, start)
             sim.set_agent_pref_velocity(k, wanted)
         slots = self.slots[:len(near_at)]
-        for _ in range(PASSES):
+        for _ in range(self.passes):
             for k, xy in enumerate(cars_at):
                 sim.set_agent_position(k, xy)
             for slot, xy in zip(slots, near_at, strict=True):
@@ -232,7 +233,7 @@ class OrcaPolicy(Policy):
 
     def describe(self) -> dict[str, Any]:
         return {"kind": self.kind, "params": self.params,
-                "rvo2": {"passes": PASSES, "max_neighbors": MAX_NEIGHBORS,
+                "rvo2": {"passes": self.passes, "max_neighbors": MAX_NEIGHBORS,
                          "max_near_boids": self.max_near,
                          "implementation": RVO2_PORT if self.compiled else "pyrvo"},
                 "act": self.clock.describe()}
