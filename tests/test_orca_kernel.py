@@ -8,6 +8,9 @@ reference (the numpy engine: pyrvo, `tracking`, `_near_boids`).
   1e-4 relative (float32 both: on these states they agree bit for bit); a port without the
   walls' obstacle lines, or with one pass instead of PASSES, is caught (negative controls),
   so the states exercise the walls and the passes.
+- On random crowds packed against the walls (agents overlapping, infeasible linear programs,
+  so linearProgram3), one to three doSteps of the port are pyrvo's within 1e-4 relative,
+  for the boids' velocities too; the port without the walls (negative control) is not.
 - Whole runs of those scenes under either give the same verdicts (arrived, collision-free)
   and minimum clearances within 2e-3.
 - Around RVO2: the compiled inputs and tracking law are numpy's bit for bit, and the pyrvo
@@ -156,6 +159,72 @@ def test_the_port_gives_pyrvos_sigma_and_misses_without_walls_or_passes(runs, sc
         assert one_pass > 100 * RTOL  # negative control: the passes matter here
     if scene != "by_a_wall":
         assert port.max_near >= 6  # boids were RVO2 agents
+
+
+def random_crowd(rng, width: float = 12.0, height: float = 8.0) -> dict:
+    """Cars and boids packed near the bottom-left corner with random velocities (some of
+    them overlapping), as orca's RVO2 agents: the rows `rvo2.AGENT_COLUMNS` and the states."""
+    m, n = int(rng.integers(1, 4)), int(rng.integers(0, 25))
+    agents = np.zeros((m + n, rvo2.AGENT_COLUMNS), dtype=np.float32)
+    agents[:, rvo2.NEIGHBOR_DIST], agents[:, rvo2.TIME_HORIZON] = 5.0, 2.0
+    agents[:m, rvo2.RADIUS] = rng.uniform(0.4, 1.2, m)
+    agents[:m, rvo2.MAX_SPEED] = rng.uniform(0.5, 2.0, m)
+    agents[:m, rvo2.MAX_NEIGHBORS], agents[:m, rvo2.TIME_HORIZON_OBST] = orca.MAX_NEIGHBORS, 2.0
+    agents[m:, rvo2.RADIUS] = rng.uniform(0.1, 0.4, n)
+    agents[m:, rvo2.MAX_SPEED] = orca.BOID_MAX_SPEED
+    agents[m:, rvo2.TIME_HORIZON_OBST] = orca.BOID_OBSTACLE_HORIZON
+    pos = np.column_stack([rng.uniform(0.2, 5.0, m + n), rng.uniform(0.2, 4.0, m + n)])
+    vel = rng.normal(0, 1.5, (m + n, 2))
+    pref = np.vstack([rng.normal(0, 1.5, (m, 2)), vel[m:]])
+    return {"size": (width, height), "m": m, "agents": agents,
+            "pos": pos.astype(np.float32), "vel": vel.astype(np.float32),
+            "pref": pref.astype(np.float32)}
+
+
+def pyrvo_passes(crowd: dict, passes: int) -> np.ndarray:
+    """The crowd's velocities after `passes` pyrvo doSteps from the same positions."""
+    agents, m = crowd["agents"], crowd["m"]
+    sim = pyrvo.RVOSimulator(0.01, 5.0, orca.MAX_NEIGHBORS, 2.0, 2.0, 1.0, 1.0)
+    for wall in _walls(*crowd["size"]):
+        sim.add_obstacle(wall)
+    sim.process_obstacles()
+    for k, row in enumerate(agents):
+        sim.add_agent(tuple(map(float, crowd["pos"][k])))
+        sim.set_agent_radius(k, float(row[rvo2.RADIUS]))
+        sim.set_agent_max_speed(k, float(row[rvo2.MAX_SPEED]))
+        if k >= m:
+            sim.set_agent_max_neighbors(k, 0)
+            sim.set_agent_time_horizon_obst(k, float(row[rvo2.TIME_HORIZON_OBST]))
+        sim.set_agent_velocity(k, tuple(map(float, crowd["vel"][k])))
+        sim.set_agent_pref_velocity(k, tuple(map(float, crowd["pref"][k])))
+    for _ in range(passes):
+        for k in range(len(agents)):
+            sim.set_agent_position(k, tuple(map(float, crowd["pos"][k])))
+        sim.do_step()
+    return np.array([[v.x, v.y] for v in map(sim.get_agent_velocity, range(len(agents)))])
+
+
+def port_passes(crowd: dict, passes: int, world=None) -> np.ndarray:
+    vel = crowd["vel"].copy()
+    world = world or rvo2.obstacle_world(_walls(*crowd["size"]))
+    rvo2.rvo_passes(*world, crowd["agents"], crowd["pos"], vel, crowd["pref"],
+                    len(vel), np.float32(0.01), passes)
+    return vel
+
+
+def test_the_port_is_pyrvo_on_random_crowds_against_the_walls():
+    rng = np.random.default_rng(28)
+    walless_misses = 0
+    for case in range(60):
+        crowd = random_crowd(rng)
+        passes = 1 + case % 3
+        want = pyrvo_passes(crowd, passes)
+        got = port_passes(crowd, passes)
+        scale = max(1.0, float(np.max(np.abs(want[:crowd["m"]]))))
+        assert np.max(np.abs(got - want)) <= RTOL * scale, case
+        walless = port_passes(crowd, passes, rvo2.obstacle_world([]))
+        walless_misses += np.max(np.abs(walless - want)) > 100 * RTOL * scale
+    assert walless_misses > 10  # negative control: the walls' lines matter in these crowds
 
 
 def verdict(scenario, engine: str) -> dict:

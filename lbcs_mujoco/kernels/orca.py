@@ -35,7 +35,7 @@ import numpy as np
 from numba import njit, types
 
 from .jit import JIT
-from .rvo2 import AGENT_COLUMNS, rvo_step
+from .rvo2 import AGENT_COLUMNS, rvo_passes
 
 HALF, V_CAP, W_CAP, TARGET_X, TARGET_Y, ATTRACTION, GAIN_V, GAIN_W = range(8)
 CAR_PARAMS = 8
@@ -101,9 +101,7 @@ def orca_step(cars_p, near_sq, car_state, boid_pos, boid_vel, geometry, links, t
         for c in range(2):
             pos[m + j, c] = np.float32(boid_pos[i, c])
             vel[m + j, c] = pref[m + j, c] = np.float32(boid_vel[i, c])
-    time_step = np.float32(dt)
-    for _ in range(passes):
-        rvo_step(geometry, links, tree, agents, pos, vel, pref, total, time_step)
+    rvo_passes(geometry, links, tree, agents, pos, vel, pref, total, np.float32(dt), passes)
     for k in range(m):
         velocity[k, 0], velocity[k, 1] = np.float64(vel[k, 0]), np.float64(vel[k, 1])
     tracking_sigma(cars_p, car_state, velocity, out)

@@ -8,7 +8,7 @@ linearProgram1/2/3, insertAgentNeighbor, insertObstacleNeighbor), `KdTree.cc`
 that the velocities are pyrvo's to float32 round-off (the tests bound them).
 
     world = obstacle_world(polygons)            # once: the walls (counter-clockwise vertices)
-    rvo_step(*world, agents, pos, vel, pref, count, time_step)   # one doStep, velocities in vel
+    rvo_passes(*world, agents, pos, vel, pref, count, time_step, passes)  # velocities in vel
 
 The world (`obstacle_world`, plain Python in float32): RVO2's obstacle vertices, each with its
 point and unit direction to the next vertex (`geometry` (q, 4)), its next and previous vertex
@@ -16,7 +16,8 @@ and convexity (`links` (q, 3)), and the obstacle k-D tree RVO2 builds, whose spl
 vertices where an edge crosses a splitting edge's line (`tree` (q, 3): each node's vertex, its
 left and right child, -1 for none; the root is row 0).
 
-One doStep (`rvo_step`): for each agent k < count, with the state every agent had before it,
+One doStep (`rvo_passes` makes `passes` of them from the same positions): for each agent
+k < count, with the state every agent had before it,
 - its obstacle neighbours: the edges within (time_horizon_obst max_speed + radius) of it that
   it sees from outside (right of the edge's line), found by the tree's traversal and sorted by
   squared distance (ties in the traversal's order);
@@ -26,8 +27,9 @@ One doStep (`rvo_step`): for each agent k < count, with the state every agent ha
 - the obstacle ORCA lines, then one agent ORCA line per neighbour
   (`line.point = velocity + u / 2`), then linearProgram2 towards the preferred velocity within
   max_speed and, when it fails, linearProgram3 (obstacle lines hard);
-then every agent's velocity becomes the one it picked (RVO2 moves the positions too; the callers
-here put them back).
+then every agent's velocity becomes the one it picked. RVO2 also moves the positions; orca
+puts them back before each pass, so here they stay (and the neighbours, which depend on the
+positions alone, are found once for all passes).
 
 `agents` (A, AGENT_COLUMNS) float32 per agent: radius, max speed, neighbour distance, max
 neighbours, time horizon and obstacle time horizon; `pos`, `vel`, `pref` (A, 2) float32.
@@ -169,53 +171,47 @@ def _left_of_point(geometry, links, vertex, px, py):
 
 
 @njit(**HELPER)
-def obstacle_neighbors(geometry, links, tree, px, py, range_sq, stack, found, found_sq):
-    """insertObstacleNeighbor over queryObstacleTreeRecursive's traversal (a stack of
-    (node, visited) for the recursion): the vertices of the edges in range, nearest first,
-    into `found`; returns their count."""
-    count = 0
-    if tree.shape[0] == 0:
-        return 0
-    stack[0, 0], stack[0, 1] = 0, 0
-    top = 1
-    while top > 0:
-        top -= 1
-        node, visited = stack[top, 0], stack[top, 1]
-        vertex = tree[node, VERTEX]
-        side = _left_of_point(geometry, links, vertex, px, py)
-        near_child = tree[node, LEFT] if side >= ZERO else tree[node, RIGHT]
-        far_child = tree[node, RIGHT] if side >= ZERO else tree[node, LEFT]
-        if visited == 0:  # the near side first, then this node
-            stack[top, 0], stack[top, 1] = node, 1
+def obstacle_neighbors(geometry, links, tree, px, py, range_sq, path, sides, found, found_sq):
+    """insertObstacleNeighbor over queryObstacleTreeRecursive's traversal, in its order: at
+    each node the side of (px, py) first, then the node's edge, then the other side when the
+    edge's line is within range (`path` and `sides` hold the nodes on the way down). The
+    vertices of the edges in range, nearest first, go into `found`; returns their count."""
+    count, top = 0, 0
+    node = 0 if tree.shape[0] > 0 else -1
+    while True:
+        while node >= 0:  # down the agent's side of each node's edge
+            side = _left_of_point(geometry, links, tree[node, VERTEX], px, py)
+            path[top], sides[top] = node, side
             top += 1
-            if near_child >= 0:
-                stack[top, 0], stack[top, 1] = near_child, 0
-                top += 1
-            continue
+            node = tree[node, LEFT] if side >= ZERO else tree[node, RIGHT]
+        if top == 0:
+            return count
+        top -= 1
+        node, side = path[top], sides[top]
+        vertex = tree[node, VERTEX]
         after = links[vertex, NEXT]
         ax, ay = geometry[vertex, PX], geometry[vertex, PY]
         ex, ey = geometry[after, PX] - ax, geometry[after, PY] - ay
-        if side * side / (ex * ex + ey * ey) < range_sq:
-            if side < ZERO:  # the agent sees the edge from outside
-                r = ((px - ax) * ex + (py - ay) * ey) / (ex * ex + ey * ey)
-                if r < ZERO:
-                    dx, dy = px - ax, py - ay
-                elif r > ONE:
-                    dx, dy = px - geometry[after, PX], py - geometry[after, PY]
-                else:
-                    dx, dy = px - (ax + r * ex), py - (ay + r * ey)
-                dist_sq = dx * dx + dy * dy
-                if dist_sq < range_sq:
-                    i = count
-                    count += 1
-                    while i != 0 and dist_sq < found_sq[i - 1]:
-                        found[i], found_sq[i] = found[i - 1], found_sq[i - 1]
-                        i -= 1
-                    found[i], found_sq[i] = vertex, dist_sq
-            if far_child >= 0:
-                stack[top, 0], stack[top, 1] = far_child, 0
-                top += 1
-    return count
+        if side * side / (ex * ex + ey * ey) >= range_sq:
+            node = -1
+            continue
+        if side < ZERO:  # the agent sees the edge from outside
+            r = ((px - ax) * ex + (py - ay) * ey) / (ex * ex + ey * ey)
+            if r < ZERO:
+                dx, dy = px - ax, py - ay
+            elif r > ONE:
+                dx, dy = px - geometry[after, PX], py - geometry[after, PY]
+            else:
+                dx, dy = px - (ax + r * ex), py - (ay + r * ey)
+            dist_sq = dx * dx + dy * dy
+            if dist_sq < range_sq:
+                i = count
+                count += 1
+                while i != 0 and dist_sq < found_sq[i - 1]:
+                    found[i], found_sq[i] = found[i - 1], found_sq[i - 1]
+                    i -= 1
+                found[i], found_sq[i] = vertex, dist_sq
+        node = tree[node, RIGHT] if side >= ZERO else tree[node, LEFT]  # the other side
 
 
 @njit(**HELPER)
@@ -528,35 +524,42 @@ def agent_lines(agents, pos, vel, k, near, near_count, time_step, lines, size):
 
 
 @njit(**HELPER)
-def rvo_step(geometry, links, tree, agents, pos, vel, pref, count, time_step):
-    """One RVO2 doStep of agents 0..count-1 (module docstring): their new velocities in
-    `vel`, each from the state all of them had before it."""
+def rvo_passes(geometry, links, tree, agents, pos, vel, pref, count, time_step, passes):
+    """`passes` RVO2 doSteps of agents 0..count-1 from the same positions (module
+    docstring), each from the velocities the last chose; the last ones in `vel`. The
+    neighbours depend on the positions and ranges only, so they are found once."""
     q = geometry.shape[0]
-    capacity = q + 1
+    most = 0
     for k in range(count):
-        capacity = max(capacity, q + np.int64(agents[k, MAX_NEIGHBORS]) + 1)
+        most = max(most, np.int64(agents[k, MAX_NEIGHBORS]))
+    capacity = q + most + 1
+    path = np.empty(tree.shape[0] + 1, dtype=np.int64)
+    sides = np.empty(tree.shape[0] + 1, dtype=np.float32)
+    found_sq = np.empty(capacity, dtype=np.float32)
+    near_obstacles = np.empty((count, q + 1), dtype=np.int64)
+    near_agents = np.empty((count, most + 1), dtype=np.int64)
+    n_obstacles = np.empty(count, dtype=np.int64)
+    n_agents = np.empty(count, dtype=np.int64)
+    for k in range(count):
+        reach = agents[k, TIME_HORIZON_OBST] * agents[k, MAX_SPEED] + agents[k, RADIUS]
+        n_obstacles[k] = obstacle_neighbors(geometry, links, tree, pos[k, 0], pos[k, 1],
+                                            reach * reach, path, sides, near_obstacles[k],
+                                            found_sq)
+        n_agents[k] = agent_neighbors(agents, pos, count, k, near_agents[k], found_sq)
     lines = np.empty((capacity, 4), dtype=np.float32)
     projected = np.empty((capacity, 4), dtype=np.float32)
-    stack = np.empty((2 * tree.shape[0] + 2, 2), dtype=np.int64)
-    near_obstacles = np.empty(q + 1, dtype=np.int64)
-    near_obstacles_sq = np.empty(q + 1, dtype=np.float32)
-    near_agents = np.empty(capacity, dtype=np.int64)
-    near_agents_sq = np.empty(capacity, dtype=np.float32)
     chosen = np.empty((count, 2), dtype=np.float32)
-    for k in range(count):
-        px, py = pos[k, 0], pos[k, 1]
-        radius = agents[k, RADIUS]
-        reach = agents[k, TIME_HORIZON_OBST] * agents[k, MAX_SPEED] + radius
-        n_obstacles = obstacle_neighbors(geometry, links, tree, px, py, reach * reach, stack,
-                                         near_obstacles, near_obstacles_sq)
-        n_agents = agent_neighbors(agents, pos, count, k, near_agents, near_agents_sq)
-        size = obstacle_lines(geometry, links, near_obstacles, n_obstacles, px, py,
-                              vel[k, 0], vel[k, 1], radius, agents[k, TIME_HORIZON_OBST], lines)
-        hard = size
-        size = agent_lines(agents, pos, vel, k, near_agents, n_agents, time_step, lines, size)
-        speed = agents[k, MAX_SPEED]
-        failed, rx, ry = linear_program2(lines, size, speed, pref[k, 0], pref[k, 1], False)
-        if failed < size:
-            rx, ry = linear_program3(lines, size, hard, failed, speed, rx, ry, projected)
-        chosen[k, 0], chosen[k, 1] = rx, ry
-    vel[:count] = chosen
+    for _ in range(passes):
+        for k in range(count):
+            radius, speed = agents[k, RADIUS], agents[k, MAX_SPEED]
+            size = obstacle_lines(geometry, links, near_obstacles[k], n_obstacles[k], pos[k, 0],
+                                  pos[k, 1], vel[k, 0], vel[k, 1], radius,
+                                  agents[k, TIME_HORIZON_OBST], lines)
+            hard = size
+            size = agent_lines(agents, pos, vel, k, near_agents[k], n_agents[k], time_step,
+                               lines, size)
+            failed, rx, ry = linear_program2(lines, size, speed, pref[k, 0], pref[k, 1], False)
+            if failed < size:
+                rx, ry = linear_program3(lines, size, hard, failed, speed, rx, ry, projected)
+            chosen[k, 0], chosen[k, 1] = rx, ry
+        vel[:count] = chosen
