@@ -11,6 +11,9 @@ reference (the numpy engine: pyrvo, `tracking`, `_near_boids`).
 - On random crowds packed against the walls (agents overlapping, infeasible linear programs,
   so linearProgram3), one to three doSteps of the port are pyrvo's within 1e-4 relative,
   for the boids' velocities too; the port without the walls (negative control) is not.
+- The compiled step's own boid velocity estimate is `BoidVelocityEstimate`'s, through a jump
+  back in time (a restart) and a repeated instant; one that keeps its last estimate at a jump
+  back (negative control) is not.
 - Whole runs of those scenes under either give the same verdicts (arrived, collision-free)
   and minimum clearances within 2e-3.
 - Around RVO2: the compiled inputs and tracking law are numpy's bit for bit, and the pyrvo
@@ -159,6 +162,26 @@ def test_the_port_gives_pyrvos_sigma_and_misses_without_walls_or_passes(runs, sc
         assert one_pass > 100 * RTOL  # negative control: the passes matter here
     if scene != "by_a_wall":
         assert port.max_near >= 6  # boids were RVO2 agents
+
+
+class StaleAtRestart(OrcaPolicy):
+    """Negative control: a jump back in time keeps the last estimate instead of restarting."""
+
+    def _elapsed(self, t):
+        if self._seen_t is not None and t < self._seen_t:
+            self._seen_t = t
+            return 0.0
+        return super()._elapsed(t)
+
+
+def test_the_compiled_estimate_is_boid_velocity_estimates_through_restarts(runs):
+    scenario, states, _ = runs["crowd"]
+    order = states[:60] + states[20:40] + [states[39]] * 2 + states[40:80]
+    params = dict(scenario.controller.params)
+    reference = replay(OrcaPolicy(scenario, params, "numpy"), order)
+    assert far_off(replay(OrcaPolicy(scenario, params, "compiled"), order), reference) <= RTOL
+    stale = replay(StaleAtRestart(scenario, params, "compiled"), order)
+    assert far_off(stale, reference) > 100 * RTOL  # negative control
 
 
 def random_crowd(rng, width: float = 12.0, height: float = 8.0) -> dict:

@@ -2,8 +2,8 @@
 `policies.orca.OrcaPolicy`'s numpy steps with `policies.tracking`'s operations in their order
 (both module docstrings give them), and between them RVO2 itself, ported (kernels.rvo2).
 
-    count = orca_step(cars_p, near_sq, car_state, boid_pos, boid_vel, geometry, links, tree,
-                      car_agents, boid_agents, dt, passes, near, out)
+    count = orca_step(cars_p, near_sq, car_state, boid_pos, elapsed, seen, boid_vel,
+                      geometry, links, tree, agents, dt, passes, near, out)
     count = orca_inputs(cars_p, near_sq, car_state, boid_pos, velocity, preferred, near)
     tracking_sigma(cars_p, car_state, u, out)
 
@@ -17,14 +17,16 @@ centre velocities u (m, 2) -> (v_d, w_d) clipped to the caps -> sigma = gain (de
 into `out` (m, 2). numpy's minimum and maximum (NaN propagating), so the numbers are the
 reference's.
 
-`orca_step` is the whole step of `OrcaPolicy` under the compiled engine: `orca_inputs`, then
-the RVO2 simulator of the policy's docstring in float32 (kernels.rvo2: the world of the four
-walls `geometry, links, tree`; agents 0..m-1 the cars with their rows of `car_agents`
-(m, rvo2.AGENT_COLUMNS), centre and preferred velocity; agents m.. the near boids in `near`'s
-order with their rows of `boid_agents` (n, rvo2.AGENT_COLUMNS), their estimated velocity
-`boid_vel` (n, 2) as velocity and preferred velocity), `passes` doSteps from the same
-positions, each from the velocities the last chose; then `tracking_sigma` of the cars' chosen
-velocities into `out`. Returns the count of near boids.
+`orca_step` is the whole step of `OrcaPolicy` under the compiled engine: the boids' velocity
+estimate of `tracking.BoidVelocityEstimate` (`elapsed` > 0: (boid_pos - seen) / elapsed into
+`boid_vel` (n, 2), boid_pos kept in `seen`; < 0, a restart: zero, boid_pos kept; 0, the same
+instant again: as it was), `orca_inputs`, then the RVO2 simulator of the policy's docstring in
+float32 (kernels.rvo2: the world of the four walls `geometry, links, tree`; `agents`
+(m + n, rvo2.AGENT_COLUMNS) the RVO2 rows of the cars, then of the boids; agents 0..m-1 the
+cars with their centre and preferred velocities, agents m.. the near boids in `near`'s order
+with their estimated velocity as velocity and preferred velocity), `passes` doSteps from the
+same positions, each from the velocities the last chose; then `tracking_sigma` of the cars'
+chosen velocities into `out`. Returns the count of near boids.
 """
 
 from __future__ import annotations
@@ -80,28 +82,34 @@ def tracking_sigma(cars_p, car_state, u, out) -> None:
 
 
 @njit(**JIT)
-def orca_step(cars_p, near_sq, car_state, boid_pos, boid_vel, geometry, links, tree,
-              car_agents, boid_agents, dt, passes, near, out) -> int:
+def orca_step(cars_p, near_sq, car_state, boid_pos, elapsed, seen, boid_vel, geometry, links,
+              tree, agents, dt, passes, near, out) -> int:
     """sigma (m, 2) of the orca baseline at one state into `out` (module docstring)."""
-    m = car_state.shape[0]
+    m, n = car_state.shape[0], boid_pos.shape[0]
+    if elapsed != 0.0:  # a new instant: the boids' estimate, their positions kept
+        for i in range(n):
+            for c in range(2):
+                boid_vel[i, c] = (boid_pos[i, c] - seen[i, c]) / elapsed if elapsed > 0.0 \
+                    else 0.0
+                seen[i, c] = boid_pos[i, c]
     velocity, preferred = np.empty((m, 2)), np.empty((m, 2))
     count = orca_inputs(cars_p, near_sq, car_state, boid_pos, velocity, preferred, near)
     total = m + count
-    agents = np.empty((total, AGENT_COLUMNS), dtype=np.float32)
+    rows = np.empty((total, AGENT_COLUMNS), dtype=np.float32)
     pos = np.empty((total, 2), dtype=np.float32)
     vel, pref = np.empty((total, 2), dtype=np.float32), np.empty((total, 2), dtype=np.float32)
     for k in range(m):
-        agents[k] = car_agents[k]
+        rows[k] = agents[k]
         for c in range(2):
             pos[k, c] = np.float32(car_state[k, c])
             vel[k, c], pref[k, c] = np.float32(velocity[k, c]), np.float32(preferred[k, c])
     for j in range(count):
         i = near[j]
-        agents[m + j] = boid_agents[i]
+        rows[m + j] = agents[m + i]
         for c in range(2):
             pos[m + j, c] = np.float32(boid_pos[i, c])
             vel[m + j, c] = pref[m + j, c] = np.float32(boid_vel[i, c])
-    rvo_passes(geometry, links, tree, agents, pos, vel, pref, total, np.float32(dt), passes)
+    rvo_passes(geometry, links, tree, rows, pos, vel, pref, total, np.float32(dt), passes)
     for k in range(m):
         velocity[k, 0], velocity[k, 1] = np.float64(vel[k, 0]), np.float64(vel[k, 1])
     tracking_sigma(cars_p, car_state, velocity, out)
@@ -113,7 +121,7 @@ _OUT2 = types.float64[:, ::1]
 ENTRY_POINTS = (
     (orca_inputs, (_OUT2, types.float64, _IN2, _IN2, _OUT2, _OUT2, types.int64[::1])),
     (tracking_sigma, (_OUT2, _IN2, _IN2, _OUT2)),
-    (orca_step, (_OUT2, types.float64, _IN2, _IN2, _IN2, types.float32[:, ::1],
-                 types.int64[:, ::1], types.int64[:, ::1], types.float32[:, ::1],
+    (orca_step, (_OUT2, types.float64, _IN2, _IN2, types.float64, _OUT2, _OUT2,
+                 types.float32[:, ::1], types.int64[:, ::1], types.int64[:, ::1],
                  types.float32[:, ::1], types.float64, types.int64, types.int64[::1], _OUT2)),
 )

@@ -111,7 +111,8 @@ class OrcaPolicy(Policy):
         agents[m:, rvo2.RADIUS], agents[m:, rvo2.MAX_SPEED] = self.boid_radius, BOID_MAX_SPEED
         agents[m:, rvo2.MAX_NEIGHBORS] = 0
         agents[m:, rvo2.TIME_HORIZON_OBST] = BOID_OBSTACLE_HORIZON
-        self._car_agents, self._boid_agents = agents[:m].copy(), agents[m:].copy()
+        self._agents = agents
+        self._seen, self._boid_vel = np.zeros((n, 2)), np.zeros((n, 2))
         self._orca_step = orca_step
 
     def reset(self) -> None:
@@ -120,6 +121,7 @@ class OrcaPolicy(Policy):
         self.boid_velocity.reset()
         self.clock.reset()
         self.max_near = 0
+        self._seen_t: float | None = None  # the compiled estimate's last instant
         if self.compiled:
             return
         sim = pyrvo.RVOSimulator(self.dt, self.neighbor_dist, MAX_NEIGHBORS, self.horizon,
@@ -146,12 +148,12 @@ class OrcaPolicy(Policy):
 
     def _compiled_step(self, t: float, car_state: np.ndarray,
                        boid_pos: np.ndarray) -> np.ndarray:
-        """`_velocity_step` in one kernels.orca call, RVO2 ported (module docstring)."""
-        boid_vel = self.boid_velocity.update(t, boid_pos)
+        """`_velocity_step` in one kernels.orca call, RVO2 ported (module docstring), the
+        boids' velocity estimate `BoidVelocityEstimate`'s, in it."""
         out = np.empty((self.m, 2))
-        count = self._orca_step(self._cars_p, self._near_sq, car_state, boid_pos, boid_vel,
-                                *self._world, self._car_agents, self._boid_agents, self.dt,
-                                self.passes, self._near, out)
+        count = self._orca_step(self._cars_p, self._near_sq, car_state, boid_pos,
+                                self._elapsed(t), self._seen, self._boid_vel, *self._world,
+                                self._agents, self.dt, self.passes, self._near, out)
         if count > self.max_near:
             self.max_near = count
         return out
@@ -179,6 +181,17 @@ class OrcaPolicy(Policy):
             sim.do_step()
         chosen = [sim.get_agent_velocity(k) for k in range(self.m)]
         return self.law.sigma(car_state, np.array([[v.x, v.y] for v in chosen]))
+
+    def _elapsed(self, t: float) -> float:
+        """`BoidVelocityEstimate.update`'s case at time t as kernels.orca takes it: t - t_prev
+        at a later instant, 0.0 at the same one, -1.0 at the first or after a jump back in
+        time (a restart)."""
+        last = self._seen_t
+        if last is None or t < last:
+            self._seen_t = t
+            return -1.0
+        self._seen_t = t
+        return t - last
 
     def _numpy_inputs(self, car_state: np.ndarray, boid_pos: np.ndarray
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
