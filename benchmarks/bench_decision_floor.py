@@ -7,8 +7,9 @@ with the decision free.
 For each scene of bench_baselines (cut to its first 20 s, on ode) the kind's run is recorded
 once, sigma by sigma; then, interleaved, `repeats` times each: the lbcs run, the kind's run,
 and the kind's run with its recorded sigma handed back in order (no decision, the same
-trajectory bit for bit: checked). A row reports the medians' ratios to lbcs: `kind` (what
-bench_baselines measures) and `replay`, the floor no cheaper decision can go below along that
+trajectory bit for bit: checked). A row reports the medians' ratios to lbcs (and the fastest
+runs', less moved by the load of a shared machine): `kind` (what bench_baselines measures) and
+`replay`, the floor no cheaper decision can go below along that
 trajectory (the stepping, the monitor, the recorder; the held-sigma path every baseline
 shares). kind - replay is what the decision costs, in lbcs runs.
 """
@@ -79,11 +80,13 @@ def scene_row(name: str, kind: str, repeats: int) -> dict:
         samples["replay"].append(timed_run(other, replay())[0])
     median = {key: statistics.median(values) for key, values in samples.items()}
     ratio = {key: median[key] / median["lbcs"] for key in (kind, "replay")}
-    print(f"{name} [ode]: {kind} {ratio[kind]:.2f}x, replayed {ratio['replay']:.2f}x",
-          file=sys.stderr)
+    least = {key: min(samples[key]) / min(samples["lbcs"]) for key in (kind, "replay")}
+    print(f"{name} [ode]: {kind} {ratio[kind]:.2f}x, replayed {ratio['replay']:.2f}x "
+          f"(fastest runs: {least[kind]:.2f}x, {least['replay']:.2f}x)", file=sys.stderr)
     return {"scene": name, "backend": "ode", "kind": kind, "duration_s": DURATION,
             "repeats": repeats, "same_trajectory": bool(np.array_equal(cars, replayed)),
             "median_s": median, "samples_s": samples, "ratio_to_lbcs": ratio,
+            "fastest_ratio_to_lbcs": least,
             "decision_in_lbcs_runs": ratio[kind] - ratio["replay"]}
 
 
