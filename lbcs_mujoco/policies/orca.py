@@ -17,9 +17,11 @@ Two RVO2s. The numpy engine drives pyrvo (RVO2's C++) as above, the reference. T
 engine (the default) runs the whole step in one kernels.orca call: the inputs and the tracking
 law (numpy's numbers) around our port of RVO2's ORCA (kernels.rvo2: the same agents and walls,
 the same neighbour selection and order, the same linear programs, in RVO2's float32), no pyrvo.
-The two agree to float32 round-off, not bit for bit: tests/test_orca_kernel.py checks the
-port's sigma against pyrvo's within 1e-4 relative on the states of recorded runs (a crossing
-through a swarm, two cars head on, a car by a wall) and whole runs for the same verdicts.
+tests/test_orca_kernel.py holds the port's sigma within 1e-4 relative (float32 round-off) of
+pyrvo's on the states of recorded runs (a crossing through a swarm, two cars head on, two cars
+passing along a wall) and its velocities on random crowds against the walls, and whole runs to
+the same verdicts; on all of them the two are in fact the same bit for bit (only neighbours at
+exactly equal distances could be taken in another order than RVO2's k-D tree takes them).
 
 Half the avoidance. RVO2 builds every agent-agent ORCA half-plane for reciprocity: it
 assumes the other agent takes half of the velocity change u that avoids the collision
@@ -117,7 +119,8 @@ class OrcaPolicy(Policy):
 
     def reset(self) -> None:
         """A fresh RVO2 simulator: the walls, the cars; boid agents are added as needed
-        (pyrvo's, under the numpy engine; the compiled step keeps nothing between steps)."""
+        (pyrvo's, under the numpy engine; the compiled step keeps only its boid estimate's
+        last instant and positions between steps)."""
         self.boid_velocity.reset()
         self.clock.reset()
         self.max_near = 0
