@@ -97,8 +97,9 @@ KINDS: dict[str, Kind] = {
                     "speed_decay": Param(5.0, 0.0, strict=True, doc="1/s of the speed rows "
                                          "sigma1 <= speed_decay (v_cap - v), ..."),
                 }, extra="baselines", modules=("qpsolvers", "daqp")),
-    "orca": Kind("orca", "ORCA (RVO2 through pyrvo) for the disk centre, through the tracking "
-                 "law; boids are RVO2 agents driven from outside", {
+    "orca": Kind("orca", "ORCA (RVO2: ported and compiled, pyrvo under the numpy engine) for the "
+                 "disk centre, through the tracking law; boids are RVO2 agents driven from "
+                 "outside", {
                      **_TRACKING,
                      "time_horizon": Param(2.0, 0.0, strict=True, doc="RVO2 timeHorizon, s"),
                      "neighbor_dist": Param(5.0, 0.0, strict=True, doc="RVO2 neighborDist"),
