@@ -11,7 +11,7 @@ every kind once, in turn (`--kinds` names a subset, lbcs always among them), so 
 load hits all kinds alike. The kernels are compiled (or loaded from the cache) first, outside
 the timing. A row reports the median wall time of
 each kind over the repeats and the ratio of medians kind / lbcs. Target: cbf and orca at most
-1.5x lbcs on every scene and backend.
+1.5x lbcs on every scene and backend. `--kinds` runs only the kinds it lists (lbcs always).
 """
 
 from __future__ import annotations
