@@ -41,6 +41,7 @@ import numpy as np
 from .errors import DivergenceError
 from .lbcs.field import Controller, Evaluation, held_steering_command
 from .lbcs.kinematics import steering_angle
+from .lbcs.options import LbcsOptions
 from .physics.base import Physics
 from .physics.faults import FaultInjector
 from .physics.ode import OdePhysics
@@ -93,8 +94,12 @@ class Simulation:
             and not self.policy.switches_modes
         self._law_ev: Evaluation | None = None  # the evaluation of the law in force, if not L's
         # Under `steering_limit: clip` the ode car is the steering-limited model; a MuJoCo car
-        # is not, so there the command keeps each held period within the limit (`_evaluate`).
-        self._held_curvature = self.field.max_curvature if self.backend == "mujoco" else None
+        # is not, so there the command keeps each held period within the limit (`_evaluate`),
+        # unless it acts later than it is made: an actuation delay, or the law's own `delay`,
+        # whose prediction counts the law's command in flight.
+        delayed = self.faults.actuation_delay > 0 or LbcsOptions.of(scenario).delay > 0
+        self._held_curvature = self.field.max_curvature \
+            if self.backend == "mujoco" and not delayed else None
         self._seen_car = np.empty(0)  # the state the controller saw last, under sensor noise
         self._physics: Physics
         if self.backend == "ode":
@@ -261,9 +266,9 @@ class Simulation:
     def _evaluate(self, ev: Evaluation | None,
                   owner: Controller | None = None) -> tuple[Evaluation, np.ndarray]:
         """(LbCS evaluation, the command) at the current state: the controller's sigma
-        (`_law_command`), which under `steering_limit: clip` on MuJoCo ends its held period
-        within the steering limit (field.held_steering_command, at the state the controller
-        sees): there the car is not the steering-limited model."""
+        (`_law_command`), which under `steering_limit: clip` on MuJoCo without a delay ends its
+        held period within the steering limit (field.held_steering_command, at the state the
+        controller sees): there the car is not the steering-limited model."""
         ev, sigma = self._law_command(ev, owner)
         if self._held_curvature is None:
             return ev, sigma
