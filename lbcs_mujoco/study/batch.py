@@ -37,10 +37,13 @@ class Batch:
 def run_batch(function: TaskFunction, tasks: list[dict], store: RowStore, *, label: str,
               engine: str = "local", workers: int | None = None,
               ray_address: str | None = None, progress: bool | None = None,
-              should_stop: Callable[[], str | None] | None = None) -> Batch:
+              should_stop: Callable[[], str | None] | None = None,
+              on_start: Callable[[], None] | None = None) -> Batch:
     """Run `function` on every task whose key `store` (loaded) lacks, appending each row as
     it comes; when every task has its row, `store.finish()` writes the final CSV. `progress`:
-    progress.progress_enabled's rule (None: a bar only on a terminal)."""
+    progress.progress_enabled's rule (None: a bar only on a terminal). `on_start()` is
+    called once the kernels are prepared, just before the first run starts (not at all when
+    no task is left to run)."""
     wanted = {store.key_of(task) for task in tasks}
     kept = len(wanted & set(store.rows))
     todo = [task for task in tasks if store.key_of(task) not in store.rows]
@@ -55,6 +58,8 @@ def run_batch(function: TaskFunction, tasks: list[dict], store: RowStore, *, lab
                 runner = make_engine(engine, workers=workers, ray_address=ray_address,
                                      tasks=len(todo))
                 _prepare_kernels(todo, runner)
+                if on_start is not None:
+                    on_start()
                 for row in runner.run(function, todo, should_stop=should_stop):
                     store.append(row)
                     ran += 1

@@ -81,17 +81,20 @@ def run_study(run_task: Callable[[dict], dict], tasks: list[dict], store: RowSto
               should_stop: Callable[[], str | None] | None = None) -> Batch:
     """Run the tasks whose rows `store` lacks (`batch.run_batch`); once every row exists,
     `finish(batch)` writes the study's outputs and its summary becomes `batch.summary`.
-    While the workers run, a thread imports what `finish` draws and writes with
-    (FINISH_MODULES: matplotlib and Jinja2, 2-3 s here) in this otherwise idle process; it
-    has ended before `finish` starts, so no two threads ever import at once."""
+    Once the kernels are prepared and the runs start, a thread imports what `finish` draws
+    and writes with (FINISH_MODULES: matplotlib and Jinja2, 2-3 s here) in this otherwise
+    idle process; it has ended before `finish` starts. The main thread meanwhile imports
+    nothing but the standard library's process machinery, so no package is imported by two
+    threads at once."""
     loader = threading.Thread(target=_import_quietly, args=(FINISH_MODULES,),
                               name="study-finish-imports", daemon=True)
-    loader.start()
     try:
         batch = run_batch(run_task, tasks, store, label=label, engine=engine, workers=workers,
-                          ray_address=ray_address, progress=progress, should_stop=should_stop)
+                          ray_address=ray_address, progress=progress, should_stop=should_stop,
+                          on_start=loader.start)
     finally:
-        loader.join()
+        if loader.ident is not None:
+            loader.join()
     if batch.complete:
         batch.summary = finish(batch)
     return batch
