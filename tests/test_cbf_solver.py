@@ -406,6 +406,10 @@ def test_the_kernels_constants_are_the_policys():
     assert cbf_kernels.SLACK_LINEAR == cbf_policy.SLACK_LINEAR
     assert cbf_kernels.SLACK_ACTIVE == cbf_policy.SLACK_ACTIVE
     assert cbf_kernels.NO_LOWER == cbf_policy.NO_LOWER == -qp_kernels.ABSENT
+    assert (cbf_kernels.SOLVES, cbf_kernels.FAILED, cbf_kernels.SLACKED,
+            cbf_kernels.MAX_ROWS) == (cbf_policy.SOLVES, cbf_policy.FAILED,
+                                      cbf_policy.SLACKED, cbf_policy.MAX_ROWS)
+    assert cbf_kernels.MAX_SLACK == cbf_policy.MAX_SLACK
 
 
 def test_a_wrong_shape_is_a_value_error_under_the_compiled_engine():

@@ -46,6 +46,7 @@ from numba import njit, types
 from .jit import INLINE, JIT
 from .qp import ENTRY_POINTS as QP_ENTRY_POINTS
 from .qp import qp_solve
+from .tracking import boid_velocity_update
 
 HALF, LOW, HIGH_X, HIGH_Y, LAM, TARGET_X, TARGET_Y, ATTRACTION, V_CAP, W_CAP, GAIN_V, GAIN_W, \
     SPEED_DECAY = range(13)
@@ -172,17 +173,11 @@ def cbf_act(params, reach, cost, car_state, boid_pos, t, avoid_boids, memory, co
         return BAD_SHAPE
     seen = memory[VELOCITY_STATE:VELOCITY_STATE + 2 * n].reshape((n, 2))
     velocity = memory[VELOCITY_STATE + 2 * n:VELOCITY_STATE + 4 * n].reshape((n, 2))
-    restart = memory[SEEN] == 0.0 or t < memory[SEEN_T]
-    if restart:
-        velocity[:, :] = 0.0
-    elif t > memory[SEEN_T]:
-        elapsed = t - memory[SEEN_T]
-        for i in range(n):
-            velocity[i, 0] = (boid_pos[i, 0] - seen[i, 0]) / elapsed
-            velocity[i, 1] = (boid_pos[i, 1] - seen[i, 1]) / elapsed
-    if restart or t > memory[SEEN_T]:
+    # the estimate's case (tracking.boid_velocity_update): -1 a restart, 0 the same instant
+    elapsed = -1.0 if memory[SEEN] == 0.0 or t < memory[SEEN_T] else t - memory[SEEN_T]
+    if elapsed != 0.0:
         memory[SEEN], memory[SEEN_T] = 1.0, t
-        seen[:, :] = boid_pos
+    boid_velocity_update(boid_pos, seen, velocity, elapsed)
     count = cbf_problem(params, reach, car_state, boid_pos, velocity, avoid_boids, G, q, upper,
                         lower)
     status = qp_solve(cost, q, G, count, upper, lower, x)

@@ -18,9 +18,9 @@ into `out` (m, 2). numpy's minimum and maximum (NaN propagating), so the numbers
 reference's.
 
 `orca_step` is the whole step of `OrcaPolicy` under the compiled engine: the boids' velocity
-estimate of `tracking.BoidVelocityEstimate` (`elapsed` > 0: (boid_pos - seen) / elapsed into
-`boid_vel` (n, 2), boid_pos kept in `seen`; < 0, a restart: zero, boid_pos kept; 0, the same
-instant again: as it was), `orca_inputs`, then the RVO2 simulator of the policy's docstring in
+estimate into `boid_vel` (n, 2), the positions kept in `seen` (kernels/tracking.py's
+`boid_velocity_update`, whose case `elapsed` names: > 0 a later instant, < 0 a restart, 0 the
+same instant), `orca_inputs`, then the RVO2 simulator of the policy's docstring in
 float32 (kernels.rvo2: the world of the four walls `geometry, links, tree`; `agents`
 (m + n, rvo2.AGENT_COLUMNS) the RVO2 rows of the cars, then of the boids; agents 0..m-1 the
 cars with their centre and preferred velocities, agents m.. the near boids in `near`'s order
@@ -38,6 +38,7 @@ from numba import njit, types
 
 from .jit import JIT
 from .rvo2 import AGENT_COLUMNS, rvo_passes
+from .tracking import boid_velocity_update
 
 HALF, V_CAP, W_CAP, TARGET_X, TARGET_Y, ATTRACTION, GAIN_V, GAIN_W = range(8)
 CAR_PARAMS = 8
@@ -85,13 +86,8 @@ def tracking_sigma(cars_p, car_state, u, out) -> None:
 def orca_step(cars_p, near_sq, car_state, boid_pos, elapsed, seen, boid_vel, geometry, links,
               tree, agents, dt, passes, near, out) -> int:
     """sigma (m, 2) of the orca baseline at one state into `out` (module docstring)."""
-    m, n = car_state.shape[0], boid_pos.shape[0]
-    if elapsed != 0.0:  # a new instant: the boids' estimate, their positions kept
-        for i in range(n):
-            for c in range(2):
-                boid_vel[i, c] = (boid_pos[i, c] - seen[i, c]) / elapsed if elapsed > 0.0 \
-                    else 0.0
-                seen[i, c] = boid_pos[i, c]
+    m = car_state.shape[0]
+    boid_velocity_update(boid_pos, seen, boid_vel, elapsed)
     velocity, preferred = np.empty((m, 2)), np.empty((m, 2))
     count = orca_inputs(cars_p, near_sq, car_state, boid_pos, velocity, preferred, near)
     total = m + count

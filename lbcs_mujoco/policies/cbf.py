@@ -74,6 +74,8 @@ from .tracking import BoidVelocityEstimate, TrackingLaw
 SLACK_QUADRATIC, SLACK_LINEAR = 1e4, 1e3
 SLACK_ACTIVE = 1e-6  # delta above this counts the step as slack-active
 NO_LOWER = -1e30  # daqp's "no lower bound" (qpsolvers' choice for G x <= h rows)
+SOLVES, FAILED, SLACKED, MAX_ROWS = range(4)  # the counters' slots (kernels.cbf's too)
+MAX_SLACK = 0  # the largest slack's slot in the memory (kernels.cbf's too)
 SOLVERS = ("compiled", "daqp", "qpsolvers")
 SOLVER_NAMES = {"compiled": "goldfarb-idnani (compiled)", "daqp": "daqp",
                 "qpsolvers": "daqp (qpsolvers)"}  # describe()'s
@@ -168,7 +170,7 @@ class CbfPolicy(Policy):
         if self.solver == "compiled":
             self._act = cbf_act
             cost, x = np.ascontiguousarray(np.diag(self.P)), np.empty(size)
-            # the largest slack first (layout.MAX_SLACK), then the velocity estimate's state
+            # the largest slack first (MAX_SLACK), then the velocity estimate's state
             self._memory = np.zeros(layout.memory_size(n))
             self._bad_shape = layout.BAD_SHAPE
             self._boid_shape = (n, 2)
@@ -185,23 +187,23 @@ class CbfPolicy(Policy):
 
     @property
     def solves(self) -> int:
-        return int(self._counts[0])
+        return int(self._counts[SOLVES])
 
     @property
     def failed(self) -> int:
-        return int(self._counts[1])
+        return int(self._counts[FAILED])
 
     @property
     def slack_active(self) -> int:
-        return int(self._counts[2])
+        return int(self._counts[SLACKED])
 
     @property
     def max_rows(self) -> int:
-        return int(self._counts[3])
+        return int(self._counts[MAX_ROWS])
 
     @property
     def max_slack(self) -> float:
-        return float(self._memory[0])
+        return float(self._memory[MAX_SLACK])
 
     def act(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray) -> np.ndarray:
         with self.clock:
@@ -263,16 +265,16 @@ class CbfPolicy(Policy):
 
     def _solved(self, x: np.ndarray | None, rows: int, car_state: np.ndarray) -> np.ndarray:
         """sigma from the QP's solution x (None: the solver failed), counted."""
-        counts = self._counts  # solves, failed, slack_active, max_rows
-        counts[0] += 1
-        counts[3] = max(counts[3], rows)
+        counts = self._counts
+        counts[SOLVES] += 1
+        counts[MAX_ROWS] = max(counts[MAX_ROWS], rows)
         values = [] if x is None else x.tolist()
         if not values or not all(map(math.isfinite, values)):
-            counts[1] += 1
+            counts[FAILED] += 1
             return self.law.gain * (0.0 - car_state[:, 3:5])
         slack = values[-1]
-        self._memory[0] = max(self._memory[0], slack)
-        counts[2] += slack > SLACK_ACTIVE
+        self._memory[MAX_SLACK] = max(self._memory[MAX_SLACK], slack)
+        counts[SLACKED] += slack > SLACK_ACTIVE
         return x[:-1].reshape(self.m, 2)
 
     def rows(self, car_state: np.ndarray, boid_pos: np.ndarray,
