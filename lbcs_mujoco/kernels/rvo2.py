@@ -40,7 +40,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .jit import HELPER
+from .jit import HELPER, INLINE
 
 RADIUS, MAX_SPEED, NEIGHBOR_DIST, MAX_NEIGHBORS, TIME_HORIZON, TIME_HORIZON_OBST = range(6)
 AGENT_COLUMNS = 6
@@ -342,6 +342,16 @@ def _push_line(lines, size, px, py, dx, dy):
     return size + 1
 
 
+@njit(**INLINE)
+def _legs(rx, ry, dist_sq, radius, radius_sq) -> tuple:
+    """(left leg x, y, right leg x, y): the directions tangent to the agent's disk from the
+    vertex at r = (rx, ry) from it, |r|^2 = dist_sq (RVO2's computeNewVelocity)."""
+    leg = np.sqrt(dist_sq - radius_sq)
+    inverse = ONE / dist_sq
+    return ((rx * leg - ry * radius) * inverse, (rx * radius + ry * leg) * inverse,
+            (rx * leg + ry * radius) * inverse, (-rx * radius + ry * leg) * inverse)
+
+
 @njit(**HELPER)
 def obstacle_lines(geometry, links, near, near_count, px, py, vx, vy, radius, horizon_obst,
                    lines):
@@ -388,31 +398,19 @@ def obstacle_lines(geometry, links, near, near_count, px, py, vx, vy, radius, ho
             if not links[o1, CONVEX]:
                 continue
             o2 = o1
-            leg = np.sqrt(dist_sq1 - radius_sq)
-            inverse = ONE / dist_sq1
-            llx, lly = (r1x * leg - r1y * radius) * inverse, (r1x * radius + r1y * leg) * inverse
-            rlx, rly = (r1x * leg + r1y * radius) * inverse, (-r1x * radius + r1y * leg) * inverse
+            llx, lly, rlx, rly = _legs(r1x, r1y, dist_sq1, radius, radius_sq)
         elif s > ONE and dist_sq_line <= radius_sq:
             if not links[o2, CONVEX]:
                 continue
             o1 = o2
-            leg = np.sqrt(dist_sq2 - radius_sq)
-            inverse = ONE / dist_sq2
-            llx, lly = (r2x * leg - r2y * radius) * inverse, (r2x * radius + r2y * leg) * inverse
-            rlx, rly = (r2x * leg + r2y * radius) * inverse, (-r2x * radius + r2y * leg) * inverse
+            llx, lly, rlx, rly = _legs(r2x, r2y, dist_sq2, radius, radius_sq)
         else:
             if links[o1, CONVEX]:
-                leg = np.sqrt(dist_sq1 - radius_sq)
-                inverse = ONE / dist_sq1
-                llx = (r1x * leg - r1y * radius) * inverse
-                lly = (r1x * radius + r1y * leg) * inverse
+                llx, lly, _, _ = _legs(r1x, r1y, dist_sq1, radius, radius_sq)
             else:
                 llx, lly = -geometry[o1, DX], -geometry[o1, DY]
             if links[o2, CONVEX]:
-                leg = np.sqrt(dist_sq2 - radius_sq)
-                inverse = ONE / dist_sq2
-                rlx = (r2x * leg + r2y * radius) * inverse
-                rly = (-r2x * radius + r2y * leg) * inverse
+                _, _, rlx, rly = _legs(r2x, r2y, dist_sq2, radius, radius_sq)
             else:
                 rlx, rly = geometry[o1, DX], geometry[o1, DY]
         # a leg never points into the neighbouring edge at a convex vertex
