@@ -47,7 +47,7 @@ from .physics.faults import FaultInjector
 from .physics.ode import OdePhysics
 from .physics.steppers import make_steppers
 from .policies import Policy, make_policy
-from .record.monitor import Monitor
+from .record.monitor import Monitor, rise_tolerance
 from .record.run_result import RunResult
 from .record.trajectory import Recorder
 from .scenario.spec import Scenario
@@ -86,7 +86,10 @@ class Simulation:
         # is finite, in its one call per step (kernels.CompiledMonitor.observe).
         self._monitor_class = _monitor_class(self.engine)
         self._monitor_observes = self._monitor_class is not Monitor
-        self.policy = policy if policy is not None else make_policy(scenario, self.field)
+        # a rise of L, the scenario's or a mode's, is judged at the backend's tolerance
+        self._rise_tolerance = rise_tolerance(scenario, self.backend)
+        self.policy = policy if policy is not None \
+            else make_policy(scenario, self.field, self._rise_tolerance)
         self._given_policy = policy is not None  # a caller's policy survives reset(scenario)
         # The lbcs policy's sigma is the field's own: one evaluation per state serves both.
         # Under escape's modes the law in force changes at sample instants (`_evaluate`).
@@ -177,7 +180,7 @@ class Simulation:
             self._build(scenario, self.policy if self._given_policy else None)
         started = time.perf_counter()
         self._wall = 0.0
-        self.monitor = self._monitor_class(self.scenario)
+        self.monitor = self._monitor_class(self.scenario, self._rise_tolerance)
         self.recorder = Recorder(self.scenario)
         self.policy.reset()
         self._step, self._stop, self._recorded_step = 0, None, -1

@@ -14,9 +14,11 @@ import yaml
 from conftest import REPO, run_cli, scenario_dict
 
 from lbcs_mujoco.pipeline import simulate
+from lbcs_mujoco.record.monitor import PHYSICS_RISE_RESOLUTION, rise_tolerance
 from lbcs_mujoco.report.numerics import refined_scenario
 from lbcs_mujoco.report.summary import build_report
 from lbcs_mujoco.scenario.spec import load_scenario, scenario_from_dict
+from lbcs_mujoco.simulation import Simulation
 
 
 def test_smooth_scenario_is_converged(tmp_path, tmp_yaml):
@@ -64,6 +66,22 @@ def test_refined_scenario_halves_what_each_method_has():
     assert finer.dt == scenario.dt and finer.physics.timestep == scenario.physics.timestep / 2
     rk4 = refined_scenario(scenario.with_integration(method="rk4"), "ode")
     assert rk4.dt == scenario.dt / 2 and rk4.physics.timestep == scenario.physics.timestep
+
+
+def test_a_refined_mujoco_run_is_judged_by_the_same_claim():
+    """On MuJoCo rtol integrates the boids only: a refined run's rises of L (the scenario's
+    and, under escape, each mode's) are judged at the nominal resolution, or at rtol where that
+    is coarser; on ode (the negative control) the tolerance follows rtol down."""
+    raw = yaml.safe_load((REPO / "scenarios" / "challenge" / "crossing4.yaml").read_text())
+    raw["controller"]["params"] = {"preset": "robust"}  # escape: rises judged per mode too
+    base = scenario_from_dict(raw, "crossing4.yaml")
+    for backend, expected in (("mujoco", PHYSICS_RISE_RESOLUTION), ("ode", 1e-8)):
+        sim = Simulation(refined_scenario(base, backend), backend)
+        assert sim.monitor.lyapunov.count.tolerance == expected
+        assert sim.policy.modes.tolerance == expected
+    coarse = base.with_integration(rtol=1e-4, atol=1e-6)
+    assert rise_tolerance(coarse, "mujoco") == rise_tolerance(coarse, "ode") == 1e-4
+    assert base.integration.rtol == PHYSICS_RISE_RESOLUTION  # the default: nominal runs agree
 
 
 @pytest.mark.slow

@@ -56,8 +56,8 @@ def _f8(value: object) -> np.ndarray:
 class CompiledMonitor(reference.Monitor):
     """`monitor.Monitor` whose update is glue.monitor_step (module docstring)."""
 
-    def __init__(self, scenario: Scenario) -> None:
-        super().__init__(scenario)
+    def __init__(self, scenario: Scenario, rise_tolerance: float | None = None) -> None:
+        super().__init__(scenario, rise_tolerance)
         compile_kernels("core")
         cars, boids, m = scenario.cars, scenario.boids, scenario.cars.count
         self._acc = self._adopt(FLOAT_FIELDS, np.empty((MONITOR_ROWS, m)))

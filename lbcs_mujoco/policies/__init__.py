@@ -39,10 +39,12 @@ def check_available(kind: str, source: str) -> None:
                                 ) from None
 
 
-def make_policy(scenario: Scenario, field: Controller) -> Policy:
+def make_policy(scenario: Scenario, field: Controller,
+                rise_tolerance: float | None = None) -> Policy:
     """The scenario's `controller.kind` as a Policy, with its `controller.params`. `field` is
     the LbCS controller that the simulation evaluates for the boid law; the lbcs policy
-    shares it."""
+    shares it, and judges its modes' L at `rise_tolerance` (monitor.rise_tolerance; None: the
+    ideal run's)."""
     kind = scenario.controller.kind
     if kind in KINDS:
         check_available(kind, scenario.source)
@@ -50,7 +52,7 @@ def make_policy(scenario: Scenario, field: Controller) -> Policy:
     if kind == "lbcs":
         from .lbcs import LbcsPolicy
 
-        return LbcsPolicy(field, scenario)
+        return LbcsPolicy(field, scenario, rise_tolerance)
     if kind == "cbf":
         from .cbf import CbfPolicy
 

@@ -33,7 +33,10 @@ if TYPE_CHECKING:
 class LbcsPolicy(Policy):
     kind = "lbcs"
 
-    def __init__(self, controller: Controller, scenario: Scenario | None = None) -> None:
+    def __init__(self, controller: Controller, scenario: Scenario | None = None,
+                 rise_tolerance: float | None = None) -> None:
+        """`rise_tolerance`: what a rise of the modes' L is judged at under escape
+        (monitor.rise_tolerance); None: the ideal run's, integration.rtol."""
         self.controller = controller
         self._evaluation: Evaluation | None = None
         self.clock = ActClock()
@@ -51,7 +54,8 @@ class LbcsPolicy(Policy):
             self.escape = Escape(controller, scenario.dt, options.escape,
                                  scenario.cars.target_tolerance,
                                  (scenario.width, scenario.height))
-            self.modes = ModeLyapunov(scenario.integration.rtol)
+            self.modes = ModeLyapunov(scenario.integration.rtol if rise_tolerance is None
+                                      else rise_tolerance)
 
     @property
     def switches_modes(self) -> bool:

@@ -35,6 +35,10 @@ STANDSTILL_SPEED = 0.01
 STEER_TOLERANCE = 1e-3
 DISCOMFORT_CLEARANCE = 0.2  # closer than this to a boid or another car is "too close" (CrowdNav)
 STALL_SPEED = 0.05  # |v| below this away from the target counts as stalled
+# On MuJoCo the cars are not integrated at integration.rtol (only the boids are), so a rise of
+# L there is judged at this relative resolution, or at rtol where that is coarser
+# (`rise_tolerance`).
+PHYSICS_RISE_RESOLUTION = 1e-6
 
 
 def pair_clearance(a_xy: np.ndarray, a_r: np.ndarray, b_xy: np.ndarray,
@@ -60,7 +64,9 @@ class Monitor:
     boid-boid minimum clearance is sampled at the record times (`sample`), from each boid's
     nearest neighbours."""
 
-    def __init__(self, scenario: Scenario) -> None:
+    def __init__(self, scenario: Scenario, rise_tolerance: float | None = None) -> None:
+        """`rise_tolerance`: what a rise of L is judged at (`rise_tolerance()`); None: the
+        ideal run's, integration.rtol."""
         cars, boids = scenario.cars, scenario.boids
         self.scenario = scenario
         m = cars.count
@@ -77,7 +83,8 @@ class Monitor:
         self._overlapping: set[tuple[str, str]] = set()
         self._boid_car_rsum = boids.radius[:, None] + cars.radius[None, :]
         self._car_rsum = cars.radius[:, None] + cars.radius[None, :]
-        self.lyapunov = LyapunovTracker(scenario.integration.rtol)
+        self.lyapunov = LyapunovTracker(scenario.integration.rtol if rise_tolerance is None
+                                        else rise_tolerance)
         self.speeds = SpeedTracker(scenario.dt)
         self.steering = SteeringTracker(cars.phi_max)
         self.motion = MotionTracker(m)
@@ -172,6 +179,15 @@ class Monitor:
         return {"min_clearance_boids": _finite_or_none(self.boid_min_clearance_boids),
                 "min_clearance_walls": _finite_or_none(self.boid_min_clearance_walls),
                 "overlaps": len(self.boid_overlaps)}
+
+
+def rise_tolerance(scenario: Scenario, backend: str) -> float:
+    """The relative tolerance a rise of L is judged at (docs/numerics.md, "Theorem 2, judged on
+    L itself"): on the ode backend the integration's rtol, the error it lets through, refined
+    with it; on MuJoCo, whose physics rtol does not control, PHYSICS_RISE_RESOLUTION or rtol
+    where that is coarser, so a refined run is judged by the same claim."""
+    rtol = scenario.integration.rtol
+    return rtol if backend == "ode" else max(rtol, PHYSICS_RISE_RESOLUTION)
 
 
 class RiseCount:
