@@ -1,6 +1,7 @@
 """The robust preset's frontier from a compare study's kept runs: per scene, success, the
 claims kept (theorem2 per mode, bound i, bound ii with its largest ratio, collision-free),
-the median time to target and the smallest clearance (docs/variants.md's table).
+the median time to target and the smallest clearance (docs/variants.md's table); after
+`compare --convergence`, how many runs kept outcome and claims with finer numerics.
 
     python benchmarks/robust_frontier.py renders/robust_clip_ode [out.json] [--markdown]
         # default out: results/robust_frontier.json
@@ -31,6 +32,7 @@ def frontier(study: Path) -> dict:
         scene = scenes.setdefault(row["scenario"], {"runs": 0, "success": 0, "outcomes": [],
                                                      "times": [], "clearances": [],
                                                      "steer_ratio": [], "wall_s": [],
+                                                     "converged": 0, "refined": 0,
                                                      **{c: 0 for c in CLAIMS}})
         scene["runs"] += 1
         scene["success"] += row["outcome"] == "success"
@@ -39,6 +41,9 @@ def frontier(study: Path) -> dict:
             scene["times"].append(float(row["time_to_target"]))
         scene["clearances"].append(float(row["min_clearance"]))
         scene["wall_s"].append(float(row["wall_s"]))
+        if row.get("converged"):  # the study ran with --convergence
+            scene["refined"] += 1
+            scene["converged"] += row["converged"] == "true"
         for claim in CLAIMS:
             scene[claim] += bool(claims[claim]["held"])
         scene["steer_ratio"].append(max(claims["bound_ii"]["evidence"]["max_steer_ratio"]))
