@@ -14,7 +14,7 @@ from test_baselines import run
 
 from lbcs_mujoco.lbcs.field import Controller
 from lbcs_mujoco.lbcs.options import guard_sigma
-from lbcs_mujoco.policies.escape import SUB_GOALS_PER_CAR, Escape
+from lbcs_mujoco.policies.escape import SUB_GOALS_PER_CAR, Escape, blocking_cluster
 from lbcs_mujoco.policies.lbcs import LbcsPolicy
 from lbcs_mujoco.report.summary import build_report
 from lbcs_mujoco.scenario import scenario_from_dict
@@ -390,3 +390,47 @@ def test_the_robust_preset_keeps_bound_ii_on_mujoco(guarded: bool) -> None:
         assert ratio <= 1.01
     else:
         assert ratio > 1.5
+
+
+def _blocked_car(half_width: float) -> tuple[Escape, np.ndarray, np.ndarray]:
+    """Car A at (5, 8) aiming east at (35, 8), a square grid of boids 0.6 apart,
+    `half_width` from its centre to its outermost rows, centred 5 ahead on the car's path;
+    escape with `around` 1.5."""
+    controller = Controller(make_scenario(**TWO_CARS))
+    xs = np.arange(-half_width, half_width + 1e-9, 0.6)
+    boids = np.array([[10 + x, 8 + y] for x in xs for y in xs])
+    escape = Escape(controller, DT, DWELL, np.array([0.2, 0.2]), (40.0, 30.0),
+                    np.full(len(boids), 0.1), around=1.5)
+    return escape, boids, controller.rv
+
+
+def test_escape_around_places_the_sub_goal_clear_beside_the_blocking_cluster() -> None:
+    """The sub-goal lies beside the cluster, `around` + rv clear of its nearest boid, level
+    with its middle; the fixed offset (4 radii ahead and aside, the negative control) lands
+    closer to the cluster than the car's own disk."""
+    escape, boids, rv = _blocked_car(3.0)
+    car, target = np.array([5.0, 8.0]), np.array([35.0, 8.0, 0.0])
+    goal = escape._sub_goal(0, car, target, boids)
+    clearance = np.hypot(*(boids - goal[:2]).T).min() - 0.1 - rv[0]
+    assert clearance >= 1.5 - 1e-9
+    assert goal[0] == pytest.approx(10.0)  # level with the cluster's median boid
+    assert abs(goal[1] - 8.0) == pytest.approx(3.0 + 0.1 + rv[0] + 1.5)
+    fixed = Escape(escape.controller, DT, DWELL, np.array([0.2, 0.2]), (40.0, 30.0))
+    beside = fixed._sub_goal(0, car, target, boids)
+    assert np.hypot(*(boids - beside[:2]).T).min() - 0.1 - rv[0] < rv[0]
+
+
+def test_blocking_cluster_takes_linked_boids_and_leaves_a_passable_gap() -> None:
+    """The cluster is the boids on the path and every boid linked to them by a gap the car
+    cannot pass, 2 (rv + margin); a boid beyond such a gap, or behind the car, is not in it."""
+    _, boids, rv = _blocked_car(1.8)
+    car, ahead, normal = np.array([5.0, 8.0]), np.array([1.0, 0.0]), np.array([0.0, 1.0])
+    gap = 2 * (rv[0] + 1.5)
+    linked = [10.0, 8.0 + 1.8 + 0.2 + gap - 0.05]   # a gap just too narrow to pass
+    apart = [10.0, 8.0 - 1.8 - 0.2 - gap - 0.05]    # a gap just wide enough
+    behind = [1.0, 8.0]  # behind the car, a passable gap from the cluster
+    positions = np.vstack([boids, [linked, apart, behind]])
+    member = blocking_cluster(positions - car, np.full(len(positions), 0.1), rv[0], 1.5,
+                              ahead, normal, 30.0)
+    assert member[:len(boids)].all()
+    assert member[-3] and not member[-2] and not member[-1]

@@ -243,7 +243,9 @@ def test_preset_robust_sets_its_params_and_a_key_overrides_it() -> None:
 
 @pytest.mark.parametrize("params, path", [({"preset": "fast"}, "controller.params.preset"),
                                           ({"speed_guard": 1.0}, "controller.params.speed_guard"),
-                                          ({"avoid_range": -1}, "controller.params.avoid_range")])
+                                          ({"avoid_range": -1}, "controller.params.avoid_range"),
+                                          ({"escape_around": 1.5},
+                                           "controller.params.escape_around")])
 def test_bad_option_names_its_key(params: dict, path: str) -> None:
     with pytest.raises(ScenarioError, match=path.replace(".", r"\.")):
         make_scenario(controller={"params": params})
@@ -293,3 +295,28 @@ def test_escape_leaves_the_held_equilibrium_of_dense_swarm() -> None:
     assert escaped["cars"][0]["min_clearance_boids"] > 0
     crept_time = crept["cars"][0]["time_to_target"] or 200.0
     assert escaped["cars"][0]["time_to_target"] < 0.8 * crept_time
+
+
+def test_crowd_preset_goes_around_the_swarm_on_swarm_crossing() -> None:
+    """swarm_crossing's seed-0 swarm on the ideal backend: the crowd preset's sub-goals
+    beside the blocking cluster take both cars through (Theorem 2 per mode held, no overlap);
+    the same preset with the fixed sub-goals (escape_around 0, the negative control) leaves a
+    car held in front of the swarm at the end of the run."""
+    from lbcs_mujoco.scenario.seeding import seeded_raw
+
+    raw = yaml.safe_load((REPO / "scenarios" / "challenge" / "swarm_crossing.yaml").read_text(
+        encoding="utf-8"))
+    raw, _ = seeded_raw(raw, 0, 0.0, "swarm_crossing.yaml")
+    verdicts = {}
+    for around in (None, 0.0):
+        case = copy.deepcopy(raw)
+        case["controller"]["params"] = {"preset": "crowd"}
+        if around is not None:
+            case["controller"]["params"]["escape_around"] = around
+        verdicts[around] = run(case)
+    crowd, fixed = verdicts[None], verdicts[0.0]
+    assert all(car["reached"] for car in crowd["cars"]), crowd["failures"]
+    claims = {c["id"]: c["held"] for c in crowd["claims"]}
+    assert claims["theorem2"] and claims["collision_free"] and claims["bound_i"]
+    assert crowd["controller"]["escape"]["around"] == 1.5
+    assert not all(car["reached"] for car in fixed["cars"])

@@ -10,6 +10,7 @@ default so that the paper's scheme stays the default, bit for bit.
     options.delta_auto                          # delta_1 from the start-target distance
     options.cruise                              # a saturated attraction (a change of L)
     options.escape                              # switched sub-goals for held cars
+    options.escape_around                       # ... placed beside the blocking cluster
 
 Each option and its proof sketch (dL/dt <= 0, or where it does not hold) is in docs/math.md,
 "Options beyond the paper"; the parameters and their docs are declared in scenario/kinds.py.
@@ -35,6 +36,7 @@ class LbcsOptions:
     delta_auto: float = 0.0  # f: delta_1 = max(2, |start - target| / (f v_max))
     cruise: float = 0.0  # f: pseudo-Huber V and G of scale c = 2 f v_max, critically damped
     escape: float = 0.0  # dwell T, s: switched sub-goals for held cars
+    escape_around: float = 0.0  # a: escape's sub-goals beside the blocking cluster, a clear
 
     @classmethod
     def of(cls, scenario) -> LbcsOptions:

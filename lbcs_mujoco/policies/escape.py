@@ -19,6 +19,11 @@ departure needs `dwell` seconds of holding since the car's last switch; a return
 sooner, on reaching the sub-goal). Within a mode the law is the exact gradient law of that
 mode's L; across a switch the scenario's L may rise: the guarantee is per mode, and the log
 gives the scenario's L at each switch.
+
+With `around` a > 0 (`controller.params.escape_around`) a sub-goal goes beside the cluster
+that blocks the car (`blocking_cluster`) instead: on the side it passes closer, `a` clear of
+the cluster's outermost boid, level with the cluster's median boid along the path (docs/math.md,
+"Leaving equilibria"). Where there is no cluster ahead, the fixed offset above.
 """
 
 from __future__ import annotations
@@ -38,8 +43,16 @@ class Escape:
     """The mode of each car and the controller that drives them in those modes."""
 
     def __init__(self, controller, dt: float, dwell: float, tolerance: np.ndarray,
-                 workspace: tuple[float, float]) -> None:
+                 workspace: tuple[float, float], boid_radius: np.ndarray | None = None,
+                 around: float = 0.0) -> None:
+        """`boid_radius` (n,) and `around`: the clearance of a sub-goal beside the blocking
+        cluster (module docstring); `around` 0: the fixed offset."""
+        if around > 0 and boid_radius is None:
+            raise ValueError("escape around a cluster needs the boids' radii")
         self.controller, self.dt, self.dwell = controller, dt, dwell
+        self.around = around
+        self.boid_radius = np.zeros(0) if boid_radius is None \
+            else np.asarray(boid_radius, dtype=float)
         self.dwell_periods = max(1, int(np.ceil(dwell / dt - 1e-9)))
         self.tolerance = np.asarray(tolerance, dtype=float)
         self.hold = HOLD_FRACTION * np.stack([controller.v_max, controller.w_max], axis=1)
@@ -114,17 +127,62 @@ class Escape:
                 "L_at_exit": [e["scenario_L"] for e in own if e["to"] == 1],
                 "L_at_reentry": [e["scenario_L"] for e in own if e["to"] == 0]}
         return {"dwell_s": self.dwell, "dwell_periods": self.dwell_periods,
-                "sub_goals_per_car": SUB_GOALS_PER_CAR, "switches": int(self.switches.sum()),
+                "sub_goals_per_car": SUB_GOALS_PER_CAR, "around": self.around,
+                "switches": int(self.switches.sum()),
                 "per_car": per_car, "log": self.log}
 
     def _sub_goal(self, k: int, p: np.ndarray, target: np.ndarray,
                   boid_pos: np.ndarray) -> np.ndarray:
-        """(x, y, heading): AHEAD_RADII radii forward and SIDE_RADII to the side, away from the
-        nearby boids (alternating on later switches), inside the walls; the heading faces the
-        target."""
+        """(x, y, heading): beside the blocking cluster under `around` (`_around`), else
+        AHEAD_RADII radii forward and SIDE_RADII to the side, away from the nearby boids
+        (alternating on later switches); inside the walls; the heading faces the target."""
         ahead = target[:2] - p
-        ahead = ahead / max(np.hypot(*ahead), 1e-12)
+        distance = max(np.hypot(*ahead), 1e-12)
+        ahead = ahead / distance
         normal = np.array([-ahead[1], ahead[0]])
+        xy = self._around(k, p, ahead, normal, distance, boid_pos) if self.around > 0 \
+            else None
+        if xy is None:
+            xy = self._beside(k, p, ahead, normal, boid_pos)
+        heading = np.arctan2(*(target[:2] - xy)[::-1])
+        # the nearest angle to the car's own heading target (theta is not wrapped in G)
+        heading += 2 * np.pi * np.round((target[2] - heading) / (2 * np.pi))
+        return np.array([xy[0], xy[1], heading])
+
+    def _around(self, k: int, p: np.ndarray, ahead: np.ndarray, normal: np.ndarray,
+                distance: float, boid_pos: np.ndarray) -> np.ndarray | None:
+        """The sub-goal beside the blocking cluster (module docstring): for each side s, the
+        offset `around` + rv beyond max_i (s l_i + rb_i) over the cluster's boids (l_i their
+        lateral offsets from the path), at the cluster's median along the path (at least 2 rv
+        ahead, at most the target's distance); the side whose point, clipped to the walls, is
+        clear of the cluster and the nearer, the other one after a sub-goal missed. None
+        without a cluster."""
+        rv, radius = self.rv[k], self.boid_radius
+        member = blocking_cluster(boid_pos - p, radius, rv, self.around, ahead, normal,
+                                  distance)
+        if not member.any():
+            return None
+        relative = boid_pos[member] - p
+        along, lateral, rb = relative @ ahead, relative @ normal, radius[member]
+        level = float(np.clip(np.median(along), 2.0 * rv, distance))
+        points, offsets, clear = {}, {}, {}
+        for side in (1.0, -1.0):
+            offsets[side] = max(float(np.max(side * lateral + rb)), 0.0) + rv + self.around
+            points[side] = np.clip(p + level * ahead + side * offsets[side] * normal,
+                                   self.low[k], self.high[k])
+            clear[side] = bool(np.all(np.hypot(*(boid_pos[member] - points[side]).T) - rb
+                                      > rv))
+        if self.side[k] == 0:
+            sides = [side for side in (1.0, -1.0) if clear[side]] or [1.0, -1.0]
+            self.side[k] = min(sides, key=offsets.__getitem__)
+        elif self.failed[k]:
+            self.side[k] = -self.side[k]
+        return points[self.side[k]]
+
+    def _beside(self, k: int, p: np.ndarray, ahead: np.ndarray, normal: np.ndarray,
+                boid_pos: np.ndarray) -> np.ndarray:
+        """AHEAD_RADII radii forward and SIDE_RADII to the side, away from the nearby boids'
+        centroid (alternating on later switches), inside the walls."""
         if self.side[k] == 0:
             near = boid_pos[np.hypot(*(boid_pos - p).T) < NEAR_RADII * self.rv[k]] \
                 if len(boid_pos) else boid_pos
@@ -133,8 +191,25 @@ class Escape:
         elif self.failed[k]:
             self.side[k] = -self.side[k]
         offset = self.rv[k] * (AHEAD_RADII * ahead + SIDE_RADII * self.side[k] * normal)
-        xy = np.clip(p + offset, self.low[k], self.high[k])
-        heading = np.arctan2(*(target[:2] - xy)[::-1])
-        # the nearest angle to the car's own heading target (theta is not wrapped in G)
-        heading += 2 * np.pi * np.round((target[2] - heading) / (2 * np.pi))
-        return np.array([xy[0], xy[1], heading])
+        return np.clip(p + offset, self.low[k], self.high[k])
+
+
+def blocking_cluster(relative: np.ndarray, radius: np.ndarray, rv: float, margin: float,
+                     ahead: np.ndarray, normal: np.ndarray, distance: float) -> np.ndarray:
+    """(n,) bool: the boids that block a car at the origin of `relative` (boid positions
+    minus the car's) on its straight path of length `distance` along `ahead`: those on the
+    path (ahead of the car, short of the target plus rv, laterally within rv + rb_i + margin)
+    and every boid linked to them by a gap narrower than the car's disk with `margin` on each
+    side, 2 (rv + margin)."""
+    if not len(relative):
+        return np.zeros(0, dtype=bool)
+    along, lateral = relative @ ahead, relative @ normal
+    member = (along > 0) & (along < distance + rv) & (np.abs(lateral) < rv + radius + margin)
+    gaps = np.hypot(*(relative[:, None, :] - relative[None, :, :]).transpose(2, 0, 1)) \
+        - radius[:, None] - radius[None, :]
+    linked = gaps < 2.0 * (rv + margin)
+    frontier = member.copy()
+    while frontier.any():
+        frontier = linked[frontier].any(axis=0) & ~member
+        member |= frontier
+    return member

@@ -53,7 +53,8 @@ class LbcsPolicy(Policy):
         if options.escape > 0:
             self.escape = Escape(controller, scenario.dt, options.escape,
                                  scenario.cars.target_tolerance,
-                                 (scenario.width, scenario.height))
+                                 (scenario.width, scenario.height), scenario.boids.radius,
+                                 options.escape_around)
             self.modes = ModeLyapunov(scenario.integration.rtol if rise_tolerance is None
                                       else rise_tolerance)
 

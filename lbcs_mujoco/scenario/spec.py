@@ -409,13 +409,18 @@ class _Validator:
                                   {"mode", "interaction_radius", "interaction_width", "kind",
                                    "engine", "params", "steering_limit"}, set())
         spec = self.controller_spec(controller)
+        params = dict(spec.params)
+        if spec.kind == "lbcs" and params.get("escape_around", 0) > 0 \
+                and not params.get("escape", 0) > 0:
+            raise self.fail("controller.params.escape_around",
+                            "needs controller.params.escape (the sub-goals it places)")
         mode = self.choice(controller.get("mode", "exact"), "controller.mode", MODES)
         interaction_radius = None
         if controller.get("interaction_radius") is not None:
             interaction_radius = self.number(controller["interaction_radius"],
                                              "controller.interaction_radius", positive=True)
-        params = controller.get("params")
-        preset = params.get("preset") if isinstance(params, dict) else None
+        given = controller.get("params")
+        preset = given.get("preset") if isinstance(given, dict) else None
         preset_steering = KINDS[spec.kind].preset_steering
         default_limit = preset_steering.get(preset, "none") if isinstance(preset, str) \
             else "none"  # a malformed preset is named by the params' own check

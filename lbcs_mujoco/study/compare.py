@@ -534,8 +534,9 @@ def add_compare_parser(subparsers: Any) -> argparse.ArgumentParser:
                          help="scenario YAML files or names of bundled scenarios")
     compare.add_argument("--controllers", default=",".join(KINDS), metavar="K1,K2,...",
                          help=f"controller kinds (default {','.join(KINDS)}) or named variants "
-                         f"({', '.join(VARIANTS)}: lbcs with params {{preset: robust}}); cbf "
-                         "and orca need pip install 'lbcs_mujoco[baselines]'")
+                         "(" + ", ".join(f"{name}: {kind} with params {{preset: {preset}}}"
+                                         for name, (kind, preset) in VARIANTS.items())
+                         + "); cbf and orca need pip install 'lbcs_mujoco[baselines]'")
     command.add_seeds_option(compare, "0:10")
     compare.add_argument("--backend", choices=("mujoco", "ode"), default="mujoco",
                          help="physics (mujoco, default) or the ideal ODE model (ode)")
