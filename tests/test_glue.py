@@ -357,8 +357,9 @@ class TeeMonitor:
     """Drives a Simulation as monitor.Monitor does, and hands every call to a CompiledMonitor
     too, whose steering angle and command check must agree at every step."""
 
-    def __init__(self, scenario) -> None:
-        self.reference, self.compiled = Monitor(scenario), CompiledMonitor(scenario)
+    def __init__(self, scenario, rise_tolerance: float | None = None) -> None:
+        self.reference = Monitor(scenario, rise_tolerance)
+        self.compiled = CompiledMonitor(scenario, rise_tolerance)
         self.lyapunov = self.reference.lyapunov  # not compiled: the Simulation updates it
         self.compiled.lyapunov = self.lyapunov
         self.speeds = self.compiled.speeds = self.reference.speeds
