@@ -424,13 +424,13 @@ def test_blocking_cluster_takes_linked_boids_and_leaves_a_passable_gap() -> None
     """The cluster is the boids on the path and every boid linked to them by a gap the car
     cannot pass, 2 (rv + margin); a boid beyond such a gap, or behind the car, is not in it."""
     _, boids, rv = _blocked_car(1.8)
-    car, ahead, normal = np.array([5.0, 8.0]), np.array([1.0, 0.0]), np.array([0.0, 1.0])
+    car, ahead = np.array([5.0, 8.0]), np.array([1.0, 0.0])
     gap = 2 * (rv[0] + 1.5)
     linked = [10.0, 8.0 + 1.8 + 0.2 + gap - 0.05]   # a gap just too narrow to pass
     apart = [10.0, 8.0 - 1.8 - 0.2 - gap - 0.05]    # a gap just wide enough
     behind = [1.0, 8.0]  # behind the car, a passable gap from the cluster
     positions = np.vstack([boids, [linked, apart, behind]])
     member = blocking_cluster(positions - car, np.full(len(positions), 0.1), rv[0], 1.5,
-                              ahead, normal, 30.0)
+                              ahead, 30.0)
     assert member[:len(boids)].all()
     assert member[-3] and not member[-2] and not member[-1]

@@ -159,10 +159,6 @@ def test_crossing_locates_the_first_switch() -> None:
     assert crossing((np.array([[1e-9, 2.0]]), tol), (np.array([[-1.0, 1.0]]), tol)) == 0.0
 
 
-def robust_params() -> dict:
-    return dict(make_scenario(controller={"params": {"preset": "robust"}}).controller.params)
-
-
 def test_robust_preset_sets_the_steering_limit_a_file_may_override() -> None:
     """`controller.params: {preset: robust}` sets `steering_limit: clip` (bound ii by
     construction); a file's own `steering_limit: none` wins, and without the preset (the
@@ -171,7 +167,3 @@ def test_robust_preset_sets_the_steering_limit_a_file_may_override() -> None:
     assert make_scenario(controller=robust).steering_limit == "clip"
     assert make_scenario(controller={**robust, "steering_limit": "none"}).steering_limit == "none"
     assert make_scenario(controller={"params": {"cruise": 0.8}}).steering_limit == "none"
-    # the crowd preset is the robust one without the limit, its sub-goals around clusters
-    crowd = make_scenario(controller={"params": {"preset": "crowd"}})
-    assert crowd.steering_limit == "none" and crowd.controller.param("escape_around") == 1.5
-    assert crowd.controller.param("escape") == robust_params()["escape"]

@@ -297,11 +297,12 @@ def test_escape_leaves_the_held_equilibrium_of_dense_swarm() -> None:
     assert escaped["cars"][0]["time_to_target"] < 0.8 * crept_time
 
 
-def test_crowd_preset_goes_around_the_swarm_on_swarm_crossing() -> None:
-    """swarm_crossing's seed-0 swarm on the ideal backend: the crowd preset's sub-goals
-    beside the blocking cluster take both cars through (Theorem 2 per mode held, no overlap);
-    the same preset with the fixed sub-goals (escape_around 0, the negative control) leaves a
-    car held in front of the swarm at the end of the run."""
+def test_robust_preset_goes_around_the_swarm_on_swarm_crossing() -> None:
+    """swarm_crossing's seed-0 swarm on the ideal backend, under the steering limit: the
+    robust preset's escape leaves on a blocked path for sub-goals beside the blocking cluster
+    and takes both cars through, every claim it states held (theorem2 per mode, bounds i and
+    ii, no overlap); with the held rule's fixed sub-goals (escape_around 0, the negative
+    control) the cars are held in front of the swarm at the end of the run."""
     from lbcs_mujoco.scenario.seeding import seeded_raw
 
     raw = yaml.safe_load((REPO / "scenarios" / "challenge" / "swarm_crossing.yaml").read_text(
@@ -310,13 +311,14 @@ def test_crowd_preset_goes_around_the_swarm_on_swarm_crossing() -> None:
     verdicts = {}
     for around in (None, 0.0):
         case = copy.deepcopy(raw)
-        case["controller"]["params"] = {"preset": "crowd"}
+        case["controller"]["params"] = {"preset": "robust"}
         if around is not None:
             case["controller"]["params"]["escape_around"] = around
         verdicts[around] = run(case)
-    crowd, fixed = verdicts[None], verdicts[0.0]
-    assert all(car["reached"] for car in crowd["cars"]), crowd["failures"]
-    claims = {c["id"]: c["held"] for c in crowd["claims"]}
-    assert claims["theorem2"] and claims["collision_free"] and claims["bound_i"]
-    assert crowd["controller"]["escape"]["around"] == 1.5
-    assert not all(car["reached"] for car in fixed["cars"])
+    robust, fixed = verdicts[None], verdicts[0.0]
+    assert all(car["reached"] for car in robust["cars"]), robust["failures"]
+    claims = {c["id"]: c["held"] for c in robust["claims"]}
+    assert all(claims[k] for k in ("theorem2", "bound_i", "bound_ii", "collision_free"))
+    assert robust["controller"]["escape"]["around"] == 1.5
+    assert any(e["why"] == "blocked" for e in robust["controller"]["escape"]["log"])
+    assert not any(car["reached"] for car in fixed["cars"])

@@ -20,10 +20,15 @@ sooner, on reaching the sub-goal). Within a mode the law is the exact gradient l
 mode's L; across a switch the scenario's L may rise: the guarantee is per mode, and the log
 gives the scenario's L at each switch.
 
-With `around` a > 0 (`controller.params.escape_around`) a sub-goal goes beside the cluster
-that blocks the car (`blocking_cluster`) instead: on the side it passes closer, `a` clear of
-the cluster's outermost boid, level with the cluster's median boid along the path (docs/math.md,
-"Leaving equilibria"). Where there is no cluster ahead, the fixed offset above.
+With `around` a > 0 (`controller.params.escape_around`, docs/math.md "Leaving equilibria") a
+car also leaves as soon as a boid blocks its straight path to the target within LOOK_RADII
+car radii (`path_blocked`), not only once held, and its sub-goal goes beside the cluster that
+blocks it (`blocking_cluster`): on the side it passes closer, `a` clear of the cluster's
+outermost boid, level with the cluster's median boid along the path (the fixed offset above
+where no cluster is ahead). It returns on coming within max(tolerance, rv) of the sub-goal,
+once held there for `dwell` seconds, or, when it left on a block, once its path is clear.
+The budget is the same, so every car still switches at most 2 SUB_GOALS_PER_CAR times; a
+departure on a block needs no holding, so the 2 floor(t / dwell) bound is the held rule's.
 """
 
 from __future__ import annotations
@@ -37,6 +42,7 @@ HOLD_FRACTION = 0.05  # held: |v| and |w| below this fraction of v_max, w_max
 AHEAD_RADII, SIDE_RADII = 4.0, 4.0  # the sub-goal's offset in car radii: forward, sideways
 NEAR_RADII = 8.0  # boids within this many car radii choose the side
 SUB_GOALS_PER_CAR = 4  # the switch budget: departures to a sub-goal per car and run
+LOOK_RADII = 8.0  # under `around`: a boid on the path this many car radii ahead blocks it
 
 
 class Escape:
@@ -57,6 +63,9 @@ class Escape:
         self.tolerance = np.asarray(tolerance, dtype=float)
         self.hold = HOLD_FRACTION * np.stack([controller.v_max, controller.w_max], axis=1)
         self.rv = controller.rv
+        # within this of its sub-goal a car has reached it: its tolerance, under `around` at
+        # least its radius (a waypoint to pass, not a pose to stop at)
+        self.reach = np.maximum(self.tolerance, self.rv) if around > 0 else self.tolerance
         self.names = list(controller.car_names)
         self.low = self.rv[:, None] * 1.5 + np.zeros((1, 2))
         self.high = np.array(workspace)[None, :] - self.low
@@ -71,6 +80,7 @@ class Escape:
         self.failed = np.zeros(m, dtype=bool)  # the last sub-goal was not reached
         self.departures = np.zeros(m, dtype=int)  # switches 0 -> 1, per car
         self.switches = np.zeros(m, dtype=int)  # switches either way, per car
+        self.left_blocked = np.zeros(m, dtype=bool)  # under `around`: left on a block
         self.log: list[dict[str, Any]] = []
         self._law = self.controller
 
@@ -93,17 +103,26 @@ class Escape:
             timed_out = self.held_periods[k] >= self.dwell_periods
             if not self.escaping[k]:
                 far = np.hypot(*(p[k] - target[k, :2])) > 2.0 * self.tolerance[k]
-                if far and timed_out and self.departures[k] < SUB_GOALS_PER_CAR:
+                if not far or self.departures[k] >= SUB_GOALS_PER_CAR:
+                    continue
+                blocked = not timed_out and self.around > 0 \
+                    and self._blocked(k, p[k], target[k], boid_pos)
+                if timed_out or blocked:
                     self.goal[k] = self._sub_goal(k, p[k], target[k], boid_pos)
                     self.escaping[k] = True
                     self.departures[k] += 1
-                    switched.append((k, 0, 1, "held"))
-            elif (reached := np.hypot(*(p[k] - self.goal[k, :2])) <= self.tolerance[k]) \
-                    or timed_out:
+                    self.left_blocked[k] = blocked
+                    switched.append((k, 0, 1, "blocked" if blocked else "held"))
+                continue
+            reached = np.hypot(*(p[k] - self.goal[k, :2])) <= self.reach[k]
+            clear = not (reached or timed_out) and self.left_blocked[k] \
+                and not self._blocked(k, p[k], target[k], boid_pos)
+            if reached or timed_out or clear:
                 self.goal[k] = target[k]
                 self.escaping[k] = False
-                self.failed[k] = not reached
-                switched.append((k, 1, 0, "reached the sub-goal" if reached else "held"))
+                self.failed[k] = timed_out and not reached
+                switched.append((k, 1, 0, "reached the sub-goal" if reached else
+                                 "path clear" if clear else "held"))
         if switched:
             L = float(scenario_L())
             for k, before, after, why in switched:
@@ -130,6 +149,15 @@ class Escape:
                 "sub_goals_per_car": SUB_GOALS_PER_CAR, "around": self.around,
                 "switches": int(self.switches.sum()),
                 "per_car": per_car, "log": self.log}
+
+    def _blocked(self, k: int, p: np.ndarray, target: np.ndarray,
+                 boid_pos: np.ndarray) -> bool:
+        """Whether a boid blocks car k's straight path to `target` within LOOK_RADII radii
+        (`path_blocked`)."""
+        ahead = target[:2] - p
+        distance = max(float(np.hypot(*ahead)), 1e-12)
+        return path_blocked(boid_pos - p, self.boid_radius, self.rv[k], self.around,
+                            ahead / distance, min(distance, LOOK_RADII * self.rv[k]))
 
     def _sub_goal(self, k: int, p: np.ndarray, target: np.ndarray,
                   boid_pos: np.ndarray) -> np.ndarray:
@@ -158,8 +186,7 @@ class Escape:
         clear of the cluster and the nearer, the other one after a sub-goal missed. None
         without a cluster."""
         rv, radius = self.rv[k], self.boid_radius
-        member = blocking_cluster(boid_pos - p, radius, rv, self.around, ahead, normal,
-                                  distance)
+        member = blocking_cluster(boid_pos - p, radius, rv, self.around, ahead, distance)
         if not member.any():
             return None
         relative = boid_pos[member] - p
@@ -194,17 +221,34 @@ class Escape:
         return np.clip(p + offset, self.low[k], self.high[k])
 
 
+def on_path(relative: np.ndarray, radius: np.ndarray, rv: float, margin: float,
+            ahead: np.ndarray, distance: float) -> np.ndarray:
+    """(n,) bool: the boids on the straight path of a car at the origin of `relative` (boid
+    positions minus the car's), `distance` along the unit `ahead`: ahead of the car, short of
+    `distance` + rv, laterally within rv + rb_i + margin / 2 (the car's sweep with half the
+    clearance `margin`: a lane the car passes with less than that is not blocked)."""
+    along = relative @ ahead
+    lateral = relative @ np.array([-ahead[1], ahead[0]])
+    return (along > 0) & (along < distance + rv) & \
+        (np.abs(lateral) < rv + radius + 0.5 * margin)
+
+
+def path_blocked(relative: np.ndarray, radius: np.ndarray, rv: float, margin: float,
+                 ahead: np.ndarray, distance: float) -> bool:
+    """Whether any boid is `on_path`."""
+    return bool(len(relative)) and bool(on_path(relative, radius, rv, margin, ahead,
+                                                distance).any())
+
+
 def blocking_cluster(relative: np.ndarray, radius: np.ndarray, rv: float, margin: float,
-                     ahead: np.ndarray, normal: np.ndarray, distance: float) -> np.ndarray:
-    """(n,) bool: the boids that block a car at the origin of `relative` (boid positions
-    minus the car's) on its straight path of length `distance` along `ahead`: those on the
-    path (ahead of the car, short of the target plus rv, laterally within rv + rb_i + margin)
-    and every boid linked to them by a gap narrower than the car's disk with `margin` on each
-    side, 2 (rv + margin)."""
+                     ahead: np.ndarray, distance: float) -> np.ndarray:
+    """(n,) bool: the boids that block a car at the origin of `relative` on its straight
+    path of length `distance` along `ahead`: those `on_path` and every
+    boid linked to them by a gap narrower than the car's disk with `margin` on each side,
+    2 (rv + margin)."""
     if not len(relative):
         return np.zeros(0, dtype=bool)
-    along, lateral = relative @ ahead, relative @ normal
-    member = (along > 0) & (along < distance + rv) & (np.abs(lateral) < rv + radius + margin)
+    member = on_path(relative, radius, rv, margin, ahead, distance)
     gaps = np.hypot(*(relative[:, None, :] - relative[None, :, :]).transpose(2, 0, 1)) \
         - radius[:, None] - radius[None, :]
     linked = gaps < 2.0 * (rv + margin)

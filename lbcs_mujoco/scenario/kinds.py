@@ -74,26 +74,22 @@ _LBCS = {
     "escape": Param(0.0, 0.0, doc="dwell T, s: a car held T seconds short of its target "
                     "switches to a sub-goal beside its path, and back, at most 4 times per car "
                     "(docs/math.md); 0: off"),
-    "escape_around": Param(0.0, 0.0, doc="a: escape's sub-goal goes beside the cluster of "
-                           "boids that blocks the car's path, a clear of its outermost boid, "
-                           "instead of 4 radii ahead and 4 aside (needs escape); 0: off"),
+    "escape_around": Param(0.0, 0.0, doc="a: escape also leaves when boids block the car's "
+                           "path within 8 radii, for a sub-goal beside the blocking cluster, a "
+                           "clear of its outermost boid, and returns once the path is clear "
+                           "(needs escape); 0: held cars only, 4 radii ahead and 4 aside"),
     "delta_auto": Param(0.0, 0.0, doc="f: delta_1 set to max(2, |start - target| / (f v_max)), "
                         "so the car cruises below f v_max, off its speed barrier; 0: off"),
 }
 # The combination measured best on the challenge set (docs/variants.md, which says what of
 # the paper's claims it keeps), with the steering limit that keeps bound ii.
 ROBUST = {"avoid_range": 1.5, "weight_floor": 0.5, "cruise": 0.8, "escape": 3.0,
-          "speed_guard": 0.05}
+          "escape_around": 1.5, "speed_guard": 0.05}
 ROBUST_STEERING = "clip"
-# The robust preset without the steering limit, its sub-goals beside the blocking cluster:
-# what the crowd scenes' frontier measures (docs/variants.md); bound ii is given up.
-CROWD = {**ROBUST, "escape_around": 1.5}
-CROWD_STEERING = "none"
 
 KINDS: dict[str, Kind] = {
     "lbcs": Kind("lbcs", "the Lyapunov-based control scheme of the paper (sigma from L)",
-                 _LBCS, presets={"robust": ROBUST, "crowd": CROWD},
-                 preset_steering={"robust": ROBUST_STEERING, "crowd": CROWD_STEERING}),
+                 _LBCS, presets={"robust": ROBUST}, preset_steering={"robust": ROBUST_STEERING}),
     "cbf": Kind("cbf", "CBF-QP: the tracking law to the target filtered by one joint QP with "
                 "exponential CBFs (boids, cars, walls) and hard speed rows", {
                     **_TRACKING,
@@ -123,8 +119,7 @@ KINDS: dict[str, Kind] = {
 }
 
 # Named rows of `compare --controllers`: a kind with one of its presets.
-VARIANTS: dict[str, tuple[str, str]] = {"lbcs-robust": ("lbcs", "robust"),
-                                        "lbcs-crowd": ("lbcs", "crowd")}
+VARIANTS: dict[str, tuple[str, str]] = {"lbcs-robust": ("lbcs", "robust")}
 
 ENGINES = ("numpy", "compiled")  # numpy: the readable reference; compiled: numba kernels
 DEFAULT_ENGINE = "compiled"
