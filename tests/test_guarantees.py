@@ -405,18 +405,18 @@ def _blocked_car(half_width: float) -> tuple[Escape, np.ndarray, np.ndarray]:
 
 
 def test_escape_around_places_the_sub_goal_clear_beside_the_blocking_cluster() -> None:
-    """The sub-goal lies beside the cluster, `around` + rv clear of its nearest boid, level
-    with its middle; the fixed offset (4 radii ahead and aside, the negative control) lands
-    closer to the cluster than the car's own disk."""
+    """The sub-goal lies on the car's right beside the cluster, `around` + rv clear of its
+    nearest boid, level with its middle; the fixed offset (4 radii ahead and aside, the
+    negative control) lands closer to the cluster than the car's own disk."""
     escape, boids, rv = _blocked_car(3.0)
-    car, target = np.array([5.0, 8.0]), np.array([35.0, 8.0, 0.0])
-    goal = escape._sub_goal(0, car, target, boids)
+    cars, target = np.array([[5.0, 8, 0, 0, 0], [5, 22, 0, 0, 0]]), np.array([35.0, 8, 0])
+    goal = escape._sub_goal(0, cars, target, boids)
     clearance = np.hypot(*(boids - goal[:2]).T).min() - 0.1 - rv[0]
     assert clearance >= 1.5 - 1e-9
     assert goal[0] == pytest.approx(10.0)  # level with the cluster's median boid
-    assert abs(goal[1] - 8.0) == pytest.approx(3.0 + 0.1 + rv[0] + 1.5)
+    assert goal[1] - 8.0 == pytest.approx(-(3.0 + 0.1 + rv[0] + 1.5))  # on the right
     fixed = Escape(escape.controller, DT, DWELL, np.array([0.2, 0.2]), (40.0, 30.0))
-    beside = fixed._sub_goal(0, car, target, boids)
+    beside = fixed._sub_goal(0, cars, target, boids)
     assert np.hypot(*(boids - beside[:2]).T).min() - 0.1 - rv[0] < rv[0]
 
 
@@ -434,3 +434,28 @@ def test_blocking_cluster_takes_linked_boids_and_leaves_a_passable_gap() -> None
                               ahead, 30.0)
     assert member[:len(boids)].all()
     assert member[-3] and not member[-2] and not member[-1]
+
+
+def test_escape_around_passes_an_oncoming_car_on_the_right_and_ignores_a_crossing_one() -> None:
+    """Cars A (east-bound) and B (west-bound) head on, 10 apart: each path is blocked by the
+    other car and each sub-goal lies on its own right (A south, B north), so they pass. The
+    negative controls: B crossing A's path (moving north) does not block it, B standing does,
+    and with B 30 apart (beyond CAR_LOOK LOOK_RADII radii) nothing blocks."""
+    controller = Controller(make_scenario(**TWO_CARS))
+    escape = Escape(controller, DT, DWELL, np.array([0.2, 0.2]), (40.0, 30.0), np.zeros(0),
+                    around=1.5)
+    none = np.zeros((0, 2))
+    head_on = np.array([[10.0, 15, 0, 0.5, 0], [20, 15, np.pi, 0.5, 0]])
+    targets = np.array([[35.0, 15, 0], [5, 15, np.pi]])
+    assert escape._blocked(0, head_on, targets[0], none)
+    assert escape._blocked(1, head_on, targets[1], none)
+    a, b = (escape._sub_goal(k, head_on, targets[k], none) for k in (0, 1))
+    assert a[1] < 15.0 - 2 * controller.rv[0] and b[1] > 15.0 + 2 * controller.rv[1]
+    crossing = head_on.copy()
+    crossing[1, 2] = np.pi / 2  # B moving north across A's path
+    assert not escape._blocked(0, crossing, targets[0], none)
+    crossing[1, 3] = 0.0  # ... and standing on it
+    assert escape._blocked(0, crossing, targets[0], none)
+    far = head_on.copy()
+    far[1, 0] = 10.0 + 30.0
+    assert not escape._blocked(0, far, np.array([39.0, 15, 0]), none)

@@ -35,13 +35,14 @@ from lbcs_mujoco.scenario.spec import scenario_from_dict
 from lbcs_mujoco.simulation import Simulation, prepare_engine
 
 SCENE = Path(__file__).resolve().parent.parent / "scenarios" / "challenge" / "head_on.yaml"
-SECONDS = 12.0  # head_on reaches its limits from 10.7 s: 8 mode switches, 5 event retries
+SECONDS = 12.0  # head_on reaches its limits from 11.2 s: 6 mode switches, 2 event retries
 STATE_BOUND = 1e-9  # relative, max(1, |x|) (module docstring)
 
 
-def robust(limit: str = "clip"):
+def robust(limit: str = "clip", **params):
     raw = yaml.safe_load(SCENE.read_text())
-    raw["controller"] = {**raw.get("controller", {}), "params": {"preset": "robust"},
+    raw["controller"] = {**raw.get("controller", {}),
+                         "params": {"preset": "robust", **params},
                          "steering_limit": limit, "engine": "compiled"}
     raw["time"] = {**raw["time"], "duration": SECONDS}
     scenario = scenario_from_dict(raw, "head_on")
@@ -127,9 +128,9 @@ def test_claims_move_without_the_limit(runs, monkeypatch) -> None:
 
 
 def rerun_counts(monkeypatch, numpy_stepping: bool) -> list[dict]:
-    """The counts of head_on's first 10.72 s (it ends with a car on its limit), run, reset
-    and run again in one Simulation."""
-    scenario = robust()
+    """The counts of head_on's first 10.72 s under the preset with escape's held rule alone
+    (it ends with a car on its limit), run, reset and run again in one Simulation."""
+    scenario = robust(escape_around=0.0)
     with monkeypatch.context() as patch:
         if numpy_stepping:
             patch.setattr(kernels, "CompiledAdaptiveIdealStepper",

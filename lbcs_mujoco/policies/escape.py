@@ -21,13 +21,15 @@ mode's L; across a switch the scenario's L may rise: the guarantee is per mode, 
 gives the scenario's L at each switch.
 
 With `around` a > 0 (`controller.params.escape_around`, docs/math.md "Leaving equilibria") a
-car also leaves as soon as a boid blocks its straight path to the target within LOOK_RADII
-car radii (`path_blocked`), not only once held, and its sub-goal goes beside the cluster that
-blocks it (`blocking_cluster`): on the side it passes closer, `a` clear of the cluster's
-outermost boid, level with the cluster's median boid along the path (the fixed offset above
-where no cluster is ahead). It returns on coming within max(tolerance, rv) of the sub-goal,
-once held there for `dwell` seconds, or, when it left on a block, once its path is clear.
-The budget is the same, so every car still switches at most 2 SUB_GOALS_PER_CAR times; a
+car also leaves as soon as its straight path to the target is blocked (`path_blocked`), not
+only once held: by a boid within LOOK_RADII car radii, or by another car coming towards it or
+standing within CAR_LOOK times that. Its sub-goal goes beside what blocks it
+(`blocking_cluster`), `a` clear of the cluster's outermost member, level with its median
+member along the path, on the right (traffic's rule, so two cars meeting head on pass each
+other): always beside cars, beside boids where the right is clear of them. It returns on
+coming within max(tolerance, rv) of the sub-goal, once held there for `dwell` seconds, or,
+when it left on a block, once its path is clear with CLEAR_WIDENING times the margin. The
+budget is the same, so every car still switches at most 2 SUB_GOALS_PER_CAR times; a
 departure on a block needs no holding, so the 2 floor(t / dwell) bound is the held rule's.
 """
 
@@ -43,6 +45,9 @@ AHEAD_RADII, SIDE_RADII = 4.0, 4.0  # the sub-goal's offset in car radii: forwar
 NEAR_RADII = 8.0  # boids within this many car radii choose the side
 SUB_GOALS_PER_CAR = 4  # the switch budget: departures to a sub-goal per car and run
 LOOK_RADII = 8.0  # under `around`: a boid on the path this many car radii ahead blocks it
+CLEAR_WIDENING = 2.0  # a path is clear (to return) with twice the margin that blocks it
+CAR_LOOK = 2.0  # an oncoming car closes at up to twice a car's speed: seen twice as far
+ONCOMING_COS = 0.5  # a car moving within 60 degrees of head on along the path can block it
 
 
 class Escape:
@@ -106,9 +111,9 @@ class Escape:
                 if not far or self.departures[k] >= SUB_GOALS_PER_CAR:
                     continue
                 blocked = not timed_out and self.around > 0 \
-                    and self._blocked(k, p[k], target[k], boid_pos)
+                    and self._blocked(k, car_state, target[k], boid_pos)
                 if timed_out or blocked:
-                    self.goal[k] = self._sub_goal(k, p[k], target[k], boid_pos)
+                    self.goal[k] = self._sub_goal(k, car_state, target[k], boid_pos)
                     self.escaping[k] = True
                     self.departures[k] += 1
                     self.left_blocked[k] = blocked
@@ -116,7 +121,7 @@ class Escape:
                 continue
             reached = np.hypot(*(p[k] - self.goal[k, :2])) <= self.reach[k]
             clear = not (reached or timed_out) and self.left_blocked[k] \
-                and not self._blocked(k, p[k], target[k], boid_pos)
+                and not self._blocked(k, car_state, target[k], boid_pos, widen=CLEAR_WIDENING)
             if reached or timed_out or clear:
                 self.goal[k] = target[k]
                 self.escaping[k] = False
@@ -150,26 +155,45 @@ class Escape:
                 "switches": int(self.switches.sum()),
                 "per_car": per_car, "log": self.log}
 
-    def _blocked(self, k: int, p: np.ndarray, target: np.ndarray,
-                 boid_pos: np.ndarray) -> bool:
-        """Whether a boid blocks car k's straight path to `target` within LOOK_RADII radii
-        (`path_blocked`)."""
+    def _blocked(self, k: int, car_state: np.ndarray, target: np.ndarray,
+                 boid_pos: np.ndarray, widen: float = 1.0) -> bool:
+        """Whether car k's straight path to `target` is blocked (`path_blocked`, the margin
+        `around` times `widen`): by a boid within LOOK_RADII radii, or by another car that
+        can block it (`_blocking_cars`) within CAR_LOOK times that."""
+        p, rv = car_state[k, :2], self.rv[k]
         ahead = target[:2] - p
         distance = max(float(np.hypot(*ahead)), 1e-12)
-        return path_blocked(boid_pos - p, self.boid_radius, self.rv[k], self.around,
-                            ahead / distance, min(distance, LOOK_RADII * self.rv[k]))
+        ahead = ahead / distance
+        margin, look = widen * self.around, LOOK_RADII * rv
+        cars, radii = self._blocking_cars(k, car_state, ahead)
+        return path_blocked(boid_pos - p, self.boid_radius, rv, margin, ahead,
+                            min(distance, look)) \
+            or path_blocked(cars - p, radii, rv, margin, ahead, min(distance, CAR_LOOK * look))
 
-    def _sub_goal(self, k: int, p: np.ndarray, target: np.ndarray,
+    def _blocking_cars(self, k: int, car_state: np.ndarray,
+                       ahead: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The positions and radii of the cars that can block car k on its path along the
+        unit `ahead`: every other car coming towards it (moving within 60 degrees of head on)
+        or standing (|v| below the hold speed); a car crossing or going its way clears the
+        path by itself."""
+        v, theta = car_state[:, 3], car_state[:, 2]
+        motion = np.sign(v)[:, None] * np.column_stack([np.cos(theta), np.sin(theta)])
+        can_block = (np.abs(v) < self.hold[:, 0]) | (motion @ ahead <= -ONCOMING_COS)
+        can_block[k] = False
+        return car_state[can_block, :2], self.rv[can_block]
+
+    def _sub_goal(self, k: int, car_state: np.ndarray, target: np.ndarray,
                   boid_pos: np.ndarray) -> np.ndarray:
-        """(x, y, heading): beside the blocking cluster under `around` (`_around`), else
+        """(x, y, heading): beside what blocks car k under `around` (`_around`), else
         AHEAD_RADII radii forward and SIDE_RADII to the side, away from the nearby boids
         (alternating on later switches); inside the walls; the heading faces the target."""
+        p = car_state[k, :2]
         ahead = target[:2] - p
         distance = max(np.hypot(*ahead), 1e-12)
         ahead = ahead / distance
         normal = np.array([-ahead[1], ahead[0]])
-        xy = self._around(k, p, ahead, normal, distance, boid_pos) if self.around > 0 \
-            else None
+        xy = self._around(k, car_state, ahead, normal, distance, boid_pos) \
+            if self.around > 0 else None
         if xy is None:
             xy = self._beside(k, p, ahead, normal, boid_pos)
         heading = np.arctan2(*(target[:2] - xy)[::-1])
@@ -177,34 +201,53 @@ class Escape:
         heading += 2 * np.pi * np.round((target[2] - heading) / (2 * np.pi))
         return np.array([xy[0], xy[1], heading])
 
-    def _around(self, k: int, p: np.ndarray, ahead: np.ndarray, normal: np.ndarray,
+    def _around(self, k: int, car_state: np.ndarray, ahead: np.ndarray, normal: np.ndarray,
                 distance: float, boid_pos: np.ndarray) -> np.ndarray | None:
-        """The sub-goal beside the blocking cluster (module docstring): for each side s, the
-        offset `around` + rv beyond max_i (s l_i + rb_i) over the cluster's boids (l_i their
-        lateral offsets from the path), at the cluster's median along the path (at least 2 rv
-        ahead, at most the target's distance); the side whose point, clipped to the walls, is
-        clear of the cluster and the nearer, the other one after a sub-goal missed. None
-        without a cluster."""
-        rv, radius = self.rv[k], self.boid_radius
-        member = blocking_cluster(boid_pos - p, radius, rv, self.around, ahead, distance)
+        """The sub-goal beside what blocks car k (module docstring): where a car blocks its
+        path, on the right of the cluster of blocking cars (the left after a missed
+        sub-goal); else beside the cluster of boids that blocks it, on the right where that
+        point is clear of the cluster (else the left; after a missed sub-goal the other side
+        than the last). None where nothing blocks the path."""
+        p, rv = car_state[k, :2], self.rv[k]
+        cars, radii = self._blocking_cars(k, car_state, ahead)
+        if path_blocked(cars - p, radii, rv, self.around, ahead,
+                        min(distance, CAR_LOOK * LOOK_RADII * rv)):
+            member = blocking_cluster(cars - p, radii, rv, self.around, ahead, distance)
+            points, _ = self._beside_cluster(k, p, ahead, normal, distance, cars[member],
+                                             radii[member])
+            self.side[k] = 1.0 if self.failed[k] else -1.0
+            return points[self.side[k]]
+        member = blocking_cluster(boid_pos - p, self.boid_radius, rv, self.around, ahead,
+                                  distance)
         if not member.any():
             return None
-        relative = boid_pos[member] - p
-        along, lateral, rb = relative @ ahead, relative @ normal, radius[member]
-        level = float(np.clip(np.median(along), 2.0 * rv, distance))
-        points, offsets, clear = {}, {}, {}
-        for side in (1.0, -1.0):
-            offsets[side] = max(float(np.max(side * lateral + rb)), 0.0) + rv + self.around
-            points[side] = np.clip(p + level * ahead + side * offsets[side] * normal,
-                                   self.low[k], self.high[k])
-            clear[side] = bool(np.all(np.hypot(*(boid_pos[member] - points[side]).T) - rb
-                                      > rv))
-        if self.side[k] == 0:
-            sides = [side for side in (1.0, -1.0) if clear[side]] or [1.0, -1.0]
-            self.side[k] = min(sides, key=offsets.__getitem__)
-        elif self.failed[k]:
+        points, clear = self._beside_cluster(k, p, ahead, normal, distance, boid_pos[member],
+                                             self.boid_radius[member])
+        if self.failed[k]:
             self.side[k] = -self.side[k]
+        else:
+            self.side[k] = -1.0 if clear[-1.0] or not clear[1.0] else 1.0
         return points[self.side[k]]
+
+    def _beside_cluster(self, k: int, p: np.ndarray, ahead: np.ndarray, normal: np.ndarray,
+                        distance: float, members: np.ndarray, radii: np.ndarray
+                        ) -> tuple[dict[float, np.ndarray], dict[float, bool]]:
+        """Per side s (+1 left, -1 right) the point `around` + rv beyond max_i (s l_i + r_i)
+        over the cluster's `members` (l_i their lateral offsets from the path, r_i their
+        radii), level with their median along the path (at least 2 rv ahead, at most the
+        target's distance), clipped to the walls; and whether it is clear of them (every
+        disk clearance above rv)."""
+        rv = self.rv[k]
+        relative = members - p
+        along, lateral = relative @ ahead, relative @ normal
+        level = float(np.clip(np.median(along), 2.0 * rv, distance))
+        points, clear = {}, {}
+        for side in (1.0, -1.0):
+            offset = max(float(np.max(side * lateral + radii)), 0.0) + rv + self.around
+            points[side] = np.clip(p + level * ahead + side * offset * normal, self.low[k],
+                                   self.high[k])
+            clear[side] = bool(np.all(np.hypot(*(members - points[side]).T) - radii > rv))
+        return points, clear
 
     def _beside(self, k: int, p: np.ndarray, ahead: np.ndarray, normal: np.ndarray,
                 boid_pos: np.ndarray) -> np.ndarray:
