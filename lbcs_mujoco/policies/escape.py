@@ -56,8 +56,9 @@ class Escape:
     def __init__(self, controller, dt: float, dwell: float, tolerance: np.ndarray,
                  workspace: tuple[float, float], boid_radius: np.ndarray | None = None,
                  around: float = 0.0) -> None:
-        """`boid_radius` (n,) and `around`: the clearance of a sub-goal beside the blocking
-        cluster (module docstring); `around` 0: the fixed offset."""
+        """`around` a > 0: a car also leaves on a blocked path, for a sub-goal beside what
+        blocks it, a clear of it (module docstring; `boid_radius` (n,) the boids' radii);
+        0: the held rule alone, with the fixed offset."""
         if around > 0 and boid_radius is None:
             raise ValueError("escape around a cluster needs the boids' radii")
         self.controller, self.dt, self.dwell = controller, dt, dwell
