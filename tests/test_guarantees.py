@@ -447,15 +447,18 @@ def test_escape_around_passes_an_oncoming_car_on_the_right_and_ignores_a_crossin
     none = np.zeros((0, 2))
     head_on = np.array([[10.0, 15, 0, 0.5, 0], [20, 15, np.pi, 0.5, 0]])
     targets = np.array([[35.0, 15, 0], [5, 15, np.pi]])
-    assert escape._blocked(0, head_on, targets[0], none)
-    assert escape._blocked(1, head_on, targets[1], none)
+    def blocked(k: int, cars: np.ndarray, target: np.ndarray) -> bool:
+        escape._can_block_at(cars)  # what `update` does at each instant first
+        return escape._blocked(k, cars, target, none)
+
+    assert blocked(0, head_on, targets[0]) and blocked(1, head_on, targets[1])
     a, b = (escape._sub_goal(k, head_on, targets[k], none) for k in (0, 1))
     assert a[1] < 15.0 - 2 * controller.rv[0] and b[1] > 15.0 + 2 * controller.rv[1]
     crossing = head_on.copy()
     crossing[1, 2] = np.pi / 2  # B moving north across A's path
-    assert not escape._blocked(0, crossing, targets[0], none)
+    assert not blocked(0, crossing, targets[0])
     crossing[1, 3] = 0.0  # ... and standing on it
-    assert escape._blocked(0, crossing, targets[0], none)
+    assert blocked(0, crossing, targets[0])
     far = head_on.copy()
     far[1, 0] = 10.0 + 30.0
-    assert not escape._blocked(0, far, np.array([39.0, 15, 0]), none)
+    assert not blocked(0, far, np.array([39.0, 15, 0]))

@@ -87,6 +87,8 @@ class Escape:
         self.departures = np.zeros(m, dtype=int)  # switches 0 -> 1, per car
         self.switches = np.zeros(m, dtype=int)  # switches either way, per car
         self.left_blocked = np.zeros(m, dtype=bool)  # under `around`: left on a block
+        self._motion = np.zeros((m, 2))  # per car sign(v) (cos, sin) at the instant
+        self._standing = np.zeros(m, dtype=bool)  # ... and whether it stands
         self.log: list[dict[str, Any]] = []
         self._law = self.controller
 
@@ -102,6 +104,8 @@ class Escape:
         for the log)."""
         target = self.controller.target
         p = car_state[:, :2]
+        if self.around > 0:
+            self._can_block_at(car_state)
         held = np.all(np.abs(car_state[:, 3:5]) < self.hold, axis=1)
         self.held_periods = np.where(held, self.held_periods + 1, 0)
         switched: list[tuple[int, int, int, str]] = []  # car, from, to, why
@@ -166,20 +170,29 @@ class Escape:
         distance = max(float(np.hypot(*ahead)), 1e-12)
         ahead = ahead / distance
         margin, look = widen * self.around, LOOK_RADII * rv
+        if path_blocked(boid_pos - p, self.boid_radius, rv, margin, ahead,
+                        min(distance, look)):
+            return True
         cars, radii = self._blocking_cars(k, car_state, ahead)
-        return path_blocked(boid_pos - p, self.boid_radius, rv, margin, ahead,
-                            min(distance, look)) \
-            or path_blocked(cars - p, radii, rv, margin, ahead, min(distance, CAR_LOOK * look))
+        return path_blocked(cars - p, radii, rv, margin, ahead, min(distance, CAR_LOOK * look))
+
+    def _can_block_at(self, car_state: np.ndarray) -> None:
+        """Each car's direction of motion sign(v) (cos theta, sin theta) and whether it stands
+        (|v| below the hold speed) at this sample instant, for `_blocking_cars`."""
+        v, theta = car_state[:, 3], car_state[:, 2]
+        self._motion = np.sign(v)[:, None] * np.column_stack([np.cos(theta), np.sin(theta)])
+        self._standing = np.abs(v) < self.hold[:, 0]
 
     def _blocking_cars(self, k: int, car_state: np.ndarray,
                        ahead: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The positions and radii of the cars that can block car k on its path along the
         unit `ahead`: every other car coming towards it (moving within 60 degrees of head on)
         or standing (|v| below the hold speed); a car crossing or going its way clears the
-        path by itself."""
-        v, theta = car_state[:, 3], car_state[:, 2]
-        motion = np.sign(v)[:, None] * np.column_stack([np.cos(theta), np.sin(theta)])
-        can_block = (np.abs(v) < self.hold[:, 0]) | (motion @ ahead <= -ONCOMING_COS)
+        path by itself. The cars' motion is that of the instant `_can_block_at` was last
+        given (`update` gives it each instant first)."""
+        if len(car_state) == 1:
+            return car_state[:0, :2], self.rv[:0]
+        can_block = self._standing | (self._motion @ ahead <= -ONCOMING_COS)
         can_block[k] = False
         return car_state[can_block, :2], self.rv[can_block]
 
