@@ -104,7 +104,7 @@ class Escape:
         for the log)."""
         target = self.controller.target
         p = car_state[:, :2]
-        if self.around > 0:
+        if self.around > 0 and len(car_state) > 1:  # a lone car has no car in its way
             self._can_block_at(car_state)
         held = np.all(np.abs(car_state[:, 3:5]) < self.hold, axis=1)
         self.held_periods = np.where(held, self.held_periods + 1, 0)
@@ -166,15 +166,25 @@ class Escape:
         `around` times `widen`): by a boid within LOOK_RADII radii, or by another car that
         can block it (`_blocking_cars`) within CAR_LOOK times that."""
         p, rv = car_state[k, :2], self.rv[k]
-        ahead = target[:2] - p
-        distance = max(float(np.hypot(*ahead)), 1e-12)
-        ahead = ahead / distance
-        margin, look = widen * self.around, LOOK_RADII * rv
+        ahead, distance = towards(p, target)
+        margin = widen * self.around
         if path_blocked(boid_pos - p, self.boid_radius, rv, margin, ahead,
-                        min(distance, look)):
+                        min(distance, LOOK_RADII * rv)):
             return True
+        return self._cars_in_the_way(k, car_state, ahead, distance, margin) is not None
+
+    def _cars_in_the_way(self, k: int, car_state: np.ndarray, ahead: np.ndarray,
+                         distance: float, margin: float
+                         ) -> tuple[np.ndarray, np.ndarray] | None:
+        """The cars that can block car k (`_blocking_cars`) and their radii, where one of them
+        is on its path (`path_blocked`, `margin`) within CAR_LOOK LOOK_RADII radii; else
+        None."""
+        p, rv = car_state[k, :2], self.rv[k]
         cars, radii = self._blocking_cars(k, car_state, ahead)
-        return path_blocked(cars - p, radii, rv, margin, ahead, min(distance, CAR_LOOK * look))
+        if path_blocked(cars - p, radii, rv, margin, ahead,
+                        min(distance, CAR_LOOK * LOOK_RADII * rv)):
+            return cars, radii
+        return None
 
     def _can_block_at(self, car_state: np.ndarray) -> None:
         """Each car's direction of motion sign(v) (cos theta, sin theta) and whether it stands
@@ -202,9 +212,7 @@ class Escape:
         AHEAD_RADII radii forward and SIDE_RADII to the side, away from the nearby boids
         (alternating on later switches); inside the walls; the heading faces the target."""
         p = car_state[k, :2]
-        ahead = target[:2] - p
-        distance = max(np.hypot(*ahead), 1e-12)
-        ahead = ahead / distance
+        ahead, distance = towards(p, target)
         normal = np.array([-ahead[1], ahead[0]])
         xy = self._around(k, car_state, ahead, normal, distance, boid_pos) \
             if self.around > 0 else None
@@ -223,9 +231,9 @@ class Escape:
         point is clear of the cluster (else the left; after a missed sub-goal the other side
         than the last). None where nothing blocks the path."""
         p, rv = car_state[k, :2], self.rv[k]
-        cars, radii = self._blocking_cars(k, car_state, ahead)
-        if path_blocked(cars - p, radii, rv, self.around, ahead,
-                        min(distance, CAR_LOOK * LOOK_RADII * rv)):
+        in_the_way = self._cars_in_the_way(k, car_state, ahead, distance, self.around)
+        if in_the_way is not None:
+            cars, radii = in_the_way
             member = blocking_cluster(cars - p, radii, rv, self.around, ahead, distance)
             points, _ = self._beside_cluster(k, p, ahead, normal, distance, cars[member],
                                              radii[member])
@@ -276,6 +284,13 @@ class Escape:
             self.side[k] = -self.side[k]
         offset = self.rv[k] * (AHEAD_RADII * ahead + SIDE_RADII * self.side[k] * normal)
         return np.clip(p + offset, self.low[k], self.high[k])
+
+
+def towards(p: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, float]:
+    """The unit vector from `p` to `target`'s position and the distance (at least 1e-12)."""
+    ahead = target[:2] - p
+    distance = max(float(np.hypot(*ahead)), 1e-12)
+    return ahead / distance, distance
 
 
 def on_path(relative: np.ndarray, radius: np.ndarray, rv: float, margin: float,
