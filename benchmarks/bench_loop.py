@@ -8,15 +8,19 @@ compiled rk4, compiled dopri5: `ROWS`), medians over repeats, each repeat measur
 along the same two runs (after a warm-up):
 - `floor_s`: one control period of bare physics, `mj_step` x substeps from a copy of the
   simulation's MjData, at each state along the run (the physics floor);
-- `mujoco_step_s`: one control step of `Simulation(.., "mujoco")`, and `ratio_to_floor`;
-- `in_loop_mj_step_s`: the `mj_step` calls' own time inside the control steps (timed by a
-  wrapper: the cache misses the rest of the step causes are in it), `in_loop_step_s` those
-  steps' time, and their ratio `ratio_to_own_mj_step`;
+- `mujoco_step_s`: one control step of `Simulation(.., "mujoco")` as `run` steps it (several
+  periods per compiled call where the run allows it: `batched`), and `ratio_to_floor`;
+- `per_period_step_s`: the same with every period its own calls (a second Simulation, the
+  batch off, in the same alternation), and `per_period_ratio_to_floor`;
+- `in_loop_mj_step_s`: the `mj_step` calls' own time inside the per-period control steps
+  (timed by a wrapper: the cache misses the rest of the step causes are in it),
+  `in_loop_step_s` those steps' time, and their ratio `ratio_to_own_mj_step`;
 - `ode_step_s`: one control step of `Simulation(.., "ode")`;
 - the real-time factors dt / step on both backends.
-For the compiled engine, `breakdown_s` splits a MuJoCo control step by part (wrapped calls,
-their overhead included; `rest` is the Simulation's own Python; medians per part).
-`targets` states the loop targets (issue 11's, kept by issue 18 under dopri5, the default) and
+For the compiled engine, `breakdown_s` splits a per-period MuJoCo control step by part
+(wrapped calls, their overhead included; `rest` is the Simulation's own Python; medians per
+part). `targets` states the loop targets (issue 11's, kept by issue 18 under dopri5, the
+default, and issue 28's) and
 whether this run's compiled dopri5 rows met them. Ratios measured in
 one run are what count on a shared machine; absolute figures are not.
 """
@@ -57,7 +61,10 @@ REPEATS = 7
 TARGETS = (("paper", "ratio_to_own_mj_step", "<=", 2.5), ("paper", "ratio_to_floor", "<=", 2.5),
            ("paper", "mujoco_realtime_factor", ">=", 60.0),
            ("paper", "ode_realtime_factor", ">=", 200.0),
-           ("large_swarm", "mujoco_realtime_factor", ">=", 10.0))
+           ("large_swarm", "mujoco_realtime_factor", ">=", 10.0),
+           # issue 28's: the control step over its physics floor
+           ("paper", "ratio_to_floor", "<=", 1.5), ("crossing", "ratio_to_floor", "<=", 1.5),
+           ("large_swarm", "ratio_to_floor", "<=", 2.0))
 
 
 def scenario_for(name: str, engine: str, method: str = "dopri5"):
@@ -168,15 +175,21 @@ def measure(name: str, engine: str, quick: bool, method: str = "dopri5") -> dict
     if quick:
         block, warmup = max(2, block // 4), max(2, warmup // 4)
     mujoco_sim, ode_sim = Simulation(scenario, "mujoco"), Simulation(scenario, "ode")
-    mujoco_sim.step(n=warmup)
-    ode_sim.step(n=warmup)
+    # The per-period path (no batch of periods in one call) beside the default, in the same
+    # alternation: the parts of a step can only be timed there.
+    per_period_sim = Simulation(scenario, "mujoco")
+    batched = getattr(mujoco_sim, "_batch", None) is not None
+    per_period_sim._batch = None
+    for sim in (mujoco_sim, per_period_sim, ode_sim):
+        sim.step(n=warmup)
     samples: dict[str, list[float]] = {"floor_s": [], "mujoco_step_s": [],
-                                       "in_loop_step_s": [], "in_loop_mj_step_s": [],
-                                       "ode_step_s": []}
+                                       "per_period_step_s": [], "in_loop_step_s": [],
+                                       "in_loop_mj_step_s": [], "ode_step_s": []}
     for _ in range(repeats):
         samples["floor_s"].append(floor_time(mujoco_sim, block))
         samples["mujoco_step_s"].append(timed_steps(mujoco_sim, block))
-        step, own = in_loop_mj_step(mujoco_sim, block)
+        samples["per_period_step_s"].append(timed_steps(per_period_sim, block))
+        step, own = in_loop_mj_step(per_period_sim, block)
         samples["in_loop_step_s"].append(step)
         samples["in_loop_mj_step_s"].append(own)
         samples["ode_step_s"].append(timed_steps(ode_sim, block))
@@ -184,18 +197,20 @@ def measure(name: str, engine: str, quick: bool, method: str = "dopri5") -> dict
            "boids": scenario.boids.count,
            "cars": scenario.cars.count, "dt": scenario.dt,
            "substeps": mujoco_sim._physics.substeps, "steps_per_block": block,
-           "repeats": repeats}
+           "repeats": repeats, "batched": batched}
     row.update({key: statistics.median(values) for key, values in samples.items()})
     row["ratio_to_floor"] = row["mujoco_step_s"] / row["floor_s"]
+    row["per_period_ratio_to_floor"] = row["per_period_step_s"] / row["floor_s"]
     row["ratio_to_own_mj_step"] = row["in_loop_step_s"] / row["in_loop_mj_step_s"]
     row["mujoco_realtime_factor"] = scenario.dt / row["mujoco_step_s"]
     row["floor_realtime_factor"] = scenario.dt / row["floor_s"]
     row["ode_realtime_factor"] = scenario.dt / row["ode_step_s"]
     if engine == "compiled":
-        parts = [breakdown(mujoco_sim, block) for _ in range(repeats)]
+        parts = [breakdown(per_period_sim, block) for _ in range(repeats)]
         row["breakdown_s"] = {key: statistics.median(p[key] for p in parts) for key in parts[0]}
     print(f"{name:12s} {engine:8s} {method:6s} floor {row['floor_s'] * 1e6:8.1f} us  mujoco "
           f"{row['mujoco_step_s'] * 1e6:9.1f} us (x{row['ratio_to_floor']:.2f} floor, "
+          f"x{row['per_period_ratio_to_floor']:.2f} per period, "
           f"x{row['ratio_to_own_mj_step']:.2f} own mj_step, RTF "
           f"{row['mujoco_realtime_factor']:.1f})  ode {row['ode_step_s'] * 1e6:9.1f} us "
           f"(RTF {row['ode_realtime_factor']:.0f})", file=sys.stderr)

@@ -77,6 +77,7 @@ class Simulation:
         # Fixed for the run, read every step (each property walks the dataclass's fields, and
         # `steps`, the last control step, is computed).
         self._sampled, self._sensor_noise = self.faults.sampled, self.faults.sensor_noise.active
+        self._noisy_actuators = self.faults.actuation_noise > 0
         self._dt, self._steps_total = scenario.dt, scenario.steps
         self._sigma_shape = (scenario.cars.count, 2)
         self.engine = scenario.controller.engine
@@ -104,7 +105,16 @@ class Simulation:
         self._held_curvature = self.field.max_curvature \
             if self.backend == "mujoco" and not delayed else None
         self._seen_car = np.empty(0)  # the state the controller saw last, under sensor noise
+        # The plain LbCS loop on MuJoCo runs several periods per compiled call where the
+        # physics allows it (`_batch`, made at reset): the field's law as the command (the
+        # run's own lbcs policy), no fault between the controller and the physics, no
+        # command clip.
+        self._batchable = self.backend == "mujoco" and self.engine == "compiled" \
+            and self._shares_field and not self._given_policy and not self._sampled \
+            and self._held_curvature is None and scenario.integration.method == "dopri5"
         self._physics: Physics
+        # Only the ideal backend integrates a state-feedback law continuously (`_advance`).
+        self._integrates_law = self.backend == "ode" and not self._sampled
         if self.backend == "ode":
             self._physics = OdePhysics(scenario, steppers)
         else:
@@ -188,6 +198,7 @@ class Simulation:
         self._injector = FaultInjector(self.faults, self.scenario.cars.count,
                                        self.scenario.boids.count)
         self._car, self._boid = self._physics.reset()
+        self._batch = self._period_batch()
         self._ev, self._command = self._evaluate(None)
         self._observe()
         self._wall += time.perf_counter() - started
@@ -203,10 +214,14 @@ class Simulation:
             raise RuntimeError(f"the simulation is done at t = {self.t:g} "
                                f"({self.stop_reason or 'end of the scenario'}); call reset()")
         started = time.perf_counter()
-        for _ in range(n):
-            if self.done:
-                break
-            self._advance(sigma)
+        left = n
+        while left > 0 and not self.done:
+            if sigma is None and self._batch is not None and not self.monitor.overlapping \
+                    and not self._physics.contacts.in_episode:
+                left -= self._advance_periods(left)
+            else:
+                self._advance(sigma)
+                left -= 1
         self._wall += time.perf_counter() - started
 
     def interrupt(self, reason: str) -> None:
@@ -243,28 +258,85 @@ class Simulation:
     # -- internals ------------------------------------------------------------------------------
 
     def _advance(self, sigma: np.ndarray | None) -> None:
-        t = self.t
+        t = self._step * self._dt
         # The state-feedback law in force (the field's, or that of escape's modes), integrated
-        # continuously on ode; None: sigma held over the period.
-        law = self.policy.continuous_law if sigma is None and not self._sampled else None
+        # continuously on ode; None: sigma held over the period (every MuJoCo period).
+        law = self.policy.continuous_law if sigma is None and self._integrates_law else None
         continuous = law is not None
         law_ev = self._ev  # the field's evaluation: MuJoCo's boid law, the ode steppers' k1
-        if continuous and self.backend == "ode" and law is not self.field:
-            law_ev = self._law_ev
-        if continuous and self.backend == "ode":
+        if continuous:
+            if law is not self.field:
+                law_ev = self._law_ev
             self._physics.integrate(law)
-        command = self._injector.actuate(self._command if sigma is None else sigma)
+        command = self._command if sigma is None else sigma
+        if self._noisy_actuators:
+            command = self._injector.actuate(command)
         try:
             car, boid, ev = self._physics.advance(t, self._car, self._boid, law_ev, command,
                                                   continuous)
         except DivergenceError as err:
             self._finish(err.t, err.term)
             return
+        self._after_physics(car, boid, ev, law if continuous else self.field)
+
+    def _after_physics(self, car: np.ndarray, boid: np.ndarray, ev: Evaluation | None,
+                       owner: Controller) -> None:
+        """A period's end once the physics moved the state to (car, boid): the step, the
+        speeds, the evaluation and command there (`ev`: the physics' own, of `owner`), the
+        checks."""
         self._step += 1
-        self.monitor.track_speeds(self.t, self._car, car, self._boid, boid)
+        self.monitor.track_speeds(self._step * self._dt, self._car, car, self._boid, boid)
         self._car, self._boid = car, boid
-        self._ev, self._command = self._evaluate(ev, law if continuous else self.field)
+        self._ev, self._command = self._evaluate(ev, owner)
         self._observe()
+
+    def _period_batch(self) -> object | None:
+        """kernels.PeriodBatch for this run where it is one of the plain LbCS loop on a
+        compiled MuJoCo period (`_batchable`, a compiled chassis mapping, no contact gate),
+        else None."""
+        physics = self._physics
+        if not self._batchable or physics.period is None or physics.gate is not None \
+                or physics.actuation.compiled_terms() is None:
+            return None
+        from .kernels import PeriodBatch
+
+        return PeriodBatch(self.field, physics, self.monitor)
+
+    def _advance_periods(self, limit: int) -> int:
+        """Up to `limit` periods in one compiled call (kernels.periods, the per-period loop's
+        arithmetic), ending at the next recorded step or the scenario's end at the latest;
+        a period the call leaves unfinished is ended here as `_advance` ends it. Returns the
+        periods advanced."""
+        from .kernels.glue import COMMAND_FINITE
+        from .kernels.periods import DONE, LOOK
+
+        step, every = self._step, self.recorder.every
+        periods = min(limit, every - step % every, self._steps_total - step)
+        done, outcome, taken, code, out = self._batch.run(step, periods, self._car, self._boid,
+                                                          self._ev)
+        if done:
+            self._step = step + done
+            self._car, self._boid = out.cars, out.boids
+            self._physics.take_measured(out.cars, out.slip)
+            self._ev = self.field.wrap(out.rows, out.f, out.nm)
+            self._command = self._ev.sigma
+            self._dLdt = self._ev.dLdt
+            t = self._step * self._dt
+            self.monitor.fold_periods(done, t, self._boid, self._ev.min_Q_raw, code)
+        if outcome in (DONE, LOOK):
+            self._conclude(self._step * self._dt, out.steer,
+                           self._ev.in_domain and bool(code & COMMAND_FINITE))
+            return done
+        t = self._step * self._dt
+        try:
+            car, boid, ev = self._physics.finish_period(t, outcome, taken, self._car,
+                                                        out.period_boids, self._command,
+                                                        self._ev)
+        except DivergenceError as err:
+            self._finish(err.t, err.term)
+            return done + 1
+        self._after_physics(car, boid, ev, self.field)
+        return done + 1
 
     def _evaluate(self, ev: Evaluation | None,
                   owner: Controller | None = None) -> tuple[Evaluation, np.ndarray]:
@@ -331,6 +403,12 @@ class Simulation:
             self.field.dLdt_under(car, ev, self._command)
         if valid:
             self.monitor.lyapunov.update(t, ev.L, self._dLdt)
+        self._conclude(t, steer, valid)
+
+    def _conclude(self, t: float, steer: np.ndarray, valid: bool) -> None:
+        """The record of the current state at a sample time, at the end or when it is not
+        `valid`, which ends the run (as why: the domain of L, or the noisy view's)."""
+        ev, car = self._ev, self._car
         if self.recorder.due(self._step) or self._step == self._steps_total or not valid:
             self._record(steer)
         if not valid and ev.in_domain and self._seen_violation is not None:

@@ -31,7 +31,10 @@ WALL_CRASH = make_scenario(swarms=[], time={"duration": 12, "dt": 0.01},
 
 
 def run(scenario, steps: int, numpy_mapping: bool = False) -> tuple[Simulation, dict]:
+    """`steps` periods one at a time (each period's compiled calls; the batched periods of
+    kernels/periods.py are test_periods.py's)."""
     sim = Simulation(scenario, "mujoco")
+    sim._batch = None
     if numpy_mapping:
         sim._physics.actuation._kernel = None
     sim.step(n=steps)

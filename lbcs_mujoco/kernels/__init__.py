@@ -44,6 +44,7 @@ with cache_location(Path(__file__).resolve().parent):
     from .gate import gate_update
     from .monitor import CompiledMonitor
     from .orca import orca_inputs, orca_step, tracking_sigma
+    from .period_batch import PeriodBatch
     from .readout import CompiledPeriod, CompiledReadout, any_collision
 
 from ..scenario.spec import Scenario
@@ -58,6 +59,7 @@ __all__ = [
     "CompiledMonitor",
     "CompiledPeriod",
     "CompiledReadout",
+    "PeriodBatch",
     "ackermann_apply",
     "ackermann_params",
     "any_collision",

@@ -89,8 +89,10 @@ class _CompiledAdaptive(ErrorControlled):
         self.modes[:] = 0.0
         self.modes[:, SIGN] = 1.0
 
-    def _fail(self, status: int, t: float, cars: np.ndarray, boids: np.ndarray,
-              boids_only: bool = False) -> None:
+    def fail(self, status: int, t: float, cars: np.ndarray, boids: np.ndarray,
+             boids_only: bool = False) -> None:
+        """Raise the error of a period whose kernel returned `status` (not OK) at time t:
+        IntegratorError at the step floor, else DivergenceError naming the broken term."""
         at = t + float(self.control.stats[adaptive.FAIL_AT])
         if status == adaptive.UNDERFLOW:
             raise IntegratorError(at, self.control.floor)
@@ -139,7 +141,7 @@ def _ideal(stepper: _CompiledAdaptive, held: bool, t: float, car_state: np.ndarr
     if status == BAD_SHAPE:
         raise ValueError(ctrl._shape_error(car_state, boid_pos) + " (or a wrong sigma)")
     if status != adaptive.OK:
-        stepper._fail(status, t, cars, boids)
+        stepper.fail(status, t, cars, boids)
     return cars, boids, ctrl.wrap(rows, f, nm)
 
 
@@ -166,7 +168,7 @@ class CompiledAdaptiveBoidStepper(_CompiledAdaptive, BoidSystemStepper):
         if status == BAD_SHAPE:
             raise ValueError(ctrl._shape_error(car_state, boid_pos) + " (or a wrong velocity)")
         if status != adaptive.OK:
-            self._fail(status, t, car_state, out, boids_only=True)
+            self.fail(status, t, car_state, out, boids_only=True)
         return out
 
 

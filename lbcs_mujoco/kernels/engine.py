@@ -26,7 +26,19 @@ from ..integration.rk4 import L_ROUNDOFF, MAX_SPLIT_DEPTH, Halving, lyapunov_che
 from ..integration.stepper import BoidSystemStepper, IdealSystemStepper
 from ..lbcs.field import Controller, Evaluation
 from ..scenario.spec import Scenario
-from . import ackermann, adaptive, apf, cbf, chassis, gate, glue, orca, stepping, substeps
+from . import (
+    ackermann,
+    adaptive,
+    apf,
+    cbf,
+    chassis,
+    gate,
+    glue,
+    orca,
+    periods,
+    stepping,
+    substeps,
+)
 from . import evaluation as kernels
 from .background import CompileHelper
 from .evaluation import (
@@ -100,6 +112,9 @@ KERNEL_GROUPS = {
                                  _F2, _F2, _F2, _F2, _F2, _F2)),
         (adaptive.boid_period, (_F1, _I1, _IN, _IN, _IN, _B, _F8, _F1, _F1, _F2)),
     ),
+    # the plain LbCS loop's MuJoCo periods in one call (after core and dopri5, whose code
+    # it calls)
+    "periods": periods.ENTRY_POINTS,
     "ackermann": ackermann.ENTRY_POINTS,  # the ackermann mapping's period
     "cbf": cbf.ENTRY_POINTS,  # the cbf baseline's QP (rows, nominal, bounds, its solver)
     "apf": apf.ENTRY_POINTS,  # the apf baseline's sigma

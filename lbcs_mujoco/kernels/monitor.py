@@ -87,6 +87,13 @@ class CompiledMonitor(reference.Monitor):
             setattr(target, name, packed[row])
         return packed
 
+    @property
+    def kernel_arrays(self) -> tuple:
+        """(params, scalars, boid radius, acc, counts, last state): monitor_step's arrays
+        before the state, in its order (periods.run_periods takes them so)."""
+        return (self._params, self._sp, self._boid_radius, self._acc, self._counts,
+                self.motion._state)
+
     def update(self, t: float, car_state: np.ndarray, boid_pos: np.ndarray, steer: np.ndarray,
                ev: Evaluation) -> None:
         """Fold one control step's state in, as monitor.Monitor.update (steer given)."""
@@ -124,6 +131,21 @@ class CompiledMonitor(reference.Monitor):
         if code & TOUCHING or self._overlapping:
             self._update_boids(t, boid_pos, ev.min_Q_raw)
         return code
+
+    @property
+    def overlapping(self) -> bool:
+        """Whether a boid overlap episode is open (every step then runs the overlap scan)."""
+        return bool(self._overlapping)
+
+    def fold_periods(self, periods: int, t: float, boid_pos: np.ndarray, min_Q: float,
+                     code: int) -> None:
+        """What `observe` leaves to Python after `periods` steps that a compiled batch ran
+        (periods.run_periods, whose last monitor_step gave `code` at t): the step counters,
+        and the overlap scan where that last step touches."""
+        self.steering.steps += periods
+        self.motion.steps += periods
+        if code & TOUCHING:
+            self._update_boids(t, boid_pos, min_Q)
 
     def track_speeds(self, t: float, cars_before: np.ndarray, cars_after: np.ndarray,
                      boids_before: np.ndarray, boids_after: np.ndarray) -> None:

@@ -47,6 +47,13 @@ class CompiledReadout:
         self._error_sq, self._command_sq = accel.error_sq, accel.command_sq
         self._none = np.zeros((len(self.theta), 5))
 
+    @property
+    def accumulators(self) -> tuple:
+        """(adr, geometry, theta, max_slip, max_residual, error_sq, command_sq): read_cars'
+        arrays after the state and slip, in its order."""
+        return (self._adr, self._geometry, self.theta, self._max_slip, self._max_residual,
+                self._error_sq, self._command_sq)
+
     def read(self, data: object, previous: np.ndarray | None, sigma: np.ndarray | None,
              dt: float) -> tuple[np.ndarray, np.ndarray] | None:
         """(car_state (m, 5), rear-axle lateral slip (m,)), both new arrays, with max |slip|
@@ -75,6 +82,16 @@ class CompiledPeriod:
         self.readout = readout
         self._steps = (layout, collides, int(substeps), mocap_pos, mocap_rows)
         self._boid_z, self._qpos, self._qvel = float(boid_z), qpos, qvel
+
+    @property
+    def steps(self) -> tuple:
+        """(layout, collides, substeps, mocap_pos, mocap rows): the steps' arguments."""
+        return self._steps
+
+    @property
+    def memory(self) -> tuple:
+        """(boid height, qpos, qvel): the boids' mocap height and MjData's views."""
+        return self._boid_z, self._qpos, self._qvel
 
     def run(self, boid_pos: np.ndarray, previous: np.ndarray, sigma: np.ndarray, dt: float
             ) -> tuple[int, bool, tuple[np.ndarray, np.ndarray] | None]:

@@ -60,6 +60,10 @@ class Actuation(ABC):
     def apply(self, data: mujoco.MjData, car_state: np.ndarray, sigma: np.ndarray) -> None:
         """Set `data.ctrl` so that the cars (m, 5) accelerate as sigma (m, 2) asks."""
 
+    def compiled_terms(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The compiled chassis mapping's arrays (ChassisForceMapping); None otherwise."""
+        return None
+
     def describe(self) -> dict[str, Any]:
         return {"mapping": self.name}
 
@@ -97,6 +101,14 @@ class ChassisForceMapping(Actuation):
                 self.effective_mass, self.effective_inertia, self.coriolis))
             self._actuators = tuple(np.ascontiguousarray(a, dtype=np.int64) for a in (
                 self.drive_actuator, self.steer_actuator))
+
+    def compiled_terms(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(effective mass, effective inertia, coriolis) as rows (3, m) and (drive, steer
+        actuators) as rows (2, m), chassis_apply's arrays; None unless it is compiled."""
+        if self._kernel is None:
+            return None
+        return np.ascontiguousarray(np.stack(self._terms)), \
+            np.ascontiguousarray(np.stack(self._actuators))
 
     def forces(self, car_state: np.ndarray, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(drive force (m,), steer torque (m,)) for cars (m, 5) and sigma (m, 2)."""

@@ -264,9 +264,47 @@ class MujocoPhysics:
             stepped, collided, measured = self._period.run(boid_pos, car_state, sigma, dt)
             if not collided:
                 return self._measured(t, measured, boid_pos)
-            self.contacts.update(t + stepped * self._h, data)
-        else:
-            stepped = 0
+            return self.after_collision(t, stepped, car_state, boid_pos, sigma, ev)
+        return self._python_period(t, 0, car_state, boid_pos, sigma, ev)
+
+    def take_measured(self, car_state: np.ndarray, slip: np.ndarray) -> None:
+        """The state and slip that compiled periods (kernels.PeriodBatch) measured last."""
+        self.car_state, self.slip = car_state, slip
+
+    @property
+    def period(self) -> object | None:
+        """The compiled period (kernels.CompiledPeriod), None where the period's steps run
+        from Python (module docstring)."""
+        return self._period
+
+    def after_collision(self, t: float, stepped: int, car_state: np.ndarray,
+                        boid_pos: np.ndarray, sigma: np.ndarray, ev: Evaluation
+                        ) -> tuple[np.ndarray, np.ndarray, None]:
+        """The rest of a period whose compiled steps stopped at a collision after `stepped`
+        physics steps (`boid_pos`: the boids written for it): that step's contacts, then the
+        period's other steps from Python; returns the measured state."""
+        self.contacts.update(t + stepped * self._h, self.data)
+        return self._python_period(t, stepped, car_state, boid_pos, sigma, ev)
+
+    def finish_period(self, t: float, outcome: int, taken: int, car_state: np.ndarray,
+                      boid_pos: np.ndarray, sigma: np.ndarray, ev: Evaluation
+                      ) -> tuple[np.ndarray, np.ndarray, None]:
+        """The period from t that kernels.periods.run_periods left unfinished (its `outcome`
+        and `taken`, `boid_pos` the boids its integration left), as `advance` ends it: the
+        boids' integration's error, the steps after a collision, or the divergence."""
+        from ..kernels.periods import BOIDS_FAILED, PERIOD_COLLIDED
+
+        if outcome == BOIDS_FAILED:
+            self.boid_stepper.fail(taken, t, car_state, boid_pos, boids_only=True)
+        if outcome == PERIOD_COLLIDED:
+            return self.after_collision(t, taken, car_state, boid_pos, sigma, ev)
+        return self._measured(t, None, boid_pos)
+
+    def _python_period(self, t: float, stepped: int, car_state: np.ndarray,
+                       boid_pos: np.ndarray, sigma: np.ndarray, ev: Evaluation
+                       ) -> tuple[np.ndarray, np.ndarray, None]:
+        """The period's physics steps from step `stepped` on from Python, then the readout."""
+        data, dt = self.data, self._dt
         boid_pos = self._python_steps(t, stepped, car_state, boid_pos, sigma, ev)
         if self._compiled_readout is not None:
             return self._measured(t, self._compiled_readout.read(data, car_state, sigma, dt),

@@ -1,0 +1,85 @@
+"""periods.run_periods with a run's arrays bound: several MuJoCo control periods of the plain
+LbCS loop in one compiled call (docs/performance.md, "Periods in one call").
+
+    batch = PeriodBatch(field, physics, monitor)         # after physics and monitor are reset
+    done, outcome, taken, code, out = batch.run(step, periods, car_state, boid_pos, ev)
+
+`out` (PeriodOutputs) holds new arrays each call, so a state or an evaluation the simulation
+handed out is never written again. The monitor's trackers are packed into the kernel's array
+before the call and unpacked after it (its step counters and overlap scan are the caller's:
+CompiledMonitor.fold_periods).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..lbcs.field import Evaluation
+from .engine import CompiledController, compile_kernels
+from .monitor import CompiledMonitor
+from .periods import INTEGER, OPTIONAL, TRACKER_FIELDS, run_periods
+
+
+class PeriodOutputs:
+    """What one `PeriodBatch.run` fills (periods.run_periods' outputs)."""
+
+    def __init__(self, field: CompiledController) -> None:
+        m, n = field.m, field.n
+        self.cars, self.boids = np.empty((m, 5)), np.empty((n, 2))
+        self.period_boids = np.empty((n, 2))
+        self.rows, self.f, self.nm = field.new_evaluation()
+        self.slip, self.steer = np.empty(m), np.empty(m)
+
+
+class PeriodBatch:
+    """The compiled field's parameters, the boid stepper's step control, the chassis
+    mapping's terms, the MuJoCo period's arrays and the compiled monitor's, bound for
+    `run_periods` (module docstring). `physics` is a MujocoPhysics with a compiled period
+    (`period`), a compiled chassis mapping and the compiled dopri5 boid stepper."""
+
+    def __init__(self, field: CompiledController, physics: object,
+                 monitor: CompiledMonitor) -> None:
+        compile_kernels("dopri5", "periods")
+        self.field, self.monitor = field, monitor
+        control = physics.boid_stepper.control
+        mapping, actuators = physics.actuation.compiled_terms()
+        period = physics.period
+        self._bound = (*field.packed, control.tol, control.stats, mapping, actuators,
+                       physics.data.ctrl, *period.steps, *period.memory,
+                       *period.readout.accumulators, *monitor.kernel_arrays)
+        self._dt = float(physics.scenario.dt)
+        self._trackers = np.empty(len(TRACKER_FIELDS))
+        self._owners = [_part(monitor, path) for path, _ in TRACKER_FIELDS]
+
+    def run(self, step: int, periods: int, car_state: np.ndarray, boid_pos: np.ndarray,
+            ev: Evaluation) -> tuple[int, int, int, int, PeriodOutputs]:
+        """Up to `periods` periods from control step `step` at the current state, whose
+        evaluation is `ev`: (periods run to their end, outcome, physics steps of the last
+        period or the integration's status, its monitor code, the outputs); the monitor's
+        trackers are updated."""
+        out = PeriodOutputs(self.field)
+        trackers, owners = self._trackers, self._owners
+        for i, (_, name) in enumerate(TRACKER_FIELDS):
+            value = getattr(owners[i], name)
+            trackers[i] = math.nan if value is None else value
+        done, outcome, taken, code = run_periods(
+            *self._bound, trackers, car_state, boid_pos, ev.sigma, ev.boid_vel, step, periods,
+            self._dt, out.cars, out.boids, out.period_boids, out.rows, out.f, out.nm, out.slip,
+            out.steer)
+        for i, (_, name) in enumerate(TRACKER_FIELDS):
+            value = float(trackers[i])
+            if i in OPTIONAL and math.isnan(value):
+                setattr(owners[i], name, None)
+            else:
+                setattr(owners[i], name, int(value) if i in INTEGER else value)
+        return done, outcome, taken, code, out
+
+
+def _part(monitor: CompiledMonitor, path: str) -> object:
+    """The monitor's part at the dotted `path` ("" for the monitor itself)."""
+    owner: object = monitor
+    for name in path.split(".") if path else ():
+        owner = getattr(owner, name)
+    return owner

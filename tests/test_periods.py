@@ -1,0 +1,173 @@
+"""Several MuJoCo periods of the plain LbCS loop in one compiled call (kernels/periods.py,
+kernels/period_batch.py, `Simulation._advance_periods`): the same trajectory, final state,
+monitor summary, collisions and physics checks as the loop that steps every period with its
+own calls, bit for bit, on runs that batch every period, that end a batch early at a crash
+into a wall (the period goes on from Python), at boids that overlap (the overlap scan is
+Python's) and at a car that leaves the domain of L. Negative controls: a batch whose command
+is one ulp off, and one that loses the Lyapunov tracker's fold, are seen. And which runs
+batch: none with a fault between the controller and the physics, another controller, a
+caller's policy or the numpy engine."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from conftest import REPO, make_scenario
+
+from lbcs_mujoco.kernels import period_batch
+from lbcs_mujoco.kernels.periods import DONE, L_LAST, LOOK, PERIOD_COLLIDED
+from lbcs_mujoco.policies import make_policy
+from lbcs_mujoco.scenario import load_scenario
+from lbcs_mujoco.simulation import Simulation
+
+# A car driven into the right wall (tau = 0, xi = 0, weak damping; as in test_mujoco).
+WALL_CRASH = make_scenario(swarms=[], time={"duration": 12, "dt": 0.01, "record_period": 0.1},
+                           cars=[{"name": "A", "start": [24, 10, 0.0],
+                                  "target": [38.8, 10, 0.0],
+                                  "gains": {"tau": 0, "xi": 0, "delta": [0.5, 2]}}])
+# A car that rides its speed barrier: MuJoCo's held controls take it through v_max at
+# t = 24.94 and the run stops there (test_ackermann's RIDE).
+RIDE = make_scenario(swarms=[], workspace={"width": 40, "height": 20},
+                     time={"duration": 26, "dt": 0.01, "record_period": 0.1},
+                     cars=[{"name": "A", "start": [6, 10, 0.0], "target": [30, 10, 0.0],
+                            "gains": {"delta": [13.5, 2]}}])
+# Boids without their pair barrier (beta = 0) drawn to their centroid: they overlap.
+HUDDLE = make_scenario(time={"duration": 4, "dt": 0.01, "record_period": 0.1},
+                       swarms=[{"name": "bees", "radius": 0.3, "count": 6, "center": [20, 11],
+                                "spread": 1.0, "seed": 1,
+                                "gains": {"beta": 0.0, "gamma": 2.0}}])
+
+
+def compiled(scenario):
+    return replace(scenario, controller=replace(scenario.controller, engine="compiled"))
+
+
+def run(scenario, steps: int, batched: bool) -> tuple[Simulation, dict]:
+    sim = Simulation(compiled(scenario), "mujoco")
+    assert sim._batch is not None
+    if not batched:
+        sim._batch = None
+    sim.step(n=steps)
+    result = sim.result(compute_reference=False)
+    physics, trajectory = sim._physics, result.trajectory
+    rows = len(trajectory.t)
+    return sim, {
+        **{key: getattr(trajectory, key) for key in ("t", "cars", "boids", "L", "dLdt", "sigma",
+                                                     "steer")},
+        "final": sim.car_state.copy(), "final_boids": sim.boid_pos.copy(),
+        "qpos": physics.qpos_series[:rows].copy(), "slip": physics.slip_series[:rows].copy(),
+        "max_slip": physics.max_slip.copy(), "max_residual": physics.max_residual.copy(),
+        "error_sq": physics.accel.error_sq.copy(), "command_sq": physics.accel.command_sq.copy(),
+        "monitor": monitor_summary(sim),
+        "stop": sim.stop_reason, "steps": sim.steps,
+        "collisions": json.dumps(sim.collisions, sort_keys=True, default=str),
+        "overlaps": json.dumps(sim.monitor.boid_overlaps, sort_keys=True, default=str)}
+
+
+def monitor_summary(sim: Simulation) -> str:
+    """Everything the monitor reports, as one JSON string."""
+    monitor = sim.monitor
+    parts = {"cars": monitor.car_summary(sim.car_state), "boids": monitor.boid_summary(),
+             **{name: getattr(monitor, name).summary()
+                for name in ("lyapunov", "speeds", "steering", "motion")}}
+    return json.dumps(parts, sort_keys=True, default=str)
+
+
+def assert_same(got: dict, expected: dict) -> None:
+    for key, value in expected.items():
+        if isinstance(value, np.ndarray):
+            np.testing.assert_array_equal(got[key], value, err_msg=key)
+        else:
+            assert got[key] == value, key
+
+
+@pytest.fixture
+def outcomes(monkeypatch: pytest.MonkeyPatch) -> list[int]:
+    """The outcome of every batch the runs make."""
+    seen: list[int] = []
+    real = period_batch.PeriodBatch.run
+
+    def counted(self, *args):
+        result = real(self, *args)
+        seen.append(result[1])
+        return result
+
+    monkeypatch.setattr(period_batch.PeriodBatch, "run", counted)
+    return seen
+
+
+@pytest.mark.parametrize(("scenario", "steps", "ends"), [
+    (load_scenario(REPO / "scenarios" / "crossing.yaml"), 800, {DONE}),
+    (WALL_CRASH, 1200, {DONE, PERIOD_COLLIDED}),
+    (HUDDLE, 400, {DONE, LOOK}),
+    (RIDE, 2600, {DONE, LOOK}),
+], ids=["crossing", "wall_crash", "huddle", "ride"])
+def test_batched_periods_are_the_per_period_loop_bit_for_bit(scenario, steps, ends, outcomes):
+    sim, batched = run(scenario, steps, batched=True)
+    assert ends <= set(outcomes)  # batches ran, and ended as the scene makes them
+    assert len(outcomes) < sim.steps / 2  # most batches held several periods
+    _, reference = run(scenario, steps, batched=False)
+    assert_same(batched, reference)
+    if scenario is WALL_CRASH:
+        assert "wall_right" in batched["collisions"]
+    if scenario is HUDDLE:
+        assert json.loads(batched["overlaps"])
+    if scenario is RIDE:
+        assert batched["stop"] == "physics left the controller's domain: car A speed bound"
+
+
+def test_negative_control_a_command_one_ulp_off_is_seen(monkeypatch):
+    _, expected = run(load_scenario(REPO / "scenarios" / "crossing.yaml"), 200, batched=False)
+    real = period_batch.run_periods
+
+    def nudged(*args):
+        args = list(args)
+        args[31] = np.nextafter(args[31], np.inf)  # sigma_in, one ulp up
+        return real(*args)
+
+    monkeypatch.setattr(period_batch, "run_periods", nudged)
+    _, got = run(load_scenario(REPO / "scenarios" / "crossing.yaml"), 200, batched=True)
+    with pytest.raises(AssertionError):
+        assert_same(got, expected)
+
+
+def test_negative_control_a_lost_lyapunov_fold_is_seen(monkeypatch):
+    _, expected = run(load_scenario(REPO / "scenarios" / "crossing.yaml"), 200, batched=False)
+    real = period_batch.run_periods
+
+    def forgetful(*args):
+        trackers = args[28]
+        before = float(trackers[L_LAST])
+        result = real(*args)
+        trackers[L_LAST] = before  # the tracker's last L as before the call
+        return result
+
+    monkeypatch.setattr(period_batch, "run_periods", forgetful)
+    _, got = run(load_scenario(REPO / "scenarios" / "crossing.yaml"), 200, batched=True)
+    with pytest.raises(AssertionError, match="monitor"):
+        assert_same(got, expected)
+
+
+@pytest.mark.parametrize("change", [
+    {"physics": {"faults": {"actuation_noise": 0.01}}},
+    {"physics": {"barrier_guard": 0.01}},
+    {"controller": {"params": {"preset": "robust"}}},
+    {"controller": {"kind": "apf"}},
+    {"controller": {"engine": "numpy"}},
+], ids=["actuation_noise", "barrier_guard", "robust", "apf", "numpy"])
+def test_what_is_not_the_plain_loop_is_not_batched(change):
+    scenario = make_scenario(**change)
+    if "engine" not in change.get("controller", {}):
+        scenario = compiled(scenario)
+    assert Simulation(scenario, "mujoco")._batch is None
+    assert Simulation(compiled(make_scenario()), "mujoco")._batch is not None  # the plain one
+
+
+def test_a_callers_policy_is_not_batched():
+    scenario = compiled(make_scenario())
+    plain = Simulation(scenario, "mujoco")
+    assert Simulation(scenario, "mujoco", policy=make_policy(scenario, plain.field))._batch \
+        is None
