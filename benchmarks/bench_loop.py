@@ -179,7 +179,7 @@ def measure(name: str, engine: str, quick: bool, method: str = "dopri5") -> dict
     # alternation: the parts of a step can only be timed there.
     per_period_sim = Simulation(scenario, "mujoco")
     batched = getattr(mujoco_sim, "_batch", None) is not None
-    per_period_sim._batch = None
+    per_period_sim._batch, per_period_sim._batch_possible = None, False
     for sim in (mujoco_sim, per_period_sim, ode_sim):
         sim.step(n=warmup)
     samples: dict[str, list[float]] = {"floor_s": [], "mujoco_step_s": [],

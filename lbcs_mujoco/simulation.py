@@ -67,6 +67,7 @@ class Simulation:
         if backend not in BACKENDS:
             raise ValueError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
         self.backend = backend
+        self._batch_kernels = None  # kernels.DeferredKernels of the batch, once one is possible
         self._build(scenario, policy)
         self.reset()
 
@@ -198,7 +199,9 @@ class Simulation:
         self._injector = FaultInjector(self.faults, self.scenario.cars.count,
                                        self.scenario.boids.count)
         self._car, self._boid = self._physics.reset()
-        self._batch = self._period_batch()
+        self._batch = None
+        self._batch_possible = self._batch_fits()
+        self._take_batch()
         self._ev, self._command = self._evaluate(None)
         self._observe()
         self._wall += time.perf_counter() - started
@@ -216,6 +219,8 @@ class Simulation:
         started = time.perf_counter()
         left = n
         while left > 0 and not self.done:
+            if self._batch is None and self._batch_possible:
+                self._take_batch()
             if sigma is None and self._batch is not None and not self.monitor.overlapping \
                     and not self._physics.contacts.in_episode:
                 left -= self._advance_periods(left)
@@ -290,17 +295,24 @@ class Simulation:
         self._ev, self._command = self._evaluate(ev, owner)
         self._observe()
 
-    def _period_batch(self) -> object | None:
-        """kernels.PeriodBatch for this run where it is one of the plain LbCS loop on a
-        compiled MuJoCo period (`_batchable`, a compiled chassis mapping, no contact gate),
-        else None."""
+    def _batch_fits(self) -> bool:
+        """Whether this run is the plain LbCS loop on a compiled MuJoCo period (`_batchable`,
+        a compiled chassis mapping, no contact gate): what kernels.PeriodBatch runs."""
         physics = self._physics
-        if not self._batchable or physics.period is None or physics.gate is not None \
-                or physics.actuation.compiled_terms() is None:
-            return None
-        from .kernels import PeriodBatch
+        return self._batchable and physics.period is not None and physics.gate is None \
+            and physics.actuation.compiled_terms() is not None
 
-        return PeriodBatch(self.field, physics, self.monitor)
+    def _take_batch(self) -> None:
+        """The run's kernels.PeriodBatch once its kernels are loaded: on a cold cache a helper
+        compiles them while the run steps period by period (the same numbers either way)."""
+        if not self._batch_possible:
+            return
+        from .kernels import DeferredKernels, PeriodBatch
+
+        if self._batch_kernels is None:
+            self._batch_kernels = DeferredKernels(["periods"])
+        if self._batch_kernels.ready():
+            self._batch = PeriodBatch(self.field, self._physics, self.monitor)
 
     def _advance_periods(self, limit: int) -> int:
         """Up to `limit` periods in one compiled call (kernels.periods, the per-period loop's

@@ -34,10 +34,11 @@ def run(scenario, steps: int, numpy_mapping: bool = False) -> tuple[Simulation, 
     """`steps` periods one at a time (each period's compiled calls; the batched periods of
     kernels/periods.py are test_periods.py's)."""
     sim = Simulation(scenario, "mujoco")
-    sim._batch = None
+    sim._batch, sim._batch_possible = None, False
     if numpy_mapping:
         sim._physics.actuation._kernel = None
     sim.step(n=steps)
+    assert sim._batch is None
     trajectory = sim.recorder.finish()
     physics = sim._physics
     return sim, {"t": trajectory.t, "cars": trajectory.cars, "boids": trajectory.boids,

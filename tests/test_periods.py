@@ -4,20 +4,22 @@ monitor summary, collisions and physics checks as the loop that steps every peri
 own calls, bit for bit, on runs that batch every period, that end a batch early at a crash
 into a wall (the period goes on from Python), at boids that overlap (the overlap scan is
 Python's) and at a car that leaves the domain of L. Negative controls: a batch whose command
-is one ulp off, and one that loses the Lyapunov tracker's fold, are seen. And which runs
-batch: none with a fault between the controller and the physics, another controller, a
-caller's policy or the numpy engine."""
+is one ulp off, and one that loses the Lyapunov tracker's fold, are seen. On a cold cache the
+run steps period by period until the helper compiling the batch (at the lowest priority) is
+done, and then batches, with the same numbers. And which runs batch: none with a fault between
+the controller and the physics, another controller, a caller's policy or the numpy engine."""
 
 from __future__ import annotations
 
 import json
 from dataclasses import replace
+from typing import ClassVar
 
 import numpy as np
 import pytest
 from conftest import REPO, make_scenario
 
-from lbcs_mujoco.kernels import period_batch
+from lbcs_mujoco.kernels import deferred, period_batch
 from lbcs_mujoco.kernels.periods import DONE, L_LAST, LOOK, PERIOD_COLLIDED
 from lbcs_mujoco.policies import make_policy
 from lbcs_mujoco.scenario import load_scenario
@@ -49,8 +51,9 @@ def run(scenario, steps: int, batched: bool) -> tuple[Simulation, dict]:
     sim = Simulation(compiled(scenario), "mujoco")
     assert sim._batch is not None
     if not batched:
-        sim._batch = None
+        sim._batch, sim._batch_possible = None, False
     sim.step(n=steps)
+    assert (sim._batch is not None) == batched  # the reference stepped every period itself
     result = sim.result(compute_reference=False)
     physics, trajectory = sim._physics, result.trajectory
     rows = len(trajectory.t)
@@ -171,3 +174,40 @@ def test_a_callers_policy_is_not_batched():
     plain = Simulation(scenario, "mujoco")
     assert Simulation(scenario, "mujoco", policy=make_policy(scenario, plain.field))._batch \
         is None
+
+
+class _SlowHelper:
+    """A compile helper that works until `done` is set (no process)."""
+
+    started: ClassVar[list[_SlowHelper]] = []
+
+    def __init__(self, groups, entries, nice: int = 0) -> None:
+        self.groups, self.nice, self.done = groups, nice, False
+
+    def start(self) -> bool:
+        _SlowHelper.started.append(self)
+        return True
+
+    def running(self) -> bool:
+        return not self.done
+
+
+def test_on_a_cold_cache_the_run_steps_per_period_until_the_helper_is_done(monkeypatch):
+    scenario = load_scenario(REPO / "scenarios" / "crossing.yaml")
+    _, expected = run(scenario, 600, batched=True)
+    monkeypatch.setattr(deferred, "in_cache", lambda dispatcher, signature: False)
+    monkeypatch.setattr(deferred, "CompileHelper", _SlowHelper)
+    _SlowHelper.started.clear()
+    sim = Simulation(compiled(scenario), "mujoco")
+    sim.step(n=300)
+    assert sim._batch is None  # the helper still compiles: every period from Python
+    (helper,) = _SlowHelper.started
+    assert helper.groups == ["periods"] and helper.nice == deferred.LOWEST_PRIORITY
+    helper.done = True
+    sim.step(n=300)
+    assert sim._batch is not None  # loaded once the helper is done
+    result = sim.result(compute_reference=False)
+    for key in ("t", "cars", "boids", "L", "sigma"):
+        np.testing.assert_array_equal(getattr(result.trajectory, key), expected[key],
+                                      err_msg=key)
+    assert monitor_summary(sim) == expected["monitor"]

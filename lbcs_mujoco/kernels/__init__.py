@@ -34,6 +34,7 @@ with cache_location(Path(__file__).resolve().parent):
     from .apf import apf_sigma
     from .cbf import cbf_act, cbf_problem, cbf_rows
     from .chassis import chassis_apply
+    from .deferred import DeferredKernels
     from .engine import (
         CompiledBoidStepper,
         CompiledController,
@@ -59,6 +60,7 @@ __all__ = [
     "CompiledMonitor",
     "CompiledPeriod",
     "CompiledReadout",
+    "DeferredKernels",
     "PeriodBatch",
     "ackermann_apply",
     "ackermann_params",

@@ -2,7 +2,8 @@
 while the calling process compiles the others, and the caller then loads those from the
 cache.
 
-    helper = CompileHelper(["dopri5"], entries)   # entries: its (dispatcher, signature) pairs
+    helper = CompileHelper(["dopri5"], entries)   # entries: its (dispatcher, signature) pairs;
+                                                  # nice=19: a helper that yields the cores
     if helper.start(): ...                        # False on one core: compile everything here
     helper.wait()                                 # after the caller's own part; True if it ran
 
@@ -36,9 +37,10 @@ class CompileHelper:
     """A helper process compiling `groups` (engine.KERNEL_GROUPS' names), whose entries are
     `entries`."""
 
-    def __init__(self, groups: Sequence[str], entries: Sequence[tuple]) -> None:
+    def __init__(self, groups: Sequence[str], entries: Sequence[tuple], nice: int = 0) -> None:
         self.groups = list(groups)
         self.entries = list(entries)
+        self.nice = nice  # the helper's niceness: > 0 leaves the cores to busier processes
         self._process: subprocess.Popen | None = None
 
     def start(self) -> bool:
@@ -51,12 +53,17 @@ class CompileHelper:
         env = {**os.environ, "PYTHONPATH": root + (os.pathsep + path if path else "")}
         try:
             self._process = subprocess.Popen(
-                [sys.executable, "-m", "lbcs_mujoco.kernels.compile_helper", *self.groups],
+                [sys.executable, "-m", "lbcs_mujoco.kernels.compile_helper",
+                 *(["--nice", str(self.nice)] if self.nice else []), *self.groups],
                 env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                 stderr=subprocess.DEVNULL)
         except OSError:
             return False
         return True
+
+    def running(self) -> bool:
+        """Whether the helper was started and has not ended yet."""
+        return self._process is not None and self._process.poll() is None
 
     def wait(self) -> bool:
         """Wait for the helper; whether it compiled its groups."""

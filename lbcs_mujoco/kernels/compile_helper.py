@@ -3,18 +3,24 @@
 calling process would, without a notice; numba's cache keeps the result.
 
     python -m lbcs_mujoco.kernels.compile_helper dopri5
+    python -m lbcs_mujoco.kernels.compile_helper --nice 19 periods   # at that niceness
 """
 
 from __future__ import annotations
 
+import os
 import sys
 from collections.abc import Sequence
 
 from .engine import helper_entries
 
 
-def main(groups: Sequence[str]) -> int:
-    for dispatcher, signature in helper_entries(list(groups)):
+def main(args: Sequence[str]) -> int:
+    groups = list(args)
+    if groups[:1] == ["--nice"]:
+        os.nice(int(groups[1]))
+        groups = groups[2:]
+    for dispatcher, signature in helper_entries(groups):
         dispatcher.compile(signature)
         dispatcher.disable_compile()
     return 0

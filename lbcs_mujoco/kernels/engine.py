@@ -169,9 +169,16 @@ def compile_kernels(*groups: str) -> float | None:
 
 
 def helper_entries(groups: list[str]) -> list[tuple]:
-    """What a compile helper compiles for the stepper `groups`: the evaluation, then each
-    group's ideal stepper."""
-    return [KERNEL_GROUPS["core"][0], *(KERNEL_GROUPS[name][0] for name in groups)]
+    """What a compile helper compiles for `groups`: for a stepper group the evaluation, then
+    the group's ideal stepper; for the periods group every entry it calls first, in the order
+    a run compiles them (the core, dopri5), then its own."""
+    entries = [KERNEL_GROUPS["core"][0]]
+    for name in groups:
+        if name in HELPER_GROUPS:
+            entries.append(KERNEL_GROUPS[name][0])
+        else:
+            entries += [*KERNEL_GROUPS["core"][1:], *KERNEL_GROUPS["dopri5"], *KERNEL_GROUPS[name]]
+    return list(dict.fromkeys(entries))
 
 
 def _as_input(value: object) -> np.ndarray:

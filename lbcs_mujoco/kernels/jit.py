@@ -104,7 +104,7 @@ def cache_location(package_dir: Path) -> Iterator[None]:
         config.CACHE_DIR = saved
 
 
-def _in_cache(dispatcher, signature: tuple) -> bool:
+def in_cache(dispatcher, signature: tuple) -> bool:
     """Whether numba's cache index for this function exists (a stale one is still a miss
     when compiled; the notice then comes after the fact)."""
     cache = getattr(dispatcher, "_cache", None)
@@ -122,10 +122,10 @@ def ensure_compiled(entries: list[tuple[object, tuple]], helper=None) -> float |
     others. Returns the compile time in seconds, or None when everything came from the
     cache."""
     started = time.perf_counter()
-    announced = not all(_in_cache(d, s) for d, s in entries)
+    announced = not all(in_cache(d, s) for d, s in entries)
     if announced:
         print(COMPILE_NOTICE, end="", file=sys.stderr, flush=True)
-    aside = announced and helper is not None and not all(_in_cache(d, s)
+    aside = announced and helper is not None and not all(in_cache(d, s)
                                                           for d, s in helper.entries)
     deferred = helper.entries if aside and helper.start() else []
     try:

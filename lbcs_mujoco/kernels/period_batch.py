@@ -41,7 +41,7 @@ class PeriodBatch:
 
     def __init__(self, field: CompiledController, physics: object,
                  monitor: CompiledMonitor) -> None:
-        compile_kernels("dopri5", "periods")
+        compile_kernels("dopri5", "periods")  # loaded already where DeferredKernels ran
         self.field, self.monitor = field, monitor
         control = physics.boid_stepper.control
         mapping, actuators = physics.actuation.compiled_terms()
