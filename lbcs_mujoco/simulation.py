@@ -24,6 +24,9 @@ Semantics a caller can trip on:
   actuators, `step(sigma=...)`, every MuJoCo step) holds sigma over the period. So
   `step(sigma=sim.evaluation.sigma)` equals `step()` bit for bit on MuJoCo, and to the
   sample-and-hold difference on ode.
+- On MuJoCo the plain lbcs loop (no fault, escape, delay or clip; the compiled engine) runs
+  several periods per compiled call (kernels/periods.py, up to the next recorded step), with
+  the same numbers as one call per period; the policy's `act` then runs at a few steps only.
 - A step that leaves the domain of L (divergence) or an interrupt (`interrupt`) ends the run:
   `done` is True, `stop_reason` says why, and the last valid state is kept and recorded.
   `step` on a finished simulation raises RuntimeError; `reset()` starts again.
