@@ -44,7 +44,10 @@ from .simulation import Simulation, prepare_engine, run_reference
 Progress = Callable[[int], None]
 StopCheck = Callable[[], str | None]
 PARALLEL_REFERENCE_STEPS = 20000  # below this a second process costs more than it saves
-STEPS_PER_CALL = 200  # control periods per Simulation.step call between polls of the flag
+STEPS_PER_CALL = 200  # control periods per Simulation.step call without a stop check
+# ... and with one, polled between calls: a few ms of a run, and enough for the plain MuJoCo
+# loop's batches of periods (one per recorded step, every 10 periods at a 0.1 s record period)
+STEPS_PER_STOP_CHECK = 10
 
 if TYPE_CHECKING:
     from .report.pages.run_page import RunPage
@@ -94,7 +97,7 @@ def simulate(scenario: Scenario, backend: str, *, on_step: Progress | None = Non
         if reason:
             sim.interrupt(reason)
             break
-        sim.step(n=1 if should_stop else STEPS_PER_CALL)
+        sim.step(n=STEPS_PER_STOP_CHECK if should_stop else STEPS_PER_CALL)
         if on_step:
             on_step(sim.steps)
     if pending is not None:
