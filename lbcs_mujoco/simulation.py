@@ -329,20 +329,18 @@ class Simulation:
         periods = min(limit, every - step % every, self._steps_total - step)
         done, outcome, taken, code, out = self._batch.run(step, periods, self._car, self._boid,
                                                           self._ev)
+        self._step = step + done
+        t = self._step * self._dt
         if done:
-            self._step = step + done
             self._car, self._boid = out.cars, out.boids
             self._physics.take_measured(out.cars, out.slip)
             self._ev = self.field.wrap(out.rows, out.f, out.nm)
             self._command = self._ev.sigma
             self._dLdt = self._ev.dLdt
-            t = self._step * self._dt
             self.monitor.fold_periods(done, t, self._boid, self._ev.min_Q_raw, code)
         if outcome in (DONE, LOOK):
-            self._conclude(self._step * self._dt, out.steer,
-                           self._ev.in_domain and bool(code & COMMAND_FINITE))
+            self._conclude(t, out.steer, self._ev.in_domain and bool(code & COMMAND_FINITE))
             return done
-        t = self._step * self._dt
         try:
             car, boid, ev = self._physics.finish_period(t, outcome, taken, self._car,
                                                         out.period_boids, self._command,
