@@ -5,8 +5,8 @@ command (docs/numerics.md, "The steering limit under a held sigma"): the 500 s r
 independent), the mode switches and the CPU seconds of the run (one process, one after the
 other).
 
-    python benchmarks/noisy_reference.py [out.json] [--quick]   # default results/noisy_reference.json
-                                                               # --quick: the first 200 s
+    python benchmarks/noisy_reference.py [out.json] [--quick]
+                      # default results/noisy_reference.json; --quick: the first 200 s
 """
 
 from __future__ import annotations

@@ -25,8 +25,9 @@ Semantics a caller can trip on:
   `step(sigma=sim.evaluation.sigma)` equals `step()` bit for bit on MuJoCo, and to the
   sample-and-hold difference on ode.
 - On MuJoCo the plain lbcs loop (no fault, escape, delay or clip; the compiled engine) runs
-  several periods per compiled call (kernels/periods.py, up to the next recorded step), with
-  the same numbers as one call per period; the policy's `act` then runs at a few steps only.
+  the periods of a `step(n)` in as few compiled calls as it can (kernels/periods.py, the
+  records included), with the same numbers as one call per period; the policy's `act` then
+  runs at a few steps only.
 - A step that leaves the domain of L (divergence) or an interrupt (`interrupt`) ends the run:
   `done` is True, `stop_reason` says why, and the last valid state is kept and recorded.
   `step` on a finished simulation raises RuntimeError; `reset()` starts again.
@@ -315,20 +316,22 @@ class Simulation:
         if self._batch_kernels is None:
             self._batch_kernels = DeferredKernels(["periods"])
         if self._batch_kernels.ready():
-            self._batch = PeriodBatch(self.field, self._physics, self.monitor)
+            self._batch = PeriodBatch(self.field, self._physics, self.monitor, self.recorder)
 
     def _advance_periods(self, limit: int) -> int:
         """Up to `limit` periods in one compiled call (kernels.periods, the per-period loop's
-        arithmetic), ending at the next recorded step or the scenario's end at the latest;
-        a period the call leaves unfinished is ended here as `_advance` ends it. Returns the
-        periods advanced."""
+        arithmetic, the records of its sample steps included); a period where Python must
+        look is concluded here, one the call leaves unfinished is ended as `_advance` ends
+        it. Returns the periods advanced."""
         from .kernels.glue import COMMAND_FINITE
         from .kernels.periods import DONE, LOOK
 
-        step, every = self._step, self.recorder.every
-        periods = min(limit, every - step % every, self._steps_total - step)
-        done, outcome, taken, code, out = self._batch.run(step, periods, self._car, self._boid,
-                                                          self._ev)
+        step = self._step
+        periods = min(limit, self._steps_total - step)
+        done, outcome, taken, code, out, recorded = self._batch.run(step, periods, self._car,
+                                                                    self._boid, self._ev)
+        if recorded is not None:
+            self._recorded_step = recorded
         self._step = step + done
         t = self._step * self._dt
         if done:
@@ -338,7 +341,9 @@ class Simulation:
             self._command = self._ev.sigma
             self._dLdt = self._ev.dLdt
             self.monitor.fold_periods(done, t, self._boid, self._ev.min_Q_raw, code)
-        if outcome in (DONE, LOOK):
+        if outcome == DONE:  # every period valid, the sample steps recorded
+            return done
+        if outcome == LOOK:
             self._conclude(t, out.steer, self._ev.in_domain and bool(code & COMMAND_FINITE))
             return done
         try:

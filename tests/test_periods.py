@@ -11,6 +11,7 @@ the controller and the physics, another controller, a caller's policy or the num
 
 from __future__ import annotations
 
+import inspect
 import json
 from dataclasses import replace
 from typing import ClassVar
@@ -19,7 +20,7 @@ import numpy as np
 import pytest
 from conftest import REPO, make_scenario
 
-from lbcs_mujoco.kernels import deferred, period_batch
+from lbcs_mujoco.kernels import compile_kernels, deferred, period_batch, periods
 from lbcs_mujoco.kernels.periods import DONE, L_LAST, LOOK, PERIOD_COLLIDED
 from lbcs_mujoco.policies import make_policy
 from lbcs_mujoco.scenario import load_scenario
@@ -41,6 +42,12 @@ HUDDLE = make_scenario(time={"duration": 4, "dt": 0.01, "record_period": 0.1},
                        swarms=[{"name": "bees", "radius": 0.3, "count": 6, "center": [20, 11],
                                 "spread": 1.0, "seed": 1,
                                 "gains": {"beta": 0.0, "gamma": 2.0}}])
+
+
+@pytest.fixture(autouse=True, scope="module")
+def batch_kernels() -> None:
+    """The batch's kernels compiled here, so a cold cache does not defer them to a helper."""
+    compile_kernels("dopri5", "periods")
 
 
 def compiled(scenario):
@@ -104,9 +111,9 @@ def outcomes(monkeypatch: pytest.MonkeyPatch) -> list[int]:
 
 @pytest.mark.parametrize(("scenario", "steps", "ends"), [
     (load_scenario(REPO / "scenarios" / "crossing.yaml"), 800, {DONE}),
-    (WALL_CRASH, 1200, {DONE, PERIOD_COLLIDED}),
-    (HUDDLE, 400, {DONE, LOOK}),
-    (RIDE, 2600, {DONE, LOOK}),
+    (WALL_CRASH, 1200, {PERIOD_COLLIDED}),
+    (HUDDLE, 400, {LOOK}),
+    (RIDE, 2600, {LOOK}),
 ], ids=["crossing", "wall_crash", "huddle", "ride"])
 def test_batched_periods_are_the_per_period_loop_bit_for_bit(scenario, steps, ends, outcomes):
     sim, batched = run(scenario, steps, batched=True)
@@ -122,14 +129,20 @@ def test_batched_periods_are_the_per_period_loop_bit_for_bit(scenario, steps, en
         assert batched["stop"] == "physics left the controller's domain: car A speed bound"
 
 
+def named(args: tuple) -> dict:
+    """run_periods' arguments by name."""
+    names = inspect.signature(periods.run_periods.py_func).parameters
+    return dict(zip(names, args, strict=True))
+
+
 def test_negative_control_a_command_one_ulp_off_is_seen(monkeypatch):
     _, expected = run(load_scenario(REPO / "scenarios" / "crossing.yaml"), 200, batched=False)
     real = period_batch.run_periods
 
     def nudged(*args):
-        args = list(args)
-        args[31] = np.nextafter(args[31], np.inf)  # sigma_in, one ulp up
-        return real(*args)
+        bound = named(args)
+        bound["sigma_in"] = np.nextafter(bound["sigma_in"], np.inf)  # one ulp up
+        return real(*bound.values())
 
     monkeypatch.setattr(period_batch, "run_periods", nudged)
     _, got = run(load_scenario(REPO / "scenarios" / "crossing.yaml"), 200, batched=True)
@@ -142,7 +155,7 @@ def test_negative_control_a_lost_lyapunov_fold_is_seen(monkeypatch):
     real = period_batch.run_periods
 
     def forgetful(*args):
-        trackers = args[28]
+        trackers = named(args)["trackers"]
         before = float(trackers[L_LAST])
         result = real(*args)
         trackers[L_LAST] = before  # the tracker's last L as before the call

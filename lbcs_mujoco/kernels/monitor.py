@@ -133,6 +133,11 @@ class CompiledMonitor(reference.Monitor):
         return code
 
     @property
+    def neighbours(self) -> tuple:
+        """(k, dist, clear): `sample`'s neighbour count and work arrays (glue.nearest_clearance)."""
+        return self._neighbours
+
+    @property
     def overlapping(self) -> bool:
         """Whether a boid overlap episode is open (every step then runs the overlap scan)."""
         return bool(self._overlapping)

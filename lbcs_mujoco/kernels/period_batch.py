@@ -1,13 +1,14 @@
 """periods.run_periods with a run's arrays bound: several MuJoCo control periods of the plain
 LbCS loop in one compiled call (docs/performance.md, "Periods in one call").
 
-    batch = PeriodBatch(field, physics, monitor)         # after physics and monitor are reset
-    done, outcome, taken, code, out = batch.run(step, periods, car_state, boid_pos, ev)
+    batch = PeriodBatch(field, physics, monitor, recorder)   # after a reset, of that reset's
+    done, outcome, taken, code, out, recorded = batch.run(step, periods, car_state, boid_pos, ev)
 
 `out` (PeriodOutputs) holds new arrays each call, so a state or an evaluation the simulation
 handed out is never written again. The monitor's trackers are packed into the kernel's array
 before the call and unpacked after it (its step counters and overlap scan are the caller's:
-CompiledMonitor.fold_periods).
+CompiledMonitor.fold_periods); the recorded steps' rows go straight into the recorder's and the
+physics' series, and the recorder's count follows.
 """
 
 from __future__ import annotations
@@ -17,9 +18,13 @@ import math
 import numpy as np
 
 from ..lbcs.field import Evaluation
+from ..record.trajectory import Recorder
 from .engine import CompiledController, compile_kernels
 from .monitor import CompiledMonitor
 from .periods import INTEGER, OPTIONAL, TRACKER_FIELDS, run_periods
+
+# The recorder's series in run_periods' order.
+RECORDED = ("t", "cars", "boids", "L", "dLdt", "sigma", "steer")
 
 
 class PeriodOutputs:
@@ -39,42 +44,50 @@ class PeriodBatch:
     `run_periods` (module docstring). `physics` is a MujocoPhysics with a compiled period
     (`period`), a compiled chassis mapping and the compiled dopri5 boid stepper."""
 
-    def __init__(self, field: CompiledController, physics: object,
-                 monitor: CompiledMonitor) -> None:
+    def __init__(self, field: CompiledController, physics: object, monitor: CompiledMonitor,
+                 recorder: Recorder) -> None:
         compile_kernels("dopri5", "periods")  # loaded already where DeferredKernels ran
-        self.field, self.monitor = field, monitor
+        self.field, self.monitor, self.recorder = field, monitor, recorder
         control = physics.boid_stepper.control
         mapping, actuators = physics.actuation.compiled_terms()
         period = physics.period
         self._bound = (*field.packed, control.tol, control.stats, mapping, actuators,
                        physics.data.ctrl, *period.steps, *period.memory,
                        *period.readout.accumulators, *monitor.kernel_arrays)
-        self._dt = float(physics.scenario.dt)
+        series = recorder.arrays
+        self._records = (*monitor.neighbours, *(series[name] for name in RECORDED),
+                         physics.slip_series, physics.qpos_series, recorder.every)
+        self._total, self._dt = physics.scenario.steps, float(physics.scenario.dt)
         self._trackers = np.empty(len(TRACKER_FIELDS))
+        self._recorded = np.zeros(2, dtype=np.int64)
         self._owners = [_part(monitor, path) for path, _ in TRACKER_FIELDS]
 
     def run(self, step: int, periods: int, car_state: np.ndarray, boid_pos: np.ndarray,
-            ev: Evaluation) -> tuple[int, int, int, int, PeriodOutputs]:
+            ev: Evaluation) -> tuple[int, int, int, int, PeriodOutputs, int | None]:
         """Up to `periods` periods from control step `step` at the current state, whose
         evaluation is `ev`: (periods run to their end, outcome, physics steps of the last
-        period or the integration's status, its monitor code, the outputs); the monitor's
-        trackers are updated."""
+        period or the integration's status, its monitor code, the outputs, the last step
+        recorded in the call or None); the monitor's trackers and the recorder's count are
+        updated."""
         out = PeriodOutputs(self.field)
-        trackers, owners = self._trackers, self._owners
+        trackers, owners, recorded = self._trackers, self._owners, self._recorded
         for i, (_, name) in enumerate(TRACKER_FIELDS):
             value = getattr(owners[i], name)
             trackers[i] = math.nan if value is None else value
+        recorded[0], recorded[1] = self.recorder.count, -1
         done, outcome, taken, code = run_periods(
-            *self._bound, trackers, car_state, boid_pos, ev.sigma, ev.boid_vel, step, periods,
-            self._dt, out.cars, out.boids, out.period_boids, out.rows, out.f, out.nm, out.slip,
-            out.steer)
+            *self._bound, trackers, *self._records, recorded, car_state, boid_pos, ev.sigma,
+            ev.boid_vel, step, periods, self._total, self._dt, out.cars, out.boids,
+            out.period_boids, out.rows, out.f, out.nm, out.slip, out.steer)
+        self.recorder.count = int(recorded[0])
         for i, (_, name) in enumerate(TRACKER_FIELDS):
             value = float(trackers[i])
             if i in OPTIONAL and math.isnan(value):
                 setattr(owners[i], name, None)
             else:
                 setattr(owners[i], name, int(value) if i in INTEGER else value)
-        return done, outcome, taken, code, out
+        last_recorded = int(recorded[1])
+        return done, outcome, taken, code, out, last_recorded if last_recorded >= 0 else None
 
 
 def _part(monitor: CompiledMonitor, path: str) -> object:

@@ -12,13 +12,16 @@ the speed tracker's fold, the LbCS evaluation at the new state (evaluation.evalu
 monitor's step (glue.monitor_step) and, where the state is valid, the Lyapunov tracker's fold.
 So every number is the per-period loop's, bit for bit.
 
-The call stops early where Python must look, and says why (`outcome`):
+A period that ends on a recorded step is recorded in the call too (the recorder's and the
+physics' series, the boids' sampled clearance). The call stops early where Python must look,
+and says why (`outcome`):
 - DONE: all `periods` ran;
 - LOOK: the last period ran and ended touching (a boid on a wall or min Q <= 0: the overlap
-  scan runs in Python) or outside the domain (the record and the stop are Python's);
-- BOIDS_FAILED, COLLIDED, NOT_FINITE: the last period did not end (the boids' integration
-  failed; a physics step had a collision after `taken` steps; MuJoCo's state is not finite):
-  the caller finishes that period as the per-period loop does, from the state of `done`
+  scan runs in Python) or outside the domain (the record and the stop are Python's): that
+  period is not recorded here;
+- BOIDS_FAILED, PERIOD_COLLIDED, PERIOD_NOT_FINITE: the last period did not end (the boids'
+  integration failed; a physics step had a collision after `taken` steps; MuJoCo's state is
+  not finite): the caller finishes that period as the per-period loop does, from the state of `done`
   periods and the boids the failed period's integration left (`outputs`' period boids).
 
 The trackers' scalar fields travel in one float array (`TRACKER_FIELDS`, None as NaN):
@@ -35,7 +38,13 @@ from numba import njit, types
 from .adaptive import OK, boid_period
 from .chassis import chassis_apply
 from .evaluation import evaluate_into, row_offsets
-from .glue import COMMAND_FINITE, TOUCHING, largest_moves, monitor_step
+from .glue import (
+    COMMAND_FINITE,
+    TOUCHING,
+    largest_moves,
+    monitor_step,
+    nearest_clearance,
+)
 from .substeps import COLLIDED, NOT_FINITE, WITH_GIL, steps_then_read
 
 # Outcomes of run_periods.
@@ -43,7 +52,7 @@ DONE, LOOK, BOIDS_FAILED, PERIOD_COLLIDED, PERIOD_NOT_FINITE = range(5)
 # Entries of the trackers' array: (the monitor's part holding it, "" for the monitor itself; its
 # field). OPTIONAL fields may be None (NaN here), INTEGER ones are ints.
 TRACKER_FIELDS = (
-    ("", "boid_min_clearance_walls"), ("motion", "_t"),
+    ("", "boid_min_clearance_walls"), ("", "boid_min_clearance_boids"), ("motion", "_t"),
     ("speeds", "max_boid_speed"), ("speeds", "boid"), ("speeds", "boid_time"),
     ("speeds", "max_car_speed"), ("speeds", "car_time"),
     ("lyapunov", "L_first"), ("lyapunov", "L_last"), ("lyapunov", "max_dLdt"),
@@ -52,7 +61,7 @@ TRACKER_FIELDS = (
     ("lyapunov.count", "max_increase_time"), ("lyapunov.count", "first_rise_time"),
     ("lyapunov.count", "tolerance"),
 )
-(WALLS, LAST_T, MAX_BOID_SPEED, BOID, BOID_TIME, MAX_CAR_SPEED, CAR_TIME, L_FIRST, L_LAST,
+(WALLS, BOIDS, LAST_T, MAX_BOID_SPEED, BOID, BOID_TIME, MAX_CAR_SPEED, CAR_TIME, L_FIRST, L_LAST,
  MAX_DLDT, POSITIVE_STEPS, STEPS, FIRST_POSITIVE_TIME, RISES, MAX_INCREASE, MAX_INCREASE_TIME,
  FIRST_RISE_TIME, RISE_TOLERANCE) = range(len(TRACKER_FIELDS))
 OPTIONAL = frozenset({LAST_T, BOID, BOID_TIME, CAR_TIME, L_FIRST, L_LAST, FIRST_POSITIVE_TIME,
@@ -100,15 +109,23 @@ def _fold_lyapunov(trackers, t, L, dLdt) -> None:
 def run_periods(floats, ints, tol, stats, mapping, actuators, ctrl, layout, collides, substeps,
                 mocap_pos, mocap_rows, boid_z, qpos, qvel, adr, geometry, theta, max_slip,
                 max_residual, error_sq, command_sq, monitor_params, monitor_scalars, boid_radius,
-                acc, counts, last, trackers, car_state, boid_pos, sigma_in, vel_in, step, periods,
-                dt,
-                cars, boids, period_boids, rows, f, nm, slip, steer) -> tuple:
+                acc, counts, last, trackers, neighbours, dist, clear, record_t, record_cars,
+                record_boids, record_L, record_dLdt, record_sigma, record_steer, slip_series,
+                qpos_series, every, recorded, car_state, boid_pos, sigma_in, vel_in, step,
+                periods, total, dt, cars, boids, period_boids, rows, f, nm, slip, steer
+                ) -> tuple:
     """Up to `periods` control periods from step `step` at (car_state, boid_pos), whose
     evaluation has the sigma `sigma_in` (the command) and the boid law `vel_in` (module
     docstring). `mapping` (3, m): effective mass, effective inertia, coriolis; `actuators`
     (2, m): the drive and steer actuators. Out: `cars`, `boids` the state after the periods
     run, (`rows`, `f`, `nm`) the evaluation there, `slip` and `steer` its readout and steering
-    angle; `period_boids` the boids of an unfinished period. Returns (periods run to their end,
+    angle; `period_boids` the boids of an unfinished period. A period that ends on a recorded
+    step (a multiple of `every`, or `total`, the last) and needs no look from Python is
+    recorded here, as `Simulation._record` records it: the boids' nearest-neighbour clearance
+    sampled (glue.nearest_clearance, `neighbours` of each), the state, L, dL/dt, sigma and the
+    steering angle into row recorded[0] of the recorder's arrays, the slip and qpos into the
+    physics' series; recorded = (the rows filled, the last step recorded). Returns (periods
+    run to their end,
     outcome, the physics steps the last period took (BOIDS_FAILED: the integration's status),
     monitor_step's code of the last period run)."""
     m, n = car_state.shape[0], boid_pos.shape[0]
@@ -157,6 +174,21 @@ def run_periods(floats, ints, tol, stats, mapping, actuators, ctrl, layout, coll
             _fold_lyapunov(trackers, t, rows[0, 0], rows[0, 1])
         if code & TOUCHING or not valid:
             return done + 1, LOOK, taken, code
+        now = step + done + 1
+        if now % every == 0 or now == total:
+            if n >= 2:
+                nearest = nearest_clearance(boids, boid_radius, neighbours, dist, clear)
+                if nearest < trackers[BOIDS]:  # Python's min, a NaN never taken
+                    trackers[BOIDS] = nearest
+            row = recorded[0]
+            record_t[row], record_L[row], record_dLdt[row] = t, rows[0, 0], rows[0, 1]
+            record_cars[row] = cars
+            record_boids[row] = boids
+            record_sigma[row] = sigma
+            record_steer[row] = steer
+            slip_series[row] = slip
+            qpos_series[row] = qpos
+            recorded[0], recorded[1] = row + 1, now
     return periods, DONE, substeps, code
 
 
@@ -165,6 +197,7 @@ _F1, _F2, _I1, _I2 = types.float64[::1], types.float64[:, ::1], types.int64[::1]
 _IN2 = types.Array(types.float64, 2, "A", readonly=True)
 _LAYOUT = types.Array(types.int64, 1, "C", readonly=True)
 _F8, _I8 = types.float64, types.int64
+_F3 = types.float64[:, :, ::1]
 ENTRY_POINTS = (
     (run_periods, (
         _F1, _I1, _F1, _F1,  # floats, ints, tol, stats
@@ -173,6 +206,9 @@ ENTRY_POINTS = (
         _F2, _LAYOUT, _F8, _F1, _F1,  # mocap_pos, mocap_rows, boid_z, qpos, qvel
         _I2, _F2, _F1, _F1, _F1, _F2, _F2,  # the readout: adr .. command_sq
         _F2, _F1, _F1, _F2, _I2, _F2, _F1,  # the monitor: params .. last, trackers
-        _IN2, _IN2, _IN2, _IN2, _I8, _I8, _F8,  # state, sigma, vel, step, periods, dt
+        _I8, _F1, _F1,  # the clearance sample's neighbours and work
+        _F1, _F3, _F3, _F1, _F1, _F3, _F2, _F2, _F2,  # the recorder's and physics' series
+        _I8, _I1,  # every, recorded
+        _IN2, _IN2, _IN2, _IN2, _I8, _I8, _I8, _F8,  # state, sigma, vel, step, periods, total, dt
         _F2, _F2, _F2, _F2, _F2, _F2, _F1, _F1)),  # the outputs
 )

@@ -71,6 +71,13 @@ class Recorder:
     def capacity(self) -> int:
         return len(self._arrays["t"])
 
+    @property
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The preallocated series by name (t, cars, boids, L, dLdt, sigma, steer), rows
+        [0, count) filled: a compiled batch of periods (kernels/periods.py) fills its rows in
+        place and sets `count`."""
+        return self._arrays
+
     def due(self, step: int) -> bool:
         """Whether control step `step` (0-based) is a sample."""
         return step % self.every == 0
