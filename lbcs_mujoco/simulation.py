@@ -300,10 +300,10 @@ class Simulation:
         self._observe()
 
     def _batch_fits(self) -> bool:
-        """Whether this run is the plain LbCS loop on a compiled MuJoCo period (`_batchable`,
-        a compiled chassis mapping, no contact gate): what kernels.PeriodBatch runs."""
+        """Whether this run is the plain LbCS loop on a compiled MuJoCo period (`_batchable`
+        and a compiled chassis mapping): what kernels.PeriodBatch runs."""
         physics = self._physics
-        return self._batchable and physics.period is not None and physics.gate is None \
+        return self._batchable and physics.period is not None \
             and physics.actuation.compiled_terms() is not None
 
     def _take_batch(self) -> None:

@@ -3,11 +3,12 @@ kernels/period_batch.py, `Simulation._advance_periods`): the same trajectory, fi
 monitor summary, collisions and physics checks as the loop that steps every period with its
 own calls, bit for bit, on runs that batch every period, that end a batch early at a crash
 into a wall (the period goes on from Python), at boids that overlap (the overlap scan is
-Python's) and at a car that leaves the domain of L. Negative controls: a batch whose command
-is one ulp off, and one that loses the Lyapunov tracker's fold, are seen. On a cold cache the
-run steps period by period until the helper compiling the batch (at the lowest priority) is
-done, and then batches, with the same numbers. And which runs batch: none with a fault between
-the controller and the physics, another controller, a caller's policy or the numpy engine."""
+Python's) and at a car that leaves the domain of L, and with contact gating (1000 boids).
+Negative controls: a batch whose command is one ulp off, one that loses the Lyapunov
+tracker's fold and one that skips the contact gate are seen. On a cold cache the run steps
+period by period until the helper compiling the batch (at the lowest priority) is done, and
+then batches, with the same numbers. And which runs batch: none with a fault between the
+controller and the physics, another controller, a caller's policy or the numpy engine."""
 
 from __future__ import annotations
 
@@ -74,7 +75,10 @@ def run(scenario, steps: int, batched: bool) -> tuple[Simulation, dict]:
         "monitor": monitor_summary(sim),
         "stop": sim.stop_reason, "steps": sim.steps,
         "collisions": json.dumps(sim.collisions, sort_keys=True, default=str),
-        "overlaps": json.dumps(sim.monitor.boid_overlaps, sort_keys=True, default=str)}
+        "overlaps": json.dumps(sim.monitor.boid_overlaps, sort_keys=True, default=str),
+        "gate": None if physics.gate is None else
+        (json.dumps(physics.gate.summary()), physics.gate.on.tolist(),
+         physics.model.geom_conaffinity.tolist())}
 
 
 def monitor_summary(sim: Simulation) -> str:
@@ -114,7 +118,8 @@ def outcomes(monkeypatch: pytest.MonkeyPatch) -> list[int]:
     (WALL_CRASH, 1200, {PERIOD_COLLIDED}),
     (HUDDLE, 400, {LOOK}),
     (RIDE, 2600, {LOOK}),
-], ids=["crossing", "wall_crash", "huddle", "ride"])
+    (load_scenario(REPO / "scenarios" / "large_swarm.yaml"), 300, {DONE}),
+], ids=["crossing", "wall_crash", "huddle", "ride", "large_swarm_gated"])
 def test_batched_periods_are_the_per_period_loop_bit_for_bit(scenario, steps, ends, outcomes):
     sim, batched = run(scenario, steps, batched=True)
     assert ends <= set(outcomes)  # batches ran, and ended as the scene makes them
@@ -127,6 +132,8 @@ def test_batched_periods_are_the_per_period_loop_bit_for_bit(scenario, steps, en
         assert json.loads(batched["overlaps"])
     if scenario is RIDE:
         assert batched["stop"] == "physics left the controller's domain: car A speed bound"
+    if scenario.boids.count > 100:  # contact gating decided in the batch, as per period
+        assert sim._physics.gate is not None and json.loads(batched["gate"][0])["steps"] == 300
 
 
 def named(args: tuple) -> dict:
@@ -164,6 +171,22 @@ def test_negative_control_a_lost_lyapunov_fold_is_seen(monkeypatch):
     monkeypatch.setattr(period_batch, "run_periods", forgetful)
     _, got = run(load_scenario(REPO / "scenarios" / "crossing.yaml"), 200, batched=True)
     with pytest.raises(AssertionError, match="monitor"):
+        assert_same(got, expected)
+
+
+def test_negative_control_a_batch_that_skips_the_gate_is_seen(monkeypatch):
+    scenario = load_scenario(REPO / "scenarios" / "large_swarm.yaml")
+    _, expected = run(scenario, 100, batched=False)
+    real = period_batch.run_periods
+
+    def ungated(*args):
+        bound = named(args)
+        bound["gated"] = False
+        return real(*bound.values())
+
+    monkeypatch.setattr(period_batch, "run_periods", ungated)
+    _, got = run(scenario, 100, batched=True)
+    with pytest.raises(AssertionError, match="gate"):
         assert_same(got, expected)
 
 

@@ -23,6 +23,10 @@ from .engine import CompiledController, compile_kernels
 from .monitor import CompiledMonitor
 from .periods import INTEGER, OPTIONAL, TRACKER_FIELDS, run_periods
 
+# run_periods' contact-gate arguments for a run without a gate (never read).
+_NO_GATE = (np.zeros(0), np.zeros(0), np.zeros(0), 0.0, np.zeros(0, dtype=bool),
+            np.zeros(0, dtype=np.int32), np.zeros(0, dtype=np.int32), np.zeros(0, dtype=np.int64),
+            np.zeros(0, dtype=np.int64), 0)
 # The recorder's series in run_periods' order.
 RECORDED = ("t", "cars", "boids", "L", "dLdt", "sigma", "steer")
 
@@ -40,8 +44,9 @@ class PeriodOutputs:
 
 class PeriodBatch:
     """The compiled field's parameters, the boid stepper's step control, the chassis
-    mapping's terms, the MuJoCo period's arrays and the compiled monitor's, bound for
-    `run_periods` (module docstring). `physics` is a MujocoPhysics with a compiled period
+    mapping's terms, the contact gate's (if any), the MuJoCo period's arrays and the compiled
+    monitor's, bound for `run_periods` (module docstring); the gate's counters are carried in
+    and out like the trackers. `physics` is a MujocoPhysics with a compiled period
     (`period`), a compiled chassis mapping and the compiled dopri5 boid stepper."""
 
     def __init__(self, field: CompiledController, physics: object, monitor: CompiledMonitor,
@@ -51,9 +56,13 @@ class PeriodBatch:
         control = physics.boid_stepper.control
         mapping, actuators = physics.actuation.compiled_terms()
         period = physics.period
+        self.gate = physics.gate
+        gate = self.gate.kernel_arrays if self.gate is not None else _NO_GATE
+        self._gate_counts = np.zeros(3, dtype=np.int64)
         self._bound = (*field.packed, control.tol, control.stats, mapping, actuators,
-                       physics.data.ctrl, *period.steps, *period.memory,
-                       *period.readout.accumulators, *monitor.kernel_arrays)
+                       physics.data.ctrl, self.gate is not None, *gate, self._gate_counts,
+                       *period.steps, *period.memory, *period.readout.accumulators,
+                       *monitor.kernel_arrays)
         series = recorder.arrays
         self._records = (*monitor.neighbours, *(series[name] for name in RECORDED),
                          physics.slip_series, physics.qpos_series, recorder.every)
@@ -75,11 +84,16 @@ class PeriodBatch:
             value = getattr(owners[i], name)
             trackers[i] = math.nan if value is None else value
         recorded[0], recorded[1] = self.recorder.count, -1
+        gate, counts = self.gate, self._gate_counts
+        if gate is not None:
+            counts[:] = gate.steps, gate.on_total, gate.on_max
         done, outcome, taken, code = run_periods(
             *self._bound, trackers, *self._records, recorded, car_state, boid_pos, ev.sigma,
             ev.boid_vel, step, periods, self._total, self._dt, out.cars, out.boids,
             out.period_boids, out.rows, out.f, out.nm, out.slip, out.steer)
         self.recorder.count = int(recorded[0])
+        if gate is not None:
+            gate.steps, gate.on_total, gate.on_max = (int(c) for c in counts)
         for i, (_, name) in enumerate(TRACKER_FIELDS):
             value = float(trackers[i])
             if i in OPTIONAL and math.isnan(value):

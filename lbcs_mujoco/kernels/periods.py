@@ -7,9 +7,10 @@ performance.md, "Periods in one call").
 Per period, in the order and with the arithmetic of the per-period loop (`Simulation._advance`
 and `_observe` with `MujocoPhysics.advance`'s compiled path): the chassis mapping
 (chassis.chassis_apply), the boids over the period with the cars held (adaptive.boid_period),
-the physics steps and the readout (substeps.steps_then_read), the largest displacements and
-the speed tracker's fold, the LbCS evaluation at the new state (evaluation.evaluate_into), the
-monitor's step (glue.monitor_step) and, where the state is valid, the Lyapunov tracker's fold.
+contact gating's decision where the run gates (gate.gate_update), the physics steps and the
+readout (substeps.steps_then_read), the largest displacements and the speed tracker's fold,
+the LbCS evaluation at the new state (evaluation.evaluate_into), the monitor's step
+(glue.monitor_step) and, where the state is valid, the Lyapunov tracker's fold.
 So every number is the per-period loop's, bit for bit.
 
 A period that ends on a recorded step is recorded in the call too (the recorder's and the
@@ -38,6 +39,7 @@ from numba import njit, types
 from .adaptive import OK, boid_period
 from .chassis import chassis_apply
 from .evaluation import evaluate_into, row_offsets
+from .gate import gate_update
 from .glue import (
     COMMAND_FINITE,
     TOUCHING,
@@ -106,8 +108,10 @@ def _fold_lyapunov(trackers, t, L, dLdt) -> None:
 
 
 @njit(**WITH_GIL)
-def run_periods(floats, ints, tol, stats, mapping, actuators, ctrl, layout, collides, substeps,
-                mocap_pos, mocap_rows, boid_z, qpos, qvel, adr, geometry, theta, max_slip,
+def run_periods(floats, ints, tol, stats, mapping, actuators, ctrl, gated, car_reach,
+                half_length, boid_rb, safety, gate_on, geom_affinity, body_affinity, gate_geoms,
+                gate_bodies, affinity, gate_counts, layout, collides, substeps, mocap_pos,
+                mocap_rows, boid_z, qpos, qvel, adr, geometry, theta, max_slip,
                 max_residual, error_sq, command_sq, monitor_params, monitor_scalars, boid_radius,
                 acc, counts, last, trackers, neighbours, dist, clear, record_t, record_cars,
                 record_boids, record_L, record_dLdt, record_sigma, record_steer, slip_series,
@@ -117,7 +121,9 @@ def run_periods(floats, ints, tol, stats, mapping, actuators, ctrl, layout, coll
     """Up to `periods` control periods from step `step` at (car_state, boid_pos), whose
     evaluation has the sigma `sigma_in` (the command) and the boid law `vel_in` (module
     docstring). `mapping` (3, m): effective mass, effective inertia, coriolis; `actuators`
-    (2, m): the drive and steer actuators. Out: `cars`, `boids` the state after the periods
+    (2, m): the drive and steer actuators. With `gated`, contact gating decides after the
+    boids' period which boids collide (gate.gate_update with the gate's arrays; gate_counts =
+    its periods, boids on in all, most on in one). Out: `cars`, `boids` the state after the periods
     run, (`rows`, `f`, `nm`) the evaluation there, `slip` and `steer` its readout and steering
     angle; `period_boids` the boids of an unfinished period. A period that ends on a recorded
     step (a multiple of `every`, or `total`, the last) and needs no look from Python is
@@ -149,6 +155,14 @@ def run_periods(floats, ints, tol, stats, mapping, actuators, ctrl, layout, coll
                 return done, BOIDS_FAILED, status, code
         else:
             period_boids[:] = boids
+        if gated:
+            count = gate_update(car_reach, half_length, boid_rb, dt, safety, cars, period_boids,
+                                sigma, rows[vel_at:vel_at + n], gate_on, geom_affinity,
+                                body_affinity, gate_geoms, gate_bodies, affinity)
+            gate_counts[0] += 1
+            gate_counts[1] += count
+            if count > gate_counts[2]:  # Python's max(on_max, count)
+                gate_counts[2] = count
         taken, outcome = steps_then_read(layout, collides, substeps, mocap_pos, mocap_rows,
                                          period_boids, boid_z, qpos, qvel, adr, geometry, theta,
                                          state, slip, max_slip, max_residual, cars, sigma, dt,
@@ -198,10 +212,13 @@ _IN2 = types.Array(types.float64, 2, "A", readonly=True)
 _LAYOUT = types.Array(types.int64, 1, "C", readonly=True)
 _F8, _I8 = types.float64, types.int64
 _F3 = types.float64[:, :, ::1]
+_RO1, _I4 = types.Array(types.float64, 1, "A", readonly=True), types.int32[::1]
 ENTRY_POINTS = (
     (run_periods, (
         _F1, _I1, _F1, _F1,  # floats, ints, tol, stats
         _F2, _I2, _F1,  # mapping, actuators, ctrl
+        types.boolean, _RO1, _RO1, _RO1, _F8, types.boolean[::1], _I4, _I4, _I1, _I1, _I8,
+        _I1,  # the contact gate: gated, its arrays, affinity, counts
         _LAYOUT, types.Array(types.boolean, 1, "C", readonly=True), _I8,  # the steps
         _F2, _LAYOUT, _F8, _F1, _F1,  # mocap_pos, mocap_rows, boid_z, qpos, qvel
         _I2, _F2, _F1, _F1, _F1, _F2, _F2,  # the readout: adr .. command_sq

@@ -67,6 +67,15 @@ class ContactGate:
         self.on_total = 0
         self.on_max = 0
 
+    @property
+    def kernel_arrays(self) -> tuple:
+        """(car reach, half length, rb, safety, on, the model's geom and body conaffinity,
+        geoms, bodies, affinity): gate_update's arguments but the state, sigma, the boid law
+        and dt, in its order (kernels/periods.py takes them so)."""
+        return (self.car_reach, self.half_length, self.rb, self.safety, self.on,
+                self.model.geom_conaffinity, self.model.body_conaffinity, self.geoms,
+                self.bodies, self.affinity)
+
     def reset(self) -> None:
         """Every boid collidable again (the model as built) and the counters at zero."""
         self._write(np.ones(len(self.geoms), dtype=bool))
