@@ -91,11 +91,13 @@ def monitor_summary(sim: Simulation) -> str:
 
 
 def assert_same(got: dict, expected: dict) -> None:
+    """Every entry equal, bit for bit; the first that is not is named (no diff of the
+    values: the gate's lists run to thousands of entries)."""
     for key, value in expected.items():
         if isinstance(value, np.ndarray):
             np.testing.assert_array_equal(got[key], value, err_msg=key)
-        else:
-            assert got[key] == value, key
+        elif got[key] != value:
+            raise AssertionError(f"{key} differs")
 
 
 @pytest.fixture

@@ -123,17 +123,19 @@ def run_periods(floats, ints, tol, stats, mapping, actuators, ctrl, gated, car_r
     docstring). `mapping` (3, m): effective mass, effective inertia, coriolis; `actuators`
     (2, m): the drive and steer actuators. With `gated`, contact gating decides after the
     boids' period which boids collide (gate.gate_update with the gate's arrays; gate_counts =
-    its periods, boids on in all, most on in one). Out: `cars`, `boids` the state after the periods
-    run, (`rows`, `f`, `nm`) the evaluation there, `slip` and `steer` its readout and steering
-    angle; `period_boids` the boids of an unfinished period. A period that ends on a recorded
-    step (a multiple of `every`, or `total`, the last) and needs no look from Python is
-    recorded here, as `Simulation._record` records it: the boids' nearest-neighbour clearance
-    sampled (glue.nearest_clearance, `neighbours` of each), the state, L, dL/dt, sigma and the
+    its periods, boids on in all, most on in one).
+
+    Out: `cars`, `boids` the state after the periods run, (`rows`, `f`, `nm`) the evaluation
+    there, `slip` and `steer` its readout and steering angle; `period_boids` the boids of an
+    unfinished period. A period that ends on a recorded step (a multiple of `every`, or
+    `total`, the last) and needs no look from Python is recorded here, as
+    `Simulation._record` records it: the boids' nearest-neighbour clearance sampled
+    (glue.nearest_clearance, `neighbours` of each), the state, L, dL/dt, sigma and the
     steering angle into row recorded[0] of the recorder's arrays, the slip and qpos into the
-    physics' series; recorded = (the rows filled, the last step recorded). Returns (periods
-    run to their end,
-    outcome, the physics steps the last period took (BOIDS_FAILED: the integration's status),
-    monitor_step's code of the last period run)."""
+    physics' series; recorded = (the rows filled, the last step recorded).
+
+    Returns (periods run to their end, outcome, the physics steps the last period took
+    (BOIDS_FAILED: the integration's status), monitor_step's code of the last period run)."""
     m, n = car_state.shape[0], boid_pos.shape[0]
     sigma_at, vel_at, _, _, _ = row_offsets(n, m)
     rows[sigma_at:vel_at] = sigma_in  # the rest of rows is the first evaluation's
