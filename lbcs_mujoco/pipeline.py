@@ -45,8 +45,8 @@ Progress = Callable[[int], None]
 StopCheck = Callable[[], str | None]
 PARALLEL_REFERENCE_STEPS = 20000  # below this a second process costs more than it saves
 STEPS_PER_CALL = 200  # control periods per Simulation.step call without a stop check
-# ... and with one, polled between calls: a few ms of a run, and enough for the plain MuJoCo
-# loop's batches of periods (one per recorded step, every 10 periods at a 0.1 s record period)
+# ... and with one, polled between calls: a few ms of a run, and the plain MuJoCo loop's
+# periods still batched, 10 to a compiled call (kernels/periods.py)
 STEPS_PER_STOP_CHECK = 10
 
 if TYPE_CHECKING:
