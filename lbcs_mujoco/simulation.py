@@ -52,7 +52,7 @@ from .physics.ode import OdePhysics
 from .physics.steppers import make_steppers
 from .policies import Policy, make_policy
 from .record.monitor import Monitor, rise_tolerance
-from .record.run_result import RunResult
+from .record.run_result import NOISY_VIEW_STOP, RunResult
 from .record.trajectory import Recorder
 from .scenario.spec import Scenario
 
@@ -431,8 +431,7 @@ class Simulation:
             self._record(steer)
         if not valid and ev.in_domain and self._seen_violation is not None:
             # the true state is fine: only the noisy view left the domain
-            self._stop = {"time": t, "reason": "sensor noise put the measured state outside "
-                          f"the controller's domain: {self._seen_violation}"}
+            self._stop = {"time": t, "reason": f"{NOISY_VIEW_STOP}: {self._seen_violation}"}
         elif not valid:
             term = self.field.domain_violation(car, self._boid) or "sigma is not finite"
             self._stop = {"time": t, "reason": self._physics.domain_exit(term)}

@@ -191,3 +191,28 @@ def test_a_noisy_view_outside_the_domain_stops_the_run_and_says_so():
     assert sim.stop_reason.startswith("sensor noise put the measured state outside"), \
         sim.stop_reason
     assert sim.evaluation.in_domain  # the truth was fine
+
+
+def test_a_stop_on_the_noisy_views_overlap_is_not_a_collision():
+    """The run above stops on the overlap the noisy view saw; the true state never touched,
+    so collision_free holds on the truth's clearances and the outcome is not a collision.
+    The negative control (a true overlap stop reads collided) is test_dopri5's held sigma
+    into a parked boid."""
+    from lbcs_mujoco.report.outcomes import run_outcome
+
+    scenario = make_scenario(**SHORT, swarms=[{"name": "rock", "radius": 0.3,
+                                               "positions": [[10.2, 11.3]],
+                                               "gains": {"alpha": 1e-6}}],
+                             physics={"faults": {"sensor_noise": {"position": 0.5},
+                                                 "seed": 1}})
+    sim = Simulation(scenario, "ode")
+    while not sim.done:
+        sim.step()
+    term = sim.stop_reason.rpartition(": ")[2]
+    assert term.endswith("overlap"), sim.stop_reason
+    report = build_report(sim.result())
+    claim = {c["id"]: c for c in report["claims"]}["collision_free"]
+    assert min(claim["evidence"]["min_clearance"]) > 0
+    assert claim["held"] is True and claim["evidence"]["stopped_on"] is None
+    assert "noisy view's " + term in claim["evidence"]["summary"]
+    assert run_outcome(report) == "diverged"

@@ -16,6 +16,11 @@ from ..scenario.spec import Scenario
 from .monitor import Monitor
 from .trajectory import Trajectory
 
+# How a stop reason begins when only the controller's noisy view left the domain of L (an
+# overlap or a wall crossing seen through sensor noise); the true state was inside it, so
+# such a stop is not a collision (`report.outcomes.collision_stop`).
+NOISY_VIEW_STOP = "sensor noise put the measured state outside the controller's domain"
+
 
 @dataclass
 class RunResult:

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import re
 
+from ..record.run_result import NOISY_VIEW_STOP
+
 # A domain term naming an overlap or a disk through a wall: the collision a stop prevented.
 COLLISION_TERM = re.compile(r"(overlap|wall)$")
 # ... and one naming a car's disk (`boid 3 - car A overlap`, `cars A-B overlap`, `car A left
@@ -44,8 +46,17 @@ def run_outcome(report: dict) -> str:
 
 def collision_stop(stop: dict | None) -> str | None:
     """The domain term a run stopped on when it names an overlap or a wall crossing (`boid 3
-    - car A overlap`, `car A left wall`): the collision the stop prevented; else None."""
+    - car A overlap`, `car A left wall`): the collision the stop prevented; else None. A stop
+    on the noisy view's overlap (`NOISY_VIEW_STOP`) is None: the true state did not touch."""
     if stop is None:
         return None
-    term = stop["reason"].rpartition(": ")[2]
+    return stopped_on(stop["reason"])
+
+
+def stopped_on(reason: str) -> str | None:
+    """The collision term of a stop reason, None where it names none or only the noisy view
+    touched (see `collision_stop`)."""
+    if reason.startswith(NOISY_VIEW_STOP):
+        return None
+    term = reason.rpartition(": ")[2]
     return term if COLLISION_TERM.search(term) else None

@@ -35,7 +35,7 @@ import numpy as np
 
 from ..lbcs.options import LbcsOptions
 from ..record.monitor import STANDSTILL_SPEED, STEER_TOLERANCE
-from ..record.run_result import RunResult
+from ..record.run_result import NOISY_VIEW_STOP, RunResult
 from .failure_kinds import classify, describe
 from .numerics import format_numerics, numerics_section
 from .outcomes import collision_stop
@@ -149,6 +149,7 @@ def claims(result: RunResult, cars: list[dict], boids: dict, collisions: list | 
     found = [_theorem2(lyapunov, mujoco, scenario.steering_limit, _sigma_held_by(result),
                        (result.controller or {}).get("escape"))]
     stopped_on = collision_stop(result.stop)
+    seen = _noisy_view_term(result.stop)
     speed = [row["max_speed_ratio"] for row in cars]
     found.append(_claim("bound_i", "|v| < v_max for every car (the speed barrier U_k1)",
                         all(r < 1 for r in speed), f"max |v|/v_max {max(speed):.4f}",
@@ -176,11 +177,13 @@ def claims(result: RunResult, cars: list[dict], boids: dict, collisions: list | 
     found.append(_claim(
         "collision_free", "no two protective disks overlap, no disk crosses a wall"
         + (", and MuJoCo records no contact between cars, boids and walls" if mujoco else "")
-        + "; a run stopped on an overlap or a wall has collided",
+        + "; a run stopped on an overlap or a wall has collided (not one stopped on the "
+        "noisy view's: the true state is judged)",
         clear, f"min clearance {min(clearance):.3f}"
         + (f", {contacts} contact(s)" if mujoco else "")
         + f", {boids['overlaps']} boid overlap(s)"
-        + (f", stopped on {stopped_on}" if stopped_on else ""),
+        + (f", stopped on {stopped_on}" if stopped_on else "")
+        + (", stopped on the noisy view's " + seen if seen else ""),
         min_clearance=clearance, collisions=contacts, boid_overlaps=boids["overlaps"],
         stopped_on=stopped_on))
     errors = [row["final_position_error"] for row in cars]
@@ -198,6 +201,14 @@ def claims(result: RunResult, cars: list[dict], boids: dict, collisions: list | 
     if mujoco:
         found.append(_tracks_ideal(scenario, tracking))
     return found
+
+
+def _noisy_view_term(stop: dict | None) -> str | None:
+    """The term the noisy view stopped a run on (`boid 7 - car A overlap`), None for any
+    other stop."""
+    if stop is None or not stop["reason"].startswith(NOISY_VIEW_STOP):
+        return None
+    return stop["reason"].rpartition(": ")[2]
 
 
 def _standstill(cars: np.ndarray) -> tuple[list[float], list[float]]:

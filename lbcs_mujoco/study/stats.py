@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from ..report.outcomes import CAR_COLLISION
+from ..report.outcomes import CAR_COLLISION, stopped_on
 
 QUANTILES = (0.05, 0.5, 0.95)
 Row = dict[str, str]
@@ -71,14 +71,12 @@ def outcome(row: Row) -> str:
         return "success"
     contacts = row.get("collisions", "")
     clearance = row.get("min_clearance", "")
-    stopped_on = row.get("failure", "").partition(": ")[2] if row["complete"] != "true" else ""
-    if stopped_on.startswith("sensor noise"):  # only the noisy view touched: not a collision
-        stopped_on = ""
+    reason = row.get("failure", "").partition(": ")[2] if row["complete"] != "true" else ""
     if (contacts not in ("", "0")) or (clearance != "" and float(clearance) <= 0) \
-            or CAR_COLLISION.search(stopped_on):
+            or CAR_COLLISION.search(stopped_on(reason) or ""):
         return "collision"
     if row["complete"] != "true":
-        return "integrator_failure" if "integrator:" in stopped_on else "diverged"
+        return "integrator_failure" if "integrator:" in reason else "diverged"
     if any(key.endswith(".reached") and value == "false" for key, value in row.items()):
         return "timeout"
     return "other"
