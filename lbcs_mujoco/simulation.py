@@ -112,10 +112,12 @@ class Simulation:
         self._seen_car = np.empty(0)  # the state the controller saw last, under sensor noise
         # The plain LbCS loop on MuJoCo runs several periods per compiled call where the
         # physics allows it (`_batch`, made at reset): the field's law as the command (the
-        # run's own lbcs policy), no fault between the controller and the physics, no
-        # command clip.
+        # run's own lbcs policy) or a baseline's compiled decision (`period_decision`), no
+        # fault between the controller and the physics, no command clip.
+        self._decision = None if self._given_policy else self.policy.period_decision()
         self._batchable = self.backend == "mujoco" and self.engine == "compiled" \
-            and self._shares_field and not self._given_policy and not self._sampled \
+            and (self._shares_field or self._decision is not None) \
+            and not self._given_policy and not self._sampled \
             and self._held_curvature is None and scenario.integration.method == "dopri5"
         self._physics: Physics
         # Only the ideal backend integrates a state-feedback law continuously (`_advance`).
@@ -300,8 +302,9 @@ class Simulation:
         self._observe()
 
     def _batch_fits(self) -> bool:
-        """Whether this run is the plain LbCS loop on a compiled MuJoCo period (`_batchable`
-        and a compiled chassis mapping): what kernels.PeriodBatch runs."""
+        """Whether this run is the plain LbCS loop, or a baseline with a compiled decision, on
+        a compiled MuJoCo period (`_batchable` and a compiled chassis mapping): what
+        kernels.PeriodBatch runs."""
         physics = self._physics
         return self._batchable and physics.period is not None \
             and physics.actuation.compiled_terms() is not None
@@ -314,9 +317,12 @@ class Simulation:
         from .kernels import DeferredKernels, PeriodBatch
 
         if self._batch_kernels is None:
-            self._batch_kernels = DeferredKernels(["periods"])
+            decision = self._decision
+            self._batch_kernels = DeferredKernels(["periods" if decision is None
+                                                   else decision.group])
         if self._batch_kernels.ready():
-            self._batch = PeriodBatch(self.field, self._physics, self.monitor, self.recorder)
+            self._batch = PeriodBatch(self.field, self._physics, self.monitor, self.recorder,
+                                      self._decision)
 
     def _advance_periods(self, limit: int) -> int:
         """Up to `limit` periods in one compiled call (kernels.periods, the per-period loop's
@@ -328,8 +334,8 @@ class Simulation:
 
         step = self._step
         periods = min(limit, self._steps_total - step)
-        done, outcome, taken, code, out, recorded = self._batch.run(step, periods, self._car,
-                                                                    self._boid, self._ev)
+        done, outcome, taken, code, out, recorded = self._batch.run(
+            step, periods, self._car, self._boid, self._ev, self._command)
         if recorded is not None:
             self._recorded_step = recorded
         self._step = step + done
@@ -338,8 +344,10 @@ class Simulation:
             self._car, self._boid = out.cars, out.boids
             self._physics.take_measured(out.cars, out.slip)
             self._ev = self.field.wrap(out.rows, out.f, out.nm)
-            self._command = self._ev.sigma
-            self._dLdt = self._ev.dLdt
+            if self._decision is None:
+                self._command, self._dLdt = self._ev.sigma, self._ev.dLdt
+            else:
+                self._command, self._dLdt = out.command, float(out.dLdt[0])
             self.monitor.fold_periods(done, t, self._boid, self._ev.min_Q_raw, code)
         if outcome == DONE:  # every period valid, the sample steps recorded
             return done

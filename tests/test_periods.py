@@ -7,8 +7,11 @@ Python's) and at a car that leaves the domain of L, and with contact gating (100
 Negative controls: a batch whose command is one ulp off, one that loses the Lyapunov
 tracker's fold and one that skips the contact gate are seen. On a cold cache the run steps
 period by period until the helper compiling the batch (at the lowest priority) is done, and
-then batches, with the same numbers. And which runs batch: none with a fault between the
-controller and the physics, another controller, a caller's policy or the numpy engine."""
+then batches, with the same numbers. cbf and orca batch with their decision inside the call
+(kernels/decided_periods.py), bit for bit their per-period loop, across calls and through the
+Python periods after a huddle; negative controls: a stale command handed back, orca's state
+not carried back. And which runs batch: none with a fault between the controller and the
+physics, apf, a caller's policy or the numpy engine."""
 
 from __future__ import annotations
 
@@ -19,12 +22,15 @@ from typing import ClassVar
 
 import numpy as np
 import pytest
+import yaml
 from conftest import REPO, make_scenario
 
-from lbcs_mujoco.kernels import compile_kernels, deferred, period_batch, periods
+from lbcs_mujoco.kernels import compile_kernels, decided_periods, deferred, period_batch, periods
 from lbcs_mujoco.kernels.periods import DONE, L_LAST, LOOK, PERIOD_COLLIDED
 from lbcs_mujoco.policies import make_policy
+from lbcs_mujoco.policies.orca import OrcaPolicy
 from lbcs_mujoco.scenario import load_scenario
+from lbcs_mujoco.scenario.spec import scenario_from_dict
 from lbcs_mujoco.simulation import Simulation
 
 # A car driven into the right wall (tau = 0, xi = 0, weak damping; as in test_mujoco).
@@ -39,28 +45,31 @@ RIDE = make_scenario(swarms=[], workspace={"width": 40, "height": 20},
                      cars=[{"name": "A", "start": [6, 10, 0.0], "target": [30, 10, 0.0],
                             "gains": {"delta": [13.5, 2]}}])
 # Boids without their pair barrier (beta = 0) drawn to their centroid: they overlap.
-HUDDLE = make_scenario(time={"duration": 4, "dt": 0.01, "record_period": 0.1},
-                       swarms=[{"name": "bees", "radius": 0.3, "count": 6, "center": [20, 11],
-                                "spread": 1.0, "seed": 1,
-                                "gains": {"beta": 0.0, "gamma": 2.0}}])
+HUDDLE_SCENE = {"time": {"duration": 4, "dt": 0.01, "record_period": 0.1},
+                "swarms": [{"name": "bees", "radius": 0.3, "count": 6, "center": [20, 11],
+                            "spread": 1.0, "seed": 1, "gains": {"beta": 0.0, "gamma": 2.0}}]}
+HUDDLE = make_scenario(**HUDDLE_SCENE)
 
 
 @pytest.fixture(autouse=True, scope="module")
 def batch_kernels() -> None:
     """The batch's kernels compiled here, so a cold cache does not defer them to a helper."""
-    compile_kernels("dopri5", "periods")
+    compile_kernels("dopri5", "periods", "cbf", "cbf_periods", "orca", "orca_periods")
 
 
 def compiled(scenario):
     return replace(scenario, controller=replace(scenario.controller, engine="compiled"))
 
 
-def run(scenario, steps: int, batched: bool) -> tuple[Simulation, dict]:
+def run(scenario, steps: int, batched: bool, calls: int = 1) -> tuple[Simulation, dict]:
+    """`steps` periods in `calls` calls of `step`, batched or period by period; what they
+    recorded and left."""
     sim = Simulation(compiled(scenario), "mujoco")
     assert sim._batch is not None
     if not batched:
         sim._batch, sim._batch_possible = None, False
-    sim.step(n=steps)
+    for _ in range(calls):
+        sim.step(n=steps // calls)
     assert (sim._batch is not None) == batched  # the reference stepped every period itself
     result = sim.result(compute_reference=False)
     physics, trajectory = sim._physics, result.trajectory
@@ -76,6 +85,9 @@ def run(scenario, steps: int, batched: bool) -> tuple[Simulation, dict]:
         "stop": sim.stop_reason, "steps": sim.steps,
         "collisions": json.dumps(sim.collisions, sort_keys=True, default=str),
         "overlaps": json.dumps(sim.monitor.boid_overlaps, sort_keys=True, default=str),
+        "policy": json.dumps({key: value for key, value in sim.policy.describe().items()
+                              if key != "act"}, sort_keys=True, default=str),
+        "seen_t": getattr(sim.policy, "_seen_t", None),  # orca's last instant
         "gate": None if physics.gate is None else
         (json.dumps(physics.gate.summary()), physics.gate.on.tolist(),
          physics.model.geom_conaffinity.tolist())}
@@ -146,14 +158,14 @@ def named(args: tuple) -> dict:
 
 def test_negative_control_a_command_one_ulp_off_is_seen(monkeypatch):
     _, expected = run(load_scenario(REPO / "scenarios" / "crossing.yaml"), 200, batched=False)
-    real = period_batch.run_periods
+    real = period_batch.KERNELS["periods"]
 
     def nudged(*args):
         bound = named(args)
         bound["sigma_in"] = np.nextafter(bound["sigma_in"], np.inf)  # one ulp up
         return real(*bound.values())
 
-    monkeypatch.setattr(period_batch, "run_periods", nudged)
+    monkeypatch.setitem(period_batch.KERNELS, "periods", nudged)
     _, got = run(load_scenario(REPO / "scenarios" / "crossing.yaml"), 200, batched=True)
     with pytest.raises(AssertionError):
         assert_same(got, expected)
@@ -161,7 +173,7 @@ def test_negative_control_a_command_one_ulp_off_is_seen(monkeypatch):
 
 def test_negative_control_a_lost_lyapunov_fold_is_seen(monkeypatch):
     _, expected = run(load_scenario(REPO / "scenarios" / "crossing.yaml"), 200, batched=False)
-    real = period_batch.run_periods
+    real = period_batch.KERNELS["periods"]
 
     def forgetful(*args):
         trackers = named(args)["trackers"]
@@ -170,7 +182,7 @@ def test_negative_control_a_lost_lyapunov_fold_is_seen(monkeypatch):
         trackers[L_LAST] = before  # the tracker's last L as before the call
         return result
 
-    monkeypatch.setattr(period_batch, "run_periods", forgetful)
+    monkeypatch.setitem(period_batch.KERNELS, "periods", forgetful)
     _, got = run(load_scenario(REPO / "scenarios" / "crossing.yaml"), 200, batched=True)
     with pytest.raises(AssertionError, match="monitor"):
         assert_same(got, expected)
@@ -179,14 +191,14 @@ def test_negative_control_a_lost_lyapunov_fold_is_seen(monkeypatch):
 def test_negative_control_a_batch_that_skips_the_gate_is_seen(monkeypatch):
     scenario = load_scenario(REPO / "scenarios" / "large_swarm.yaml")
     _, expected = run(scenario, 100, batched=False)
-    real = period_batch.run_periods
+    real = period_batch.KERNELS["periods"]
 
     def ungated(*args):
         bound = named(args)
         bound["gated"] = False
         return real(*bound.values())
 
-    monkeypatch.setattr(period_batch, "run_periods", ungated)
+    monkeypatch.setitem(period_batch.KERNELS, "periods", ungated)
     _, got = run(scenario, 100, batched=True)
     with pytest.raises(AssertionError, match="gate"):
         assert_same(got, expected)
@@ -198,13 +210,72 @@ def test_negative_control_a_batch_that_skips_the_gate_is_seen(monkeypatch):
     {"controller": {"params": {"preset": "robust"}}},
     {"controller": {"kind": "apf"}},
     {"controller": {"engine": "numpy"}},
-], ids=["actuation_noise", "barrier_guard", "robust", "apf", "numpy"])
+    {"controller": {"kind": "cbf", "engine": "numpy"}},
+    {"controller": {"kind": "orca", "engine": "numpy"}},
+], ids=["actuation_noise", "barrier_guard", "robust", "apf", "numpy", "cbf_numpy", "orca_numpy"])
 def test_what_is_not_the_plain_loop_is_not_batched(change):
     scenario = make_scenario(**change)
     if "engine" not in change.get("controller", {}):
         scenario = compiled(scenario)
     assert Simulation(scenario, "mujoco")._batch is None
     assert Simulation(compiled(make_scenario()), "mujoco")._batch is not None  # the plain one
+
+
+def crossing_under(kind: str):
+    """The bundled crossing under controller `kind`."""
+    raw = yaml.safe_load((REPO / "scenarios" / "crossing.yaml").read_text(encoding="utf-8"))
+    raw["controller"] = {**raw.get("controller", {}), "kind": kind}
+    return scenario_from_dict(raw, "crossing.yaml")
+
+
+@pytest.mark.parametrize("kind", ["cbf", "orca"])
+@pytest.mark.parametrize("scene", ["crossing", "huddle"])
+def test_a_baselines_batched_periods_are_its_loop_bit_for_bit(kind, scene, outcomes):
+    """cbf and orca decide inside the call (decided_periods.py): the same trajectory, final
+    state, monitor, physics checks and policy counters as their per-period loop; in the
+    huddle the batch ends at the boids' overlap and the periods after it are Python's, the
+    policy going on from the state the batch left in its arrays."""
+    scenario = crossing_under(kind) if scene == "crossing" else \
+        make_scenario(**HUDDLE_SCENE, controller={"kind": kind})
+    steps = 800 if scene == "crossing" else 400
+    sim, batched = run(scenario, steps, batched=True, calls=4)  # each call from the last's
+    assert sim._batch.decision.group == f"{kind}_periods"
+    assert set(outcomes) == ({DONE} if scene == "crossing" else {LOOK})
+    _, reference = run(scenario, steps, batched=False, calls=4)
+    assert_same(batched, reference)
+
+
+def test_negative_control_a_stale_baseline_command_is_seen(monkeypatch):
+    """A cbf batch that hands back the command it started with, not the last decision."""
+    scenario = crossing_under("cbf")
+    _, expected = run(scenario, 200, batched=False, calls=4)
+    real = period_batch.KERNELS["cbf_periods"]
+    names = inspect.signature(decided_periods.run_cbf_periods.py_func).parameters
+
+    def stale(*args):
+        bound = dict(zip(names, args, strict=True))
+        result = real(*args)
+        bound["command"][:] = bound["sigma_in"]
+        return result
+
+    monkeypatch.setitem(period_batch.KERNELS, "cbf_periods", stale)
+    _, got = run(scenario, 200, batched=True, calls=4)
+    with pytest.raises(AssertionError):
+        assert_same(got, expected)
+
+
+def test_negative_control_orcas_state_not_carried_back_is_seen(monkeypatch):
+    """An orca batch whose last instant and near-boid count are not carried back to the
+    policy (its next act from Python would take the wrong interval for the boids' velocity
+    estimate)."""
+    scenario = crossing_under("orca")
+    _, expected = run(scenario, 400, batched=False, calls=4)
+    real = OrcaPolicy.period_decision
+    monkeypatch.setattr(OrcaPolicy, "period_decision",
+                        lambda self: replace(real(self), after=None))
+    _, got = run(scenario, 400, batched=True, calls=4)
+    with pytest.raises(AssertionError):
+        assert_same(got, expected)
 
 
 def test_a_callers_policy_is_not_batched():

@@ -32,6 +32,7 @@ from . import (
     apf,
     cbf,
     chassis,
+    decided_periods,
     gate,
     glue,
     orca,
@@ -115,6 +116,9 @@ KERNEL_GROUPS = {
     # the plain LbCS loop's MuJoCo periods in one call (after core and dopri5, whose code
     # it calls)
     "periods": periods.ENTRY_POINTS,
+    # ... and a baseline's, its decision inside (after its own group, whose code it calls)
+    "cbf_periods": decided_periods.CBF_ENTRY_POINTS,
+    "orca_periods": decided_periods.ORCA_ENTRY_POINTS,
     "ackermann": ackermann.ENTRY_POINTS,  # the ackermann mapping's period
     "cbf": cbf.ENTRY_POINTS,  # the cbf baseline's QP (rows, nominal, bounds, its solver)
     "apf": apf.ENTRY_POINTS,  # the apf baseline's sigma
@@ -126,6 +130,8 @@ ENTRY_POINTS = tuple(entry for group in KERNEL_GROUPS.values() for entry in grou
 # in a helper process (background.py) while this one compiles the rest; the helper compiles
 # the evaluation (the core's first entry) before it, as here, so it caches the same code.
 HELPER_GROUPS = ("rk4", "dopri5")
+# The group each batch of periods calls beside the core and dopri5.
+BATCH_CALLS = {"periods": (), "cbf_periods": ("cbf",), "orca_periods": ("orca",)}
 _compiled: set[str] = set()
 
 # The Evaluation is built without its frozen dataclass __init__ (1.2 us of a ~4 us call):
@@ -170,14 +176,16 @@ def compile_kernels(*groups: str) -> float | None:
 
 def helper_entries(groups: list[str]) -> list[tuple]:
     """What a compile helper compiles for `groups`: for a stepper group the evaluation, then
-    the group's ideal stepper; for the periods group every entry it calls first, in the order
-    a run compiles them (the core, dopri5), then its own."""
+    the group's ideal stepper; for a batch of periods every entry it calls first, in the order
+    a run compiles them (the core, dopri5, a baseline's group: BATCH_CALLS), then its own."""
     entries = [KERNEL_GROUPS["core"][0]]
     for name in groups:
         if name in HELPER_GROUPS:
             entries.append(KERNEL_GROUPS[name][0])
         else:
-            entries += [*KERNEL_GROUPS["core"][1:], *KERNEL_GROUPS["dopri5"], *KERNEL_GROUPS[name]]
+            calls = [entry for group in BATCH_CALLS[name] for entry in KERNEL_GROUPS[group]]
+            entries += [*KERNEL_GROUPS["core"][1:], *KERNEL_GROUPS["dopri5"], *calls,
+                        *KERNEL_GROUPS[name]]
     return list(dict.fromkeys(entries))
 
 

@@ -108,6 +108,95 @@ def _fold_lyapunov(trackers, t, L, dLdt) -> None:
 
 
 @njit(**WITH_GIL)
+def physics_period(floats, ints, tol, stats, mapping, actuators, ctrl, gated, car_reach,
+                   half_length, boid_rb, safety, gate_on, geom_affinity, body_affinity,
+                   gate_geoms, gate_bodies, affinity, gate_counts, layout, collides, substeps,
+                   mocap_pos, mocap_rows, boid_z, qpos, qvel, adr, geometry, theta, max_slip,
+                   max_residual, error_sq, command_sq, trackers, command, t, dt, cars, boids,
+                   period_boids, rows, f, nm, slip, state, moves) -> tuple:
+    """One period's motion under the held `command` (m, 2), from (cars, boids) whose
+    evaluation is in `rows` (its boid law): the chassis mapping, the boids' period, the gate,
+    the physics steps and the readout, the speed tracker's fold at `t` (the period's end),
+    then (cars, boids) the new state and (rows, f, nm) its evaluation. Returns (DONE or why
+    the period did not end, the physics steps taken or the integration's status)."""
+    m, n = cars.shape[0], boids.shape[0]
+    _, vel_at, _, _, _ = row_offsets(n, m)
+    chassis_apply(mapping[0], mapping[1], mapping[2], actuators[0], actuators[1], cars,
+                  command, ctrl)
+    if n > 0:
+        status = boid_period(floats, ints, cars, boids, rows[vel_at:vel_at + n], True, dt,
+                             tol, stats, period_boids)
+        if status != OK:
+            return BOIDS_FAILED, status
+    else:
+        period_boids[:] = boids
+    if gated:
+        count = gate_update(car_reach, half_length, boid_rb, dt, safety, cars, period_boids,
+                            command, rows[vel_at:vel_at + n], gate_on, geom_affinity,
+                            body_affinity, gate_geoms, gate_bodies, affinity)
+        gate_counts[0] += 1
+        gate_counts[1] += count
+        if count > gate_counts[2]:  # Python's max(on_max, count)
+            gate_counts[2] = count
+    taken, outcome = steps_then_read(layout, collides, substeps, mocap_pos, mocap_rows,
+                                     period_boids, boid_z, qpos, qvel, adr, geometry, theta,
+                                     state, slip, max_slip, max_residual, cars, command, dt,
+                                     error_sq, command_sq)
+    if outcome == COLLIDED:
+        return PERIOD_COLLIDED, taken
+    if outcome == NOT_FINITE:
+        return PERIOD_NOT_FINITE, taken
+    largest_moves(cars, state, boids, period_boids, moves)
+    _fold_speeds(trackers, t, moves, dt)
+    cars[:] = state
+    boids[:] = period_boids
+    evaluate_into(floats, ints, cars, boids, rows, f, nm)
+    return DONE, taken
+
+
+@njit(**WITH_GIL)
+def check_period(monitor_params, monitor_scalars, boid_radius, acc, counts, last, trackers,
+                 neighbours, dist, clear, record_t, record_cars, record_boids, record_L,
+                 record_dLdt, record_sigma, record_steer, slip_series, qpos_series, every,
+                 recorded, qpos, cars, boids, rows, nm, slip, steer, command, law_dLdt,
+                 command_dLdt, t, now, total, dLdt_out) -> tuple:
+    """The checks of the state a period ended in (step `now`, time `t`), whose evaluation is
+    in (rows, nm), under the next `command`: the monitor's step, then where the state is
+    valid the Lyapunov tracker's fold of L and `command_dLdt` (dL/dt under the command;
+    `law_dLdt`, the law's, where it is not: `Simulation._observe`'s choice, into dLdt_out[0]),
+    and on a recorded step the record (`run_periods`' docstring). Returns (monitor_step's
+    code, whether Python must look: the state touches or is not valid, unrecorded)."""
+    n = boids.shape[0]
+    code, trackers[WALLS] = monitor_step(monitor_params, monitor_scalars, boid_radius, acc,
+                                         counts, last, cars, boids, nm[:n], nm[n:], rows[1, 0],
+                                         t, trackers[LAST_T], trackers[WALLS], steer, True,
+                                         steer, command)
+    trackers[LAST_T] = t
+    valid = rows[1, 1] > 0 and code & COMMAND_FINITE != 0
+    dLdt = command_dLdt if valid else law_dLdt
+    dLdt_out[0] = dLdt
+    if valid:
+        _fold_lyapunov(trackers, t, rows[0, 0], dLdt)
+    if code & TOUCHING or not valid:
+        return code, True
+    if now % every == 0 or now == total:
+        if n >= 2:
+            nearest = nearest_clearance(boids, boid_radius, neighbours, dist, clear)
+            if nearest < trackers[BOIDS]:  # Python's min, a NaN never taken
+                trackers[BOIDS] = nearest
+        row = recorded[0]
+        record_t[row], record_L[row], record_dLdt[row] = t, rows[0, 0], dLdt
+        record_cars[row] = cars
+        record_boids[row] = boids
+        record_sigma[row] = command
+        record_steer[row] = steer
+        slip_series[row] = slip
+        qpos_series[row] = qpos
+        recorded[0], recorded[1] = row + 1, now
+    return code, False
+
+
+@njit(**WITH_GIL)
 def run_periods(floats, ints, tol, stats, mapping, actuators, ctrl, gated, car_reach,
                 half_length, boid_rb, safety, gate_on, geom_affinity, body_affinity, gate_geoms,
                 gate_bodies, affinity, gate_counts, layout, collides, substeps, mocap_pos,
@@ -120,10 +209,11 @@ def run_periods(floats, ints, tol, stats, mapping, actuators, ctrl, gated, car_r
                 ) -> tuple:
     """Up to `periods` control periods from step `step` at (car_state, boid_pos), whose
     evaluation has the sigma `sigma_in` (the command) and the boid law `vel_in` (module
-    docstring). `mapping` (3, m): effective mass, effective inertia, coriolis; `actuators`
-    (2, m): the drive and steer actuators. With `gated`, contact gating decides after the
-    boids' period which boids collide (gate.gate_update with the gate's arrays; gate_counts =
-    its periods, boids on in all, most on in one).
+    docstring): each `physics_period` under the law's sigma, then `check_period`. `mapping`
+    (3, m): effective mass, effective inertia, coriolis; `actuators` (2, m): the drive and
+    steer actuators. With `gated`, contact gating decides after the boids' period which
+    boids collide (gate.gate_update with the gate's arrays; gate_counts = its periods, boids
+    on in all, most on in one).
 
     Out: `cars`, `boids` the state after the periods run, (`rows`, `f`, `nm`) the evaluation
     there, `slip` and `steer` its readout and steering angle; `period_boids` the boids of an
@@ -142,69 +232,27 @@ def run_periods(floats, ints, tol, stats, mapping, actuators, ctrl, gated, car_r
     rows[vel_at:vel_at + n] = vel_in
     cars[:] = car_state
     boids[:] = boid_pos
-    state = np.empty((m, 5))
-    moves = np.empty(3)
-    em, ei, co = mapping[0], mapping[1], mapping[2]
-    drive, turn = actuators[0], actuators[1]
-    code = 0
+    state, moves, dLdt = np.empty((m, 5)), np.empty(3), np.empty(1)
+    code, taken = 0, substeps
     for done in range(periods):
-        sigma = rows[sigma_at:vel_at]
-        chassis_apply(em, ei, co, drive, turn, cars, sigma, ctrl)
-        if n > 0:
-            status = boid_period(floats, ints, cars, boids, rows[vel_at:vel_at + n], True, dt,
-                                 tol, stats, period_boids)
-            if status != OK:
-                return done, BOIDS_FAILED, status, code
-        else:
-            period_boids[:] = boids
-        if gated:
-            count = gate_update(car_reach, half_length, boid_rb, dt, safety, cars, period_boids,
-                                sigma, rows[vel_at:vel_at + n], gate_on, geom_affinity,
-                                body_affinity, gate_geoms, gate_bodies, affinity)
-            gate_counts[0] += 1
-            gate_counts[1] += count
-            if count > gate_counts[2]:  # Python's max(on_max, count)
-                gate_counts[2] = count
-        taken, outcome = steps_then_read(layout, collides, substeps, mocap_pos, mocap_rows,
-                                         period_boids, boid_z, qpos, qvel, adr, geometry, theta,
-                                         state, slip, max_slip, max_residual, cars, sigma, dt,
-                                         error_sq, command_sq)
-        if outcome == COLLIDED:
-            return done, PERIOD_COLLIDED, taken, code
-        if outcome == NOT_FINITE:
-            return done, PERIOD_NOT_FINITE, taken, code
         t = (step + done + 1) * dt
-        largest_moves(cars, state, boids, period_boids, moves)
-        _fold_speeds(trackers, t, moves, dt)
-        cars[:] = state
-        boids[:] = period_boids
-        evaluate_into(floats, ints, cars, boids, rows, f, nm)
-        sigma = rows[sigma_at:vel_at]
-        code, trackers[WALLS] = monitor_step(monitor_params, monitor_scalars, boid_radius, acc,
-                                             counts, last, cars, boids, nm[:n], nm[n:],
-                                             rows[1, 0], t, trackers[LAST_T], trackers[WALLS],
-                                             steer, True, steer, sigma)
-        trackers[LAST_T] = t
-        valid = rows[1, 1] > 0 and code & COMMAND_FINITE != 0
-        if valid:
-            _fold_lyapunov(trackers, t, rows[0, 0], rows[0, 1])
-        if code & TOUCHING or not valid:
+        outcome, taken = physics_period(
+            floats, ints, tol, stats, mapping, actuators, ctrl, gated, car_reach, half_length,
+            boid_rb, safety, gate_on, geom_affinity, body_affinity, gate_geoms, gate_bodies,
+            affinity, gate_counts, layout, collides, substeps, mocap_pos, mocap_rows, boid_z,
+            qpos, qvel, adr, geometry, theta, max_slip, max_residual, error_sq, command_sq,
+            trackers, rows[sigma_at:vel_at], t, dt, cars, boids, period_boids, rows, f, nm,
+            slip, state, moves)
+        if outcome != DONE:
+            return done, outcome, taken, code
+        code, look = check_period(
+            monitor_params, monitor_scalars, boid_radius, acc, counts, last, trackers,
+            neighbours, dist, clear, record_t, record_cars, record_boids, record_L,
+            record_dLdt, record_sigma, record_steer, slip_series, qpos_series, every,
+            recorded, qpos, cars, boids, rows, nm, slip, steer, rows[sigma_at:vel_at],
+            rows[0, 1], rows[0, 1], t, step + done + 1, total, dLdt)
+        if look:
             return done + 1, LOOK, taken, code
-        now = step + done + 1
-        if now % every == 0 or now == total:
-            if n >= 2:
-                nearest = nearest_clearance(boids, boid_radius, neighbours, dist, clear)
-                if nearest < trackers[BOIDS]:  # Python's min, a NaN never taken
-                    trackers[BOIDS] = nearest
-            row = recorded[0]
-            record_t[row], record_L[row], record_dLdt[row] = t, rows[0, 0], rows[0, 1]
-            record_cars[row] = cars
-            record_boids[row] = boids
-            record_sigma[row] = sigma
-            record_steer[row] = steer
-            slip_series[row] = slip
-            qpos_series[row] = qpos
-            recorded[0], recorded[1] = row + 1, now
     return periods, DONE, substeps, code
 
 
@@ -215,19 +263,20 @@ _LAYOUT = types.Array(types.int64, 1, "C", readonly=True)
 _F8, _I8 = types.float64, types.int64
 _F3 = types.float64[:, :, ::1]
 _RO1, _I4 = types.Array(types.float64, 1, "A", readonly=True), types.int32[::1]
-ENTRY_POINTS = (
-    (run_periods, (
-        _F1, _I1, _F1, _F1,  # floats, ints, tol, stats
-        _F2, _I2, _F1,  # mapping, actuators, ctrl
-        types.boolean, _RO1, _RO1, _RO1, _F8, types.boolean[::1], _I4, _I4, _I1, _I1, _I8,
-        _I1,  # the contact gate: gated, its arrays, affinity, counts
-        _LAYOUT, types.Array(types.boolean, 1, "C", readonly=True), _I8,  # the steps
-        _F2, _LAYOUT, _F8, _F1, _F1,  # mocap_pos, mocap_rows, boid_z, qpos, qvel
-        _I2, _F2, _F1, _F1, _F1, _F2, _F2,  # the readout: adr .. command_sq
-        _F2, _F1, _F1, _F2, _I2, _F2, _F1,  # the monitor: params .. last, trackers
-        _I8, _F1, _F1,  # the clearance sample's neighbours and work
-        _F1, _F3, _F3, _F1, _F1, _F3, _F2, _F2, _F2,  # the recorder's and physics' series
-        _I8, _I1,  # every, recorded
-        _IN2, _IN2, _IN2, _IN2, _I8, _I8, _I8, _F8,  # state, sigma, vel, step, periods, total, dt
-        _F2, _F2, _F2, _F2, _F2, _F2, _F1, _F1)),  # the outputs
-)
+# run_periods' argument types; the batches of a baseline's decision
+# (decided_periods.py) take these, then their own.
+RUN_PERIODS_TYPES = (
+    _F1, _I1, _F1, _F1,  # floats, ints, tol, stats
+    _F2, _I2, _F1,  # mapping, actuators, ctrl
+    types.boolean, _RO1, _RO1, _RO1, _F8, types.boolean[::1], _I4, _I4, _I1, _I1, _I8,
+    _I1,  # the contact gate: gated, its arrays, affinity, counts
+    _LAYOUT, types.Array(types.boolean, 1, "C", readonly=True), _I8,  # the steps
+    _F2, _LAYOUT, _F8, _F1, _F1,  # mocap_pos, mocap_rows, boid_z, qpos, qvel
+    _I2, _F2, _F1, _F1, _F1, _F2, _F2,  # the readout: adr .. command_sq
+    _F2, _F1, _F1, _F2, _I2, _F2, _F1,  # the monitor: params .. last, trackers
+    _I8, _F1, _F1,  # the clearance sample's neighbours and work
+    _F1, _F3, _F3, _F1, _F1, _F3, _F2, _F2, _F2,  # the recorder's and physics' series
+    _I8, _I1,  # every, recorded
+    _IN2, _IN2, _IN2, _IN2, _I8, _I8, _I8, _F8,  # state, sigma, vel, step, periods, total, dt
+    _F2, _F2, _F2, _F2, _F2, _F2, _F1, _F1)  # the outputs
+ENTRY_POINTS = ((run_periods, RUN_PERIODS_TYPES),)

@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 if TYPE_CHECKING:
+    from ..kernels.period_batch import PeriodDecision
     from ..lbcs.field import Controller, Evaluation
 
 
@@ -56,6 +57,11 @@ class Policy(ABC):
     def switches_modes(self) -> bool:
         """Whether `continuous_law` can change from one sample instant to the next."""
         return False
+
+    def period_decision(self) -> PeriodDecision | None:
+        """Its decision as a compiled batch of MuJoCo periods takes it, None where it has
+        none (the lbcs law's batch is the field's own: `Simulation._batchable`)."""
+        return None
 
     def describe(self) -> dict[str, Any]:
         """What the report says about this controller: kind, parameters, counters."""

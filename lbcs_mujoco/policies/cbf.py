@@ -60,7 +60,7 @@ those arrays as they are.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import daqp
 import numpy as np
@@ -70,6 +70,9 @@ from ..scenario.spec import Scenario
 from .base import Policy
 from .clock import ActClock
 from .tracking import BoidVelocityEstimate, TrackingLaw
+
+if TYPE_CHECKING:
+    from ..kernels.period_batch import PeriodDecision
 
 SLACK_QUADRATIC, SLACK_LINEAR = 1e4, 1e3
 SLACK_ACTIVE = 1e-6  # delta above this counts the step as slack-active
@@ -184,6 +187,16 @@ class CbfPolicy(Policy):
         self.clock.reset()
         self._counts[:] = 0
         self._memory[:] = 0.0
+
+    def period_decision(self) -> PeriodDecision | None:
+        """cbf_act's arrays for kernels.decided_periods.run_cbf_periods; None unless the
+        solver is the compiled one."""
+        if self._act is None:
+            return None
+        from ..kernels.period_batch import PeriodDecision
+
+        return PeriodDecision("cbf_periods", (*self._act_head, self.avoid_boids,
+                                              *self._act_tail))
 
     @property
     def solves(self) -> int:

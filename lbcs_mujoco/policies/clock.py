@@ -5,9 +5,10 @@
     self.clock.describe()         # {"calls": ..., "wall_s": ..., "per_call_s": ...}
 
 Under lbcs on the ideal backend the law is integrated at every integrator stage (the simulation's
-continuous law), and on MuJoCo the plain lbcs loop runs several periods per compiled call, its
-evaluations inside (kernels/periods.py), so `act` runs at a few steps only, not once per step,
-and `per_call_s` is not a compute per step; the compare study leaves it out there.
+continuous law), and on MuJoCo the plain lbcs loop, and cbf and orca under the compiled engine,
+run several periods per compiled call, their decisions inside (kernels/periods.py,
+kernels/decided_periods.py), so `act` runs at a few steps only, not once per step, and
+`per_call_s` is not a compute per step; the compare study leaves it out there.
 """
 
 from __future__ import annotations

@@ -41,7 +41,8 @@ realises lags the one RVO2 chose (NH-ORCA would plan with that error bound; this
 
 from __future__ import annotations
 
-from typing import Any
+import math
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyrvo
@@ -50,6 +51,9 @@ from ..scenario.spec import Scenario
 from .base import Policy
 from .clock import ActClock
 from .tracking import BoidVelocityEstimate, TrackingLaw, centre_velocity
+
+if TYPE_CHECKING:
+    from ..kernels.period_batch import PeriodDecision
 
 PASSES = 3  # RVO2 solves per control step (module docstring: 1 - 2^-3 of a boid's avoidance)
 MAX_NEIGHBORS = 32  # nearest agents each car's ORCA considers
@@ -184,6 +188,28 @@ class OrcaPolicy(Policy):
             sim.do_step()
         chosen = [sim.get_agent_velocity(k) for k in range(self.m)]
         return self.law.sigma(car_state, np.array([[v.x, v.y] for v in chosen]))
+
+    def period_decision(self) -> PeriodDecision | None:
+        """orca_step's arrays for kernels.decided_periods.run_orca_periods, with the last
+        instant (NaN for none) and the most near boids carried in a small array; None under
+        the numpy engine."""
+        if not self.compiled:
+            return None
+        from ..kernels.period_batch import PeriodDecision
+
+        carried = np.empty(2)
+
+        def before() -> None:
+            carried[:] = math.nan if self._seen_t is None else self._seen_t, self.max_near
+
+        def after() -> None:
+            self._seen_t = None if math.isnan(carried[0]) else float(carried[0])
+            self.max_near = int(carried[1])
+
+        return PeriodDecision("orca_periods", (self._cars_p, self._near_sq, self._seen,
+                                               self._boid_vel, *self._world, self._agents,
+                                               self.passes, self._near, carried),
+                              before, after)
 
     def _elapsed(self, t: float) -> float:
         """`BoidVelocityEstimate.update`'s case at time t as kernels.orca takes it: t - t_prev
