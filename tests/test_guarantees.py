@@ -14,7 +14,12 @@ from test_baselines import run
 
 from lbcs_mujoco.lbcs.field import Controller
 from lbcs_mujoco.lbcs.options import guard_sigma
-from lbcs_mujoco.policies.escape import SUB_GOALS_PER_CAR, Escape, blocking_cluster
+from lbcs_mujoco.policies.escape import (
+    SUB_GOALS_PER_CAR,
+    Escape,
+    blocking_cluster,
+    on_path,
+)
 from lbcs_mujoco.policies.lbcs import LbcsPolicy
 from lbcs_mujoco.report.summary import build_report
 from lbcs_mujoco.scenario import scenario_from_dict
@@ -430,10 +435,42 @@ def test_blocking_cluster_takes_linked_boids_and_leaves_a_passable_gap() -> None
     apart = [10.0, 8.0 - 1.8 - 0.2 - gap - 0.05]    # a gap just wide enough
     behind = [1.0, 8.0]  # behind the car, a passable gap from the cluster
     positions = np.vstack([boids, [linked, apart, behind]])
-    member = blocking_cluster(positions - car, np.full(len(positions), 0.1), rv[0], 1.5,
-                              ahead, 30.0)
+    radii = np.full(len(positions), 0.1)
+    member = blocking_cluster(positions - car, radii, rv[0], 1.5,
+                              on_path(positions - car, radii, rv[0], 1.5, ahead, 30.0))
     assert member[:len(boids)].all()
     assert member[-3] and not member[-2] and not member[-1]
+
+
+def test_a_stray_of_a_swarm_beside_the_lane_does_not_block_but_a_swarm_on_it_does() -> None:
+    """Car A in a lane between two swarms centred 7 to either side (crowd_1000's lanes):
+    a stray of one of them on the path does not block it (the stray is drawn to its swarm's
+    centroid, off the path); the negative controls: the same boid as a swarm of its own
+    blocks, and so does a swarm centred on the path."""
+    controller = Controller(make_scenario(**TWO_CARS))
+    car = np.array([[5.0, 15, 0, 0.5, 0], [5, 3, 0, 0, 0]])
+    target = np.array([35.0, 15, 0])
+    ring = np.array([[np.cos(a), np.sin(a)] for a in np.linspace(0, 2 * np.pi, 12,
+                                                                 endpoint=False)]) * 2.0
+    north, south = ring + np.array([12.0, 22.0]), ring + np.array([12.0, 8.0])
+    stray = np.array([[10.0, 15.2]])
+    boids = np.vstack([north, south, stray])
+    radii = np.full(len(boids), 0.15)
+
+    def blocked(swarm: np.ndarray) -> bool:
+        escape = Escape(controller, DT, DWELL, np.array([0.2, 0.2]), (40.0, 30.0), radii,
+                        around=1.5, swarm_index=swarm)
+        escape._can_block_at(car)
+        return escape._blocked(0, car, target, boids)
+
+    beside = np.array([0] * 12 + [1] * 12 + [0])  # the stray is the north swarm's
+    assert not blocked(beside)
+    assert blocked(np.array([0] * 12 + [1] * 12 + [2]))  # a lone boid is its own centroid
+    on_it = np.vstack([ring + np.array([12.0, 15.0]), south, stray])
+    escape = Escape(controller, DT, DWELL, np.array([0.2, 0.2]), (40.0, 30.0), radii,
+                    around=1.5, swarm_index=beside)
+    escape._can_block_at(car)
+    assert escape._blocked(0, car, target, on_it)
 
 
 def test_escape_around_passes_an_oncoming_car_on_the_right_and_ignores_a_crossing_one() -> None:

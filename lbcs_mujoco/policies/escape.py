@@ -55,16 +55,19 @@ class Escape:
 
     def __init__(self, controller, dt: float, dwell: float, tolerance: np.ndarray,
                  workspace: tuple[float, float], boid_radius: np.ndarray | None = None,
-                 around: float = 0.0) -> None:
+                 around: float = 0.0, swarm_index: np.ndarray | None = None) -> None:
         """`around` a > 0: a car also leaves on a blocked path, for a sub-goal beside what
-        blocks it, a clear of it (module docstring; `boid_radius` (n,) the boids' radii);
-        0: the held rule alone, with the fixed offset."""
+        blocks it, a clear of it (module docstring; `boid_radius` (n,) the boids' radii,
+        `swarm_index` (n,) their swarms, all one swarm if not given); 0: the held rule alone,
+        with the fixed offset."""
         if around > 0 and boid_radius is None:
             raise ValueError("escape around a cluster needs the boids' radii")
         self.controller, self.dt, self.dwell = controller, dt, dwell
         self.around = around
         self.boid_radius = np.zeros(0) if boid_radius is None \
             else np.asarray(boid_radius, dtype=float)
+        self.swarm_index = np.zeros(len(self.boid_radius), dtype=int) if swarm_index is None \
+            else np.asarray(swarm_index, dtype=int)
         self.dwell_periods = max(1, int(np.ceil(dwell / dt - 1e-9)))
         self.tolerance = np.asarray(tolerance, dtype=float)
         self.hold = HOLD_FRACTION * np.stack([controller.v_max, controller.w_max], axis=1)
@@ -168,8 +171,12 @@ class Escape:
         p, rv = car_state[k, :2], self.rv[k]
         ahead, distance = towards(p, target)
         margin = widen * self.around
-        if path_blocked(boid_pos - p, self.boid_radius, rv, margin, ahead,
-                        min(distance, LOOK_RADII * rv)):
+        look = min(distance, LOOK_RADII * rv)
+        relative = boid_pos - p
+        if len(relative) and np.any(
+                on_path(relative, self.boid_radius, rv, margin, ahead, look)
+                & on_the_path(relative, self.boid_radius, self.swarm_index, rv, margin, ahead,
+                              look)):
             return True
         return self._cars_in_the_way(k, car_state, ahead, distance, margin) is not None
 
@@ -234,13 +241,19 @@ class Escape:
         in_the_way = self._cars_in_the_way(k, car_state, ahead, distance, self.around)
         if in_the_way is not None:
             cars, radii = in_the_way
-            member = blocking_cluster(cars - p, radii, rv, self.around, ahead, distance)
+            relative = cars - p
+            member = blocking_cluster(relative, radii, rv, self.around,
+                                      on_path(relative, radii, rv, self.around, ahead, distance))
             points, _ = self._beside_cluster(k, p, ahead, normal, distance, cars[member],
                                              radii[member])
             self.side[k] = 1.0 if self.failed[k] else -1.0
             return points[self.side[k]]
-        member = blocking_cluster(boid_pos - p, self.boid_radius, rv, self.around, ahead,
-                                  distance)
+        relative = boid_pos - p
+        seeds = on_path(relative, self.boid_radius, rv, self.around, ahead, distance) \
+            & on_the_path(relative, self.boid_radius, self.swarm_index, rv, self.around, ahead,
+                          min(distance, LOOK_RADII * rv)) if len(relative) \
+            else np.zeros(0, dtype=bool)
+        member = blocking_cluster(relative, self.boid_radius, rv, self.around, seeds)
         if not member.any():
             return None
         points, clear = self._beside_cluster(k, p, ahead, normal, distance, boid_pos[member],
@@ -312,15 +325,37 @@ def path_blocked(relative: np.ndarray, radius: np.ndarray, rv: float, margin: fl
                                                 distance).any())
 
 
+def on_the_path(relative: np.ndarray, radius: np.ndarray, swarm: np.ndarray, rv: float,
+                margin: float, ahead: np.ndarray, look: float) -> np.ndarray:
+    """(n,) bool: the boids whose swarm stands on the straight path (docs/math.md, "Leaving
+    equilibria"): the swarm's centroid c_s (`swarm` gives each boid's) within the car's sweep
+    as `on_path` takes a boid of the swarm's largest radius, laterally within
+    rv + max rb_s + margin / 2, and ahead between -R_s and look + rv + R_s (R_s its members'
+    RMS distance from c_s: a swarm whose body reaches the look-ahead). Each boid is drawn to
+    its swarm's centroid (eq. 3), so one on the path of a swarm centred off it is drawn off
+    the path as the car comes; a swarm centred on the path is not."""
+    count = np.maximum(np.bincount(swarm), 1)
+    centroid = np.column_stack([np.bincount(swarm, relative[:, 0]),
+                                np.bincount(swarm, relative[:, 1])]) / count[:, None]
+    spread = np.sqrt(np.bincount(swarm, np.sum((relative - centroid[swarm]) ** 2, axis=1))
+                     / count)
+    largest = np.zeros(len(count))
+    np.maximum.at(largest, swarm, radius)
+    along = centroid @ ahead
+    lateral = centroid @ np.array([-ahead[1], ahead[0]])
+    standing = (along > -spread) & (along < look + rv + spread) \
+        & (np.abs(lateral) < rv + largest + 0.5 * margin)
+    return standing[swarm]
+
+
 def blocking_cluster(relative: np.ndarray, radius: np.ndarray, rv: float, margin: float,
-                     ahead: np.ndarray, distance: float) -> np.ndarray:
-    """(n,) bool: the boids that block a car at the origin of `relative` on its straight
-    path of length `distance` along `ahead`: those `on_path` and every
-    boid linked to them by a gap narrower than the car's disk with `margin` on each side,
-    2 (rv + margin)."""
+                     seeds: np.ndarray) -> np.ndarray:
+    """(n,) bool: the disks (boids, cars) that block a car at the origin of `relative`: the
+    `seeds` (those on its path that block it) and every disk linked to them by a gap narrower
+    than the car's disk with `margin` on each side, 2 (rv + margin)."""
     if not len(relative):
         return np.zeros(0, dtype=bool)
-    member = on_path(relative, radius, rv, margin, ahead, distance)
+    member = seeds.copy()
     gaps = np.hypot(*(relative[:, None, :] - relative[None, :, :]).transpose(2, 0, 1)) \
         - radius[:, None] - radius[None, :]
     linked = gaps < 2.0 * (rv + margin)

@@ -54,7 +54,7 @@ class LbcsPolicy(Policy):
             self.escape = Escape(controller, scenario.dt, options.escape,
                                  scenario.cars.target_tolerance,
                                  (scenario.width, scenario.height), scenario.boids.radius,
-                                 options.escape_around)
+                                 options.escape_around, scenario.boids.swarm_index)
             self.modes = ModeLyapunov(scenario.integration.rtol if rise_tolerance is None
                                       else rise_tolerance)
 
