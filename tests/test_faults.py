@@ -176,9 +176,9 @@ def test_a_study_seed_reseeds_the_fault_noise():
     assert "physics" not in apply_seed(scenario_dict(), 3)  # no faults: nothing added
 
 
-def test_a_noisy_view_outside_the_domain_stops_the_run_and_says_so():
-    """Position noise of 0.5 next to a boid puts the measured car inside the boid's disk:
-    the run stops naming the noise, while the true state is still in the domain."""
+def _run_by_the_rock() -> Simulation:
+    """A car driven past a boid that barely moves, seen with position noise 0.5 (seed 1):
+    the run, to its stop."""
     scenario = make_scenario(**SHORT, swarms=[{"name": "rock", "radius": 0.3,
                                                "positions": [[10.2, 11.3]],
                                                "gains": {"alpha": 1e-6}}],
@@ -187,6 +187,13 @@ def test_a_noisy_view_outside_the_domain_stops_the_run_and_says_so():
     sim = Simulation(scenario, "ode")
     while not sim.done:
         sim.step()
+    return sim
+
+
+def test_a_noisy_view_outside_the_domain_stops_the_run_and_says_so():
+    """Position noise of 0.5 next to a boid puts the measured car inside the boid's disk:
+    the run stops naming the noise, while the true state is still in the domain."""
+    sim = _run_by_the_rock()
     assert sim.stop_reason is not None
     assert sim.stop_reason.startswith("sensor noise put the measured state outside"), \
         sim.stop_reason
@@ -200,14 +207,7 @@ def test_a_stop_on_the_noisy_views_overlap_is_not_a_collision():
     into a parked boid."""
     from lbcs_mujoco.report.outcomes import run_outcome
 
-    scenario = make_scenario(**SHORT, swarms=[{"name": "rock", "radius": 0.3,
-                                               "positions": [[10.2, 11.3]],
-                                               "gains": {"alpha": 1e-6}}],
-                             physics={"faults": {"sensor_noise": {"position": 0.5},
-                                                 "seed": 1}})
-    sim = Simulation(scenario, "ode")
-    while not sim.done:
-        sim.step()
+    sim = _run_by_the_rock()
     term = sim.stop_reason.rpartition(": ")[2]
     assert term.endswith("overlap"), sim.stop_reason
     report = build_report(sim.result())

@@ -21,10 +21,10 @@ mode's L; across a switch the scenario's L may rise: the guarantee is per mode, 
 gives the scenario's L at each switch.
 
 With `around` a > 0 (`controller.params.escape_around`, docs/math.md "Leaving equilibria") a
-car also leaves as soon as its straight path to the target is blocked (`path_blocked`), not
-only once held: by a boid within LOOK_RADII car radii, or by another car coming towards it or
-standing within CAR_LOOK times that. Its sub-goal goes beside what blocks it
-(`blocking_cluster`), `a` clear of the cluster's outermost member, level with its median
+car also leaves as soon as its straight path to the target is blocked, not only once held: by
+a boid `on_path` within LOOK_RADII car radii whose swarm stands on the path (`on_the_path`:
+its centroid in the car's sweep), or by another car coming towards it or standing within
+CAR_LOOK times that. Its sub-goal goes beside what blocks it (`blocking_cluster`), `a` clear of the cluster's outermost member, level with its median
 member along the path, on the right (traffic's rule, so two cars meeting head on pass each
 other): always beside cars, beside boids where the right is clear of them. It returns on
 coming within max(tolerance, rv) of the sub-goal, once held there for `dwell` seconds, or,
@@ -165,9 +165,10 @@ class Escape:
 
     def _blocked(self, k: int, car_state: np.ndarray, target: np.ndarray,
                  boid_pos: np.ndarray, widen: float = 1.0) -> bool:
-        """Whether car k's straight path to `target` is blocked (`path_blocked`, the margin
-        `around` times `widen`): by a boid within LOOK_RADII radii, or by another car that
-        can block it (`_blocking_cars`) within CAR_LOOK times that."""
+        """Whether car k's straight path to `target` is blocked (the margin `around` times
+        `widen`): by a boid `on_path` within LOOK_RADII radii whose swarm stands on the path
+        (`on_the_path`), or by another car that can block it (`_blocking_cars`) within
+        CAR_LOOK times that (`path_blocked`)."""
         p, rv = car_state[k, :2], self.rv[k]
         ahead, distance = towards(p, target)
         margin = widen * self.around
@@ -236,7 +237,8 @@ class Escape:
         path, on the right of the cluster of blocking cars (the left after a missed
         sub-goal); else beside the cluster of boids that blocks it, on the right where that
         point is clear of the cluster (else the left; after a missed sub-goal the other side
-        than the last). None where nothing blocks the path."""
+        than the last). None where nothing blocks the path (no car, no boid of a swarm
+        standing on it: `on_the_path`)."""
         p, rv = car_state[k, :2], self.rv[k]
         in_the_way = self._cars_in_the_way(k, car_state, ahead, distance, self.around)
         if in_the_way is not None:
