@@ -24,11 +24,14 @@ With `around` a > 0 (`controller.params.escape_around`, docs/math.md "Leaving eq
 car also leaves as soon as its straight path to the target is blocked, not only once held: by
 a boid `on_path` within LOOK_RADII car radii whose swarm stands on the path (`on_the_path`:
 its centroid in the car's sweep), or by another car coming towards it or standing within
-CAR_LOOK times that. Its sub-goal goes beside what blocks it (`blocking_cluster`), `a` clear of the cluster's outermost member, level with its median
-member along the path, on the right (traffic's rule, so two cars meeting head on pass each
-other): always beside cars, beside boids where the right is clear of them. It returns on
-coming within max(tolerance, rv) of the sub-goal, once held there for `dwell` seconds, or,
-when it left on a block, once its path is clear with CLEAR_WIDENING times the margin. The
+CAR_LOOK times that. (A stray of a swarm centred beside the path is drawn off it; a car that
+left returns only on a path clear of every boid, whatever its swarm.) Its sub-goal goes
+beside what blocks it (`blocking_cluster`), `a` clear of the cluster's outermost member,
+level with its median member along the path, on the right (traffic's rule, so two cars
+meeting head on pass each other): always beside cars, beside boids where the right is clear
+of them. It returns on coming within max(tolerance, rv) of the sub-goal, once held there for
+`dwell` seconds, or, when it left on a block, once its path is clear with CLEAR_WIDENING
+times the margin. The
 budget is the same, so every car still switches at most 2 SUB_GOALS_PER_CAR times; a
 departure on a block needs no holding, so the 2 floor(t / dwell) bound is the held rule's.
 """
@@ -129,7 +132,8 @@ class Escape:
                 continue
             reached = np.hypot(*(p[k] - self.goal[k, :2])) <= self.reach[k]
             clear = not (reached or timed_out) and self.left_blocked[k] \
-                and not self._blocked(k, car_state, target[k], boid_pos, widen=CLEAR_WIDENING)
+                and not self._blocked(k, car_state, target[k], boid_pos, widen=CLEAR_WIDENING,
+                                      clear=True)
             if reached or timed_out or clear:
                 self.goal[k] = target[k]
                 self.escaping[k] = False
@@ -164,21 +168,24 @@ class Escape:
                 "per_car": per_car, "log": self.log}
 
     def _blocked(self, k: int, car_state: np.ndarray, target: np.ndarray,
-                 boid_pos: np.ndarray, widen: float = 1.0) -> bool:
+                 boid_pos: np.ndarray, widen: float = 1.0, clear: bool = False) -> bool:
         """Whether car k's straight path to `target` is blocked (the margin `around` times
         `widen`): by a boid `on_path` within LOOK_RADII radii whose swarm stands on the path
-        (`on_the_path`), or by another car that can block it (`_blocking_cars`) within
-        CAR_LOOK times that (`path_blocked`)."""
+        (`on_the_path`; with `clear`, the test for returning, by any boid on it), or by
+        another car that can block it (`_blocking_cars`) within CAR_LOOK times that
+        (`path_blocked`)."""
         p, rv = car_state[k, :2], self.rv[k]
         ahead, distance = towards(p, target)
         margin = widen * self.around
         look = min(distance, LOOK_RADII * rv)
         relative = boid_pos - p
-        if len(relative) and np.any(
-                on_path(relative, self.boid_radius, rv, margin, ahead, look)
-                & on_the_path(relative, self.boid_radius, self.swarm_index, rv, margin, ahead,
-                              look)):
-            return True
+        if len(relative):
+            hit = on_path(relative, self.boid_radius, rv, margin, ahead, look)
+            if not clear and hit.any():
+                hit &= on_the_path(relative, self.boid_radius, self.swarm_index, rv, margin,
+                                   ahead, look)
+            if hit.any():
+                return True
         return self._cars_in_the_way(k, car_state, ahead, distance, margin) is not None
 
     def _cars_in_the_way(self, k: int, car_state: np.ndarray, ahead: np.ndarray,
