@@ -445,8 +445,9 @@ def test_blocking_cluster_takes_linked_boids_and_leaves_a_passable_gap() -> None
 def test_a_stray_of_a_swarm_beside_the_lane_does_not_block_but_a_swarm_on_it_does() -> None:
     """Car A in a lane between two swarms centred 7 to either side (crowd_1000's lanes):
     a stray of one of them on the path does not block it (the stray is drawn to its swarm's
-    centroid, off the path); the negative controls: the same boid as a swarm of its own
-    blocks, and so does a swarm centred on the path."""
+    centroid, off the path), though it keeps a car that left from returning; the negative
+    controls: the same boid as a swarm of its own blocks, and so does a swarm centred on the
+    path."""
     controller = Controller(make_scenario(**TWO_CARS))
     car = np.array([[5.0, 15, 0, 0.5, 0], [5, 3, 0, 0, 0]])
     target = np.array([35.0, 15, 0])
@@ -465,6 +466,12 @@ def test_a_stray_of_a_swarm_beside_the_lane_does_not_block_but_a_swarm_on_it_doe
 
     beside = np.array([0] * 12 + [1] * 12 + [0])  # the stray is the north swarm's
     assert not blocked(beside)
+    # ... but a car that left on a block returns only on a path clear of every boid
+    escape = Escape(controller, DT, DWELL, np.array([0.2, 0.2]), (40.0, 30.0), radii,
+                    around=1.5, swarm_index=beside)
+    escape._can_block_at(car)
+    assert escape._blocked(0, car, target, boids, widen=2.0, clear=True)
+    assert not escape._blocked(0, car, target, boids, widen=2.0)
     assert blocked(np.array([0] * 12 + [1] * 12 + [2]))  # a lone boid is its own centroid
     on_it = np.vstack([ring + np.array([12.0, 15.0]), south, stray])
     escape = Escape(controller, DT, DWELL, np.array([0.2, 0.2]), (40.0, 30.0), radii,
