@@ -31,9 +31,9 @@ level with its median member along the path, on the right (traffic's rule, so tw
 meeting head on pass each other): always beside cars, beside boids where the right is clear
 of them. It returns on coming within max(tolerance, rv) of the sub-goal, once held there for
 `dwell` seconds, or, when it left on a block, once its path is clear with CLEAR_WIDENING
-times the margin. The
-budget is the same, so every car still switches at most 2 SUB_GOALS_PER_CAR times; a
-departure on a block needs no holding, so the 2 floor(t / dwell) bound is the held rule's.
+times the margin. The budget is the same, so every car still switches at most
+2 SUB_GOALS_PER_CAR times; a departure on a block needs no holding, so the 2 floor(t / dwell)
+bound is the held rule's.
 """
 
 from __future__ import annotations
