@@ -3,6 +3,7 @@ collision.
 
     kind = run_outcome(report)        # success | collision | diverged | integrator_failure | ...
     term = collision_stop(report["stop"])   # "boid 3 - car A overlap", or None
+    seen = noisy_view_stop(report["stop"])  # the term only the noisy view touched, or None
 """
 
 from __future__ import annotations
@@ -58,5 +59,18 @@ def stopped_on(reason: str) -> str | None:
     touched (see `collision_stop`)."""
     if reason.startswith(NOISY_VIEW_STOP):
         return None
-    term = reason.rpartition(": ")[2]
+    term = _term(reason)
     return term if COLLISION_TERM.search(term) else None
+
+
+def noisy_view_stop(stop: dict | None) -> str | None:
+    """The domain term the noisy view stopped a run on (`boid 7 - car A overlap`), None for
+    any other stop."""
+    if stop is None or not stop["reason"].startswith(NOISY_VIEW_STOP):
+        return None
+    return _term(stop["reason"])
+
+
+def _term(reason: str) -> str:
+    """The domain term a stop reason ends with, after its last ": "."""
+    return reason.rpartition(": ")[2]

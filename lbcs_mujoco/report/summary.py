@@ -35,10 +35,10 @@ import numpy as np
 
 from ..lbcs.options import LbcsOptions
 from ..record.monitor import STANDSTILL_SPEED, STEER_TOLERANCE
-from ..record.run_result import NOISY_VIEW_STOP, RunResult
+from ..record.run_result import RunResult
 from .failure_kinds import classify, describe
 from .numerics import format_numerics, numerics_section
-from .outcomes import collision_stop
+from .outcomes import collision_stop, noisy_view_stop
 
 REPORT_VERSION = 2  # 2: theorem2 judged on L itself, the numerics section
 # The console's line above the claims table: what decides the exit status (cli.cmd_run).
@@ -149,7 +149,7 @@ def claims(result: RunResult, cars: list[dict], boids: dict, collisions: list | 
     found = [_theorem2(lyapunov, mujoco, scenario.steering_limit, _sigma_held_by(result),
                        (result.controller or {}).get("escape"))]
     stopped_on = collision_stop(result.stop)
-    seen = _noisy_view_term(result.stop)
+    seen = noisy_view_stop(result.stop)
     speed = [row["max_speed_ratio"] for row in cars]
     found.append(_claim("bound_i", "|v| < v_max for every car (the speed barrier U_k1)",
                         all(r < 1 for r in speed), f"max |v|/v_max {max(speed):.4f}",
@@ -201,14 +201,6 @@ def claims(result: RunResult, cars: list[dict], boids: dict, collisions: list | 
     if mujoco:
         found.append(_tracks_ideal(scenario, tracking))
     return found
-
-
-def _noisy_view_term(stop: dict | None) -> str | None:
-    """The term the noisy view stopped a run on (`boid 7 - car A overlap`), None for any
-    other stop."""
-    if stop is None or not stop["reason"].startswith(NOISY_VIEW_STOP):
-        return None
-    return stop["reason"].rpartition(": ")[2]
 
 
 def _standstill(cars: np.ndarray) -> tuple[list[float], list[float]]:
