@@ -345,11 +345,13 @@ def test_a_flipped_range_term_fails_the_gradient_check(monkeypatch) -> None:
 # -- the steering limit under a held sigma (MuJoCo) ----------------------------------------------
 
 
-def test_a_held_period_of_the_steering_command_ends_within_the_limit() -> None:
+def test_a_held_period_of_the_steering_command_keeps_within_the_limit() -> None:
     """field.held_steering_command: holding the command over T on the ideal model (v, w
-    linear in time) keeps |w| <= kappa |v| at the end and, where v keeps its sign, at every
-    instant between; a command already inside is unchanged. The negative control, the law's
-    own sigma held, leaves the limit."""
+    linear in time) keeps |w| <= kappa |v| at the end and at every instant between, the
+    periods in which v changes sign among them (a fifth of the cars start within 0.02 of
+    standstill); a command already inside whose v keeps its sign is unchanged. Negative
+    controls: the law's own sigma held leaves the limit, and so does the end's clip alone in
+    the periods where v changes sign."""
     from lbcs_mujoco.lbcs.field import held_steering_command
 
     rng = np.random.default_rng(4)
@@ -357,20 +359,30 @@ def test_a_held_period_of_the_steering_command_ends_within_the_limit() -> None:
     kappa = np.full(n, 0.4)
     cars = np.zeros((n, 5))
     cars[:, 3] = rng.uniform(-1, 1, n)
+    cars[: n // 5, 3] = rng.uniform(-0.02, 0.02, n // 5)
     cars[:, 4] = kappa * np.abs(cars[:, 3]) * rng.uniform(-1, 1, n)  # inside the limit
     sigma = rng.uniform(-3, 3, (n, 2)) * [[1.0, 20.0]]
     held = held_steering_command(cars, sigma, kappa, T)
     assert np.array_equal(held[:, 0], sigma[:, 0])
-    keeps_sign = np.sign(cars[:, 3]) == np.sign(cars[:, 3] + T * sigma[:, 0])
-    for s in np.linspace(0, T, 11):
-        v, w = cars[:, 3] + s * held[:, 0], cars[:, 4] + s * held[:, 1]
-        excess = np.abs(w) - kappa * np.abs(v)
-        assert np.max(excess[keeps_sign]) <= 1e-12
     v1 = cars[:, 3] + T * sigma[:, 0]
-    assert np.max(np.abs(cars[:, 4] + T * held[:, 1]) - kappa * np.abs(v1)) <= 1e-12
-    inside = np.abs(cars[:, 4] + T * sigma[:, 1]) <= kappa * np.abs(v1)
+    reverses = cars[:, 3] * v1 < 0
+    assert reverses.sum() > 300
+    bound = kappa * np.abs(v1)
+    end_only = np.clip(sigma[:, 1], (-bound - cars[:, 4]) / T, (bound - cars[:, 4]) / T)
+
+    def excess(sigma2: np.ndarray) -> np.ndarray:
+        """The largest |w| - kappa |v| over the period, per car."""
+        s = np.linspace(0, T, 201)[:, None]
+        v, w = cars[:, 3] + s * sigma[:, 0], cars[:, 4] + s * sigma2
+        return np.max(np.abs(w) - kappa * np.abs(v), axis=0)
+
+    assert np.max(excess(held[:, 1])) <= 1e-12
+    assert np.max(np.abs(cars[:, 4] + T * held[:, 1]) - bound) <= 1e-12
+    inside = (np.abs(cars[:, 4] + T * sigma[:, 1]) <= bound) & ~reverses
     assert inside.any() and np.array_equal(held[inside], sigma[inside])
-    assert np.max(np.abs(cars[:, 4] + T * sigma[:, 1]) - kappa * np.abs(v1)) > 0.1
+    assert np.max(excess(sigma[:, 1])) > 0.1
+    assert np.max(excess(end_only)[reverses]) > 1e-3
+    assert np.max(excess(end_only)[~reverses]) <= 1e-12
 
 
 @pytest.mark.parametrize("guarded", [True, False], ids=["held-limit", "negative-control"])

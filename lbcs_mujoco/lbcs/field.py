@@ -718,14 +718,18 @@ def project_steering(car_state: np.ndarray, max_curvature: np.ndarray) -> np.nda
 
 def held_steering_command(car_state: np.ndarray, sigma: np.ndarray,
                           max_curvature: np.ndarray, period: float) -> np.ndarray:
-    """A copy of `sigma` (m, 2) whose sigma2 ends a period of length T = `period` held within
-    the steering limit (docs/math.md, "The steering limit under a held sigma"): with
-    v1 = v + T sigma1 and b1 = kappa_max |v1|, sigma2 within [(-b1 - w) / T, (b1 - w) / T], so
-    that w + T sigma2 is within [-b1, b1]. For a car whose v keeps its sign over the period,
-    v and w are linear in time under the held sigma, so |w| <= kappa_max |v| at both ends
-    holds throughout."""
+    """A copy of `sigma` (m, 2) whose sigma2 keeps a period of length T = `period` held within
+    the steering limit (docs/math.md, "The steering limit under a held sigma"). Under the held
+    sigma v and w are linear in time. With v1 = v + T sigma1 and b1 = kappa_max |v1|, sigma2
+    is clipped to [(-b1 - w) / T, (b1 - w) / T], so that w + T sigma2 is within [-b1, b1]:
+    where v keeps its sign, kappa_max |v| is linear too, and |w| <= kappa_max |v| at both ends
+    holds throughout. Where v changes sign inside the period (v v1 < 0), sigma2 is
+    w sigma1 / v before the clip: w then reaches 0 at the instant v does and w / v stays as it
+    was at the start, within the limit throughout if it was at the start."""
     v, w = car_state[:, 3], car_state[:, 4]
-    bound = max_curvature * np.abs(v + period * sigma[:, 0])
+    v1 = v + period * sigma[:, 0]
+    bound = max_curvature * np.abs(v1)
+    asked = np.divide(w * sigma[:, 0], v, out=sigma[:, 1].copy(), where=v * v1 < 0)
     held = sigma.copy()
-    held[:, 1] = np.clip(sigma[:, 1], (-bound - w) / period, (bound - w) / period)
+    held[:, 1] = np.clip(asked, (-bound - w) / period, (bound - w) / period)
     return held
