@@ -35,7 +35,7 @@ from lbcs_mujoco.scenario.spec import scenario_from_dict
 from lbcs_mujoco.simulation import Simulation, prepare_engine
 
 SCENE = Path(__file__).resolve().parent.parent / "scenarios" / "challenge" / "head_on.yaml"
-SECONDS = 12.0  # head_on reaches its limits from 11.2 s: 6 mode switches, 2 event retries
+SECONDS = 18.0  # head_on reaches its limits from 11.2 s under the law, 16.4 s held (on one at 17.8 s)
 STATE_BOUND = 1e-9  # relative, max(1, |x|) (module docstring)
 
 
@@ -128,14 +128,14 @@ def test_claims_move_without_the_limit(runs, monkeypatch) -> None:
 
 
 def rerun_counts(monkeypatch, numpy_stepping: bool) -> list[dict]:
-    """The counts of head_on's first 10.72 s under the preset with escape's held rule alone
-    (it ends with a car on its limit), run, reset and run again in one Simulation."""
+    """The counts of head_on's first 18 s under the preset with escape's held rule alone
+    (it ends with both cars on their limits), run, reset and run again in one Simulation."""
     scenario = robust(escape_around=0.0)
     with monkeypatch.context() as patch:
         if numpy_stepping:
             patch.setattr(kernels, "CompiledAdaptiveIdealStepper",
                           dopri5_steppers.AdaptiveIdealStepper)
-        sim = Simulation(replace(scenario, duration=10.72), "ode")
+        sim = Simulation(replace(scenario, duration=18.0), "ode")
         counts = []
         for _ in range(2):
             while not sim.done:

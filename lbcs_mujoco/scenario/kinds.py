@@ -83,7 +83,7 @@ _LBCS = {
 }
 # The combination measured best on the challenge set (docs/variants.md, which says what of
 # the paper's claims it keeps), with the steering limit that keeps bound ii.
-ROBUST = {"avoid_range": 1.5, "weight_floor": 0.5, "cruise": 0.8, "escape": 3.0,
+ROBUST = {"avoid_range": 1.5, "weight_floor": 0.1, "cruise": 0.8, "escape": 3.0,
           "escape_around": 1.5, "speed_guard": 0.05}
 ROBUST_STEERING = "clip"
 
