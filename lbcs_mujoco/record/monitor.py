@@ -43,9 +43,10 @@ PHYSICS_RISE_RESOLUTION = 1e-6
 
 def pair_clearance(a_xy: np.ndarray, a_r: np.ndarray, b_xy: np.ndarray,
                    b_r: np.ndarray) -> np.ndarray:
-    """(len(a), len(b)) clearances |a_i - b_j| - (r_i + r_j) between disks."""
-    diff = a_xy[:, None, :] - b_xy[None, :, :]
-    return np.sqrt(np.einsum("ijc,ijc->ij", diff, diff)) - (a_r[:, None] + b_r[None, :])
+    """(..., len(a), len(b)) clearances |a_i - b_j| - (r_i + r_j) between disks, over any
+    leading axes the centres (..., len, 2) share (e.g. the samples of a run)."""
+    diff = a_xy[..., :, None, :] - b_xy[..., None, :, :]
+    return np.sqrt(np.einsum("...ijc,...ijc->...ij", diff, diff)) - (a_r[:, None] + b_r[None, :])
 
 
 def wall_clearance(xy: np.ndarray, radius: np.ndarray, width: float, height: float) -> np.ndarray:

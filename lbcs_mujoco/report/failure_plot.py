@@ -49,12 +49,13 @@ def failed_cars(scenario: Scenario, trajectory: Trajectory,
     while last > 0 and not np.all(np.isfinite(trajectory.cars[last, :, :2])):
         last -= 1
     found = [(k, last) for k, car in enumerate(report["cars"]) if not car["reached"]]
-    values = clearances(scenario, trajectory)
-    closest = np.minimum(np.minimum(values["boids"], values["cars"]), values["walls"])
-    for k, car in enumerate(report["cars"]):
-        touched = any(car[key] is not None and car[key] <= 0 for key in
-                      ("min_clearance_boids", "min_clearance_cars", "min_clearance_walls"))
-        if touched and car["reached"]:
+    touched = [k for k, car in enumerate(report["cars"]) if car["reached"] and any(
+        car[key] is not None and car[key] <= 0 for key in
+        ("min_clearance_boids", "min_clearance_cars", "min_clearance_walls"))]
+    if touched:
+        values = clearances(scenario, trajectory)
+        closest = np.minimum(np.minimum(values["boids"], values["cars"]), values["walls"])
+        for k in touched:
             series = np.where(np.isfinite(closest[:, k]), closest[:, k], np.inf)
             found.append((k, int(np.argmin(series))))
     return found[:MAX_ROWS]

@@ -45,6 +45,7 @@ PLOT_NAMES = ("topview.png", "lyapunov.png", "bounds.png", "clearance.png")
 TRACKING_NAME = "tracking.png"
 INSTANTS = (0.0, 0.2, 0.8, 1.0)  # fractions of the duration (the paper: t = 0, 100, 400, 500)
 DPI = 120
+CLEARANCE_CHUNK = 256  # samples per vectorised pass of `clearances` (bounded memory)
 CAPTIONS = {
     "topview.png": "Top view at 0, 20, 80 and 100 % of the run: paths (travelled solid, still "
                    "to come faint), start (o), target (star, heading arrow, tolerance circle), "
@@ -86,7 +87,8 @@ def write_plots(scenario: Scenario, trajectory: Trajectory, extra: dict[str, np.
 
 
 def clearances(scenario: Scenario, trajectory: Trajectory) -> dict[str, np.ndarray]:
-    """(T, m) car-boid, car-car and car-wall clearances at the samples (inf where none)."""
+    """(T, m) car-boid, car-car and car-wall clearances at the samples (inf where none),
+    CLEARANCE_CHUNK samples at a time."""
     cars, boids = scenario.cars, scenario.boids
     p = trajectory.cars[:, :, :2]
     T, m = p.shape[:2]
@@ -95,13 +97,14 @@ def clearances(scenario: Scenario, trajectory: Trajectory) -> dict[str, np.ndarr
     to_boids = np.full((T, m), np.inf)
     to_cars = np.full((T, m), np.inf)
     other = ~np.eye(m, dtype=bool)
-    for i in range(T):
+    for start in range(0, T, CLEARANCE_CHUNK):
+        at = slice(start, start + CLEARANCE_CHUNK)
         if boids.count:
-            to_boids[i] = pair_clearance(p[i], cars.radius, trajectory.boids[i],
-                                         boids.radius).min(axis=1)
+            to_boids[at] = pair_clearance(p[at], cars.radius, trajectory.boids[at],
+                                          boids.radius).min(axis=2)
         if m > 1:
-            cc = pair_clearance(p[i], cars.radius, p[i], cars.radius)
-            to_cars[i] = np.where(other, cc, np.inf).min(axis=1)
+            cc = pair_clearance(p[at], cars.radius, p[at], cars.radius)
+            to_cars[at] = np.where(other, cc, np.inf).min(axis=2)
     return {"boids": to_boids, "cars": to_cars, "walls": walls}
 
 
