@@ -367,9 +367,9 @@ class Simulation:
     def _evaluate(self, ev: Evaluation | None,
                   owner: Controller | None = None) -> tuple[Evaluation, np.ndarray]:
         """(LbCS evaluation, the command) at the current state: the controller's sigma
-        (`_law_command`), which under `steering_limit: clip` on MuJoCo without a delay ends its
-        held period within the steering limit (field.held_steering_command, at the state the
-        controller sees): there the car is not the steering-limited model."""
+        (`_law_command`), which under `steering_limit: clip` on MuJoCo without a delay keeps
+        its held period within the steering limit (field.held_steering_command, at the state
+        the controller sees): there the car is not the steering-limited model."""
         ev, sigma = self._law_command(ev, owner)
         if self._held_curvature is None:
             return ev, sigma
