@@ -209,12 +209,13 @@ def _page(result: RunResult, report: dict, out: OutputDir, page: RunPage | None)
 
 def _render(scenario: Scenario, result: RunResult, out: OutputDir, options: RunOptions,
             should_stop: StopCheck | None) -> dict:
-    from .report.video import RenderInterrupted, VideoOptions, render_video
+    from .report.parallel_video import render_run_video
+    from .report.video import RenderInterrupted, VideoOptions
 
     video = options.video_options or VideoOptions(progress=options.progress)
     path = out.file(f"{scenario.name}.mp4")
     try:
-        return render_video(scenario, result.trajectory, result.extra_arrays, path, video,
-                            should_stop=should_stop)
+        return render_run_video(scenario, result.trajectory, result.extra_arrays, path, video,
+                                should_stop=should_stop)
     except RenderInterrupted as stopped:
         return {"file": None, "stopped": str(stopped)}

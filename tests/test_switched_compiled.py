@@ -35,7 +35,7 @@ from lbcs_mujoco.scenario.spec import scenario_from_dict
 from lbcs_mujoco.simulation import Simulation, prepare_engine
 
 SCENE = Path(__file__).resolve().parent.parent / "scenarios" / "challenge" / "head_on.yaml"
-SECONDS = 18.0  # head_on reaches its limits from 11.2 s under the law, 16.4 s held (on one at 17.8 s)
+SECONDS = 18.0  # head_on reaches its limits from 11.2 s under the law, 16.4 s held
 STATE_BOUND = 1e-9  # relative, max(1, |x|) (module docstring)
 
 

@@ -31,6 +31,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
@@ -95,6 +96,7 @@ class VideoOptions:
     camera: str = "top"
     quality: str = DEFAULT_QUALITY
     progress: bool = True
+    workers: int | None = None  # processes rendering it; None: parallel_video's rule
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.fps) and 1 <= self.fps <= 240):
@@ -110,6 +112,8 @@ class VideoOptions:
                              f"{width}x{height}")
         if self.camera not in CAMERAS:
             raise ValueError(f"camera must be one of {', '.join(CAMERAS)}, got {self.camera!r}")
+        if self.workers is not None and self.workers < 1:
+            raise ValueError(f"workers must be >= 1, got {self.workers!r}")
         if self.quality not in QUALITIES:
             raise ValueError(f"quality must be one of {', '.join(QUALITIES)}, "
                              f"got {self.quality!r}")
@@ -163,16 +167,15 @@ def coarsen_floor_grid(model: mujoco.MjModel) -> None:
 def render_video(scenario: Scenario, trajectory: Trajectory, extra: dict[str, np.ndarray],
                  path: str | Path, options: VideoOptions,
                  should_stop: Callable[[], str | None] | None = None) -> dict:
-    """Render `trajectory` to the MP4 `path` (atomically); returns what was rendered.
+    """Render `trajectory` to the MP4 `path` (atomically) in this process; returns what was
+    rendered (`video_info`). `parallel_video.render_run_video` splits it over processes.
 
     Raises RenderInterrupted (nothing written) when `should_stop()` returns a reason.
     """
     import mediapy
 
     configure_ffmpeg()
-    speed = options.speed if options.speed is not None else default_speed(scenario.duration)
-    times = frame_times(float(trajectory.t[-1]), options.fps, speed)
-    samples = nearest_samples(trajectory.t, times)
+    speed, times, samples = frame_plan(scenario, trajectory, options)
     width, height = options.size
     start = time.perf_counter()
     render_s = 0.0
@@ -184,29 +187,57 @@ def render_video(scenario: Scenario, trajectory: Trajectory, extra: dict[str, np
                                   **writer_options(width, height)) as writer,
               progress_bar(len(times), f"render {scenario.name}", enabled=options.progress,
                            unit="frame", every=1) as advance):
-            for frame_index, (t_frame, sample) in enumerate(zip(times, samples, strict=True)):
-                if should_stop is not None and (reason := should_stop()):
-                    raise RenderInterrupted(f"rendering stopped at frame {frame_index}: {reason}")
-                tick = time.perf_counter()
-                image = frames.frame(int(sample), float(t_frame), frame_index)
-                render_s += time.perf_counter() - tick
-                writer.add_image(image)
-                advance(frame_index + 1)
+            render_s = render_frames(frames, writer, times, samples, 0, len(times),
+                                     should_stop, advance)
 
     atomic_write_file(path, write)
-    wall = time.perf_counter() - start
+    return video_info(path, options, speed, len(times), time.perf_counter() - start, render_s)
+
+
+def frame_plan(scenario: Scenario, trajectory: Trajectory,
+               options: VideoOptions) -> tuple[float, np.ndarray, np.ndarray]:
+    """(speed, the frame times, the recorded sample nearest to each)."""
+    speed = options.speed if options.speed is not None else default_speed(scenario.duration)
+    times = frame_times(float(trajectory.t[-1]), options.fps, speed)
+    return speed, times, nearest_samples(trajectory.t, times)
+
+
+def render_frames(frames: FrameRenderer, writer: Any, times: np.ndarray, samples: np.ndarray,
+                  first: int, last: int, should_stop: Callable[[], str | None] | None,
+                  on_frame: Callable[[int], None]) -> float:
+    """Frames first..last-1 of the plan into `writer` (`add_image`), `on_frame(count)` after
+    each; the seconds spent making them (encoding excluded). A chase camera is first brought
+    to where frames 0..first-1 leave it (`FrameRenderer.follow`). Raises RenderInterrupted
+    when `should_stop()` gives a reason."""
+    for frame_index in range(first):
+        frames.follow(int(samples[frame_index]), frame_index)
+    render_s = 0.0
+    for frame_index in range(first, last):
+        if should_stop is not None and (reason := should_stop()):
+            raise RenderInterrupted(f"rendering stopped at frame {frame_index}: {reason}")
+        tick = time.perf_counter()
+        image = frames.frame(int(samples[frame_index]), float(times[frame_index]), frame_index)
+        render_s += time.perf_counter() - tick
+        writer.add_image(image)
+        on_frame(frame_index - first + 1)
+    return render_s
+
+
+def video_info(path: str | Path, options: VideoOptions, speed: float, count: int, wall: float,
+               render_s: float) -> dict:
+    """What was rendered: the report's `outputs.video`."""
     return {
         "file": Path(path).name,
-        "frames": len(times),
+        "frames": count,
         "fps": options.fps,
         "speed": speed,
-        "video_s": len(times) / options.fps,
-        "size": [width, height],
+        "video_s": count / options.fps,
+        "size": list(options.size),
         "camera": options.camera,
         "quality": options.quality,
         "wall_s": wall,
-        "per_frame_s": wall / len(times),
-        "render_per_frame_s": render_s / len(times),
+        "per_frame_s": wall / count,
+        "render_per_frame_s": render_s / count,
     }
 
 
@@ -317,18 +348,23 @@ class FrameRenderer:
             cam.lookat[:] = [sc.width / 2, sc.height / 2, 0.0]
             cam.distance, cam.azimuth, cam.elevation = 1.15 * fit, 60.0, -50.0
         else:  # chase the first car from behind, heading smoothed over ~1 s of video
-            x, y, theta = self.trajectory.cars[sample, 0, :3]
-            target = math.degrees(theta)
-            if self._chase_azimuth is None or frame_index == 0:
-                self._chase_azimuth = target
-            else:
-                gain = 1.0 - math.exp(-1.0 / self.options.fps)
-                delta = (target - self._chase_azimuth + 180.0) % 360.0 - 180.0
-                self._chase_azimuth += gain * delta
+            self.follow(sample, frame_index)
+            x, y = self.trajectory.cars[sample, 0, :2]
             size = float(self.scenario.cars.length[0])
             cam.lookat[:] = [x, y, 0.3]
             cam.distance = max(6.0, 8.0 * size)
             cam.azimuth, cam.elevation = self._chase_azimuth, -25.0
+
+    def follow(self, sample: int, frame_index: int) -> None:
+        """The chase camera's azimuth after frame `frame_index` (of sample `sample`): the first
+        car's heading, smoothed with gain 1 - exp(-1 / fps) per frame; frame 0 starts on it."""
+        target = math.degrees(self.trajectory.cars[sample, 0, 2])
+        if self._chase_azimuth is None or frame_index == 0:
+            self._chase_azimuth = target
+        else:
+            gain = 1.0 - math.exp(-1.0 / self.options.fps)
+            delta = (target - self._chase_azimuth + 180.0) % 360.0 - 180.0
+            self._chase_azimuth += gain * delta
 
     # -- overlays ----------------------------------------------------------------------------
 
