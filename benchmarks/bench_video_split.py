@@ -11,7 +11,6 @@ their ratio two / one.
 
 from __future__ import annotations
 
-import json
 import os
 import statistics
 import sys

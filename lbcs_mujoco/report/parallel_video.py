@@ -9,9 +9,10 @@ brings a chase camera to where the first half leaves it, `video.render_frames`);
 encoding differs, the second segment starting on a key frame of its own. One process renders
 it all (`video.render_video`) where the machine has one core, where the video has fewer than
 SPLIT_MIN_FRAMES frames (a second process costs 1-2 s to start: imports, the scene, its GL
-context), or where `VideoOptions.workers` is 1. If the second process fails (it could not
-start, or its GL context could not be made), this process renders its half too. A stop
-(`should_stop`) ends the second process and writes nothing.
+context), where `VideoOptions.workers` is 1, or inside a daemonic process (which may not
+start one). If the second process fails (its GL context could not be made, it died), this
+process renders its half too. A stop (`should_stop`) ends the second process and writes
+nothing.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ import subprocess
 import tempfile
 import time
 from collections.abc import Callable
-from multiprocessing import get_context
+from multiprocessing import current_process, get_context
 from pathlib import Path
 from typing import Any
 
@@ -49,7 +50,10 @@ POLL_S = 0.1  # how often the wait for the second process looks at its messages 
 
 
 def workers_for(options: VideoOptions, frames: int) -> int:
-    """How many processes render a video of `frames` frames (module docstring)."""
+    """How many processes render a video of `frames` frames (module docstring); one inside a
+    daemonic process, which may not start another."""
+    if current_process().daemon:
+        return 1
     if options.workers is not None:
         return min(options.workers, 2)
     return 2 if (os.cpu_count() or 1) >= 2 and frames >= SPLIT_MIN_FRAMES else 1
