@@ -193,7 +193,7 @@ class _Tally:
 
 def _join_segments(segments: list[Path], out: Path, folder: Path) -> None:
     """The segments one after the other into the MP4 `out`, streams copied, fast start."""
-    listing = folder / "segments.txt"
+    listing = folder / "segments"  # the concat demuxer's list
     listing.write_text("".join(f"file '{segment}'\n" for segment in segments),
                        encoding="utf-8")
     subprocess.run([configure_ffmpeg(), "-v", "error", "-y", "-f", "concat", "-safe", "0",
