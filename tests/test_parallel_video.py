@@ -151,3 +151,38 @@ def test_the_rule_for_how_many_processes(monkeypatch) -> None:
     assert workers_for(options(workers=2), many) == 1
     with pytest.raises(ValueError):
         options(workers=0)
+
+
+UNGUARDED = """
+from lbcs_mujoco.scenario.spec import scenario_from_dict
+from lbcs_mujoco.pipeline import simulate
+from lbcs_mujoco.report.parallel_video import render_run_video
+from lbcs_mujoco.report.video import VideoOptions
+raw = {raw!r}
+scenario = scenario_from_dict(raw, "t.yaml")
+trajectory = simulate(scenario, "ode").trajectory
+info = render_run_video(scenario, trajectory, {{}}, {path!r},
+                        VideoOptions(size=(160, 120), fps=10, speed=1.0, progress=False,
+                                     workers=2))
+print("processes", info["processes"], "frames", info["frames"])
+"""
+
+
+def test_a_script_without_a_main_guard_still_gets_its_video(tmp_path) -> None:
+    """A user's script with no `if __name__ == "__main__"`: the spawned process re-runs it
+    on import and dies starting its own second process; this one must not hang (the run's
+    arrays go through a file, so nothing large waits in the start pipe) and renders the
+    second half itself. With the arrays in the start message instead (checked by hand) the
+    script hangs past this timeout."""
+    import subprocess
+    import sys
+
+    script = tmp_path / "script.py"
+    raw = scenario_dict(time={"duration": 8, "dt": 0.01})
+    script.write_text(UNGUARDED.format(raw=raw, path=str(tmp_path / "x.mp4")),
+                      encoding="utf-8")
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                          timeout=180, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert "processes 1 frames 81" in done.stdout
+    assert decoded(tmp_path / "x.mp4").shape[0] == 81

@@ -12,12 +12,15 @@ SPLIT_MIN_FRAMES frames (a second process costs 1-2 s to start: imports, the sce
 context), where `VideoOptions.workers` is 1, or inside a daemonic process (which may not
 start one). If the second process fails (its GL context could not be made, it died), this
 process renders its half too. A stop (`should_stop`) ends the second process and writes
-nothing.
+nothing. The run's arrays reach the second process through a file in the segments' folder:
+a spawned process that died before reading a large start message would leave this one
+blocked writing it.
 """
 
 from __future__ import annotations
 
 import os
+import pickle
 import queue
 import subprocess
 import tempfile
@@ -81,11 +84,14 @@ def render_run_video(scenario: Scenario, trajectory: Trajectory, extra: dict[str
         nonlocal render_s, processes
         with tempfile.TemporaryDirectory(prefix=".segments.", dir=tmp.parent) as folder:
             first, second = Path(folder) / "first.mp4", Path(folder) / "second.mp4"
+            job = Path(folder) / "job.pickle"  # the run's arrays: a file, not the start pipe
+            with job.open("wb") as stream:
+                pickle.dump((scenario, trajectory, extra, options), stream,
+                            protocol=pickle.HIGHEST_PROTOCOL)
             context = get_context("spawn")
             messages = context.Queue()
-            helper = context.Process(
-                target=_render_segment, daemon=True,
-                args=(messages, scenario, trajectory, extra, options, half, str(second)))
+            helper = context.Process(target=_render_segment, daemon=True,
+                                     args=(messages, str(job), half, str(second)))
             helper.start()
             try:
                 with progress_bar(len(times), f"render {scenario.name}",
@@ -114,12 +120,13 @@ def render_run_video(scenario: Scenario, trajectory: Trajectory, extra: dict[str
     return {**info, "processes": processes}
 
 
-def _render_segment(messages: Any, scenario: Scenario, trajectory: Trajectory,
-                    extra: dict[str, np.ndarray], options: VideoOptions, first: int,
-                    path: str) -> None:
-    """The second process: frames `first`.. into the segment `path`; a ("frame", 1) message
-    per frame, then ("done", seconds rendering) or ("failed", why)."""
+def _render_segment(messages: Any, job: str, first: int, path: str) -> None:
+    """The second process: frames `first`.. of the run pickled in `job` (scenario,
+    trajectory, extra arrays, options) into the segment `path`; a ("frame", 1) message per
+    frame, then ("done", seconds rendering) or ("failed", why)."""
     try:
+        with open(job, "rb") as stream:
+            scenario, trajectory, extra, options = pickle.load(stream)
         _, times, samples = frame_plan(scenario, trajectory, options)
         seconds = _render_half(scenario, trajectory, extra, options, times, samples, first,
                                Path(path), None, lambda count: messages.put(("frame", 1)))
