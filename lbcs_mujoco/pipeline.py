@@ -86,8 +86,9 @@ def simulate(scenario: Scenario, backend: str, *, on_step: Progress | None = Non
     """Drive a Simulation of `scenario` on `backend` to its end; never raises on divergence
     or interrupt (the result's `stop` says). `on_step(steps)` follows progress; a reason from
     `should_stop()` interrupts. On MuJoCo, `reference` is the ode run for the tracking error
-    (computed here when None, unless `with_reference` is False). The kernels are compiled
-    here before the reference's process starts, which then loads them from the cache."""
+    (computed here when None, unless `with_reference` is False; here too when its process
+    died). The kernels are compiled here before the reference's process starts, which then
+    loads them from the cache."""
     prepare_engine(scenario)
     pending = _start_reference(scenario) if backend == "mujoco" and reference is None \
         and with_reference else None
@@ -100,10 +101,12 @@ def simulate(scenario: Scenario, backend: str, *, on_step: Progress | None = Non
         sim.step(n=STEPS_PER_STOP_CHECK if should_stop else STEPS_PER_CALL)
         if on_step:
             on_step(sim.steps)
+    died = False
     if pending is not None:
-        reference = _finish_reference(pending, interrupted=sim.stop_reason is not None
-                                      and sim.stop_reason.startswith("interrupted by"))
-    return sim.result(reference=reference, compute_reference=with_reference and pending is None)
+        reference, died = _finish_reference(pending, interrupted=sim.stop_reason is not None
+                                            and sim.stop_reason.startswith("interrupted by"))
+    return sim.result(reference=reference,
+                      compute_reference=with_reference and (pending is None or died))
 
 
 def run_backend(scenario: Scenario, backend: str, *, progress: bool = False,
@@ -127,15 +130,19 @@ def _start_reference(scenario: Scenario) -> Future | None:
     return future
 
 
-def _finish_reference(pending: Future, interrupted: bool) -> RunResult | None:
-    """The ode reference run; None if it could not be had (interrupted run, dead worker)."""
+def _finish_reference(pending: Future, interrupted: bool) -> tuple[RunResult | None, bool]:
+    """(the ode reference run or None, whether its process died): None after an interrupted
+    run or an interrupt while waiting, or when the process died (e.g. a script without a main
+    guard, which the spawned process re-runs and fails in; the caller then computes it)."""
     if interrupted:
         pending.cancel()
-        return None
+        return None, False
     try:
-        return pending.result()
-    except (BrokenProcessPool, OSError, KeyboardInterrupt):
-        return None
+        return pending.result(), False
+    except BrokenProcessPool:
+        return None, True
+    except (OSError, KeyboardInterrupt):
+        return None, False
 
 
 def run_scenario(scenario: Scenario, out: OutputDir, options: RunOptions,
