@@ -178,15 +178,21 @@ class Escape:
         ahead, distance = towards(p, target)
         margin = widen * self.around
         look = min(distance, LOOK_RADII * rv)
-        relative = boid_pos - p
-        if len(relative):
-            hit = on_path(relative, self.boid_radius, rv, margin, ahead, look)
-            if not clear and hit.any():
-                hit &= on_the_path(relative, self.boid_radius, self.swarm_index, rv, margin,
-                                   ahead, look)
-            if hit.any():
-                return True
+        if self._boids_in_the_way(boid_pos - p, rv, margin, ahead, look, look,
+                                  any_swarm=clear).any():
+            return True
         return self._cars_in_the_way(k, car_state, ahead, distance, margin) is not None
+
+    def _boids_in_the_way(self, relative: np.ndarray, rv: float, margin: float,
+                          ahead: np.ndarray, length: float, look: float,
+                          any_swarm: bool = False) -> np.ndarray:
+        """(n,) bool: the boids `on_path` within `length` whose swarm stands on the path
+        within `look` (`on_the_path`); with `any_swarm`, every boid on the path."""
+        hit = on_path(relative, self.boid_radius, rv, margin, ahead, length)
+        if not any_swarm and hit.any():
+            hit &= on_the_path(relative, self.boid_radius, self.swarm_index, rv, margin, ahead,
+                               look)
+        return hit
 
     def _cars_in_the_way(self, k: int, car_state: np.ndarray, ahead: np.ndarray,
                          distance: float, margin: float
@@ -258,10 +264,8 @@ class Escape:
             self.side[k] = 1.0 if self.failed[k] else -1.0
             return points[self.side[k]]
         relative = boid_pos - p
-        seeds = on_path(relative, self.boid_radius, rv, self.around, ahead, distance) \
-            & on_the_path(relative, self.boid_radius, self.swarm_index, rv, self.around, ahead,
-                          min(distance, LOOK_RADII * rv)) if len(relative) \
-            else np.zeros(0, dtype=bool)
+        seeds = self._boids_in_the_way(relative, rv, self.around, ahead, distance,
+                                       min(distance, LOOK_RADII * rv))
         member = blocking_cluster(relative, self.boid_radius, rv, self.around, seeds)
         if not member.any():
             return None
