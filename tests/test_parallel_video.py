@@ -113,7 +113,7 @@ def test_a_second_process_that_ends_leaves_its_half_here(run, tmp_path, monkeypa
     """The second process ends without rendering or a message: this process renders its half
     too, and the file has every frame."""
     scenario, trajectory = run
-    monkeypatch.setattr(parallel_video, "_render_segment", ends_at_once)
+    monkeypatch.setattr(parallel_video, "_second_half", ends_at_once)
     info = render_run_video(scenario, trajectory, {}, tmp_path / "x.mp4", options(workers=2))
     assert info["processes"] == 1
     assert decoded(tmp_path / "x.mp4").shape[0] == 81

@@ -38,14 +38,12 @@ from ..progress import progress_bar
 from ..record.trajectory import Trajectory
 from ..scenario.spec import Scenario
 from .video import (
-    FrameRenderer,
     RenderInterrupted,
     VideoOptions,
     frame_plan,
-    render_frames,
+    render_segment,
     render_video,
     video_info,
-    writer_options,
 )
 
 SPLIT_MIN_FRAMES = 150
@@ -71,10 +69,6 @@ def render_run_video(scenario: Scenario, trajectory: Trajectory, extra: dict[str
     if workers_for(options, len(times)) < 2:
         return {**render_video(scenario, trajectory, extra, path, options, should_stop),
                 "processes": 1}
-    import mediapy
-
-    configure_ffmpeg()
-    width, height = options.size
     half = len(times) // 2
     start = time.perf_counter()
     render_s = 0.0
@@ -90,23 +84,22 @@ def render_run_video(scenario: Scenario, trajectory: Trajectory, extra: dict[str
                             protocol=pickle.HIGHEST_PROTOCOL)
             context = get_context("spawn")
             messages = context.Queue()
-            helper = context.Process(target=_render_segment, daemon=True,
+            helper = context.Process(target=_second_half, daemon=True,
                                      args=(messages, str(job), half, str(second)))
             helper.start()
             try:
                 with progress_bar(len(times), f"render {scenario.name}",
                                   enabled=options.progress, unit="frame", every=1) as advance:
                     tally = _Tally(advance, messages)
-                    with (FrameRenderer(scenario, trajectory, extra, options) as frames,
-                          mediapy.VideoWriter(first, shape=(height, width), fps=options.fps,
-                                              **writer_options(width, height)) as writer):
-                        render_s = render_frames(frames, writer, times, samples, 0, half,
-                                                 should_stop, tally.mine)
+                    render_s = render_segment(scenario, trajectory, extra, options, times,
+                                              samples, 0, half, first, should_stop,
+                                              tally.mine)
                     outcome = tally.wait(helper, should_stop)
                 if outcome is None:  # the second process failed: its half here
                     processes = 1
-                    render_s += _render_half(scenario, trajectory, extra, options, times,
-                                             samples, half, second, should_stop)
+                    render_s += render_segment(scenario, trajectory, extra, options, times,
+                                               samples, half, len(times), second, should_stop,
+                                               lambda count: None)
                 else:
                     render_s += outcome
             finally:
@@ -120,7 +113,7 @@ def render_run_video(scenario: Scenario, trajectory: Trajectory, extra: dict[str
     return {**info, "processes": processes}
 
 
-def _render_segment(messages: Any, job: str, first: int, path: str) -> None:
+def _second_half(messages: Any, job: str, first: int, path: str) -> None:
     """The second process: frames `first`.. of the run pickled in `job` (scenario,
     trajectory, extra arrays, options) into the segment `path`; a ("frame", 1) message per
     frame, then ("done", seconds rendering) or ("failed", why)."""
@@ -128,28 +121,13 @@ def _render_segment(messages: Any, job: str, first: int, path: str) -> None:
         with open(job, "rb") as stream:
             scenario, trajectory, extra, options = pickle.load(stream)
         _, times, samples = frame_plan(scenario, trajectory, options)
-        seconds = _render_half(scenario, trajectory, extra, options, times, samples, first,
-                               Path(path), None, lambda count: messages.put(("frame", 1)))
+        seconds = render_segment(scenario, trajectory, extra, options, times, samples, first,
+                                 len(times), path, None,
+                                 lambda count: messages.put(("frame", 1)))
     except Exception as err:  # reported to the parent, which renders its half instead
         messages.put(("failed", f"{type(err).__name__}: {err}"))
         return
     messages.put(("done", seconds))
-
-
-def _render_half(scenario: Scenario, trajectory: Trajectory, extra: dict[str, np.ndarray],
-                 options: VideoOptions, times: np.ndarray, samples: np.ndarray, first: int,
-                 path: Path, should_stop: Callable[[], str | None] | None,
-                 on_frame: Callable[[int], None] = lambda count: None) -> float:
-    """Frames `first`.. of the plan into the MP4 segment `path`; the seconds rendering."""
-    import mediapy
-
-    configure_ffmpeg()
-    width, height = options.size
-    with (FrameRenderer(scenario, trajectory, extra, options) as frames,
-          mediapy.VideoWriter(path, shape=(height, width), fps=options.fps,
-                              **writer_options(width, height)) as writer):
-        return render_frames(frames, writer, times, samples, first, len(times), should_stop,
-                             on_frame)
 
 
 class _Tally:

@@ -172,26 +172,37 @@ def render_video(scenario: Scenario, trajectory: Trajectory, extra: dict[str, np
 
     Raises RenderInterrupted (nothing written) when `should_stop()` returns a reason.
     """
-    import mediapy
-
-    configure_ffmpeg()
     speed, times, samples = frame_plan(scenario, trajectory, options)
-    width, height = options.size
     start = time.perf_counter()
     render_s = 0.0
 
     def write(tmp: Path) -> None:
         nonlocal render_s
-        with (FrameRenderer(scenario, trajectory, extra, options) as frames,
-              mediapy.VideoWriter(tmp, shape=(height, width), fps=options.fps,
-                                  **writer_options(width, height)) as writer,
-              progress_bar(len(times), f"render {scenario.name}", enabled=options.progress,
-                           unit="frame", every=1) as advance):
-            render_s = render_frames(frames, writer, times, samples, 0, len(times),
-                                     should_stop, advance)
+        with progress_bar(len(times), f"render {scenario.name}", enabled=options.progress,
+                          unit="frame", every=1) as advance:
+            render_s = render_segment(scenario, trajectory, extra, options, times, samples, 0,
+                                      len(times), tmp, should_stop, advance)
 
     atomic_write_file(path, write)
     return video_info(path, options, speed, len(times), time.perf_counter() - start, render_s)
+
+
+def render_segment(scenario: Scenario, trajectory: Trajectory, extra: dict[str, np.ndarray],
+                   options: VideoOptions, times: np.ndarray, samples: np.ndarray, first: int,
+                   last: int, path: str | Path,
+                   should_stop: Callable[[], str | None] | None,
+                   on_frame: Callable[[int], None]) -> float:
+    """Frames first..last-1 of the plan (`frame_plan`) into the MP4 `path` (`render_frames`,
+    x264 at `writer_options`); the seconds spent making them."""
+    import mediapy
+
+    configure_ffmpeg()
+    width, height = options.size
+    with (FrameRenderer(scenario, trajectory, extra, options) as frames,
+          mediapy.VideoWriter(path, shape=(height, width), fps=options.fps,
+                              **writer_options(width, height)) as writer):
+        return render_frames(frames, writer, times, samples, first, last, should_stop,
+                             on_frame)
 
 
 def frame_plan(scenario: Scenario, trajectory: Trajectory,
