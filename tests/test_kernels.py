@@ -250,6 +250,151 @@ def test_all_pair_sums_run_over_j_in_order_bit_for_bit(n):
     assert not np.array_equal(got, row_sums_in_order(boids, 0.2, Rb, range(n - 1, -1, -1)))
 
 
+def grid_sums_in_order(x, y, rb, Rb, on, r, band, grouped=True) -> tuple:
+    """The cut-off grid's pair sums in plain Python floats, in the order the kernel promises
+    (evaluation._near_pairs): cells of side >= r numbered row by row (`_build_grid`), each
+    cell's boids in turn, each against the later boids of its own cell, then of the cells
+    (1, 0), (-1, 1), (0, 1), (1, 1); a boid's own sums added cell by cell (`grouped`; False:
+    once over all its stencil, the negative control). Returns ((n, 5) sums, min Q on, min Q)."""
+    from lbcs_mujoco.kernels import evaluation as kernel
+
+    n = len(x)
+    order, cell_of, start = (np.zeros(n, np.int64), np.zeros(n, np.int64),
+                             np.zeros(2 * n + 17, np.int64))
+    nx, ny = kernel._build_grid(n, x, y, r, order, cell_of, start)
+    acc = [[0.0] * 5 for _ in range(n)]
+    min_q = min_raw = np.inf
+    for c in range(nx * ny):
+        cx, cy = c % nx, c // nx
+        cells = [(c, True)] + [((cy + oy) * nx + cx + ox, False)
+                               for ox, oy in ((1, 0), (-1, 1), (0, 1), (1, 1))
+                               if 0 <= cx + ox < nx and cy + oy < ny]
+        for a in range(int(start[c]), int(start[c + 1])):
+            i = int(order[a])
+            whole = [0.0] * 5
+            for cell, own in cells:
+                part = [0.0] * 5
+                for bb in range(a + 1 if own else int(start[cell]), int(start[cell + 1])):
+                    j = int(order[bb])
+                    dx, dy = float(x[i]) - float(x[j]), float(y[i]) - float(y[j])
+                    if dx * dx + dy * dy > r * r:
+                        continue
+                    rs = float(rb[i]) + float(rb[j])
+                    q = 0.5 * ((dx * dx + dy * dy) - rs * rs)
+                    min_raw = min(min_raw, q)
+                    if not on[i] + on[j] > 0:
+                        continue
+                    min_q = min(min_q, q)
+                    inv = 1.0 / q
+                    shifted, cq = inv - 2.0 / (r * r - rs * rs), inv * inv
+                    if band > 0:
+                        t = min(1.0, (r * r - (dx * dx + dy * dy)) * band)
+                        t2 = t * t
+                        switch = t2 * t * (10.0 + t * (6.0 * t - 15.0))
+                        slope = 30.0 * t2 * (1.0 - t) * (1.0 - t)
+                        cq = switch * cq + (2.0 * band) * slope * shifted
+                        shifted = switch * shifted
+                    cdx, cdy = cq * dx, cq * dy
+                    for k, term in enumerate((shifted, cdx, cdy, float(Rb[j]) * cdx,
+                                              float(Rb[j]) * cdy)):
+                        part[k] += term
+                    for k, term in enumerate((shifted, -cdx, -cdy, -(float(Rb[i]) * cdx),
+                                              -(float(Rb[i]) * cdy))):
+                        acc[j][k] += term
+                for k in range(5):
+                    if grouped:
+                        acc[i][k] += part[k]
+                    else:
+                        whole[k] += part[k]
+            if not grouped:
+                for k in range(5):
+                    acc[i][k] += whole[k]
+    return np.array(acc), min_q, min_raw
+
+
+@pytest.mark.parametrize("shape", ["swarms", "one_row", "one_column", "two_columns"])
+def test_cut_off_grid_sums_in_the_promised_order_bit_for_bit(shape):
+    """The cut-off grid's pair sums (switched, some boids off) are bit for bit a plain loop in
+    the order `_near_pairs` states, on clustered swarms and on grids one row, one column
+    and two columns wide (where the stencil's neighbours are missing). Negative control: each
+    boid's own sums added once instead of cell by cell differ."""
+    from lbcs_mujoco.kernels import evaluation as kernel
+
+    rng = np.random.default_rng(len(shape))
+    r, n = 2.0, 160
+    if shape == "swarms":
+        centres = rng.uniform(5, 45, (8, 2))
+        pos = centres[rng.integers(0, 8, n)] + rng.normal(0, 1.2, (n, 2))
+    elif shape == "one_row":
+        pos = np.column_stack([rng.uniform(0, 60, n), rng.uniform(0, 1.5, n)])
+    elif shape == "one_column":
+        pos = np.column_stack([rng.uniform(0, 1.5, n), rng.uniform(0, 60, n)])
+    else:
+        pos = np.column_stack([rng.uniform(0, 3.5, n), rng.uniform(0, 60, n)])
+    x, y = pos[:, 0].copy(), pos[:, 1].copy()
+    rb, Rb = rng.uniform(0.05, 0.15, n), rng.uniform(0.5, 2.0, n)
+    on = (rng.random(n) > 0.1).astype(float)
+    band = 1.0 / (r * r - (r - 0.6) ** 2)
+    work = (np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros(2 * n + 17, np.int64),
+            np.zeros(n, np.int64), np.zeros(10 * n))
+    inv_sum, plain, weighted = np.zeros(n), np.zeros(2 * n), np.zeros(2 * n)
+    min_q, min_raw = kernel._near_pairs(n, x, y, rb, Rb, on, r, band, *work, inv_sum, plain,
+                                        weighted)
+    got = np.column_stack([inv_sum, plain.reshape(n, 2), weighted.reshape(n, 2)])
+    want, want_q, want_raw = grid_sums_in_order(x, y, rb, Rb, on, r, band)
+    assert (got != 0).any(axis=0).all()  # every sum has close pairs in it
+    np.testing.assert_array_equal(got, want)
+    assert (min_q, min_raw) == (want_q, want_raw)
+    assert not np.array_equal(got, grid_sums_in_order(x, y, rb, Rb, on, r, band, False)[0])
+
+
+def same_evaluation(a: Evaluation, b: Evaluation) -> bool:
+    """Every array and scalar of two evaluations bit for bit."""
+    return all(np.array_equal(getattr(a, name), getattr(b, name)) for name in ARRAYS) and \
+        (a.L, a.dLdt, a.min_Q_raw) == (b.L, b.dLdt, b.min_Q_raw)
+
+
+@pytest.mark.parametrize("radius", [None, 2.5])
+def test_kept_pair_sums_are_those_of_the_very_same_positions(radius):
+    """The pair sums an evaluation keeps (evaluation._boid_terms) serve only the very same
+    boid positions: along boid law, barrier check and evaluation calls at one state, at that
+    state with one boid moved by one ulp, and back, every evaluation is bit for bit a fresh
+    controller's. The kept sums are really used: poisoned in the work after a boid law at a
+    state, the evaluation at that state returns the poison. Negative control: the poison with
+    the flag forced on at another state shows up too, so the position check is what keeps
+    the results right."""
+    from lbcs_mujoco.kernels import evaluation as kernel
+
+    scenario = scenario_for("multi", radius)
+    controller = CompiledController(scenario)
+    cars, boids = random_state(Controller(scenario), scenario, np.random.default_rng(3))
+    nudged = boids.copy()
+    nudged[4, 1] = np.nextafter(nudged[4, 1], np.inf)
+    fresh = {key: CompiledController(scenario).evaluate(cars, b)
+             for key, b in (("start", boids), ("nudged", nudged))}
+    assert not same_evaluation(fresh["start"], fresh["nudged"])
+    for key, b in (("start", boids), ("start", boids), ("nudged", nudged), ("start", boids)):
+        controller.boid_velocity(cars, b)
+        assert same_evaluation(controller.evaluate(cars, b), fresh[key])
+        controller.boid_barriers_hold(cars, b)
+        assert same_evaluation(controller.evaluate(cars, b), fresh[key])
+    floats, ints = controller.packed
+    inv_sum = floats[ints[kernel.W_INV_SUM]:ints[kernel.W_INV_SUM + 1]]
+    controller.boid_velocity(cars, boids)
+    inv_sum[:] = 1e3
+    poisoned = controller.evaluate(cars, boids)
+    assert not same_evaluation(poisoned, fresh["start"])
+    controller.evaluate(cars, boids)
+    inv_sum[:] = 1e3
+    ints[kernel.KEPT_AT] = 1
+    assert same_evaluation(controller.evaluate(cars, nudged), fresh["nudged"])
+    controller.evaluate(cars, boids)
+    inv_sum[:] = 1e3
+    floats[ints[kernel.W_X] + 4] = nudged[4, 0]  # the control: x, y claimed for `nudged`
+    floats[ints[kernel.W_Y] + 4] = nudged[4, 1]
+    assert not same_evaluation(controller.evaluate(cars, nudged), fresh["nudged"])
+
+
 def test_cut_off_grid_coarsens_for_a_sparse_swarm():
     """Boids spread over a 1000 x 1000 workspace with r_c = 1: a grid of cells of side r_c
     would have ~1e6 cells for 4 boids; the grid doubles its cell side to stay small, and the

@@ -90,20 +90,22 @@ BAD_SHAPE = -1  # what boid_velocity_into and barriers_hold return for mismatche
 
 TILE = 16  # rows per all-pairs tile
 _TILE_SLOTS = 11  # tile buffer: 7 accumulators and 4 row columns, TILE entries each
-_CELL_STENCIL = ((1, 0), (-1, 1), (0, 1), (1, 1))  # half stencil, the own cell apart
 _INF = np.inf
+_SLOTS = 5  # the cut-off grid's entries per sorted boid and part (`_near_pairs`)
 
 
 # -- parameters and work arrays ---------------------------------------------------------------
 
 # The int array ints: m, n, then the float array's parts' offsets (part W is
-# floats[ints[W]:ints[W + 1]]; sizes: `pack`), each boid's swarm and the grid's work.
+# floats[ints[W]:ints[W + 1]]; sizes: `pack`), whether the pair sums are kept (`_boid_terms`),
+# each boid's swarm and the grid's work.
 M_AT, N_AT = 0, 1
 (W_CP, W_BP, W_SP, W_WV, W_U, W_K, W_G, W_V, W_DP3, W_X, W_Y, W_RB, W_RB_BETA, W_ON, W_R, W_E,
  W_H, W_WALL_SUM, W_WALL_GRAD, W_INV_S, W_DBC, W_CAR_COEF, W_SUM_INV_S, W_INV_SUM, W_PLAIN,
- W_WEIGHTED, W_LAW, W_CENTROID, W_MEAN, W_TILE, W_SORTED, W_PAPER_F, W_S, W_CAR_BOIDS
- ) = range(2, 36)
-SWARM_AT = 37
+ W_WEIGHTED, W_LAW, W_CENTROID, W_MEAN, W_TILE, W_SORTED, W_PAPER_F, W_S, W_CAR_BOIDS,
+ W_PAIR_MIN) = range(2, 37)
+KEPT_AT = 38
+SWARM_AT = 39
 
 
 @njit(**JIT)
@@ -131,14 +133,15 @@ def pack(car_p: np.ndarray, boid_p: np.ndarray, scalars: np.ndarray, swarm_index
              n * m, 2 * n * m, n * m, n,  # 1/S, b - p, R sigma/S^2, sum 1/S
              n, 2 * n, 2 * n,  # pair sums: 1/Q (shifted with a cut-off), plain, weighted
              2 * n, 2 * swarms, 2 * swarms,  # the law's gradient, centroids, swarm means
-             _TILE_SLOTS * TILE, 10 * n,  # all-pairs tile; the grid's sorted copies and sums
+             _TILE_SLOTS * TILE, 2 * _SLOTS * n,  # all-pairs tile; the grid's sorted boids, sums
              3 * m, n * m,  # the paper law's f, S when no evaluation asks for it
-             2 * m)  # the boid term of f_k1, f_k2
+             2 * m,  # the boid term of f_k1, f_k2
+             2)  # the pair minima of the kept sums
     ints = np.zeros(SWARM_AT + n + 3 * n + _cell_capacity(n) + 1, dtype=np.int64)
     ints[M_AT], ints[N_AT] = m, n
-    ints[W_CP:SWARM_AT] = np.concatenate([[0], np.cumsum(sizes)])
+    ints[W_CP:KEPT_AT] = np.concatenate([[0], np.cumsum(sizes)])
     ints[SWARM_AT:SWARM_AT + n] = swarm_index
-    floats = np.zeros(int(ints[SWARM_AT - 1]))
+    floats = np.zeros(int(ints[KEPT_AT - 1]))
     floats[ints[W_CP]:ints[W_CP + 1]] = car_p.ravel()
     floats[ints[W_BP]:ints[W_BP + 1]] = boid_p.ravel()
     floats[ints[W_SP]:ints[W_SP + 1]] = scalars
@@ -396,6 +399,26 @@ def _build_grid(n, x, y, r, order, cell_of, start) -> tuple:
     return nx, ny
 
 
+@njit(**INLINE)
+def _stencil_runs(nx, ny, c, start, ends) -> int:
+    """The half stencil of cell c (itself, then (1, 0), (-1, 1), (0, 1), (1, 1)) as two runs of
+    the sorted boids, since cells are numbered row by row: this cell and its right neighbour
+    end at ends[1], the three cells above run from the returned first index to ends[4];
+    ends[0..4] close each cell's part (a missing neighbour's part is empty)."""
+    cx, cy = c % nx, c // nx
+    right = cx < nx - 1
+    ends[0] = start[c + 1]
+    ends[1] = start[c + 2] if right else ends[0]
+    if cy + 1 >= ny:
+        ends[2] = ends[3] = ends[4] = ends[1]
+        return ends[1]
+    u = c + nx
+    ends[2] = start[u]
+    ends[3] = start[u + 1]
+    ends[4] = start[u + 2] if right else ends[3]
+    return start[u - 1] if cx > 0 else ends[2]
+
+
 @njit(**HELPER)
 def _near_pairs(n, x, y, rb, Rb, on, r, band, order, cell_of, start, close, sorted_work,
                 inv_sum, plain, weighted) -> tuple:
@@ -407,85 +430,99 @@ def _near_pairs(n, x, y, rb, Rb, on, r, band, order, cell_of, start, close, sort
     the minima (the barrier check). Returns (min Q over the switched-on close pairs,
     min Q over all close pairs).
 
-    For each boid and neighbour cell the close candidates are first listed without a branch
-    (`close`), then summed: the reciprocals of successive pairs then overlap instead of each
-    waiting behind a mispredicted distance test."""
+    For each boid the close candidates of its stencil's two runs (`_stencil_runs`) are first
+    listed without a branch (`close`), then summed: the reciprocals of successive pairs then
+    overlap instead of each waiting behind a mispredicted distance test. A boid's own sums are
+    added cell by cell, and each boid's sums in the order of the cells, then of the boids."""
     nx, ny = _build_grid(n, x, y, r, order, cell_of, start)
-    sx, sy, srb = sorted_work[0:n], sorted_work[n:2 * n], sorted_work[2 * n:3 * n]
-    sRb, son = sorted_work[3 * n:4 * n], sorted_work[4 * n:5 * n]
-    acc = sorted_work[5 * n:10 * n]  # per sorted boid: 1/Q, plain x, y, weighted x, y
+    # per sorted boid a, each in one run of _SLOTS entries at _SLOTS a (a pair then touches
+    # one cache line per boid): x, y, rb, R beta, switch; then 1/Q, plain x, y, weighted x, y
+    own, acc = sorted_work[0:_SLOTS * n], sorted_work[_SLOTS * n:2 * _SLOTS * n]
     sums = len(inv_sum) > 0
     for a in range(n):
         i = order[a]
-        sx[a], sy[a], srb[a], sRb[a], son[a] = x[i], y[i], rb[i], Rb[i], on[i]
+        o = _SLOTS * a
+        own[o], own[o + 1], own[o + 2], own[o + 3], own[o + 4] = x[i], y[i], rb[i], Rb[i], on[i]
     acc[:] = 0.0
     r2 = r * r
     min_q = _INF
     min_raw = _INF
     last_rs = -1.0
     inv_qc = 0.0
-    for cy in range(ny):
-        for cx in range(nx):
-            c = cy * nx + cx
-            for s in range(len(_CELL_STENCIL) + 1):
-                ox, oy = (0, 0) if s == 0 else _CELL_STENCIL[s - 1]
-                ncx, ncy = cx + ox, cy + oy
-                if ncx < 0 or ncx >= nx or ncy >= ny:
+    ends = np.empty(5, dtype=np.int64)
+    for c in range(nx * ny):
+        if start[c] == start[c + 1]:
+            continue
+        above = _stencil_runs(nx, ny, c, start, ends)
+        for a in range(start[c], start[c + 1]):
+            o = _SLOTS * a
+            xa, ya, rba, Rba, ona = own[o], own[o + 1], own[o + 2], own[o + 3], own[o + 4]
+            count = 0
+            for b in range(a + 1, ends[1]):
+                dx, dy = xa - own[_SLOTS * b], ya - own[_SLOTS * b + 1]
+                close[count] = b
+                count += dx * dx + dy * dy <= r2
+            for b in range(above, ends[4]):
+                dx, dy = xa - own[_SLOTS * b], ya - own[_SLOTS * b + 1]
+                close[count] = b
+                count += dx * dx + dy * dy <= r2
+            s0 = s1 = s2 = s3 = s4 = 0.0  # boid a's sums over one cell
+            part = 0
+            for k in range(count):
+                b = close[k]
+                ob = _SLOTS * b
+                if b >= ends[part]:  # the next cell's part: add the last one's sums
+                    acc[o] += s0
+                    acc[o + 1] += s1
+                    acc[o + 2] += s2
+                    acc[o + 3] += s3
+                    acc[o + 4] += s4
+                    s0 = s1 = s2 = s3 = s4 = 0.0
+                    while b >= ends[part]:
+                        part += 1
+                dx, dy = xa - own[ob], ya - own[ob + 1]
+                rs = rba + own[ob + 2]
+                q = 0.5 * ((dx * dx + dy * dy) - rs * rs)
+                min_raw = min(min_raw, q)
+                if not ona + own[ob + 4] > 0.0:
                     continue
-                nc = ncy * nx + ncx
-                for a in range(start[c], start[c + 1]):
-                    xa, ya, rba, Rba, ona = sx[a], sy[a], srb[a], sRb[a], son[a]
-                    count = 0
-                    for b in range(a + 1 if s == 0 else start[nc], start[nc + 1]):
-                        dx, dy = xa - sx[b], ya - sy[b]
-                        close[count] = b
-                        count += dx * dx + dy * dy <= r2
-                    s0 = s1 = s2 = s3 = s4 = 0.0  # boid a's sums over this cell
-                    for k in range(count):
-                        b = close[k]
-                        dx, dy = xa - sx[b], ya - sy[b]
-                        rs = rba + srb[b]
-                        q = 0.5 * ((dx * dx + dy * dy) - rs * rs)
-                        min_raw = min(min_raw, q)
-                        if not ona + son[b] > 0.0:
-                            continue
-                        min_q = min(min_q, q)
-                        if not sums:
-                            continue
-                        if rs != last_rs:
-                            last_rs, inv_qc = rs, 2.0 / (r2 - rs * rs)
-                        inv = 1.0 / q
-                        shifted = inv - inv_qc
-                        cq = inv * inv
-                        if band > 0.0:
-                            t = min(1.0, (r2 - (dx * dx + dy * dy)) * band)
-                            t2 = t * t
-                            switch = t2 * t * (10.0 + t * (6.0 * t - 15.0))
-                            slope = 30.0 * t2 * (1.0 - t) * (1.0 - t)
-                            cq = switch * cq + (2.0 * band) * slope * shifted
-                            shifted = switch * shifted
-                        cdx, cdy = cq * dx, cq * dy
-                        s0 += shifted
-                        s1 += cdx
-                        s2 += cdy
-                        s3 += sRb[b] * cdx
-                        s4 += sRb[b] * cdy
-                        acc[b] += shifted
-                        acc[n + b] -= cdx
-                        acc[2 * n + b] -= cdy
-                        acc[3 * n + b] -= Rba * cdx
-                        acc[4 * n + b] -= Rba * cdy
-                    acc[a] += s0
-                    acc[n + a] += s1
-                    acc[2 * n + a] += s2
-                    acc[3 * n + a] += s3
-                    acc[4 * n + a] += s4
+                min_q = min(min_q, q)
+                if not sums:
+                    continue
+                if rs != last_rs:
+                    last_rs, inv_qc = rs, 2.0 / (r2 - rs * rs)
+                inv = 1.0 / q
+                shifted = inv - inv_qc
+                cq = inv * inv
+                if band > 0.0:
+                    t = min(1.0, (r2 - (dx * dx + dy * dy)) * band)
+                    t2 = t * t
+                    switch = t2 * t * (10.0 + t * (6.0 * t - 15.0))
+                    slope = 30.0 * t2 * (1.0 - t) * (1.0 - t)
+                    cq = switch * cq + (2.0 * band) * slope * shifted
+                    shifted = switch * shifted
+                cdx, cdy = cq * dx, cq * dy
+                s0 += shifted
+                s1 += cdx
+                s2 += cdy
+                s3 += own[ob + 3] * cdx
+                s4 += own[ob + 3] * cdy
+                acc[ob] += shifted
+                acc[ob + 1] -= cdx
+                acc[ob + 2] -= cdy
+                acc[ob + 3] -= Rba * cdx
+                acc[ob + 4] -= Rba * cdy
+            acc[o] += s0
+            acc[o + 1] += s1
+            acc[o + 2] += s2
+            acc[o + 3] += s3
+            acc[o + 4] += s4
     if sums:
         for a in range(n):
-            i = order[a]
-            inv_sum[i] = acc[a]
-            plain[2 * i], plain[2 * i + 1] = acc[n + a], acc[2 * n + a]
-            weighted[2 * i], weighted[2 * i + 1] = acc[3 * n + a], acc[4 * n + a]
+            i, o = order[a], _SLOTS * a
+            inv_sum[i] = acc[o]
+            plain[2 * i], plain[2 * i + 1] = acc[o + 1], acc[o + 2]
+            weighted[2 * i], weighted[2 * i + 1] = acc[o + 3], acc[o + 4]
     return min_q, min_raw
 
 
@@ -493,7 +530,13 @@ def _near_pairs(n, x, y, rb, Rb, on, r, band, order, cell_of, start, close, sort
 def _boid_terms(car_p, boid_p, swarm_of, scalars, cars, boids, floats, ints, S_raw) -> tuple:
     """WB, S (raw into S_raw), R, H, e = b - c_S and the boid-pair sums, the cars at `cars`
     (docs/math.md, the Lyapunov function); returns (whether every switched-on WB, Q, S is > 0, min Q
-    over all pairs). Non-finite positions: not ok, the pair sums and min Q NaN."""
+    over all pairs). Non-finite positions: not ok, the pair sums and min Q NaN.
+
+    The pair sums and their minima depend on the boids' positions alone (rb, beta and the
+    weight floor are fixed per controller; R beta follows from the positions), so where the
+    last call here had the very same positions they are kept (ints[KEPT_AT]) instead of
+    computed again: a MuJoCo period's evaluation is at the boids its integration's last stage
+    evaluated."""
     n, m = boids.shape[0], cars.shape[0]
     x = floats[ints[W_X]:ints[W_X + 1]]
     y = floats[ints[W_Y]:ints[W_Y + 1]]
@@ -514,9 +557,12 @@ def _boid_terms(car_p, boid_p, swarm_of, scalars, cars, boids, floats, ints, S_r
     weighted = floats[ints[W_WEIGHTED]:ints[W_WEIGHTED + 1]]
     centroid = floats[ints[W_CENTROID]:ints[W_CENTROID + 1]]
     b1, b2 = scalars[WIDTH], scalars[HEIGHT]
+    pair_min = floats[ints[W_PAIR_MIN]:ints[W_PAIR_MIN + 1]]
     finite = True
     all_on = True
+    kept = ints[KEPT_AT] == 1  # the sums in the work are those of the positions x, y
     for i in range(n):
+        kept = kept and x[i] == boids[i, 0] and y[i] == boids[i, 1]
         x[i], y[i] = boids[i, 0], boids[i, 1]
         rb[i] = boid_p[i, RB]
         on[i] = 1.0 if boid_p[i, BETA] > 0 else 0.0
@@ -528,68 +574,71 @@ def _boid_terms(car_p, boid_p, swarm_of, scalars, cars, boids, floats, ints, S_r
         centroid[2 * s] += boid_p[i, SWARM_WEIGHT] * x[i]
         centroid[2 * s + 1] += boid_p[i, SWARM_WEIGHT] * y[i]
     ok = finite
-    for i in range(n):
+    floor, avoid_range = scalars[WEIGHT_FLOOR], scalars[AVOID_RANGE]
+    for i in range(n):  # the parameters read into locals: every array here views `floats`
         s = swarm_of[i]
-        ex, ey = x[i] - centroid[2 * s], y[i] - centroid[2 * s + 1]
+        xi, yi, rbi = x[i], y[i], rb[i]
+        ex, ey = xi - centroid[2 * s], yi - centroid[2 * s + 1]
         e[2 * i], e[2 * i + 1] = ex, ey
-        R[i] = 0.5 * (ex * ex + ey * ey)
-        # the avoidance weight
-        W = R[i] + scalars[WEIGHT_FLOOR] if scalars[WEIGHT_FLOOR] > 0 else R[i]
+        R[i] = Ri = 0.5 * (ex * ex + ey * ey)
+        W = Ri + floor if floor > 0 else Ri  # the avoidance weight
         Rb[i] = W * boid_p[i, BETA]
-        total = 0.0
-        grad_x = 0.0
-        grad_y = 0.0
-        for s_ in range(4):
-            eta = boid_p[i, ETA + s_]
-            if eta > 0:
-                if s_ == 0:
-                    wall = x[i] - rb[i]
-                elif s_ == 1:
-                    wall = y[i] - rb[i]
-                elif s_ == 2:
-                    wall = (b1 - x[i]) - rb[i]
-                else:
-                    wall = (b2 - y[i]) - rb[i]
-                ok = ok and wall > 0
-                total += eta / wall
-                ratio = eta / (wall * wall)
-                if s_ == 0:
-                    grad_x = grad_x - ratio
-                elif s_ == 1:
-                    grad_y = grad_y - ratio
-                elif s_ == 2:
-                    grad_x = ratio + grad_x
-                else:
-                    grad_y = ratio + grad_y
+        # the walls left, bottom, right, top: eta / WB and its gradient, a zero gain off
+        total = grad_x = grad_y = 0.0
+        eta = boid_p[i, ETA]
+        if eta > 0:
+            wall = xi - rbi
+            ok = ok and wall > 0
+            total += eta / wall
+            grad_x = grad_x - eta / (wall * wall)
+        eta = boid_p[i, ETA + 1]
+        if eta > 0:
+            wall = yi - rbi
+            ok = ok and wall > 0
+            total += eta / wall
+            grad_y = grad_y - eta / (wall * wall)
+        eta = boid_p[i, ETA + 2]
+        if eta > 0:
+            wall = (b1 - xi) - rbi
+            ok = ok and wall > 0
+            total += eta / wall
+            grad_x = eta / (wall * wall) + grad_x
+        eta = boid_p[i, ETA + 3]
+        if eta > 0:
+            wall = (b2 - yi) - rbi
+            ok = ok and wall > 0
+            total += eta / wall
+            grad_y = eta / (wall * wall) + grad_y
         wall_sum[i] = total
         wall_grad[2 * i], wall_grad[2 * i + 1] = grad_x, grad_y
         sigma = boid_p[i, SIGMA]
+        weight = W * sigma
         total = 0.0
         for k in range(m):
-            dx, dy = x[i] - cars[k, 0], y[i] - cars[k, 1]
-            dbc[2 * (i * m + k)], dbc[2 * (i * m + k) + 1] = dx, dy
-            rs = rb[i] + car_p[k, RV]
+            at = i * m + k
+            dx, dy = xi - cars[k, 0], yi - cars[k, 1]
+            dbc[2 * at], dbc[2 * at + 1] = dx, dy
+            rs = rbi + car_p[k, RV]
             S = 0.5 * ((dx * dx + dy * dy) - rs * rs)
             S_raw[i, k] = S
             inv = 0.0
             slope = 0.0
             if sigma > 0:
                 ok = ok and S > 0
-                if scalars[AVOID_RANGE] > 0:
-                    inv, slope = _ranged(S, rs, scalars[AVOID_RANGE])
+                if avoid_range > 0:
+                    inv, slope = _ranged(S, rs, avoid_range)
                 else:
                     inv = 1.0 / S
-            inv_S[i * m + k] = inv
-            if scalars[AVOID_RANGE] > 0:
-                car_coef[i * m + k] = (W * sigma) * slope
-            else:
-                car_coef[i * m + k] = ((W * sigma) * inv) * inv
+            inv_S[at] = inv
+            car_coef[at] = weight * slope if avoid_range > 0 else (weight * inv) * inv
             total += inv
         sum_inv_S[i] = total
     min_q, min_raw = _INF, _INF
     if not finite:
         inv_sum[:], plain[:], weighted[:] = np.nan, np.nan, np.nan
         min_raw = np.nan
+    elif kept:
+        min_q, min_raw = pair_min[0], pair_min[1]
     elif n and scalars[RADIUS] > 0:
         order, cell_of, close, start = _grid_arrays(ints, n)
         min_q, min_raw = _near_pairs(n, x, y, rb, Rb, on, scalars[RADIUS], scalars[BAND], order,
@@ -600,6 +649,8 @@ def _boid_terms(car_p, boid_p, swarm_of, scalars, cars, boids, floats, ints, S_r
         min_q, min_raw = _all_pairs(n, x, y, rb, Rb, on, all_on,
                                     floats[ints[W_TILE]:ints[W_TILE + 1]], inv_sum, plain,
                                     weighted)
+    ints[KEPT_AT] = 1 if finite and n else 0
+    pair_min[0], pair_min[1] = min_q, min_raw
     ok = ok and min_q > 0
     for i in range(n):
         H[i] = (wall_sum[i] + boid_p[i, BETA] * inv_sum[i]) + boid_p[i, SIGMA] * sum_inv_S[i]
@@ -891,6 +942,7 @@ def barriers_hold(floats, ints, cars, boids) -> int:
     y = floats[ints[W_Y]:ints[W_Y + 1]]
     rb = floats[ints[W_RB]:ints[W_RB + 1]]
     on = floats[ints[W_ON]:ints[W_ON + 1]]
+    ints[KEPT_AT] = 0  # x, y change here and no sums follow them
     all_on = True
     for i in range(n):
         x[i], y[i], rb[i] = boids[i, 0], boids[i, 1], boid_p[i, RB]
