@@ -179,6 +179,15 @@ def _ranged(S, radius_sum, avoid_range) -> tuple:
 
 
 @njit(**INLINE)
+def _wall_term(eta, wall, ok, total) -> tuple:
+    """One wall of a boid: (whether `ok` and WB > 0, total + eta / WB, eta / WB^2, the size of
+    its gradient); a zero gain adds nothing and leaves `ok` (0.0 for the gradient)."""
+    if eta > 0:
+        return ok and wall > 0, total + eta / wall, eta / (wall * wall)
+    return ok, total, 0.0
+
+
+@njit(**INLINE)
 def _barrier_sum(weights, barriers, ok) -> tuple:
     """(sum_s w_s / B_s over the positive weights, in order; `ok` and every such B_s > 0):
     a car's walls (tau, WV) or speed bounds (xi, U)."""
@@ -583,32 +592,12 @@ def _boid_terms(car_p, boid_p, swarm_of, scalars, cars, boids, floats, ints, S_r
         R[i] = Ri = 0.5 * (ex * ex + ey * ey)
         W = Ri + floor if floor > 0 else Ri  # the avoidance weight
         Rb[i] = W * boid_p[i, BETA]
-        # the walls left, bottom, right, top: eta / WB and its gradient, a zero gain off
-        total = grad_x = grad_y = 0.0
-        eta = boid_p[i, ETA]
-        if eta > 0:
-            wall = xi - rbi
-            ok = ok and wall > 0
-            total += eta / wall
-            grad_x = grad_x - eta / (wall * wall)
-        eta = boid_p[i, ETA + 1]
-        if eta > 0:
-            wall = yi - rbi
-            ok = ok and wall > 0
-            total += eta / wall
-            grad_y = grad_y - eta / (wall * wall)
-        eta = boid_p[i, ETA + 2]
-        if eta > 0:
-            wall = (b1 - xi) - rbi
-            ok = ok and wall > 0
-            total += eta / wall
-            grad_x = eta / (wall * wall) + grad_x
-        eta = boid_p[i, ETA + 3]
-        if eta > 0:
-            wall = (b2 - yi) - rbi
-            ok = ok and wall > 0
-            total += eta / wall
-            grad_y = eta / (wall * wall) + grad_y
+        # the walls left, bottom, right, top: sum eta / WB and its gradient
+        ok, total, left = _wall_term(boid_p[i, ETA], xi - rbi, ok, 0.0)
+        ok, total, bottom = _wall_term(boid_p[i, ETA + 1], yi - rbi, ok, total)
+        ok, total, right = _wall_term(boid_p[i, ETA + 2], (b1 - xi) - rbi, ok, total)
+        ok, total, top = _wall_term(boid_p[i, ETA + 3], (b2 - yi) - rbi, ok, total)
+        grad_x, grad_y = right + (0.0 - left), top + (0.0 - bottom)
         wall_sum[i] = total
         wall_grad[2 * i], wall_grad[2 * i + 1] = grad_x, grad_y
         sigma = boid_p[i, SIGMA]
