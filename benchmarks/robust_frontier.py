@@ -1,4 +1,5 @@
-"""The robust preset's frontier from a compare study's kept runs: per scene, success, the
+"""The robust preset's frontier from a compare study's kept runs: per scene (per scene and
+controller where the study ran several), success, the
 claims kept (theorem2 per mode, bound i, bound ii with its largest ratio, collision-free),
 the median time to target and the smallest clearance (docs/variants.md's table); after
 `compare --convergence`, how many runs kept outcome and claims with finer numerics.
@@ -24,12 +25,14 @@ CLAIMS = ("theorem2", "bound_i", "bound_ii", "collision_free")
 
 def frontier(study: Path) -> dict:
     rows = list(csv.DictReader((study / "compare.csv").open()))
+    several = len({row["controller"] for row in rows}) > 1
     scenes: dict[str, dict] = {}
     for row in rows:
         name = f"{row['scenario']}_{row['controller']}_seed{row['seed']}"
         report = json.loads((study / "runs" / name / "report.json").read_text())
         claims = {c["id"]: c for c in report["claims"]}
-        scene = scenes.setdefault(row["scenario"], {"runs": 0, "success": 0, "outcomes": [],
+        key = f"{row['scenario']} / {row['controller']}" if several else row["scenario"]
+        scene = scenes.setdefault(key, {"runs": 0, "success": 0, "outcomes": [],
                                                      "times": [], "clearances": [],
                                                      "steer_ratio": [], "wall_s": [],
                                                      "converged": 0, "refined": 0,
