@@ -1,8 +1,8 @@
-"""The robust preset's frontier from a compare study's kept runs: per scene (per scene and
-controller where the study ran several), success, the
-claims kept (theorem2 per mode, bound i, bound ii with its largest ratio, collision-free),
-the median time to target and the smallest clearance (docs/variants.md's table); after
-`compare --convergence`, how many runs kept outcome and claims with finer numerics.
+"""The robust preset's frontier from a compare study's kept runs: per scene (and controller,
+where the study ran several), success, the claims kept (theorem2 per mode, bound i, bound ii
+with its largest ratio, collision-free), the median time to target and the smallest
+clearance (docs/variants.md's tables); after `compare --convergence`, how many runs kept
+outcome and claims with finer numerics.
 
     python benchmarks/robust_frontier.py renders/robust_clip_ode [out.json] [--markdown]
         # default out: results/robust_frontier.json
