@@ -5,15 +5,16 @@
 
 The study: single_car cut to `duration` seconds under lbcs, cbf, orca and apf, seeds 0:2, on
 MuJoCo (8 runs). Each repeat runs, for every checkout in turn (its code first on PYTHONPATH,
-this venv's packages): the same 8 runs as `pipeline.simulate` calls in one fresh process, each
-with its ode reference as `run` and compare make it (the plain runs: their own wall time, and
+this venv's packages): the same 8 runs as `pipeline.simulate` calls in one fresh process,
+without the ode reference, as compare makes them (the plain runs: their own wall time, and
 the process's whole wall time with its start and imports),
 then `python -m lbcs_mujoco compare ... --workers 1` (its whole wall time, and the rows' own
 wall_s from its summary). The overhead is compare's wall time over the plain runs' (the
 target: 5 %), and over the plain process's; and the CPU seconds of each process tree (its
 children's included), which a shared machine's load moves much less than wall time. Medians
 over the repeats; the load average beside them. Every checkout's kernels are compiled before
-the first timing.
+the first timing: one plain process and one compare each, untimed, then a wait until no
+kernel compile helper runs (a deferred batch's helper finishes after its run).
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ import time
 from pathlib import Path
 
 import yaml
-from common import machine, write_results
+from common import machine, wait_for_compile_helpers, write_results
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
@@ -50,7 +51,7 @@ for kind in sys.argv[2].split(","):
         edited = {**raw, "controller": {**raw.get("controller", {}), "kind": kind}}
         seeded, _ = seeded_raw(edited, seed, 0.0, "bench")
         tick = time.perf_counter()
-        simulate(scenario_from_dict(seeded, "bench", raw["name"]), "mujoco")
+        simulate(scenario_from_dict(seeded, "bench", raw["name"]), "mujoco", with_reference=False)
         runs += time.perf_counter() - tick
 print(json.dumps({"runs_s": runs, "process_s": time.perf_counter() - started}))
 """
@@ -98,6 +99,8 @@ def run(checkouts: list[Path], repeats: int, duration: float) -> dict:
         scenario.write_text(yaml.safe_dump(raw), encoding="utf-8")
         for checkout in checkouts:  # compile (or load) each checkout's kernels: untimed
             plain(checkout, scenario)
+            compare(checkout, scenario, folder)
+            wait_for_compile_helpers()
         for _ in range(repeats):
             for checkout in checkouts:
                 sample = {"plain": plain(checkout, scenario),

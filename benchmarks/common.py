@@ -69,6 +69,25 @@ def machine() -> dict:
             "numpy": np.__version__}
 
 
+def wait_for_compile_helpers(poll_s: float = 1.0) -> None:
+    """Return once no kernel compile helper (kernels/background.py, e.g. a deferred batch's,
+    which finishes for the next run after its run ended) runs on this machine: a timing taken
+    beside one measures its compile too. Needs /proc (Linux); elsewhere returns at once."""
+    proc = Path("/proc")
+    while proc.is_dir():
+        running = False
+        for entry in proc.iterdir():
+            try:
+                running = b"lbcs_mujoco.kernels.compile_helper" in (entry / "cmdline").read_bytes()
+            except OSError:  # not a process, or it ended meanwhile
+                continue
+            if running:
+                break
+        if not running:
+            return
+        time.sleep(poll_s)
+
+
 def write_results(out: Path, produce: Callable[[], dict]) -> dict:
     """`produce()`'s results with their `wall_s`, written to `out` as JSON (one line on stderr
     says where)."""

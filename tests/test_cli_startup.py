@@ -1,6 +1,7 @@
 """`--help`, `list` and `validate` start without what only other commands use (docs/
-performance.md, "The command line"): no scipy.stats, matplotlib (plots),
-jinja2 (the pages) and no numba at all (so nothing is compiled or loaded from its cache).
+performance.md, "The command line"): no scipy.stats, scipy.spatial (the run's monitor),
+matplotlib (plots), jinja2 (the pages) and no numba at all (so nothing is compiled or loaded
+from its cache).
 
 Each command runs in a fresh interpreter that then prints which of those modules it holds;
 the negative control runs the same probe after importing what a study, a run's plots, its
@@ -16,7 +17,7 @@ import sys
 import pytest
 from conftest import REPO
 
-HEAVY = ("scipy.stats", "matplotlib", "jinja2", "numba")
+HEAVY = ("scipy.stats", "scipy.spatial", "matplotlib", "jinja2", "numba")
 
 # argv[1]: the CLI's arguments (JSON); argv[2]: Python run first (the negative control)
 PROBE = rf"""
@@ -46,9 +47,10 @@ def test_the_quick_commands_import_none_of_the_heavy_modules(cli_args: list[str]
 
 
 def test_the_probe_sees_the_heavy_modules_a_study_and_a_run_import() -> None:
-    """The negative control: scipy.stats, the plots, the pages and the compiled kernels each
-    bring one of them in, and the probe reports all four."""
+    """The negative control: scipy.stats, the monitor, the plots, the pages and the compiled
+    kernels each bring one of them in, and the probe reports all five."""
     first = ("import scipy.stats\n"
+             "import lbcs_mujoco.record.monitor\n"
              "import lbcs_mujoco.report.plots, lbcs_mujoco.report.pages\n"
              "import lbcs_mujoco.kernels.engine")
     assert heavy_modules_after(["list"], first) == sorted(HEAVY)

@@ -1,5 +1,6 @@
 """The compare study: rows independent of the worker count, lbcs rows equal to `run`, outcomes
-classified, resumable, bad input exits 2 with one line."""
+classified, resumable, bad input exits 2 with one line, the kept runs' folders written by the
+study's own process (a folder it cannot write stops the study, its row unstored)."""
 
 from __future__ import annotations
 
@@ -15,7 +16,8 @@ from conftest import REPO, write_yaml
 from lbcs_mujoco import cli
 from lbcs_mujoco.report.outcomes import run_outcome as outcome
 from lbcs_mujoco.scenario.seeding import seeded_raw
-from lbcs_mujoco.study.compare import HEADER, report_cells
+from lbcs_mujoco.study.compare import HEADER, report_cells, run_task
+from lbcs_mujoco.study.runs import KEPT_KEY, write_kept
 
 KINDS = "lbcs,cbf,orca,apf"
 MACHINE_CELLS = ("act_us", "wall_s")  # the only cells that depend on the machine
@@ -76,6 +78,47 @@ def test_rows_equal_with_1_and_2_workers_and_lbcs_rows_equal_plain_runs(tmp_path
             {k: v for k, v in expected.items() if k not in MACHINE_CELLS}
         assert float(row["path_length"]) == report["cars"][0]["path_length"] > 0
     assert rows(one)[0]["seed"] == "0"
+
+
+def test_the_worker_returns_the_run_to_keep_and_the_study_writes_its_folder(tmp_path) -> None:
+    raw = yaml.safe_load(tiny(tmp_path, duration=1.0).read_text(encoding="utf-8"))
+    task = {"raw": raw, "source": "tiny.yaml", "backend": "ode", "scenario": "tiny",
+            "controller": "lbcs", "seed": 0}
+    kept = tmp_path / "runs" / "tiny_lbcs_seed0"
+    row = run_task({**task, "keep": {"which": "all", "folder": str(kept)}})
+    assert not kept.exists()  # the worker wrote nothing
+    assert row["outcome"] == "timeout" and isinstance(row[KEPT_KEY], bytes)
+    write_kept(row.pop(KEPT_KEY))
+    assert {p.name for p in kept.iterdir()} >= {"trajectory.npz", "report.json", "report.html",
+                                                "failure.png", "scenario.yaml"}
+    report = json.loads((kept / "report.json").read_text(encoding="utf-8"))
+    assert {k: v for k, v in report_cells(report).items() if k not in MACHINE_CELLS} == \
+        {k: v for k, v in row.items() if k in HEADER and k not in MACHINE_CELLS
+         and k not in ("scenario", "controller", "seed")}
+    # Controls: a run the rule does not keep carries nothing to keep.
+    for which in ("failed", "none"):
+        other = run_task({**task, "controller": "apf",
+                          "keep": {"which": which, "folder": str(tmp_path / which)}})
+        assert (KEPT_KEY in other) == (which == "failed" and other["passed"] == "false")
+    assert KEPT_KEY not in run_task(task)
+
+
+def test_a_kept_folder_that_cannot_be_written_stops_with_exit_2_and_resumes(tmp_path,
+                                                                          capsys) -> None:
+    out = tmp_path / "out"
+    out.mkdir()
+    args = ["compare", str(tiny(tmp_path, duration=1.0)), "--controllers", "lbcs", "--seeds",
+            "0:2", "--backend", "ode", "--workers", "1", "--quiet", "--out", str(out)]
+    (out / "runs").write_text("not a folder", encoding="utf-8")
+    assert cli.main([*args, "--force", "--keep-runs", "none"]) == 0  # control: nothing kept
+    (out / "compare.csv").unlink()
+    assert cli.main([*args, "--force"]) == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and error[0].startswith("error: cannot write a kept run's folder")
+    assert rows(out) == []  # no row stored without its folder
+    (out / "runs").unlink()
+    assert cli.main(args) == 0  # the same command resumes
+    assert len(rows(out)) == 2 and len(list((out / "runs").iterdir())) == 2
 
 
 def test_rerun_resumes_and_summary_has_intervals_per_scenario_and_controller(tmp_path) -> None:

@@ -445,6 +445,25 @@ def test_local_engine_maps_any_task_function() -> None:
     assert sorted(rows, key=lambda r: int(r["k"])) == [_square(t) for t in tasks]
 
 
+def _mark_start(task: dict) -> dict:
+    """Leave a file naming the task as it starts; the first task takes a second."""
+    (Path(task["folder"]) / f"started{task['k']}").touch()
+    time.sleep(1.0 if task["k"] == 0 else 0.0)
+    return {"k": str(task["k"])}
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_local_engine_keeps_two_tasks_per_worker_in_flight(tmp_path: Path, workers: int) -> None:
+    """While the first task runs the engine polls five times; none of those polls may add a
+    task beyond the window (2 per worker), so a stop finds only the window started."""
+    tasks = [{"k": k, "folder": str(tmp_path)} for k in range(8)]
+    rows = make_engine("local", workers=workers, tasks=len(tasks)).run(_mark_start, tasks)
+    next(rows)
+    time.sleep(1.5)  # the workers run what they were given meanwhile
+    rows.close()
+    assert len(list(tmp_path.glob("started*"))) == 2 * workers
+
+
 def test_missed_counts_group_cars_by_failure_kind() -> None:
     assert stats.missed_counts(["held;slow", "", "held", "overshoot"]) == {
         "held": 2, "slow": 1, "overshoot": 1}

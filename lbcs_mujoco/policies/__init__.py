@@ -11,7 +11,7 @@ when a simulation is built, so a kind whose optional extra is missing fails only
 
 from __future__ import annotations
 
-import importlib
+import importlib.util
 from typing import TYPE_CHECKING
 
 from ..errors import ScenarioError
@@ -27,16 +27,19 @@ __all__ = ["Policy", "check_available", "make_policy"]
 
 def check_available(kind: str, source: str) -> None:
     """Raise ScenarioError naming `controller.kind` (exit 2, one line with the pip command)
-    when `kind` needs an optional extra that is not installed."""
+    when `kind` needs an optional extra that is not installed. Each module is looked up, not
+    imported (qpsolvers takes 0.4 s to import): a study checks its controllers before its
+    workers start, and the run that uses one imports it."""
     spec = KINDS[kind]
     for module in spec.modules:
         try:
-            importlib.import_module(module)
-        except ImportError:
+            found = importlib.util.find_spec(module) is not None
+        except (ImportError, ValueError):  # a parent package missing, or no spec
+            found = False
+        if not found:
             raise ScenarioError(source, "controller.kind",
                                 f"{kind} needs the optional extra [{spec.extra}] ({module} is "
-                                f"not installed): pip install 'lbcs_mujoco[{spec.extra}]'"
-                                ) from None
+                                f"not installed): pip install 'lbcs_mujoco[{spec.extra}]'")
 
 
 def make_policy(scenario: Scenario, field: Controller,

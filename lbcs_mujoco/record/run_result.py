@@ -8,13 +8,15 @@ interrupt), and then `complete` is False.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..scenario.spec import Scenario
-from .monitor import Monitor
 from .trajectory import Trajectory
+
+if TYPE_CHECKING:
+    from .monitor import Monitor
 
 # How a stop reason begins when only the controller's noisy view left the domain of L (an
 # overlap or a wall crossing seen through sensor noise); the true state was inside it, so

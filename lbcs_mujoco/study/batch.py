@@ -6,7 +6,9 @@
 
 Tasks are dicts holding the store's key entries (e.g. point and seed) and whatever the task
 function needs; rows already in the store are kept, so rerunning resumes. A stop (the
-`should_stop` reason, e.g. SIGTERM) ends the batch after the rows in hand are saved.
+`should_stop` reason, e.g. SIGTERM) ends the batch after the rows in hand are saved. A row
+that carries a run to keep (runs.KEPT_KEY) has its folder written here, while the workers
+run the next tasks, before the row joins the store.
 """
 
 from __future__ import annotations
@@ -18,6 +20,8 @@ from dataclasses import dataclass
 from ..progress import progress_bar
 from ..scenario.spec import ScenarioError, scenario_from_dict
 from .engines import LocalEngine, RayEngine, TaskFunction, make_engine
+from .errors import StudyError
+from .runs import KEPT_KEY, write_kept
 from .store import RowStore
 
 
@@ -38,12 +42,14 @@ def run_batch(function: TaskFunction, tasks: list[dict], store: RowStore, *, lab
               engine: str = "local", workers: int | None = None,
               ray_address: str | None = None, progress: bool | None = None,
               should_stop: Callable[[], str | None] | None = None,
-              on_start: Callable[[], None] | None = None) -> Batch:
+              on_start: Callable[[], None] | None = None,
+              before_kept: Callable[[], None] | None = None) -> Batch:
     """Run `function` on every task whose key `store` (loaded) lacks, appending each row as
-    it comes; when every task has its row, `store.finish()` writes the final CSV. `progress`:
-    progress.progress_enabled's rule (None: a bar only on a terminal). `on_start()` is
-    called once the kernels are prepared, just before the first run starts (not at all when
-    no task is left to run)."""
+    it comes (after writing the folder of its run to keep); when every task has its row,
+    `store.finish()` writes the final CSV. `progress`: progress.progress_enabled's rule
+    (None: a bar only on a terminal). `on_start()` is called once the kernels are prepared,
+    just before the first run starts (not at all when no task is left to run);
+    `before_kept()` before each kept folder is written."""
     wanted = {store.key_of(task) for task in tasks}
     kept = len(wanted & set(store.rows))
     todo = [task for task in tasks if store.key_of(task) not in store.rows]
@@ -61,6 +67,11 @@ def run_batch(function: TaskFunction, tasks: list[dict], store: RowStore, *, lab
                 if on_start is not None:
                     on_start()
                 for row in runner.run(function, todo, should_stop=should_stop):
+                    to_keep = row.pop(KEPT_KEY, None)
+                    if to_keep is not None:
+                        if before_kept is not None:
+                            before_kept()
+                        _write_kept(to_keep)
                     store.append(row)
                     ran += 1
                     advance(kept + ran)
@@ -73,6 +84,15 @@ def run_batch(function: TaskFunction, tasks: list[dict], store: RowStore, *, lab
         store.finish()
     return Batch(complete=complete, ran=ran, kept=kept, wall_s=wall,
                  signal_name=None if complete else stopped)
+
+
+def _write_kept(kept: bytes) -> None:
+    """A kept run's folder (runs.write_kept); a folder that cannot be written stops the
+    study (exit 2), its row not yet stored, so that a rerun runs it again."""
+    try:
+        write_kept(kept)
+    except OSError as err:
+        raise StudyError(f"cannot write a kept run's folder: {err}") from None
 
 
 def _prepare_kernels(tasks: list[dict], runner: LocalEngine | RayEngine) -> None:

@@ -40,8 +40,11 @@ from .index_page import INDEX_NAME
 from .runs import DEFAULT_KEEP, KEEP_CHOICES, RUNS_FOLDER, keep_spec
 from .store import RowStore, fingerprint, holds_other_study
 
-# what every study's end imports: its plots (matplotlib) and pages (Jinja2)
-FINISH_MODULES = ("lbcs_mujoco.report.plots", "lbcs_mujoco.report.pages")
+# what every study's end imports: its plots (matplotlib) and pages (Jinja2); and what its kept
+# runs' folders are written with (runs.write_kept)
+FINISH_MODULES = ("lbcs_mujoco.report.plots", "lbcs_mujoco.report.pages",
+                  "lbcs_mujoco.record.monitor", "lbcs_mujoco.pipeline",
+                  "lbcs_mujoco.report.failure_plot")
 
 
 @dataclass(frozen=True)
@@ -81,20 +84,25 @@ def run_study(run_task: Callable[[dict], dict], tasks: list[dict], store: RowSto
               should_stop: Callable[[], str | None] | None = None) -> Batch:
     """Run the tasks whose rows `store` lacks (`batch.run_batch`); once every row exists,
     `finish(batch)` writes the study's outputs and its summary becomes `batch.summary`.
-    Once the kernels are prepared and the runs start, a thread imports what `finish` draws
-    and writes with (FINISH_MODULES: matplotlib and Jinja2, 2-3 s here) in this otherwise
-    idle process; it has ended before `finish` starts. The main thread meanwhile imports
-    nothing but the standard library's process machinery, so no package is imported by two
-    threads at once."""
+    Once the kernels are prepared and the runs start, a thread imports what `finish` and
+    the kept runs' folders draw and write with (FINISH_MODULES: matplotlib and Jinja2, 2-3 s
+    here) in this otherwise idle process; it has ended before the first folder is written
+    and before `finish` starts. The main thread meanwhile imports nothing but the standard
+    library's process machinery, and the rows it receives hold only strings and bytes, so
+    no package is imported by two threads at once."""
     loader = threading.Thread(target=_import_quietly, args=(FINISH_MODULES,),
                               name="study-finish-imports", daemon=True)
+
+    def imported() -> None:
+        if loader.ident is not None:
+            loader.join()
+
     try:
         batch = run_batch(run_task, tasks, store, label=label, engine=engine, workers=workers,
                           ray_address=ray_address, progress=progress, should_stop=should_stop,
-                          on_start=loader.start)
+                          on_start=loader.start, before_kept=imported)
     finally:
-        if loader.ident is not None:
-            loader.join()
+        imported()
     if batch.complete:
         batch.summary = finish(batch)
     return batch

@@ -72,6 +72,7 @@ from .runs import (
     DEFAULT_KEEP,
     NUMERICS_COLUMNS,
     cell,
+    kept_cell,
     numerics_cells,
     run_folder,
     run_report,
@@ -179,21 +180,22 @@ def build_plan(paths: Sequence[str | Path], controllers: Sequence[str], seeds: r
 
 
 def run_task(task: dict) -> dict:
-    """Run one scenario x controller x seed; its CSV row as strings (a crash is a row too)."""
+    """Run one scenario x controller x seed; its CSV row as strings (a crash is a row too),
+    with the run to keep (runs.kept_cell)."""
 
     start = time.perf_counter()
     row = {"scenario": task["scenario"], "controller": task["controller"],
            "seed": str(task["seed"])}
     try:
         scenario = scenario_from_dict(task["raw"], task["source"], task["scenario"])
-        report = run_report(scenario, task["backend"], task.get("convergence", False),
-                            with_reference=False, keep=task.get("keep"))
-        wall = time.perf_counter() - start - report["timing"]["kept_s"]
+        report, kept = run_report(scenario, task["backend"], task.get("convergence", False),
+                                  with_reference=False, keep=task.get("keep"))
+        wall = time.perf_counter() - start
     except Exception as err:  # a run that crashed is a failed run, reported in its row
         return {**row, "outcome": "other", "passed": "false", "complete": "false",
                 "failure": f"error: {type(err).__name__}: {err}".splitlines()[0],
                 "wall_s": cell(time.perf_counter() - start)}
-    return {**row, **report_cells(report), "wall_s": cell(wall)}
+    return {**row, **report_cells(report), "wall_s": cell(wall), **kept_cell(kept)}
 
 
 def report_cells(report: dict) -> dict[str, str]:

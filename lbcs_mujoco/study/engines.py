@@ -126,10 +126,8 @@ class LocalEngine:
                 window = 2 * self.workers
 
                 def refill() -> None:
-                    for task in queue:
+                    while len(pending) < window and (task := next(queue, None)) is not None:
                         pending.add(pool.submit(function, task))
-                        if len(pending) >= window:
-                            break
 
                 refill()
                 while pending:
@@ -151,7 +149,9 @@ class LocalEngine:
                 if stopped:
                     for process in list(getattr(pool, "_processes", {}).values()):
                         process.terminate()
-                pool.shutdown(wait=not stopped, cancel_futures=True)
+                # no wait: the workers exit (0.1-0.2 s each) while the study writes its
+                # outputs; the pool's own thread joins them, and the interpreter that thread
+                pool.shutdown(wait=False, cancel_futures=True)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -195,10 +195,8 @@ class RayEngine:
             queue = iter(tasks)
 
             def refill() -> None:
-                for task in queue:
+                while len(pending) < window and (task := next(queue, None)) is not None:
                     pending.append(remote.remote(task))
-                    if len(pending) >= window:
-                        break
 
             refill()
             while pending:

@@ -13,14 +13,20 @@ failed run adds failure.png) beside `scenario.yaml`, the scenario exactly as the
 it, which `python -m lbcs_mujoco run` reruns to the same numbers (the page gives the command,
 and links back to the study's index.html). Which runs keep their folder: `all` (the default
 of every study), `failed` or `none`. Keeping a folder changes no cell of the row.
+
+The folder is written by the study's own process, not by the worker that ran the run: the
+row carries the run under `KEPT_KEY` (a `KeptRun`, pickled), and `write_kept` writes it
+while the worker runs the next run (batch.run_batch), before the row joins the store.
 """
 
 from __future__ import annotations
 
 import math
+import pickle
 import re
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -35,6 +41,7 @@ if TYPE_CHECKING:
 RUNS_FOLDER, SCENARIO_NAME = "runs", "scenario.yaml"
 KEEP_CHOICES = ("failed", "all", "none")
 DEFAULT_KEEP = "all"
+KEPT_KEY = "kept_run"  # a row's run to keep (pickled KeptRun bytes), never a CSV cell
 INDEX_FROM_RUN = "/".join(("..", "..", "index.html"))  # runs/<name>/ up to the study
 CLEARANCE_FIELDS = ("min_clearance_boids", "min_clearance_cars", "min_clearance_walls")
 # failure_kind: why the car missed (report.json cars[k].failure_kind), "" when it arrived.
@@ -51,13 +58,22 @@ def run_columns(car_names: Sequence[str]) -> list[str]:
 NUMERICS_COLUMNS = ("max_boid_speed", "L_rises", "converged")
 
 
+@dataclass
+class KeptRun:
+    """A run whose folder the study keeps: its result and, after the convergence check, the
+    refined run; `keep` is the task's `keep_spec`."""
+
+    keep: dict[str, str]
+    result: RunResult
+    refined: RunResult | None = None
+
+
 def run_report(scenario: Scenario, backend: str, convergence: bool = False,
-               with_reference: bool = True, keep: dict[str, str] | None = None) -> dict:
+               with_reference: bool = True, keep: dict[str, str] | None = None
+               ) -> tuple[dict, KeptRun | None]:
     """The run's report.json dict; with `convergence` the run is repeated with finer
-    numerics and the report's numerics.convergence filled (numerics.py); `keep`
-    (`keep_spec`): write the run's folder when it asks for this run (`keep_run`; the
-    seconds that took are `timing.kept_s` of the returned dict, after the folder's
-    report.json was written)."""
+    numerics and the report's numerics.convergence filled (numerics.py). Beside it, the run
+    to keep when `keep` (`keep_spec`) asks for this one (`kept_run`), else None."""
     from ..pipeline import simulate
     from ..report.numerics import convergence as check
     from ..report.numerics import refined_scenario
@@ -70,10 +86,7 @@ def run_report(scenario: Scenario, backend: str, convergence: bool = False,
         finer = simulate(refined_scenario(scenario, backend), backend,
                          with_reference=with_reference)
         report["numerics"]["convergence"] = check(report, build_report(finer), result, finer)
-    started = time.perf_counter()
-    keep_run(result, report, keep, finer)
-    report["timing"]["kept_s"] = time.perf_counter() - started  # not in the row's wall_s
-    return report
+    return report, kept_run(result, report, keep, finer)
 
 
 def numerics_cells(report: dict) -> dict[str, str]:
@@ -89,13 +102,14 @@ def numerics_cells(report: dict) -> dict[str, str]:
 
 
 def run_cells(raw: dict, source: str, backend: str, convergence: bool = False,
-              keep: dict[str, str] | None = None) -> dict[str, str]:
-    """Run the scenario `raw` (validated by `scenario_from_dict`) and return its cells
-    (`convergence`, `keep`: see run_report)."""
+              keep: dict[str, str] | None = None) -> dict[str, str | bytes]:
+    """Run the scenario `raw` (validated by `scenario_from_dict`) and return its cells, and
+    the run to keep under KEPT_KEY (`kept_cell`) when `keep` asks for it (`convergence`,
+    `keep`: see run_report)."""
     start = time.perf_counter()
     try:
         scenario: Scenario = scenario_from_dict(raw, source, raw.get("name", "scenario"))
-        report = run_report(scenario, backend, convergence, keep=keep)
+        report, kept = run_report(scenario, backend, convergence, keep=keep)
     except Exception as err:  # a run that crashed is a failed run, reported in its row
         return {"passed": "false", "complete": "false",
                 "failure": f"error: {type(err).__name__}: {err}".splitlines()[0],
@@ -114,7 +128,7 @@ def run_cells(raw: dict, source: str, backend: str, convergence: bool = False,
     row.update(numerics_cells(report))
     row["failure"] = report["failures"][0] if report["failures"] else ""
     row["wall_s"] = cell(report["timing"]["wall_s"])
-    return row
+    return {**row, **kept_cell(kept)}
 
 
 def cell(value: Any) -> str:
@@ -142,17 +156,33 @@ def run_folder(task: dict) -> str | None:
     return None if not keep else f"{RUNS_FOLDER}/{Path(keep['folder']).name}"
 
 
-def keep_run(result: RunResult, report: dict[str, Any], keep: dict[str, str] | None,
-             refined: RunResult | None = None) -> bool:
-    """Write the run's folder if `keep` asks for this run (every run, or a failed one);
+def kept_run(result: RunResult, report: dict[str, Any], keep: dict[str, str] | None,
+             refined: RunResult | None = None) -> KeptRun | None:
+    """The run to keep if `keep` asks for this one (every run, or a failed one), else None;
     `refined`: the same run with finer numerics, for the report's numerics.convergence."""
+    if not keep or keep["which"] == "none" or (keep["which"] == "failed" and report["passed"]):
+        return None
+    return KeptRun(keep, result, refined)
+
+
+def kept_cell(kept: KeptRun | None) -> dict[str, bytes]:
+    """What a row carries of the run to keep (`KEPT_KEY`): pickled, so that the pool's
+    thread that receives the row imports nothing; nothing when there is none."""
+    if kept is None:
+        return {}
+    return {KEPT_KEY: pickle.dumps(kept, protocol=pickle.HIGHEST_PROTOCOL)}
+
+
+def write_kept(data: bytes) -> None:
+    """Write the folder of the run that `kept_cell` pickled into `data`, at its
+    `keep["folder"]` (module docstring)."""
     from ..outputs import OutputDir, atomic_write_file
     from ..pipeline import RunOptions, write_outputs
     from ..report.pages.run_page import RunPage, rerun_command
 
-    if not keep or keep["which"] == "none" or (keep["which"] == "failed" and report["passed"]):
-        return False
-    folder = Path(keep["folder"])
+    kept: KeptRun = pickle.loads(data)
+    result, refined = kept.result, kept.refined
+    folder = Path(kept.keep["folder"])
     folder.parent.mkdir(parents=True, exist_ok=True)
     out = OutputDir.prepare(folder, force=True)  # the study owns its runs/ folder
     scenario = result.scenario
@@ -169,4 +199,3 @@ def keep_run(result: RunResult, report: dict[str, Any], keep: dict[str, str] | N
     # after the outputs: write_outputs first removes what an earlier run wrote here
     atomic_write_file(out.file(SCENARIO_NAME),
                       lambda tmp: tmp.write_text(text, encoding="utf-8"))
-    return True
