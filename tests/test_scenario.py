@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import yaml
 from conftest import BASE, SCENARIOS, run_cli, scenario_dict
 
 from lbcs_mujoco.errors import ScenarioError
+from lbcs_mujoco.scenario import spec
 from lbcs_mujoco.scenario.spec import (
     generate_swarm,
     load_scenario,
+    load_yaml,
     parse_scenario,
     scenario_from_dict,
 )
@@ -127,6 +130,38 @@ def test_bad_yaml_text(text, words):
     with pytest.raises(ScenarioError) as caught:
         parse_scenario(text, "text.yaml")
     assert words in str(caught.value)
+
+
+ODD_YAML = ["a: &x {b: [1, 2.5e3, .inf, -.nan, 0x1f, 0o17, ~, yes, no]}\nc: *x\n",
+            "base: &b {k: 1}\nmore:\n  <<: *b\n  j: 2\n", "t: 2001-12-14\nu: 'it''s'\n",
+            "s: |\n  two\n  lines\nf: >\n  folded\n  text\n", "? long key\n: pair\n"]
+
+
+@pytest.mark.skipif(spec._LIBYAML_LOADER is None, reason="PyYAML was built without libyaml")
+def test_yaml_read_by_libyaml_is_what_pyyaml_reads_and_its_errors_are_pyyamls(monkeypatch):
+    texts = [path.read_text(encoding="utf-8") for path in SCENARIOS] + ODD_YAML
+    for text in texts:
+        assert load_yaml(text) == yaml.safe_load(text) or "nan" in text
+    assert repr(load_yaml(ODD_YAML[0])) == repr(yaml.safe_load(ODD_YAML[0]))  # nan != nan
+    bad = ["workspace: {width: 40\ntime: [1, 2\n", "cars:\n  - name: A\n   start: [1, 2]\n",
+           "!!python/object:os.system {}\n", "a: !!float abc\n"]
+    with_libyaml = [_error(text) for text in bad]
+    monkeypatch.setattr(spec, "_LIBYAML_LOADER", None)
+    assert with_libyaml == [_error(text) for text in bad]  # PyYAML's own messages
+    # Control: the two parsers differ where PyYAML refuses a tab after a colon, and libyaml's
+    # own message for a syntax error is not PyYAML's (so the messages above are PyYAML's).
+    assert yaml.load("a: \t b\n", Loader=yaml.CSafeLoader) == {"a": "b"}
+    with pytest.raises(yaml.YAMLError):
+        yaml.safe_load("a: \t b\n")
+    with pytest.raises(yaml.MarkedYAMLError) as caught:
+        yaml.load(bad[0], Loader=yaml.CSafeLoader)
+    assert caught.value.problem not in with_libyaml[0]
+
+
+def _error(text: str) -> str:
+    with pytest.raises(ScenarioError) as caught:
+        parse_scenario(text, "text.yaml")
+    return str(caught.value)
 
 
 def test_zero_gains_are_allowed():

@@ -241,10 +241,27 @@ def read_scenario_text(path: str | Path) -> str:
         raise ScenarioError(source, "", f"cannot read: {err.__class__.__name__}") from None
 
 
+_LIBYAML_LOADER = getattr(yaml, "CSafeLoader", None)  # None where PyYAML lacks libyaml
+
+
+def load_yaml(text: str) -> Any:
+    """YAML text as the plain data `yaml.safe_load` makes of it, parsed by libyaml where
+    PyYAML was built with it (the same constructor, about 8x faster: `list` reads every
+    bundled scenario). Text libyaml refuses is read again by PyYAML's own parser, whose
+    errors, with their line, are the ones raised. libyaml reads a few texts PyYAML's parser
+    refuses (a tab after a key's colon), as the data they spell."""
+    if _LIBYAML_LOADER is not None:
+        try:
+            return yaml.load(text, Loader=_LIBYAML_LOADER)
+        except Exception:  # refused: PyYAML's own parser reads it again and says why
+            pass
+    return yaml.safe_load(text)
+
+
 def parse_scenario(text: str, source: str, default_name: str = "scenario") -> Scenario:
     """Validate scenario text (YAML) into a Scenario."""
     try:
-        raw = yaml.safe_load(text)
+        raw = load_yaml(text)
     except yaml.MarkedYAMLError as err:
         mark = err.problem_mark or err.context_mark
         line = f"line {mark.line + 1}" if mark is not None else "somewhere"

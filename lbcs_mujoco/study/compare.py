@@ -53,15 +53,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from ..outputs import OutputDir, atomic_write_file, atomic_write_json
 from ..policies import check_available
 from ..report.outcomes import CLEARANCES, OUTCOMES, run_outcome
 from ..resources import default_output_root, resolve_scenario
 from ..scenario.kinds import KINDS, VARIANTS
 from ..scenario.seeding import seeded_raw
-from ..scenario.spec import MAPPINGS, parse_scenario, read_scenario_text, scenario_from_dict
+from ..scenario.spec import (
+    MAPPINGS,
+    load_yaml,
+    parse_scenario,
+    read_scenario_text,
+    scenario_from_dict,
+)
 from . import command
 from .batch import Batch
 from .errors import StudyError
@@ -153,7 +157,7 @@ def build_plan(paths: Sequence[str | Path], controllers: Sequence[str], seeds: r
         if base.name in [entry.name for entry in entries]:
             raise StudyError(f"{source}: a second scenario named {base.name!r} (names identify "
                              "the rows: give each scenario its own name)")
-        raw = yaml.safe_load(text)
+        raw = load_yaml(text)
         raw.setdefault("name", base.name)
         entries.append(ScenarioEntry(base.name, source,
                                      hashlib.sha256(text.encode("utf-8")).hexdigest(), raw))

@@ -33,14 +33,18 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from ..errors import EXIT_BAD_INPUT
 from ..outputs import OutputDir, atomic_write_file, atomic_write_json
 from ..resources import default_output_root, resolve_scenario
 from ..scenario.faults import SENSOR_CHANNELS
 from ..scenario.seeding import seeded_raw
-from ..scenario.spec import MAPPINGS, parse_scenario, read_scenario_text, scenario_from_dict
+from ..scenario.spec import (
+    MAPPINGS,
+    load_yaml,
+    parse_scenario,
+    read_scenario_text,
+    scenario_from_dict,
+)
 from . import command
 from .batch import Batch
 from .errors import StudyError
@@ -126,7 +130,7 @@ def build_plan(path: str | Path, seeds: range, faults: list[FaultLevels],
     source = str(path)
     text = read_scenario_text(path)
     base = parse_scenario(text, source, default_name=path.stem)
-    raw = yaml.safe_load(text)
+    raw = load_yaml(text)
     names = [f.name for f in faults]
     if len(set(names)) != len(names):
         raise StudyError("--faults: a fault is given twice")

@@ -32,13 +32,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from ..outputs import OutputDir, atomic_write_json
 from ..policies import check_available
 from ..resources import default_output_root, resolve_scenario
 from ..scenario.seeding import seeded_raw
-from ..scenario.spec import parse_scenario, read_scenario_text, scenario_from_dict
+from ..scenario.spec import load_yaml, parse_scenario, read_scenario_text, scenario_from_dict
 from . import command
 from .batch import Batch
 from .errors import StudyError
@@ -91,7 +89,7 @@ def build_plan(path: str | Path, seeds: range, varies: list[Vary], backend: str,
     source = str(path)
     text = read_scenario_text(path)
     base = parse_scenario(text, source, default_name=path.stem)  # the file itself is valid
-    raw = yaml.safe_load(text)
+    raw = load_yaml(text)
     if controller:
         base = base.with_controller(controller)
         raw = base.raw
