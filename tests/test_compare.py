@@ -80,9 +80,11 @@ def test_rows_equal_with_1_and_2_workers_and_lbcs_rows_equal_plain_runs(tmp_path
     assert rows(one)[0]["seed"] == "0"
 
 
-def test_the_worker_returns_the_run_to_keep_and_the_study_writes_its_folder(tmp_path) -> None:
+@pytest.mark.parametrize("backend", ["ode", "mujoco"])
+def test_the_worker_returns_the_run_to_keep_and_the_study_writes_its_folder(
+        tmp_path, backend) -> None:
     raw = yaml.safe_load(tiny(tmp_path, duration=1.0).read_text(encoding="utf-8"))
-    task = {"raw": raw, "source": "tiny.yaml", "backend": "ode", "scenario": "tiny",
+    task = {"raw": raw, "source": "tiny.yaml", "backend": backend, "scenario": "tiny",
             "controller": "lbcs", "seed": 0}
     kept = tmp_path / "runs" / "tiny_lbcs_seed0"
     row = run_task({**task, "keep": {"which": "all", "folder": str(kept)}})

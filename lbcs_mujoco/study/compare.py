@@ -195,11 +195,12 @@ def run_task(task: dict) -> dict:
         report, kept = run_report(scenario, task["backend"], task.get("convergence", False),
                                   with_reference=False, keep=task.get("keep"))
         wall = time.perf_counter() - start
+        to_keep = kept_cell(kept)
     except Exception as err:  # a run that crashed is a failed run, reported in its row
         return {**row, "outcome": "other", "passed": "false", "complete": "false",
                 "failure": f"error: {type(err).__name__}: {err}".splitlines()[0],
                 "wall_s": cell(time.perf_counter() - start)}
-    return {**row, **report_cells(report), "wall_s": cell(wall), **kept_cell(kept)}
+    return {**row, **report_cells(report), "wall_s": cell(wall), **to_keep}
 
 
 def report_cells(report: dict) -> dict[str, str]:

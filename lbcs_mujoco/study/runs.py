@@ -110,6 +110,7 @@ def run_cells(raw: dict, source: str, backend: str, convergence: bool = False,
     try:
         scenario: Scenario = scenario_from_dict(raw, source, raw.get("name", "scenario"))
         report, kept = run_report(scenario, backend, convergence, keep=keep)
+        to_keep = kept_cell(kept)
     except Exception as err:  # a run that crashed is a failed run, reported in its row
         return {"passed": "false", "complete": "false",
                 "failure": f"error: {type(err).__name__}: {err}".splitlines()[0],
@@ -128,7 +129,7 @@ def run_cells(raw: dict, source: str, backend: str, convergence: bool = False,
     row.update(numerics_cells(report))
     row["failure"] = report["failures"][0] if report["failures"] else ""
     row["wall_s"] = cell(report["timing"]["wall_s"])
-    return {**row, **kept_cell(kept)}
+    return {**row, **to_keep}
 
 
 def cell(value: Any) -> str:
