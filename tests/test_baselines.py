@@ -12,10 +12,10 @@ import qpsolvers
 import yaml
 from conftest import REPO, write_yaml
 
-from lbcs_mujoco import cli
+from lbcs_mujoco import cli, policies
 from lbcs_mujoco.errors import ScenarioError
 from lbcs_mujoco.lbcs.field import car_derivative
-from lbcs_mujoco.policies import make_policy
+from lbcs_mujoco.policies import check_available, make_policy
 from lbcs_mujoco.policies.cbf import CbfPolicy, centre_acceleration_terms
 from lbcs_mujoco.policies.tracking import BoidVelocityEstimate, TrackingLaw, centre_velocity
 from lbcs_mujoco.report.summary import build_report
@@ -206,6 +206,25 @@ def test_missing_extra_exits_2_with_the_pip_command(kind, module, monkeypatch, c
     scenario = load_scenario(SINGLE_CAR).with_controller(kind)
     with pytest.raises(ScenarioError, match=r"controller\.kind"):
         make_policy(scenario, None)
+
+
+def test_an_extra_that_is_installed_but_cannot_load_fails_when_its_policy_is_built(
+        monkeypatch) -> None:
+    """A study's plan only looks the modules up (no 0.4 s import of qpsolvers); building the
+    policy imports them, so a broken install still ends in the one-line error."""
+    real = policies.importlib.import_module
+
+    def broken(name: str, *args: object) -> object:
+        if name == "daqp":
+            raise ImportError("libdaqp.so: cannot open shared object file")
+        return real(name, *args)
+
+    monkeypatch.setattr(policies.importlib, "import_module", broken)
+    check_available("cbf", "f.yaml")  # found where it is installed: the plan goes on
+    with pytest.raises(ScenarioError, match=r"controller\.kind: .*daqp is not installed"):
+        check_available("cbf", "f.yaml", load=True)
+    with pytest.raises(ScenarioError, match=r"controller\.kind"):
+        make_policy(load_scenario(SINGLE_CAR).with_controller("cbf"), None)
 
 
 @pytest.mark.parametrize("controller, key_path", [

@@ -11,6 +11,7 @@ when a simulation is built, so a kind whose optional extra is missing fails only
 
 from __future__ import annotations
 
+import importlib
 import importlib.util
 from typing import TYPE_CHECKING
 
@@ -25,16 +26,19 @@ if TYPE_CHECKING:
 __all__ = ["Policy", "check_available", "make_policy"]
 
 
-def check_available(kind: str, source: str) -> None:
+def check_available(kind: str, source: str, load: bool = False) -> None:
     """Raise ScenarioError naming `controller.kind` (exit 2, one line with the pip command)
     when `kind` needs an optional extra that is not installed. Each module is looked up, not
-    imported (qpsolvers takes 0.4 s to import): a study checks its controllers before its
-    workers start, and the run that uses one imports it."""
+    imported (qpsolvers takes 0.4 s to import), so a study checks its controllers before its
+    workers start; with `load` (the policy about to be built) each is imported, so an
+    installed module that cannot load says so in the same line."""
     spec = KINDS[kind]
     for module in spec.modules:
         try:
-            found = importlib.util.find_spec(module) is not None
-        except (ImportError, ValueError):  # a parent package missing, or no spec
+            if load:
+                importlib.import_module(module)
+            found = load or importlib.util.find_spec(module) is not None
+        except (ImportError, ValueError):  # missing, a parent package missing, or no spec
             found = False
         if not found:
             raise ScenarioError(source, "controller.kind",
@@ -50,7 +54,7 @@ def make_policy(scenario: Scenario, field: Controller,
     ideal run's)."""
     kind = scenario.controller.kind
     if kind in KINDS:
-        check_available(kind, scenario.source)
+        check_available(kind, scenario.source, load=True)
     params = dict(scenario.controller.params)
     if kind == "lbcs":
         from .lbcs import LbcsPolicy
