@@ -1,6 +1,7 @@
 """The compare study: rows independent of the worker count, lbcs rows equal to `run`, outcomes
 classified, resumable, bad input exits 2 with one line, the kept runs' folders written by the
-study's own process (a folder it cannot write stops the study, its row unstored)."""
+study's own process where it has a core to spare (a folder it cannot write stops the study,
+its row unstored), else by the workers."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 from conftest import REPO, write_yaml
@@ -16,7 +18,9 @@ from conftest import REPO, write_yaml
 from lbcs_mujoco import cli
 from lbcs_mujoco.report.outcomes import run_outcome as outcome
 from lbcs_mujoco.scenario.seeding import seeded_raw
+from lbcs_mujoco.study import batch
 from lbcs_mujoco.study.compare import HEADER, report_cells, run_task
+from lbcs_mujoco.study.engines import LocalEngine, RayEngine
 from lbcs_mujoco.study.runs import KEPT_KEY, write_kept
 
 KINDS = "lbcs,cbf,orca,apf"
@@ -81,32 +85,54 @@ def test_rows_equal_with_1_and_2_workers_and_lbcs_rows_equal_plain_runs(tmp_path
 
 
 @pytest.mark.parametrize("backend", ["ode", "mujoco"])
-def test_the_worker_returns_the_run_to_keep_and_the_study_writes_its_folder(
-        tmp_path, backend) -> None:
+def test_the_run_to_keep_goes_to_its_writer_and_its_folder_holds_the_row(tmp_path,
+                                                                       backend) -> None:
     raw = yaml.safe_load(tiny(tmp_path, duration=1.0).read_text(encoding="utf-8"))
     task = {"raw": raw, "source": "tiny.yaml", "backend": backend, "scenario": "tiny",
             "controller": "lbcs", "seed": 0}
-    kept = tmp_path / "runs" / "tiny_lbcs_seed0"
-    row = run_task({**task, "keep": {"which": "all", "folder": str(kept)}})
-    assert not kept.exists()  # the worker wrote nothing
-    assert row["outcome"] == "timeout" and isinstance(row[KEPT_KEY], bytes)
-    write_kept(row.pop(KEPT_KEY))
-    assert {p.name for p in kept.iterdir()} >= {"trajectory.npz", "report.json", "report.html",
-                                                "failure.png", "scenario.yaml"}
-    report = json.loads((kept / "report.json").read_text(encoding="utf-8"))
-    assert {k: v for k, v in report_cells(report).items() if k not in MACHINE_CELLS} == \
-        {k: v for k, v in row.items() if k in HEADER and k not in MACHINE_CELLS
-         and k not in ("scenario", "controller", "seed")}
-    # Controls: a run the rule does not keep carries nothing to keep.
+    folders = {}
+    for writer in ("study", "worker"):
+        folder = tmp_path / writer / "tiny_lbcs_seed0"
+        row = run_task({**task, "keep": {"which": "all", "folder": str(folder),
+                                         "writer": writer}})
+        assert row["outcome"] == "timeout"
+        if writer == "study":
+            assert not folder.exists() and isinstance(row[KEPT_KEY], bytes)
+            write_kept(row.pop(KEPT_KEY))
+        else:
+            assert KEPT_KEY not in row  # the worker wrote it
+        assert {p.name for p in folder.iterdir()} >= {"trajectory.npz", "report.json",
+                                                      "report.html", "failure.png",
+                                                      "scenario.yaml"}
+        report = json.loads((folder / "report.json").read_text(encoding="utf-8"))
+        assert {k: v for k, v in report_cells(report).items() if k not in MACHINE_CELLS} == \
+            {k: v for k, v in row.items() if k in HEADER and k not in MACHINE_CELLS
+             and k not in ("scenario", "controller", "seed")}
+        folders[writer] = folder
+    same = [np.load(folders[w] / "trajectory.npz") for w in ("study", "worker")]
+    for key in same[0].files:
+        np.testing.assert_array_equal(same[0][key], same[1][key], err_msg=key)
+    # Controls: a run the rule does not keep carries nothing and writes nothing.
     for which in ("failed", "none"):
-        other = run_task({**task, "controller": "apf",
-                          "keep": {"which": which, "folder": str(tmp_path / which)}})
+        other = run_task({**task, "controller": "apf", "keep": {
+            "which": which, "folder": str(tmp_path / which), "writer": "study"}})
         assert (KEPT_KEY in other) == (which == "failed" and other["passed"] == "false")
+        assert not (tmp_path / which).exists()
     assert KEPT_KEY not in run_task(task)
 
 
-def test_a_kept_folder_that_cannot_be_written_stops_with_exit_2_and_resumes(tmp_path,
-                                                                          capsys) -> None:
+def test_the_study_writes_the_folders_only_with_a_core_to_spare(monkeypatch) -> None:
+    monkeypatch.setattr(batch.os, "cpu_count", lambda: 4)
+    assert batch.folder_writer(LocalEngine(workers=3)) == "study"
+    assert batch.folder_writer(LocalEngine(workers=4)) == "worker"  # control: no core spare
+    assert batch.folder_writer(RayEngine(workers=1)) == "worker"  # a Ray worker's own node
+
+
+@pytest.mark.parametrize("writer", ["study", "worker"])
+def test_a_kept_folder_that_cannot_be_written(tmp_path, writer, monkeypatch, capsys) -> None:
+    """The study's process stops (exit 2, its row unstored, the same command resumes); a
+    worker reports its run as failed, naming the error."""
+    monkeypatch.setattr(batch, "folder_writer", lambda runner: writer)
     out = tmp_path / "out"
     out.mkdir()
     args = ["compare", str(tiny(tmp_path, duration=1.0)), "--controllers", "lbcs", "--seeds",
@@ -114,6 +140,10 @@ def test_a_kept_folder_that_cannot_be_written_stops_with_exit_2_and_resumes(tmp_
     (out / "runs").write_text("not a folder", encoding="utf-8")
     assert cli.main([*args, "--force", "--keep-runs", "none"]) == 0  # control: nothing kept
     (out / "compare.csv").unlink()
+    if writer == "worker":
+        assert cli.main([*args, "--force"]) == 0
+        assert [row["failure"].split(":")[0] for row in rows(out)] == ["error"] * 2
+        return
     assert cli.main([*args, "--force"]) == 2
     error = capsys.readouterr().err.strip().splitlines()
     assert len(error) == 1 and error[0].startswith("error: cannot write a kept run's folder")

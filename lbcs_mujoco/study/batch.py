@@ -6,13 +6,15 @@
 
 Tasks are dicts holding the store's key entries (e.g. point and seed) and whatever the task
 function needs; rows already in the store are kept, so rerunning resumes. A stop (the
-`should_stop` reason, e.g. SIGTERM) ends the batch after the rows in hand are saved. A row
-that carries a run to keep (runs.KEPT_KEY) has its folder written here, while the workers
-run the next tasks, before the row joins the store.
+`should_stop` reason, e.g. SIGTERM) ends the batch after the rows in hand are saved. Where
+this process has a core to spare (fewer local workers than cores) it writes the kept runs'
+folders (runs.KEPT_KEY), each while the workers run the next tasks and before its row joins
+the store; otherwise each worker writes the folders of its own runs (`folder_writer`).
 """
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -63,6 +65,9 @@ def run_batch(function: TaskFunction, tasks: list[dict], store: RowStore, *, lab
             if todo:
                 runner = make_engine(engine, workers=workers, ray_address=ray_address,
                                      tasks=len(todo))
+                writer = folder_writer(runner)
+                todo = [{**task, "keep": {**task["keep"], "writer": writer}}
+                        if task.get("keep") else task for task in todo]
                 _prepare_kernels(todo, runner)
                 if on_start is not None:
                     on_start()
@@ -84,6 +89,16 @@ def run_batch(function: TaskFunction, tasks: list[dict], store: RowStore, *, lab
         store.finish()
     return Batch(complete=complete, ran=ran, kept=kept, wall_s=wall,
                  signal_name=None if complete else stopped)
+
+
+def folder_writer(runner: LocalEngine | RayEngine) -> str:
+    """Who writes a kept run's folder (runs.py): "study", this process, when it has a core of
+    its own beside the local workers, so that the folders cost the runs nothing; else
+    "worker", the worker that ran it (one process writing for many workers would hold them
+    up; a Ray worker writes on its node)."""
+    if isinstance(runner, LocalEngine) and runner.workers < (os.cpu_count() or 1):
+        return "study"
+    return "worker"
 
 
 def _write_kept(kept: bytes) -> None:

@@ -14,9 +14,11 @@ it, which `python -m lbcs_mujoco run` reruns to the same numbers (the page gives
 and links back to the study's index.html). Which runs keep their folder: `all` (the default
 of every study), `failed` or `none`. Keeping a folder changes no cell of the row.
 
-The folder is written by the study's own process, not by the worker that ran the run: the
-row carries the run under `KEPT_KEY` (a `KeptRun`, pickled), and `write_kept` writes it
-while the worker runs the next run (batch.run_batch), before the row joins the store.
+Who writes the folder is the keep spec's `writer` (batch.run_batch sets it): "study", the
+study's own process, where it has a core to spare: the row carries the run under `KEPT_KEY`
+(a `KeptRun`, pickled), and `write_kept` writes it while the worker runs the next run, before
+the row joins the store; or "worker" (the default), the worker that ran it, before it returns
+the row.
 """
 
 from __future__ import annotations
@@ -167,21 +169,29 @@ def kept_run(result: RunResult, report: dict[str, Any], keep: dict[str, str] | N
 
 
 def kept_cell(kept: KeptRun | None) -> dict[str, bytes]:
-    """What a row carries of the run to keep (`KEPT_KEY`): pickled, so that the pool's
-    thread that receives the row imports nothing; nothing when there is none."""
+    """What a row carries of the run to keep (`KEPT_KEY`) when the study's process writes its
+    folder: the run pickled, so that the pool's thread that receives the row imports nothing.
+    Nothing when there is none, or when its writer is the worker: then its folder is written
+    here and now (module docstring)."""
     if kept is None:
+        return {}
+    if kept.keep.get("writer", "worker") == "worker":
+        write_folder(kept)
         return {}
     return {KEPT_KEY: pickle.dumps(kept, protocol=pickle.HIGHEST_PROTOCOL)}
 
 
 def write_kept(data: bytes) -> None:
-    """Write the folder of the run that `kept_cell` pickled into `data`, at its
-    `keep["folder"]` (module docstring)."""
+    """Write the folder of the run that `kept_cell` pickled into `data`."""
+    write_folder(pickle.loads(data))
+
+
+def write_folder(kept: KeptRun) -> None:
+    """Write the run's folder at its `keep["folder"]` (module docstring)."""
     from ..outputs import OutputDir, atomic_write_file
     from ..pipeline import RunOptions, write_outputs
     from ..report.pages.run_page import RunPage, rerun_command
 
-    kept: KeptRun = pickle.loads(data)
     result, refined = kept.result, kept.refined
     folder = Path(kept.keep["folder"])
     folder.parent.mkdir(parents=True, exist_ok=True)
