@@ -9,7 +9,8 @@ this venv's packages): the same 8 runs as `pipeline.simulate` calls in one fresh
 without the ode reference, as compare makes them (the plain runs: their own wall time, and
 the process's whole wall time with its start and imports),
 then `python -m lbcs_mujoco compare ... --workers 1` (its whole wall time, and the rows' own
-wall_s from its summary). The overhead is compare's wall time over the plain runs' (the
+wall_s from its summary; with a core to spare the study's own process writes the kept
+folders, study/batch.py). The overhead is compare's wall time over the plain runs' (the
 target: 5 %), and over the plain process's; and the CPU seconds of each process tree (its
 children's included), which a shared machine's load moves much less than wall time. Medians
 over the repeats; the load average beside them. Every checkout's kernels are compiled before
