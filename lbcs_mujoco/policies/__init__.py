@@ -37,13 +37,13 @@ def check_available(kind: str, source: str, load: bool = False) -> None:
         try:
             if load:
                 importlib.import_module(module)
-            found = load or importlib.util.find_spec(module) is not None
+            elif importlib.util.find_spec(module) is None:
+                raise ImportError(module)
         except (ImportError, ValueError):  # missing, a parent package missing, or no spec
-            found = False
-        if not found:
             raise ScenarioError(source, "controller.kind",
                                 f"{kind} needs the optional extra [{spec.extra}] ({module} is "
-                                f"not installed): pip install 'lbcs_mujoco[{spec.extra}]'")
+                                f"not installed): pip install 'lbcs_mujoco[{spec.extra}]'"
+                                ) from None
 
 
 def make_policy(scenario: Scenario, field: Controller,
