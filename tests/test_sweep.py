@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import importlib.util
 import json
@@ -260,6 +261,7 @@ def test_interrupted_sweep_resumes_to_the_same_csv(tmp_path: Path, sig: signal.S
     cut = tmp_path / "cut"
     proc = subprocess.Popen([sys.executable, "-m", "lbcs_mujoco", "sweep", *args,
                              "--out", str(cut), "--quiet"], cwd=REPO,
+                            env={**os.environ, "PYTHONFAULTHANDLER": "1"},
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     deadline = time.monotonic() + 120
     seen = 0
@@ -272,7 +274,7 @@ def test_interrupted_sweep_resumes_to_the_same_csv(tmp_path: Path, sig: signal.S
     workers = _children(proc.pid)
     assert workers or not sys.platform.startswith("linux"), "no worker processes seen"
     proc.send_signal(sig)
-    code = proc.wait(timeout=60)
+    code = _wait_or_show_stacks(proc, timeout=60)
     stderr = proc.stderr.read().decode()
     assert 1 <= seen < 6, f"the sweep was not caught mid-way ({seen} rows): {stderr}"
     if sig == signal.SIGTERM:
@@ -293,6 +295,25 @@ def test_interrupted_sweep_resumes_to_the_same_csv(tmp_path: Path, sig: signal.S
     assert summary["timing"]["kept"] == partial and summary["timing"]["ran"] == 6 - partial
     assert _comparable(cut) == _comparable(uninterrupted)
     assert len(_rows(cut)) == 6
+
+
+def _wait_or_show_stacks(proc: subprocess.Popen, timeout: float) -> int:
+    """`proc`'s exit status; if it is still alive after `timeout`, fail with where each of its
+    threads and its workers' threads stand (faulthandler's dump on SIGABRT) and the processes
+    then alive."""
+    try:
+        return proc.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        pass
+    pids = [*_children(proc.pid), proc.pid]
+    tree = subprocess.run(["ps", "-o", "pid,ppid,stat,etime,args", "-p", ",".join(map(str, pids))],
+                          capture_output=True, text=True).stdout
+    for pid in pids:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, signal.SIGABRT)
+    proc.wait(timeout=30)
+    stacks = proc.stderr.read().decode(errors="replace")
+    pytest.fail(f"still running {timeout} s after the signal\n{tree}\n{stacks[-20000:]}")
 
 
 def _zombie_or_alive(pid: int) -> bool:

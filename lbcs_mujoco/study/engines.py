@@ -35,6 +35,7 @@ ENGINES = ("local", "ray")
 WORKER_ENV = dict.fromkeys(THREAD_VARIABLES, "1")
 RAY_MISSING = "the ray engine needs `pip install lbcs_mujoco[ray]`"
 POLL_S = 0.2
+END_WAIT_S = 5.0  # a stopped worker's time to die of SIGTERM before SIGKILL
 StopCheck = Callable[[], str | None]
 TaskFunction = Callable[[dict], dict]
 
@@ -147,11 +148,25 @@ class LocalEngine:
                 raise
             finally:
                 if stopped:
-                    for process in list(getattr(pool, "_processes", {}).values()):
-                        process.terminate()
-                # no wait: the workers exit (0.1-0.2 s each) while the study writes its
-                # outputs; the pool's own thread joins them, and the interpreter that thread
+                    _end_workers(list((getattr(pool, "_processes", None) or {}).values()))
+                # no wait: after a complete run the workers exit (0.1-0.2 s each) while the
+                # study writes its outputs; the pool's own thread joins them, and the
+                # interpreter joins that thread when it exits
                 pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _end_workers(processes: list[multiprocessing.process.BaseProcess]) -> None:
+    """Terminate the workers of a stopped study and wait until they are gone, killing any
+    that outlives SIGTERM by END_WAIT_S: the pool's thread then finds every worker dead and
+    ends, so the study's exit never waits on a worker."""
+    for process in processes:
+        process.terminate()
+    deadline = time.monotonic() + END_WAIT_S
+    for process in processes:
+        process.join(timeout=max(0.0, deadline - time.monotonic()))
+        if process.is_alive():
+            process.kill()
+            process.join()
 
 
 # ---------------------------------------------------------------------------------------------
