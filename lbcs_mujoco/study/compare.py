@@ -71,7 +71,7 @@ from .batch import Batch
 from .errors import StudyError
 from .grid import parse_controllers, parse_seeds, with_controller
 from .index_page import StudyPage, pct, run_links, with_interval, write_index
-from .plots import plot_paths, plot_success
+from .plots import plot_paths, plot_success, plot_time_vs_clearance
 from .runs import (
     DEFAULT_KEEP,
     NUMERICS_COLUMNS,
@@ -348,8 +348,8 @@ def write_plots(plan: Plan, summary: dict, rows: dict[tuple, dict[str, str]],
                      {kind: [row["outcome"] == "success" for row in mine]
                       for kind, mine in groups.items()},
                      title=f"{entry.name} [{plan.backend}], {len(plan.seeds)} seeds")
-        _plot_time_vs_clearance(out.file(scatter), groups, float(scenario.duration),
-                                f"{entry.name} [{plan.backend}]")
+        plot_time_vs_clearance(out.file(scatter), groups, duration=float(scenario.duration),
+                               title=f"{entry.name} [{plan.backend}]")
         written += [success, scatter]
     return written
 
@@ -426,38 +426,6 @@ def _missed(block: dict) -> str:
     return pct(block["timeout_rate"]) + (" (cars " + ", ".join(f"{kind} {count}" for kind, count
                                                           in kinds.items()) + ")"
                                          if kinds and block["timeout_rate"] else "")
-
-
-def _plot_time_vs_clearance(path: Path, groups: dict[str, list[dict[str, str]]],
-                            duration: float, title: str) -> None:
-    """Each run: min clearance (x) against time to target (y); runs where a car did not
-    arrive sit on the dashed line at the scenario's duration, marked x."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    ceiling = duration
-    fig, ax = plt.subplots(figsize=(6, 4), dpi=100)
-    for i, (kind, rows) in enumerate(groups.items()):
-        color = f"C{i}"
-        arrived = [r for r in rows if r.get("time_to_target") and r.get("min_clearance")]
-        missed = [r for r in rows if not r.get("time_to_target") and r.get("min_clearance")]
-        ax.scatter([float(r["min_clearance"]) for r in arrived],
-                   [float(r["time_to_target"]) for r in arrived], s=18, color=color,
-                   label=kind)
-        ax.scatter([float(r["min_clearance"]) for r in missed], [ceiling] * len(missed),
-                   s=24, color=color, marker="x")
-    ax.axhline(ceiling, color="grey", lw=0.8, ls="--")
-    ax.axvline(0.0, color="red", lw=1)
-    ax.set_xlabel("min clearance over the run (protective disks)")
-    ax.set_ylabel("time to target, s (x at the duration: not arrived)")
-    ax.set_title(title)
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    atomic_write_file(path, lambda tmp: fig.savefig(tmp, format="png"))
-    plt.close(fig)
 
 
 def _pct(value: float | None) -> str:

@@ -6,13 +6,16 @@
     plot_success(path, ["lbcs", "cbf"], blocks, {"lbcs": [True, False], "cbf": [True, True]},
                  title=...)
     plot_paths(path, scenario, {"lbcs": [(xy, False), (xy_median, True)], ...}, title=...)
+    plot_time_vs_clearance(path, {"lbcs": rows, ...}, duration=60.0, title=...)
 
 `blocks` are `stats.outcome_rates` blocks (success rate, Wilson interval), one per level;
 numeric levels are placed on a numeric axis, any others side by side under their labels.
 Categories (controllers) are never joined by a line: `plot_success` shows each one's rate
 with its Wilson interval beside its runs, one point per seed (success at 1, failure at 0);
 `plot_paths` draws every controller's paths over one top view of the scenario, each seed
-faint and the median run strong. Files are written atomically.
+faint and the median run strong; `plot_time_vs_clearance` places each run (a compare row) by
+its min clearance and time to target. Figures are matplotlib `Figure`s without pyplot (no
+global figure state, and pyplot's import is not paid); files are written atomically.
 """
 
 from __future__ import annotations
@@ -25,13 +28,18 @@ from typing import Any
 from ..outputs import atomic_write_file
 
 
-def _pyplot() -> Any:
-    import matplotlib
+def _axes(width: float = 6.0, height: float = 4.0) -> tuple[Any, Any]:
+    """A new figure of `width` x `height` inches at 100 dpi and its one axes."""
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    fig = Figure(figsize=(width, height), dpi=100)
+    return fig, fig.subplots()
 
-    return plt
+
+def _save(fig: Any, path: Path) -> None:
+    """Lay `fig` out tightly and write it to `path` as PNG."""
+    fig.tight_layout()
+    atomic_write_file(path, lambda tmp: fig.savefig(tmp, format="png"))
 
 
 def plot_rates(path: Path, levels: Sequence[Any], labels: Sequence[str],
@@ -44,8 +52,7 @@ def plot_rate_curves(path: Path, series: dict[str, tuple[Sequence[Any], Sequence
                      xlabel: str, title: str, labels: Sequence[str] | None = None) -> None:
     """One success-rate curve per series name (its Wilson intervals as error bars) against
     its levels; `labels` name non-numeric levels (shared by every series)."""
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(6, 4), dpi=100)
+    fig, ax = _axes()
     for name, (levels, blocks) in series.items():
         rates, lows, highs = [], [], []
         for block in blocks:
@@ -67,32 +74,26 @@ def plot_rate_curves(path: Path, series: dict[str, tuple[Sequence[Any], Sequence
     ax.set_ylabel("success rate (95 % Wilson interval)")
     ax.set_title(title)
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    atomic_write_file(path, lambda tmp: fig.savefig(tmp, format="png"))
-    plt.close(fig)
+    _save(fig, path)
 
 
 def plot_histogram(path: Path, values: Sequence[float], *, xlabel: str, title: str) -> None:
     """A histogram of runs' `values` (5 to 30 bins), a red line at 0 (a clearance's limit)."""
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(6, 4), dpi=100)
+    fig, ax = _axes()
     if values:
         ax.hist(values, bins=min(30, max(5, len(values) // 3)))
     ax.axvline(0.0, color="red", lw=1)
     ax.set_xlabel(xlabel)
     ax.set_ylabel("runs")
     ax.set_title(title)
-    fig.tight_layout()
-    atomic_write_file(path, lambda tmp: fig.savefig(tmp, format="png"))
-    plt.close(fig)
+    _save(fig, path)
 
 
 def plot_success(path: Path, categories: Sequence[str], blocks: Sequence[dict[str, Any]],
                  runs: dict[str, Sequence[bool]], *, title: str) -> None:
     """Per category: its runs as points (success at 1, failure at 0, spread sideways) and its
     success rate with the 95 % Wilson interval as error bars beside them; no lines."""
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(6, 4), dpi=100)
+    fig, ax = _axes()
     for x, (name, block) in enumerate(zip(categories, blocks, strict=True)):
         color = f"C{x}"
         outcomes = list(runs.get(name, []))
@@ -115,9 +116,7 @@ def plot_success(path: Path, categories: Sequence[str], blocks: Sequence[dict[st
     ax.set_title(title)
     ax.grid(alpha=0.3, axis="y")
     ax.legend(fontsize=8, loc="center right")
-    fig.tight_layout()
-    atomic_write_file(path, lambda tmp: fig.savefig(tmp, format="png"))
-    plt.close(fig)
+    _save(fig, path)
 
 
 def plot_paths(path: Path, scenario: Any, paths: dict[str, Sequence[tuple[Any, bool]]], *,
@@ -127,10 +126,8 @@ def plot_paths(path: Path, scenario: Any, paths: dict[str, Sequence[tuple[Any, b
     median run drawn strong, every other seed faint."""
     from ..report.plots import workspace
 
-    plt = _pyplot()
     side = 6.5
-    fig, ax = plt.subplots(figsize=(side, side * scenario.height / scenario.width + 0.6),
-                           dpi=100)
+    fig, ax = _axes(side, side * scenario.height / scenario.width + 0.6)
     workspace(ax, scenario)
     for x, (name, runs) in enumerate(paths.items()):
         color = f"C{x}"
@@ -146,6 +143,29 @@ def plot_paths(path: Path, scenario: Any, paths: dict[str, Sequence[tuple[Any, b
             label="target", zorder=4)
     ax.set_title(title)
     ax.legend(fontsize=8, loc="upper right")
-    fig.tight_layout()
-    atomic_write_file(path, lambda tmp: fig.savefig(tmp, format="png"))
-    plt.close(fig)
+    _save(fig, path)
+
+
+def plot_time_vs_clearance(path: Path, groups: dict[str, list[dict[str, str]]], *,
+                           duration: float, title: str) -> None:
+    """Each run of `groups` (compare rows per controller): min clearance (x) against time to
+    target (y); runs where a car did not arrive sit on the dashed line at the scenario's
+    `duration`, marked x."""
+    fig, ax = _axes()
+    for i, (kind, rows) in enumerate(groups.items()):
+        color = f"C{i}"
+        arrived = [r for r in rows if r.get("time_to_target") and r.get("min_clearance")]
+        missed = [r for r in rows if not r.get("time_to_target") and r.get("min_clearance")]
+        ax.scatter([float(r["min_clearance"]) for r in arrived],
+                   [float(r["time_to_target"]) for r in arrived], s=18, color=color,
+                   label=kind)
+        ax.scatter([float(r["min_clearance"]) for r in missed], [duration] * len(missed),
+                   s=24, color=color, marker="x")
+    ax.axhline(duration, color="grey", lw=0.8, ls="--")
+    ax.axvline(0.0, color="red", lw=1)
+    ax.set_xlabel("min clearance over the run (protective disks)")
+    ax.set_ylabel("time to target, s (x at the duration: not arrived)")
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    _save(fig, path)
