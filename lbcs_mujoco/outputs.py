@@ -61,8 +61,10 @@ def atomic_write_json(path: str | Path, payload: Any) -> None:
 
 
 def atomic_write_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
+    """`arrays` as one .npz at `path`, stored without compression: the recorded floats
+    compress by 13-20 % only, at 70-300 ms a run folder against 2-9 ms stored."""
     buffer = io.BytesIO()
-    np.savez_compressed(buffer, **arrays)
+    np.savez(buffer, **arrays)
     _atomic_write_bytes(Path(path), buffer.getvalue())
 
 
