@@ -4,18 +4,34 @@
         run(..., should_stop=stop.reason)     # reason() is None, "SIGINT" or "SIGTERM"
     if stop.signal_name:
         sys.exit(EXIT_SIGNAL[stop.signal_name])
+
+A stop whose saving is short and known (a study: its rows are on disk as they come) may also
+bound how long the process lives after the signal: `SignalFlag(end_within_s=30)` ends it
+then with the signal's exit status, after writing on stderr where each of its threads stood
+(`END_LINE` first), so that a stop that hangs is ended, and seen.
 """
 
 from __future__ import annotations
 
+import faulthandler
+import os
 import signal
+import sys
+import threading
+import time
+
+from .errors import EXIT_SIGNAL
+
+END_LINE = "error: still running {after:g} s after {name}; ended here, every thread's stack below"
 
 
 class SignalFlag:
-    """Installs handlers for SIGINT and SIGTERM that record the signal; restores on exit."""
+    """Installs handlers for SIGINT and SIGTERM that record the signal; restores on exit.
+    With `end_within_s`, the first signal also starts `end_after` (module docstring)."""
 
-    def __init__(self) -> None:
+    def __init__(self, end_within_s: float | None = None) -> None:
         self.signal_name: str | None = None
+        self.end_within_s = end_within_s
         self._previous: dict[int, object] = {}
 
     def __enter__(self) -> SignalFlag:
@@ -28,7 +44,25 @@ class SignalFlag:
             signal.signal(sig, handler)
 
     def _handle(self, signum: int, frame: object) -> None:
+        first = self.signal_name is None
         self.signal_name = signal.Signals(signum).name
+        if first and self.end_within_s is not None:
+            end_after(self.end_within_s, self.signal_name)
 
     def reason(self) -> str | None:
         return self.signal_name
+
+
+def end_after(seconds: float, name: str) -> None:
+    """A daemon thread that, if this process still runs `seconds` from now, writes END_LINE
+    and every thread's stack (faulthandler) on stderr and ends the process at once with the
+    exit status of the signal `name` (EXIT_SIGNAL). A process that ends first ends it."""
+
+    def watch() -> None:
+        time.sleep(seconds)
+        sys.stderr.write(END_LINE.format(after=seconds, name=name) + "\n")
+        sys.stderr.flush()
+        faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
+        os._exit(EXIT_SIGNAL.get(name, 1))
+
+    threading.Thread(target=watch, name="end-after-stop", daemon=True).start()

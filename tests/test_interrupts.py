@@ -275,3 +275,40 @@ def test_no_module_loads_between_the_folder_and_the_signal_handlers(tmp_path: Pa
     assert done.returncode in (0, 1), done.stderr[-2000:]
     loaded = json.loads(done.stdout.strip().splitlines()[-1])
     assert loaded == ([] if variant == "as-is" else ["colorsys"])
+
+
+# A process under SignalFlag(end_within_s=...): a stop that hangs after its signal (a thread
+# that never ends, joined) against one that ends at once; only the first is ended, with its
+# stacks.
+HANGING_STOP = """
+import sys, threading, time
+from lbcs_mujoco.signals import SignalFlag
+hang = sys.argv[1] == "hang"
+with SignalFlag(end_within_s=1.0) as flag:
+    print("ready", flush=True)
+    while flag.reason() is None:
+        time.sleep(0.01)
+if hang:
+    never = threading.Thread(target=time.sleep, args=(3600,), name="never-ends")
+    never.start()
+    never.join()
+sys.exit(7)
+"""
+
+
+@pytest.mark.parametrize("hang", [True, False], ids=["hangs", "ends"])
+def test_a_stop_that_hangs_is_ended_with_its_stacks(hang: bool) -> None:
+    proc = subprocess.Popen([sys.executable, "-c", HANGING_STOP, "hang" if hang else "ends"],
+                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "ready"
+    started = time.monotonic()
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=30)
+    if hang:
+        assert proc.returncode == 143, err
+        assert "still running 1 s after SIGTERM" in err
+        assert err.lower().count("thread 0x") == 3 and " in join\n" in err  # every stack
+        assert time.monotonic() - started < 1.0 + STOP_WITHIN_S
+    else:
+        assert proc.returncode == 7, err
+        assert "still running" not in err

@@ -280,6 +280,7 @@ def test_interrupted_sweep_resumes_to_the_same_csv(tmp_path: Path, sig: signal.S
     if sig == signal.SIGTERM:
         assert code == 143, stderr
         assert "rerun the same command to resume" in stderr
+        assert "still running" not in stderr, stderr  # ended by the stop's own deadline
     partial = len(_rows(cut))
     assert 1 <= partial < 6
     assert not (cut / "summary.json").exists()

@@ -42,6 +42,9 @@ from .store import RowStore, fingerprint, holds_other_study
 
 # what every study's end imports: its plots (matplotlib) and pages (Jinja2); and what its kept
 # runs' folders are written with (runs.write_kept)
+# A stopped study has its rows on disk: past this many seconds after the signal it is ended
+# (signals.end_after), its threads' stacks on stderr; a stop takes about a second.
+STOP_WITHIN_S = 30.0
 FINISH_MODULES = ("lbcs_mujoco.report.plots", "lbcs_mujoco.report.pages",
                   "lbcs_mujoco.record.monitor", "lbcs_mujoco.pipeline",
                   "lbcs_mujoco.report.failure_plot")
@@ -119,9 +122,10 @@ def _import_quietly(modules: Sequence[str]) -> None:
 
 def run_command(args: argparse.Namespace, run: Callable[..., Batch], plan: Any,
                 out: OutputDir, what: str, console: Callable[[dict], str]) -> int:
-    """A study command's batch under the signal flag (a stop resumes), with the engine options
-    of `args`, then `finish_command`."""
-    with SignalFlag() as flag:
+    """A study command's batch under the signal flag (a stop resumes; a stop still running
+    STOP_WITHIN_S later is ended), with the engine options of `args`, then
+    `finish_command`."""
+    with SignalFlag(end_within_s=STOP_WITHIN_S) as flag:
         batch = run(plan, out, engine=args.engine, workers=args.workers,
                     ray_address=args.ray_address, progress=progress_choice(args),
                     should_stop=flag.reason, keep=args.keep_runs)
