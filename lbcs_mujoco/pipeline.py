@@ -24,7 +24,6 @@ renders, so a machine without OpenGL fails before the simulation, not after it.
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -40,6 +39,7 @@ from .report.summary import build_report
 from .scenario.spec import Scenario
 from .shutdown import skip_final_collection
 from .simulation import Simulation, prepare_engine, run_reference
+from .threads import usable_cores
 
 Progress = Callable[[int], None]
 StopCheck = Callable[[], str | None]
@@ -121,7 +121,7 @@ def run_backend(scenario: Scenario, backend: str, *, progress: bool = False,
 def _start_reference(scenario: Scenario) -> Future | None:
     """Start the ode reference in a second process (None: run it in this one afterwards),
     which exits without the final collection (shutdown.py)."""
-    if scenario.steps < PARALLEL_REFERENCE_STEPS or (os.cpu_count() or 1) < 2:
+    if scenario.steps < PARALLEL_REFERENCE_STEPS or usable_cores() < 2:
         return None
     executor = ProcessPoolExecutor(max_workers=1, mp_context=get_context("spawn"),
                                    initializer=skip_final_collection)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import copy
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -13,6 +12,7 @@ import yaml
 
 from lbcs_mujoco.physics.gl import configure_gl
 from lbcs_mujoco.scenario.spec import Scenario, scenario_from_dict
+from lbcs_mujoco.threads import usable_cores
 
 configure_gl()  # before a test module imports mujoco itself (MuJoCo reads MUJOCO_GL once)
 
@@ -21,7 +21,7 @@ MAX_WORKERS = 4  # each worker compiles or loads the kernels and many tests star
 
 def pytest_xdist_auto_num_workers(config: pytest.Config) -> int:
     """`-n auto` (pyproject's addopts): one worker per core, at most MAX_WORKERS."""
-    return max(1, min(MAX_WORKERS, os.cpu_count() or 1))
+    return max(1, min(MAX_WORKERS, usable_cores()))
 
 
 def pytest_configure(config: pytest.Config) -> None:

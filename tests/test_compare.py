@@ -122,7 +122,7 @@ def test_the_run_to_keep_goes_to_its_writer_and_its_folder_holds_the_row(tmp_pat
 
 
 def test_the_study_writes_the_folders_only_with_a_core_to_spare(monkeypatch) -> None:
-    monkeypatch.setattr(batch.os, "cpu_count", lambda: 4)
+    monkeypatch.setattr(batch, "usable_cores", lambda: 4)
     assert batch.folder_writer(LocalEngine(workers=3)) == "study"
     assert batch.folder_writer(LocalEngine(workers=4)) == "worker"  # control: no core spare
     assert batch.folder_writer(RayEngine(workers=1)) == "worker"  # a Ray worker's own node

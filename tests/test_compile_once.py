@@ -17,6 +17,7 @@ import yaml
 from conftest import REPO, scenario_dict, write_yaml
 
 from lbcs_mujoco.kernels.jit import COMPILE_NOTICE
+from lbcs_mujoco.threads import usable_cores
 
 # The run of `python -m lbcs_mujoco run`, with the ode reference in a second process however
 # short the run (PARALLEL_REFERENCE_STEPS 0); SKIP_PARENT_COMPILE undoes the fix (control).
@@ -50,7 +51,7 @@ def _notice_lines(stderr: str) -> list[str]:
 
 
 @pytest.mark.slow
-@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="the reference runs in-process on 1 core")
+@pytest.mark.skipif(usable_cores() < 2, reason="the reference runs in-process on 1 core")
 def test_cold_run_compiles_once_on_its_own_line(tmp_path: Path) -> None:
     cold = _run(tmp_path, tmp_path / "cache", "FIXED", "cold")
     assert cold.stderr.count(COMPILE_NOTICE) == 1, cold.stderr  # not two glued on one line
@@ -62,7 +63,7 @@ def test_cold_run_compiles_once_on_its_own_line(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="the reference runs in-process on 1 core")
+@pytest.mark.skipif(usable_cores() < 2, reason="the reference runs in-process on 1 core")
 def test_without_the_parent_compile_both_processes_compile(tmp_path: Path) -> None:
     """Negative control: the same cold run without the parent's compile announces it twice
     (parent and reference process compile the same kernels at the same time)."""
@@ -216,7 +217,7 @@ def _compile_and_run(tmp_path: Path, cache: Path, mode: str, name: str) -> tuple
 
 
 @pytest.mark.slow
-@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="the helper needs a second core")
+@pytest.mark.skipif(usable_cores() < 2, reason="the helper needs a second core")
 def test_the_helper_caches_what_a_serial_compile_builds(tmp_path: Path) -> None:
     import numpy as np
 

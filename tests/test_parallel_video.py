@@ -138,15 +138,15 @@ def test_a_stop_ends_both_and_writes_nothing(run, tmp_path) -> None:
 def test_the_rule_for_how_many_processes(monkeypatch) -> None:
     """Two for a long video on two cores or more; one for a short video, one core,
     `workers=1` or a daemonic process; `workers` above 2 is 2."""
-    monkeypatch.setattr(parallel_video.os, "cpu_count", lambda: 2)
+    monkeypatch.setattr(parallel_video, "usable_cores", lambda: 2)
     many = parallel_video.SPLIT_MIN_FRAMES
     assert workers_for(options(), many) == 2
     assert workers_for(options(), many - 1) == 1
     assert workers_for(options(workers=1), many) == 1
     assert workers_for(options(workers=8), 10) == 2
-    monkeypatch.setattr(parallel_video.os, "cpu_count", lambda: 1)
+    monkeypatch.setattr(parallel_video, "usable_cores", lambda: 1)
     assert workers_for(options(), many) == 1
-    monkeypatch.setattr(parallel_video.os, "cpu_count", lambda: 2)
+    monkeypatch.setattr(parallel_video, "usable_cores", lambda: 2)
     monkeypatch.setattr(parallel_video.current_process(), "daemon", True)
     assert workers_for(options(workers=2), many) == 1
     with pytest.raises(ValueError):

@@ -493,3 +493,18 @@ def test_missed_counts_group_cars_by_failure_kind() -> None:
     rows = [{"A.failure_kind": "held", "B.failure_kind": ""},
             {"A.failure_kind": "slow", "B.failure_kind": "held"}]
     assert stats.missed_kinds(rows, ["A", "B"]) == {"held": 2, "slow": 1}
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_setaffinity") or len(os.sched_getaffinity(0)) < 2,
+                    reason="needs an affinity mask of two cores or more")
+def test_the_default_workers_are_the_cores_this_process_may_use() -> None:
+    """A process confined to one core (a batch job's cpuset) gets one worker, not one per
+    core of the machine; the same process unconfined gets one per core of its mask."""
+    code = ("import os, sys\n"
+            "if sys.argv[1] == 'one': os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})\n"
+            "from lbcs_mujoco.study.engines import make_engine\n"
+            "print(make_engine('local', tasks=64).workers)")
+    counts = {which: int(subprocess.run([sys.executable, "-c", code, which], cwd=REPO,
+                                        capture_output=True, text=True, check=True).stdout)
+              for which in ("one", "all")}
+    assert counts == {"one": 1, "all": len(os.sched_getaffinity(0))}

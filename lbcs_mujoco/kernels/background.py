@@ -24,13 +24,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-
-def usable_cores() -> int:
-    """The cores this process may run on."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
+from ..threads import usable_cores
 
 
 class CompileHelper:

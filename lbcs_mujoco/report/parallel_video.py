@@ -19,7 +19,6 @@ blocked writing it.
 
 from __future__ import annotations
 
-import os
 import pickle
 import queue
 import subprocess
@@ -37,6 +36,7 @@ from ..physics.gl import configure_ffmpeg
 from ..progress import progress_bar
 from ..record.trajectory import Trajectory
 from ..scenario.spec import Scenario
+from ..threads import usable_cores
 from .video import (
     RenderInterrupted,
     VideoOptions,
@@ -57,7 +57,7 @@ def workers_for(options: VideoOptions, frames: int) -> int:
         return 1
     if options.workers is not None:
         return min(options.workers, 2)
-    return 2 if (os.cpu_count() or 1) >= 2 and frames >= SPLIT_MIN_FRAMES else 1
+    return 2 if usable_cores() >= 2 and frames >= SPLIT_MIN_FRAMES else 1
 
 
 def render_run_video(scenario: Scenario, trajectory: Trajectory, extra: dict[str, np.ndarray],

@@ -14,13 +14,13 @@ the store; otherwise each worker writes the folders of its own runs (`folder_wri
 
 from __future__ import annotations
 
-import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
 from ..progress import progress_bar
 from ..scenario.spec import ScenarioError, scenario_from_dict
+from ..threads import usable_cores
 from .engines import LocalEngine, RayEngine, TaskFunction, make_engine
 from .errors import StudyError
 from .runs import KEPT_KEY, write_kept
@@ -96,7 +96,7 @@ def folder_writer(runner: LocalEngine | RayEngine) -> str:
     its own beside the local workers, so that the folders cost the runs nothing; else
     "worker", the worker that ran it (one process writing for many workers would hold them
     up; a Ray worker writes on its node)."""
-    if isinstance(runner, LocalEngine) and runner.workers < (os.cpu_count() or 1):
+    if isinstance(runner, LocalEngine) and runner.workers < usable_cores():
         return "study"
     return "worker"
 

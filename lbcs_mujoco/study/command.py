@@ -249,7 +249,8 @@ def add_batch_options(parser: argparse.ArgumentParser, default_out: str, other: 
     parser.add_argument("--engine", choices=("local", "ray"), default="local",
                         help="local process pool (default) or Ray")
     parser.add_argument("--workers", type=int, metavar="N",
-                        help="parallel runs (default: all cores; with a local Ray, its CPUs)")
+                        help="parallel runs (default: every core this process may use; "
+                        "with a local Ray, its CPUs)")
     parser.add_argument("--ray-address", metavar="ADDR",
                         help="Ray cluster address (default $RAY_ADDRESS, else a local Ray)")
     parser.add_argument("--out", metavar="DIR", help=f"output folder (default {default_out})")

@@ -28,7 +28,7 @@ from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 from ..shutdown import skip_final_collection
-from ..threads import THREAD_VARIABLES
+from ..threads import THREAD_VARIABLES, usable_cores
 from .errors import StudyError
 
 ENGINES = ("local", "ray")
@@ -55,11 +55,11 @@ def check_engine(engine: str) -> None:
 def make_engine(engine: str, workers: int | None = None, ray_address: str | None = None,
                 tasks: int | None = None) -> LocalEngine | RayEngine:
     """The engine named `engine`: Ray at `ray_address`, or a pool of `workers` processes
-    (default: every core), never more than `tasks`."""
+    (default: every core this process may run on), never more than `tasks`."""
     check_engine(engine)
     if engine == "ray":
         return RayEngine(address=ray_address, workers=workers)
-    count = workers or os.cpu_count() or 1
+    count = workers or usable_cores()
     return LocalEngine(workers=max(1, min(count, tasks or count)))
 
 
