@@ -40,11 +40,11 @@ from .index_page import INDEX_NAME
 from .runs import DEFAULT_KEEP, KEEP_CHOICES, RUNS_FOLDER, keep_spec
 from .store import RowStore, fingerprint, holds_other_study
 
-# what every study's end imports: its plots (matplotlib) and pages (Jinja2); and what its kept
-# runs' folders are written with (runs.write_kept)
 # A stopped study has its rows on disk: past this many seconds after the signal it is ended
 # (signals.end_after), its threads' stacks on stderr; a stop takes about a second.
 STOP_WITHIN_S = 30.0
+# what every study's end imports: its plots (matplotlib) and pages (Jinja2); and what its kept
+# runs' folders are written with (runs.write_kept)
 FINISH_MODULES = ("lbcs_mujoco.report.plots", "lbcs_mujoco.report.pages",
                   "lbcs_mujoco.record.monitor", "lbcs_mujoco.pipeline",
                   "lbcs_mujoco.report.failure_plot")
