@@ -8,21 +8,29 @@
 A stop whose saving is short and known (a study: its rows are on disk as they come) may also
 bound how long the process lives after the signal: `SignalFlag(end_within_s=30)` ends it
 then with the signal's exit status, after writing on stderr where each of its threads stood
-(`END_LINE` first), so that a stop that hangs is ended, and seen.
+(`END_LINE` first), so that a stop that hangs is ended, and seen. Work that a signal does not
+stop (a study whose every row came in writes its outputs) runs under `deadline_held()`: the
+end then comes no sooner than that many seconds after the block.
+
+    with deadline_held():
+        write_outputs()
 """
 
 from __future__ import annotations
 
+import contextlib
 import faulthandler
 import os
 import signal
 import sys
 import threading
 import time
+from collections.abc import Iterator
 
 from .errors import EXIT_SIGNAL
 
 END_LINE = "error: still running {after:g} s after {name}; ended here, every thread's stack below"
+_HELD = threading.Event()  # set inside deadline_held()
 
 
 class SignalFlag:
@@ -56,13 +64,28 @@ class SignalFlag:
 def end_after(seconds: float, name: str) -> None:
     """A daemon thread that, if this process still runs `seconds` from now, writes END_LINE
     and every thread's stack (faulthandler) on stderr and ends the process at once with the
-    exit status of the signal `name` (EXIT_SIGNAL). A process that ends first ends it."""
+    exit status of the signal `name` (EXIT_SIGNAL). A `deadline_held()` block pushes that
+    end to `seconds` after the block. A process that ends first ends the thread."""
 
     def watch() -> None:
-        time.sleep(seconds)
+        end = time.monotonic() + seconds
+        while (now := time.monotonic()) < end or _HELD.is_set():
+            if _HELD.is_set():
+                end = now + seconds
+            time.sleep(min(0.05, max(0.0, end - now)))
         sys.stderr.write(END_LINE.format(after=seconds, name=name) + "\n")
         sys.stderr.flush()
         faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
         os._exit(EXIT_SIGNAL.get(name, 1))
 
     threading.Thread(target=watch, name="end-after-stop", daemon=True).start()
+
+
+@contextlib.contextmanager
+def deadline_held() -> Iterator[None]:
+    """Inside this block `end_after` does not end the process (module docstring)."""
+    _HELD.set()
+    try:
+        yield
+    finally:
+        _HELD.clear()

@@ -277,34 +277,36 @@ def test_no_module_loads_between_the_folder_and_the_signal_handlers(tmp_path: Pa
     assert loaded == ([] if variant == "as-is" else ["colorsys"])
 
 
-# A process under SignalFlag(end_within_s=...): a stop that hangs after its signal (a thread
-# that never ends, joined) against one that ends at once; only the first is ended, with its
-# stacks.
+# A process under SignalFlag(end_within_s=1): a stop that hangs after its signal (a thread
+# that never ends, joined), one that ends at once, and one whose 1.5 s of work after the
+# signal is held (deadline_held); only the first is ended, with its stacks.
 HANGING_STOP = """
 import sys, threading, time
-from lbcs_mujoco.signals import SignalFlag
-hang = sys.argv[1] == "hang"
+from lbcs_mujoco.signals import SignalFlag, deadline_held
 with SignalFlag(end_within_s=1.0) as flag:
     print("ready", flush=True)
     while flag.reason() is None:
         time.sleep(0.01)
-if hang:
+if sys.argv[1] == "hangs":
     never = threading.Thread(target=time.sleep, args=(3600,), name="never-ends")
     never.start()
     never.join()
+if sys.argv[1] == "held":
+    with deadline_held():
+        time.sleep(1.5)
 sys.exit(7)
 """
 
 
-@pytest.mark.parametrize("hang", [True, False], ids=["hangs", "ends"])
-def test_a_stop_that_hangs_is_ended_with_its_stacks(hang: bool) -> None:
-    proc = subprocess.Popen([sys.executable, "-c", HANGING_STOP, "hang" if hang else "ends"],
+@pytest.mark.parametrize("case", ["hangs", "ends", "held"])
+def test_a_stop_that_hangs_is_ended_with_its_stacks(case: str) -> None:
+    proc = subprocess.Popen([sys.executable, "-c", HANGING_STOP, case],
                             cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert proc.stdout.readline().strip() == "ready"
     started = time.monotonic()
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=30)
-    if hang:
+    if case == "hangs":
         assert proc.returncode == 143, err
         assert "still running 1 s after SIGTERM" in err
         assert err.lower().count("thread 0x") == 3 and " in join\n" in err  # every stack

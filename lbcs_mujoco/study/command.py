@@ -32,7 +32,7 @@ from ..errors import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_SIGNAL, Scenario
 from ..outputs import OutputDir, OutputDirError, atomic_write_json
 from ..progress import add_progress_options, progress_choice
 from ..report.numerics import add_convergence_option
-from ..signals import SignalFlag
+from ..signals import SignalFlag, deadline_held
 from .batch import Batch, run_batch
 from .engines import EngineError, check_engine
 from .errors import StudyError
@@ -106,8 +106,9 @@ def run_study(run_task: Callable[[dict], dict], tasks: list[dict], store: RowSto
                           on_start=loader.start, before_kept=imported)
     finally:
         imported()
-    if batch.complete:
-        batch.summary = finish(batch)
+    if batch.complete:  # a signal after the last row changes nothing: no deadline here
+        with deadline_held():
+            batch.summary = finish(batch)
     return batch
 
 
@@ -123,8 +124,8 @@ def _import_quietly(modules: Sequence[str]) -> None:
 def run_command(args: argparse.Namespace, run: Callable[..., Batch], plan: Any,
                 out: OutputDir, what: str, console: Callable[[dict], str]) -> int:
     """A study command's batch under the signal flag (a stop resumes; a stop still running
-    STOP_WITHIN_S later is ended), with the engine options of `args`, then
-    `finish_command`."""
+    STOP_WITHIN_S later is ended, outside the outputs of a batch whose rows are all in), with
+    the engine options of `args`, then `finish_command`."""
     with SignalFlag(end_within_s=STOP_WITHIN_S) as flag:
         batch = run(plan, out, engine=args.engine, workers=args.workers,
                     ray_address=args.ray_address, progress=progress_choice(args),
