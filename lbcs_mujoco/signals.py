@@ -31,59 +31,74 @@ from .errors import EXIT_SIGNAL
 
 END_LINE = "error: still running {after:g} s after {name}; ended here, every thread's stack below"
 _HELD = threading.Event()  # set inside deadline_held()
+WATCH_S = 0.05  # how often the end-after-signal thread looks
 
 
 class SignalFlag:
     """Installs handlers for SIGINT and SIGTERM that record the signal; restores on exit.
-    With `end_within_s`, the first signal also starts `end_after` (module docstring)."""
+    With `end_within_s`, a thread started on entry ends the process that long after the
+    first signal (`_end_after_signal`, module docstring)."""
 
     def __init__(self, end_within_s: float | None = None) -> None:
         self.signal_name: str | None = None
+        self.signalled_at: float | None = None  # time.monotonic() of the first signal
         self.end_within_s = end_within_s
+        self.closed = False  # the block is over: a watcher that saw no signal ends
         self._previous: dict[int, object] = {}
 
     def __enter__(self) -> SignalFlag:
         for sig in (signal.SIGINT, signal.SIGTERM):
             self._previous[sig] = signal.signal(sig, self._handle)
+        if self.end_within_s is not None:
+            threading.Thread(target=_end_after_signal, args=(self, self.end_within_s),
+                             name="end-after-signal", daemon=True).start()
         return self
 
     def __exit__(self, *exc: object) -> None:
         for sig, handler in self._previous.items():
             signal.signal(sig, handler)
+        self.closed = True
 
     def _handle(self, signum: int, frame: object) -> None:
-        first = self.signal_name is None
+        # only attribute writes: a handler runs between any two bytecodes of the main thread,
+        # which may hold a lock that starting a thread would take
         self.signal_name = signal.Signals(signum).name
-        if first and self.end_within_s is not None:
-            end_after(self.end_within_s, self.signal_name)
+        if self.signalled_at is None:
+            self.signalled_at = time.monotonic()
 
     def reason(self) -> str | None:
         return self.signal_name
 
 
-def end_after(seconds: float, name: str) -> None:
-    """A daemon thread that, if this process still runs `seconds` from now, writes END_LINE
-    and every thread's stack (faulthandler) on stderr and ends the process at once with the
-    exit status of the signal `name` (EXIT_SIGNAL). A `deadline_held()` block pushes that
-    end to `seconds` after the block. A process that ends first ends the thread."""
-
-    def watch() -> None:
-        end = time.monotonic() + seconds
-        while (now := time.monotonic()) < end or _HELD.is_set():
-            if _HELD.is_set():
-                end = now + seconds
-            time.sleep(min(0.05, max(0.0, end - now)))
-        sys.stderr.write(END_LINE.format(after=seconds, name=name) + "\n")
-        sys.stderr.flush()
-        faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
-        os._exit(EXIT_SIGNAL.get(name, 1))
-
-    threading.Thread(target=watch, name="end-after-stop", daemon=True).start()
+def _end_after_signal(flag: SignalFlag, seconds: float) -> None:
+    """(a daemon thread) If this process still runs `seconds` after `flag`'s first signal,
+    write END_LINE and every thread's stack (faulthandler) on stderr and end the process at
+    once with that signal's exit status (EXIT_SIGNAL). A `deadline_held()` block pushes the
+    end to `seconds` after the block. Without a signal the thread ends with the flag's block;
+    a process that ends first ends it."""
+    end = None
+    while True:
+        time.sleep(WATCH_S)
+        now = time.monotonic()
+        if flag.signalled_at is None:
+            if flag.closed:
+                return
+            continue
+        end = flag.signalled_at + seconds if end is None else end
+        if _HELD.is_set():
+            end = max(end, now + seconds)
+        elif now >= end:
+            break
+    name = flag.signal_name or "SIGTERM"
+    sys.stderr.write(END_LINE.format(after=seconds, name=name) + "\n")
+    sys.stderr.flush()
+    faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
+    os._exit(EXIT_SIGNAL.get(name, 1))
 
 
 @contextlib.contextmanager
 def deadline_held() -> Iterator[None]:
-    """Inside this block `end_after` does not end the process (module docstring)."""
+    """Inside this block a signal's end does not come (module docstring)."""
     _HELD.set()
     try:
         yield

@@ -41,7 +41,7 @@ from .runs import DEFAULT_KEEP, KEEP_CHOICES, RUNS_FOLDER, keep_spec
 from .store import RowStore, fingerprint, holds_other_study
 
 # A stopped study has its rows on disk: past this many seconds after the signal it is ended
-# (signals.end_after), its threads' stacks on stderr; a stop takes about a second.
+# (signals.SignalFlag end_within_s), its threads' stacks on stderr; a stop takes about a second.
 STOP_WITHIN_S = 30.0
 # what every study's end imports: its plots (matplotlib) and pages (Jinja2); and what its kept
 # runs' folders are written with (runs.write_kept)
