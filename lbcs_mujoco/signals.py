@@ -22,7 +22,6 @@ import contextlib
 import faulthandler
 import os
 import signal
-import sys
 import threading
 import time
 from collections.abc import Iterator
@@ -32,6 +31,7 @@ from .errors import EXIT_SIGNAL
 END_LINE = "error: still running {after:g} s after {name}; ended here, every thread's stack below"
 _HELD = threading.Event()  # set inside deadline_held()
 WATCH_S = 0.05  # how often the end-after-signal thread looks
+WRITE_S = 2.0  # at most this long for END_LINE and the stacks before the end
 
 
 class SignalFlag:
@@ -90,10 +90,18 @@ def _end_after_signal(flag: SignalFlag, seconds: float) -> None:
         elif now >= end:
             break
     name = flag.signal_name or "SIGTERM"
-    sys.stderr.write(END_LINE.format(after=seconds, name=name) + "\n")
-    sys.stderr.flush()
-    faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
+    # written to fd 2 by a thread of its own, given WRITE_S: a main thread blocked writing to a
+    # full stderr pipe holds sys.stderr's lock, and the end must come all the same
+    writer = threading.Thread(target=_write_end, args=(seconds, name), daemon=True)
+    writer.start()
+    writer.join(timeout=WRITE_S)
     os._exit(EXIT_SIGNAL.get(name, 1))
+
+
+def _write_end(seconds: float, name: str) -> None:
+    """END_LINE and every thread's stack, straight to file descriptor 2."""
+    os.write(2, (END_LINE.format(after=seconds, name=name) + "\n").encode())
+    faulthandler.dump_traceback(file=2, all_threads=True)
 
 
 @contextlib.contextmanager

@@ -294,6 +294,8 @@ if sys.argv[1] == "hangs":
 if sys.argv[1] == "held":
     with deadline_held():
         time.sleep(1.5)
+if sys.argv[1] == "floods":  # blocks once the unread stderr pipe is full, holding its lock
+    sys.stderr.write("x" * 10_000_000)
 sys.exit(7)
 """
 
@@ -309,8 +311,21 @@ def test_a_stop_that_hangs_is_ended_with_its_stacks(case: str) -> None:
     if case == "hangs":
         assert proc.returncode == 143, err
         assert "still running 1 s after SIGTERM" in err
-        assert err.lower().count("thread 0x") == 3 and " in join\n" in err  # every stack
+        # every thread's stack: the main one (in join), never-ends, the watcher and its writer
+        assert err.lower().count("thread 0x") == 4 and " in join\n" in err
         assert time.monotonic() - started < 1.0 + STOP_WITHIN_S
     else:
         assert proc.returncode == 7, err
         assert "still running" not in err
+
+
+def test_a_stop_blocked_on_a_full_stderr_pipe_is_ended_too() -> None:
+    """The main thread stuck writing to stderr that nobody reads: the end still comes (the
+    stacks go to the full pipe as far as they can)."""
+    proc = subprocess.Popen([sys.executable, "-c", HANGING_STOP, "floods"], cwd=REPO,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "ready"
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=30) == 143  # stderr unread until the process is gone
+    proc.stderr.close()
+    proc.stdout.close()
