@@ -260,6 +260,12 @@ def load_yaml(text: str) -> Any:
 
 def parse_scenario(text: str, source: str, default_name: str = "scenario") -> Scenario:
     """Validate scenario text (YAML) into a Scenario."""
+    return scenario_from_dict(load_scenario_data(text, source), source, default_name)
+
+
+def load_scenario_data(text: str, source: str) -> Any:
+    """Scenario text (YAML) as its plain data, not yet validated (a study edits and validates
+    it); a text that is not YAML, or empty, raises ScenarioError naming `source`."""
     try:
         raw = load_yaml(text)
     except yaml.MarkedYAMLError as err:
@@ -284,7 +290,7 @@ def parse_scenario(text: str, source: str, default_name: str = "scenario") -> Sc
                             + (f": {first}" if first else "")) from None
     if raw is None:
         raise ScenarioError(source, "", "empty scenario")
-    return scenario_from_dict(raw, source, default_name)
+    return raw
 
 
 def scenario_from_dict(raw: Any, source: str, default_name: str = "scenario") -> Scenario:

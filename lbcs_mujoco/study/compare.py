@@ -61,8 +61,7 @@ from ..scenario.kinds import KINDS, VARIANTS
 from ..scenario.seeding import seeded_raw
 from ..scenario.spec import (
     MAPPINGS,
-    load_yaml,
-    parse_scenario,
+    load_scenario_data,
     read_scenario_text,
     scenario_from_dict,
 )
@@ -153,11 +152,11 @@ def build_plan(paths: Sequence[str | Path], controllers: Sequence[str], seeds: r
         path = Path(path)
         source = str(path)
         text = read_scenario_text(path)
-        base = parse_scenario(text, source, default_name=path.stem)
+        raw = load_scenario_data(text, source)
+        base = scenario_from_dict(raw, source, default_name=path.stem)  # validates a copy
         if base.name in [entry.name for entry in entries]:
             raise StudyError(f"{source}: a second scenario named {base.name!r} (names identify "
                              "the rows: give each scenario its own name)")
-        raw = load_yaml(text)
         raw.setdefault("name", base.name)
         entries.append(ScenarioEntry(base.name, source,
                                      hashlib.sha256(text.encode("utf-8")).hexdigest(), raw))

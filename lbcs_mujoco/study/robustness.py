@@ -40,8 +40,7 @@ from ..scenario.faults import SENSOR_CHANNELS
 from ..scenario.seeding import seeded_raw
 from ..scenario.spec import (
     MAPPINGS,
-    load_yaml,
-    parse_scenario,
+    load_scenario_data,
     read_scenario_text,
     scenario_from_dict,
 )
@@ -129,8 +128,8 @@ def build_plan(path: str | Path, seeds: range, faults: list[FaultLevels],
     path = Path(path)
     source = str(path)
     text = read_scenario_text(path)
-    base = parse_scenario(text, source, default_name=path.stem)
-    raw = load_yaml(text)
+    raw = load_scenario_data(text, source)
+    base = scenario_from_dict(raw, source, default_name=path.stem)  # validates a copy
     names = [f.name for f in faults]
     if len(set(names)) != len(names):
         raise StudyError("--faults: a fault is given twice")

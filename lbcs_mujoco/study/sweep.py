@@ -36,7 +36,7 @@ from ..outputs import OutputDir, atomic_write_json
 from ..policies import check_available
 from ..resources import default_output_root, resolve_scenario
 from ..scenario.seeding import seeded_raw
-from ..scenario.spec import load_yaml, parse_scenario, read_scenario_text, scenario_from_dict
+from ..scenario.spec import load_scenario_data, read_scenario_text, scenario_from_dict
 from . import command
 from .batch import Batch
 from .errors import StudyError
@@ -88,8 +88,8 @@ def build_plan(path: str | Path, seeds: range, varies: list[Vary], backend: str,
     path = Path(path)
     source = str(path)
     text = read_scenario_text(path)
-    base = parse_scenario(text, source, default_name=path.stem)  # the file itself is valid
-    raw = load_yaml(text)
+    raw = load_scenario_data(text, source)
+    base = scenario_from_dict(raw, source, default_name=path.stem)  # the file itself is valid
     if controller:
         base = base.with_controller(controller)
         raw = base.raw
