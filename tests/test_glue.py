@@ -16,6 +16,7 @@ import mujoco
 import numpy as np
 import pytest
 from conftest import REPO, make_scenario
+from scipy.spatial import cKDTree
 
 from lbcs_mujoco.kernels import CompiledMonitor, CompiledReadout, any_collision, glue
 from lbcs_mujoco.lbcs.field import Controller
@@ -27,6 +28,7 @@ from lbcs_mujoco.physics.mujoco_physics import (
     _AccelerationTracker,
     _position_law_residual,
 )
+from lbcs_mujoco.physics.ode import initial_state
 from lbcs_mujoco.physics.scene import ROLE_BOID, ROLE_CHASSIS, ROLE_GROUND, ROLE_WALL, ROLE_WHEEL
 from lbcs_mujoco.record.monitor import Monitor, largest_moves
 from lbcs_mujoco.report.summary import build_report
@@ -232,6 +234,35 @@ def test_sample_matches_the_kd_tree(n):
     compiled.sample(broken - 1.0)
     assert compiled.boid_min_clearance_boids == before == reference.boid_min_clearance_boids
     assert math.isfinite(before) == (n >= 2)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_a_sample_of_equal_radii_is_the_closest_pair_bit_for_bit(seed):
+    """Boids of one radius: the closest pair's clearance is the k nearest neighbours' on the
+    grid to the last bit (spread out, clustered, on a vertical line, on a coarse lattice with
+    ties and coincident boids), and the KD-tree's within TOLERANCE; the 1000-boid scenes'
+    start states too. One radius a ulp larger takes the grid of the k nearest, still equal."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(2, 400))
+    layouts = [rng.uniform(0, 50, (n, 2)),
+               rng.uniform(0, 30, (3, 2))[rng.integers(3, size=n)] + rng.normal(0, 0.3, (n, 2)),
+               np.column_stack([np.full(n, 5.0), rng.uniform(0, 50, n)]),
+               np.round(rng.uniform(0, 10, (n, 2)), 1)]
+    for name in ("large_swarm.yaml", "challenge/crowd_1000.yaml"):
+        layouts.append(initial_state(load_scenario(REPO / "scenarios" / name))[1])
+    for positions in layouts:
+        count = len(positions)
+        k = min(count, 9) - 1
+        dist, clear = np.empty(k), np.empty(k)
+        radius = np.full(count, rng.uniform(0.05, 0.5))
+        got = glue.nearest_clearance(positions, radius, k, dist, clear)
+        assert got == glue._knn_clearance(positions, radius, k, dist, clear)
+        distance, _ = cKDTree(positions).query(positions, k=k + 1)
+        assert mismatches(got, float((distance[:, 1:] - 2 * radius[0]).min())) == []
+        uneven = radius.copy()
+        uneven[-1] = np.nextafter(uneven[-1], 1.0)
+        assert glue.nearest_clearance(positions, uneven, k, dist, clear) == \
+            glue._knn_clearance(positions, uneven, k, dist, clear)
 
 
 @pytest.mark.parametrize("seed", range(30))

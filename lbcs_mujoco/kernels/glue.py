@@ -14,10 +14,10 @@ Each is the numpy reference's arithmetic written out per car and per boid, in it
 operations (record.monitor.Monitor.update with its trackers and lbcs.kinematics' `steering_angle`;
 mujoco_backend.CarReadout.read, `_position_law_residual` and `_AccelerationTracker.update`;
 the first test of ContactLog.update; Monitor.sample's k nearest neighbours, found on a grid
-instead of a KD-tree). Minima and maxima follow np.minimum / np.maximum, a NaN
-on either side giving NaN. The wrappers (monitor.CompiledMonitor, readout.CompiledReadout)
-own the arrays; the tolerances and speeds of monitor.py come in `scalars` at run time, so a cached
-kernel never keeps an old constant.
+instead of a KD-tree, or the closest pair where every boid has one radius). Minima and maxima
+follow np.minimum / np.maximum, a NaN on either side giving NaN. The wrappers
+(monitor.CompiledMonitor, readout.CompiledReadout) own the arrays; the tolerances and speeds
+of monitor.py come in `scalars` at run time, so a cached kernel never keeps an old constant.
 """
 
 from __future__ import annotations
@@ -185,17 +185,63 @@ def _keep_nearest(d: float, c: float, count: int, k: int, dist, clear) -> int:
 def nearest_clearance(boid_pos, radius, k, dist, clear) -> float:
     """min over boids i, and over the k boids j != i nearest to i by centre distance, of
     |b_i - b_j| - (rb_i + rb_j): monitor.Monitor.sample's k-nearest-neighbour clearance
-    (KD-tree there). Here a uniform grid over the boids' bounding box, about one boid per cell
-    of side h: each i visits the rings of cells around its own (Chebyshev distance r = 0, 1,
-    ...) and keeps its k nearest so far (`dist`, `clear`, k floats each); it stops after ring
-    r once it has k within r h, since every boid beyond ring r is farther than r h. NaN when a
-    position is not finite; inf for fewer than two boids."""
+    (KD-tree there). NaN when a position is not finite; inf for fewer than two boids.
+
+    Where every boid has the same radius r it is the closest pair's (`_closest_pair`), the
+    same float: each boid's nearest neighbour is among its k, so the minimum over those pairs
+    is the minimum over all pairs, and the clearance fl(fl(sqrt(d^2)) - fl(r + r)) of a pair
+    grows with its d^2, computed alike for (i, j) and (j, i). Radii that differ need the k
+    nearest themselves (`_knn_clearance`): a big boid may be closest by clearance to one
+    that is not among its k nearest by centre distance."""
     n = boid_pos.shape[0]
     for i in range(n):
         if not (math.isfinite(boid_pos[i, 0]) and math.isfinite(boid_pos[i, 1])):
             return math.nan
     if n < 2 or k < 1:
         return math.inf
+    equal = True
+    for i in range(1, n):
+        equal = equal and radius[i] == radius[0]
+    if equal:
+        return math.sqrt(_closest_pair(boid_pos)) - (radius[0] + radius[0])
+    return _knn_clearance(boid_pos, radius, k, dist, clear)
+
+
+@njit(**INLINE)
+def _closest_pair(boid_pos) -> float:
+    """The least squared centre distance over pairs of boids (n >= 2): the boids sorted along
+    the axis of their box's longer side, each compared with those after it until the gap
+    along that axis alone reaches the least so far."""
+    n = boid_pos.shape[0]
+    span_x = boid_pos[:, 0].max() - boid_pos[:, 0].min()
+    span_y = boid_pos[:, 1].max() - boid_pos[:, 1].min()
+    axis = 0 if span_x >= span_y else 1
+    other = 1 - axis
+    order = np.argsort(boid_pos[:, axis])
+    best = math.inf
+    for a in range(n - 1):
+        i = order[a]
+        ui, vi = boid_pos[i, axis], boid_pos[i, other]
+        for b in range(a + 1, n):
+            j = order[b]
+            du = ui - boid_pos[j, axis]
+            if du * du >= best:  # sorted: every later boid is at least as far along the axis
+                break
+            dv = vi - boid_pos[j, other]
+            d2 = du * du + dv * dv
+            if d2 < best:
+                best = d2
+    return best
+
+
+@njit(**INLINE)
+def _knn_clearance(boid_pos, radius, k, dist, clear) -> float:
+    """`nearest_clearance` for finite positions of n >= 2 boids, k >= 1, on a uniform grid over
+    the boids' bounding box, about one boid per cell of side h: each i visits the rings of
+    cells around its own (Chebyshev distance r = 0, 1, ...) and keeps its k nearest so far
+    (`dist`, `clear`, k floats each); it stops after ring r once it has k within r h, since
+    every boid beyond ring r is farther than r h."""
+    n = boid_pos.shape[0]
     x0, x1, y0, y1 = boid_pos[0, 0], boid_pos[0, 0], boid_pos[0, 1], boid_pos[0, 1]
     for i in range(1, n):
         x0, x1 = min(x0, boid_pos[i, 0]), max(x1, boid_pos[i, 0])
