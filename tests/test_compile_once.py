@@ -270,3 +270,80 @@ def test_no_helper_when_only_other_kernels_are_missing(tmp_path: Path) -> None:
                           env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     assert done.stdout.split() == ["-", "4.0", "6.0"]  # twice compiled here, no helper
+
+
+class _FakeProcess:
+    """A helper process that runs until `finish`."""
+
+    def __init__(self, command: list[str], **_: object) -> None:
+        self.command, self.returncode = command, None
+
+    def poll(self) -> int | None:
+        return self.returncode
+
+    def finish(self) -> None:
+        self.returncode = 0
+
+
+def test_one_helper_per_groups_runs_at_a_time_in_a_process(monkeypatch) -> None:
+    """Each MuJoCo run asks for the deferred batch's kernels: while a helper of the same groups
+    still runs, a second request shares it; once it has ended, or for other groups, a new one
+    starts (the control: without the sharing each request started its own)."""
+    from lbcs_mujoco.kernels import background
+
+    started: list[_FakeProcess] = []
+
+    def popen(command: list[str], **options: object) -> _FakeProcess:
+        started.append(_FakeProcess(command, **options))
+        return started[-1]
+
+    monkeypatch.setattr(background, "usable_cores", lambda: 2)
+    monkeypatch.setattr(background, "_STARTED", {})
+    monkeypatch.setattr(background.subprocess, "Popen", popen)
+    first, second = (background.CompileHelper(["periods"], []) for _ in range(2))
+    assert first.start() and second.start()
+    assert len(started) == 1 and second.running()
+    assert background.CompileHelper(["cbf_periods"], []).start()
+    assert len(started) == 2
+    started[0].finish()
+    assert not second.running()
+    assert background.CompileHelper(["periods"], []).start()
+    assert len(started) == 3
+
+
+# Waits for the helpers' lock on argv[1], saying when it waits and when it has it.
+LOCK_SCRIPT = """
+import sys
+from pathlib import Path
+from lbcs_mujoco.kernels.compile_helper import one_at_a_time
+print("waiting", flush=True)
+with one_at_a_time(Path(sys.argv[1])):
+    print("got it", flush=True)
+"""
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="fcntl locks are POSIX")
+def test_helpers_in_other_processes_wait_for_each_other(tmp_path: Path) -> None:
+    """A helper holding the lock keeps another process's helper of the same groups waiting
+    until it lets go; with the lock free the same script goes straight through (the
+    control)."""
+    import fcntl
+    import time
+
+    lock = tmp_path / "cache" / "compiling-periods.lock"
+    lock.parent.mkdir()
+
+    def waiter() -> subprocess.Popen:
+        process = subprocess.Popen([sys.executable, "-c", LOCK_SCRIPT, str(lock)], cwd=REPO,
+                                   stdout=subprocess.PIPE, text=True)
+        assert process.stdout.readline().strip() == "waiting"
+        return process
+
+    with lock.open("a") as held:
+        fcntl.flock(held, fcntl.LOCK_EX)
+        blocked = waiter()
+        time.sleep(1.0)
+        assert blocked.poll() is None  # still waiting for the lock
+    assert blocked.communicate(timeout=60)[0].strip() == "got it"
+    free = waiter()
+    assert free.communicate(timeout=60)[0].strip() == "got it"

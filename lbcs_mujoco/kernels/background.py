@@ -14,6 +14,12 @@ compile builds (the tests compare trajectories bit for bit). It shares the
 caller's environment, hence its cache folder (jit.cache_location). Whatever happens to it,
 the caller compiles or loads every entry itself afterwards: a helper that failed costs
 time, never a kernel.
+
+A process starts one helper per set of groups at a time: a second request while the first
+still runs shares its process (each MuJoCo run of a process asks for the deferred batch's
+kernels, and 34 helpers of the same group once ran side by side on a cold cache, a
+benchmark's runs each starting one). Helpers of other processes wait for each other
+(compile_helper.one_at_a_time).
 """
 
 from __future__ import annotations
@@ -25,6 +31,9 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from ..threads import usable_cores
+
+# The helper process this process last started for each set of groups.
+_STARTED: dict[tuple[str, ...], subprocess.Popen] = {}
 
 
 class CompileHelper:
@@ -38,9 +47,14 @@ class CompileHelper:
         self._process: subprocess.Popen | None = None
 
     def start(self) -> bool:
-        """Start the helper when there is a second core for it; whether it started."""
+        """Start the helper when there is a second core for it, or share the one this process
+        started for the same groups while it still runs; whether there is one."""
         if not self.groups or usable_cores() < 2:
             return False
+        running = _STARTED.get(tuple(self.groups))
+        if running is not None and running.poll() is None:
+            self._process = running
+            return True
         # the folder holding this package first on the path, however the caller found it
         root = str(Path(__file__).resolve().parents[2])
         path = os.environ.get("PYTHONPATH")
@@ -53,6 +67,7 @@ class CompileHelper:
                 stderr=subprocess.DEVNULL)
         except OSError:
             return False
+        _STARTED[tuple(self.groups)] = self._process
         return True
 
     def running(self) -> bool:
