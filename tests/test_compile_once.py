@@ -335,15 +335,19 @@ def test_helpers_in_other_processes_wait_for_each_other(tmp_path: Path) -> None:
 
     def waiter() -> subprocess.Popen:
         process = subprocess.Popen([sys.executable, "-c", LOCK_SCRIPT, str(lock)], cwd=REPO,
-                                   stdout=subprocess.PIPE, text=True)
+                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         assert process.stdout.readline().strip() == "waiting"
         return process
+
+    def rest(process: subprocess.Popen) -> str:
+        """What the process printed after "waiting" (read from the same buffered stream)."""
+        assert process.wait(timeout=60) == 0, process.stderr.read()
+        return process.stdout.read().strip()
 
     with lock.open("a") as held:
         fcntl.flock(held, fcntl.LOCK_EX)
         blocked = waiter()
         time.sleep(1.0)
         assert blocked.poll() is None  # still waiting for the lock
-    assert blocked.communicate(timeout=60)[0].strip() == "got it"
-    free = waiter()
-    assert free.communicate(timeout=60)[0].strip() == "got it"
+    assert rest(blocked) == "got it"
+    assert rest(waiter()) == "got it"
