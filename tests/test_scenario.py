@@ -112,6 +112,21 @@ def test_bad_input_names_the_key(changes, key_path, words):
     assert "\n" not in str(caught.value)
 
 
+def test_an_exponent_yaml_reads_as_text_is_named_with_its_spelling(tmp_yaml):
+    """PyYAML (YAML 1.1) loads 1e9 as a string: the error says so and how to write it, and the
+    spelling it gives loads as that number; text that is no number gets no hint (the
+    control)."""
+    path = tmp_yaml(scenario_dict(time={"duration": "1e9", "dt": 0.01}))
+    result = run_cli("validate", str(path))
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert ("time.duration: expected a number, got the string '1e9' (YAML reads 1e9 as text: "
+            "write it as 1.000000e+09)") in result.stderr
+    assert yaml.safe_load("x: 1.000000e+09")["x"] == 1e9
+    with pytest.raises(ScenarioError) as caught:
+        scenario_from_dict(scenario_dict(time={"duration": "ten", "dt": 0.01}), "bad.yaml")
+    assert caught.value.message == "expected a number, got the string 'ten'"
+
+
 def test_the_base_scenario_is_valid():
     """Negative control for the table above: unchanged, the base loads."""
     scenario = scenario_from_dict(scenario_dict(), "ok.yaml")

@@ -353,7 +353,8 @@ class _Validator:
     def number(self, value: Any, key_path: str, *, positive: bool = False,
                nonnegative: bool = False) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.fail(key_path, f"expected a number, got {_kind(value)}")
+            raise self.fail(key_path, f"expected a number, got {_kind(value)}"
+                            + _exponent_hint(value))
         try:
             number = float(value)
         except OverflowError:  # an integer beyond the float range
@@ -902,6 +903,20 @@ def _short_repr(value: Any, limit: int = 40) -> str:
 def _key_text(key: str) -> str:
     """A mapping key as it goes into a key path: bare if plain, else quoted and shortened."""
     return key if key and len(key) <= 64 and set(key) <= _NAME_OK else _short_repr(key)
+
+
+def _exponent_hint(value: Any) -> str:
+    """For text YAML 1.1 left unread that is a number in exponent form without a dot or a
+    signed exponent (1e9, 2E-3: PyYAML loads them as strings), how to write it."""
+    if not isinstance(value, str) or "e" not in value.lower():
+        return ""
+    try:
+        number = float(value)
+    except ValueError:
+        return ""
+    if not math.isfinite(number):
+        return ""
+    return f" (YAML reads {value.strip()} as text: write it as {number:.6e})"
 
 
 def _kind(value: Any) -> str:
