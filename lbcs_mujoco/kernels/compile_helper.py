@@ -38,7 +38,8 @@ def lock_path(entries: Sequence[tuple], groups: Sequence[str]) -> Path | None:
 @contextlib.contextmanager
 def one_at_a_time(path: Path | None) -> Iterator[None]:
     """Hold an exclusive lock on `path` (made if missing) for the block, waiting for whoever
-    holds it; no lock where there is no path, no fcntl or no file to be had."""
+    holds it; no lock where there is no path, no fcntl, no file to be had or no lock on
+    that file system."""
     try:
         if path is None or fcntl is None:
             raise OSError
@@ -48,7 +49,8 @@ def one_at_a_time(path: Path | None) -> Iterator[None]:
         yield
         return
     with handle:
-        fcntl.flock(handle, fcntl.LOCK_EX)  # released when the file is closed
+        with contextlib.suppress(OSError):  # a file system without locks: go on unlocked
+            fcntl.flock(handle, fcntl.LOCK_EX)  # released when the file is closed
         yield
 
 
