@@ -323,3 +323,28 @@ def test_robust_preset_goes_around_the_swarm_on_swarm_crossing() -> None:
     assert robust["controller"]["escape"]["around"] == 1.5
     assert any(e["why"] == "blocked" for e in robust["controller"]["escape"]["log"])
     assert not all(car["reached"] for car in fixed["cars"])
+
+
+@pytest.mark.parametrize("name", ["swarm_slalom", "swarm_plaza", "swarm_overtake"])
+def test_robust_preset_on_the_crowds_written_after_it(name: str) -> None:
+    """The three crowds written after the preset's last change (docs/variants.md), seed 0 on
+    the ideal backend: every car of the preset arrives with every claim it states held; the
+    plain law on the same swarms is held short of its target (the negative control; on
+    swarm_plaza it arrives late, in over three times the preset's time)."""
+    from lbcs_mujoco.scenario.seeding import seeded_raw
+
+    raw = yaml.safe_load((REPO / "scenarios" / "challenge" / f"{name}.yaml").read_text(
+        encoding="utf-8"))
+    raw, _ = seeded_raw(raw, 0, 0.0, f"{name}.yaml")
+    plain = run(copy.deepcopy(raw))
+    raw["controller"]["params"] = {"preset": "robust"}
+    robust = run(raw)
+    assert all(car["reached"] for car in robust["cars"]), robust["failures"]
+    claims = {c["id"]: c["held"] for c in robust["claims"]}
+    assert all(claims[k] for k in ("theorem2", "bound_i", "bound_ii", "collision_free"))
+    slowest = max(car["time_to_target"] for car in robust["cars"])
+    if name == "swarm_plaza":
+        assert all(car["reached"] for car in plain["cars"])
+        assert max(car["time_to_target"] for car in plain["cars"]) > 3 * slowest
+    else:
+        assert not all(car["reached"] for car in plain["cars"])
