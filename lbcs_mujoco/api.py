@@ -30,7 +30,10 @@ def run(scenario: Scenario | str | Path, backend: str = "mujoco", *,
         out: str | Path | None = None, video: bool = False, plots: bool = True,
         force: bool = False) -> RunOutput:
     """Run `scenario` (a Scenario, a YAML path or a bundled scenario's name) to its end on
-    `backend`; returns the report and the recorded arrays, and writes files only into `out`."""
+    `backend`; returns the report and the recorded arrays, and writes files only into `out`.
+    Refused in a process that is still importing the caller's script (`_refuse_in_a_new_
+    process`)."""
+    _refuse_in_a_new_process()
     if not isinstance(scenario, Scenario):
         from .resources import resolve_scenario
 
@@ -50,3 +53,17 @@ def run(scenario: Scenario | str | Path, backend: str = "mujoco", *,
     arrays = {name: getattr(tr, name) for name in ARRAY_NAMES}
     arrays.update(result.extra_arrays)
     return RunOutput(report=report, arrays=arrays)
+
+
+def _refuse_in_a_new_process() -> None:
+    """Raise RuntimeError while this process is a spawned one importing the caller's script
+    (docs/python-and-rl.md, "Processes it starts"). The run's ode reference, the second half
+    of its video and a study's workers start that way and import the script first; one
+    without `if __name__ == "__main__":` would call run() again there, into the same `out`,
+    whose `force` would clear the files the first run is writing. Refused at once, the new
+    process ends and the run that started it goes on without it."""
+    import multiprocessing
+
+    if getattr(multiprocessing.current_process(), "_inheriting", False):
+        raise RuntimeError('lbcs_mujoco.run() was called while a new process imported your '
+                           'script: put the script\'s work under `if __name__ == "__main__":`')
