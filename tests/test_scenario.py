@@ -229,6 +229,9 @@ def test_cli_bad_input_exits_2_with_one_line_and_writes_nothing(tmp_path, tmp_ya
 def test_cli_missing_file_and_yaml_error(tmp_path):
     missing = run_cli("validate", str(tmp_path / "nope.yaml"))
     assert missing.returncode == 2 and "no such file" in missing.stderr
+    folder = run_cli("validate", str(tmp_path))
+    assert folder.returncode == 2 and folder.stderr.strip() == \
+        f"error: {tmp_path}: is a folder: expected a scenario file (.yaml)"
     broken = tmp_path / "broken.yaml"
     broken.write_text("workspace: {width: 40\n")
     result = run_cli("validate", str(broken))

@@ -231,12 +231,17 @@ def load_scenario(path: str | Path) -> Scenario:
 
 
 def read_scenario_text(path: str | Path) -> str:
-    """The file's text, or a ScenarioError naming it (missing, unreadable, not UTF-8)."""
+    """The file's text, or a ScenarioError naming it (missing, a folder, unreadable, not
+    UTF-8)."""
     source = str(path)
     try:
         return Path(path).read_text(encoding="utf-8")
     except FileNotFoundError:
         raise ScenarioError(source, "", "no such file") from None
+    except IsADirectoryError:
+        raise ScenarioError(source, "", "is a folder: expected a scenario file (.yaml)") from None
+    except PermissionError:
+        raise ScenarioError(source, "", "cannot read: permission denied") from None
     except (OSError, UnicodeDecodeError) as err:
         raise ScenarioError(source, "", f"cannot read: {err.__class__.__name__}") from None
 
