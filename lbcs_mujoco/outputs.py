@@ -39,7 +39,8 @@ _FILE_MODE = 0o666 & ~_umask()  # what open() would give; mkstemp alone gives 06
 
 
 class OutputDirError(RuntimeError):
-    """The output folder holds files this tool did not write (refused without --force)."""
+    """The output folder cannot be used: it holds files this tool did not write (refused
+    without --force), it is a file, or it cannot be made."""
 
 
 def _atomic_write_bytes(path: Path, data: bytes) -> None:
@@ -105,7 +106,11 @@ class OutputDir:
                 shown = ", ".join(foreign[:3]) + (", ..." if len(foreign) > 3 else "")
                 raise OutputDirError(f"{path}: holds files this tool did not write ({shown});"
                                      " choose another --out or pass --force")
-        path.mkdir(parents=True, exist_ok=True)
+        try:
+            path.mkdir(parents=True, exist_ok=True)
+        except OSError as err:  # a missing or read-only parent, a full disk
+            raise OutputDirError(f"{path}: cannot make the folder: "
+                                 f"{err.strerror or type(err).__name__}") from None
         return out
 
     def start_over(self) -> None:

@@ -122,6 +122,24 @@ def test_empty_existing_folder_is_fine_and_a_file_as_out_is_refused(tmp_path: Pa
     assert a_file.read_text(encoding="utf-8") == "x"
 
 
+def test_a_folder_that_cannot_be_made_is_one_line_exit_2(tmp_path: Path):
+    """--out under a file (no folder can be made there): run and compare each say so in one
+    line with exit status 2, no traceback; under a folder the same path is made (the
+    control)."""
+    scenario = write_yaml(tmp_path / "short.yaml", SHORT)
+    blocker = tmp_path / "blocker"
+    blocker.write_text("x", encoding="utf-8")
+    for command in (["run", str(scenario), "--backend", "ode", "--no-video"],
+                    ["compare", str(scenario), "--controllers", "lbcs", "--seeds", "0:1",
+                     "--backend", "ode"]):
+        result = run_cli(*command, "--out", str(blocker / "out"), cwd=tmp_path)
+        assert result.returncode == 2, result.stderr
+        assert result.stderr.strip().splitlines() == [
+            f"error: {blocker / 'out'}: cannot make the folder: Not a directory"]
+    made = run_ode_cli(scenario, tmp_path / "parent" / "out")
+    assert made.returncode in (0, 1) and (tmp_path / "parent" / "out" / "report.json").is_file()
+
+
 def test_output_dir_never_deletes_what_it_did_not_write(tmp_path: Path):
     out_path = tmp_path / "out"
     out_path.mkdir()
