@@ -16,10 +16,9 @@ the caller compiles or loads every entry itself afterwards: a helper that failed
 time, never a kernel.
 
 A process starts one helper per set of groups at a time: a second request while the first
-still runs shares its process (each MuJoCo run of a process asks for the deferred batch's
-kernels, and 34 helpers of the same group once ran side by side on a cold cache, a
-benchmark's runs each starting one). Helpers of other processes wait for each other
-(compile_helper.one_at_a_time).
+still runs shares its process (every MuJoCo run of a process asks for the deferred batch's
+kernels, and a benchmark, an environment's resets or a loop of runs makes many). Helpers
+of other processes wait for each other (compile_helper.one_at_a_time).
 """
 
 from __future__ import annotations
