@@ -64,6 +64,8 @@ def _refuse_in_a_new_process() -> None:
     process ends and the run that started it goes on without it."""
     import multiprocessing
 
+    # multiprocessing's own test before it starts a process from one still importing the
+    # script (spawn._check_not_importing_main); without the attribute, nothing is refused
     if getattr(multiprocessing.current_process(), "_inheriting", False):
         raise RuntimeError('lbcs_mujoco.run() was called while a new process imported your '
                            'script: put the script\'s work under `if __name__ == "__main__":`')
