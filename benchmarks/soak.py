@@ -7,7 +7,8 @@ Runs `scenarios/paper.yaml` with `time.duration` multiplied by `--factor` (defau
 - peak RSS (`resource.getrusage`, the high-water mark) and current RSS (/proc/self/statm) at
   10 %, 50 % and 100 % of the steps, and their growth from 10 % to 100 %;
 - the per-step cost of the first and of the last 1000 steps (timed through the `progress`
-  callback of `pipeline.simulate`), and their ratio.
+  callback of `pipeline.simulate`, which comes every few steps: each window and mark starts
+  at the first call at or past its step), and their ratio.
 Writes JSON to OUT.json (default benchmarks/results/soak.json) and prints it.
 """
 
@@ -57,29 +58,40 @@ def soak(factor: float = 10.0, window: int = WINDOW) -> dict:
     window = max(1, min(window, steps // 4))
     marks = {round(steps * f): f"{round(100 * f)}%" for f in (0.1, 0.5, 1.0)}
     rss: dict[str, dict] = {}
-    stamps: dict[str, float] = {}
+    stamps: dict[str, tuple[int, float]] = {}  # name: (steps done, time)
     last_window_start = steps - window
 
+    def stamp(name: str, step: int) -> None:
+        stamps.setdefault(name, (step, time.perf_counter()))
+
     def progress(step: int) -> None:
-        # Called after each step with the number of steps done.
-        if step == window:
-            stamps["first_end"] = time.perf_counter()
-        if step == last_window_start:
-            stamps["last_start"] = time.perf_counter()
-        if step == steps:
-            stamps["last_end"] = time.perf_counter()
-        label = marks.get(step)
-        if label:
-            rss[label] = {"step": step, "peak_rss_mb": peak_rss_mb(),
-                          "current_rss_mb": current_rss_mb()}
+        # Called every few steps (pipeline.STEPS_PER_CALL) with the number of steps done:
+        # each mark is taken at the first call at or past it, with its own step count. The
+        # first window starts at the first call, after the run's set-up (its kernels).
+        stamp("first_start", step)
+        if step >= stamps["first_start"][0] + window:
+            stamp("first_end", step)
+        if step >= last_window_start:
+            stamp("last_start", step)
+        if step >= steps:
+            stamp("last_end", step)
+        for at, label in marks.items():
+            if step >= at and label not in rss:
+                rss[label] = {"step": step, "peak_rss_mb": peak_rss_mb(),
+                              "current_rss_mb": current_rss_mb()}
 
     rss_before = {"peak_rss_mb": peak_rss_mb(), "current_rss_mb": current_rss_mb()}
     started = time.perf_counter()
-    stamps["first_start"] = started  # simulate's set-up before step 1 is small (controller)
     result = simulate(scenario, "ode", on_step=progress)
     wall = time.perf_counter() - started
-    first = (stamps["first_end"] - stamps["first_start"]) / window
-    last = (stamps["last_end"] - stamps["last_start"]) / window if "last_end" in stamps else None
+
+    def per_step(start: str, end: str) -> float | None:
+        if start not in stamps or end not in stamps or stamps[end][0] <= stamps[start][0]:
+            return None
+        return (stamps[end][1] - stamps[start][1]) / (stamps[end][0] - stamps[start][0])
+
+    first = per_step("first_start", "first_end")
+    last = per_step("last_start", "last_end")
     growth = (rss["100%"]["peak_rss_mb"] - rss["10%"]["peak_rss_mb"]
               if "100%" in rss and "10%" in rss else None)
     current_growth = None
@@ -104,9 +116,9 @@ def soak(factor: float = 10.0, window: int = WINDOW) -> dict:
         "peak_rss_growth_10_to_100_mb": growth,
         "current_rss_growth_10_to_100_mb": current_growth,
         "window_steps": window,
-        "per_step_ms_first": 1000 * first,
+        "per_step_ms_first": 1000 * first if first is not None else None,
         "per_step_ms_last": 1000 * last if last is not None else None,
-        "last_over_first": last / first if last is not None and first > 0 else None,
+        "last_over_first": last / first if last is not None and first else None,
         "integration_splits": result.integration.get("splits"),
         "machine": platform.machine(),
         "cpus": os.cpu_count(),
