@@ -25,6 +25,7 @@ from lbcs_mujoco.study import grid, stats
 from lbcs_mujoco.study.engines import make_engine
 from lbcs_mujoco.study.errors import StudyError
 from lbcs_mujoco.study.store import RowStore
+from lbcs_mujoco.threads import usable_cores
 
 # One car 4 units from its target (tolerance 2): with damping delta = 3 it arrives at about
 # t = 2.6 s, with delta = 10 it is too slow for a 3 s run, so the grid holds passes and fails.
@@ -495,11 +496,12 @@ def test_missed_counts_group_cars_by_failure_kind() -> None:
     assert stats.missed_kinds(rows, ["A", "B"]) == {"held": 2, "slow": 1}
 
 
-@pytest.mark.skipif(not hasattr(os, "sched_setaffinity") or len(os.sched_getaffinity(0)) < 2,
-                    reason="needs an affinity mask of two cores or more")
+@pytest.mark.skipif(not hasattr(os, "sched_setaffinity") or usable_cores() < 2,
+                    reason="needs two cores or more to use (affinity mask and CPU quota)")
 def test_the_default_workers_are_the_cores_this_process_may_use() -> None:
     """A process confined to one core (a batch job's cpuset) gets one worker, not one per
-    core of the machine; the same process unconfined gets one per core of its mask."""
+    core of the machine; the same process unconfined gets one per core it may use (its mask,
+    within a CPU quota)."""
     code = ("import os, sys\n"
             "if sys.argv[1] == 'one': os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})\n"
             "from lbcs_mujoco.study.engines import make_engine\n"
@@ -507,4 +509,4 @@ def test_the_default_workers_are_the_cores_this_process_may_use() -> None:
     counts = {which: int(subprocess.run([sys.executable, "-c", code, which], cwd=REPO,
                                         capture_output=True, text=True, check=True).stdout)
               for which in ("one", "all")}
-    assert counts == {"one": 1, "all": len(os.sched_getaffinity(0))}
+    assert counts == {"one": 1, "all": usable_cores()}
